@@ -1,0 +1,48 @@
+//! The twin crate's one error type.
+
+/// Everything that can go wrong in `twin`.
+#[derive(Debug, thiserror::Error)]
+pub enum TwinError {
+    /// A config value broke a validation rule.
+    #[error("invalid config key `{key}`: {message}")]
+    Config {
+        /// Dotted TOML path of the offending key.
+        key: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// The TOML could not be parsed or had the wrong shape.
+    #[error("cannot parse config (near key `{key}`): {message}")]
+    Parse {
+        /// Best guess at the offending key path.
+        key: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Serialising a config failed.
+    #[error("cannot serialise config: {0}")]
+    Serialize(String),
+    /// A numerical method failed (no root bracketed, singular matrix, ...).
+    #[error("numerical failure in {what}: {message}")]
+    Numerical {
+        /// Which computation.
+        what: &'static str,
+        /// Details.
+        message: String,
+    },
+    /// Tuning did not reach its targets.
+    #[error("tuning did not converge: {0}")]
+    Tuning(String),
+    /// Building the rapier model failed.
+    #[error("cannot build the rapier chain: {0}")]
+    Build(String),
+}

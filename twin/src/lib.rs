@@ -1,0 +1,5 @@
+//! beamtwin's physics twin.
+pub mod chain;
+pub mod config;
+pub mod error;
+pub mod tuning;
