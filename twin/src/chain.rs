@@ -176,8 +176,20 @@ impl ChainLayout {
 pub struct JointParams {
     /// Spring stiffness per joint (N·m/rad).
     pub stiffness_nm_per_rad: Vec<f64>,
-    /// Viscous damping per joint DoF (N·m·s/rad); may be negative (integrator compensation).
+    /// Viscous damping per joint DoF (N·m·s/rad), given to rapier (implicit).
     pub damping_nms_per_rad: Vec<f64>,
+    /// Explicit modal damping corrections: (g = M·φ_i, c_i) adds the joint torque
+    /// τ = −c_i·g·(gᵀθ̇), which changes mode i's damping only (φ_j ⟂_M φ_i).
+    pub modal_corrections: Vec<ModalCorrection>,
+}
+
+/// One rank-one modal damping term.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModalCorrection {
+    /// M·φ_i for the mass-normalised mode φ_i (joint coordinates).
+    pub mass_times_shape: Vec<f64>,
+    /// Added modal damping c_i = 2·Δζ_i·ω_i (1/s); negative removes damping.
+    pub modal_damping_per_s: f64,
 }
 
 impl JointParams {
@@ -186,22 +198,40 @@ impl JointParams {
         JointParams {
             stiffness_nm_per_rad: layout.base_stiffness_nm_per_rad.clone(),
             damping_nms_per_rad: vec![0.0; layout.segments()],
+            modal_corrections: Vec::new(),
         }
     }
 
     /// Apply a tuning law to the layout's base stiffness.
-    pub fn tuned(layout: &ChainLayout, t: &TuningParams, length_m: f64) -> Self {
+    pub fn tuned(
+        layout: &ChainLayout,
+        t: &TuningParams,
+        length_m: f64,
+    ) -> Result<Self, TwinError> {
         let k: Vec<f64> = layout
             .base_stiffness_nm_per_rad
             .iter()
             .zip(&layout.joint_x_m)
-            .map(|(k0, x)| k0 * t.stiffness_scale * (1.0 + t.stiffness_tilt * (x / length_m - 0.5)))
+            .map(|(k0, x)| {
+                k0 * t.stiffness_scale * (1.0 + t.stiffness_tilt * (x / length_m - 0.5))
+            })
             .collect();
-        let d = k.iter().map(|k| t.damping_per_stiffness_s * k).collect();
-        JointParams {
+        let lin = crate::modal::LinearChain::new(layout, &k);
+        let (_, shapes) = lin.modes()?;
+        let modal_corrections = t
+            .modal_damping_per_s
+            .iter()
+            .enumerate()
+            .map(|(i, c)| ModalCorrection {
+                mass_times_shape: (&lin.m * shapes.column(i)).iter().copied().collect(),
+                modal_damping_per_s: *c,
+            })
+            .collect();
+        Ok(JointParams {
+            damping_nms_per_rad: vec![0.0; k.len()],
             stiffness_nm_per_rad: k,
-            damping_nms_per_rad: d,
-        }
+            modal_corrections,
+        })
     }
 }
 
@@ -353,7 +383,7 @@ impl Beam {
             None => crate::tuning::tune(cfg)?.params,
         };
         let layout = ChainLayout::new(cfg, cfg.twin.segments);
-        let params = JointParams::tuned(&layout, &tuning, cfg.beam.length_m);
+        let params = JointParams::tuned(&layout, &tuning, cfg.beam.length_m)?;
         Self::with_params(cfg, cfg.twin.segments, params)
     }
 
@@ -495,10 +525,10 @@ impl Beam {
 
     /// Advance one control tick (cfg.twin.tick_s) in `substeps` rapier steps.
     pub fn step(&mut self) -> BeamOutputs {
-        self.apply_loads();
         let xa = self.cfg.accelerometer.position_m;
-        let mut v_prev = self.point_velocity_z(xa);
+        let mut v_prev = 0.0;
         for _ in 0..self.substeps {
+            self.apply_loads();
             v_prev = self.point_velocity_z(xa);
             self.world.step();
         }
@@ -521,12 +551,22 @@ impl Beam {
         // realised as body torques T_b = τ_b − τ_{b+1}: equal and opposite pairs at the patch ends.
         let m_int = -self.moment_per_volt * self.actuator_v;
         let n = self.segments.len();
-        let tau: Vec<f64> = self
+        let mut tau: Vec<f64> = self
             .layout
             .actuator_weights
             .iter()
             .map(|w| m_int * w)
             .collect();
+        if !self.params.modal_corrections.is_empty() {
+            let rate = self.state().rate_rad_s;
+            for mc in &self.params.modal_corrections {
+                let g = &mc.mass_times_shape;
+                let eta_dot: f64 = g.iter().zip(&rate).map(|(a, b)| a * b).sum();
+                for (t, gj) in tau.iter_mut().zip(g) {
+                    *t -= mc.modal_damping_per_s * gj * eta_dot;
+                }
+            }
+        }
         let xa = self.cfg.accelerometer.position_m;
         let tip_point = self.point_world(xa);
         for b in 0..n {

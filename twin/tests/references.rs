@@ -1,0 +1,105 @@
+//! The analytic and FE references against the paper's printed numbers and each other.
+
+use twin::analytic::Cantilever;
+use twin::config::BeamConfig;
+use twin::fe::{FeBeam, FeOptions};
+use twin::report::paper;
+
+/// Half a unit in the last printed digit, plus 1e-6 because the paper's inputs are themselves
+/// rounded (β1 with tip mass computes to 1.663500, exactly on the rounding boundary).
+fn printed(digits: i32) -> f64 {
+    0.5 * 10f64.powi(-digits) + 1e-6
+}
+
+#[test]
+fn analytic_betas_match_the_papers_printed_digits() {
+    let cfg = BeamConfig::qiu2009();
+    let bare = Cantilever::bare(&cfg).modes(2).unwrap();
+    let tip = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
+    for i in 0..2 {
+        assert!((bare[i].beta - paper::BETA_NO_TIP[i]).abs() <= printed(3), "{:?}", bare[i]);
+        assert!((tip[i].beta - paper::BETA_TIP[i]).abs() <= printed(3), "{:?}", tip[i]);
+    }
+}
+
+#[test]
+fn analytic_frequencies_match_the_papers_printed_digits() {
+    let cfg = BeamConfig::qiu2009();
+    let bare = Cantilever::bare(&cfg).modes(2).unwrap();
+    let tip = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
+    for i in 0..2 {
+        assert!((bare[i].frequency_hz - paper::HZ_NO_TIP[i]).abs() <= printed(2), "{:?}", bare[i]);
+        assert!((tip[i].frequency_hz - paper::HZ_TIP[i]).abs() <= printed(2), "{:?}", tip[i]);
+    }
+}
+
+#[test]
+fn bare_cantilever_betas_are_the_textbook_roots() {
+    // 1 + cosh β cos β = 0: 1.87510407, 4.69409113, 7.85475744 (Blevins).
+    let cfg = BeamConfig::qiu2009();
+    let b = Cantilever::bare(&cfg).betas(3).unwrap();
+    for (got, want) in b.iter().zip([1.875_104_07, 4.694_091_13, 7.854_757_44]) {
+        assert!((got - want).abs() < 1e-7, "{got} vs {want}");
+    }
+}
+
+#[test]
+fn actuator_slope_differences_match_the_paper() {
+    let cfg = BeamConfig::qiu2009();
+    let c = Cantilever::with_tip_mass(&cfg);
+    let modes = c.modes(2).unwrap();
+    for i in 0..2 {
+        let d = c.slope_difference(modes[i].beta, cfg.actuator.x1_m, cfg.actuator.x2_m);
+        assert!((d - paper::SLOPE_DIFF[i]).abs() <= printed(3), "mode {}: {d}", i + 1);
+    }
+}
+
+#[test]
+fn fe_converges_to_the_analytic_tip_mass_case_within_0_1_percent() {
+    let cfg = BeamConfig::qiu2009();
+    let analytic = Cantilever::with_tip_mass(&cfg).modes(3).unwrap();
+    let mut opt = FeOptions::paper(&cfg);
+    opt.point_mass_at_m = Some(cfg.beam.length_m);
+    let mut last_err = f64::INFINITY;
+    for elements in [4, 8, 32] {
+        opt.elements = elements;
+        let fe = FeBeam::new(&cfg, opt).unwrap().modes(3).unwrap();
+        let err = (0..3)
+            .map(|i| (fe[i].frequency_hz / analytic[i].frequency_hz - 1.0).abs())
+            .fold(0.0, f64::max);
+        assert!(err <= last_err + 1e-12, "FE error grew with refinement: {err} > {last_err}");
+        last_err = err;
+    }
+    assert!(last_err < 1e-3, "32-element FE is {last_err} off the analytic modes");
+}
+
+#[test]
+fn fe_mode_shape_matches_the_analytic_shape() {
+    let cfg = BeamConfig::qiu2009();
+    let c = Cantilever::with_tip_mass(&cfg);
+    let beta = c.modes(2).unwrap()[1].beta;
+    let mut opt = FeOptions::paper(&cfg);
+    opt.point_mass_at_m = Some(cfg.beam.length_m);
+    opt.elements = 60;
+    let fe = &FeBeam::new(&cfg, opt).unwrap().modes(2).unwrap()[1];
+    let tip_fe = *fe.w.last().unwrap();
+    let tip_an = c.shape(beta, cfg.beam.length_m)[0];
+    for (x, w) in fe.x_m.iter().zip(&fe.w) {
+        let an = c.shape(beta, *x)[0] / tip_an;
+        assert!((w / tip_fe - an).abs() < 1e-3, "x = {x}: FE {} vs EB {an}", w / tip_fe);
+    }
+}
+
+#[test]
+fn patch_mass_and_stiffness_raise_the_fe_mass_and_stiffness() {
+    let cfg = BeamConfig::qiu2009();
+    let base = FeBeam::new(&cfg, FeOptions::paper(&cfg)).unwrap().modes(1).unwrap()[0].frequency_hz;
+    let mut opt = FeOptions::paper(&cfg);
+    opt.patch_mass = true;
+    let heavy = FeBeam::new(&cfg, opt).unwrap().modes(1).unwrap()[0].frequency_hz;
+    opt.patch_mass = false;
+    opt.patch_stiffness = true;
+    let stiff = FeBeam::new(&cfg, opt).unwrap().modes(1).unwrap()[0].frequency_hz;
+    assert!(heavy < base, "patch mass near the clamp must lower f1 ({heavy} vs {base})");
+    assert!(stiff > base, "patch stiffness must raise f1 ({stiff} vs {base})");
+}

@@ -1,0 +1,194 @@
+//! The rapier twin against the references, its tuning, actuation, and determinism.
+
+use twin::analytic::{static_moment_deflection, Cantilever};
+use twin::chain::{Beam, ChainLayout, JointParams};
+use twin::config::BeamConfig;
+use twin::experiment::{identify_free_decay, tap_free_decay};
+use twin::fe::{FeBeam, FeOptions};
+use twin::modal::twin_modes;
+use twin::tuning;
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a / b - 1.0).abs()
+}
+
+#[test]
+fn untuned_twin_with_tip_mass_at_the_tip_is_within_1_percent_of_euler_bernoulli() {
+    let mut cfg = BeamConfig::qiu2009();
+    cfg.accelerometer.position_m = cfg.beam.length_m;
+    let analytic = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
+    let mut beam = Beam::untuned(&cfg, 20).unwrap();
+    let modes = twin_modes(&mut beam, 2).unwrap();
+    for i in 0..2 {
+        let e = rel(modes[i].frequency_hz, analytic[i].frequency_hz);
+        assert!(e < 0.01, "mode {}: twin {} vs EB {} Hz", i + 1, modes[i].frequency_hz, analytic[i].frequency_hz);
+    }
+}
+
+#[test]
+fn untuned_twin_with_the_accelerometer_at_0_60_m_is_within_1_percent_of_fe() {
+    let cfg = BeamConfig::qiu2009();
+    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg)).unwrap().modes(2).unwrap();
+    let mut beam = Beam::untuned(&cfg, 20).unwrap();
+    let modes = twin_modes(&mut beam, 2).unwrap();
+    for i in 0..2 {
+        let e = rel(modes[i].frequency_hz, fe[i].frequency_hz);
+        assert!(e < 0.01, "mode {}: twin {} vs FE {} Hz", i + 1, modes[i].frequency_hz, fe[i].frequency_hz);
+    }
+}
+
+#[test]
+fn untuned_twin_damping_is_the_integrators_pi_f_h() {
+    // Zero joint damping: all damping is backward-Euler's ζ = ln(1+(ωh)²)/(2ωh) ≈ π f h.
+    let cfg = BeamConfig::qiu2009();
+    let h = cfg.substep_s();
+    let mut beam = Beam::untuned(&cfg, 20).unwrap();
+    for m in twin_modes(&mut beam, 2).unwrap() {
+        let expected = std::f64::consts::PI * m.frequency_hz * h;
+        assert!(rel(m.damping_ratio, expected) < 0.02, "{} vs π f h = {expected}", m.damping_ratio);
+    }
+}
+
+#[test]
+fn twin_mode_shapes_match_the_fe_shapes() {
+    let cfg = BeamConfig::qiu2009();
+    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg)).unwrap().modes(2).unwrap();
+    let mut beam = Beam::untuned(&cfg, 20).unwrap();
+    let modes = twin_modes(&mut beam, 2).unwrap();
+    for (tw, f) in modes.iter().zip(&fe) {
+        let fe_tip = *f.w.last().unwrap();
+        let tw_tip = *tw.shape.last().unwrap();
+        for (x, w) in tw.shape_x_m.iter().zip(&tw.shape) {
+            // Linear interpolation of the FE nodal deflection at x.
+            let k = f.x_m.iter().position(|xn| xn >= x).unwrap_or(f.x_m.len() - 1).max(1);
+            let t = (x - f.x_m[k - 1]) / (f.x_m[k] - f.x_m[k - 1]);
+            let wf = (f.w[k - 1] + t * (f.w[k] - f.w[k - 1])) / fe_tip;
+            assert!((w / tw_tip - wf).abs() < 0.03, "x = {x}: twin {} vs FE {wf}", w / tw_tip);
+        }
+    }
+}
+
+#[test]
+fn tuned_twin_hits_the_targets_by_its_own_eigen_analysis() {
+    let cfg = BeamConfig::qiu2009();
+    let r = tuning::tune(&cfg).unwrap();
+    let mut beam = Beam::new(&cfg).unwrap();
+    let modes = twin_modes(&mut beam, 2).unwrap();
+    for i in 0..2 {
+        assert!(rel(modes[i].frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002, "{:?}", modes[i]);
+        assert!(rel(modes[i].damping_ratio, cfg.targets.damping_ratios[i]) < 0.05, "{:?}", modes[i]);
+        assert!(rel(r.modes[i].frequency_hz, modes[i].frequency_hz) < 1e-9);
+    }
+}
+
+#[test]
+fn tuned_twin_hits_the_targets_in_a_simulated_free_decay() {
+    let cfg = BeamConfig::qiu2009();
+    let mut beam = Beam::new(&cfg).unwrap();
+    let out = tap_free_decay(&mut beam, 0.02, 21.0);
+    let accel: Vec<f64> = out.iter().map(|o| o.tip_accel_mps2).collect();
+    let id = identify_free_decay(&accel, cfg.twin.tick_s, 1.0, 8.0).unwrap();
+    for i in 0..2 {
+        let m = id.pencil[i];
+        assert!(rel(m.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002, "mode {}: {m:?}", i + 1);
+        assert!(rel(m.damping_ratio, cfg.targets.damping_ratios[i]) < 0.05, "mode {}: {m:?}", i + 1);
+        // The spectral peak cross-checks the frequency independently of the pencil.
+        let s = id.spectral[i];
+        assert!(rel(s.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.005, "mode {}: {s:?}", i + 1);
+    }
+}
+
+#[test]
+fn tuning_is_reproducible_and_round_trips_through_the_config() {
+    let cfg = BeamConfig::qiu2009();
+    let a = tuning::tune(&cfg).unwrap().params;
+    let b = tuning::tune(&cfg).unwrap().params;
+    assert_eq!(a, b);
+    let mut tuned = cfg.clone();
+    tuned.twin.tuning = Some(a.clone());
+    let back = BeamConfig::from_toml_str(&tuned.to_toml_string().unwrap()).unwrap();
+    assert_eq!(back.twin.tuning, Some(a));
+    let modes = tuning::evaluate(&back, back.twin.tuning.as_ref().unwrap(), 2).unwrap();
+    assert!(rel(modes[1].frequency_hz, cfg.targets.frequencies_hz[1]) < 0.002);
+}
+
+#[test]
+fn a_pure_pzt_moment_bends_the_twin_like_the_static_beam_solution() {
+    let cfg = BeamConfig::qiu2009();
+    let layout = ChainLayout::new(&cfg, 20);
+    let mut params = JointParams::untuned(&layout);
+    // Heavy joint damping so the response settles to the static shape within a few seconds.
+    params.damping_nms_per_rad = params.stiffness_nm_per_rad.iter().map(|k| 0.05 * k).collect();
+    let mut beam = Beam::with_params(&cfg, 20, params).unwrap();
+    let volts = 200.0;
+    beam.set_actuator_voltage(volts);
+    for _ in 0..3000 {
+        beam.step();
+    }
+    let c = cfg.moment_per_volt();
+    assert!(c < 0.0, "the paper's c is negative for d31 < 0");
+    let moment = -c * volts;
+    let ei = cfg.section().ei_nm2;
+    let (x1, x2) = (cfg.actuator.x1_m, cfg.actuator.x2_m);
+    let tip = static_moment_deflection(ei, x1, x2, moment, cfg.beam.length_m);
+    assert!(tip > 0.0);
+    let got = beam.deflection_at(cfg.beam.length_m);
+    assert!(rel(got, tip) < 0.01, "tip {got} vs static {tip}");
+    // Curvature only between x1 and x2: joints whose domain misses the patch stay straight.
+    let state = beam.state();
+    let dx = layout.dx_m;
+    for (j, a) in state.angle_rad.iter().enumerate() {
+        let (lo, hi) = if j == 0 { (0.0, 0.5 * dx) } else { (layout.joint_x_m[j] - 0.5 * dx, layout.joint_x_m[j] + 0.5 * dx) };
+        if hi <= x1 || lo >= x2 {
+            assert!(a.abs() < 1e-9 * tip.abs() / dx, "joint {j} at {} bent by {a}", layout.joint_x_m[j]);
+        } else {
+            assert!(*a > 0.0, "joint {j} under the patch must bend upwards");
+        }
+    }
+    // Beyond x2 the beam is straight with slope κ (x2 − x1).
+    let slope = moment / ei * (x2 - x1);
+    let (xa, xb) = (0.3, 0.5);
+    let measured = (beam.deflection_at(xb) - beam.deflection_at(xa)) / (xb - xa);
+    assert!(rel(measured, slope) < 1e-3, "slope {measured} vs {slope}");
+    // The PZT sensor sees the slope difference over x3..x4 (Eq. 6).
+    let (x3, x4) = (cfg.sensor.x3_m, cfg.sensor.x4_m);
+    let expected_q = cfg.sensor_factor_c_per_rad() * moment / ei * (x2.min(x4) - x1.max(x3));
+    let q = beam.outputs().pzt_charge_c;
+    assert!(rel(q, expected_q) < 0.05, "charge {q} vs {expected_q}");
+}
+
+#[test]
+fn same_config_gives_a_bit_identical_trajectory() {
+    let cfg = BeamConfig::qiu2009();
+    let run = || {
+        let mut beam = Beam::new(&cfg).unwrap();
+        beam.set_actuator_voltage(50.0);
+        let mut out = tap_free_decay(&mut beam, 0.01, 1.0);
+        beam.set_actuator_voltage(0.0);
+        out.extend(tap_free_decay(&mut beam, -0.01, 0.5));
+        out.iter()
+            .map(|o| (o.tip_accel_mps2.to_bits(), o.tip_deflection_m.to_bits(), o.pzt_charge_c.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    let a = run();
+    assert!(a.iter().any(|x| x.0 != 0), "the run must move");
+    assert_eq!(a, run());
+}
+
+#[test]
+fn tap_response_is_upwards_and_the_accelerometer_sees_it() {
+    let cfg = BeamConfig::qiu2009();
+    let mut beam = Beam::new(&cfg).unwrap();
+    let out = tap_free_decay(&mut beam, 0.01, 0.05);
+    assert!(out[0].tip_accel_mps2 > 0.0, "an upward tap accelerates the tip upwards");
+    assert!(out.iter().take(10).all(|o| o.tip_deflection_m >= 0.0));
+    // The tick-sampled acceleration integrates to the tick-sampled deflection (consistency).
+    let dt = cfg.twin.tick_s;
+    let mut v = 0.0;
+    let mut w = 0.0;
+    for o in out.iter().take(20) {
+        v += o.tip_accel_mps2 * dt;
+        w += v * dt;
+    }
+    assert!(rel(w, out[19].tip_deflection_m) < 0.1, "{w} vs {}", out[19].tip_deflection_m);
+}
