@@ -1,0 +1,108 @@
+//! `beamtwin modes`, `tune` and `bench` end to end.
+
+use anyhow::Result;
+use beamtwin_tests::beamtwin;
+use serde_json::Value;
+
+fn arr(v: &Value, path: &[&str], len: usize) -> Vec<f64> {
+    let mut x = v;
+    for p in path {
+        x = &x[*p];
+    }
+    let a = x.as_array().unwrap_or_else(|| panic!("{path:?} must be an array in {v}"));
+    assert_eq!(a.len(), len, "{path:?}");
+    a.iter().map(|e| e.as_f64().expect("number")).collect()
+}
+
+#[test]
+fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> Result<()> {
+    let out = beamtwin(&["modes", "--json"])?;
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout)?;
+    assert_eq!(v["segments"].as_u64(), Some(20));
+    assert!(v["substep_s"].as_f64().unwrap() > 0.0);
+    let beta_tip = arr(&v, &["analytic", "beta_tip"], 3);
+    arr(&v, &["analytic", "beta_no_tip"], 3);
+    arr(&v, &["analytic", "hz_no_tip"], 3);
+    let hz_tip = arr(&v, &["analytic", "hz_tip"], 3);
+    let fe = arr(&v, &["fe", "hz"], 3);
+    let untuned = arr(&v, &["twin_untuned", "hz"], 3);
+    arr(&v, &["twin_untuned", "damping_ratio"], 3);
+    let tuned = arr(&v, &["twin_tuned", "hz"], 3);
+    let tuned_z = arr(&v, &["twin_tuned", "damping_ratio"], 3);
+    let target = arr(&v, &["targets", "hz"], 2);
+    let target_z = arr(&v, &["targets", "damping_ratio"], 2);
+    assert!((beta_tip[0] - 1.664).abs() < 1e-3 && (hz_tip[1] - 17.11).abs() < 6e-3);
+    for i in 0..2 {
+        assert!((untuned[i] / fe[i] - 1.0).abs() < 0.01);
+        assert!((tuned[i] / target[i] - 1.0).abs() < 0.002);
+        assert!((tuned_z[i] / target_z[i] - 1.0).abs() < 0.05);
+    }
+    Ok(())
+}
+
+#[test]
+fn modes_table_names_every_row() -> Result<()> {
+    let out = beamtwin(&["modes", "--segments", "10"])?;
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout)?;
+    for row in ["paper: measured", "analytic EB, no tip mass", "analytic EB, tip mass at tip", "FE, accelerometer", "twin untuned", "twin tuned", "targets", "N = 10 segments"] {
+        assert!(text.contains(row), "missing `{row}` in\n{text}");
+    }
+    Ok(())
+}
+
+#[test]
+fn a_bad_config_file_fails_with_the_key_named_and_a_nonzero_exit() -> Result<()> {
+    let dir = std::env::temp_dir().join(format!("beamtwin-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let path = dir.join("bad.toml");
+    let text = twin::config::QIU2009_TOML.replace("position_m = 0.60", "position_m = 0.75");
+    std::fs::write(&path, text)?;
+    let out = beamtwin(&["modes", "--beam", path.to_str().unwrap()])?;
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("accelerometer.position_m"), "{err}");
+    let out = beamtwin(&["modes", "--segments", "1"])?;
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("twin.segments"));
+    let out = beamtwin(&["modes", "--beam", dir.join("missing.toml").to_str().unwrap()])?;
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.toml"));
+    Ok(())
+}
+
+#[test]
+fn tune_writes_a_config_whose_stored_tuning_reproduces_the_targets() -> Result<()> {
+    let dir = std::env::temp_dir().join(format!("beamtwin-tune-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let path = dir.join("tuned.toml");
+    let out = beamtwin(&["tune", "-o", path.to_str().unwrap()])?;
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let cfg = twin::config::BeamConfig::from_file(&path)?;
+    let t = cfg.twin.tuning.clone().expect("tuned config has [twin.tuning]");
+    let modes = twin::tuning::evaluate(&cfg, &t, 2)?;
+    assert!((modes[0].frequency_hz / 2.50 - 1.0).abs() < 0.002);
+    let out = beamtwin(&["modes", "--json", "--beam", path.to_str().unwrap()])?;
+    let v: Value = serde_json::from_slice(&out.stdout)?;
+    assert_eq!(v["tuning"]["stiffness_scale"].as_f64(), Some(t.stiffness_scale));
+    Ok(())
+}
+
+#[test]
+fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
+    let out = beamtwin(&["bench", "--json", "--sim-s", "0.2", "--segments", "10,20"])?;
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: Value = serde_json::from_slice(&out.stdout)?;
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 2);
+    for (r, n) in runs.iter().zip([10, 20]) {
+        assert_eq!(r["segments"].as_u64(), Some(n));
+        assert!(r["substep_s"].as_f64().unwrap() > 0.0);
+        assert!(r["real_time_factor"].as_f64().unwrap() > 0.0);
+    }
+    let out = beamtwin(&["bench", "--sim-s=-1"])?;
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--sim-s"));
+    Ok(())
+}

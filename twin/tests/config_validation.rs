@@ -1,0 +1,150 @@
+//! Every validation rule rejects bad input with an error that names the offending key.
+
+use twin::config::BeamConfig;
+use twin::error::TwinError;
+use twin::tuning::TuningParams;
+
+fn key_of(err: TwinError) -> String {
+    match err {
+        TwinError::Config { key, .. } | TwinError::Parse { key, .. } => key,
+        other => panic!("expected a config error, got {other}"),
+    }
+}
+
+fn rejects(mutate: impl FnOnce(&mut BeamConfig), key: &str) {
+    let mut cfg = BeamConfig::qiu2009();
+    mutate(&mut cfg);
+    let err = cfg.validate().expect_err(&format!("a bad {key} must be rejected"));
+    let msg = err.to_string();
+    assert!(msg.contains(key), "message `{msg}` must name `{key}`");
+    assert_eq!(key_of(err), key);
+}
+
+#[test]
+fn the_embedded_rig_is_valid_and_carries_the_papers_numbers() {
+    let cfg = BeamConfig::qiu2009();
+    assert_eq!(cfg.beam.length_m, 0.62);
+    assert_eq!(cfg.beam.width_m, 0.16);
+    assert_eq!(cfg.beam.thickness_m, 1.78e-3);
+    assert_eq!(cfg.beam.youngs_modulus_pa, 34.64e9);
+    assert_eq!(cfg.beam.density_kg_m3, 1865.0);
+    assert_eq!(cfg.accelerometer.mass_kg, 0.050);
+    assert_eq!(cfg.accelerometer.position_m, 0.60);
+    assert_eq!((cfg.actuator.x1_m, cfg.actuator.x2_m), (0.02, 0.07));
+    assert_eq!((cfg.sensor.x3_m, cfg.sensor.x4_m), (0.05, 0.10));
+    assert_eq!(cfg.actuator.d31_m_per_v, -166e-12);
+    assert_eq!(cfg.targets.frequencies_hz, [2.50, 16.41]);
+    assert_eq!(cfg.targets.damping_ratios[0], 0.0052);
+}
+
+#[test]
+fn beam_rules_name_their_keys() {
+    rejects(|c| c.beam.length_m = 0.0, "beam.length_m");
+    rejects(|c| c.beam.length_m = f64::NAN, "beam.length_m");
+    rejects(|c| c.beam.width_m = -0.1, "beam.width_m");
+    rejects(|c| c.beam.thickness_m = f64::INFINITY, "beam.thickness_m");
+    rejects(|c| c.beam.thickness_m = 0.2, "beam.thickness_m");
+    rejects(|c| c.beam.youngs_modulus_pa = 0.0, "beam.youngs_modulus_pa");
+    rejects(|c| c.beam.poisson_ratio = 0.7, "beam.poisson_ratio");
+    rejects(|c| c.beam.density_kg_m3 = -1.0, "beam.density_kg_m3");
+}
+
+#[test]
+fn accelerometer_rules_name_their_keys() {
+    rejects(|c| c.accelerometer.mass_kg = -0.01, "accelerometer.mass_kg");
+    rejects(|c| c.accelerometer.mass_kg = f64::NAN, "accelerometer.mass_kg");
+    rejects(|c| c.accelerometer.position_m = 0.0, "accelerometer.position_m");
+    rejects(|c| c.accelerometer.position_m = 0.7, "accelerometer.position_m");
+}
+
+#[test]
+fn actuator_rules_name_their_keys() {
+    rejects(|c| c.actuator.x1_m = -0.01, "actuator.x1_m");
+    rejects(|c| c.actuator.x1_m = f64::NAN, "actuator.x1_m");
+    rejects(|c| c.actuator.x2_m = 0.01, "actuator.x2_m");
+    rejects(|c| c.actuator.x2_m = 0.0, "actuator.x2_m");
+    rejects(|c| c.actuator.x2_m = 0.9, "actuator.x2_m");
+    rejects(|c| c.actuator.patch_width_m = 0.0, "actuator.patch_width_m");
+    rejects(|c| c.actuator.patch_width_m = 0.1, "actuator.patch_width_m");
+    rejects(|c| c.actuator.thickness_m = 0.0, "actuator.thickness_m");
+    rejects(|c| c.actuator.patches_per_side = 0, "actuator.patches_per_side");
+    rejects(|c| c.actuator.youngs_modulus_pa = -1.0, "actuator.youngs_modulus_pa");
+    rejects(|c| c.actuator.poisson_ratio = -2.0, "actuator.poisson_ratio");
+    rejects(|c| c.actuator.density_kg_m3 = 0.0, "actuator.density_kg_m3");
+    rejects(|c| c.actuator.d31_m_per_v = 0.0, "actuator.d31_m_per_v");
+    rejects(|c| c.actuator.d31_m_per_v = f64::NAN, "actuator.d31_m_per_v");
+    rejects(|c| c.actuator.moment_scale = f64::INFINITY, "actuator.moment_scale");
+}
+
+#[test]
+fn sensor_rules_name_their_keys() {
+    rejects(|c| c.sensor.x3_m = -1.0, "sensor.x3_m");
+    rejects(|c| c.sensor.x3_m = f64::NAN, "sensor.x3_m");
+    rejects(|c| c.sensor.x4_m = 0.04, "sensor.x4_m");
+    rejects(|c| c.sensor.x4_m = 0.0, "sensor.x4_m");
+    rejects(|c| c.sensor.x4_m = 1.0, "sensor.x4_m");
+    rejects(|c| c.sensor.width_m = 0.0, "sensor.width_m");
+    rejects(|c| c.sensor.width_m = 0.2, "sensor.width_m");
+    rejects(|c| c.sensor.thickness_m = -1e-3, "sensor.thickness_m");
+    rejects(|c| c.sensor.youngs_modulus_pa = 0.0, "sensor.youngs_modulus_pa");
+    rejects(|c| c.sensor.density_kg_m3 = 0.0, "sensor.density_kg_m3");
+    rejects(|c| c.sensor.d31_m_per_v = 0.0, "sensor.d31_m_per_v");
+    rejects(|c| c.sensor.d31_m_per_v = f64::INFINITY, "sensor.d31_m_per_v");
+}
+
+#[test]
+fn target_rules_name_their_keys() {
+    rejects(|c| c.targets.frequencies_hz[0] = 0.0, "targets.frequencies_hz[0]");
+    rejects(|c| c.targets.frequencies_hz[1] = f64::NAN, "targets.frequencies_hz[1]");
+    rejects(|c| c.targets.frequencies_hz[1] = 1.0, "targets.frequencies_hz[1]");
+    rejects(|c| c.targets.damping_ratios[0] = 0.0, "targets.damping_ratios[0]");
+    rejects(|c| c.targets.damping_ratios[1] = 0.5, "targets.damping_ratios[1]");
+}
+
+#[test]
+fn twin_rules_name_their_keys() {
+    rejects(|c| c.twin.segments = 1, "twin.segments");
+    rejects(|c| c.twin.segments = 10_000, "twin.segments");
+    rejects(|c| c.twin.tick_s = 0.0, "twin.tick_s");
+    rejects(|c| c.twin.tick_s = 0.5, "twin.tick_s");
+    rejects(|c| c.twin.tick_s = 0.05, "twin.tick_s"); // Nyquist 10 Hz < f2
+    rejects(|c| c.twin.substeps = 0, "twin.substeps");
+    rejects(|c| c.twin.gravity_mps2[2] = f64::NAN, "twin.gravity_mps2[2]");
+    rejects(|c| c.twin.clamp_stiffness_factor = 0.0, "twin.clamp_stiffness_factor");
+    let tuned = |f: fn(&mut TuningParams)| {
+        move |c: &mut BeamConfig| {
+            let mut t = TuningParams::identity();
+            f(&mut t);
+            c.twin.tuning = Some(t);
+        }
+    };
+    rejects(tuned(|t| t.stiffness_scale = 0.0), "twin.tuning.stiffness_scale");
+    rejects(tuned(|t| t.stiffness_tilt = 3.0), "twin.tuning.stiffness_tilt");
+    rejects(tuned(|t| t.modal_damping_per_s[1] = f64::NAN), "twin.tuning.modal_damping_per_s");
+}
+
+fn parse_with(find: &str, replace: &str) -> TwinError {
+    let text = twin::config::QIU2009_TOML.replacen(find, replace, 1);
+    assert_ne!(text, twin::config::QIU2009_TOML, "edit `{find}` must apply");
+    BeamConfig::from_toml_str(&text).expect_err("edited config must be rejected")
+}
+
+#[test]
+fn toml_errors_name_the_key() {
+    let e = parse_with("length_m = 0.62", "length_m = \"long\"");
+    assert_eq!(key_of(e), "beam.length_m");
+    let e = parse_with("mass_kg = 0.050", "mass_kg = 0.050\nmass_g = 50");
+    let msg = e.to_string();
+    assert!(msg.contains("mass_g"), "{msg}");
+    let e = parse_with("segments = 20", "segments = -3");
+    assert_eq!(key_of(e), "twin.segments");
+    let e = parse_with("position_m = 0.60 ", "");
+    let msg = e.to_string();
+    assert!(msg.contains("position_m"), "{msg}");
+}
+
+#[test]
+fn validation_is_also_applied_on_parse() {
+    let e = parse_with("x2_m = 0.07", "x2_m = 0.01");
+    assert_eq!(key_of(e), "actuator.x2_m");
+}
