@@ -1,1 +1,75 @@
-//! placeholder
+//! # controller — beamtwin's discrete-time control laws and signal blocks
+//!
+//! Pure code: no rapier, no I/O, no clock. Time comes in as an argument, so the same law runs
+//! against the twin or against a real DAQ unchanged. A law implements [`Controller`]:
+//! it sees one [`Sample`] of the input channels per tick and returns the [`Command`] to write.
+//!
+//! This first cut holds the seam (the trait and its data), the open-loop law, and the two
+//! signal blocks every paper law is built from: a first-order low-pass `a/(s+a)` discretised
+//! by Tustin's rule and an integer-sample delay line for the phase-shift time Δt.
+//!
+//! ```
+//! use controller::prelude::*;
+//!
+//! let mut lp = LowPass1::new(35.0, 0.002).unwrap();
+//! let mut law = OpenLoop;
+//! let s = Sample { time_s: 0.0, accel_v: 1.0, pzt_sensor_v: 0.0 };
+//! assert_eq!(law.step(&s, 0.002).dac_v, 0.0);
+//! let y = lp.step(1.0);
+//! assert!(y > 0.0 && y < 1.0);
+//! ```
+
+pub mod blocks;
+pub mod error;
+
+pub use blocks::{DelayLine, LowPass1};
+pub use error::ControllerError;
+
+/// One sample of the input channels, as the DAQ delivers them (volts at the A/D).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Sample time.
+    pub time_s: f64,
+    /// Accelerometer charge-amplifier output.
+    pub accel_v: f64,
+    /// PZT-sensor charge-amplifier output.
+    pub pzt_sensor_v: f64,
+}
+
+/// What a law asks the D/A to output this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Command {
+    /// D/A output voltage (before the high-voltage amplifier).
+    pub dac_v: f64,
+}
+
+/// A discrete-time control law.
+pub trait Controller {
+    /// Short name for logs.
+    fn name(&self) -> &str;
+    /// One tick: `dt_s` is the time since the previous sample.
+    fn step(&mut self, sample: &Sample, dt_s: f64) -> Command;
+    /// Forget all internal state.
+    fn reset(&mut self);
+}
+
+/// No control: the actuator stays at 0 V (the paper's open-loop runs).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct OpenLoop;
+
+impl Controller for OpenLoop {
+    fn name(&self) -> &str {
+        "open-loop"
+    }
+    fn step(&mut self, _sample: &Sample, _dt_s: f64) -> Command {
+        Command { dac_v: 0.0 }
+    }
+    fn reset(&mut self) {}
+}
+
+/// The usual imports.
+pub mod prelude {
+    pub use crate::blocks::{DelayLine, LowPass1};
+    pub use crate::error::ControllerError;
+    pub use crate::{Command, Controller, OpenLoop, Sample};
+}

@@ -1,1 +1,198 @@
-//! placeholder
+//! # hw — the seam between beamtwin's control laws and the world
+//!
+//! A [`Backend`] is anything that delivers input samples and takes actuator commands once per
+//! tick: the in-process twin, or a real DAQ. [`run_ticks`] is the one control loop all of them
+//! share: read a sample, let the [`controller::Controller`] compute, write the command, advance.
+//! Nothing here knows about rapier. On every exit path the loop commands 0 V.
+//!
+//! ```
+//! use controller::{Command, OpenLoop, Sample};
+//! use hw::{run_ticks, Backend, HwError};
+//!
+//! /// A backend that counts ticks and remembers the last command.
+//! struct Counter { t: f64, last: f64 }
+//! impl Backend for Counter {
+//!     fn sample_period_s(&self) -> f64 { 0.002 }
+//!     fn read_sample(&mut self) -> Result<Sample, HwError> {
+//!         Ok(Sample { time_s: self.t, ..Sample::default() })
+//!     }
+//!     fn write_command(&mut self, c: &Command) -> Result<(), HwError> { self.last = c.dac_v; Ok(()) }
+//!     fn tick(&mut self) -> Result<(), HwError> { self.t += 0.002; Ok(()) }
+//! }
+//!
+//! let mut b = Counter { t: 0.0, last: 1.0 };
+//! let stats = run_ticks(&mut b, &mut OpenLoop, 10, |_, _| {}).unwrap();
+//! assert_eq!(stats.ticks, 10);
+//! assert_eq!(b.last, 0.0);
+//! ```
+
+use controller::{Command, Controller, Sample};
+
+/// Everything that can go wrong at the seam.
+#[derive(Debug, thiserror::Error)]
+pub enum HwError {
+    /// The backend failed to deliver or accept data.
+    #[error("backend `{backend}`: {message}")]
+    Backend {
+        /// Which backend.
+        backend: String,
+        /// What happened.
+        message: String,
+    },
+    /// A controller produced a non-finite command.
+    #[error("controller `{law}` produced a non-finite command at t = {time_s} s; actuator set to 0 V")]
+    NonFiniteCommand {
+        /// The law's name.
+        law: String,
+        /// When.
+        time_s: f64,
+    },
+}
+
+/// A source of samples and sink of commands, advanced one tick at a time.
+pub trait Backend {
+    /// The tick period.
+    fn sample_period_s(&self) -> f64;
+    /// The input channels at the current tick.
+    fn read_sample(&mut self) -> Result<Sample, HwError>;
+    /// Set the actuator command held from now on.
+    fn write_command(&mut self, command: &Command) -> Result<(), HwError>;
+    /// Advance to the next tick.
+    fn tick(&mut self) -> Result<(), HwError>;
+}
+
+/// What a loop run did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LoopStats {
+    /// Ticks completed.
+    pub ticks: u64,
+}
+
+/// Run the control loop for `ticks` ticks; `on_tick(sample, command)` sees every exchange
+/// (for logging). Whatever happens, the actuator is left at 0 V.
+pub fn run_ticks<B: Backend + ?Sized, C: Controller + ?Sized>(
+    backend: &mut B,
+    controller: &mut C,
+    ticks: u64,
+    mut on_tick: impl FnMut(&Sample, &Command),
+) -> Result<LoopStats, HwError> {
+    let dt = backend.sample_period_s();
+    let mut stats = LoopStats::default();
+    let result = (|| {
+        for _ in 0..ticks {
+            let sample = backend.read_sample()?;
+            let command = controller.step(&sample, dt);
+            if !command.dac_v.is_finite() {
+                return Err(HwError::NonFiniteCommand {
+                    law: controller.name().to_string(),
+                    time_s: sample.time_s,
+                });
+            }
+            backend.write_command(&command)?;
+            on_tick(&sample, &command);
+            backend.tick()?;
+            stats.ticks += 1;
+        }
+        Ok(())
+    })();
+    let zero = backend.write_command(&Command { dac_v: 0.0 });
+    result?;
+    zero?;
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A first-order plant y' = −y + u, sampled: enough to see the loop close.
+    struct Plant {
+        y: f64,
+        u: f64,
+        t: f64,
+        fail_at: Option<u64>,
+        n: u64,
+    }
+    impl Backend for Plant {
+        fn sample_period_s(&self) -> f64 {
+            0.01
+        }
+        fn read_sample(&mut self) -> Result<Sample, HwError> {
+            if Some(self.n) == self.fail_at {
+                return Err(HwError::Backend {
+                    backend: "plant".into(),
+                    message: "cable pulled".into(),
+                });
+            }
+            Ok(Sample {
+                time_s: self.t,
+                accel_v: self.y,
+                pzt_sensor_v: 0.0,
+            })
+        }
+        fn write_command(&mut self, c: &Command) -> Result<(), HwError> {
+            self.u = c.dac_v;
+            Ok(())
+        }
+        fn tick(&mut self) -> Result<(), HwError> {
+            self.y += 0.01 * (-self.y + self.u);
+            self.t += 0.01;
+            self.n += 1;
+            Ok(())
+        }
+    }
+
+    struct Gain(f64);
+    impl Controller for Gain {
+        fn name(&self) -> &str {
+            "gain"
+        }
+        fn step(&mut self, s: &Sample, _dt: f64) -> Command {
+            Command {
+                dac_v: -self.0 * s.accel_v,
+            }
+        }
+        fn reset(&mut self) {}
+    }
+
+    fn plant(fail_at: Option<u64>) -> Plant {
+        Plant {
+            y: 1.0,
+            u: 0.0,
+            t: 0.0,
+            fail_at,
+            n: 0,
+        }
+    }
+
+    #[test]
+    fn feedback_through_the_loop_speeds_up_the_decay() {
+        let mut open = plant(None);
+        run_ticks(&mut open, &mut controller::OpenLoop, 100, |_, _| {}).unwrap();
+        let mut closed = plant(None);
+        let mut seen = 0;
+        run_ticks(&mut closed, &mut Gain(4.0), 100, |_, c| {
+            seen += 1;
+            assert!(c.dac_v <= 0.0);
+        })
+        .unwrap();
+        assert_eq!(seen, 100);
+        assert!(closed.y.abs() < 0.1 * open.y.abs(), "{} vs {}", closed.y, open.y);
+    }
+
+    #[test]
+    fn a_backend_error_still_leaves_the_actuator_at_zero() {
+        let mut p = plant(Some(5));
+        let err = run_ticks(&mut p, &mut Gain(4.0), 100, |_, _| {}).unwrap_err();
+        assert!(err.to_string().contains("cable pulled"));
+        assert_eq!(p.u, 0.0);
+    }
+
+    #[test]
+    fn a_nan_command_is_refused_and_the_actuator_zeroed() {
+        let mut p = plant(None);
+        let err = run_ticks(&mut p, &mut Gain(f64::NAN), 10, |_, _| {}).unwrap_err();
+        assert!(matches!(err, HwError::NonFiniteCommand { .. }), "{err}");
+        assert_eq!(p.u, 0.0);
+    }
+}
