@@ -22,7 +22,10 @@ impl LowPass1 {
         if !(corner_hz.is_finite() && corner_hz > 0.0 && corner_hz < 0.5 / dt_s) {
             return Err(param(
                 "corner_hz",
-                format!("must lie in (0, Nyquist = {} Hz), got {corner_hz}", 0.5 / dt_s),
+                format!(
+                    "must lie in (0, Nyquist = {} Hz), got {corner_hz}",
+                    0.5 / dt_s
+                ),
             ));
         }
         let at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
@@ -74,7 +77,10 @@ impl DelayLine {
             return Err(param("dt_s", format!("must be > 0, got {dt_s}")));
         }
         if !(delay_s.is_finite() && delay_s >= 0.0) {
-            return Err(param("delay_s", format!("must be finite and >= 0, got {delay_s}")));
+            return Err(param(
+                "delay_s",
+                format!("must be finite and >= 0, got {delay_s}"),
+            ));
         }
         let n = (delay_s / dt_s).round() as usize;
         Ok(DelayLine {
@@ -127,8 +133,14 @@ mod tests {
             let r = f / corner;
             let cmag = 1.0 / (1.0 + r * r).sqrt();
             let cph = -r.atan();
-            assert!((mag / cmag - 1.0).abs() < tol_mag, "{f} Hz: {mag} vs {cmag}");
-            assert!((ph - cph).abs().to_degrees() < tol_deg, "{f} Hz: {ph} vs {cph}");
+            assert!(
+                (mag / cmag - 1.0).abs() < tol_mag,
+                "{f} Hz: {mag} vs {cmag}"
+            );
+            assert!(
+                (ph - cph).abs().to_degrees() < tol_deg,
+                "{f} Hz: {ph} vs {cph}"
+            );
         }
     }
 

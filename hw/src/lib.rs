@@ -40,7 +40,9 @@ pub enum HwError {
         message: String,
     },
     /// A controller produced a non-finite command.
-    #[error("controller `{law}` produced a non-finite command at t = {time_s} s; actuator set to 0 V")]
+    #[error(
+        "controller `{law}` produced a non-finite command at t = {time_s} s; actuator set to 0 V"
+    )]
     NonFiniteCommand {
         /// The law's name.
         law: String,
@@ -177,7 +179,12 @@ mod tests {
         })
         .unwrap();
         assert_eq!(seen, 100);
-        assert!(closed.y.abs() < 0.1 * open.y.abs(), "{} vs {}", closed.y, open.y);
+        assert!(
+            closed.y.abs() < 0.1 * open.y.abs(),
+            "{} vs {}",
+            closed.y,
+            open.y
+        );
     }
 
     #[test]

@@ -9,7 +9,9 @@ fn arr(v: &Value, path: &[&str], len: usize) -> Vec<f64> {
     for p in path {
         x = &x[*p];
     }
-    let a = x.as_array().unwrap_or_else(|| panic!("{path:?} must be an array in {v}"));
+    let a = x
+        .as_array()
+        .unwrap_or_else(|| panic!("{path:?} must be an array in {v}"));
     assert_eq!(a.len(), len, "{path:?}");
     a.iter().map(|e| e.as_f64().expect("number")).collect()
 }
@@ -17,7 +19,11 @@ fn arr(v: &Value, path: &[&str], len: usize) -> Vec<f64> {
 #[test]
 fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> Result<()> {
     let out = beamtwin(&["modes", "--json"])?;
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: Value = serde_json::from_slice(&out.stdout)?;
     assert_eq!(v["segments"].as_u64(), Some(20));
     assert!(v["substep_s"].as_f64().unwrap() > 0.0);
@@ -46,7 +52,16 @@ fn modes_table_names_every_row() -> Result<()> {
     let out = beamtwin(&["modes", "--segments", "10"])?;
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout)?;
-    for row in ["paper: measured", "analytic EB, no tip mass", "analytic EB, tip mass at tip", "FE, accelerometer", "twin untuned", "twin tuned", "targets", "N = 10 segments"] {
+    for row in [
+        "paper: measured",
+        "analytic EB, no tip mass",
+        "analytic EB, tip mass at tip",
+        "FE, accelerometer",
+        "twin untuned",
+        "twin tuned",
+        "targets",
+        "N = 10 segments",
+    ] {
         assert!(text.contains(row), "missing `{row}` in\n{text}");
     }
     Ok(())
@@ -66,7 +81,11 @@ fn a_bad_config_file_fails_with_the_key_named_and_a_nonzero_exit() -> Result<()>
     let out = beamtwin(&["modes", "--segments", "1"])?;
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("twin.segments"));
-    let out = beamtwin(&["modes", "--beam", dir.join("missing.toml").to_str().unwrap()])?;
+    let out = beamtwin(&[
+        "modes",
+        "--beam",
+        dir.join("missing.toml").to_str().unwrap(),
+    ])?;
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.toml"));
     Ok(())
@@ -78,21 +97,36 @@ fn tune_writes_a_config_whose_stored_tuning_reproduces_the_targets() -> Result<(
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("tuned.toml");
     let out = beamtwin(&["tune", "-o", path.to_str().unwrap()])?;
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let cfg = twin::config::BeamConfig::from_file(&path)?;
-    let t = cfg.twin.tuning.clone().expect("tuned config has [twin.tuning]");
+    let t = cfg
+        .twin
+        .tuning
+        .clone()
+        .expect("tuned config has [twin.tuning]");
     let modes = twin::tuning::evaluate(&cfg, &t, 2)?;
     assert!((modes[0].frequency_hz / 2.50 - 1.0).abs() < 0.002);
     let out = beamtwin(&["modes", "--json", "--beam", path.to_str().unwrap()])?;
     let v: Value = serde_json::from_slice(&out.stdout)?;
-    assert_eq!(v["tuning"]["stiffness_scale"].as_f64(), Some(t.stiffness_scale));
+    assert_eq!(
+        v["tuning"]["stiffness_scale"].as_f64(),
+        Some(t.stiffness_scale)
+    );
     Ok(())
 }
 
 #[test]
 fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
     let out = beamtwin(&["bench", "--json", "--sim-s", "0.2", "--segments", "10,20"])?;
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: Value = serde_json::from_slice(&out.stdout)?;
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 2);

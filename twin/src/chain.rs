@@ -203,18 +203,12 @@ impl JointParams {
     }
 
     /// Apply a tuning law to the layout's base stiffness.
-    pub fn tuned(
-        layout: &ChainLayout,
-        t: &TuningParams,
-        length_m: f64,
-    ) -> Result<Self, TwinError> {
+    pub fn tuned(layout: &ChainLayout, t: &TuningParams, length_m: f64) -> Result<Self, TwinError> {
         let k: Vec<f64> = layout
             .base_stiffness_nm_per_rad
             .iter()
             .zip(&layout.joint_x_m)
-            .map(|(k0, x)| {
-                k0 * t.stiffness_scale * (1.0 + t.stiffness_tilt * (x / length_m - 0.5))
-            })
+            .map(|(k0, x)| k0 * t.stiffness_scale * (1.0 + t.stiffness_tilt * (x / length_m - 0.5)))
             .collect();
         let lin = crate::modal::LinearChain::new(layout, &k);
         let (_, shapes) = lin.modes()?;

@@ -318,7 +318,10 @@ impl BeamConfig {
             let key = format!("targets.damping_ratios[{i}]");
             positive(&key, *z)?;
             if *z >= 0.2 {
-                return Err(bad(&key, format!("{z} is not a lightly damped mode (< 0.2)")));
+                return Err(bad(
+                    &key,
+                    format!("{z} is not a lightly damped mode (< 0.2)"),
+                ));
             }
         }
 

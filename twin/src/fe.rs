@@ -108,13 +108,14 @@ impl FeBeam {
             }
         }
         if let Some(x) = opt.point_mass_at_m {
-            let idx = nodes
-                .iter()
-                .position(|n| (*n - x).abs() < 1e-12)
-                .ok_or(TwinError::Numerical {
-                    what: "FE mesh",
-                    message: "point-mass node missing".into(),
-                })?;
+            let idx =
+                nodes
+                    .iter()
+                    .position(|n| (*n - x).abs() < 1e-12)
+                    .ok_or(TwinError::Numerical {
+                        what: "FE mesh",
+                        message: "point-mass node missing".into(),
+                    })?;
             mg[(2 * idx, 2 * idx)] += cfg.accelerometer.mass_kg;
         }
         // Clamp: remove w and w' at node 0.
@@ -161,13 +162,10 @@ pub fn generalized_symmetric_eigen(
         message: "mass matrix is not positive definite".into(),
     })?;
     let l = chol.l();
-    let linv = l
-        .clone()
-        .try_inverse()
-        .ok_or(TwinError::Numerical {
-            what: "generalized eigenproblem",
-            message: "singular Cholesky factor".into(),
-        })?;
+    let linv = l.clone().try_inverse().ok_or(TwinError::Numerical {
+        what: "generalized eigenproblem",
+        message: "singular Cholesky factor".into(),
+    })?;
     let c = &linv * k * linv.transpose();
     let c = 0.5 * (&c + c.transpose());
     let eig = c.symmetric_eigen();

@@ -64,7 +64,11 @@ pub fn spectral_peak(
         mag[k + 1].max(1e-300).ln(),
     );
     let denom = a - 2.0 * b + c;
-    let delta = if denom.abs() > 0.0 { 0.5 * (a - c) / denom } else { 0.0 };
+    let delta = if denom.abs() > 0.0 {
+        0.5 * (a - c) / denom
+    } else {
+        0.0
+    };
     Ok(IdentifiedMode {
         frequency_hz: (k as f64 + delta.clamp(-0.5, 0.5)) * df,
         damping_ratio: 0.0,

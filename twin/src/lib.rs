@@ -1,4 +1,28 @@
-//! beamtwin's physics twin.
+//! # twin — beamtwin's physics
+//!
+//! The Qiu et al. 2009 smart cantilever as a **rapier3d-f64 multibody chain**: N rigid segments,
+//! revolute joints with implicit springs, PZT moments as joint torques, the tip accelerometer as a
+//! point mass. Beside it, independent references (analytic Euler–Bernoulli, a Hermite FE beam),
+//! the modal analysis of the twin's own discrete step map, and the tuning that makes the twin's
+//! modes 1–2 hit the rig's measured frequency and damping.
+//!
+//! ```
+//! use twin::prelude::*;
+//!
+//! let cfg = BeamConfig::qiu2009();            // the embedded default rig
+//! let mut beam = Beam::new(&cfg).unwrap();    // tuned to f = 2.50 / 16.41 Hz
+//! beam.set_actuator_voltage(100.0);           // PZT moment M = −c·V over x1..x2
+//! let out = beam.step();                      // one 2 ms tick
+//! assert!(out.time_s > 0.0);
+//!
+//! let modes = twin_modes(&mut beam, 2).unwrap();
+//! assert!((modes[0].frequency_hz - 2.50).abs() < 0.005);
+//! ```
+//!
+//! Modules: [`config`] (rig TOML and validation), [`chain`] (the rapier twin), [`analytic`] and
+//! [`fe`] (references), [`modal`] (step-map eigen-analysis), [`tuning`], [`identify`] and
+//! [`experiment`] (free decay), [`report`] (`beamtwin modes`), [`bench`].
+
 pub mod analytic;
 pub mod bench;
 pub mod chain;
@@ -10,3 +34,14 @@ pub mod identify;
 pub mod modal;
 pub mod report;
 pub mod tuning;
+
+/// The usual imports.
+pub mod prelude {
+    pub use crate::analytic::Cantilever;
+    pub use crate::chain::{Beam, BeamOutputs, ChainLayout, ChainState, JointParams};
+    pub use crate::config::BeamConfig;
+    pub use crate::error::TwinError;
+    pub use crate::fe::{FeBeam, FeOptions};
+    pub use crate::modal::{twin_modes, TwinMode};
+    pub use crate::tuning::{tune, TuningParams};
+}

@@ -131,7 +131,10 @@ fn run(cli: Cli) -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
-                println!("{:>8} {:>12} {:>12} {:>10}", "segments", "substep_s", "real_time_x", "tick_us");
+                println!(
+                    "{:>8} {:>12} {:>12} {:>10}",
+                    "segments", "substep_s", "real_time_x", "tick_us"
+                );
                 for r in &report.runs {
                     println!(
                         "{:>8} {:>12} {:>12.2} {:>10.1}",

@@ -71,7 +71,7 @@ pub fn linearize_substep(beam: &mut Beam, eps_rad: f64) -> Result<DMatrix<f64>, 
     let h = beam.substep_s();
     let eps_v = eps_rad / h;
     let mut a = DMatrix::<f64>::zeros(2 * n, 2 * n);
-    let mut probe = |beam: &mut Beam, k: usize, sign: f64| -> Result<Vec<f64>, TwinError> {
+    let probe = |beam: &mut Beam, k: usize, sign: f64| -> Result<Vec<f64>, TwinError> {
         let mut s = rest.clone();
         if k < n {
             s.angle_rad[k] = sign * eps_rad;

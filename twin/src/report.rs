@@ -156,13 +156,28 @@ impl ModesReport {
         s.push_str(&row("paper: Eq. 11, no tip mass", &p2(paper::HZ_NO_TIP)));
         s.push_str(&row("paper: Eq. 11, tip mass", &p2(paper::HZ_TIP)));
         s.push_str(&row("paper: FEA", &p2(paper::HZ_FE)));
-        s.push_str(&row("analytic EB, no tip mass", &some(&self.analytic.hz_no_tip)));
-        s.push_str(&row("analytic EB, tip mass at tip", &some(&self.analytic.hz_tip)));
-        s.push_str(&row("FE, accelerometer at its position", &some(&self.fe.hz)));
-        s.push_str(&row("twin untuned (EI/dx springs)", &some(&self.twin_untuned.hz)));
+        s.push_str(&row(
+            "analytic EB, no tip mass",
+            &some(&self.analytic.hz_no_tip),
+        ));
+        s.push_str(&row(
+            "analytic EB, tip mass at tip",
+            &some(&self.analytic.hz_tip),
+        ));
+        s.push_str(&row(
+            "FE, accelerometer at its position",
+            &some(&self.fe.hz),
+        ));
+        s.push_str(&row(
+            "twin untuned (EI/dx springs)",
+            &some(&self.twin_untuned.hz),
+        ));
         s.push_str(&row("twin tuned", &some(&self.twin_tuned.hz)));
         s.push_str(&row("targets", &some(&self.targets.hz)));
-        s.push_str(&format!("\n{:<34} {:>10} {:>10} {:>10}\n", "damping ratio", "mode 1", "mode 2", "mode 3"));
+        s.push_str(&format!(
+            "\n{:<34} {:>10} {:>10} {:>10}\n",
+            "damping ratio", "mode 1", "mode 2", "mode 3"
+        ));
         let zrow = |name: &str, v: &[Option<f64>]| {
             format!(
                 "{:<34} {:>10} {:>10} {:>10}\n",
@@ -172,8 +187,14 @@ impl ModesReport {
                 opt(v.get(2).copied().flatten(), 5)
             )
         };
-        s.push_str(&zrow("paper: measured", &[Some(paper::ZETA1_MEASURED), None, None]));
-        s.push_str(&zrow("twin untuned (integrator only)", &some(&self.twin_untuned.damping_ratio)));
+        s.push_str(&zrow(
+            "paper: measured",
+            &[Some(paper::ZETA1_MEASURED), None, None],
+        ));
+        s.push_str(&zrow(
+            "twin untuned (integrator only)",
+            &some(&self.twin_untuned.damping_ratio),
+        ));
         s.push_str(&zrow("twin tuned", &some(&self.twin_tuned.damping_ratio)));
         s.push_str(&zrow("targets", &some(&self.targets.damping_ratio)));
         s.push_str(&format!(

@@ -4,8 +4,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::chain::{Beam, ChainLayout, JointParams};
 use crate::config::BeamConfig;
-use crate::modal::{twin_modes, TwinMode};
 use crate::error::TwinError;
+use crate::modal::{twin_modes, TwinMode};
 
 /// The tuning law's parameters (written back to `[twin.tuning]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,7 +31,10 @@ impl TuningParams {
             return Err(bad("stiffness_scale", "must be finite and > 0"));
         }
         if !(self.stiffness_tilt.is_finite() && self.stiffness_tilt.abs() < 1.9) {
-            return Err(bad("stiffness_tilt", "must be finite with |tilt| < 1.9 (stiffness stays positive)"));
+            return Err(bad(
+                "stiffness_tilt",
+                "must be finite with |tilt| < 1.9 (stiffness stays positive)",
+            ));
         }
         if self.modal_damping_per_s.iter().any(|c| !c.is_finite()) {
             return Err(bad("modal_damping_per_s", "must be finite"));
@@ -68,7 +71,11 @@ pub const FREQUENCY_TOLERANCE: f64 = 2e-5;
 pub const DAMPING_TOLERANCE: f64 = 1e-3;
 
 /// Modes of the twin built with `p`, by linearising its own substep map.
-pub fn evaluate(cfg: &BeamConfig, p: &TuningParams, count: usize) -> Result<Vec<TwinMode>, TwinError> {
+pub fn evaluate(
+    cfg: &BeamConfig,
+    p: &TuningParams,
+    count: usize,
+) -> Result<Vec<TwinMode>, TwinError> {
     let n = cfg.twin.segments;
     let layout = ChainLayout::new(cfg, n);
     let jp = JointParams::tuned(&layout, p, cfg.beam.length_m)?;
@@ -85,7 +92,9 @@ pub fn tune(cfg: &BeamConfig) -> Result<TuningResult, TwinError> {
     let mut p = TuningParams::identity();
     let fz = |m: &[TwinMode]| -> Result<([f64; 2], [f64; 2]), TwinError> {
         if m.len() < 2 {
-            return Err(TwinError::Tuning("twin has fewer than two oscillatory modes".into()));
+            return Err(TwinError::Tuning(
+                "twin has fewer than two oscillatory modes".into(),
+            ));
         }
         Ok((
             [m[0].frequency_hz, m[1].frequency_hz],

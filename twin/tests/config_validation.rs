@@ -14,7 +14,9 @@ fn key_of(err: TwinError) -> String {
 fn rejects(mutate: impl FnOnce(&mut BeamConfig), key: &str) {
     let mut cfg = BeamConfig::qiu2009();
     mutate(&mut cfg);
-    let err = cfg.validate().expect_err(&format!("a bad {key} must be rejected"));
+    let err = cfg
+        .validate()
+        .expect_err(&format!("a bad {key} must be rejected"));
     let msg = err.to_string();
     assert!(msg.contains(key), "message `{msg}` must name `{key}`");
     assert_eq!(key_of(err), key);
@@ -52,9 +54,18 @@ fn beam_rules_name_their_keys() {
 #[test]
 fn accelerometer_rules_name_their_keys() {
     rejects(|c| c.accelerometer.mass_kg = -0.01, "accelerometer.mass_kg");
-    rejects(|c| c.accelerometer.mass_kg = f64::NAN, "accelerometer.mass_kg");
-    rejects(|c| c.accelerometer.position_m = 0.0, "accelerometer.position_m");
-    rejects(|c| c.accelerometer.position_m = 0.7, "accelerometer.position_m");
+    rejects(
+        |c| c.accelerometer.mass_kg = f64::NAN,
+        "accelerometer.mass_kg",
+    );
+    rejects(
+        |c| c.accelerometer.position_m = 0.0,
+        "accelerometer.position_m",
+    );
+    rejects(
+        |c| c.accelerometer.position_m = 0.7,
+        "accelerometer.position_m",
+    );
 }
 
 #[test]
@@ -67,13 +78,28 @@ fn actuator_rules_name_their_keys() {
     rejects(|c| c.actuator.patch_width_m = 0.0, "actuator.patch_width_m");
     rejects(|c| c.actuator.patch_width_m = 0.1, "actuator.patch_width_m");
     rejects(|c| c.actuator.thickness_m = 0.0, "actuator.thickness_m");
-    rejects(|c| c.actuator.patches_per_side = 0, "actuator.patches_per_side");
-    rejects(|c| c.actuator.youngs_modulus_pa = -1.0, "actuator.youngs_modulus_pa");
-    rejects(|c| c.actuator.poisson_ratio = -2.0, "actuator.poisson_ratio");
+    rejects(
+        |c| c.actuator.patches_per_side = 0,
+        "actuator.patches_per_side",
+    );
+    rejects(
+        |c| c.actuator.youngs_modulus_pa = -1.0,
+        "actuator.youngs_modulus_pa",
+    );
+    rejects(
+        |c| c.actuator.poisson_ratio = -2.0,
+        "actuator.poisson_ratio",
+    );
     rejects(|c| c.actuator.density_kg_m3 = 0.0, "actuator.density_kg_m3");
     rejects(|c| c.actuator.d31_m_per_v = 0.0, "actuator.d31_m_per_v");
-    rejects(|c| c.actuator.d31_m_per_v = f64::NAN, "actuator.d31_m_per_v");
-    rejects(|c| c.actuator.moment_scale = f64::INFINITY, "actuator.moment_scale");
+    rejects(
+        |c| c.actuator.d31_m_per_v = f64::NAN,
+        "actuator.d31_m_per_v",
+    );
+    rejects(
+        |c| c.actuator.moment_scale = f64::INFINITY,
+        "actuator.moment_scale",
+    );
 }
 
 #[test]
@@ -86,19 +112,40 @@ fn sensor_rules_name_their_keys() {
     rejects(|c| c.sensor.width_m = 0.0, "sensor.width_m");
     rejects(|c| c.sensor.width_m = 0.2, "sensor.width_m");
     rejects(|c| c.sensor.thickness_m = -1e-3, "sensor.thickness_m");
-    rejects(|c| c.sensor.youngs_modulus_pa = 0.0, "sensor.youngs_modulus_pa");
+    rejects(
+        |c| c.sensor.youngs_modulus_pa = 0.0,
+        "sensor.youngs_modulus_pa",
+    );
     rejects(|c| c.sensor.density_kg_m3 = 0.0, "sensor.density_kg_m3");
     rejects(|c| c.sensor.d31_m_per_v = 0.0, "sensor.d31_m_per_v");
-    rejects(|c| c.sensor.d31_m_per_v = f64::INFINITY, "sensor.d31_m_per_v");
+    rejects(
+        |c| c.sensor.d31_m_per_v = f64::INFINITY,
+        "sensor.d31_m_per_v",
+    );
 }
 
 #[test]
 fn target_rules_name_their_keys() {
-    rejects(|c| c.targets.frequencies_hz[0] = 0.0, "targets.frequencies_hz[0]");
-    rejects(|c| c.targets.frequencies_hz[1] = f64::NAN, "targets.frequencies_hz[1]");
-    rejects(|c| c.targets.frequencies_hz[1] = 1.0, "targets.frequencies_hz[1]");
-    rejects(|c| c.targets.damping_ratios[0] = 0.0, "targets.damping_ratios[0]");
-    rejects(|c| c.targets.damping_ratios[1] = 0.5, "targets.damping_ratios[1]");
+    rejects(
+        |c| c.targets.frequencies_hz[0] = 0.0,
+        "targets.frequencies_hz[0]",
+    );
+    rejects(
+        |c| c.targets.frequencies_hz[1] = f64::NAN,
+        "targets.frequencies_hz[1]",
+    );
+    rejects(
+        |c| c.targets.frequencies_hz[1] = 1.0,
+        "targets.frequencies_hz[1]",
+    );
+    rejects(
+        |c| c.targets.damping_ratios[0] = 0.0,
+        "targets.damping_ratios[0]",
+    );
+    rejects(
+        |c| c.targets.damping_ratios[1] = 0.5,
+        "targets.damping_ratios[1]",
+    );
 }
 
 #[test]
@@ -109,8 +156,14 @@ fn twin_rules_name_their_keys() {
     rejects(|c| c.twin.tick_s = 0.5, "twin.tick_s");
     rejects(|c| c.twin.tick_s = 0.05, "twin.tick_s"); // Nyquist 10 Hz < f2
     rejects(|c| c.twin.substeps = 0, "twin.substeps");
-    rejects(|c| c.twin.gravity_mps2[2] = f64::NAN, "twin.gravity_mps2[2]");
-    rejects(|c| c.twin.clamp_stiffness_factor = 0.0, "twin.clamp_stiffness_factor");
+    rejects(
+        |c| c.twin.gravity_mps2[2] = f64::NAN,
+        "twin.gravity_mps2[2]",
+    );
+    rejects(
+        |c| c.twin.clamp_stiffness_factor = 0.0,
+        "twin.clamp_stiffness_factor",
+    );
     let tuned = |f: fn(&mut TuningParams)| {
         move |c: &mut BeamConfig| {
             let mut t = TuningParams::identity();
@@ -118,9 +171,18 @@ fn twin_rules_name_their_keys() {
             c.twin.tuning = Some(t);
         }
     };
-    rejects(tuned(|t| t.stiffness_scale = 0.0), "twin.tuning.stiffness_scale");
-    rejects(tuned(|t| t.stiffness_tilt = 3.0), "twin.tuning.stiffness_tilt");
-    rejects(tuned(|t| t.modal_damping_per_s[1] = f64::NAN), "twin.tuning.modal_damping_per_s");
+    rejects(
+        tuned(|t| t.stiffness_scale = 0.0),
+        "twin.tuning.stiffness_scale",
+    );
+    rejects(
+        tuned(|t| t.stiffness_tilt = 3.0),
+        "twin.tuning.stiffness_tilt",
+    );
+    rejects(
+        tuned(|t| t.modal_damping_per_s[1] = f64::NAN),
+        "twin.tuning.modal_damping_per_s",
+    );
 }
 
 fn parse_with(find: &str, replace: &str) -> TwinError {

@@ -17,8 +17,16 @@ fn analytic_betas_match_the_papers_printed_digits() {
     let bare = Cantilever::bare(&cfg).modes(2).unwrap();
     let tip = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
     for i in 0..2 {
-        assert!((bare[i].beta - paper::BETA_NO_TIP[i]).abs() <= printed(3), "{:?}", bare[i]);
-        assert!((tip[i].beta - paper::BETA_TIP[i]).abs() <= printed(3), "{:?}", tip[i]);
+        assert!(
+            (bare[i].beta - paper::BETA_NO_TIP[i]).abs() <= printed(3),
+            "{:?}",
+            bare[i]
+        );
+        assert!(
+            (tip[i].beta - paper::BETA_TIP[i]).abs() <= printed(3),
+            "{:?}",
+            tip[i]
+        );
     }
 }
 
@@ -28,8 +36,16 @@ fn analytic_frequencies_match_the_papers_printed_digits() {
     let bare = Cantilever::bare(&cfg).modes(2).unwrap();
     let tip = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
     for i in 0..2 {
-        assert!((bare[i].frequency_hz - paper::HZ_NO_TIP[i]).abs() <= printed(2), "{:?}", bare[i]);
-        assert!((tip[i].frequency_hz - paper::HZ_TIP[i]).abs() <= printed(2), "{:?}", tip[i]);
+        assert!(
+            (bare[i].frequency_hz - paper::HZ_NO_TIP[i]).abs() <= printed(2),
+            "{:?}",
+            bare[i]
+        );
+        assert!(
+            (tip[i].frequency_hz - paper::HZ_TIP[i]).abs() <= printed(2),
+            "{:?}",
+            tip[i]
+        );
     }
 }
 
@@ -48,9 +64,9 @@ fn actuator_slope_differences_match_the_paper() {
     let cfg = BeamConfig::qiu2009();
     let c = Cantilever::with_tip_mass(&cfg);
     let modes = c.modes(2).unwrap();
-    for i in 0..2 {
-        let d = c.slope_difference(modes[i].beta, cfg.actuator.x1_m, cfg.actuator.x2_m);
-        assert!((d - paper::SLOPE_DIFF[i]).abs() <= printed(3), "mode {}: {d}", i + 1);
+    for (i, (m, want)) in modes.iter().zip(paper::SLOPE_DIFF).enumerate() {
+        let d = c.slope_difference(m.beta, cfg.actuator.x1_m, cfg.actuator.x2_m);
+        assert!((d - want).abs() <= printed(3), "mode {}: {d}", i + 1);
     }
 }
 
@@ -67,10 +83,16 @@ fn fe_converges_to_the_analytic_tip_mass_case_within_0_1_percent() {
         let err = (0..3)
             .map(|i| (fe[i].frequency_hz / analytic[i].frequency_hz - 1.0).abs())
             .fold(0.0, f64::max);
-        assert!(err <= last_err + 1e-12, "FE error grew with refinement: {err} > {last_err}");
+        assert!(
+            err <= last_err + 1e-12,
+            "FE error grew with refinement: {err} > {last_err}"
+        );
         last_err = err;
     }
-    assert!(last_err < 1e-3, "32-element FE is {last_err} off the analytic modes");
+    assert!(
+        last_err < 1e-3,
+        "32-element FE is {last_err} off the analytic modes"
+    );
 }
 
 #[test]
@@ -86,20 +108,34 @@ fn fe_mode_shape_matches_the_analytic_shape() {
     let tip_an = c.shape(beta, cfg.beam.length_m)[0];
     for (x, w) in fe.x_m.iter().zip(&fe.w) {
         let an = c.shape(beta, *x)[0] / tip_an;
-        assert!((w / tip_fe - an).abs() < 1e-3, "x = {x}: FE {} vs EB {an}", w / tip_fe);
+        assert!(
+            (w / tip_fe - an).abs() < 1e-3,
+            "x = {x}: FE {} vs EB {an}",
+            w / tip_fe
+        );
     }
 }
 
 #[test]
 fn patch_mass_and_stiffness_raise_the_fe_mass_and_stiffness() {
     let cfg = BeamConfig::qiu2009();
-    let base = FeBeam::new(&cfg, FeOptions::paper(&cfg)).unwrap().modes(1).unwrap()[0].frequency_hz;
+    let base = FeBeam::new(&cfg, FeOptions::paper(&cfg))
+        .unwrap()
+        .modes(1)
+        .unwrap()[0]
+        .frequency_hz;
     let mut opt = FeOptions::paper(&cfg);
     opt.patch_mass = true;
     let heavy = FeBeam::new(&cfg, opt).unwrap().modes(1).unwrap()[0].frequency_hz;
     opt.patch_mass = false;
     opt.patch_stiffness = true;
     let stiff = FeBeam::new(&cfg, opt).unwrap().modes(1).unwrap()[0].frequency_hz;
-    assert!(heavy < base, "patch mass near the clamp must lower f1 ({heavy} vs {base})");
-    assert!(stiff > base, "patch stiffness must raise f1 ({stiff} vs {base})");
+    assert!(
+        heavy < base,
+        "patch mass near the clamp must lower f1 ({heavy} vs {base})"
+    );
+    assert!(
+        stiff > base,
+        "patch stiffness must raise f1 ({stiff} vs {base})"
+    );
 }

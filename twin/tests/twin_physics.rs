@@ -21,19 +21,34 @@ fn untuned_twin_with_tip_mass_at_the_tip_is_within_1_percent_of_euler_bernoulli(
     let modes = twin_modes(&mut beam, 2).unwrap();
     for i in 0..2 {
         let e = rel(modes[i].frequency_hz, analytic[i].frequency_hz);
-        assert!(e < 0.01, "mode {}: twin {} vs EB {} Hz", i + 1, modes[i].frequency_hz, analytic[i].frequency_hz);
+        assert!(
+            e < 0.01,
+            "mode {}: twin {} vs EB {} Hz",
+            i + 1,
+            modes[i].frequency_hz,
+            analytic[i].frequency_hz
+        );
     }
 }
 
 #[test]
 fn untuned_twin_with_the_accelerometer_at_0_60_m_is_within_1_percent_of_fe() {
     let cfg = BeamConfig::qiu2009();
-    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg)).unwrap().modes(2).unwrap();
+    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg))
+        .unwrap()
+        .modes(2)
+        .unwrap();
     let mut beam = Beam::untuned(&cfg, 20).unwrap();
     let modes = twin_modes(&mut beam, 2).unwrap();
     for i in 0..2 {
         let e = rel(modes[i].frequency_hz, fe[i].frequency_hz);
-        assert!(e < 0.01, "mode {}: twin {} vs FE {} Hz", i + 1, modes[i].frequency_hz, fe[i].frequency_hz);
+        assert!(
+            e < 0.01,
+            "mode {}: twin {} vs FE {} Hz",
+            i + 1,
+            modes[i].frequency_hz,
+            fe[i].frequency_hz
+        );
     }
 }
 
@@ -45,14 +60,21 @@ fn untuned_twin_damping_is_the_integrators_pi_f_h() {
     let mut beam = Beam::untuned(&cfg, 20).unwrap();
     for m in twin_modes(&mut beam, 2).unwrap() {
         let expected = std::f64::consts::PI * m.frequency_hz * h;
-        assert!(rel(m.damping_ratio, expected) < 0.02, "{} vs π f h = {expected}", m.damping_ratio);
+        assert!(
+            rel(m.damping_ratio, expected) < 0.02,
+            "{} vs π f h = {expected}",
+            m.damping_ratio
+        );
     }
 }
 
 #[test]
 fn twin_mode_shapes_match_the_fe_shapes() {
     let cfg = BeamConfig::qiu2009();
-    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg)).unwrap().modes(2).unwrap();
+    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg))
+        .unwrap()
+        .modes(2)
+        .unwrap();
     let mut beam = Beam::untuned(&cfg, 20).unwrap();
     let modes = twin_modes(&mut beam, 2).unwrap();
     for (tw, f) in modes.iter().zip(&fe) {
@@ -60,10 +82,19 @@ fn twin_mode_shapes_match_the_fe_shapes() {
         let tw_tip = *tw.shape.last().unwrap();
         for (x, w) in tw.shape_x_m.iter().zip(&tw.shape) {
             // Linear interpolation of the FE nodal deflection at x.
-            let k = f.x_m.iter().position(|xn| xn >= x).unwrap_or(f.x_m.len() - 1).max(1);
+            let k = f
+                .x_m
+                .iter()
+                .position(|xn| xn >= x)
+                .unwrap_or(f.x_m.len() - 1)
+                .max(1);
             let t = (x - f.x_m[k - 1]) / (f.x_m[k] - f.x_m[k - 1]);
             let wf = (f.w[k - 1] + t * (f.w[k] - f.w[k - 1])) / fe_tip;
-            assert!((w / tw_tip - wf).abs() < 0.03, "x = {x}: twin {} vs FE {wf}", w / tw_tip);
+            assert!(
+                (w / tw_tip - wf).abs() < 0.03,
+                "x = {x}: twin {} vs FE {wf}",
+                w / tw_tip
+            );
         }
     }
 }
@@ -74,10 +105,16 @@ fn tuned_twin_hits_the_targets_by_its_own_eigen_analysis() {
     let r = tuning::tune(&cfg).unwrap();
     let mut beam = Beam::new(&cfg).unwrap();
     let modes = twin_modes(&mut beam, 2).unwrap();
-    for i in 0..2 {
-        assert!(rel(modes[i].frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002, "{:?}", modes[i]);
-        assert!(rel(modes[i].damping_ratio, cfg.targets.damping_ratios[i]) < 0.05, "{:?}", modes[i]);
-        assert!(rel(r.modes[i].frequency_hz, modes[i].frequency_hz) < 1e-9);
+    for (i, m) in modes.iter().enumerate() {
+        assert!(
+            rel(m.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002,
+            "{m:?}"
+        );
+        assert!(
+            rel(m.damping_ratio, cfg.targets.damping_ratios[i]) < 0.05,
+            "{m:?}"
+        );
+        assert!(rel(r.modes[i].frequency_hz, m.frequency_hz) < 1e-9);
     }
 }
 
@@ -90,11 +127,23 @@ fn tuned_twin_hits_the_targets_in_a_simulated_free_decay() {
     let id = identify_free_decay(&accel, cfg.twin.tick_s, 1.0, 8.0).unwrap();
     for i in 0..2 {
         let m = id.pencil[i];
-        assert!(rel(m.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002, "mode {}: {m:?}", i + 1);
-        assert!(rel(m.damping_ratio, cfg.targets.damping_ratios[i]) < 0.05, "mode {}: {m:?}", i + 1);
+        assert!(
+            rel(m.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002,
+            "mode {}: {m:?}",
+            i + 1
+        );
+        assert!(
+            rel(m.damping_ratio, cfg.targets.damping_ratios[i]) < 0.05,
+            "mode {}: {m:?}",
+            i + 1
+        );
         // The spectral peak cross-checks the frequency independently of the pencil.
         let s = id.spectral[i];
-        assert!(rel(s.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.005, "mode {}: {s:?}", i + 1);
+        assert!(
+            rel(s.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.005,
+            "mode {}: {s:?}",
+            i + 1
+        );
     }
 }
 
@@ -118,7 +167,11 @@ fn a_pure_pzt_moment_bends_the_twin_like_the_static_beam_solution() {
     let layout = ChainLayout::new(&cfg, 20);
     let mut params = JointParams::untuned(&layout);
     // Heavy joint damping so the response settles to the static shape within a few seconds.
-    params.damping_nms_per_rad = params.stiffness_nm_per_rad.iter().map(|k| 0.05 * k).collect();
+    params.damping_nms_per_rad = params
+        .stiffness_nm_per_rad
+        .iter()
+        .map(|k| 0.05 * k)
+        .collect();
     let mut beam = Beam::with_params(&cfg, 20, params).unwrap();
     let volts = 200.0;
     beam.set_actuator_voltage(volts);
@@ -138,9 +191,20 @@ fn a_pure_pzt_moment_bends_the_twin_like_the_static_beam_solution() {
     let state = beam.state();
     let dx = layout.dx_m;
     for (j, a) in state.angle_rad.iter().enumerate() {
-        let (lo, hi) = if j == 0 { (0.0, 0.5 * dx) } else { (layout.joint_x_m[j] - 0.5 * dx, layout.joint_x_m[j] + 0.5 * dx) };
+        let (lo, hi) = if j == 0 {
+            (0.0, 0.5 * dx)
+        } else {
+            (
+                layout.joint_x_m[j] - 0.5 * dx,
+                layout.joint_x_m[j] + 0.5 * dx,
+            )
+        };
         if hi <= x1 || lo >= x2 {
-            assert!(a.abs() < 1e-9 * tip.abs() / dx, "joint {j} at {} bent by {a}", layout.joint_x_m[j]);
+            assert!(
+                a.abs() < 1e-9 * tip.abs() / dx,
+                "joint {j} at {} bent by {a}",
+                layout.joint_x_m[j]
+            );
         } else {
             assert!(*a > 0.0, "joint {j} under the patch must bend upwards");
         }
@@ -167,7 +231,13 @@ fn same_config_gives_a_bit_identical_trajectory() {
         beam.set_actuator_voltage(0.0);
         out.extend(tap_free_decay(&mut beam, -0.01, 0.5));
         out.iter()
-            .map(|o| (o.tip_accel_mps2.to_bits(), o.tip_deflection_m.to_bits(), o.pzt_charge_c.to_bits()))
+            .map(|o| {
+                (
+                    o.tip_accel_mps2.to_bits(),
+                    o.tip_deflection_m.to_bits(),
+                    o.pzt_charge_c.to_bits(),
+                )
+            })
             .collect::<Vec<_>>()
     };
     let a = run();
@@ -180,7 +250,10 @@ fn tap_response_is_upwards_and_the_accelerometer_sees_it() {
     let cfg = BeamConfig::qiu2009();
     let mut beam = Beam::new(&cfg).unwrap();
     let out = tap_free_decay(&mut beam, 0.01, 0.05);
-    assert!(out[0].tip_accel_mps2 > 0.0, "an upward tap accelerates the tip upwards");
+    assert!(
+        out[0].tip_accel_mps2 > 0.0,
+        "an upward tap accelerates the tip upwards"
+    );
     assert!(out.iter().take(10).all(|o| o.tip_deflection_m >= 0.0));
     // The tick-sampled acceleration integrates to the tick-sampled deflection (consistency).
     let dt = cfg.twin.tick_s;
@@ -190,5 +263,9 @@ fn tap_response_is_upwards_and_the_accelerometer_sees_it() {
         v += o.tip_accel_mps2 * dt;
         w += v * dt;
     }
-    assert!(rel(w, out[19].tip_deflection_m) < 0.1, "{w} vs {}", out[19].tip_deflection_m);
+    assert!(
+        rel(w, out[19].tip_deflection_m) < 0.1,
+        "{w} vs {}",
+        out[19].tip_deflection_m
+    );
 }
