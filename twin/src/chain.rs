@@ -36,47 +36,41 @@ pub struct ChainLayout {
     pub sensor_weights: Vec<f64>,
 }
 
-/// Piecewise-constant EI: ∫_a^b dx / EI(x), exact over the patch breakpoints.
+/// [a, b] split at the patch ends that fall inside it: the properties are constant on each piece.
+fn pieces(cfg: &BeamConfig, a: f64, b: f64) -> Vec<(f64, f64)> {
+    let mut pts = vec![a, b];
+    for p in [
+        cfg.actuator.x1_m,
+        cfg.actuator.x2_m,
+        cfg.sensor.x3_m,
+        cfg.sensor.x4_m,
+    ] {
+        if p > a && p < b {
+            pts.push(p);
+        }
+    }
+    pts.sort_by(f64::total_cmp);
+    pts.windows(2).map(|w| (w[0], w[1])).collect()
+}
+
+/// ∫_a^b dx / EI(x), exact for the piecewise-constant EI.
 fn flexibility(cfg: &BeamConfig, a: f64, b: f64) -> f64 {
     if b <= a {
         return 0.0;
     }
-    let mut pts = vec![a, b];
-    for p in [
-        cfg.actuator.x1_m,
-        cfg.actuator.x2_m,
-        cfg.sensor.x3_m,
-        cfg.sensor.x4_m,
-    ] {
-        if p > a && p < b {
-            pts.push(p);
-        }
-    }
-    pts.sort_by(f64::total_cmp);
-    pts.windows(2)
-        .map(|w| (w[1] - w[0]) / cfg.distributed_at(0.5 * (w[0] + w[1])).ei_nm2)
+    pieces(cfg, a, b)
+        .into_iter()
+        .map(|(x0, x1)| (x1 - x0) / cfg.distributed_at(0.5 * (x0 + x1)).ei_nm2)
         .sum()
 }
 
-/// ∫ over [a, b] of ρA·x^k, exact over the patch breakpoints (k = 0, 1, 2).
+/// ∫_a^b ρA(x)·x^k dx (k = 0, 1, 2), exact for the piecewise-constant ρA.
 fn mass_moment(cfg: &BeamConfig, a: f64, b: f64, k: i32) -> f64 {
-    let mut pts = vec![a, b];
-    for p in [
-        cfg.actuator.x1_m,
-        cfg.actuator.x2_m,
-        cfg.sensor.x3_m,
-        cfg.sensor.x4_m,
-    ] {
-        if p > a && p < b {
-            pts.push(p);
-        }
-    }
-    pts.sort_by(f64::total_cmp);
-    pts.windows(2)
-        .map(|w| {
-            let mu = cfg.distributed_at(0.5 * (w[0] + w[1])).mass_per_length_kg_m;
-            let kk = f64::from(k + 1);
-            mu * (w[1].powi(k + 1) - w[0].powi(k + 1)) / kk
+    pieces(cfg, a, b)
+        .into_iter()
+        .map(|(x0, x1)| {
+            let mu = cfg.distributed_at(0.5 * (x0 + x1)).mass_per_length_kg_m;
+            mu * (x1.powi(k + 1) - x0.powi(k + 1)) / f64::from(k + 1)
         })
         .sum()
 }

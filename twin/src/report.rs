@@ -132,73 +132,59 @@ impl ModesReport {
     /// Human-readable table.
     pub fn table(&self) -> String {
         let mut s = String::new();
-        let opt = |v: Option<f64>, p: usize| v.map_or("—".to_string(), |x| format!("{x:.p$}"));
         s.push_str(&format!(
-            "beamtwin modes — twin N = {} segments, substep h = {} s\n\n",
+            "beamtwin modes — twin N = {} segments, substep h = {} s\n",
             self.segments, self.substep_s
         ));
-        s.push_str(&format!(
-            "{:<34} {:>10} {:>10} {:>10}\n",
-            "frequency (Hz)", "mode 1", "mode 2", "mode 3"
-        ));
-        let row = |name: &str, v: &[Option<f64>]| {
-            format!(
-                "{:<34} {:>10} {:>10} {:>10}\n",
-                name,
-                opt(v.first().copied().flatten(), 3),
-                opt(v.get(1).copied().flatten(), 3),
-                opt(v.get(2).copied().flatten(), 3)
-            )
-        };
         let some = |v: &[f64]| v.iter().map(|x| Some(*x)).collect::<Vec<_>>();
         let p2 = |v: [f64; 2]| vec![Some(v[0]), Some(v[1]), None];
-        s.push_str(&row("paper: measured", &p2(paper::HZ_MEASURED)));
-        s.push_str(&row("paper: Eq. 11, no tip mass", &p2(paper::HZ_NO_TIP)));
-        s.push_str(&row("paper: Eq. 11, tip mass", &p2(paper::HZ_TIP)));
-        s.push_str(&row("paper: FEA", &p2(paper::HZ_FE)));
-        s.push_str(&row(
-            "analytic EB, no tip mass",
-            &some(&self.analytic.hz_no_tip),
-        ));
-        s.push_str(&row(
-            "analytic EB, tip mass at tip",
-            &some(&self.analytic.hz_tip),
-        ));
-        s.push_str(&row(
-            "FE, accelerometer at its position",
-            &some(&self.fe.hz),
-        ));
-        s.push_str(&row(
-            "twin untuned (EI/dx springs)",
-            &some(&self.twin_untuned.hz),
-        ));
-        s.push_str(&row("twin tuned", &some(&self.twin_tuned.hz)));
-        s.push_str(&row("targets", &some(&self.targets.hz)));
+        let frequency_rows = [
+            ("paper: measured", p2(paper::HZ_MEASURED)),
+            ("paper: Eq. 11, no tip mass", p2(paper::HZ_NO_TIP)),
+            ("paper: Eq. 11, tip mass", p2(paper::HZ_TIP)),
+            ("paper: FEA", p2(paper::HZ_FE)),
+            ("analytic EB, no tip mass", some(&self.analytic.hz_no_tip)),
+            ("analytic EB, tip mass at tip", some(&self.analytic.hz_tip)),
+            ("FE, accelerometer at its position", some(&self.fe.hz)),
+            ("twin untuned (EI/dx springs)", some(&self.twin_untuned.hz)),
+            ("twin tuned", some(&self.twin_tuned.hz)),
+            ("targets", some(&self.targets.hz)),
+        ];
+        let damping_rows = [
+            (
+                "paper: measured",
+                vec![Some(paper::ZETA1_MEASURED), None, None],
+            ),
+            (
+                "twin untuned (integrator only)",
+                some(&self.twin_untuned.damping_ratio),
+            ),
+            ("twin tuned", some(&self.twin_tuned.damping_ratio)),
+            ("targets", some(&self.targets.damping_ratio)),
+        ];
+        for (title, rows, digits) in [
+            ("frequency (Hz)", &frequency_rows[..], 3),
+            ("damping ratio", &damping_rows[..], 5),
+        ] {
+            s.push_str(&format!(
+                "\n{title:<34} {:>10} {:>10} {:>10}\n",
+                "mode 1", "mode 2", "mode 3"
+            ));
+            for (name, values) in rows {
+                s.push_str(&format!("{name:<34}"));
+                for i in 0..3 {
+                    let cell = values
+                        .get(i)
+                        .copied()
+                        .flatten()
+                        .map_or("—".to_string(), |x| format!("{x:.digits$}"));
+                    s.push_str(&format!(" {cell:>10}"));
+                }
+                s.push('\n');
+            }
+        }
         s.push_str(&format!(
-            "\n{:<34} {:>10} {:>10} {:>10}\n",
-            "damping ratio", "mode 1", "mode 2", "mode 3"
-        ));
-        let zrow = |name: &str, v: &[Option<f64>]| {
-            format!(
-                "{:<34} {:>10} {:>10} {:>10}\n",
-                name,
-                opt(v.first().copied().flatten(), 5),
-                opt(v.get(1).copied().flatten(), 5),
-                opt(v.get(2).copied().flatten(), 5)
-            )
-        };
-        s.push_str(&zrow(
-            "paper: measured",
-            &[Some(paper::ZETA1_MEASURED), None, None],
-        ));
-        s.push_str(&zrow(
-            "twin untuned (integrator only)",
-            &some(&self.twin_untuned.damping_ratio),
-        ));
-        s.push_str(&zrow("twin tuned", &some(&self.twin_tuned.damping_ratio)));
-        s.push_str(&zrow("targets", &some(&self.targets.damping_ratio)));
-        s.push_str(&format!(
-            "\nbeta (Eq. 3)        no tip mass: {:.3} {:.3} {:.3}   tip mass: {:.3} {:.3} {:.3}\n",
+            "\nbeta (Eq. 3)        no tip mass: {:.4} {:.4} {:.4}   tip mass: {:.4} {:.4} {:.4}\n",
             self.analytic.beta_no_tip[0],
             self.analytic.beta_no_tip[1],
             self.analytic.beta_no_tip[2],

@@ -12,23 +12,27 @@ fn rel(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
 }
 
+/// The untuned N = 20 twin's modes 1–2 lie within `tol` (relative) of `reference_hz`.
+fn assert_untuned_within(cfg: &BeamConfig, reference_hz: &[f64], tol: f64, what: &str) {
+    let mut beam = Beam::untuned(cfg, 20).expect("untuned twin builds");
+    let modes = twin_modes(&mut beam, 2).expect("modal analysis runs");
+    for (i, (m, r)) in modes.iter().zip(reference_hz).enumerate() {
+        let f = m.frequency_hz;
+        assert!(
+            rel(f, *r) < tol,
+            "mode {}: twin {f} vs {what} {r} Hz",
+            i + 1
+        );
+    }
+}
+
 #[test]
 fn untuned_twin_with_tip_mass_at_the_tip_is_within_1_percent_of_euler_bernoulli() {
     let mut cfg = BeamConfig::qiu2009();
     cfg.accelerometer.position_m = cfg.beam.length_m;
     let analytic = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
-    let mut beam = Beam::untuned(&cfg, 20).unwrap();
-    let modes = twin_modes(&mut beam, 2).unwrap();
-    for i in 0..2 {
-        let e = rel(modes[i].frequency_hz, analytic[i].frequency_hz);
-        assert!(
-            e < 0.01,
-            "mode {}: twin {} vs EB {} Hz",
-            i + 1,
-            modes[i].frequency_hz,
-            analytic[i].frequency_hz
-        );
-    }
+    let reference: Vec<f64> = analytic.iter().map(|m| m.frequency_hz).collect();
+    assert_untuned_within(&cfg, &reference, 0.01, "EB");
 }
 
 #[test]
@@ -38,18 +42,8 @@ fn untuned_twin_with_the_accelerometer_at_0_60_m_is_within_1_percent_of_fe() {
         .unwrap()
         .modes(2)
         .unwrap();
-    let mut beam = Beam::untuned(&cfg, 20).unwrap();
-    let modes = twin_modes(&mut beam, 2).unwrap();
-    for i in 0..2 {
-        let e = rel(modes[i].frequency_hz, fe[i].frequency_hz);
-        assert!(
-            e < 0.01,
-            "mode {}: twin {} vs FE {} Hz",
-            i + 1,
-            modes[i].frequency_hz,
-            fe[i].frequency_hz
-        );
-    }
+    let reference: Vec<f64> = fe.iter().map(|m| m.frequency_hz).collect();
+    assert_untuned_within(&cfg, &reference, 0.01, "FE");
 }
 
 #[test]
