@@ -4,9 +4,10 @@
 //! against the twin or against a real DAQ unchanged. A law implements [`Controller`]:
 //! it sees one [`Sample`] of the input channels per tick and returns the [`Command`] to write.
 //!
-//! This first cut holds the seam (the trait and its data), the open-loop law, and the two
-//! signal blocks every paper law is built from: a first-order low-pass `a/(s+a)` discretised
-//! by Tustin's rule and an integer-sample delay line for the phase-shift time Δt.
+//! It holds the seam (the trait and its data), the open-loop law, the paper's laws
+//! ([`laws`]: APF Eq. 15, switching and saturated sliding-mode control Eqs. 44–46, the combined
+//! law Eqs. 41–42) and the signal blocks they are built from: a first-order low-pass `a/(s+a)`
+//! discretised by Tustin's rule and a whole-sample delay line for the phase-shift time Δt.
 //!
 //! ```
 //! use controller::prelude::*;
@@ -20,10 +21,14 @@
 //! ```
 
 pub mod blocks;
+pub mod config;
 pub mod error;
+pub mod laws;
 
 pub use blocks::{DelayLine, LowPass1};
+pub use config::{ControllerConfig, Law};
 pub use error::ControllerError;
+pub use laws::{Apf, SensingPath, SlidingMode, Switching};
 
 /// One sample of the input channels, as the DAQ delivers them (volts at the A/D).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -70,6 +75,8 @@ impl Controller for OpenLoop {
 /// The usual imports.
 pub mod prelude {
     pub use crate::blocks::{DelayLine, LowPass1};
+    pub use crate::config::{ControllerConfig, Law};
     pub use crate::error::ControllerError;
+    pub use crate::laws::{Apf, SensingPath, SlidingMode, Switching};
     pub use crate::{Command, Controller, OpenLoop, Sample};
 }

@@ -1,0 +1,279 @@
+//! Controller parameters from TOML, validated; every error names its key.
+//!
+//! ```toml
+//! law = "vsc_saturated"      # none | apf | vsc_switching | vsc_saturated | apf_vsc
+//! dac_limit_v = 5.0          # full control value: the D/A range
+//!
+//! [apf]                      # Eq. 15 (also the APF part of apf_vsc, Eq. 41)
+//! gain_v_per_v = 0.8         # K_a
+//! invert_sign = false        # the paper's "gain multiplied by −1" near −180°
+//! delay_s = 0.0288           # Δt, rounded to whole samples
+//! corner_a_hz = 35.0
+//! corner_b_hz = 20.0
+//!
+//! [vsc]                      # Eqs. 40–46
+//! c1 = 1.0
+//! q_fraction_of_full = 0.25  # Q_r = fraction × dac_limit_v (§3.2: 20–30 %)
+//! k_r = 2.0
+//! delay_s = 0.0288
+//! epsilon_hz = 0.5           # ε: the small corner replacing an integrator
+//! d_hz = 20.0
+//! sigma = 0.05               # boundary layer of sat(·, σ), Eq. 45 (vsc_saturated only)
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{param, ControllerError};
+use crate::laws::{Apf, SensingPath, SlidingMode, Switching};
+use crate::{Controller, OpenLoop};
+
+/// Which law.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Law {
+    /// Open loop.
+    None,
+    /// Eq. 15.
+    Apf,
+    /// Eq. 44.
+    VscSwitching,
+    /// Eq. 46.
+    VscSaturated,
+    /// Eq. 41–42: APF plus the switching term.
+    ApfVsc,
+}
+
+/// `[apf]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApfParams {
+    /// K_a (D/A volts per accelerometer volt).
+    pub gain_v_per_v: f64,
+    /// Multiply the gain by −1 (phase shift near −180°).
+    #[serde(default)]
+    pub invert_sign: bool,
+    /// Δt.
+    pub delay_s: f64,
+    /// First low-pass corner a.
+    pub corner_a_hz: f64,
+    /// Second low-pass corner b.
+    pub corner_b_hz: f64,
+}
+
+/// `[vsc]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VscParams {
+    /// c1 of the sliding variable.
+    pub c1: f64,
+    /// Q_r as a fraction of the full control value.
+    pub q_fraction_of_full: f64,
+    /// k_r (volts per volt of s_a).
+    #[serde(default)]
+    pub k_r: f64,
+    /// Δt.
+    pub delay_s: f64,
+    /// ε corner.
+    pub epsilon_hz: f64,
+    /// d corner.
+    pub d_hz: f64,
+    /// σ of Eq. 45 (needed by vsc_saturated).
+    #[serde(default)]
+    pub sigma: Option<f64>,
+}
+
+/// A whole controller file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// The law.
+    pub law: Law,
+    /// Full control value (D/A volts).
+    pub dac_limit_v: f64,
+    /// APF parameters.
+    #[serde(default)]
+    pub apf: Option<ApfParams>,
+    /// Sliding-mode parameters.
+    #[serde(default)]
+    pub vsc: Option<VscParams>,
+}
+
+/// Prefix a block error's key with its TOML table.
+fn within(table: &str, e: ControllerError) -> ControllerError {
+    match e {
+        ControllerError::Param { key, message } => ControllerError::Param {
+            key: format!("{table}.{key}"),
+            message,
+        },
+    }
+}
+
+impl ControllerConfig {
+    /// Parse and validate.
+    pub fn from_toml_str(text: &str) -> Result<Self, ControllerError> {
+        let cfg: ControllerConfig =
+            toml::from_str(text).map_err(|e| param("toml", e.message().to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Check the parameters the chosen law needs.
+    pub fn validate(&self) -> Result<(), ControllerError> {
+        if !(self.dac_limit_v.is_finite() && self.dac_limit_v > 0.0) {
+            return Err(param("dac_limit_v", "must be finite and > 0"));
+        }
+        let needs_apf = matches!(self.law, Law::Apf | Law::ApfVsc);
+        let needs_vsc = matches!(
+            self.law,
+            Law::VscSwitching | Law::VscSaturated | Law::ApfVsc
+        );
+        if needs_apf && self.apf.is_none() {
+            return Err(param("apf", "this law needs an [apf] table"));
+        }
+        if needs_vsc {
+            let v = self
+                .vsc
+                .as_ref()
+                .ok_or_else(|| param("vsc", "this law needs a [vsc] table"))?;
+            if !(v.q_fraction_of_full.is_finite()
+                && v.q_fraction_of_full > 0.0
+                && v.q_fraction_of_full <= 1.0)
+            {
+                return Err(param(
+                    "vsc.q_fraction_of_full",
+                    "must lie in (0, 1] (the paper uses 0.2–0.3)",
+                ));
+            }
+            if self.law == Law::VscSaturated && v.sigma.is_none() {
+                return Err(param(
+                    "vsc.sigma",
+                    "vsc_saturated needs the boundary layer σ",
+                ));
+            }
+        }
+        // Building checks every remaining number with its block's rules.
+        self.build(0.002).map(|_| ())
+    }
+
+    /// Build the law for sample period `dt_s`.
+    pub fn build(&self, dt_s: f64) -> Result<Box<dyn Controller + Send>, ControllerError> {
+        let apf = |p: &ApfParams| -> Result<Apf, ControllerError> {
+            let path = SensingPath::new(p.delay_s, p.corner_a_hz, p.corner_b_hz, dt_s)
+                .map_err(|e| within("apf", rename(e)))?;
+            Apf::new(p.gain_v_per_v, p.invert_sign, path, self.dac_limit_v)
+                .map_err(|e| within("apf", e))
+        };
+        let vsc = |v: &VscParams, sw: Switching, extra: Option<Apf>| {
+            let path = SensingPath::new(v.delay_s, v.epsilon_hz, v.d_hz, dt_s)
+                .map_err(|e| within("vsc", rename_vsc(e)))?;
+            SlidingMode::new(
+                path,
+                v.c1,
+                v.q_fraction_of_full * self.dac_limit_v,
+                v.k_r,
+                sw,
+                extra,
+                self.dac_limit_v,
+            )
+            .map_err(|e| within("vsc", e))
+        };
+        let missing = |k: &str| param(k, "missing table");
+        Ok(match self.law {
+            Law::None => Box::new(OpenLoop),
+            Law::Apf => Box::new(apf(self.apf.as_ref().ok_or_else(|| missing("apf"))?)?),
+            Law::VscSwitching => Box::new(vsc(
+                self.vsc.as_ref().ok_or_else(|| missing("vsc"))?,
+                Switching::Sign,
+                None,
+            )?),
+            Law::VscSaturated => {
+                let v = self.vsc.as_ref().ok_or_else(|| missing("vsc"))?;
+                let sigma = v.sigma.ok_or_else(|| missing("vsc.sigma"))?;
+                Box::new(vsc(v, Switching::Saturation { sigma }, None)?)
+            }
+            Law::ApfVsc => {
+                let a = apf(self.apf.as_ref().ok_or_else(|| missing("apf"))?)?;
+                Box::new(vsc(
+                    self.vsc.as_ref().ok_or_else(|| missing("vsc"))?,
+                    Switching::Sign,
+                    Some(a),
+                )?)
+            }
+        })
+    }
+}
+
+/// The low-pass blocks call their corner `corner_hz`; the APF table names them a and b.
+fn rename(e: ControllerError) -> ControllerError {
+    match e {
+        ControllerError::Param { key, message } if key == "corner_hz" => ControllerError::Param {
+            key: "corner_a_hz/corner_b_hz".into(),
+            message,
+        },
+        other => other,
+    }
+}
+
+fn rename_vsc(e: ControllerError) -> ControllerError {
+    match e {
+        ControllerError::Param { key, message } if key == "corner_hz" => ControllerError::Param {
+            key: "epsilon_hz/d_hz".into(),
+            message,
+        },
+        other => other,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SAT: &str = r#"
+law = "vsc_saturated"
+dac_limit_v = 5.0
+[vsc]
+c1 = 1.0
+q_fraction_of_full = 0.25
+k_r = 2.0
+delay_s = 0.0288
+epsilon_hz = 0.5
+d_hz = 20.0
+sigma = 0.05
+"#;
+
+    fn key(text: &str) -> String {
+        match ControllerConfig::from_toml_str(text).unwrap_err() {
+            ControllerError::Param { key, .. } => key,
+        }
+    }
+
+    #[test]
+    fn a_valid_file_builds_the_named_law() {
+        let cfg = ControllerConfig::from_toml_str(SAT).unwrap();
+        let law = cfg.build(0.002).unwrap();
+        assert_eq!(law.name(), "vsc-saturated");
+    }
+
+    #[test]
+    fn bad_values_name_their_keys() {
+        assert_eq!(key(&SAT.replace("0.25", "1.5")), "vsc.q_fraction_of_full");
+        assert_eq!(key(&SAT.replace("sigma = 0.05\n", "")), "vsc.sigma");
+        assert_eq!(
+            key(&SAT.replace("delay_s = 0.0288", "delay_s = -1.0")),
+            "vsc.delay_s"
+        );
+        assert_eq!(
+            key(&SAT.replace("d_hz = 20.0", "d_hz = 400.0")),
+            "vsc.epsilon_hz/d_hz"
+        );
+        assert_eq!(key(&SAT.replace("k_r = 2.0", "k_r = -2.0")), "vsc.k_r");
+        assert_eq!(
+            key(&SAT.replace("dac_limit_v = 5.0", "dac_limit_v = 0.0")),
+            "dac_limit_v"
+        );
+        assert_eq!(key(&SAT.replace("vsc_saturated", "apf")), "apf");
+        let e = ControllerConfig::from_toml_str(&SAT.replace("c1 = 1.0", "c1 = 1.0\nc2 = 3.0"))
+            .unwrap_err();
+        assert!(e.to_string().contains("c2"), "{e}");
+    }
+}
