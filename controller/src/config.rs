@@ -159,13 +159,13 @@ impl ControllerConfig {
     pub fn build(&self, dt_s: f64) -> Result<Box<dyn Controller + Send>, ControllerError> {
         let apf = |p: &ApfParams| -> Result<Apf, ControllerError> {
             let path = SensingPath::new(p.delay_s, p.corner_a_hz, p.corner_b_hz, dt_s)
-                .map_err(|e| within("apf", rename(e)))?;
+                .map_err(|e| within("apf", rename_corner(e, "corner_a_hz/corner_b_hz")))?;
             Apf::new(p.gain_v_per_v, p.invert_sign, path, self.dac_limit_v)
                 .map_err(|e| within("apf", e))
         };
         let vsc = |v: &VscParams, sw: Switching, extra: Option<Apf>| {
             let path = SensingPath::new(v.delay_s, v.epsilon_hz, v.d_hz, dt_s)
-                .map_err(|e| within("vsc", rename_vsc(e)))?;
+                .map_err(|e| within("vsc", rename_corner(e, "epsilon_hz/d_hz")))?;
             SlidingMode::new(
                 path,
                 v.c1,
@@ -203,21 +203,11 @@ impl ControllerConfig {
     }
 }
 
-/// The low-pass blocks call their corner `corner_hz`; the APF table names them a and b.
-fn rename(e: ControllerError) -> ControllerError {
+/// The low-pass blocks call their corner `corner_hz`; a table names its two corners `keys`.
+fn rename_corner(e: ControllerError, keys: &str) -> ControllerError {
     match e {
         ControllerError::Param { key, message } if key == "corner_hz" => ControllerError::Param {
-            key: "corner_a_hz/corner_b_hz".into(),
-            message,
-        },
-        other => other,
-    }
-}
-
-fn rename_vsc(e: ControllerError) -> ControllerError {
-    match e {
-        ControllerError::Param { key, message } if key == "corner_hz" => ControllerError::Param {
-            key: "epsilon_hz/d_hz".into(),
+            key: keys.into(),
             message,
         },
         other => other,
