@@ -261,6 +261,9 @@ pub struct Beam {
     world: PhysicsWorld,
     segments: Vec<RigidBodyHandle>,
     joints: Vec<MultibodyJointHandle>,
+    /// Per joint: (multibody link id, generalized-coordinate index), fixed once the root DoFs
+    /// have collapsed after the first step.
+    dof_index: Vec<(usize, usize)>,
     layout: ChainLayout,
     params: JointParams,
     cfg: BeamConfig,
@@ -337,6 +340,7 @@ impl Beam {
             world,
             segments: bodies,
             joints,
+            dof_index: Vec::new(),
             layout,
             params,
             cfg: cfg.clone(),
@@ -383,6 +387,7 @@ impl Beam {
     }
 
     fn apply_joint_params(&mut self) -> Result<(), TwinError> {
+        self.dof_index.clear();
         for (j, jh) in self.joints.iter().enumerate() {
             let (mb, link_id) = self
                 .world
@@ -403,6 +408,7 @@ impl Beam {
                 )));
             }
             mb.damping_mut()[idx] = d;
+            self.dof_index.push((link_id, idx));
         }
         let ndofs = self.multibody().ndofs();
         if ndofs != self.segments.len() {
@@ -433,35 +439,16 @@ impl Beam {
         mb
     }
 
-    fn assembly_ids(&self) -> Vec<usize> {
-        self.joints
-            .iter()
-            .map(|jh| {
-                let (mb, link_id) = self
-                    .world
-                    .multibody_joints
-                    .get(*jh)
-                    .expect("chain joints exist for the beam's lifetime");
-                mb.link(link_id).map(|l| l.assembly_id()).unwrap_or(0)
-            })
-            .collect()
-    }
-
     /// Joint angles and rates.
     pub fn state(&self) -> ChainState {
         let mb = self.multibody();
         let v = mb.generalized_velocity();
-        let mut angle = Vec::with_capacity(self.joints.len());
-        let mut rate = Vec::with_capacity(self.joints.len());
-        for jh in &self.joints {
-            let (_, link_id) = self
-                .world
-                .multibody_joints
-                .get(*jh)
-                .expect("chain joints exist for the beam's lifetime");
+        let mut angle = Vec::with_capacity(self.dof_index.len());
+        let mut rate = Vec::with_capacity(self.dof_index.len());
+        for &(link_id, idx) in &self.dof_index {
             let link = mb.link(link_id).expect("link of a live joint");
             angle.push(link.joint().coords()[FREE_AXIS]);
-            rate.push(v[link.assembly_id()]);
+            rate.push(v[idx]);
         }
         ChainState {
             angle_rad: angle,
@@ -478,7 +465,7 @@ impl Beam {
             )));
         }
         let current = self.state();
-        let ids = self.assembly_ids();
+        let ids: Vec<usize> = self.dof_index.iter().map(|&(_, idx)| idx).collect();
         let mut disp = vec![0.0; n];
         for j in 0..n {
             disp[ids[j]] = s.angle_rad[j] - current.angle_rad[j];

@@ -92,11 +92,14 @@ impl ModesReport {
         let fe = FeBeam::new(cfg, FeOptions::paper(cfg))?.modes(3)?;
         let mut untuned = Beam::untuned(cfg, n)?;
         let um = twin_modes(&mut untuned, 3)?;
-        let tp = match &cfg.twin.tuning {
-            Some(t) => t.clone(),
-            None => tuning::tune(cfg)?.params,
+        // Tuning already analysed the tuned twin; only a stored tuning needs evaluating.
+        let (tp, tm) = match &cfg.twin.tuning {
+            Some(t) => (t.clone(), tuning::evaluate(cfg, t, 3)?),
+            None => {
+                let r = tuning::tune(cfg)?;
+                (r.params, r.modes)
+            }
         };
-        let tm = tuning::evaluate(cfg, &tp, 3)?;
         Ok(ModesReport {
             segments: n,
             substep_s: cfg.substep_s(),
