@@ -1,5 +1,8 @@
 //! Signal blocks shared by the control laws.
 
+use nalgebra::{DMatrix, DVector, RowDVector};
+
+use crate::analysis::Siso;
 use crate::error::{param, ControllerError};
 
 /// First-order low-pass a/(s + a), a = 2π·corner, discretised by Tustin's (bilinear) rule:
@@ -16,18 +19,7 @@ pub struct LowPass1 {
 impl LowPass1 {
     /// Build for a corner frequency (Hz) at sample period `dt_s`.
     pub fn new(corner_hz: f64, dt_s: f64) -> Result<Self, ControllerError> {
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(param("dt_s", format!("must be > 0, got {dt_s}")));
-        }
-        if !(corner_hz.is_finite() && corner_hz > 0.0 && corner_hz < 0.5 / dt_s) {
-            return Err(param(
-                "corner_hz",
-                format!(
-                    "must lie in (0, Nyquist = {} Hz), got {corner_hz}",
-                    0.5 / dt_s
-                ),
-            ));
-        }
+        check_corner(corner_hz, dt_s)?;
         let at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
         Ok(LowPass1 {
             b0: at / (2.0 + at),
@@ -61,54 +53,236 @@ impl LowPass1 {
         self.x_prev = 0.0;
         self.y_prev = 0.0;
     }
+
+    /// Exact discrete state-space model.
+    pub fn linear(&self) -> Siso {
+        Siso::first_order(-self.a1, self.b0 * (1.0 - self.a1), self.b0)
+    }
 }
 
-/// A pure delay of a whole number of samples (Δt rounded to the sample period).
+/// First-order high-pass s/(s + a), a = 2π·corner, by Tustin's rule:
+/// H(z) = 2(1 − z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). The charge amplifiers' 0.03 Hz corner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HighPass1 {
+    b0: f64,
+    a1: f64,
+    x_prev: f64,
+    y_prev: f64,
+}
+
+impl HighPass1 {
+    /// Build for a corner frequency (Hz) at sample period `dt_s`.
+    pub fn new(corner_hz: f64, dt_s: f64) -> Result<Self, ControllerError> {
+        check_corner(corner_hz, dt_s)?;
+        let at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
+        Ok(HighPass1 {
+            b0: 2.0 / (2.0 + at),
+            a1: (at - 2.0) / (2.0 + at),
+            x_prev: 0.0,
+            y_prev: 0.0,
+        })
+    }
+
+    /// Filter one sample.
+    pub fn step(&mut self, x: f64) -> f64 {
+        let y = self.b0 * (x - self.x_prev) - self.a1 * self.y_prev;
+        self.x_prev = x;
+        self.y_prev = y;
+        y
+    }
+
+    /// Discrete frequency response at `f_hz` for period `dt_s` (magnitude, phase in rad).
+    pub fn response(&self, f_hz: f64, dt_s: f64) -> (f64, f64) {
+        let w = 2.0 * std::f64::consts::PI * f_hz * dt_s;
+        let (c, s) = (w.cos(), w.sin());
+        let (nr, ni) = (self.b0 * (1.0 - c), self.b0 * s);
+        let (dr, di) = (1.0 + self.a1 * c, -self.a1 * s);
+        let mag = (nr * nr + ni * ni).sqrt() / (dr * dr + di * di).sqrt();
+        (mag, ni.atan2(nr) - di.atan2(dr))
+    }
+
+    /// Clear the state.
+    pub fn reset(&mut self) {
+        self.x_prev = 0.0;
+        self.y_prev = 0.0;
+    }
+
+    /// Exact discrete state-space model.
+    pub fn linear(&self) -> Siso {
+        Siso::first_order(-self.a1, -self.b0 * (1.0 + self.a1), self.b0)
+    }
+}
+
+/// Second-order low-pass ω²/(s² + 2ζωs + ω²) by Tustin's rule prewarped at ω, so the discrete
+/// resonance sits exactly at the design frequency: the PPF filter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resonator {
+    b: [f64; 3],
+    a: [f64; 2],
+    s: [f64; 2],
+}
+
+impl Resonator {
+    /// Build for `frequency_hz`, damping `damping_ratio` (> 0) at period `dt_s`.
+    pub fn new(frequency_hz: f64, damping_ratio: f64, dt_s: f64) -> Result<Self, ControllerError> {
+        check_corner(frequency_hz, dt_s).map_err(|e| match e {
+            ControllerError::Param { message, .. } => param("frequency_hz", message),
+        })?;
+        if !(damping_ratio.is_finite() && damping_ratio > 0.0) {
+            return Err(param(
+                "damping_ratio",
+                format!("must be finite and > 0, got {damping_ratio}"),
+            ));
+        }
+        let w = 2.0 * std::f64::consts::PI * frequency_hz;
+        let k = w / (0.5 * w * dt_s).tan();
+        let (k2, w2, zk) = (k * k, w * w, 2.0 * damping_ratio * w * k);
+        let a0 = k2 + zk + w2;
+        Ok(Resonator {
+            b: [w2 / a0, 2.0 * w2 / a0, w2 / a0],
+            a: [(2.0 * w2 - 2.0 * k2) / a0, (k2 - zk + w2) / a0],
+            s: [0.0; 2],
+        })
+    }
+
+    /// Filter one sample (transposed direct form II).
+    pub fn step(&mut self, x: f64) -> f64 {
+        let y = self.b[0] * x + self.s[0];
+        self.s[0] = self.b[1] * x - self.a[0] * y + self.s[1];
+        self.s[1] = self.b[2] * x - self.a[1] * y;
+        y
+    }
+
+    /// Clear the state.
+    pub fn reset(&mut self) {
+        self.s = [0.0; 2];
+    }
+
+    /// Exact discrete state-space model.
+    pub fn linear(&self) -> Siso {
+        let (b, a) = (self.b, self.a);
+        Siso {
+            a: DMatrix::from_row_slice(2, 2, &[-a[0], 1.0, -a[1], 0.0]),
+            b: DVector::from_vec(vec![b[1] - a[0] * b[0], b[2] - a[1] * b[0]]),
+            c: RowDVector::from_vec(vec![1.0, 0.0]),
+            d: b[0],
+        }
+    }
+}
+
+fn check_period(dt_s: f64) -> Result<(), ControllerError> {
+    if dt_s.is_finite() && dt_s > 0.0 {
+        Ok(())
+    } else {
+        Err(param("dt_s", format!("must be > 0, got {dt_s}")))
+    }
+}
+
+fn check_corner(corner_hz: f64, dt_s: f64) -> Result<(), ControllerError> {
+    check_period(dt_s)?;
+    if corner_hz.is_finite() && corner_hz > 0.0 && corner_hz < 0.5 / dt_s {
+        Ok(())
+    } else {
+        Err(param(
+            "corner_hz",
+            format!(
+                "must lie in (0, Nyquist = {} Hz), got {corner_hz}",
+                0.5 / dt_s
+            ),
+        ))
+    }
+}
+
+/// A pure delay of `delay_s`, any non-negative value: whole samples from a ring buffer plus
+/// linear interpolation between the two neighbouring samples for the fraction. The
+/// interpolation's phase error is below 0.01° at 16.41 Hz for a 2 ms period (tested); its
+/// magnitude dips by at most (1 + cos ωT)/2 (1.1 % at 16.41 Hz, half-sample fraction).
 #[derive(Debug, Clone, PartialEq)]
 pub struct DelayLine {
+    /// History x(k), x(k−1), … x(k−n−1), newest at `head`.
     buf: Vec<f64>,
     head: usize,
+    whole: usize,
+    frac: f64,
 }
 
 impl DelayLine {
-    /// Delay by `delay_s` at sample period `dt_s` (rounded to the nearest sample; ≥ 0).
+    /// Delay by `delay_s` (≥ 0) at sample period `dt_s`.
     pub fn new(delay_s: f64, dt_s: f64) -> Result<Self, ControllerError> {
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(param("dt_s", format!("must be > 0, got {dt_s}")));
-        }
+        check_period(dt_s)?;
         if !(delay_s.is_finite() && delay_s >= 0.0) {
             return Err(param(
                 "delay_s",
                 format!("must be finite and >= 0, got {delay_s}"),
             ));
         }
-        let n = (delay_s / dt_s).round() as usize;
+        let d = delay_s / dt_s;
+        // Snap to a whole sample when the fraction is rounding noise (28.8 ms / 2 ms = 14.4).
+        let (whole, frac) = if (d - d.round()).abs() < 1e-9 {
+            (d.round() as usize, 0.0)
+        } else {
+            (d.floor() as usize, d - d.floor())
+        };
         Ok(DelayLine {
-            buf: vec![0.0; n],
+            buf: vec![0.0; whole + 2],
             head: 0,
+            whole,
+            frac,
         })
     }
 
-    /// Delay in samples.
-    pub fn samples(&self) -> usize {
-        self.buf.len()
+    /// The delay in samples (whole + fraction).
+    pub fn samples(&self) -> f64 {
+        self.whole as f64 + self.frac
     }
 
-    /// Push x(k), get x(k − n).
+    /// The interpolation weights: y(k) = w0·x(k − n) + w1·x(k − n − 1), n = whole samples.
+    pub fn taps(&self) -> (usize, f64, f64) {
+        (self.whole, 1.0 - self.frac, self.frac)
+    }
+
+    /// Push x(k), get x(k − delay).
     pub fn step(&mut self, x: f64) -> f64 {
-        if self.buf.is_empty() {
-            return x;
-        }
-        let out = self.buf[self.head];
+        let len = self.buf.len();
+        self.head = (self.head + 1) % len;
         self.buf[self.head] = x;
-        self.head = (self.head + 1) % self.buf.len();
-        out
+        let at = |back: usize| self.buf[(self.head + len - back) % len];
+        let a = at(self.whole);
+        if self.frac == 0.0 {
+            a
+        } else {
+            (1.0 - self.frac) * a + self.frac * at(self.whole + 1)
+        }
     }
 
     /// Clear the stored history.
     pub fn reset(&mut self) {
         self.buf.iter_mut().for_each(|v| *v = 0.0);
         self.head = 0;
+    }
+
+    /// Exact discrete state-space model: a shift register x(k−1) … x(k−n−1).
+    pub fn linear(&self) -> Siso {
+        let (n, w0, w1) = self.taps();
+        let m = if w1 == 0.0 { n } else { n + 1 };
+        if m == 0 {
+            return Siso::gain(1.0);
+        }
+        let a = DMatrix::from_fn(m, m, |i, j| if i == j + 1 { 1.0 } else { 0.0 });
+        let mut b = DVector::zeros(m);
+        b[0] = 1.0;
+        let mut c = RowDVector::zeros(m);
+        let mut d = 0.0;
+        // x(k − j) sits in state j − 1 for j ≥ 1.
+        if n == 0 {
+            d = w0;
+        } else {
+            c[n - 1] += w0;
+        }
+        if w1 != 0.0 {
+            c[n] += w1;
+        }
+        Siso { a, b, c, d }
     }
 }
 
@@ -175,14 +349,104 @@ mod tests {
     }
 
     #[test]
-    fn delay_line_delays_by_the_rounded_number_of_samples() {
-        let mut d = DelayLine::new(0.0288, 0.002).unwrap();
-        assert_eq!(d.samples(), 14);
+    fn delay_line_delays_whole_samples_exactly() {
+        let mut d = DelayLine::new(0.028, 0.002).unwrap();
+        assert_eq!(d.samples(), 14.0);
         let out: Vec<f64> = (0..20).map(|k| d.step(k as f64 + 1.0)).collect();
         assert!(out[..14].iter().all(|v| *v == 0.0));
         assert_eq!(out[14], 1.0);
         assert_eq!(out[19], 6.0);
         let mut z = DelayLine::new(0.0, 0.002).unwrap();
         assert_eq!(z.step(3.0), 3.0);
+    }
+
+    #[test]
+    fn fractional_delay_shifts_a_sine_by_the_requested_time() {
+        // Δt = 28.8 ms = 14.4 samples: the phase of a 16.41 Hz sine must move by 360°·f·Δt.
+        let dt = 0.002;
+        let mut d = DelayLine::new(0.0288, dt).unwrap();
+        assert!((d.samples() - 14.4).abs() < 1e-12);
+        let f = 16.41;
+        let w = 2.0 * std::f64::consts::PI * f;
+        let (mut sc, mut cc) = (0.0, 0.0);
+        let n = 5000;
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let y = d.step((w * t).sin());
+            if k >= 100 {
+                sc += y * (w * t).sin();
+                cc += y * (w * t).cos();
+            }
+        }
+        let phase = cc.atan2(sc).to_degrees();
+        let want = -360.0 * f * 0.0288;
+        let err = (phase - want + 540.0).rem_euclid(360.0) - 180.0;
+        assert!(err.abs() < 0.05, "phase {phase} vs {want}");
+    }
+
+    /// Drive a block and its state-space model with the same input; outputs must agree.
+    fn same_output(mut step: impl FnMut(f64) -> f64, m: &Siso) {
+        let mut x = DVector::zeros(m.order());
+        for k in 0..300 {
+            let u = ((k * 7919) % 13) as f64 - 6.0;
+            let y = step(u);
+            let ym = (&m.c * &x)[0] + m.d * u;
+            x = &m.a * &x + &m.b * u;
+            assert!((y - ym).abs() < 1e-9, "k = {k}: {y} vs {ym}");
+        }
+    }
+
+    #[test]
+    fn every_block_state_space_model_reproduces_the_block() {
+        let dt = 0.002;
+        let mut lp = LowPass1::new(20.0, dt).unwrap();
+        let m = lp.linear();
+        same_output(|u| lp.step(u), &m);
+        let mut hp = HighPass1::new(0.03, dt).unwrap();
+        let m = hp.linear();
+        same_output(|u| hp.step(u), &m);
+        let mut r = Resonator::new(2.5, 0.3, dt).unwrap();
+        let m = r.linear();
+        same_output(|u| r.step(u), &m);
+        for delay in [0.0, 0.002, 0.0288, 0.0593] {
+            let mut d = DelayLine::new(delay, dt).unwrap();
+            let m = d.linear();
+            same_output(|u| d.step(u), &m);
+        }
+    }
+
+    #[test]
+    fn prewarped_resonator_peaks_at_its_design_frequency_with_q_of_one_over_two_zeta() {
+        let dt = 0.002;
+        let r = Resonator::new(16.41, 0.1, dt).unwrap().linear();
+        let at = |f: f64| r.response(f, dt);
+        // At ω the continuous filter is ω²/(2jζω²) = −j/(2ζ): magnitude 5, phase −90°.
+        let h = at(16.41);
+        assert!((h.norm() - 5.0).abs() < 1e-6, "{}", h.norm());
+        assert!((h.arg().to_degrees() + 90.0).abs() < 1e-6);
+        assert!((at(0.01).norm() - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn tustin_high_pass_matches_the_continuous_response_and_blocks_dc() {
+        let dt = 0.002;
+        let hp = HighPass1::new(0.03, dt).unwrap();
+        for f in [0.01, 0.03, 0.3, 2.5, 16.41] {
+            let (mag, ph) = hp.response(f, dt);
+            let r = f / 0.03;
+            let cmag = r / (1.0 + r * r).sqrt();
+            let cph = (1.0 / r).atan();
+            assert!((mag / cmag - 1.0).abs() < 1e-3, "{f} Hz: {mag} vs {cmag}");
+            assert!(
+                (ph - cph).abs().to_degrees() < 0.05,
+                "{f} Hz: {ph} vs {cph}"
+            );
+        }
+        let mut hp = HighPass1::new(0.03, dt).unwrap();
+        let mut y = 1.0;
+        for _ in 0..200_000 {
+            y = hp.step(1.0);
+        }
+        assert!(y.abs() < 1e-6, "DC leaks through: {y}");
     }
 }

@@ -19,12 +19,20 @@
 //! epsilon_hz = 0.5           # ε: the small corner replacing an integrator
 //! d_hz = 20.0
 //! sigma = 0.05               # boundary layer of sat(·, σ), Eq. 45 (vsc_saturated only)
+//!
+//! [ppf]                      # law = "ppf": positive position feedback on the PZT sensor
+//! invert_sign = false
+//! [[ppf.filter]]
+//! frequency_hz = 2.5
+//! damping_ratio = 0.3
+//! gain_v_per_v = 0.5
 //! ```
 
 use serde::{Deserialize, Serialize};
 
+use crate::blocks::Resonator;
 use crate::error::{param, ControllerError};
-use crate::laws::{Apf, SensingPath, SlidingMode, Switching};
+use crate::laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
 use crate::{Controller, OpenLoop};
 
 /// Which law.
@@ -41,6 +49,31 @@ pub enum Law {
     VscSaturated,
     /// Eq. 41–42: APF plus the switching term.
     ApfVsc,
+    /// Positive position feedback on the PZT sensor (modern baseline).
+    Ppf,
+}
+
+/// One `[[ppf.filter]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpfFilterParams {
+    /// Filter frequency (the targeted mode's).
+    pub frequency_hz: f64,
+    /// Filter damping ratio ζ_f.
+    pub damping_ratio: f64,
+    /// Gain (D/A volts per PZT-sensor volt at DC).
+    pub gain_v_per_v: f64,
+}
+
+/// `[ppf]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PpfParams {
+    /// Flip the feedback sign.
+    #[serde(default)]
+    pub invert_sign: bool,
+    /// One or two filters.
+    pub filter: Vec<PpfFilterParams>,
 }
 
 /// `[apf]`.
@@ -96,6 +129,9 @@ pub struct ControllerConfig {
     /// Sliding-mode parameters.
     #[serde(default)]
     pub vsc: Option<VscParams>,
+    /// PPF parameters.
+    #[serde(default)]
+    pub ppf: Option<PpfParams>,
 }
 
 /// Prefix a block error's key with its TOML table.
@@ -127,6 +163,9 @@ impl ControllerConfig {
             self.law,
             Law::VscSwitching | Law::VscSaturated | Law::ApfVsc
         );
+        if self.law == Law::Ppf && self.ppf.is_none() {
+            return Err(param("ppf", "this law needs a [ppf] table"));
+        }
         if needs_apf && self.apf.is_none() {
             return Err(param("apf", "this law needs an [apf] table"));
         }
@@ -190,6 +229,22 @@ impl ControllerConfig {
                 let v = self.vsc.as_ref().ok_or_else(|| missing("vsc"))?;
                 let sigma = v.sigma.ok_or_else(|| missing("vsc.sigma"))?;
                 Box::new(vsc(v, Switching::Saturation { sigma }, None)?)
+            }
+            Law::Ppf => {
+                let p = self.ppf.as_ref().ok_or_else(|| missing("ppf"))?;
+                let mut filters = Vec::new();
+                for (i, f) in p.filter.iter().enumerate() {
+                    let at = |e: ControllerError| within(&format!("ppf.filter[{i}]"), e);
+                    filters.push(PpfFilter {
+                        resonator: Resonator::new(f.frequency_hz, f.damping_ratio, dt_s)
+                            .map_err(at)?,
+                        gain_v_per_v: f.gain_v_per_v,
+                    });
+                }
+                Box::new(
+                    Ppf::new(Input::PztSensor, filters, p.invert_sign, self.dac_limit_v)
+                        .map_err(|e| within("ppf", e))?,
+                )
             }
             Law::ApfVsc => {
                 let a = apf(self.apf.as_ref().ok_or_else(|| missing("apf"))?)?;
@@ -265,5 +320,40 @@ sigma = 0.05
         let e = ControllerConfig::from_toml_str(&SAT.replace("c1 = 1.0", "c1 = 1.0\nc2 = 3.0"))
             .unwrap_err();
         assert!(e.to_string().contains("c2"), "{e}");
+    }
+
+    const PPF: &str = r#"
+law = "ppf"
+dac_limit_v = 5.0
+[ppf]
+[[ppf.filter]]
+frequency_hz = 2.5
+damping_ratio = 0.3
+gain_v_per_v = 0.5
+[[ppf.filter]]
+frequency_hz = 16.41
+damping_ratio = 0.1
+gain_v_per_v = 0.2
+"#;
+
+    #[test]
+    fn ppf_file_builds_and_its_filter_errors_name_the_filter() {
+        let law = ControllerConfig::from_toml_str(PPF)
+            .unwrap()
+            .build(0.002)
+            .unwrap();
+        assert_eq!(law.name(), "ppf");
+        assert_eq!(
+            key(&PPF.replace("damping_ratio = 0.1", "damping_ratio = -0.1")),
+            "ppf.filter[1].damping_ratio"
+        );
+        assert_eq!(
+            key(&PPF.replace("gain_v_per_v = 0.5", "gain_v_per_v = 0.0")),
+            "ppf.filter[0].gain_v_per_v"
+        );
+        assert_eq!(
+            key(&PPF.replace("16.41", "400.0")),
+            "ppf.filter[1].frequency_hz"
+        );
     }
 }

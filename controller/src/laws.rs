@@ -6,9 +6,10 @@
 //! the phase-shift time Δt followed by two first-order low-passes (Tustin). Outputs are D/A
 //! volts, clamped to the configured full control value.
 
-use crate::blocks::{DelayLine, LowPass1};
+use crate::analysis::Siso;
+use crate::blocks::{DelayLine, LowPass1, Resonator};
 use crate::error::{param, ControllerError};
-use crate::{Command, Controller, Sample};
+use crate::{Command, Controller, Internals, Sample};
 
 /// y_a(t − Δt) · a/(s+a) · b/(s+b), discretised.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,9 +43,17 @@ impl SensingPath {
         self.lp_b.reset();
     }
 
-    /// Whole samples of delay actually used.
-    pub fn delay_samples(&self) -> usize {
+    /// Samples of delay (whole + fraction).
+    pub fn delay_samples(&self) -> f64 {
         self.delay.samples()
+    }
+
+    /// Exact discrete model: delay, then the two low-passes.
+    pub fn linear(&self) -> Siso {
+        self.delay
+            .linear()
+            .then(&self.lp_a.linear())
+            .then(&self.lp_b.linear())
     }
 }
 
@@ -132,6 +141,15 @@ impl Controller for Apf {
     fn reset(&mut self) {
         self.path.reset();
         self.last_filtered = 0.0;
+    }
+    fn internals(&self) -> Internals {
+        Internals {
+            filtered_v: Some(self.last_filtered),
+            ..Internals::default()
+        }
+    }
+    fn linear_model(&self) -> Option<Siso> {
+        Some(self.path.linear().scaled(-self.sign * self.gain_v_per_v))
     }
 }
 
@@ -241,6 +259,143 @@ impl Controller for SlidingMode {
         }
         self.last_s = 0.0;
     }
+    fn internals(&self) -> Internals {
+        Internals {
+            filtered_v: self.apf.as_ref().map(|a| a.corrected_signal()),
+            sliding_v: Some(self.last_s),
+            ppf_v: None,
+        }
+    }
+    /// Inside the boundary layer the saturated law is linear: u = −(Q_r/σ + k_r)·s_a.
+    fn linear_model(&self) -> Option<Siso> {
+        let Switching::Saturation { sigma } = self.switching else {
+            return None;
+        };
+        let k = -(self.q_r_v / sigma + self.k_r) * self.c1;
+        let own = self.path.linear().scaled(k);
+        Some(match &self.apf {
+            Some(a) => own.plus(&a.linear_model()?),
+            None => own,
+        })
+    }
+}
+
+/// Which input channel a law reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    /// The accelerometer (the paper's laws).
+    Accelerometer,
+    /// The PZT sensor patch (strain: a position-like signal, nearly collocated with the actuator).
+    PztSensor,
+}
+
+impl Input {
+    fn read(self, s: &Sample) -> f64 {
+        match self {
+            Input::Accelerometer => s.accel_v,
+            Input::PztSensor => s.pzt_sensor_v,
+        }
+    }
+}
+
+/// One PPF filter: its resonator and gain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PpfFilter {
+    /// The second-order filter ω_f²/(s² + 2ζ_f ω_f s + ω_f²).
+    pub resonator: Resonator,
+    /// Gain g (D/A volts per volt of filter output).
+    pub gain_v_per_v: f64,
+}
+
+/// Positive position feedback (Goh & Caughey; Fanson & Caughey): one second-order filter per
+/// targeted mode, driven by a position-like signal (the PZT sensor), fed back positively:
+/// u = σ·Σ gᵢ·ηᵢ, η̈ᵢ + 2ζᵢωᵢη̇ᵢ + ωᵢ²ηᵢ = ωᵢ²·y. σ = −1 flips the feedback sign for a chain
+/// whose sensor polarity is inverted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ppf {
+    input: Input,
+    filters: Vec<PpfFilter>,
+    sign: f64,
+    limit_v: f64,
+    last: [f64; 2],
+}
+
+impl Ppf {
+    /// Build from 1 or 2 filters.
+    pub fn new(
+        input: Input,
+        filters: Vec<PpfFilter>,
+        invert_sign: bool,
+        limit_v: f64,
+    ) -> Result<Self, ControllerError> {
+        if filters.is_empty() || filters.len() > 2 {
+            return Err(param(
+                "filter",
+                format!("PPF takes 1 or 2 filters, got {}", filters.len()),
+            ));
+        }
+        for (i, f) in filters.iter().enumerate() {
+            if !(f.gain_v_per_v.is_finite() && f.gain_v_per_v > 0.0) {
+                return Err(param(
+                    &format!("filter[{i}].gain_v_per_v"),
+                    "must be finite and > 0",
+                ));
+            }
+        }
+        check_positive("dac_limit_v", limit_v)?;
+        Ok(Ppf {
+            input,
+            filters,
+            sign: if invert_sign { -1.0 } else { 1.0 },
+            limit_v,
+            last: [0.0; 2],
+        })
+    }
+}
+
+impl Controller for Ppf {
+    fn name(&self) -> &str {
+        "ppf"
+    }
+    fn step(&mut self, sample: &Sample, _dt_s: f64) -> Command {
+        let y = self.input.read(sample);
+        let mut u = 0.0;
+        for (i, f) in self.filters.iter_mut().enumerate() {
+            let eta = f.resonator.step(y);
+            self.last[i] = eta;
+            u += f.gain_v_per_v * eta;
+        }
+        Command {
+            dac_v: clamp(self.sign * u, self.limit_v),
+        }
+    }
+    fn reset(&mut self) {
+        self.filters.iter_mut().for_each(|f| f.resonator.reset());
+        self.last = [0.0; 2];
+    }
+    fn internals(&self) -> Internals {
+        Internals {
+            ppf_v: Some(self.last),
+            ..Internals::default()
+        }
+    }
+    /// Only meaningful against a plant whose output is the same channel (`input`).
+    fn linear_model(&self) -> Option<Siso> {
+        let mut it = self.filters.iter();
+        let first = it.next()?;
+        let mut m = first.resonator.linear().scaled(first.gain_v_per_v);
+        for f in it {
+            m = m.plus(&f.resonator.linear().scaled(f.gain_v_per_v));
+        }
+        Some(m.scaled(self.sign))
+    }
+}
+
+impl Ppf {
+    /// The channel this law reads.
+    pub fn input(&self) -> Input {
+        self.input
+    }
 }
 
 #[cfg(test)]
@@ -280,14 +435,14 @@ mod tests {
     fn apf_matches_eq_15_frequency_response_including_the_delay() {
         let (ka, dt_shift, a, b) = (0.5, 0.0288, 35.0, 20.0);
         let path = SensingPath::new(dt_shift, a, b, DT).unwrap();
-        assert_eq!(path.delay_samples(), 14);
+        assert!((path.delay_samples() - 14.4).abs() < 1e-12);
         let mut apf = Apf::new(ka, false, path, 1e9).unwrap();
         for f in [2.5, 16.41] {
             let (mag, ph) = sine_response(&mut apf, f);
             apf.reset();
-            // −Ka · e^{−jωΔt} · a/(jω+a) · b/(jω+b), Δt rounded to 14 samples (28 ms).
+            // −Ka · e^{−jωΔt} · a/(jω+a) · b/(jω+b), Δt = 14.4 samples (fractional).
             let w = 2.0 * PI * f;
-            let delay = 14.0 * DT;
+            let delay = dt_shift;
             let (ra, rb) = (f / a, f / b);
             let cmag = ka / ((1.0 + ra * ra).sqrt() * (1.0 + rb * rb).sqrt());
             let cph = PI - w * delay - ra.atan() - rb.atan();
@@ -353,6 +508,87 @@ mod tests {
         );
         assert_eq!(sw.name(), "vsc-switching");
         assert_eq!(sa.name(), "vsc-saturated");
+    }
+
+    #[test]
+    fn linear_models_reproduce_the_laws_sine_response() {
+        let path = || SensingPath::new(0.0288, 35.0, 20.0, DT).unwrap();
+        let mut apf = Apf::new(0.7, false, path(), 1e9).unwrap();
+        let vpath = SensingPath::new(0.0288, 5.0, 20.0, DT).unwrap();
+        // Small input: the saturated law stays inside its boundary layer.
+        let mut sat_vsc = SlidingMode::new(
+            vpath,
+            1.0,
+            1.25,
+            2.0,
+            Switching::Saturation { sigma: 1e3 },
+            None,
+            5.0,
+        )
+        .unwrap();
+        for law in [&mut apf as &mut dyn Controller, &mut sat_vsc] {
+            let m = law.linear_model().unwrap();
+            for f in [2.5, 16.41] {
+                let (mag, ph) = sine_response(law, f);
+                law.reset();
+                let h = m.response(f, DT);
+                assert!(
+                    (mag / h.norm() - 1.0).abs() < 0.01,
+                    "{}: {mag} vs {}",
+                    law.name(),
+                    h.norm()
+                );
+                let d = (ph - h.arg()).rem_euclid(2.0 * PI);
+                assert!(
+                    d.min(2.0 * PI - d).to_degrees() < 0.5,
+                    "{} at {f} Hz",
+                    law.name()
+                );
+            }
+        }
+        let sw = SlidingMode::new(path(), 1.0, 1.0, 0.0, Switching::Sign, None, 5.0).unwrap();
+        assert!(sw.linear_model().is_none(), "sgn has no small-signal model");
+    }
+
+    #[test]
+    fn ppf_reads_the_pzt_channel_and_rings_at_its_filter_frequency() {
+        let f = PpfFilter {
+            resonator: Resonator::new(2.5, 0.2, DT).unwrap(),
+            gain_v_per_v: 1.0,
+        };
+        let mut ppf = Ppf::new(Input::PztSensor, vec![f], false, 1e9).unwrap();
+        // Accelerometer input is ignored.
+        let s = Sample {
+            time_s: 0.0,
+            accel_v: 1.0,
+            pzt_sensor_v: 0.0,
+        };
+        assert_eq!(ppf.step(&s, DT).dac_v, 0.0);
+        // At 2.5 Hz the filter output lags the input by 90° with gain 1/(2ζ) = 2.5.
+        let n = 5000;
+        let (mut c, mut sn) = (0.0, 0.0);
+        for k in 0..n {
+            let t = k as f64 * DT;
+            let x = (2.0 * PI * 2.5 * t).sin();
+            let u = ppf
+                .step(
+                    &Sample {
+                        time_s: t,
+                        accel_v: 0.0,
+                        pzt_sensor_v: x,
+                    },
+                    DT,
+                )
+                .dac_v;
+            if k >= n / 2 {
+                c += u * (2.0 * PI * 2.5 * t).cos();
+                sn += u * (2.0 * PI * 2.5 * t).sin();
+            }
+        }
+        let (c, sn) = (4.0 * c / n as f64, 4.0 * sn / n as f64);
+        assert!(((c * c + sn * sn).sqrt() - 2.5).abs() < 0.05);
+        assert!((c.atan2(sn).to_degrees() + 90.0).abs() < 1.0);
+        assert!(Ppf::new(Input::PztSensor, vec![], false, 5.0).is_err());
     }
 
     #[test]

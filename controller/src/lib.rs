@@ -20,15 +20,16 @@
 //! assert!(y > 0.0 && y < 1.0);
 //! ```
 
+pub mod analysis;
 pub mod blocks;
 pub mod config;
 pub mod error;
 pub mod laws;
 
-pub use blocks::{DelayLine, LowPass1};
+pub use blocks::{DelayLine, HighPass1, LowPass1, Resonator};
 pub use config::{ControllerConfig, Law};
 pub use error::ControllerError;
-pub use laws::{Apf, SensingPath, SlidingMode, Switching};
+pub use laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
 
 /// One sample of the input channels, as the DAQ delivers them (volts at the A/D).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -56,6 +57,26 @@ pub trait Controller {
     fn step(&mut self, sample: &Sample, dt_s: f64) -> Command;
     /// Forget all internal state.
     fn reset(&mut self);
+    /// Internal signals after the last step, for logs (`/controller/state`).
+    fn internals(&self) -> Internals {
+        Internals::default()
+    }
+    /// The law's small-signal discrete model from accelerometer volts to D/A volts, if it
+    /// has one (switching laws do not: sgn has no finite gain at 0).
+    fn linear_model(&self) -> Option<analysis::Siso> {
+        None
+    }
+}
+
+/// Internal signals a law exposes for logging.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Internals {
+    /// The delayed, filtered acceleration a_c (Eq. 17–18), D/A-side volts.
+    pub filtered_v: Option<f64>,
+    /// The sliding variable s_a (Eq. 40).
+    pub sliding_v: Option<f64>,
+    /// PPF filter outputs (one per filtered mode).
+    pub ppf_v: Option<[f64; 2]>,
 }
 
 /// No control: the actuator stays at 0 V (the paper's open-loop runs).
@@ -70,13 +91,17 @@ impl Controller for OpenLoop {
         Command { dac_v: 0.0 }
     }
     fn reset(&mut self) {}
+    fn linear_model(&self) -> Option<analysis::Siso> {
+        Some(analysis::Siso::gain(0.0))
+    }
 }
 
 /// The usual imports.
 pub mod prelude {
-    pub use crate::blocks::{DelayLine, LowPass1};
+    pub use crate::analysis::{close_loop, discrete_modes, hurwitz_stable, Plant, Siso};
+    pub use crate::blocks::{DelayLine, HighPass1, LowPass1};
     pub use crate::config::{ControllerConfig, Law};
     pub use crate::error::ControllerError;
-    pub use crate::laws::{Apf, SensingPath, SlidingMode, Switching};
-    pub use crate::{Command, Controller, OpenLoop, Sample};
+    pub use crate::laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
+    pub use crate::{Command, Controller, Internals, OpenLoop, Sample};
 }
