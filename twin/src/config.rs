@@ -30,6 +30,10 @@ pub struct BeamConfig {
     pub targets: ModalTargets,
     /// Twin discretisation and integration settings.
     pub twin: TwinSettings,
+    /// Sensors, charge amplifiers, A/D, D/A and the high-voltage amplifier.
+    pub signal_chain: crate::signal_chain::SignalChainConfig,
+    /// Default excitation amplitudes.
+    pub excitation: crate::excitation::ExcitationDefaults,
 }
 
 /// Uniform host beam, clamped at x = 0.
@@ -354,6 +358,8 @@ impl BeamConfig {
                 format!("Nyquist {nyquist} Hz is below targets.frequencies_hz[1]"),
             ));
         }
+        self.signal_chain.validate(w.tick_s)?;
+        self.excitation.validate()?;
         Ok(())
     }
 

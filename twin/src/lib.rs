@@ -24,23 +24,29 @@
 //! [`experiment`] (free decay), [`report`] (`beamtwin modes`), [`bench`].
 
 pub mod analytic;
+pub mod backend;
 pub mod bench;
 pub mod chain;
 pub mod config;
 pub mod error;
+pub mod excitation;
 pub mod experiment;
 pub mod fe;
 pub mod identify;
 pub mod modal;
 pub mod report;
+pub mod signal_chain;
 pub mod tuning;
 
 /// The usual imports.
 pub mod prelude {
     pub use crate::analytic::Cantilever;
+    pub use crate::backend::TwinBackend;
     pub use crate::chain::{Beam, BeamOutputs, ChainLayout, ChainState, JointParams};
     pub use crate::config::BeamConfig;
     pub use crate::error::TwinError;
+    pub use crate::excitation::Excitation;
+    pub use crate::signal_chain::SignalChain;
     pub use crate::fe::{FeBeam, FeOptions};
     pub use crate::modal::{twin_modes, TwinMode};
     pub use crate::tuning::{tune, TuningParams};
