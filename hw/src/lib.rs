@@ -26,6 +26,8 @@
 //! assert_eq!(b.last, 0.0);
 //! ```
 
+pub mod log;
+
 use controller::{Command, Controller, Sample};
 
 /// Everything that can go wrong at the seam.
@@ -38,6 +40,24 @@ pub enum HwError {
         backend: String,
         /// What happened.
         message: String,
+    },
+    /// A log could not be written or read.
+    #[error("log {path}: {message}")]
+    Log {
+        /// The file.
+        path: String,
+        /// What happened.
+        message: String,
+    },
+    /// A log is cut short or damaged; `prefix` holds what could be read.
+    #[error("log {path} is truncated or damaged: {message}")]
+    TruncatedLog {
+        /// The file.
+        path: String,
+        /// What happened and how much was readable.
+        message: String,
+        /// The readable prefix.
+        prefix: Box<log::RunLog>,
     },
     /// A controller produced a non-finite command.
     #[error(

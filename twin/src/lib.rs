@@ -33,6 +33,7 @@ pub mod excitation;
 pub mod experiment;
 pub mod fe;
 pub mod identify;
+pub mod loop_analysis;
 pub mod modal;
 pub mod report;
 pub mod signal_chain;

@@ -1,0 +1,584 @@
+//! MCAP run logs: one schema for twin and rig runs, JSON messages with `jsonschema` schemas
+//! (Foxglove plots them directly), chunked and zstd-compressed.
+//!
+//! Channels: `/daq/sample`, `/daq/command`, `/controller/state`, `/twin/shape` (twin runs),
+//! `/run/meta` (one message at t = 0). `log_time` is the sample time in ns. A metadata record
+//! named `beamtwin` holds the full rig and controller configs, versions and seed.
+//!
+//! Reading is split into an I/O-free core ([`decode_log`], bytes in, typed records out) and a
+//! file adapter ([`read_log`]). A file cut short (crash, full disk) decodes up to the last
+//! complete chunk: the error carries that readable prefix.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::HwError;
+
+/// Topic names.
+pub mod topic {
+    /// Sampled inputs.
+    pub const SAMPLE: &str = "/daq/sample";
+    /// Actuator commands.
+    pub const COMMAND: &str = "/daq/command";
+    /// Law internals.
+    pub const CONTROLLER: &str = "/controller/state";
+    /// Beam shape (twin runs).
+    pub const SHAPE: &str = "/twin/shape";
+    /// Run description.
+    pub const META: &str = "/run/meta";
+}
+
+/// One `/daq/sample` message.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DaqSample {
+    /// Sample time.
+    pub t_s: f64,
+    /// Accelerometer channel (A/D volts).
+    pub accel_v: f64,
+    /// PZT-sensor channel (A/D volts).
+    pub pzt_sensor_v: f64,
+    /// True tip acceleration (twin only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip_accel_mps2: Option<f64>,
+    /// True tip deflection (twin only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tip_deflection_m: Option<f64>,
+}
+
+/// One `/daq/command` message.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DaqCommand {
+    /// Time the command was written.
+    pub t_s: f64,
+    /// What the law asked the D/A for.
+    pub dac_v: f64,
+    /// Amplifier output reaching the PZT actuator, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub amp_v: Option<f64>,
+    /// Signal-generator voltage added at the amplifier input, when known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator_v: Option<f64>,
+}
+
+/// One `/controller/state` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerState {
+    /// Time.
+    pub t_s: f64,
+    /// Law name.
+    pub law: String,
+    /// Delayed, filtered acceleration a_c.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filtered_v: Option<f64>,
+    /// Sliding variable s_a.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sliding_v: Option<f64>,
+    /// PPF filter outputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ppf_v: Option<[f64; 2]>,
+}
+
+/// One segment's pose in the bending plane.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Centre x.
+    pub x_m: f64,
+    /// Centre z (deflection).
+    pub z_m: f64,
+    /// Absolute rotation about the bending axis.
+    pub angle_rad: f64,
+}
+
+/// One `/twin/shape` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TwinShape {
+    /// Time.
+    pub t_s: f64,
+    /// Segment length.
+    pub segment_length_m: f64,
+    /// Actuator voltage at this time.
+    pub actuator_v: f64,
+    /// Segment poses, clamp to tip.
+    pub poses: Vec<Pose>,
+}
+
+/// The `/run/meta` message and the `beamtwin` metadata record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunMeta {
+    /// beamtwin version.
+    pub beamtwin_version: String,
+    /// `twin`, `udp://…`, `comedi://…`, `import:…`.
+    pub backend: String,
+    /// Law name.
+    pub law: String,
+    /// Excitation label.
+    pub excitation: String,
+    /// Sample period.
+    pub sample_period_s: f64,
+    /// Noise / generator seed.
+    pub seed: u64,
+    /// Full rig config (TOML).
+    pub rig_toml: String,
+    /// Full controller config (TOML), empty for open loop.
+    pub controller_toml: String,
+}
+
+fn schema(title: &str, props: &[(&str, &str)], required: &[&str]) -> String {
+    let p: serde_json::Map<String, serde_json::Value> = props
+        .iter()
+        .map(|(k, t)| {
+            let v: serde_json::Value =
+                serde_json::from_str(t).unwrap_or(serde_json::Value::Null);
+            (k.to_string(), v)
+        })
+        .collect();
+    serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": title,
+        "type": "object",
+        "properties": p,
+        "required": required,
+    })
+    .to_string()
+}
+
+const NUM: &str = r#"{"type":"number"}"#;
+const STR: &str = r#"{"type":"string"}"#;
+
+/// The JSON schema of each channel, by topic.
+pub fn schemas() -> Vec<(&'static str, &'static str, String)> {
+    vec![
+        (
+            topic::SAMPLE,
+            "beamtwin.DaqSample",
+            schema(
+                "beamtwin.DaqSample",
+                &[
+                    ("t_s", NUM),
+                    ("accel_v", NUM),
+                    ("pzt_sensor_v", NUM),
+                    ("tip_accel_mps2", NUM),
+                    ("tip_deflection_m", NUM),
+                ],
+                &["t_s", "accel_v", "pzt_sensor_v"],
+            ),
+        ),
+        (
+            topic::COMMAND,
+            "beamtwin.DaqCommand",
+            schema(
+                "beamtwin.DaqCommand",
+                &[
+                    ("t_s", NUM),
+                    ("dac_v", NUM),
+                    ("amp_v", NUM),
+                    ("generator_v", NUM),
+                ],
+                &["t_s", "dac_v"],
+            ),
+        ),
+        (
+            topic::CONTROLLER,
+            "beamtwin.ControllerState",
+            schema(
+                "beamtwin.ControllerState",
+                &[
+                    ("t_s", NUM),
+                    ("law", STR),
+                    ("filtered_v", NUM),
+                    ("sliding_v", NUM),
+                    ("ppf_v", r#"{"type":"array","items":{"type":"number"}}"#),
+                ],
+                &["t_s", "law"],
+            ),
+        ),
+        (
+            topic::SHAPE,
+            "beamtwin.TwinShape",
+            schema(
+                "beamtwin.TwinShape",
+                &[
+                    ("t_s", NUM),
+                    ("segment_length_m", NUM),
+                    ("actuator_v", NUM),
+                    (
+                        "poses",
+                        r#"{"type":"array","items":{"type":"object","properties":{"x_m":{"type":"number"},"z_m":{"type":"number"},"angle_rad":{"type":"number"}}}}"#,
+                    ),
+                ],
+                &["t_s", "segment_length_m", "poses"],
+            ),
+        ),
+        (
+            topic::META,
+            "beamtwin.RunMeta",
+            schema(
+                "beamtwin.RunMeta",
+                &[
+                    ("beamtwin_version", STR),
+                    ("backend", STR),
+                    ("law", STR),
+                    ("excitation", STR),
+                    ("sample_period_s", NUM),
+                    ("seed", NUM),
+                    ("rig_toml", STR),
+                    ("controller_toml", STR),
+                ],
+                &["beamtwin_version", "backend", "law"],
+            ),
+        ),
+    ]
+}
+
+fn log_err(path: &Path, message: impl std::fmt::Display) -> HwError {
+    HwError::Log {
+        path: path.display().to_string(),
+        message: message.to_string(),
+    }
+}
+
+fn nanos(t_s: f64) -> u64 {
+    (t_s.max(0.0) * 1e9).round() as u64
+}
+
+/// Writes one run's MCAP log. Dropping an unfinished recorder finishes it, so a log is
+/// finalised on every exit path.
+pub struct Recorder {
+    path: PathBuf,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    channels: BTreeMap<&'static str, u16>,
+    sequence: u32,
+}
+
+impl Recorder {
+    /// Create `path`, register the channels, write the metadata and the `/run/meta` message.
+    pub fn create(path: &Path, meta: &RunMeta) -> Result<Self, HwError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| log_err(path, e))?;
+        }
+        let file = File::create(path).map_err(|e| log_err(path, e))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(256 * 1024))
+            .profile("")
+            .library(format!("beamtwin {}", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::new(file))
+            .map_err(|e| log_err(path, e))?;
+        let mut channels = BTreeMap::new();
+        for (topic, name, schema) in schemas() {
+            let sid = writer
+                .add_schema(name, "jsonschema", schema.as_bytes())
+                .map_err(|e| log_err(path, e))?;
+            let cid = writer
+                .add_channel(sid, topic, "json", &BTreeMap::new())
+                .map_err(|e| log_err(path, e))?;
+            channels.insert(topic, cid);
+        }
+        let mut md = BTreeMap::new();
+        let value = serde_json::to_value(meta).map_err(|e| log_err(path, e))?;
+        if let serde_json::Value::Object(m) = value {
+            for (k, v) in m {
+                let s = match v {
+                    serde_json::Value::String(s) => s,
+                    other => other.to_string(),
+                };
+                md.insert(k, s);
+            }
+        }
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "beamtwin".into(),
+                metadata: md,
+            })
+            .map_err(|e| log_err(path, e))?;
+        let mut rec = Recorder {
+            path: path.to_path_buf(),
+            writer: Some(writer),
+            channels,
+            sequence: 0,
+        };
+        rec.write(topic::META, 0.0, meta)?;
+        Ok(rec)
+    }
+
+    fn write<T: Serialize>(&mut self, topic: &'static str, t_s: f64, msg: &T) -> Result<(), HwError> {
+        let data = serde_json::to_vec(msg).map_err(|e| log_err(&self.path, e))?;
+        let channel_id = *self
+            .channels
+            .get(topic)
+            .ok_or_else(|| log_err(&self.path, format!("no channel {topic}")))?;
+        let w = self
+            .writer
+            .as_mut()
+            .ok_or_else(|| log_err(&self.path, "recorder already finished"))?;
+        self.sequence = self.sequence.wrapping_add(1);
+        let t = nanos(t_s);
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id,
+                sequence: self.sequence,
+                log_time: t,
+                publish_time: t,
+            },
+            &data,
+        )
+        .map_err(|e| log_err(&self.path, e))
+    }
+
+    /// Log one input sample.
+    pub fn sample(&mut self, m: &DaqSample) -> Result<(), HwError> {
+        self.write(topic::SAMPLE, m.t_s, m)
+    }
+    /// Log one command.
+    pub fn command(&mut self, m: &DaqCommand) -> Result<(), HwError> {
+        self.write(topic::COMMAND, m.t_s, m)
+    }
+    /// Log the law's internals.
+    pub fn controller_state(&mut self, m: &ControllerState) -> Result<(), HwError> {
+        self.write(topic::CONTROLLER, m.t_s, m)
+    }
+    /// Log the beam's shape.
+    pub fn shape(&mut self, m: &TwinShape) -> Result<(), HwError> {
+        self.write(topic::SHAPE, m.t_s, m)
+    }
+
+    /// Write the summary and close the file.
+    pub fn finish(mut self) -> Result<(), HwError> {
+        self.finish_inner()
+    }
+
+    fn finish_inner(&mut self) -> Result<(), HwError> {
+        if let Some(mut w) = self.writer.take() {
+            w.finish().map_err(|e| log_err(&self.path, e))?;
+            let mut inner = w.into_inner();
+            std::io::Write::flush(&mut inner).map_err(|e| log_err(&self.path, e))?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        let _ = self.finish_inner();
+    }
+}
+
+/// A run log loaded back into typed records.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RunLog {
+    /// The run description (from `/run/meta`).
+    pub meta: Option<RunMeta>,
+    /// Metadata records, by name.
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// `/daq/sample`, in time order.
+    pub samples: Vec<DaqSample>,
+    /// `/daq/command`.
+    pub commands: Vec<DaqCommand>,
+    /// `/controller/state`.
+    pub controller: Vec<ControllerState>,
+    /// `/twin/shape`.
+    pub shapes: Vec<TwinShape>,
+}
+
+impl RunLog {
+    /// Sample period from the meta, else from the samples' spacing.
+    pub fn sample_period_s(&self) -> Option<f64> {
+        if let Some(m) = &self.meta {
+            return Some(m.sample_period_s);
+        }
+        let n = self.samples.len();
+        (n >= 2).then(|| (self.samples[n - 1].t_s - self.samples[0].t_s) / (n - 1) as f64)
+    }
+
+    fn push(&mut self, topic: &str, data: &[u8]) -> Result<(), String> {
+        let bad = |e: serde_json::Error| format!("{topic}: {e}");
+        match topic {
+            topic::SAMPLE => self.samples.push(serde_json::from_slice(data).map_err(bad)?),
+            topic::COMMAND => self.commands.push(serde_json::from_slice(data).map_err(bad)?),
+            topic::CONTROLLER => self
+                .controller
+                .push(serde_json::from_slice(data).map_err(bad)?),
+            topic::SHAPE => self.shapes.push(serde_json::from_slice(data).map_err(bad)?),
+            topic::META => self.meta = Some(serde_json::from_slice(data).map_err(bad)?),
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// Why a log could not be decoded in full.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecodeFailure {
+    /// What went wrong.
+    pub message: String,
+    /// Whatever was readable before it.
+    pub prefix: RunLog,
+}
+
+/// Decode MCAP bytes (I/O-free). A file without a footer or with a damaged record gives a
+/// [`DecodeFailure`] holding everything readable before the damage.
+pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
+    use mcap::read::{ChunkReader, LinearReader, Options};
+    use mcap::records::Record;
+    let mut log = RunLog::default();
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let fail = |log: &RunLog, message: String| {
+        Box::new(DecodeFailure {
+            message,
+            prefix: log.clone(),
+        })
+    };
+    let reader = LinearReader::new_with_options(bytes, Options::IgnoreEndMagic.into())
+        .map_err(|e| fail(&log, format!("not an MCAP file: {e}")))?;
+    let mut saw_footer = false;
+    let handle = |rec: Record<'_>,
+                      log: &mut RunLog,
+                      topics: &mut BTreeMap<u16, String>|
+     -> Result<(), String> {
+        match rec {
+            Record::Channel(c) => {
+                topics.insert(c.id, c.topic.clone());
+            }
+            Record::Message { header, data } => {
+                let t = topics
+                    .get(&header.channel_id)
+                    .ok_or_else(|| format!("message on unknown channel {}", header.channel_id))?;
+                log.push(t, &data)?;
+            }
+            Record::Metadata(m) => {
+                log.metadata.insert(m.name.clone(), m.metadata.clone());
+            }
+            _ => {}
+        }
+        Ok(())
+    };
+    for rec in reader {
+        let rec = rec.map_err(|e| fail(&log, format!("damaged or truncated: {e}")))?;
+        match rec {
+            Record::Chunk { header, data } => {
+                let inner = ChunkReader::new(header, &data)
+                    .map_err(|e| fail(&log, format!("bad chunk: {e}")))?;
+                for r in inner {
+                    let r = r.map_err(|e| fail(&log, format!("bad chunk record: {e}")))?;
+                    handle(r, &mut log, &mut topics).map_err(|m| fail(&log, m))?;
+                }
+            }
+            Record::Footer(_) => saw_footer = true,
+            other => handle(other, &mut log, &mut topics).map_err(|m| fail(&log, m))?,
+        }
+    }
+    if !saw_footer {
+        return Err(fail(&log, "truncated: the file ends before its footer".into()));
+    }
+    Ok(log)
+}
+
+/// Read a log file. A truncated or damaged file gives [`HwError::TruncatedLog`] with the
+/// readable prefix.
+pub fn read_log(path: &Path) -> Result<RunLog, HwError> {
+    let bytes = std::fs::read(path).map_err(|e| log_err(path, e))?;
+    decode_log(&bytes).map_err(|f| {
+        let last = f.prefix.samples.last().map_or(0.0, |s| s.t_s);
+        HwError::TruncatedLog {
+            path: path.display().to_string(),
+            message: format!(
+                "{}; {} samples readable (up to t = {last:.3} s)",
+                f.message,
+                f.prefix.samples.len()
+            ),
+            prefix: Box::new(f.prefix),
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meta() -> RunMeta {
+        RunMeta {
+            beamtwin_version: "test".into(),
+            backend: "twin".into(),
+            law: "apf".into(),
+            excitation: "tap:0.01".into(),
+            sample_period_s: 0.002,
+            seed: 3,
+            rig_toml: "[beam]\nlength_m = 0.62\n".into(),
+            controller_toml: "law = \"apf\"\n".into(),
+        }
+    }
+
+    fn write_run(path: &Path, n: usize) {
+        let mut r = Recorder::create(path, &meta()).unwrap();
+        for k in 0..n {
+            let t = k as f64 * 0.002;
+            r.sample(&DaqSample {
+                t_s: t,
+                accel_v: (t * 10.0).sin(),
+                pzt_sensor_v: 0.5,
+                tip_accel_mps2: Some(1.0),
+                tip_deflection_m: None,
+            })
+            .unwrap();
+            r.command(&DaqCommand {
+                t_s: t,
+                dac_v: -0.1 * k as f64,
+                amp_v: Some(1.0),
+                generator_v: None,
+            })
+            .unwrap();
+        }
+        r.finish().unwrap();
+    }
+
+    #[test]
+    fn a_written_log_reads_back_with_its_samples_commands_and_configs() {
+        let dir = std::env::temp_dir().join(format!("hwlog-{}", std::process::id()));
+        let path = dir.join("run.mcap");
+        write_run(&path, 5000);
+        let log = read_log(&path).unwrap();
+        assert_eq!(log.samples.len(), 5000);
+        assert_eq!(log.commands.len(), 5000);
+        assert_eq!(log.meta.as_ref().unwrap(), &meta());
+        assert_eq!(log.metadata["beamtwin"]["law"], "apf");
+        assert_eq!(log.metadata["beamtwin"]["seed"], "3");
+        assert!((log.samples[1234].accel_v - (1234.0f64 * 0.002 * 10.0).sin()).abs() < 1e-12);
+        assert_eq!(log.commands[10].dac_v, -1.0);
+        assert_eq!(log.sample_period_s(), Some(0.002));
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn a_truncated_log_gives_a_clear_error_and_its_readable_prefix() {
+        let dir = std::env::temp_dir().join(format!("hwlog-trunc-{}", std::process::id()));
+        let path = dir.join("run.mcap");
+        // Large enough for several 256 KiB chunks.
+        write_run(&path, 60_000);
+        let bytes = std::fs::read(&path).unwrap();
+        let cut = dir.join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        match read_log(&cut) {
+            Err(HwError::TruncatedLog {
+                message, prefix, ..
+            }) => {
+                assert!(message.contains("samples readable"), "{message}");
+                assert!(!prefix.samples.is_empty(), "some chunks are complete");
+                assert!(prefix.samples.len() < 60_000);
+                assert!(prefix.meta.is_some());
+                // The prefix is a true prefix: contiguous from t = 0.
+                for (k, s) in prefix.samples.iter().enumerate() {
+                    assert!((s.t_s - k as f64 * 0.002).abs() < 1e-9);
+                }
+            }
+            other => panic!("expected TruncatedLog, got {other:?}"),
+        }
+        let junk = dir.join("junk.mcap");
+        std::fs::write(&junk, b"not an mcap file at all").unwrap();
+        assert!(read_log(&junk).is_err());
+        std::fs::remove_dir_all(dir).ok();
+    }
+}
