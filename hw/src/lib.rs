@@ -21,7 +21,7 @@
 //! }
 //!
 //! let mut b = Counter { t: 0.0, last: 1.0 };
-//! let stats = run_ticks(&mut b, &mut OpenLoop, 10, |_, _, _| {}).unwrap();
+//! let stats = run_ticks(&mut b, &mut OpenLoop, 10, |_, _, _, _| {}).unwrap();
 //! assert_eq!(stats.ticks, 10);
 //! assert_eq!(b.last, 0.0);
 //! ```
@@ -90,13 +90,13 @@ pub struct LoopStats {
     pub ticks: u64,
 }
 
-/// Run the control loop for `ticks` ticks; `on_tick(backend, sample, command)` sees every
-/// exchange after the command is written (for logging). Whatever happens, the actuator is left at 0 V.
+/// Run the control loop for `ticks` ticks; `on_tick(backend, controller, sample, command)` sees
+/// every exchange after the command is written (for logging). Whatever happens, the actuator is left at 0 V.
 pub fn run_ticks<B: Backend + ?Sized, C: Controller + ?Sized>(
     backend: &mut B,
     controller: &mut C,
     ticks: u64,
-    mut on_tick: impl FnMut(&B, &Sample, &Command),
+    mut on_tick: impl FnMut(&B, &C, &Sample, &Command),
 ) -> Result<LoopStats, HwError> {
     let dt = backend.sample_period_s();
     let mut stats = LoopStats::default();
@@ -111,7 +111,7 @@ pub fn run_ticks<B: Backend + ?Sized, C: Controller + ?Sized>(
                 });
             }
             backend.write_command(&command)?;
-            on_tick(backend, &sample, &command);
+            on_tick(backend, controller, &sample, &command);
             backend.tick()?;
             stats.ticks += 1;
         }
@@ -190,10 +190,10 @@ mod tests {
     #[test]
     fn feedback_through_the_loop_speeds_up_the_decay() {
         let mut open = plant(None);
-        run_ticks(&mut open, &mut controller::OpenLoop, 100, |_, _, _| {}).unwrap();
+        run_ticks(&mut open, &mut controller::OpenLoop, 100, |_, _, _, _| {}).unwrap();
         let mut closed = plant(None);
         let mut seen = 0;
-        run_ticks(&mut closed, &mut Gain(4.0), 100, |_, _, c| {
+        run_ticks(&mut closed, &mut Gain(4.0), 100, |_, _, _, c| {
             seen += 1;
             assert!(c.dac_v <= 0.0);
         })
@@ -210,7 +210,7 @@ mod tests {
     #[test]
     fn a_backend_error_still_leaves_the_actuator_at_zero() {
         let mut p = plant(Some(5));
-        let err = run_ticks(&mut p, &mut Gain(4.0), 100, |_, _, _| {}).unwrap_err();
+        let err = run_ticks(&mut p, &mut Gain(4.0), 100, |_, _, _, _| {}).unwrap_err();
         assert!(err.to_string().contains("cable pulled"));
         assert_eq!(p.u, 0.0);
     }
@@ -218,7 +218,7 @@ mod tests {
     #[test]
     fn a_nan_command_is_refused_and_the_actuator_zeroed() {
         let mut p = plant(None);
-        let err = run_ticks(&mut p, &mut Gain(f64::NAN), 10, |_, _, _| {}).unwrap_err();
+        let err = run_ticks(&mut p, &mut Gain(f64::NAN), 10, |_, _, _, _| {}).unwrap_err();
         assert!(matches!(err, HwError::NonFiniteCommand { .. }), "{err}");
         assert_eq!(p.u, 0.0);
     }

@@ -45,4 +45,10 @@ pub enum TwinError {
     /// Building the rapier model failed.
     #[error("cannot build the rapier chain: {0}")]
     Build(String),
+    /// The loop, a backend or a log failed.
+    #[error(transparent)]
+    Hw(#[from] hw::HwError),
+    /// A controller file or parameter is invalid.
+    #[error(transparent)]
+    Controller(#[from] controller::ControllerError),
 }

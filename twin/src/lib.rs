@@ -33,9 +33,12 @@ pub mod excitation;
 pub mod experiment;
 pub mod fe;
 pub mod identify;
+pub mod log_identify;
 pub mod loop_analysis;
+pub mod metrics;
 pub mod modal;
 pub mod report;
+pub mod run;
 pub mod signal_chain;
 pub mod tuning;
 

@@ -1,0 +1,185 @@
+//! Run metrics that compare control laws the way the paper's §4.3 does: how fast the
+//! vibration dies (settling time), what is left (residual), what it costs (voltage), and
+//! whether the command chatters.
+//!
+//! All metrics read the accelerometer channel (A/D volts) and the D/A command, so they apply
+//! unchanged to twin and rig logs.
+
+use serde::{Deserialize, Serialize};
+
+/// Summary of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Law name.
+    pub law: String,
+    /// Excitation label.
+    pub excitation: String,
+    /// Run length.
+    pub duration_s: f64,
+    /// Peak |accelerometer| over the first window (one window = `window_s`).
+    pub initial_amplitude_v: f64,
+    /// Time after which every window's peak stays below 5 % of the initial amplitude;
+    /// `None`: never within the run.
+    pub settling_time_s: Option<f64>,
+    /// Peak |accelerometer| over the window starting at 5 s (`None` if the run is shorter).
+    pub residual_after_5s_v: Option<f64>,
+    /// RMS of the accelerometer channel over the run.
+    pub rms_accel_v: f64,
+    /// RMS of the true tip acceleration (twin runs).
+    pub rms_tip_accel_mps2: Option<f64>,
+    /// Peak |D/A command|.
+    pub peak_dac_v: f64,
+    /// RMS D/A command.
+    pub rms_dac_v: f64,
+    /// Peak |actuator voltage| (when logged).
+    pub peak_amp_v: Option<f64>,
+    /// RMS actuator voltage (when logged).
+    pub rms_amp_v: Option<f64>,
+    /// RMS second difference of the D/A command over the run's second half, over 4× the D/A
+    /// full scale: 0 for a smooth command, ≈ 1 for full-scale bang-bang at the Nyquist rate.
+    /// A 16 Hz full-scale sine at 2 ms scores 0.015.
+    pub chattering_index: f64,
+    /// The last window's peak is below the initial amplitude and the accelerometer is not
+    /// pinned at full scale at the end.
+    pub stable: bool,
+}
+
+/// Inputs to [`summarise`].
+#[derive(Debug, Clone, Copy)]
+pub struct SummaryInputs<'a> {
+    /// Sample times.
+    pub t_s: &'a [f64],
+    /// Accelerometer channel.
+    pub accel_v: &'a [f64],
+    /// D/A commands, one per sample.
+    pub dac_v: &'a [f64],
+    /// Actuator voltages, if known.
+    pub amp_v: Option<&'a [f64]>,
+    /// True tip acceleration, if known.
+    pub tip_accel_mps2: Option<&'a [f64]>,
+    /// Envelope window (one mode-1 period is natural: 0.4 s).
+    pub window_s: f64,
+    /// D/A full scale (±).
+    pub dac_full_scale_v: f64,
+    /// A/D full scale (±), to detect a pinned channel.
+    pub adc_full_scale_v: f64,
+}
+
+fn rms(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+fn peak(x: &[f64]) -> f64 {
+    x.iter().fold(0.0, |m, v| m.max(v.abs()))
+}
+
+/// Chattering index of a command sequence (see [`RunSummary::chattering_index`]).
+pub fn chattering_index(dac_v: &[f64], full_scale_v: f64) -> f64 {
+    let half = &dac_v[dac_v.len() / 2..];
+    if half.len() < 3 || full_scale_v <= 0.0 {
+        return 0.0;
+    }
+    let d2: Vec<f64> = half.windows(3).map(|w| w[2] - 2.0 * w[1] + w[0]).collect();
+    rms(&d2) / (4.0 * full_scale_v)
+}
+
+/// Compute a run's summary.
+pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSummary {
+    let n = x.t_s.len().min(x.accel_v.len());
+    let dt = if n >= 2 {
+        (x.t_s[n - 1] - x.t_s[0]) / (n - 1) as f64
+    } else {
+        x.window_s
+    };
+    let w = ((x.window_s / dt).round() as usize).max(1);
+    let peaks: Vec<(f64, f64)> = x.accel_v[..n]
+        .chunks(w)
+        .zip(x.t_s.chunks(w))
+        .map(|(a, t)| (t[0], peak(a)))
+        .collect();
+    let initial = peaks.first().map_or(0.0, |p| p.1);
+    let threshold = 0.05 * initial;
+    // The first window after which no window exceeds the threshold.
+    let settling = match peaks.iter().rposition(|p| p.1 >= threshold) {
+        Some(i) if i + 1 < peaks.len() => Some(peaks[i + 1].0 - x.t_s[0]),
+        Some(_) => None,
+        None => Some(0.0),
+    };
+    let residual = x
+        .t_s
+        .iter()
+        .position(|t| *t >= x.t_s[0] + 5.0)
+        .filter(|i| i + w <= n)
+        .map(|i| peak(&x.accel_v[i..i + w]));
+    let last = peaks.last().map_or(0.0, |p| p.1);
+    let pinned = last >= 0.99 * x.adc_full_scale_v;
+    let duration = if n > 0 { x.t_s[n - 1] - x.t_s[0] + dt } else { 0.0 };
+    RunSummary {
+        law: law.to_string(),
+        excitation: excitation.to_string(),
+        duration_s: duration,
+        initial_amplitude_v: initial,
+        settling_time_s: settling,
+        residual_after_5s_v: residual,
+        rms_accel_v: rms(&x.accel_v[..n]),
+        rms_tip_accel_mps2: x.tip_accel_mps2.map(rms),
+        peak_dac_v: peak(x.dac_v),
+        rms_dac_v: rms(x.dac_v),
+        peak_amp_v: x.amp_v.map(peak),
+        rms_amp_v: x.amp_v.map(rms),
+        chattering_index: chattering_index(x.dac_v, x.dac_full_scale_v),
+        stable: !pinned && (peaks.len() < 2 || last < initial),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settling_time_of_an_exponential_decay_is_its_5_percent_time() {
+        // y = e^{−t/τ} sin(2π·2.5 t): the envelope reaches 5 % at τ·ln 20.
+        let dt = 0.002;
+        let tau = 1.5;
+        let t: Vec<f64> = (0..10_000).map(|k| k as f64 * dt).collect();
+        let y: Vec<f64> = t
+            .iter()
+            .map(|t| (-t / tau).exp() * (2.0 * std::f64::consts::PI * 2.5 * t).sin())
+            .collect();
+        let zeros = vec![0.0; t.len()];
+        let s = summarise(
+            "x",
+            "tap",
+            &SummaryInputs {
+                t_s: &t,
+                accel_v: &y,
+                dac_v: &zeros,
+                amp_v: None,
+                tip_accel_mps2: None,
+                window_s: 0.4,
+                dac_full_scale_v: 5.0,
+                adc_full_scale_v: 10.0,
+            },
+        );
+        let want = tau * 20f64.ln();
+        let got = s.settling_time_s.unwrap();
+        assert!((got - want).abs() <= 0.4 + 1e-9, "{got} vs {want}");
+        assert!(s.stable);
+        assert!(s.residual_after_5s_v.unwrap() < 0.04);
+        assert_eq!(s.chattering_index, 0.0);
+    }
+
+    #[test]
+    fn bang_bang_command_scores_near_one_and_a_smooth_sine_near_zero() {
+        let bang: Vec<f64> = (0..1000).map(|k| if k % 2 == 0 { 5.0 } else { -5.0 }).collect();
+        assert!((chattering_index(&bang, 5.0) - 1.0).abs() < 1e-9);
+        let sine: Vec<f64> = (0..1000)
+            .map(|k| 5.0 * (2.0 * std::f64::consts::PI * 16.0 * k as f64 * 0.002).sin())
+            .collect();
+        let c = chattering_index(&sine, 5.0);
+        assert!(c < 0.02, "{c}");
+    }
+}
