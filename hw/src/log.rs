@@ -131,8 +131,7 @@ fn schema(title: &str, props: &[(&str, &str)], required: &[&str]) -> String {
     let p: serde_json::Map<String, serde_json::Value> = props
         .iter()
         .map(|(k, t)| {
-            let v: serde_json::Value =
-                serde_json::from_str(t).unwrap_or(serde_json::Value::Null);
+            let v: serde_json::Value = serde_json::from_str(t).unwrap_or(serde_json::Value::Null);
             (k.to_string(), v)
         })
         .collect();
@@ -305,7 +304,12 @@ impl Recorder {
         Ok(rec)
     }
 
-    fn write<T: Serialize>(&mut self, topic: &'static str, t_s: f64, msg: &T) -> Result<(), HwError> {
+    fn write<T: Serialize>(
+        &mut self,
+        topic: &'static str,
+        t_s: f64,
+        msg: &T,
+    ) -> Result<(), HwError> {
         let data = serde_json::to_vec(msg).map_err(|e| log_err(&self.path, e))?;
         let channel_id = *self
             .channels
@@ -397,8 +401,12 @@ impl RunLog {
     fn push(&mut self, topic: &str, data: &[u8]) -> Result<(), String> {
         let bad = |e: serde_json::Error| format!("{topic}: {e}");
         match topic {
-            topic::SAMPLE => self.samples.push(serde_json::from_slice(data).map_err(bad)?),
-            topic::COMMAND => self.commands.push(serde_json::from_slice(data).map_err(bad)?),
+            topic::SAMPLE => self
+                .samples
+                .push(serde_json::from_slice(data).map_err(bad)?),
+            topic::COMMAND => self
+                .commands
+                .push(serde_json::from_slice(data).map_err(bad)?),
             topic::CONTROLLER => self
                 .controller
                 .push(serde_json::from_slice(data).map_err(bad)?),
@@ -436,8 +444,8 @@ pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
         .map_err(|e| fail(&log, format!("not an MCAP file: {e}")))?;
     let mut saw_footer = false;
     let handle = |rec: Record<'_>,
-                      log: &mut RunLog,
-                      topics: &mut BTreeMap<u16, String>|
+                  log: &mut RunLog,
+                  topics: &mut BTreeMap<u16, String>|
      -> Result<(), String> {
         match rec {
             Record::Channel(c) => {
@@ -472,7 +480,10 @@ pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
         }
     }
     if !saw_footer {
-        return Err(fail(&log, "truncated: the file ends before its footer".into()));
+        return Err(fail(
+            &log,
+            "truncated: the file ends before its footer".into(),
+        ));
     }
     Ok(log)
 }

@@ -140,7 +140,10 @@ impl Excitation {
         let arg = |i: usize, default: f64| nums.get(i).copied().unwrap_or(default);
         let max_args = |n: usize| {
             if nums.len() > n {
-                Err(spec_err(spec, format!("`{kind}` takes at most {n} numbers")))
+                Err(spec_err(
+                    spec,
+                    format!("`{kind}` takes at most {n} numbers"),
+                ))
             } else {
                 Ok(())
             }
@@ -281,7 +284,11 @@ impl ExcitationSource {
                 amplitude_v,
                 ramp_s,
             } => {
-                let ramp = if ramp_s > 0.0 { (t_s / ramp_s).min(1.0) } else { 1.0 };
+                let ramp = if ramp_s > 0.0 {
+                    (t_s / ramp_s).min(1.0)
+                } else {
+                    1.0
+                };
                 ramp * amplitude_v * (tau * frequency_hz * t_s).sin()
             }
             Excitation::Chirp {

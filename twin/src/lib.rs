@@ -23,11 +23,13 @@
 //! [`fe`] (references), [`modal`] (step-map eigen-analysis), [`tuning`], [`identify`] and
 //! [`experiment`] (free decay), [`report`] (`beamtwin modes`), [`bench`].
 
+pub mod analysis_report;
 pub mod analytic;
 pub mod backend;
 pub mod bench;
 pub mod chain;
 pub mod config;
+pub mod demo;
 pub mod error;
 pub mod excitation;
 pub mod experiment;
@@ -37,6 +39,8 @@ pub mod log_identify;
 pub mod loop_analysis;
 pub mod metrics;
 pub mod modal;
+pub mod plots;
+pub mod presets;
 pub mod report;
 pub mod run;
 pub mod signal_chain;
@@ -50,8 +54,8 @@ pub mod prelude {
     pub use crate::config::BeamConfig;
     pub use crate::error::TwinError;
     pub use crate::excitation::Excitation;
-    pub use crate::signal_chain::SignalChain;
     pub use crate::fe::{FeBeam, FeOptions};
     pub use crate::modal::{twin_modes, TwinMode};
+    pub use crate::signal_chain::SignalChain;
     pub use crate::tuning::{tune, TuningParams};
 }

@@ -8,7 +8,7 @@
 //! Eqs. 47–48 parametrise. (ωᵢ, σᵢ) are refined on the accelerometer channel by variable
 //! projection (coordinate-wise golden-section search, the linear coefficients solved by least
 //! squares at each trial); the PZT channel is then fitted with the same (ωᵢ, σᵢ). The lag
-//! φᵢ = phase(accelerometer) − phase(PZT), wrapped to (−180°, 180°].
+//! φᵢ = phase(accelerometer) − phase(PZT), as a lag in (−360°, 0°].
 //!
 //! A tap or release log (free decay) gives f, ζ and φ for every mode in it; a persistent-sine
 //! log (`sine:F`) gives f = F and φ at F over its last 3 s. Several logs combine: a mode's
@@ -83,10 +83,7 @@ fn ls_fit(t: &[f64], y: &[f64], comps: &[(f64, f64)]) -> (Vec<f64>, f64) {
     let yv = DVector::from_column_slice(y);
     let xtx = x.transpose() * &x;
     let xty = x.transpose() * &yv;
-    let coef = xtx
-        .lu()
-        .solve(&xty)
-        .unwrap_or_else(|| DVector::zeros(m));
+    let coef = xtx.lu().solve(&xty).unwrap_or_else(|| DVector::zeros(m));
     let r = &yv - &x * &coef;
     (coef.iter().copied().collect(), r.norm_squared())
 }
@@ -140,12 +137,14 @@ fn refine(t: &[f64], y: &[f64], comps: &mut [(f64, f64)], free_sigma: &[bool]) {
     }
 }
 
+/// A phase difference as a lag in (−360°, 0°], the paper's convention (φ₂ = −170.2°, not
+/// +189.8°; a mode-2 lag past −180° stays a lag).
 fn wrap_deg(d: f64) -> f64 {
-    let w = (d + 180.0).rem_euclid(360.0) - 180.0;
-    if w <= -180.0 {
-        w + 360.0
+    let w = d.rem_euclid(360.0);
+    if w == 0.0 {
+        0.0
     } else {
-        w
+        w - 360.0
     }
 }
 
@@ -199,7 +198,10 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<Vec<ModeIdentificatio
         } else {
             // Free decay: skip the tap and any clipping, then 0.5 s for the higher modes.
             let peak = acc.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let last_clip = acc.iter().rposition(|v| v.abs() >= 0.98 * peak).unwrap_or(0);
+            let last_clip = acc
+                .iter()
+                .rposition(|v| v.abs() >= 0.98 * peak)
+                .unwrap_or(0);
             let start = last_clip + (0.5 / dt) as usize;
             let end = n.min(start + (30.0 / dt) as usize);
             if end <= start + (1.0 / dt) as usize {
@@ -339,8 +341,16 @@ mod tests {
         assert!((m2.frequency_hz - f2).abs() < 1e-3, "{}", m2.frequency_hz);
         assert!((m1.damping_ratio.unwrap() / z1 - 1.0).abs() < 0.02);
         assert!((m2.damping_ratio.unwrap() / z2 - 1.0).abs() < 0.02);
-        assert!((m1.phase_lag_deg + 53.28).abs() < 0.1, "{}", m1.phase_lag_deg);
-        assert!((m2.phase_lag_deg + 170.2).abs() < 0.1, "{}", m2.phase_lag_deg);
+        assert!(
+            (m1.phase_lag_deg + 53.28).abs() < 0.1,
+            "{}",
+            m1.phase_lag_deg
+        );
+        assert!(
+            (m2.phase_lag_deg + 170.2).abs() < 0.1,
+            "{}",
+            m2.phase_lag_deg
+        );
         // Eqs. 49–51 with the paper's numbers.
         assert!((m1.phase_time_ms + 59.2).abs() < 0.1);
         assert!((m2.phase_time_ms + 28.81).abs() < 0.1);

@@ -8,7 +8,9 @@
 //! around it gives the closed-loop eigenvalues: the twin's small-signal behaviour exactly, with
 //! saturation, dead zone, quantisation and noise left out.
 
-use controller::analysis::{close_loop, discrete_modes, spectral_radius, DiscreteMode, Plant, Siso};
+use controller::analysis::{
+    close_loop, discrete_modes, spectral_radius, DiscreteMode, Plant, Siso,
+};
 use controller::{Controller, DelayLine, HighPass1};
 use nalgebra::{DMatrix, DVector, RowDVector};
 

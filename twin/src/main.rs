@@ -47,6 +47,81 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// The paper's experiment set on the default rig: modal table, identification, all
+    /// controllers from the same tap; MCAP logs, PNG plots and a comparison table under --out.
+    #[command(after_help = "Example:\n  beamtwin demo\n  beamtwin demo --out /tmp/demo --json")]
+    Demo {
+        /// Rig config (TOML); default: the embedded rig.
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Print the report as JSON instead of tables.
+        #[arg(long)]
+        json: bool,
+    },
+    /// One closed-loop run on the twin, logged to MCAP, with a summary.
+    #[command(
+        after_help = "Examples:\n  beamtwin simulate --controller assets/controllers/vsc_saturated.toml --excite tap --duration 10 -o run.mcap\n  beamtwin simulate --controller none --excite sine:16.41 --duration 8 -o sine.mcap --json\n\n--controller takes a file, `none`, or a shipped preset name (apf, apf_no_delay,\nvsc_switching, vsc_saturated, apf_vsc, ppf).\n--excite: tap[:N_S] | release[:M] | sine:HZ[:V] | chirp[:F0:F1[:V]] | random[:V_RMS] | none"
+    )]
+    Simulate {
+        /// Rig config (TOML); default: the embedded rig.
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// Controller file, `none`, or a preset name.
+        #[arg(long, default_value = "none")]
+        controller: String,
+        /// Excitation.
+        #[arg(long, default_value = "tap")]
+        excite: String,
+        /// Run length (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// MCAP log to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Override the sensor-noise seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Rate of the /twin/shape channel (Hz; 0 = none).
+        #[arg(long, default_value_t = 50.0)]
+        shape_rate_hz: f64,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Identify f, ζ, the PZT→accelerometer phase lags (Eqs. 47–48) and Δt (Eqs. 49–51) from logs.
+    #[command(
+        after_help = "Example (the paper's two identification experiments):\n  beamtwin simulate --excite tap:0.004 --duration 20 -o tap.mcap\n  beamtwin simulate --excite sine:16.41 --duration 8 -o sine.mcap\n  beamtwin identify tap.mcap sine.mcap"
+    )]
+    Identify {
+        /// One or more MCAP logs.
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// Frequency separating mode 1's band from mode 2's.
+        #[arg(long, default_value_t = 6.4)]
+        split_hz: f64,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Linear analysis of a law on the twin: closed-loop modes, the stable APF gain range,
+    /// and the Hurwitz check of Eq. 20.
+    #[command(
+        after_help = "Example:\n  beamtwin analyse --controller apf\n  beamtwin analyse --controller assets/controllers/vsc_saturated.toml --json"
+    )]
+    Analyse {
+        /// Rig config (TOML); default: the embedded rig.
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// Controller file or preset name.
+        #[arg(long, default_value = "apf")]
+        controller: String,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
     #[command(after_help = "Example:\n  beamtwin bench --json")]
     Bench {
@@ -81,8 +156,135 @@ fn load(beam: &Option<PathBuf>, segments: Option<usize>) -> Result<BeamConfig> {
     Ok(cfg)
 }
 
+/// A controller argument: `none`, a file, or a shipped preset name.
+fn controller_arg(arg: &str) -> Result<Option<twin::run::ControllerSpec>> {
+    if arg == "none" {
+        return Ok(None);
+    }
+    let path = std::path::Path::new(arg);
+    let text = if path.exists() {
+        std::fs::read_to_string(path).with_context(|| format!("reading {arg}"))?
+    } else if let Some(t) = twin::presets::controller(arg) {
+        t.to_string()
+    } else {
+        let names: Vec<&str> = twin::presets::CONTROLLERS.iter().map(|(n, _)| *n).collect();
+        anyhow::bail!(
+            "--controller `{arg}`: no such file, and not a preset ({})",
+            names.join(", ")
+        );
+    };
+    Ok(Some(
+        twin::run::ControllerSpec::from_toml(&text).with_context(|| format!("controller {arg}"))?,
+    ))
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Demo { beam, out, json } => {
+            let cfg = load(&beam, None)?;
+            let report = twin::report::ModesReport::compute(&cfg)?;
+            if !json {
+                println!("== Modes (beamtwin modes)\n{}", report.table());
+            }
+            let t0 = std::time::Instant::now();
+            let demo = twin::demo::run_demo(&cfg, &out, |i, n, what| {
+                eprintln!("[{i}/{n}] {what} ({:.1} s)", t0.elapsed().as_secs_f64());
+            })?;
+            let summary_path = out.join("summary.json");
+            std::fs::write(&summary_path, serde_json::to_string_pretty(&demo)?)
+                .with_context(|| format!("writing {}", summary_path.display()))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&demo)?);
+            } else {
+                println!(
+                    "== Identification from the twin's logs (paper: f = 2.50 / 16.41 Hz, zeta1 = 0.0052,\n   phi1 = -53.28 deg, phi2 = -170.2 deg, dt1 = -59.2 ms, dt2 = -28.8 ms, Eq. 51: -27.36 deg)\n{}",
+                    twin::demo::identification_table(&demo.identification)
+                );
+                println!(
+                    "== Control runs, same tap ({} N s), {} s each\n{}",
+                    twin::demo::CONTROL_TAP_N_S,
+                    twin::demo::CONTROL_DURATION_S,
+                    twin::demo::table(&demo.runs)
+                );
+                println!(
+                    "wrote {} files under {} (logs in runs/, plots in plots/, summary.json) in {:.1} s",
+                    demo.files.len() + 1,
+                    out.display(),
+                    t0.elapsed().as_secs_f64()
+                );
+            }
+        }
+        Command::Simulate {
+            beam,
+            controller,
+            excite,
+            duration,
+            output,
+            seed,
+            shape_rate_hz,
+            json,
+        } => {
+            let mut cfg = load(&beam, None)?;
+            if let Some(s) = seed {
+                cfg.signal_chain.seed = s;
+            }
+            let spec = twin::run::RunSpec {
+                controller: controller_arg(&controller)?,
+                excitation: twin::excitation::Excitation::parse(&excite, &cfg.excitation)?,
+                duration_s: duration,
+                shape_rate_hz,
+                log_path: Some(output.clone()),
+            };
+            if !(shape_rate_hz.is_finite() && shape_rate_hz >= 0.0) {
+                anyhow::bail!("--shape-rate-hz must be >= 0, got {shape_rate_hz}");
+            }
+            let params = twin::run::tuned_params(&cfg)?;
+            let r = twin::run::simulate(&cfg, &params, &spec)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r.summary)?);
+            } else {
+                print!("{}", twin::demo::table(std::slice::from_ref(&r.summary)));
+                println!("log: {}", output.display());
+            }
+        }
+        Command::Identify {
+            logs,
+            split_hz,
+            json,
+        } => {
+            if !(split_hz.is_finite() && split_hz > 0.0) {
+                anyhow::bail!("--split-hz must be > 0, got {split_hz}");
+            }
+            let mut all = Vec::new();
+            for p in &logs {
+                let log = hw::log::read_log(p)?;
+                all.extend(
+                    twin::log_identify::identify_log(&log, split_hz)
+                        .with_context(|| format!("identifying {}", p.display()))?,
+                );
+            }
+            let id = twin::log_identify::combine(all);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&id)?);
+            } else {
+                print!("{}", twin::demo::identification_table(&id));
+            }
+        }
+        Command::Analyse {
+            beam,
+            controller,
+            json,
+        } => {
+            let cfg = load(&beam, None)?;
+            let spec = controller_arg(&controller)?
+                .ok_or_else(|| anyhow::anyhow!("--controller none has nothing to analyse"))?;
+            let a = twin::analysis_report::analyse(&cfg, &spec.config)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&a)?);
+            } else {
+                print!("{}", a.table());
+            }
+        }
         Command::Modes {
             beam,
             segments,

@@ -116,7 +116,11 @@ pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSumma
         .map(|i| peak(&x.accel_v[i..i + w]));
     let last = peaks.last().map_or(0.0, |p| p.1);
     let pinned = last >= 0.99 * x.adc_full_scale_v;
-    let duration = if n > 0 { x.t_s[n - 1] - x.t_s[0] + dt } else { 0.0 };
+    let duration = if n > 0 {
+        x.t_s[n - 1] - x.t_s[0] + dt
+    } else {
+        0.0
+    };
     RunSummary {
         law: law.to_string(),
         excitation: excitation.to_string(),
@@ -174,7 +178,9 @@ mod tests {
 
     #[test]
     fn bang_bang_command_scores_near_one_and_a_smooth_sine_near_zero() {
-        let bang: Vec<f64> = (0..1000).map(|k| if k % 2 == 0 { 5.0 } else { -5.0 }).collect();
+        let bang: Vec<f64> = (0..1000)
+            .map(|k| if k % 2 == 0 { 5.0 } else { -5.0 })
+            .collect();
         assert!((chattering_index(&bang, 5.0) - 1.0).abs() < 1e-9);
         let sine: Vec<f64> = (0..1000)
             .map(|k| 5.0 * (2.0 * std::f64::consts::PI * 16.0 * k as f64 * 0.002).sin())

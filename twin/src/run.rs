@@ -204,3 +204,13 @@ pub fn simulate(
     );
     Ok(RunResult { summary, trace })
 }
+
+/// The joint parameters a run uses: the config's stored `[twin.tuning]`, or tuned now.
+pub fn tuned_params(cfg: &BeamConfig) -> Result<JointParams, TwinError> {
+    let tuning = match &cfg.twin.tuning {
+        Some(t) => t.clone(),
+        None => crate::tuning::tune(cfg)?.params,
+    };
+    let layout = crate::chain::ChainLayout::new(cfg, cfg.twin.segments);
+    JointParams::tuned(&layout, &tuning, cfg.beam.length_m)
+}
