@@ -165,13 +165,13 @@ impl LoopModes {
 
 /// Close `law` around `plant` and read the modes.
 pub fn closed_loop(plant: &Plant, law: &dyn Controller, dt_s: f64) -> Result<LoopModes, TwinError> {
-    let k = law
-        .linear_model()
-        .ok_or_else(|| numerical(format!(
+    let k = law.linear_model().ok_or_else(|| {
+        numerical(format!(
             "law `{}` switches with sgn(·), which has no small-signal model; analyse its \
              saturated variant (law = \"vsc_saturated\") instead",
             law.name()
-        )))?;
+        ))
+    })?;
     let a = close_loop(plant, &k).map_err(|e| numerical(e.to_string()))?;
     Ok(LoopModes {
         modes: discrete_modes(&a, dt_s),
