@@ -1,0 +1,208 @@
+//! `beamtwin simulate`, `identify`, `analyse` and `demo` end to end, and their errors.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use beamtwin_tests::beamtwin;
+use serde_json::Value;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("beamtwin-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn simulate_writes_a_self_describing_log_that_reads_back_sample_for_sample() -> Result<()> {
+    let d = tmp("sim");
+    let log = d.join("run.mcap");
+    let out = beamtwin(&[
+        "simulate",
+        "--controller",
+        "vsc_saturated",
+        "--excite",
+        "tap",
+        "--duration",
+        "3",
+        "-o",
+        log.to_str().unwrap(),
+        "--json",
+    ])?;
+    assert!(out.status.success(), "{}", stderr(&out));
+    let summary: Value = serde_json::from_slice(&out.stdout)?;
+    assert_eq!(summary["law"], "vsc-saturated");
+    assert!(summary["peak_amp_v"].as_f64().unwrap() <= 260.0);
+    assert!(summary["peak_amp_v"].as_f64().unwrap() > 50.0);
+    let run = hw::log::read_log(&log)?;
+    assert_eq!(run.samples.len(), 1500);
+    assert_eq!(run.commands.len(), 1500);
+    assert_eq!(run.controller.len(), 1500);
+    // 3 s at 50 Hz of shapes, 20 segments each.
+    assert_eq!(run.shapes.len(), 150);
+    assert_eq!(run.shapes[0].poses.len(), 20);
+    let meta = run.meta.as_ref().unwrap();
+    assert_eq!(meta.law, "vsc-saturated");
+    assert_eq!(meta.backend, "twin");
+    // The log holds the full configs: the rig parses back to the embedded rig.
+    let rig = twin::config::BeamConfig::from_toml_str(&meta.rig_toml)?;
+    assert_eq!(
+        rig.signal_chain,
+        twin::config::BeamConfig::qiu2009().signal_chain
+    );
+    assert!(meta.controller_toml.contains("vsc_saturated"));
+    assert_eq!(run.metadata["beamtwin"]["law"], "vsc-saturated");
+    // Sliding variable is logged for the sliding-mode law.
+    assert!(run
+        .controller
+        .iter()
+        .any(|c| c.sliding_v.unwrap_or(0.0) != 0.0));
+    // The actuator never exceeds the amplifier's limit.
+    assert!(run.commands.iter().all(|c| c.amp_v.unwrap().abs() <= 260.0));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn identify_reads_the_papers_lags_from_simulated_identification_runs() -> Result<()> {
+    let d = tmp("id");
+    let (tap, sine) = (d.join("tap.mcap"), d.join("sine.mcap"));
+    for (exc, dur, path) in [("tap:0.004", "20", &tap), ("sine:16.41", "8", &sine)] {
+        let o = beamtwin(&[
+            "simulate",
+            "--excite",
+            exc,
+            "--duration",
+            dur,
+            "-o",
+            path.to_str().unwrap(),
+        ])?;
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let o = beamtwin(&[
+        "identify",
+        tap.to_str().unwrap(),
+        sine.to_str().unwrap(),
+        "--json",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_slice(&o.stdout)?;
+    let modes = v["modes"].as_array().unwrap();
+    let phi = |i: usize| modes[i]["phase_lag_deg"].as_f64().unwrap();
+    assert!((phi(0) + 53.28).abs() < 1.0, "{}", phi(0));
+    assert!((phi(1) + 170.2).abs() < 1.0, "{}", phi(1));
+    assert!((v["compensation_ms"].as_f64().unwrap() - 28.8).abs() < 0.3);
+    // A truncated log: a clear error saying so, with what was readable, and a failing exit.
+    let bytes = std::fs::read(&tap)?;
+    let cut = d.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2])?;
+    let o = beamtwin(&["identify", cut.to_str().unwrap()])?;
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("truncated") && e.contains("samples readable"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn bad_input_is_a_clear_error_naming_the_offending_key_and_a_failing_exit() -> Result<()> {
+    let d = tmp("bad");
+    let log = d.join("x.mcap");
+    let l = log.to_str().unwrap();
+    let o = beamtwin(&["simulate", "--excite", "wobble", "-o", l])?;
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--excite"), "{}", stderr(&o));
+    let o = beamtwin(&["simulate", "--controller", "nosuch", "-o", l])?;
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("vsc_saturated"),
+        "lists the presets: {}",
+        stderr(&o)
+    );
+    let bad = d.join("bad.toml");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../assets/controllers/vsc_saturated.toml"
+    ))?
+    .replace("k_r = 2.0", "k_r = -2.0");
+    std::fs::write(&bad, text)?;
+    let o = beamtwin(&["simulate", "--controller", bad.to_str().unwrap(), "-o", l])?;
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("vsc.k_r"), "{}", stderr(&o));
+    let o = beamtwin(&["simulate", "--duration=0", "-o", l])?;
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--duration"), "{}", stderr(&o));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn analyse_reports_the_stable_apf_gain_range_and_flags_the_no_delay_loop() -> Result<()> {
+    let o = beamtwin(&["analyse", "--controller", "apf", "--json"])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: Value = serde_json::from_slice(&o.stdout)?;
+    assert_eq!(v["stable"], true);
+    let kmax = v["apf_gain_sweep"]["max_stable_gain_v_per_v"]
+        .as_f64()
+        .unwrap();
+    assert!(kmax > 1.5 && kmax < 10.0, "{kmax}");
+    assert!(v["hurwitz_eq20"]["hurwitz_stable"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|b| b == true));
+    let o = beamtwin(&["analyse", "--controller", "apf_no_delay", "--json"])?;
+    let v: Value = serde_json::from_slice(&o.stdout)?;
+    assert_eq!(v["stable"], false);
+    assert!(v["modes"][1]["closed_damping_ratio"].as_f64().unwrap() < 0.0);
+    Ok(())
+}
+
+#[test]
+fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<()> {
+    let d = tmp("demo");
+    let o = beamtwin(&["demo", "--out", d.to_str().unwrap()])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "settle_5%_s",
+        "vsc_saturated",
+        "apf_no_delay",
+        "Eq. 51",
+        "NO",
+    ] {
+        assert!(stdout.contains(needle), "missing {needle} in\n{stdout}");
+    }
+    assert!(stderr(&o).contains("[9/9]"), "progress is shown");
+    let summary: Value = serde_json::from_slice(&std::fs::read(d.join("summary.json"))?)?;
+    assert_eq!(summary["runs"].as_array().unwrap().len(), 7);
+    for f in [
+        "runs/open_loop.mcap",
+        "runs/apf.mcap",
+        "runs/vsc_switching.mcap",
+        "runs/vsc_saturated.mcap",
+        "runs/apf_no_delay.mcap",
+        "runs/id_tap.mcap",
+        "runs/id_sine_f2.mcap",
+    ] {
+        let run = hw::log::read_log(&d.join(f))?;
+        assert!(!run.samples.is_empty(), "{f}");
+    }
+    for f in [
+        "plots/apf.png",
+        "plots/id_tap_spectrum.png",
+        "plots/id_sine_f2_lissajous.png",
+    ] {
+        let b = std::fs::read(d.join(f))?;
+        assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{f} is a PNG");
+        assert!(b.len() > 10_000, "{f} has content");
+    }
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}

@@ -1,0 +1,111 @@
+//! The paper's identification experiments (§4.2) on the twin, through its MCAP logs: a tap
+//! for mode 1, a persistent sine at f₂ for mode 2. `identify` must give the paper's numbers.
+
+use twin::config::BeamConfig;
+use twin::excitation::Excitation;
+use twin::log_identify::{combine, identify_log};
+use twin::run::{simulate, tuned_params, RunSpec};
+
+#[test]
+fn twin_logs_of_the_papers_identification_runs_give_its_frequencies_damping_and_phase_lags() {
+    let cfg = BeamConfig::qiu2009();
+    let params = tuned_params(&cfg).unwrap();
+    let dir = std::env::temp_dir().join(format!("beamtwin-id-{}", std::process::id()));
+    let mut all = Vec::new();
+    for (name, exc, dur) in [
+        ("tap", Excitation::Tap { impulse_n_s: 0.004 }, 20.0),
+        (
+            "sine",
+            Excitation::Sine {
+                frequency_hz: 16.41,
+                amplitude_v: 1.0,
+                ramp_s: 0.5,
+            },
+            8.0,
+        ),
+    ] {
+        let path = dir.join(format!("{name}.mcap"));
+        simulate(
+            &cfg,
+            &params,
+            &RunSpec {
+                controller: None,
+                excitation: exc,
+                duration_s: dur,
+                shape_rate_hz: 0.0,
+                log_path: Some(path.clone()),
+            },
+        )
+        .unwrap();
+        let log = hw::log::read_log(&path).unwrap();
+        assert_eq!(log.samples.len(), (dur / 0.002) as usize);
+        all.extend(identify_log(&log, 6.4).unwrap());
+    }
+    let id = combine(all);
+    let m1 = id.modes.iter().find(|m| m.mode == 1).unwrap();
+    let m2 = id.modes.iter().find(|m| m.mode == 2).unwrap();
+    // Tolerances: f to 0.01 Hz, ζ1 to 5 %, φ to 1° (the paper quotes φ to 0.01 rad = 0.6°),
+    // Δt2 to 0.3 ms.
+    assert!(
+        (m1.frequency_hz - 2.50).abs() < 0.01,
+        "f1 {}",
+        m1.frequency_hz
+    );
+    assert!(
+        (m2.frequency_hz - 16.41).abs() < 0.01,
+        "f2 {}",
+        m2.frequency_hz
+    );
+    let z1 = m1.damping_ratio.unwrap();
+    assert!((z1 / 0.0052 - 1.0).abs() < 0.05, "zeta1 {z1}");
+    assert!(
+        (m1.phase_lag_deg + 53.28).abs() < 1.0,
+        "phi1 {}",
+        m1.phase_lag_deg
+    );
+    assert!(
+        (m2.phase_lag_deg + 170.2).abs() < 1.0,
+        "phi2 {}",
+        m2.phase_lag_deg
+    );
+    assert_eq!(m2.source, "persistent");
+    assert!(
+        (m2.phase_time_ms + 28.8).abs() < 0.3,
+        "dt2 {}",
+        m2.phase_time_ms
+    );
+    assert!(
+        (m1.phase_time_ms + 59.2).abs() < 1.2,
+        "dt1 {}",
+        m1.phase_time_ms
+    );
+    assert!((id.delta_phi1_deg.unwrap() + 27.36).abs() < 1.0);
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn without_the_fitted_lag_the_twin_does_not_show_the_papers_phase_lags() {
+    // The lags come from the documented sensor-chain model, not from the identification: with
+    // lag_s = 0 the mode-1 lag collapses to about −1°.
+    let mut cfg = BeamConfig::qiu2009();
+    cfg.signal_chain.accelerometer.lag_s = 0.0;
+    let params = tuned_params(&cfg).unwrap();
+    let path = std::env::temp_dir().join(format!("beamtwin-nolag-{}.mcap", std::process::id()));
+    simulate(
+        &cfg,
+        &params,
+        &RunSpec {
+            controller: None,
+            excitation: Excitation::Tap { impulse_n_s: 0.004 },
+            duration_s: 10.0,
+            shape_rate_hz: 0.0,
+            log_path: Some(path.clone()),
+        },
+    )
+    .unwrap();
+    let log = hw::log::read_log(&path).unwrap();
+    let id = identify_log(&log, 6.4).unwrap();
+    let m1 = id.iter().find(|m| m.mode == 1).unwrap();
+    assert!(m1.phase_lag_deg.abs() < 5.0 || (m1.phase_lag_deg + 360.0).abs() < 5.0);
+    std::fs::remove_file(path).ok();
+}
