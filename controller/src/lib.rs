@@ -6,8 +6,10 @@
 //!
 //! It holds the seam (the trait and its data), the open-loop law, the paper's laws
 //! ([`laws`]: APF Eq. 15, switching and saturated sliding-mode control Eqs. 44–46, the combined
-//! law Eqs. 41–42) and the signal blocks they are built from: a first-order low-pass `a/(s+a)`
-//! discretised by Tustin's rule and a whole-sample delay line for the phase-shift time Δt.
+//! law Eqs. 41–42) plus positive position feedback, the signal blocks they are built from
+//! ([`blocks`]: Tustin low- and high-pass, a prewarped resonator, a fractional delay line for the
+//! phase-shift time Δt), TOML parameters ([`config`]) and linear analysis ([`analysis`]: each
+//! block's exact state-space model, closed-loop eigenvalues, the Hurwitz check of Eq. 20).
 //!
 //! ```
 //! use controller::prelude::*;

@@ -3,7 +3,8 @@
 //! A [`Backend`] is anything that delivers input samples and takes actuator commands once per
 //! tick: the in-process twin, or a real DAQ. [`run_ticks`] is the one control loop all of them
 //! share: read a sample, let the [`controller::Controller`] compute, write the command, advance.
-//! Nothing here knows about rapier. On every exit path the loop commands 0 V.
+//! Nothing here knows about rapier. On every exit path the loop commands 0 V. [`log`] writes and
+//! reads the MCAP run logs every backend shares (one schema for twin and rig).
 //!
 //! ```
 //! use controller::{Command, OpenLoop, Sample};

@@ -1,5 +1,7 @@
 //! `beamtwin simulate`, `identify`, `analyse` and `demo` end to end, and their errors.
 
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
 use std::path::PathBuf;
 
 use anyhow::Result;

@@ -21,7 +21,12 @@
 //!
 //! Modules: [`config`] (rig TOML and validation), [`chain`] (the rapier twin), [`analytic`] and
 //! [`fe`] (references), [`modal`] (step-map eigen-analysis), [`tuning`], [`identify`] and
-//! [`experiment`] (free decay), [`report`] (`beamtwin modes`), [`bench`].
+//! [`experiment`] (free decay), [`signal_chain`] (sensors, charge amplifiers, A/D, D/A, HV
+//! amplifier), [`excitation`], [`backend`] (the twin behind `hw::Backend`), [`run`] (one logged
+//! closed-loop run) and [`metrics`], [`log_identify`] (f, ζ, Lissajous lags from logs),
+//! [`loop_analysis`] and [`analysis_report`] (the law's loop on the twin's linearised tick map),
+//! [`plots`], [`presets`] (the shipped controllers), [`demo`], [`report`] (`beamtwin modes`),
+//! [`bench`].
 
 pub mod analysis_report;
 pub mod analytic;

@@ -1,6 +1,8 @@
 //! The paper's identification experiments (§4.2) on the twin, through its MCAP logs: a tap
 //! for mode 1, a persistent sine at f₂ for mode 2. `identify` must give the paper's numbers.
 
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
 use twin::config::BeamConfig;
 use twin::excitation::Excitation;
 use twin::log_identify::{combine, identify_log};

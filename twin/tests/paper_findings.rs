@@ -2,6 +2,8 @@
 //! (`assets/controllers/`) closing the loop through the signal chain, from the same tap
 //! (0.01 N·s at the tip), 10 s each. Each test states its metric and threshold.
 
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
 use std::sync::OnceLock;
 
 use twin::chain::JointParams;

@@ -1,5 +1,7 @@
 //! The signal chain and the twin backend, element by element, against closed-form expectations.
 
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
 use controller::{Command, Controller};
 use hw::Backend;
 use twin::chain::BeamOutputs;
