@@ -5,111 +5,124 @@ use nalgebra::{DMatrix, DVector, RowDVector};
 use crate::analysis::Siso;
 use crate::error::{param, ControllerError};
 
-/// First-order low-pass a/(s + a), a = 2π·corner, discretised by Tustin's (bilinear) rule:
-/// H(z) = a·T(1 + z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). Tustin keeps the block stable for any
-/// corner and matches the continuous response to 0.5 % up to 16 Hz, 1.5 % at 35 Hz (tested).
+/// A first-order discrete section y(k) = b0·x(k) + b1·x(k−1) − a1·y(k−1): the shape Tustin's
+/// rule gives every first-order filter here.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LowPass1 {
+struct Section1 {
     b0: f64,
+    b1: f64,
     a1: f64,
     x_prev: f64,
     y_prev: f64,
 }
+
+impl Section1 {
+    fn new(b0: f64, b1: f64, a1: f64) -> Self {
+        Section1 {
+            b0,
+            b1,
+            a1,
+            x_prev: 0.0,
+            y_prev: 0.0,
+        }
+    }
+
+    fn step(&mut self, x: f64) -> f64 {
+        let y = self.b0 * x + self.b1 * self.x_prev - self.a1 * self.y_prev;
+        self.x_prev = x;
+        self.y_prev = y;
+        y
+    }
+
+    /// H(e^{jw}) = (b0 + b1 e^{-jw}) / (1 + a1 e^{-jw}): (magnitude, phase in rad).
+    fn response(&self, f_hz: f64, dt_s: f64) -> (f64, f64) {
+        let w = 2.0 * std::f64::consts::PI * f_hz * dt_s;
+        let (c, s) = (w.cos(), w.sin());
+        let (nr, ni) = (self.b0 + self.b1 * c, -self.b1 * s);
+        let (dr, di) = (1.0 + self.a1 * c, -self.a1 * s);
+        let mag = (nr * nr + ni * ni).sqrt() / (dr * dr + di * di).sqrt();
+        (mag, ni.atan2(nr) - di.atan2(dr))
+    }
+
+    fn reset(&mut self) {
+        self.x_prev = 0.0;
+        self.y_prev = 0.0;
+    }
+
+    /// y = b0·x + s, s(k+1) = (b1 − a1·b0)·x − a1·s.
+    fn linear(&self) -> Siso {
+        Siso::first_order(-self.a1, self.b1 - self.a1 * self.b0, self.b0)
+    }
+}
+
+/// First-order low-pass a/(s + a), a = 2π·corner, discretised by Tustin's (bilinear) rule:
+/// H(z) = a·T(1 + z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). Tustin keeps the block stable for any
+/// corner and matches the continuous response to 0.5 % up to 16 Hz, 1.5 % at 35 Hz (tested).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LowPass1(Section1);
 
 impl LowPass1 {
     /// Build for a corner frequency (Hz) at sample period `dt_s`.
     pub fn new(corner_hz: f64, dt_s: f64) -> Result<Self, ControllerError> {
         check_corner(corner_hz, dt_s)?;
         let at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
-        Ok(LowPass1 {
-            b0: at / (2.0 + at),
-            a1: (at - 2.0) / (2.0 + at),
-            x_prev: 0.0,
-            y_prev: 0.0,
-        })
+        let b0 = at / (2.0 + at);
+        Ok(LowPass1(Section1::new(b0, b0, (at - 2.0) / (2.0 + at))))
     }
 
     /// Filter one sample.
     pub fn step(&mut self, x: f64) -> f64 {
-        let y = self.b0 * (x + self.x_prev) - self.a1 * self.y_prev;
-        self.x_prev = x;
-        self.y_prev = y;
-        y
+        self.0.step(x)
     }
 
     /// Discrete frequency response at `f_hz` for period `dt_s` (magnitude, phase in rad).
     pub fn response(&self, f_hz: f64, dt_s: f64) -> (f64, f64) {
-        let w = 2.0 * std::f64::consts::PI * f_hz * dt_s;
-        // H(e^{jw}) = b0 (1 + e^{-jw}) / (1 + a1 e^{-jw})
-        let (c, s) = (w.cos(), w.sin());
-        let (nr, ni) = (self.b0 * (1.0 + c), -self.b0 * s);
-        let (dr, di) = (1.0 + self.a1 * c, -self.a1 * s);
-        let mag = (nr * nr + ni * ni).sqrt() / (dr * dr + di * di).sqrt();
-        (mag, ni.atan2(nr) - di.atan2(dr))
+        self.0.response(f_hz, dt_s)
     }
 
     /// Clear the state.
     pub fn reset(&mut self) {
-        self.x_prev = 0.0;
-        self.y_prev = 0.0;
+        self.0.reset()
     }
 
     /// Exact discrete state-space model.
     pub fn linear(&self) -> Siso {
-        Siso::first_order(-self.a1, self.b0 * (1.0 - self.a1), self.b0)
+        self.0.linear()
     }
 }
 
 /// First-order high-pass s/(s + a), a = 2π·corner, by Tustin's rule:
 /// H(z) = 2(1 − z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). The charge amplifiers' 0.03 Hz corner.
 #[derive(Debug, Clone, PartialEq)]
-pub struct HighPass1 {
-    b0: f64,
-    a1: f64,
-    x_prev: f64,
-    y_prev: f64,
-}
+pub struct HighPass1(Section1);
 
 impl HighPass1 {
     /// Build for a corner frequency (Hz) at sample period `dt_s`.
     pub fn new(corner_hz: f64, dt_s: f64) -> Result<Self, ControllerError> {
         check_corner(corner_hz, dt_s)?;
         let at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
-        Ok(HighPass1 {
-            b0: 2.0 / (2.0 + at),
-            a1: (at - 2.0) / (2.0 + at),
-            x_prev: 0.0,
-            y_prev: 0.0,
-        })
+        let b0 = 2.0 / (2.0 + at);
+        Ok(HighPass1(Section1::new(b0, -b0, (at - 2.0) / (2.0 + at))))
     }
 
     /// Filter one sample.
     pub fn step(&mut self, x: f64) -> f64 {
-        let y = self.b0 * (x - self.x_prev) - self.a1 * self.y_prev;
-        self.x_prev = x;
-        self.y_prev = y;
-        y
+        self.0.step(x)
     }
 
     /// Discrete frequency response at `f_hz` for period `dt_s` (magnitude, phase in rad).
     pub fn response(&self, f_hz: f64, dt_s: f64) -> (f64, f64) {
-        let w = 2.0 * std::f64::consts::PI * f_hz * dt_s;
-        let (c, s) = (w.cos(), w.sin());
-        let (nr, ni) = (self.b0 * (1.0 - c), self.b0 * s);
-        let (dr, di) = (1.0 + self.a1 * c, -self.a1 * s);
-        let mag = (nr * nr + ni * ni).sqrt() / (dr * dr + di * di).sqrt();
-        (mag, ni.atan2(nr) - di.atan2(dr))
+        self.0.response(f_hz, dt_s)
     }
 
     /// Clear the state.
     pub fn reset(&mut self) {
-        self.x_prev = 0.0;
-        self.y_prev = 0.0;
+        self.0.reset()
     }
 
     /// Exact discrete state-space model.
     pub fn linear(&self) -> Siso {
-        Siso::first_order(-self.a1, -self.b0 * (1.0 + self.a1), self.b0)
+        self.0.linear()
     }
 }
 

@@ -334,3 +334,72 @@ pub fn static_tip_load_state(beam: &Beam, tip_m: f64) -> ChainState {
         rate_rad_s: vec![0.0; theta.len()],
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn source(kind: Excitation) -> ExcitationSource {
+        let rng = match &kind {
+            Excitation::Random { rms_v, seed } => Some((
+                StdRng::seed_from_u64(*seed),
+                Normal::new(0.0, *rms_v).unwrap(),
+            )),
+            _ => None,
+        };
+        ExcitationSource { kind, rng }
+    }
+
+    #[test]
+    fn chirp_sweeps_its_instantaneous_frequency_linearly() {
+        let mut s = source(Excitation::Chirp {
+            start_hz: 1.0,
+            end_hz: 41.0,
+            sweep_s: 10.0,
+            amplitude_v: 1.0,
+        });
+        // Count zero crossings in 1 s windows: 2 per cycle at the window's mean frequency.
+        let dt = 0.0005;
+        let v: Vec<f64> = (0..20_000).map(|k| s.generator_v(k as f64 * dt)).collect();
+        for (t0, f_mid) in [(0.0, 3.0), (5.0, 23.0), (9.0, 39.0)] {
+            let a = (t0 / dt) as usize;
+            let w = &v[a..a + 2000];
+            let zc = w.windows(2).filter(|p| p[0] * p[1] < 0.0).count() as f64;
+            assert!((zc / 2.0 - f_mid).abs() <= 1.0, "t0 {t0}: {} Hz", zc / 2.0);
+        }
+        assert!(v.iter().all(|x| x.abs() <= 1.0));
+    }
+
+    #[test]
+    fn random_generator_is_seeded_with_the_requested_rms_and_sine_ramps_in() {
+        let draw = |seed| {
+            let mut s = source(Excitation::Random { rms_v: 0.5, seed });
+            (0..20_000)
+                .map(|k| s.generator_v(k as f64))
+                .collect::<Vec<f64>>()
+        };
+        let (a, b) = (draw(7), draw(7));
+        assert_eq!(a, b);
+        let rms = (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt();
+        assert!((rms / 0.5 - 1.0).abs() < 0.03, "{rms}");
+        let mut s = source(Excitation::Sine {
+            frequency_hz: 16.41,
+            amplitude_v: 2.0,
+            ramp_s: 0.5,
+        });
+        let peak = |s: &mut ExcitationSource, t0: f64| {
+            (0..200)
+                .map(|k| s.generator_v(t0 + k as f64 * 0.0005).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!(
+            peak(&mut s, 0.0) <= 0.4 + 1e-9,
+            "ramping in: at most 2 V × 0.1 s / 0.5 s"
+        );
+        assert!((peak(&mut s, 2.0) - 2.0).abs() < 0.01);
+        // Only the tap pushes the tip, and only in the first tick.
+        let tap = source(Excitation::Tap { impulse_n_s: 0.01 });
+        assert_eq!(tap.tip_force_n(0.0, 0.002), 5.0);
+        assert_eq!(tap.tip_force_n(0.002, 0.002), 0.0);
+    }
+}
