@@ -1,110 +1,86 @@
-//! # render — beamtwin's offscreen renderer (headless wgpu; to come)
+//! # render — beamtwin's offscreen renderer (headless wgpu)
 //!
-//! The renderer consumes its own plain frame type, so it knows nothing about rapier: per frame
-//! the segment poses of the beam (metres, radians), the actuator voltage, the time and caption
-//! labels. This first cut holds that frame type and the geometry every view needs: the beam's
-//! centreline and the deflection magnification. GPU drawing and video encoding follow in the
-//! renderer issue.
+//! The renderer consumes its own plain [`Frame`] type, so it knows nothing about rapier: per
+//! frame the beam's segment poses (metres, radians), the actuator voltage, the time and caption
+//! labels. [`Renderer`] draws them offscreen with wgpu (4× MSAA, no window: a real GPU when there
+//! is one, Mesa's lavapipe on a CPU-only machine) as shaded boxes at true width and thickness,
+//! with the clamp, the PZT patches coloured by voltage, the accelerometer, a ground grid and a
+//! scale bar; [`overlay`] adds text (ab_glyph), a ghost curve and an inset strip of traces; the
+//! [`video`] writers encode MP4 (H.264 via openh264, muxed by muxide), GIF and PNG.
 //!
-//! ```
-//! use render::{Frame, SegmentPose};
+//! ```no_run
+//! use render::prelude::*;
 //!
-//! let f = Frame {
-//!     time_s: 0.0,
-//!     actuator_v: 0.0,
-//!     segment_length_m: 0.31,
-//!     segments: vec![
-//!         SegmentPose { x_m: 0.155, z_m: 0.0, angle_rad: 0.0 },
-//!         SegmentPose { x_m: 0.465, z_m: 0.01, angle_rad: 0.05 },
-//!     ],
-//!     labels: vec![],
+//! let geo = BeamGeometry {
+//!     length_m: 0.62, width_m: 0.16, thickness_m: 0.00178,
+//!     actuator_x_m: (0.02, 0.07), actuator_width_m: 0.015, patch_thickness_m: 0.001,
+//!     sensor_x_m: (0.05, 0.10), sensor_width_m: 0.015,
+//!     accelerometer_x_m: 0.60, accelerometer_size_m: 0.015,
 //! };
-//! let line = f.centreline(1.0);
-//! assert_eq!(line.len(), 3);
-//! assert_eq!(line[0], [0.0, 0.0]);
+//! let frame = Frame {
+//!     time_s: 0.0, actuator_v: 100.0, segment_length_m: 0.031,
+//!     segments: (0..20).map(|i| SegmentPose { x_m: 0.031 * (i as f64 + 0.5), z_m: 0.0, angle_rad: 0.0 }).collect(),
+//!     labels: vec!["t = 0.000 s".into()],
+//! };
+//! let mut r = Renderer::new(1280, 720, None).unwrap();
+//! let view = View { camera: CameraPreset::Side, scene: SceneOptions::default() };
+//! let img = render_frame(&mut r, &frame, &geo, &view, &Overlay::default()).unwrap();
+//! img.write_png(std::path::Path::new("frame.png")).unwrap();
 //! ```
 
-/// The pose of one rigid segment: centre (x along the beam, z the deflection) and its rotation.
+pub mod error;
+pub mod frame;
+pub mod gpu;
+pub mod image;
+pub mod overlay;
+pub mod scene;
+pub mod text;
+pub mod video;
+
+pub use error::RenderError;
+pub use frame::{Frame, SegmentPose};
+pub use gpu::{AdapterReport, Renderer};
+pub use image::RgbaImage;
+pub use overlay::{Inset, Overlay, Trace};
+pub use scene::{BeamGeometry, CameraPreset, SceneOptions};
+
+/// How to look at a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SegmentPose {
-    /// Centre x.
-    pub x_m: f64,
-    /// Centre z.
-    pub z_m: f64,
-    /// Rotation, positive lifting the tip.
-    pub angle_rad: f64,
+pub struct View {
+    /// Camera preset.
+    pub camera: CameraPreset,
+    /// Magnification, patch colour scale, grid.
+    pub scene: SceneOptions,
 }
 
-/// Everything drawn in one frame.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Frame {
-    /// Time shown in the caption.
-    pub time_s: f64,
-    /// Voltage on the PZT actuator (colours the patches).
-    pub actuator_v: f64,
-    /// Length of every segment.
-    pub segment_length_m: f64,
-    /// Segment poses from clamp to tip.
-    pub segments: Vec<SegmentPose>,
-    /// Caption lines.
-    pub labels: Vec<String>,
+/// Render one frame with its overlays.
+pub fn render_frame(
+    renderer: &mut Renderer,
+    frame: &Frame,
+    geo: &BeamGeometry,
+    view: &View,
+    overlay: &Overlay,
+) -> Result<RgbaImage, RenderError> {
+    let (w, h) = renderer.size();
+    let mut blocks = scene::blocks(frame, geo, &view.scene);
+    if view.scene.grid {
+        blocks.push(scene::scale_bar());
+    }
+    let (v, i) = scene::mesh(&blocks);
+    let vp = scene::camera(view.camera, w as f64 / h as f64);
+    let mut img = renderer.draw(&v, &i, &vp)?;
+    overlay::apply(&mut img, frame, view, &vp, overlay);
+    Ok(img)
 }
 
-impl Frame {
-    /// Clamp point, then each segment's far end, with z magnified by `magnification` (x kept).
-    pub fn centreline(&self, magnification: f64) -> Vec<[f64; 2]> {
-        let mut pts = Vec::with_capacity(self.segments.len() + 1);
-        pts.push([0.0, 0.0]);
-        for s in &self.segments {
-            let half = 0.5 * self.segment_length_m;
-            let x = s.x_m + half * s.angle_rad.cos();
-            let z = s.z_m + half * s.angle_rad.sin();
-            pts.push([x, z * magnification]);
-        }
-        pts
-    }
-
-    /// Largest |z| of the centreline (unmagnified), for choosing a magnification.
-    pub fn max_deflection_m(&self) -> f64 {
-        self.centreline(1.0)
-            .iter()
-            .map(|p| p[1].abs())
-            .fold(0.0, f64::max)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn centreline_of_a_rigidly_rotated_beam_is_a_straight_line_through_the_clamp() {
-        let n = 10;
-        let l = 0.62;
-        let dx = l / n as f64;
-        let a: f64 = 0.01;
-        let segments = (0..n)
-            .map(|i| {
-                let c = (i as f64 + 0.5) * dx;
-                SegmentPose {
-                    x_m: c * a.cos(),
-                    z_m: c * a.sin(),
-                    angle_rad: a,
-                }
-            })
-            .collect();
-        let f = Frame {
-            time_s: 0.0,
-            actuator_v: 0.0,
-            segment_length_m: dx,
-            segments,
-            labels: vec![],
-        };
-        for p in f.centreline(1.0) {
-            assert!((p[1] - p[0] * a.tan()).abs() < 1e-12);
-        }
-        assert!((f.max_deflection_m() - l * a.sin()).abs() < 1e-12);
-        let big = f.centreline(50.0);
-        assert!((big[n][1] - 50.0 * l * a.sin()).abs() < 1e-9);
-    }
+/// The usual imports.
+pub mod prelude {
+    pub use crate::error::RenderError;
+    pub use crate::frame::{Frame, SegmentPose};
+    pub use crate::gpu::Renderer;
+    pub use crate::image::RgbaImage;
+    pub use crate::overlay::{Inset, Overlay, Trace};
+    pub use crate::scene::{BeamGeometry, CameraPreset, SceneOptions};
+    pub use crate::video::{open_writer, VideoOptions, VideoWriter};
+    pub use crate::{render_frame, View};
 }
