@@ -213,7 +213,7 @@ pub fn blocks(frame: &Frame, geo: &BeamGeometry, opt: &SceneOptions) -> Vec<Bloc
     });
     if opt.grid {
         // Ground grid 0.1 m pitch below the beam, and a 0.1 m scale bar.
-        let z = -0.12;
+        let z = -0.20;
         for k in 0..=8 {
             let x = -0.1 + 0.1 * k as f64;
             out.push(Block {
@@ -238,14 +238,14 @@ pub fn blocks(frame: &Frame, geo: &BeamGeometry, opt: &SceneOptions) -> Vec<Bloc
     out
 }
 
-/// The fixed scale bar (a 0.1 m bar at x = 0.0…0.1, below the beam): its end points in world
-/// coordinates, for placing its label.
-pub const SCALE_BAR_M: ([f64; 3], [f64; 3]) = ([0.0, 0.0, -0.10], [0.1, 0.0, -0.10]);
+/// The fixed scale bar (a 0.1 m bar at x = 0.52…0.62, above the tip's reach in the side view):
+/// its end points in world coordinates, for placing its label.
+pub const SCALE_BAR_M: ([f64; 3], [f64; 3]) = ([0.52, 0.0, 0.18], [0.62, 0.0, 0.18]);
 
 /// The scale bar block.
 pub fn scale_bar() -> Block {
     Block {
-        centre: [0.05, 0.0, -0.10],
+        centre: [0.57, 0.0, 0.18],
         half: [0.05, 0.004, 0.0015],
         angle_rad: 0.0,
         colour: colour::SCALE,

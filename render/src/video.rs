@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate};
+use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, RateControlMode};
 use openh264::formats::{RgbaSliceU8, YUVBuffer};
 use openh264::OpenH264API;
 
@@ -135,7 +135,11 @@ impl Mp4Writer {
         }
         let config = EncoderConfig::new()
             .bitrate(BitRate::from_bps(opt.bitrate_bps))
-            .max_frame_rate(FrameRate::from_hz(opt.fps as f32));
+            .max_frame_rate(FrameRate::from_hz(opt.fps as f32))
+            // Buffer-based control adjusts quality to the bitrate without dropping frames
+            // (every rendered frame must reach the file).
+            .rate_control_mode(RateControlMode::Bufferbased)
+            .skip_frames(false);
         let encoder = Encoder::with_api_config(OpenH264API::from_source(), config)
             .map_err(|e| enc_err("mp4", e))?;
         let file = std::fs::File::create(path).map_err(|e| io(path, e))?;
@@ -324,5 +328,100 @@ impl VideoWriter for PngFrames {
             duration_s: self.frames as f64 / self.fps,
             path: self.dir,
         })
+    }
+}
+
+/// A writer running on its own thread: `push` hands frames over a bounded channel, so rendering
+/// the next frame overlaps encoding the last (on two cores the pipeline runs at the slower of
+/// the two rates instead of their sum).
+pub struct BackgroundWriter {
+    tx: Option<std::sync::mpsc::SyncSender<RgbaImage>>,
+    handle: Option<std::thread::JoinHandle<Result<VideoStats, RenderError>>>,
+}
+
+impl BackgroundWriter {
+    /// Open `path` (as [`open_writer`]) on a new thread.
+    pub fn open(
+        path: &Path,
+        width: u32,
+        height: u32,
+        opt: VideoOptions,
+    ) -> Result<Self, RenderError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<RgbaImage>(4);
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Result<(), RenderError>>();
+        let path = path.to_path_buf();
+        let handle = std::thread::spawn(move || {
+            let mut w = match open_writer(&path, width, height, opt) {
+                Ok(w) => {
+                    let _ = ready_tx.send(Ok(()));
+                    w
+                }
+                Err(e) => {
+                    let msg = e.to_string();
+                    let _ = ready_tx.send(Err(e));
+                    return Err(RenderError::Encode {
+                        format: "video",
+                        message: msg,
+                    });
+                }
+            };
+            for frame in rx {
+                w.push(&frame)?;
+            }
+            w.finish()
+        });
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(BackgroundWriter {
+                tx: Some(tx),
+                handle: Some(handle),
+            }),
+            Ok(Err(e)) => Err(e),
+            Err(_) => Err(RenderError::Encode {
+                format: "video",
+                message: "the encoder thread stopped".into(),
+            }),
+        }
+    }
+
+    fn join(&mut self) -> Result<VideoStats, RenderError> {
+        self.tx.take();
+        match self.handle.take() {
+            Some(h) => h.join().unwrap_or_else(|_| {
+                Err(RenderError::Encode {
+                    format: "video",
+                    message: "the encoder thread panicked".into(),
+                })
+            }),
+            None => Err(RenderError::Encode {
+                format: "video",
+                message: "already finished".into(),
+            }),
+        }
+    }
+}
+
+impl VideoWriter for BackgroundWriter {
+    fn push(&mut self, frame: &RgbaImage) -> Result<(), RenderError> {
+        let sent = self.tx.as_ref().map(|tx| tx.send(frame.clone()));
+        match sent {
+            Some(Ok(())) => Ok(()),
+            // The encoder thread ended early: report its error.
+            _ => Err(self.join().err().unwrap_or(RenderError::Encode {
+                format: "video",
+                message: "the encoder thread stopped".into(),
+            })),
+        }
+    }
+
+    fn finish(mut self: Box<Self>) -> Result<VideoStats, RenderError> {
+        self.join()
+    }
+}
+
+impl Drop for BackgroundWriter {
+    fn drop(&mut self) {
+        if self.handle.is_some() {
+            let _ = self.join();
+        }
     }
 }

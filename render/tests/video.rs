@@ -62,7 +62,7 @@ fn an_mp4_demuxes_and_decodes_to_the_frames_that_went_in() {
                 .map(|m| m == mp4::MediaType::H264)
                 .unwrap_or(false)
         })
-        .map(|(id, t)| (*id, t.clone()))
+        .map(|(id, t)| (*id, t))
         .expect("an H.264 track");
     assert_eq!((track.width() as u32, track.height() as u32), (w, h));
     assert_eq!(track.sample_count() as usize, n);

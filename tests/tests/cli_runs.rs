@@ -169,7 +169,7 @@ fn analyse_reports_the_stable_apf_gain_range_and_flags_the_no_delay_loop() -> Re
 #[test]
 fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<()> {
     let d = tmp("demo");
-    let o = beamtwin(&["demo", "--out", d.to_str().unwrap()])?;
+    let o = beamtwin(&["demo", "--out", d.to_str().unwrap(), "--no-video"])?;
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     for needle in [

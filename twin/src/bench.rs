@@ -26,6 +26,16 @@ pub struct BenchRun {
 pub struct BenchReport {
     /// One entry per N.
     pub runs: Vec<BenchRun>,
+    /// Frames rendered per second at 1280×720 (`None` without an adapter; see `render_error`).
+    pub render_fps: Option<f64>,
+    /// Frames encoded (H.264/MP4) per second at 1280×720.
+    pub encode_fps: Option<f64>,
+    /// Frames rendered and encoded per second, end to end.
+    pub render_encode_fps: Option<f64>,
+    /// The adapter that rendered.
+    pub render_adapter: Option<String>,
+    /// Why the render numbers are missing, if they are.
+    pub render_error: Option<String>,
 }
 
 /// Time `sim_s` simulated seconds of a tapped, tuned beam for each N (tuning excluded).
@@ -56,5 +66,25 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
             tick_us: wall / ticks as f64 * 1e6,
         });
     }
-    Ok(BenchReport { runs })
+    Ok(BenchReport {
+        runs,
+        render_fps: None,
+        encode_fps: None,
+        render_encode_fps: None,
+        render_adapter: None,
+        render_error: None,
+    })
+}
+
+/// Add the render/encode numbers (`frames` frames at 1280×720) to a report.
+pub fn add_render(report: &mut BenchReport, cfg: &BeamConfig, frames: u64) {
+    match crate::video::bench_render(cfg, 1280, 720, frames) {
+        Ok(b) => {
+            report.render_fps = Some(b.render_fps);
+            report.encode_fps = Some(b.encode_fps);
+            report.render_encode_fps = Some(b.render_encode_fps);
+            report.render_adapter = Some(b.adapter);
+        }
+        Err(e) => report.render_error = Some(e.to_string()),
+    }
 }

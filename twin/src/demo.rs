@@ -63,10 +63,12 @@ fn controller_spec(name: Option<&str>) -> Result<Option<ControllerSpec>, TwinErr
     }
 }
 
-/// Run the whole set, writing under `out`; `progress` hears about each step.
+/// Run the whole set, writing under `out`; `progress` hears about each step. With `video`,
+/// also render the mode-shape video and the saturated-VSC run's video into `out/videos/`.
 pub fn run_demo(
     cfg: &BeamConfig,
     out: &Path,
+    video: bool,
     mut progress: impl FnMut(usize, usize, &str),
 ) -> Result<DemoReport, TwinError> {
     let params = tuned_params(cfg)?;
@@ -78,7 +80,7 @@ pub fn run_demo(
             source: e,
         })?;
     }
-    let total = 2 + CONTROL_RUNS.len();
+    let total = 2 + CONTROL_RUNS.len() + if video { 2 } else { 0 };
     let mut files = Vec::new();
     let dt = cfg.twin.tick_s;
     let f2 = cfg.targets.frequencies_hz[1];
@@ -194,12 +196,40 @@ pub fn run_demo(
             ..r.summary
         });
     }
+    if video {
+        let dir = out.join("videos");
+        std::fs::create_dir_all(&dir).map_err(|e| TwinError::Io {
+            path: dir.display().to_string(),
+            source: e,
+        })?;
+        let spec = crate::video::VideoSpec {
+            width: 1280,
+            height: 720,
+            video: render::video::VideoOptions::default(),
+            camera: render::CameraPreset::Side,
+            progress: false,
+        };
+        progress(total - 1, total, "video: mode shapes 1-3");
+        let mut beam = crate::chain::Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
+        let modes = crate::modal::twin_modes(&mut beam, 3)?;
+        let p = dir.join("modes.mp4");
+        crate::video::render_modes(cfg, &modes, &[1, 2, 3], &p, &spec, None)?;
+        files.push(p);
+        progress(total, total, "video: saturated VSC run at half speed");
+        let log = hw::log::read_log(&runs_dir.join("vsc_saturated.mcap"))?;
+        let p = dir.join("vsc_saturated.mp4");
+        crate::video::render_log(&log, cfg, &p, &spec, DEMO_VIDEO_SPEED, None)?;
+        files.push(p);
+    }
     Ok(DemoReport {
         identification,
         runs,
         files,
     })
 }
+
+/// Playback speed of the demo's run video.
+pub const DEMO_VIDEO_SPEED: f64 = 0.5;
 
 fn opt(v: Option<f64>, prec: usize) -> String {
     v.map_or_else(|| "-".to_string(), |x| format!("{x:.prec$}"))

@@ -48,6 +48,9 @@ pub enum TwinError {
     /// The loop, a backend or a log failed.
     #[error(transparent)]
     Hw(#[from] hw::HwError),
+    /// Rendering or encoding failed.
+    #[error("render: {0}")]
+    Render(String),
     /// A controller file or parameter is invalid.
     #[error(transparent)]
     Controller(#[from] controller::ControllerError),

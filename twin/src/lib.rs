@@ -50,6 +50,7 @@ pub mod report;
 pub mod run;
 pub mod signal_chain;
 pub mod tuning;
+pub mod video;
 
 /// The usual imports.
 pub mod prelude {

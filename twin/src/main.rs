@@ -60,6 +60,9 @@ enum Command {
         /// Print the report as JSON instead of tables.
         #[arg(long)]
         json: bool,
+        /// Skip the two videos (no graphics adapter needed).
+        #[arg(long)]
+        no_video: bool,
     },
     /// One closed-loop run on the twin, logged to MCAP, with a summary.
     #[command(
@@ -122,6 +125,48 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Offscreen videos and stills (wgpu; Mesa lavapipe without a GPU): the twin's mode shapes,
+    /// or a run log's deflection over time with its traces.
+    #[command(
+        after_help = "Examples:\n  beamtwin render modes --modes 1,2,3 -o out/modes.mp4\n  beamtwin render modes --still 0.25 -o mode1.png\n  beamtwin render out/runs/vsc_saturated.mcap -o run.mp4 --speed 0.25\n  beamtwin render run.mcap --still 1.5 -o frame.png --camera 3/4\n\nOutput by extension: .mp4 (H.264), .gif, .png (with --still), or a directory (PNG frames).\nBackend: BEAMTWIN_WGPU_BACKEND=auto|vulkan|gl|metal|dx12."
+    )]
+    Render {
+        /// `modes`, or an MCAP run log.
+        target: String,
+        /// Output file or directory.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Modes to animate (with `modes`).
+        #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2, 3])]
+        modes: Vec<usize>,
+        /// Rig config for `modes` (a log carries its own).
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// Playback speed for a log: video seconds per simulated second.
+        #[arg(long, default_value_t = 0.25)]
+        speed: f64,
+        /// Render one PNG still at this time (video time for modes, simulated time for a log).
+        #[arg(long)]
+        still: Option<f64>,
+        /// Camera: side, 3/4, top.
+        #[arg(long, default_value = "side")]
+        camera: String,
+        /// Frame width.
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        /// Frame height.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Frames per second.
+        #[arg(long, default_value_t = 30.0)]
+        fps: f64,
+        /// H.264 bitrate (bits/s).
+        #[arg(long, default_value_t = 4_000_000)]
+        bitrate_bps: u32,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
     #[command(after_help = "Example:\n  beamtwin bench --json")]
     Bench {
@@ -134,6 +179,9 @@ enum Command {
         /// Segment counts to time.
         #[arg(long, value_delimiter = ',', default_values_t = vec![10, 20, 40])]
         segments: Vec<usize>,
+        /// Frames for the render/encode measurement at 1280x720 (0 skips it).
+        #[arg(long, default_value_t = 120)]
+        render_frames: u64,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -180,14 +228,75 @@ fn controller_arg(arg: &str) -> Result<Option<twin::run::ControllerSpec>> {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { beam, out, json } => {
+        Command::Render {
+            target,
+            output,
+            modes,
+            beam,
+            speed,
+            still,
+            camera,
+            width,
+            height,
+            fps,
+            bitrate_bps,
+            quiet,
+        } => {
+            let spec = twin::video::VideoSpec {
+                width,
+                height,
+                video: render::video::VideoOptions { fps, bitrate_bps },
+                camera: camera.parse()?,
+                progress: !quiet,
+            };
+            if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+            }
+            let report = if target == "modes" {
+                let cfg = load(&beam, None)?;
+                let params = twin::run::tuned_params(&cfg)?;
+                let mut b = twin::chain::Beam::with_params(&cfg, cfg.twin.segments, params)?;
+                let n = modes.iter().copied().max().unwrap_or(1).max(1);
+                let m = twin::modal::twin_modes(&mut b, n)?;
+                twin::video::render_modes(&cfg, &m, &modes, &output, &spec, still)?
+            } else {
+                let log = hw::log::read_log(std::path::Path::new(&target))?;
+                let rig = log
+                    .meta
+                    .as_ref()
+                    .map(|m| m.rig_toml.clone())
+                    .filter(|t| !t.is_empty());
+                let cfg = match (&beam, rig) {
+                    (Some(_), _) => load(&beam, None)?,
+                    (None, Some(t)) => BeamConfig::from_toml_str(&t)
+                        .with_context(|| format!("the rig config stored in {target}"))?,
+                    (None, None) => BeamConfig::qiu2009(),
+                };
+                twin::video::render_log(&log, &cfg, &output, &spec, speed, still)?
+            };
+            eprintln!(
+                "wrote {} ({} frames, {:.1} s of video) in {:.1} s on {}",
+                output.display(),
+                report.frames,
+                report.duration_s,
+                report.wall_s,
+                report.adapter
+            );
+        }
+        Command::Demo {
+            beam,
+            out,
+            json,
+            no_video,
+        } => {
             let cfg = load(&beam, None)?;
             let report = twin::report::ModesReport::compute(&cfg)?;
             if !json {
                 println!("== Modes (beamtwin modes)\n{}", report.table());
             }
             let t0 = std::time::Instant::now();
-            let demo = twin::demo::run_demo(&cfg, &out, |i, n, what| {
+            let demo = twin::demo::run_demo(&cfg, &out, !no_video, |i, n, what| {
                 eprintln!("[{i}/{n}] {what} ({:.1} s)", t0.elapsed().as_secs_f64());
             })?;
             let summary_path = out.join("summary.json");
@@ -207,7 +316,7 @@ fn run(cli: Cli) -> Result<()> {
                     twin::demo::table(&demo.runs)
                 );
                 println!(
-                    "wrote {} files under {} (logs in runs/, plots in plots/, summary.json) in {:.1} s",
+                    "wrote {} files under {} (logs in runs/, plots in plots/, videos in videos/, summary.json) in {:.1} s",
                     demo.files.len() + 1,
                     out.display(),
                     t0.elapsed().as_secs_f64()
@@ -323,13 +432,17 @@ fn run(cli: Cli) -> Result<()> {
             beam,
             sim_s,
             segments,
+            render_frames,
             json,
         } => {
             if !(sim_s.is_finite() && sim_s > 0.0) {
                 anyhow::bail!("--sim-s must be a positive number of seconds, got {sim_s}");
             }
             let cfg = load(&beam, None)?;
-            let report = twin::bench::run(&cfg, &segments, sim_s)?;
+            let mut report = twin::bench::run(&cfg, &segments, sim_s)?;
+            if render_frames > 0 {
+                twin::bench::add_render(&mut report, &cfg, render_frames);
+            }
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
@@ -342,6 +455,16 @@ fn run(cli: Cli) -> Result<()> {
                         "{:>8} {:>12} {:>12.2} {:>10.1}",
                         r.segments, r.substep_s, r.real_time_factor, r.tick_us
                     );
+                }
+                match (&report.render_adapter, &report.render_error) {
+                    (Some(a), _) => println!(
+                        "render 1280x720 on {a}: render {:.1} fps, encode {:.1} fps, render+encode {:.1} fps",
+                        report.render_fps.unwrap_or(0.0),
+                        report.encode_fps.unwrap_or(0.0),
+                        report.render_encode_fps.unwrap_or(0.0)
+                    ),
+                    (None, Some(e)) => println!("render: not measured: {e}"),
+                    _ => {}
                 }
             }
         }

@@ -1,0 +1,181 @@
+//! `beamtwin render` end to end: mode-shape stills whose pixels follow the twin's own modes,
+//! run videos from logs, and the errors a user meets.
+
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use beamtwin_tests::beamtwin;
+use render::scene::{camera, colour, project, CameraPreset};
+use render::RgbaImage;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("beamtwin-render-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Centroid row of beam-coloured pixels in column x.
+fn beam_row(img: &RgbaImage, x: u32) -> Option<f64> {
+    let b = colour::BEAM.map(|c| (c * 255.0) as i32);
+    let (mut s, mut n) = (0.0, 0.0);
+    for y in 0..img.height {
+        let p = img.pixel(x, y);
+        let ok = (0..3).all(|c| {
+            let v = p[c] as i32;
+            v <= b[c] + 12 && v >= (b[c] as f64 * 0.4) as i32 - 5
+        }) && p[1] as i32 > p[0] as i32;
+        if ok {
+            s += y as f64;
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| s / n)
+}
+
+#[test]
+fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
+    use twin::config::BeamConfig;
+    let cfg = BeamConfig::qiu2009();
+    let params = twin::run::tuned_params(&cfg)?;
+    let mut beam = twin::chain::Beam::with_params(&cfg, cfg.twin.segments, params)?;
+    let modes = twin::modal::twin_modes(&mut beam, 2)?;
+    let d = tmp("modes");
+    let (w, h) = (1280u32, 720u32);
+    let vp = camera(CameraPreset::Side, w as f64 / h as f64);
+    for (k, mode) in modes.iter().enumerate() {
+        // At video time 0.25 s the animation is at its positive peak (one cycle per second).
+        let png = d.join(format!("mode{}.png", k + 1));
+        let o = beamtwin(&[
+            "render",
+            "modes",
+            "--modes",
+            &(k + 1).to_string(),
+            "--still",
+            "0.25",
+            "-o",
+            png.to_str().unwrap(),
+            "--quiet",
+        ])?;
+        assert!(o.status.success(), "{}", stderr(&o));
+        let img = RgbaImage::read_png(&png)?;
+        assert_eq!((img.width, img.height), (w, h));
+        // Expected: tip amplitude 1 mm × 120, shape normalised at the tip, piecewise linear
+        // between the twin's joints. Tolerance 1.5 px over the free span.
+        let tip = *mode.shape.last().unwrap();
+        let z_at = |x: f64| {
+            let xs = &mode.shape_x_m;
+            let i = xs.partition_point(|v| *v <= x).clamp(1, xs.len() - 1);
+            let f = (x - xs[i - 1]) / (xs[i] - xs[i - 1]);
+            let s = mode.shape[i - 1] + f * (mode.shape[i] - mode.shape[i - 1]);
+            0.001 * 120.0 * s / tip
+        };
+        let (a, _) = project(&vp, [0.0, 0.0, 0.0], w, h);
+        let (b, _) = project(&vp, [1.0, 0.0, 0.0], w, h);
+        let mut worst: f64 = 0.0;
+        let mut n = 0;
+        for x in (project(&vp, [0.12, 0.0, 0.0], w, h).0 as u32)
+            ..(project(&vp, [0.57, 0.0, 0.0], w, h).0 as u32)
+        {
+            let Some(y) = beam_row(&img, x) else { continue };
+            let xw = (x as f64 + 0.5 - a) / (b - a);
+            let (_, yw) = project(&vp, [xw, 0.0, z_at(xw)], w, h);
+            worst = worst.max((y + 0.5 - yw).abs());
+            n += 1;
+        }
+        // The dashed analytic ghost covers the beam where the two agree; those columns drop out.
+        assert!(n > 300, "mode {}: {n} columns", k + 1);
+        assert!(worst < 1.5, "mode {}: worst {worst:.2} px", k + 1);
+    }
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Result<()> {
+    let d = tmp("run");
+    let log = d.join("run.mcap");
+    let o = beamtwin(&[
+        "simulate",
+        "--controller",
+        "apf",
+        "--duration",
+        "1",
+        "-o",
+        log.to_str().unwrap(),
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mp4 = d.join("run.mp4");
+    let o = beamtwin(&[
+        "render",
+        log.to_str().unwrap(),
+        "-o",
+        mp4.to_str().unwrap(),
+        "--speed",
+        "1",
+        "--fps",
+        "20",
+        "--width",
+        "640",
+        "--height",
+        "360",
+        "--quiet",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    // 1 s of shapes at 50 Hz, played at ×1 and 20 fps: 20 frames (0 … 0.98 s → 19.6 → 20).
+    assert!(stderr(&o).contains("20 frames"), "{}", stderr(&o));
+    let b = std::fs::read(&mp4)?;
+    assert_eq!(&b[4..8], b"ftyp", "an MP4");
+    let png = d.join("still.png");
+    let o = beamtwin(&[
+        "render",
+        log.to_str().unwrap(),
+        "--still",
+        "0.5",
+        "-o",
+        png.to_str().unwrap(),
+        "--camera",
+        "3/4",
+        "--quiet",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(RgbaImage::read_png(&png)?.width, 1280);
+    // Errors: an unknown camera names the option; no adapter says what to install.
+    let o = beamtwin(&[
+        "render",
+        "modes",
+        "--camera",
+        "fish",
+        "-o",
+        png.to_str().unwrap(),
+    ])?;
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("camera"), "{}", stderr(&o));
+    let o = std::process::Command::new(beamtwin_tests::beamtwin_path()?)
+        .args([
+            "render",
+            "modes",
+            "--still",
+            "0",
+            "-o",
+            png.to_str().unwrap(),
+        ])
+        .env(
+            "BEAMTWIN_WGPU_BACKEND",
+            if cfg!(target_os = "macos") {
+                "dx12"
+            } else {
+                "metal"
+            },
+        )
+        .output()?;
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("mesa-vulkan-drivers"), "{}", stderr(&o));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
