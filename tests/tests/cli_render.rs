@@ -179,3 +179,35 @@ fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Re
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn demo_on_a_machine_without_an_adapter_writes_everything_else_and_says_why_videos_are_missing(
+) -> Result<()> {
+    let d = tmp("demo-noadapter");
+    let o = std::process::Command::new(beamtwin_tests::beamtwin_path()?)
+        .args(["demo", "--out", d.to_str().unwrap()])
+        .env(
+            "BEAMTWIN_WGPU_BACKEND",
+            if cfg!(target_os = "macos") {
+                "dx12"
+            } else {
+                "metal"
+            },
+        )
+        .output()?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("videos skipped") && e.contains("mesa-vulkan-drivers"),
+        "{e}"
+    );
+    assert!(d.join("runs/vsc_saturated.mcap").exists());
+    assert!(!d.join("videos/modes.mp4").exists());
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(d.join("summary.json"))?)?;
+    assert!(v["video_skipped"]
+        .as_str()
+        .unwrap()
+        .contains("no graphics adapter"));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}

@@ -48,6 +48,8 @@ pub struct DemoReport {
     pub runs: Vec<RunSummary>,
     /// Files written.
     pub files: Vec<PathBuf>,
+    /// Why the videos were not made, when they were asked for but no graphics adapter exists.
+    pub video_skipped: Option<String>,
 }
 
 fn controller_spec(name: Option<&str>) -> Result<Option<ControllerSpec>, TwinError> {
@@ -196,7 +198,35 @@ pub fn run_demo(
             ..r.summary
         });
     }
+    let mut video_skipped = None;
     if video {
+        match render_videos(cfg, &params, out, &runs_dir, total, &mut progress) {
+            Ok(v) => files.extend(v),
+            // No adapter is the machine, not the run: everything else is written; say so.
+            Err(TwinError::Render(e @ render::RenderError::NoAdapter { .. })) => {
+                video_skipped = Some(e.to_string())
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(DemoReport {
+        identification,
+        runs,
+        files,
+        video_skipped,
+    })
+}
+
+fn render_videos(
+    cfg: &BeamConfig,
+    params: &crate::chain::JointParams,
+    out: &Path,
+    runs_dir: &Path,
+    total: usize,
+    progress: &mut impl FnMut(usize, usize, &str),
+) -> Result<Vec<PathBuf>, TwinError> {
+    let mut files = Vec::new();
+    {
         let dir = out.join("videos");
         std::fs::create_dir_all(&dir).map_err(|e| TwinError::Io {
             path: dir.display().to_string(),
@@ -221,11 +251,7 @@ pub fn run_demo(
         crate::video::render_log(&log, cfg, &p, &spec, DEMO_VIDEO_SPEED, None)?;
         files.push(p);
     }
-    Ok(DemoReport {
-        identification,
-        runs,
-        files,
-    })
+    Ok(files)
 }
 
 /// Playback speed of the demo's run video.

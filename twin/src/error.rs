@@ -50,7 +50,7 @@ pub enum TwinError {
     Hw(#[from] hw::HwError),
     /// Rendering or encoding failed.
     #[error("render: {0}")]
-    Render(String),
+    Render(#[from] render::RenderError),
     /// A controller file or parameter is invalid.
     #[error(transparent)]
     Controller(#[from] controller::ControllerError),

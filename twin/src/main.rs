@@ -299,6 +299,9 @@ fn run(cli: Cli) -> Result<()> {
             let demo = twin::demo::run_demo(&cfg, &out, !no_video, |i, n, what| {
                 eprintln!("[{i}/{n}] {what} ({:.1} s)", t0.elapsed().as_secs_f64());
             })?;
+            if let Some(why) = &demo.video_skipped {
+                eprintln!("warning: videos skipped: {why}");
+            }
             let summary_path = out.join("summary.json");
             std::fs::write(&summary_path, serde_json::to_string_pretty(&demo)?)
                 .with_context(|| format!("writing {}", summary_path.display()))?;

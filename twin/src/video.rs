@@ -16,12 +16,6 @@ use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::modal::TwinMode;
 
-impl From<render::RenderError> for TwinError {
-    fn from(e: render::RenderError) -> Self {
-        TwinError::Render(e.to_string())
-    }
-}
-
 /// The rig's geometry as the renderer draws it.
 pub fn geometry(cfg: &BeamConfig) -> BeamGeometry {
     BeamGeometry {
