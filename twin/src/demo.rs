@@ -238,6 +238,7 @@ fn render_videos(
             video: render::video::VideoOptions::default(),
             camera: render::CameraPreset::Side,
             progress: false,
+            duration_s: None,
         };
         progress(total - 1, total, "video: mode shapes 1-3");
         let mut beam = crate::chain::Beam::with_params(cfg, cfg.twin.segments, params.clone())?;

@@ -163,6 +163,9 @@ enum Command {
         /// H.264 bitrate (bits/s).
         #[arg(long, default_value_t = 4_000_000)]
         bitrate_bps: u32,
+        /// Video length (s): per mode for `modes` (default 3), at most this much for a log.
+        #[arg(long)]
+        duration: Option<f64>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -240,6 +243,7 @@ fn run(cli: Cli) -> Result<()> {
             height,
             fps,
             bitrate_bps,
+            duration,
             quiet,
         } => {
             let spec = twin::video::VideoSpec {
@@ -248,6 +252,7 @@ fn run(cli: Cli) -> Result<()> {
                 video: render::video::VideoOptions { fps, bitrate_bps },
                 camera: camera.parse()?,
                 progress: !quiet,
+                duration_s: duration,
             };
             if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
                 std::fs::create_dir_all(dir)

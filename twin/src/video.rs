@@ -61,6 +61,9 @@ pub struct VideoSpec {
     pub camera: CameraPreset,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Video length: seconds per mode for mode videos (default [`MODE_SECONDS`]); for run
+    /// videos the most video seconds to write (default: the whole log).
+    pub duration_s: Option<f64>,
 }
 
 /// What a render produced, for the CLI and `bench`.
@@ -172,6 +175,13 @@ pub fn render_modes(
             });
         }
     }
+    let per_mode_s = spec.duration_s.unwrap_or(MODE_SECONDS);
+    if !(per_mode_s.is_finite() && per_mode_s > 0.0) {
+        return Err(TwinError::Config {
+            key: "--duration".into(),
+            message: format!("must be > 0 s, got {per_mode_s}"),
+        });
+    }
     let betas = Cantilever::with_tip_mass(cfg).betas(modes.len())?;
     let geo = geometry(cfg);
     let mut r = Renderer::new(spec.width, spec.height, None)?;
@@ -185,14 +195,14 @@ pub fn render_modes(
     let t0 = Instant::now();
     let fps = spec.video.fps;
     if let Some(t) = still_s {
-        let slot = ((t / MODE_SECONDS).floor() as usize).min(which.len().saturating_sub(1));
+        let slot = ((t / per_mode_s).floor() as usize).min(which.len().saturating_sub(1));
         let m = which.get(slot).copied().unwrap_or(1) - 1;
         let (f, o) = mode_frame(
             cfg,
             &modes[m],
             m,
             betas.get(m).copied(),
-            t - slot as f64 * MODE_SECONDS,
+            t - slot as f64 * per_mode_s,
         );
         render_frame(&mut r, &f, &geo, &view, &o)?.write_png(out)?;
         return Ok(RenderReport {
@@ -202,7 +212,7 @@ pub fn render_modes(
             adapter: r.adapter().name.clone(),
         });
     }
-    let per = (MODE_SECONDS * fps).round() as u64;
+    let per = (per_mode_s * fps).round().max(1.0) as u64;
     let total = per * which.len() as u64;
     let pb = bar(total, spec.progress);
     pb.set_message("modes");
@@ -355,7 +365,16 @@ pub fn render_log(
     }
     let t_end = log.shapes.last().map_or(0.0, |s| s.t_s);
     let fps = spec.video.fps;
-    let n = ((t_end / speed) * fps).floor() as u64 + 1;
+    let mut n = ((t_end / speed) * fps).floor() as u64 + 1;
+    if let Some(d) = spec.duration_s {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(TwinError::Config {
+                key: "--duration".into(),
+                message: format!("must be > 0 s, got {d}"),
+            });
+        }
+        n = n.min((d * fps).round().max(1.0) as u64);
+    }
     let pb = bar(n, spec.progress);
     pb.set_message("run");
     let mut w: Box<dyn VideoWriter> = Box::new(render::video::BackgroundWriter::open(
@@ -434,6 +453,7 @@ pub fn bench_render(
         },
         camera: CameraPreset::Side,
         progress: false,
+        duration_s: None,
     };
     // Render only (frames kept for the encode-only pass).
     let geo = geometry(cfg);
