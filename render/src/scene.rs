@@ -367,3 +367,23 @@ pub fn mesh(blocks: &[Block]) -> (Vec<Vertex>, Vec<u32>) {
     }
     (v, idx)
 }
+
+/// Centroid row of the beam's pixels in image column `x` of a side-view frame (`None` where the
+/// column shows no beam): a pixel is "beam" when its colour is the beam colour under some
+/// shading. For measuring geometry from rendered images.
+pub fn beam_row(img: &crate::image::RgbaImage, x: u32) -> Option<f64> {
+    let b = colour::BEAM.map(|c| (c * 255.0) as i32);
+    let (mut sum, mut n) = (0.0, 0.0);
+    for y in 0..img.height {
+        let p = img.pixel(x, y);
+        let shaded = p.iter().zip(b).all(|(&v, bc)| {
+            let v = v as i32;
+            v <= bc + 12 && v >= (bc as f64 * 0.4) as i32 - 5
+        });
+        if shaded && p[1] as i32 > p[0] as i32 {
+            sum += y as f64;
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| sum / n)
+}

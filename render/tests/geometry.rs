@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use render::prelude::*;
-use render::scene::{camera, colour, project};
+use render::scene::{camera, project};
 
 const L: f64 = 0.62;
 const N: usize = 40;
@@ -63,24 +63,8 @@ fn mode_frame(beta: f64, amp: f64) -> Frame {
 
 /// Row centroid of beam-coloured pixels in each column (None where the beam is absent).
 fn centreline(img: &RgbaImage) -> Vec<Option<f64>> {
-    let b = colour::BEAM.map(|c| (c * 255.0) as i32);
     (0..img.width)
-        .map(|x| {
-            let (mut sum, mut n) = (0.0, 0.0);
-            for y in 0..img.height {
-                let p = img.pixel(x, y);
-                // Lit faces are darker than the base colour; accept a shaded band of it.
-                let near = (0..3).all(|c| {
-                    let v = p[c] as i32;
-                    v <= b[c] + 12 && v >= (b[c] as f64 * 0.4) as i32 - 5
-                }) && p[1] as i32 > p[0] as i32;
-                if near {
-                    sum += y as f64;
-                    n += 1.0;
-                }
-            }
-            (n > 0.0).then(|| sum / n)
-        })
+        .map(|x| render::scene::beam_row(img, x))
         .collect()
 }
 

@@ -34,3 +34,20 @@ pub fn beamtwin_path() -> std::io::Result<PathBuf> {
 pub fn beamtwin(args: &[&str]) -> std::io::Result<Output> {
     Command::new(beamtwin_path()?).args(args).output()
 }
+
+/// A fresh scratch directory for one test (`name` keeps tests apart; the process id keeps runs
+/// apart).
+pub fn tmp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("beamtwin-{}-{name}", std::process::id()));
+    // A leftover from an aborted run is replaced.
+    let _ = std::fs::remove_dir_all(&d);
+    if let Err(e) = std::fs::create_dir_all(&d) {
+        panic!("cannot create {}: {e}", d.display());
+    }
+    d
+}
+
+/// A finished command's stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}

@@ -3,40 +3,10 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use std::path::PathBuf;
-
 use anyhow::Result;
-use beamtwin_tests::beamtwin;
-use render::scene::{camera, colour, project, CameraPreset};
+use beamtwin_tests::{beamtwin, stderr};
+use render::scene::{beam_row, camera, project, CameraPreset};
 use render::RgbaImage;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("beamtwin-render-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &std::process::Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Centroid row of beam-coloured pixels in column x.
-fn beam_row(img: &RgbaImage, x: u32) -> Option<f64> {
-    let b = colour::BEAM.map(|c| (c * 255.0) as i32);
-    let (mut s, mut n) = (0.0, 0.0);
-    for y in 0..img.height {
-        let p = img.pixel(x, y);
-        let ok = (0..3).all(|c| {
-            let v = p[c] as i32;
-            v <= b[c] + 12 && v >= (b[c] as f64 * 0.4) as i32 - 5
-        }) && p[1] as i32 > p[0] as i32;
-        if ok {
-            s += y as f64;
-            n += 1.0;
-        }
-    }
-    (n > 0.0).then(|| s / n)
-}
 
 #[test]
 fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
@@ -45,7 +15,7 @@ fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
     let params = twin::run::tuned_params(&cfg)?;
     let mut beam = twin::chain::Beam::with_params(&cfg, cfg.twin.segments, params)?;
     let modes = twin::modal::twin_modes(&mut beam, 2)?;
-    let d = tmp("modes");
+    let d = beamtwin_tests::tmp_dir("render-modes");
     let (w, h) = (1280u32, 720u32);
     let vp = camera(CameraPreset::Side, w as f64 / h as f64);
     for (k, mode) in modes.iter().enumerate() {
@@ -98,7 +68,7 @@ fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
 
 #[test]
 fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Result<()> {
-    let d = tmp("run");
+    let d = beamtwin_tests::tmp_dir("render-run");
     let log = d.join("run.mcap");
     let o = beamtwin(&[
         "simulate",
@@ -183,7 +153,7 @@ fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Re
 #[test]
 fn demo_on_a_machine_without_an_adapter_writes_everything_else_and_says_why_videos_are_missing(
 ) -> Result<()> {
-    let d = tmp("demo-noadapter");
+    let d = beamtwin_tests::tmp_dir("render-demo-noadapter");
     let o = std::process::Command::new(beamtwin_tests::beamtwin_path()?)
         .args(["demo", "--out", d.to_str().unwrap()])
         .env(

@@ -2,25 +2,13 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use std::path::PathBuf;
-
 use anyhow::Result;
-use beamtwin_tests::beamtwin;
+use beamtwin_tests::{beamtwin, stderr};
 use serde_json::Value;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("beamtwin-cli-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &std::process::Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 #[test]
 fn simulate_writes_a_self_describing_log_that_reads_back_sample_for_sample() -> Result<()> {
-    let d = tmp("sim");
+    let d = beamtwin_tests::tmp_dir("cli-sim");
     let log = d.join("run.mcap");
     let out = beamtwin(&[
         "simulate",
@@ -70,7 +58,7 @@ fn simulate_writes_a_self_describing_log_that_reads_back_sample_for_sample() -> 
 
 #[test]
 fn identify_reads_the_papers_lags_from_simulated_identification_runs() -> Result<()> {
-    let d = tmp("id");
+    let d = beamtwin_tests::tmp_dir("cli-id");
     let (tap, sine) = (d.join("tap.mcap"), d.join("sine.mcap"));
     for (exc, dur, path) in [("tap:0.004", "20", &tap), ("sine:16.41", "8", &sine)] {
         let o = beamtwin(&[
@@ -114,7 +102,7 @@ fn identify_reads_the_papers_lags_from_simulated_identification_runs() -> Result
 
 #[test]
 fn bad_input_is_a_clear_error_naming_the_offending_key_and_a_failing_exit() -> Result<()> {
-    let d = tmp("bad");
+    let d = beamtwin_tests::tmp_dir("cli-bad");
     let log = d.join("x.mcap");
     let l = log.to_str().unwrap();
     let o = beamtwin(&["simulate", "--excite", "wobble", "-o", l])?;
@@ -168,7 +156,7 @@ fn analyse_reports_the_stable_apf_gain_range_and_flags_the_no_delay_loop() -> Re
 
 #[test]
 fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<()> {
-    let d = tmp("demo");
+    let d = beamtwin_tests::tmp_dir("cli-demo");
     let o = beamtwin(&["demo", "--out", d.to_str().unwrap(), "--no-video"])?;
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);

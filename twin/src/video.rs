@@ -32,6 +32,25 @@ pub fn geometry(cfg: &BeamConfig) -> BeamGeometry {
     }
 }
 
+/// A logged `/twin/shape` message as the renderer's frame, with caption lines.
+pub fn shape_frame(s: &hw::log::TwinShape, labels: Vec<String>) -> Frame {
+    Frame {
+        time_s: s.t_s,
+        actuator_v: s.actuator_v,
+        segment_length_m: s.segment_length_m,
+        segments: s
+            .poses
+            .iter()
+            .map(|p| SegmentPose {
+                x_m: p.x_m,
+                z_m: p.z_m,
+                angle_rad: p.angle_rad,
+            })
+            .collect(),
+        labels,
+    }
+}
+
 /// Segment poses of a centreline given at N + 1 points (clamp … tip).
 pub fn poses_from_points(x_m: &[f64], z_m: &[f64]) -> Vec<SegmentPose> {
     x_m.windows(2)
@@ -333,24 +352,13 @@ pub fn render_log(
             .saturating_sub(1)
             .min(log.shapes.len() - 1);
         let s = &log.shapes[i];
-        Frame {
-            time_s: s.t_s,
-            actuator_v: s.actuator_v,
-            segment_length_m: s.segment_length_m,
-            segments: s
-                .poses
-                .iter()
-                .map(|p| SegmentPose {
-                    x_m: p.x_m,
-                    z_m: p.z_m,
-                    angle_rad: p.angle_rad,
-                })
-                .collect(),
-            labels: vec![
+        shape_frame(
+            s,
+            vec![
                 format!("t = {:.3} s   controller: {law}   excitation: {exc}", s.t_s),
                 format!("actuator {:+.0} V   playback x{speed}", s.actuator_v),
             ],
-        }
+        )
     };
     let mut r = Renderer::new(spec.width, spec.height, None)?;
     let t0 = Instant::now();
@@ -471,21 +479,7 @@ pub fn bench_render(
     let t0 = Instant::now();
     for k in 0..frames {
         let s = &log.shapes[(k as usize).min(log.shapes.len() - 1)];
-        let f = Frame {
-            time_s: s.t_s,
-            actuator_v: s.actuator_v,
-            segment_length_m: s.segment_length_m,
-            segments: s
-                .poses
-                .iter()
-                .map(|p| SegmentPose {
-                    x_m: p.x_m,
-                    z_m: p.z_m,
-                    angle_rad: p.angle_rad,
-                })
-                .collect(),
-            labels: vec![format!("t = {:.3} s", s.t_s)],
-        };
+        let f = shape_frame(s, vec![format!("t = {:.3} s", s.t_s)]);
         imgs.push(render_frame(&mut r, &f, &geo, &view, &overlay)?);
     }
     let render_s = t0.elapsed().as_secs_f64();
