@@ -27,7 +27,11 @@
 //! assert_eq!(b.last, 0.0);
 //! ```
 
+pub mod comedi_ranges;
 pub mod log;
+pub mod protocol;
+pub mod realtime;
+pub mod safety;
 
 use controller::{Command, Controller, Sample};
 
