@@ -32,6 +32,7 @@ pub mod log;
 pub mod protocol;
 pub mod realtime;
 pub mod safety;
+pub mod udp;
 
 use controller::{Command, Controller, Sample};
 
@@ -86,6 +87,123 @@ pub trait Backend {
     fn write_command(&mut self, command: &Command) -> Result<(), HwError>;
     /// Advance to the next tick.
     fn tick(&mut self) -> Result<(), HwError>;
+    /// For device-paced backends: the last sample's arrival jitter (ns) and whether samples
+    /// were missing before it. `None`: the loop paces itself.
+    fn sample_timing(&self) -> Option<(u64, bool)> {
+        None
+    }
+    /// End the session after the final 0 V command (a DAQ is told to stop).
+    fn shutdown(&mut self) -> Result<(), HwError> {
+        Ok(())
+    }
+}
+
+/// How [`run_loop`] runs.
+#[derive(Debug, Clone)]
+pub struct LoopOptions {
+    /// Ticks to run.
+    pub ticks: u64,
+    /// Clamp and slew limit applied to every command.
+    pub safety: safety::SafetyLimits,
+    /// Set from a signal handler to stop at the next tick (0 V, log finalised).
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    /// Sleep to absolute deadlines each tick (real time); off for device-paced backends and for
+    /// simulation faster than real time.
+    pub pace: bool,
+}
+
+/// One tick's timing, as `on_tick` sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickTiming {
+    /// Wake-up (or sample-arrival) lateness against the tick grid (ns).
+    pub jitter_ns: u64,
+    /// Sample in → command out (ns).
+    pub latency_ns: u64,
+    /// The deadline was missed or samples were missing.
+    pub missed: bool,
+}
+
+/// What [`run_loop`] did.
+#[derive(Debug, Clone, Default)]
+pub struct LoopReport {
+    /// Ticks completed.
+    pub ticks: u64,
+    /// Safety interventions.
+    pub safety: safety::SafetyCounts,
+    /// Timing of every tick.
+    pub timing: realtime::TimingStats,
+    /// Stopped early by the stop flag.
+    pub stopped: bool,
+}
+
+/// The control loop with its safety layer: read → law → clamp/slew → write → tick, for
+/// `opts.ticks` ticks or until `opts.stop` is set. `on_tick(backend, controller, sample,
+/// command, timing)` sees the command actually written. Whatever happens the actuator is left at
+/// 0 V and the backend shut down.
+pub fn run_loop<B: Backend + ?Sized, C: Controller + ?Sized>(
+    backend: &mut B,
+    controller: &mut C,
+    opts: &LoopOptions,
+    mut on_tick: impl FnMut(&B, &C, &Sample, &Command, &TickTiming),
+) -> Result<LoopReport, HwError> {
+    let dt = backend.sample_period_s();
+    let mut report = LoopReport::default();
+    let mut guard = safety::Safety::new(opts.safety);
+    let mut pacer = opts
+        .pace
+        .then(|| realtime::Pacer::start(std::time::Duration::from_secs_f64(dt)));
+    let result = (|| {
+        for _ in 0..opts.ticks {
+            if opts
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+            {
+                report.stopped = true;
+                break;
+            }
+            let (mut jitter_ns, mut missed) = (0, false);
+            if let Some(p) = &mut pacer {
+                (jitter_ns, missed) = p.wait();
+            }
+            let sample = backend.read_sample()?;
+            let t_in = realtime::monotonic_ns();
+            if let Some((j, m)) = backend.sample_timing() {
+                jitter_ns = j;
+                missed |= m;
+            }
+            let raw = controller.step(&sample, dt);
+            if !raw.dac_v.is_finite() {
+                return Err(HwError::NonFiniteCommand {
+                    law: controller.name().to_string(),
+                    time_s: sample.time_s,
+                });
+            }
+            let command = Command {
+                dac_v: guard.apply(raw.dac_v, dt),
+            };
+            backend.write_command(&command)?;
+            let timing = TickTiming {
+                jitter_ns,
+                latency_ns: realtime::monotonic_ns().saturating_sub(t_in),
+                missed,
+            };
+            report
+                .timing
+                .record(timing.jitter_ns, timing.latency_ns, timing.missed);
+            on_tick(backend, controller, &sample, &command, &timing);
+            backend.tick()?;
+            report.ticks += 1;
+        }
+        Ok(())
+    })();
+    report.safety = guard.counts();
+    let zero = backend.write_command(&Command { dac_v: 0.0 });
+    let down = backend.shutdown();
+    result?;
+    zero?;
+    down?;
+    Ok(report)
 }
 
 /// What a loop run did.

@@ -30,6 +30,21 @@ pub mod topic {
     pub const SHAPE: &str = "/twin/shape";
     /// Run description.
     pub const META: &str = "/run/meta";
+    /// Real-time loop timing (rig and paced runs).
+    pub const TIMING: &str = "/loop/timing";
+}
+
+/// One `/loop/timing` message.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LoopTiming {
+    /// Sample time.
+    pub t_s: f64,
+    /// Lateness of the wake-up or the sample's arrival against the tick grid (µs).
+    pub jitter_us: f64,
+    /// Sample in → command out (µs).
+    pub latency_us: f64,
+    /// Deadline missed or samples missing.
+    pub missed: bool,
 }
 
 /// One `/daq/sample` message.
@@ -213,6 +228,20 @@ pub fn schemas() -> Vec<(&'static str, &'static str, String)> {
             ),
         ),
         (
+            topic::TIMING,
+            "beamtwin.LoopTiming",
+            schema(
+                "beamtwin.LoopTiming",
+                &[
+                    ("t_s", NUM),
+                    ("jitter_us", NUM),
+                    ("latency_us", NUM),
+                    ("missed", r#"{"type":"boolean"}"#),
+                ],
+                &["t_s", "jitter_us", "latency_us", "missed"],
+            ),
+        ),
+        (
             topic::META,
             "beamtwin.RunMeta",
             schema(
@@ -350,6 +379,28 @@ impl Recorder {
         self.write(topic::SHAPE, m.t_s, m)
     }
 
+    /// Log one tick's timing.
+    pub fn timing(&mut self, m: &LoopTiming) -> Result<(), HwError> {
+        self.write(topic::TIMING, m.t_s, m)
+    }
+
+    /// Add a metadata record (e.g. link statistics at the end of a rig run).
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        values: BTreeMap<String, String>,
+    ) -> Result<(), HwError> {
+        let w = self
+            .writer
+            .as_mut()
+            .ok_or_else(|| log_err(&self.path, "recorder already finished"))?;
+        w.write_metadata(&mcap::records::Metadata {
+            name: name.into(),
+            metadata: values,
+        })
+        .map_err(|e| log_err(&self.path, e))
+    }
+
     /// Write the summary and close the file.
     pub fn finish(mut self) -> Result<(), HwError> {
         self.finish_inner()
@@ -386,6 +437,8 @@ pub struct RunLog {
     pub controller: Vec<ControllerState>,
     /// `/twin/shape`.
     pub shapes: Vec<TwinShape>,
+    /// `/loop/timing`.
+    pub timing: Vec<LoopTiming>,
 }
 
 impl RunLog {
@@ -411,6 +464,7 @@ impl RunLog {
                 .controller
                 .push(serde_json::from_slice(data).map_err(bad)?),
             topic::SHAPE => self.shapes.push(serde_json::from_slice(data).map_err(bad)?),
+            topic::TIMING => self.timing.push(serde_json::from_slice(data).map_err(bad)?),
             topic::META => self.meta = Some(serde_json::from_slice(data).map_err(bad)?),
             _ => {}
         }

@@ -170,6 +170,66 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Rig emulator: the twin behind the network-DAQ protocol (hw/PROTOCOL.md), in real time.
+    #[command(
+        after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01"
+    )]
+    Serve {
+        /// Address to listen on.
+        #[arg(long, default_value = "127.0.0.1:47800")]
+        listen: String,
+        /// Rig config (TOML); default: the embedded rig.
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// Periods without a command before the watchdog drives the actuator to 0 V.
+        #[arg(long, default_value_t = 25)]
+        watchdog_periods: u32,
+        /// End a session after the client has been silent this long (s).
+        #[arg(long, default_value_t = 2.0)]
+        idle_timeout_s: f64,
+        /// Exit after this many sessions.
+        #[arg(long)]
+        sessions: Option<u32>,
+        /// Fault injection on the sample stream: loss=P,reorder=P,duplicate=P,corrupt=P,garbage=P,seed=N.
+        #[arg(long, default_value = "")]
+        inject: String,
+    },
+    /// The controller against a backend in real time: the same loop and log schema as `simulate`.
+    #[command(
+        after_help = "Examples:\n  beamtwin run --backend twin --controller vsc_saturated --duration 10 -o rig.mcap\n  beamtwin run --backend udp://127.0.0.1:47800 --controller vsc_saturated --excite tap --duration 10 -o rig.mcap\n  beamtwin run --backend comedi:///dev/comedi0 --controller apf --duration 30 -o rig.mcap"
+    )]
+    Run {
+        /// twin | udp://HOST:PORT | comedi:///dev/comediN
+        #[arg(long)]
+        backend: String,
+        /// Controller file, `none`, or a preset name.
+        #[arg(long, default_value = "none")]
+        controller: String,
+        /// Excitation (in-process twin, or asked of the emulator).
+        #[arg(long, default_value = "none")]
+        excite: String,
+        /// Run length (s).
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// MCAP log to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Rig config (TOML); default: the embedded rig.
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// D/A slew limit (V/s).
+        #[arg(long, default_value_t = f64::INFINITY)]
+        slew_v_per_s: f64,
+        /// Network DAQ: periods a missing sample is held before inputs read 0 V.
+        #[arg(long, default_value_t = 5)]
+        hold_periods: u32,
+        /// Network DAQ: periods of silence that end the run.
+        #[arg(long, default_value_t = 250)]
+        fail_after_periods: u32,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
     #[command(after_help = "Example:\n  beamtwin bench --json")]
     Bench {
@@ -231,6 +291,85 @@ fn controller_arg(arg: &str) -> Result<Option<twin::run::ControllerSpec>> {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Serve {
+            listen,
+            beam,
+            watchdog_periods,
+            idle_timeout_s,
+            sessions,
+            inject,
+        } => {
+            let cfg = load(&beam, None)?;
+            let params = twin::run::tuned_params(&cfg)?;
+            let rt = hw::realtime::try_realtime(80);
+            eprintln!("serve: {}", rt.note());
+            let opts = twin::serve::ServeOptions {
+                listen,
+                watchdog_periods,
+                idle_timeout_s,
+                sessions,
+                inject: twin::serve::Inject::parse(&inject)?,
+            };
+            twin::serve::serve(&cfg, &params, &opts, |m| eprintln!("serve: {m}"))?;
+        }
+        Command::Run {
+            backend,
+            controller,
+            excite,
+            duration,
+            output,
+            beam,
+            slew_v_per_s,
+            hold_periods,
+            fail_after_periods,
+            json,
+        } => {
+            let cfg = load(&beam, None)?;
+            let spec = twin::rig_run::RigRunSpec {
+                backend: twin::rig_run::BackendUrl::parse(&backend)?,
+                backend_url: backend.clone(),
+                controller: controller_arg(&controller)?,
+                excitation: twin::excitation::Excitation::parse(&excite, &cfg.excitation)?,
+                duration_s: duration,
+                log_path: output.clone(),
+                slew_v_per_s,
+                udp: hw::udp::UdpOptions {
+                    hold_periods,
+                    fail_after_periods,
+                    ..Default::default()
+                },
+            };
+            if slew_v_per_s.is_nan() || slew_v_per_s <= 0.0 {
+                anyhow::bail!("--slew-v-per-s must be > 0, got {slew_v_per_s}");
+            }
+            let params = twin::run::tuned_params(&cfg)?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed))
+                .context("installing the Ctrl-C/SIGTERM handler")?;
+            let rt = hw::realtime::try_realtime(80);
+            eprintln!("run: {}", rt.note());
+            let r = twin::rig_run::run_rig(&cfg, &params, &spec, stop, rt).with_context(|| {
+                format!("run on {backend} (log {} finalised)", output.display())
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r)?);
+            } else {
+                print!("{}", twin::demo::table(std::slice::from_ref(&r.summary)));
+                println!(
+                    "ticks {}  jitter p50/p99/max {:.0}/{:.0}/{:.0} us  latency p50/p99 {:.0}/{:.0} us  missed {}  clamped {}",
+                    r.ticks, r.jitter.p50_us, r.jitter.p99_us, r.jitter.max_us,
+                    r.latency.p50_us, r.latency.p99_us, r.missed_ticks, r.clamped
+                );
+                if let Some(l) = &r.link {
+                    println!("link: {}", serde_json::to_string(l)?);
+                }
+                if r.stopped_by_signal {
+                    println!("stopped by signal: actuator 0 V, log finalised");
+                }
+                println!("log: {}", output.display());
+            }
+        }
         Command::Render {
             target,
             output,
