@@ -74,6 +74,7 @@ pub struct UdpDaq {
     missing_run: u32,
     missed_flag: bool,
     min_offset: Option<i128>,
+    last_arrival_ns: Option<u64>,
     jitter_ns: u64,
     stats: LinkStats,
 }
@@ -164,6 +165,7 @@ impl UdpDaq {
             missing_run: 0,
             missed_flag: false,
             min_offset: None,
+            last_arrival_ns: None,
             jitter_ns: 0,
             stats: LinkStats::default(),
         })
@@ -222,6 +224,7 @@ impl UdpDaq {
         self.last_seq = Some(seq);
         self.stats.received += 1;
         self.missing_run = 0;
+        self.last_arrival_ns = Some(now);
         true
     }
 }
@@ -277,22 +280,27 @@ impl Backend for UdpDaq {
                 Err(_) => std::thread::sleep(Duration::from_micros(200)),
             }
         }
-        // No sample this period: hold, then zero, then give up.
+        // No sample this period: hold, then zero, then give up — judged by wall-clock silence,
+        // so the bound holds however long each empty wait took.
         self.missing_run += 1;
         self.missed_flag = true;
-        let silent_s = self.missing_run as f64 * self.period_s;
-        if self.missing_run > self.opts.fail_after_periods {
+        let silent_s = self
+            .last_arrival_ns
+            .map_or(self.missing_run as f64 * self.period_s, |t| {
+                (monotonic_ns() - t) as f64 * 1e-9
+            });
+        if silent_s > self.opts.fail_after_periods as f64 * self.period_s {
             return Err(backend_err(
                 &self.addr,
                 format!(
-                    "the device has been silent for {silent_s:.2} s ({} periods) after sample {}; stopping",
+                    "the device has been silent for {silent_s:.2} s ({} empty periods) after sample {}; stopping",
                     self.missing_run,
                     self.last_seq.map_or("none".to_string(), |s| s.to_string())
                 ),
             ));
         }
         self.last.time_s += self.period_s;
-        if self.missing_run <= self.opts.hold_periods {
+        if silent_s <= self.opts.hold_periods as f64 * self.period_s * 1.5 {
             self.stats.stale_holds += 1;
         } else {
             self.stats.stale_zeros += 1;

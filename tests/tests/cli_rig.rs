@@ -1,0 +1,295 @@
+//! `beamtwin serve` and `beamtwin run` over loopback: the same controller closes the loop on the
+//! emulator as on the in-process twin; link faults are counted and survived; a dead emulator
+//! ends the run clearly with a readable log; a dead controller trips the emulator's watchdog;
+//! SIGTERM stops a run at 0 V with the log finalised.
+
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use beamtwin_tests::{beamtwin, beamtwin_path, stderr, tmp_dir};
+use serde_json::Value;
+
+/// The rig tests measure real-time behaviour: run them one at a time so they do not starve
+/// each other of the machine's cores.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Start `serve` on an ephemeral port; returns the child, its address and its stderr lines.
+fn serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
+    let mut child = Command::new(beamtwin_path().unwrap())
+        .args(["serve", "--listen", "127.0.0.1:0"])
+        .args(extra)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let err = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let line = rx.recv_timeout(deadline - Instant::now()).unwrap();
+        if let Some(rest) = line.split("listening on ").nth(1) {
+            let addr = rest.split_whitespace().next().unwrap().to_string();
+            return (child, addr, rx);
+        }
+    }
+}
+
+fn run_json(args: &[&str]) -> (std::process::Output, Option<Value>) {
+    let o = beamtwin(args).unwrap();
+    let v = serde_json::from_slice(&o.stdout).ok();
+    (o, v)
+}
+
+fn settling(v: &Value) -> f64 {
+    v["summary"]["settling_time_s"].as_f64().unwrap()
+}
+
+#[test]
+fn udp_loop_against_the_emulator_damps_a_tap_like_the_in_process_twin() -> Result<()> {
+    let _one = serial();
+    let d = tmp_dir("rig-udp");
+    let (mut child, addr, _lines) = serve(&["--sessions", "1"]);
+    let log = d.join("rig.mcap");
+    let (o, v) = run_json(&[
+        "run",
+        "--backend",
+        &format!("udp://{addr}"),
+        "--controller",
+        "vsc_saturated",
+        "--excite",
+        "tap",
+        "--duration",
+        "4",
+        "-o",
+        log.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rig = v.unwrap();
+    let sim_log = d.join("sim.mcap");
+    let o = beamtwin(&[
+        "simulate",
+        "--controller",
+        "vsc_saturated",
+        "--excite",
+        "tap",
+        "--duration",
+        "4",
+        "-o",
+        sim_log.to_str().unwrap(),
+        "--json",
+    ])?;
+    let sim: Value = serde_json::from_slice(&o.stdout)?;
+    let (a, b) = (settling(&rig), sim["settling_time_s"].as_f64().unwrap());
+    // Criterion: settling time within 10 % of the in-process twin's.
+    assert!((a / b - 1.0).abs() <= 0.10, "udp {a} s vs in-process {b} s");
+    assert_eq!(rig["ticks"], 2000);
+    assert_eq!(rig["link"]["crc_errors"], 0);
+    // The rig log has the twin's schema plus timing and backend metadata.
+    let run = hw::log::read_log(&log)?;
+    assert_eq!(run.samples.len(), 2000);
+    assert_eq!(run.timing.len(), 2000);
+    assert!(
+        run.samples[100].tip_accel_mps2.is_some(),
+        "the emulator's truth channels"
+    );
+    assert_eq!(run.meta.as_ref().unwrap().backend, format!("udp://{addr}"));
+    assert!(run.metadata["beamtwin.backend"].contains_key("received"));
+    child.wait()?;
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn injected_loss_reordering_duplicates_and_corruption_are_counted_and_the_loop_keeps_its_tick(
+) -> Result<()> {
+    let _one = serial();
+    let d = tmp_dir("rig-inject");
+    let (mut child, addr, _lines) = serve(&[
+        "--sessions",
+        "1",
+        "--inject",
+        "loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,seed=11",
+    ]);
+    let log = d.join("rig.mcap");
+    let (o, v) = run_json(&[
+        "run",
+        "--backend",
+        &format!("udp://{addr}"),
+        "--controller",
+        "vsc_saturated",
+        "--excite",
+        "tap",
+        "--duration",
+        "4",
+        "-o",
+        log.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v = v.unwrap();
+    let l = &v["link"];
+    for key in [
+        "lost",
+        "duplicates",
+        "reordered",
+        "crc_errors",
+        "malformed",
+        "stale_holds",
+    ] {
+        assert!(l[key].as_u64().unwrap() > 0, "{key} not counted: {l}");
+    }
+    // 2 % of 2000 samples lost (binomial: 40 ± 19 at 3σ) plus the reordered ones.
+    let lost = l["lost"].as_u64().unwrap();
+    assert!((20..=120).contains(&lost), "lost {lost}");
+    assert_eq!(v["ticks"], 2000, "every tick ran");
+    assert_eq!(l["stale_zeros"], 0, "no gap outlasted the hold");
+    assert!(v["summary"]["stable"].as_bool().unwrap());
+    child.wait()?;
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn killing_the_emulator_ends_the_run_within_a_second_with_a_clear_error_and_a_readable_log(
+) -> Result<()> {
+    let _one = serial();
+    let d = tmp_dir("rig-kill");
+    let (mut child, addr, _lines) = serve(&["--sessions", "1"]);
+    let log = d.join("rig.mcap");
+    let mut run = Command::new(beamtwin_path()?)
+        .args([
+            "run",
+            "--backend",
+            &format!("udp://{addr}"),
+            "--controller",
+            "apf",
+            "--excite",
+            "tap",
+            "--duration",
+            "30",
+            "-o",
+            log.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    std::thread::sleep(Duration::from_secs(2));
+    child.kill()?;
+    let killed = Instant::now();
+    let out = run.wait_with_output()?;
+    let took = killed.elapsed();
+    // Stated bound: 250 periods (0.50 s) of wall-clock silence, plus exit; at most 1.5 s.
+    assert!(took < Duration::from_millis(1500), "took {took:?}");
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("silent") && e.contains("log"), "{e}");
+    let r = hw::log::read_log(&log)?;
+    assert!(r.samples.len() > 500, "{} samples", r.samples.len());
+    assert!(r.metadata["beamtwin.backend"]["error"].contains("silent"));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn a_controller_that_stops_answering_trips_the_emulators_watchdog() -> Result<()> {
+    let _one = serial();
+    let d = tmp_dir("rig-watchdog");
+    let (mut child, addr, lines) = serve(&["--sessions", "1", "--watchdog-periods", "25"]);
+    let log = d.join("rig.mcap");
+    let mut run = Command::new(beamtwin_path()?)
+        .args([
+            "run",
+            "--backend",
+            &format!("udp://{addr}"),
+            "--controller",
+            "apf",
+            "--excite",
+            "tap",
+            "--duration",
+            "30",
+            "-o",
+            log.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()?;
+    std::thread::sleep(Duration::from_secs(2));
+    run.kill()?; // SIGKILL: no STOP frame, no goodbye
+    run.wait()?;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut saw = None;
+    while Instant::now() < deadline {
+        if let Ok(l) = lines.recv_timeout(Duration::from_millis(200)) {
+            if l.contains("watchdog") {
+                saw = Some(l);
+                break;
+            }
+        }
+    }
+    let l = saw.expect("the emulator reports its watchdog");
+    assert!(
+        l.contains("actuator 0 V") && l.contains("25 periods"),
+        "{l}"
+    );
+    child.kill().ok();
+    child.wait()?;
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
+    let _one = serial();
+    let d = tmp_dir("rig-sigterm");
+    let log = d.join("rig.mcap");
+    let run = Command::new(beamtwin_path()?)
+        .args([
+            "run",
+            "--backend",
+            "twin",
+            "--controller",
+            "apf",
+            "--excite",
+            "tap",
+            "--duration",
+            "30",
+            "-o",
+            log.to_str().unwrap(),
+            "--json",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = nix::unistd::Pid::from_raw(run.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM)?;
+    let out = run.wait_with_output()?;
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout)?;
+    assert_eq!(v["stopped_by_signal"], true);
+    let ticks = v["ticks"].as_u64().unwrap();
+    assert!(ticks > 300 && ticks < 15_000, "{ticks}");
+    let r = hw::log::read_log(&log)?;
+    assert_eq!(r.samples.len() as u64, ticks);
+    assert!(r.commands.iter().all(|c| c.dac_v.abs() <= 5.0));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
