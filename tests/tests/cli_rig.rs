@@ -22,6 +22,8 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 }
 
 /// Start `serve` on an ephemeral port; returns the child, its address and its stderr lines.
+/// (The caller waits for or kills the child.)
+#[allow(clippy::zombie_processes)]
 fn serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
     let mut child = Command::new(beamtwin_path().unwrap())
         .args(["serve", "--listen", "127.0.0.1:0"])
@@ -170,7 +172,7 @@ fn killing_the_emulator_ends_the_run_within_a_second_with_a_clear_error_and_a_re
     let d = tmp_dir("rig-kill");
     let (mut child, addr, _lines) = serve(&["--sessions", "1"]);
     let log = d.join("rig.mcap");
-    let mut run = Command::new(beamtwin_path()?)
+    let run = Command::new(beamtwin_path()?)
         .args([
             "run",
             "--backend",
