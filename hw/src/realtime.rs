@@ -87,8 +87,16 @@ impl RtStatus {
     }
 }
 
-/// Ask for SCHED_FIFO on the current thread and lock memory, when permitted.
+/// Ask for SCHED_FIFO on the current thread and lock memory, when permitted
+/// (`BEAMTWIN_NO_RT=1` skips both, to measure the loop as an unprivileged user would).
 pub fn try_realtime(priority: u8) -> RtStatus {
+    if std::env::var_os("BEAMTWIN_NO_RT").is_some() {
+        let off = Err("disabled by BEAMTWIN_NO_RT".to_string());
+        return RtStatus {
+            fifo: off.clone(),
+            mlock: off,
+        };
+    }
     use thread_priority::unix::{
         set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
         ThreadSchedulePolicy,

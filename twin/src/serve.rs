@@ -109,6 +109,10 @@ pub struct SessionReport {
     pub missed_ticks: u64,
 }
 
+/// Time reserved before each deadline for the physics step of the next sample (ns); commands
+/// arriving later are applied one tick later (counted late).
+pub const PHYSICS_BUDGET_NS: u64 = 600_000;
+
 /// The channels the emulator sends, in order.
 pub const CHANNELS: [&str; 5] = [
     "accel_v",
@@ -244,16 +248,25 @@ fn session(
     for k in 0u64.. {
         let s = twin.read_sample()?;
         let out = twin.beam().outputs();
+        let values = vec![
+            s.accel_v as f32,
+            s.pzt_sensor_v as f32,
+            out.tip_accel_mps2 as f32,
+            out.tip_deflection_m as f32,
+            twin.drive().amp_v as f32,
+        ];
+        // The physics for this sample ran before its deadline: wake on the deadline and send
+        // at once, so the sample's timing is the wake-up's, not the physics step's.
+        if k > 0 {
+            let (_, missed) = pacer.wait();
+            if missed {
+                r.missed_ticks += 1;
+            }
+        }
         let frame = encode(&Frame::Sample {
             seq: k as u32,
             device_time_ns: monotonic_ns() - t0,
-            values: vec![
-                s.accel_v as f32,
-                s.pzt_sensor_v as f32,
-                out.tip_accel_mps2 as f32,
-                out.tip_deflection_m as f32,
-                twin.drive().amp_v as f32,
-            ],
+            values,
         });
         let first = (k == 0).then(|| frame.clone());
         let inj = &opts.inject;
@@ -300,8 +313,8 @@ fn session(
                 }
             }
         }
-        // Take commands until the next deadline.
-        let deadline = pacer.next_deadline_ns();
+        // Take commands until the next deadline less the physics budget.
+        let deadline = pacer.next_deadline_ns().saturating_sub(PHYSICS_BUDGET_NS);
         let mut got = false;
         loop {
             let now = monotonic_ns();
@@ -364,10 +377,6 @@ fn session(
                 opts.idle_timeout_s
             ));
             return Ok(r);
-        }
-        let (_, missed) = pacer.wait();
-        if missed {
-            r.missed_ticks += 1;
         }
         twin.tick()?;
     }
