@@ -27,6 +27,8 @@
 //! assert_eq!(b.last, 0.0);
 //! ```
 
+#[cfg(feature = "comedi")]
+pub mod comedi;
 pub mod comedi_ranges;
 pub mod log;
 pub mod protocol;

@@ -295,3 +295,35 @@ fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn the_comedi_backend_without_its_feature_or_card_fails_with_a_message_saying_what_to_do(
+) -> Result<()> {
+    let d = tmp_dir("rig-comedi");
+    let log = d.join("rig.mcap");
+    let o = beamtwin(&[
+        "run",
+        "--backend",
+        "comedi:///dev/comedi0",
+        "--duration",
+        "1",
+        "-o",
+        log.to_str().unwrap(),
+    ])?;
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("comedi://") && e.contains("--features comedi"),
+        "{e}"
+    );
+    let o = beamtwin(&[
+        "run",
+        "--backend",
+        "comedi:/dev/x",
+        "-o",
+        log.to_str().unwrap(),
+    ])?;
+    assert!(stderr(&o).contains("--backend"), "{}", stderr(&o));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}

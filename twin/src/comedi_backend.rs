@@ -1,24 +1,36 @@
-//! `comedi:///dev/comediN`: the paper's PCL-818HD / PCL-727 cards through libcomedi. The
-//! raw ↔ volts conversion lives in `hw::comedi_ranges` (tested without a card); the device
-//! backend needs the `comedi` cargo feature and a card.
+//! `comedi:///dev/comediN`: the paper's PCL-818HD / PCL-727 cards through libcomedi (cargo
+//! feature `comedi`, which needs libcomedi-dev). The raw ↔ volts conversion is
+//! `hw::comedi_ranges` (tested without a card); the device calls are `hw::comedi`.
 
+use crate::config::BeamConfig;
 use crate::error::TwinError;
 
-/// The error a run gets when the comedi device cannot be used here.
-pub fn open_error(dev: &str) -> TwinError {
-    let exists = std::path::Path::new(dev).exists();
-    TwinError::Hw(hw::HwError::Backend {
+/// Open the cards named by the URL's device and the rig's `[comedi]` table.
+#[cfg(feature = "comedi")]
+pub fn open(dev: &str, cfg: &BeamConfig) -> Result<hw::comedi::ComediDaq, TwinError> {
+    let c = &cfg.comedi;
+    Ok(hw::comedi::ComediDaq::open(hw::comedi::ComediConfig {
+        device: dev.to_string(),
+        ao_device: c.ao_device.clone(),
+        ai_subdevice: c.ai_subdevice,
+        accel_channel: c.accel_channel,
+        pzt_channel: c.pzt_channel,
+        ai_range: c.ai_range,
+        ao_subdevice: c.ao_subdevice,
+        ao_channel: c.ao_channel,
+        ao_range: c.ao_range,
+        aref: c.aref,
+        sample_period_s: cfg.twin.tick_s,
+    })?)
+}
+
+/// Without the feature: say how to get it.
+#[cfg(not(feature = "comedi"))]
+pub fn open(dev: &str, _cfg: &BeamConfig) -> Result<std::convert::Infallible, TwinError> {
+    Err(TwinError::Hw(hw::HwError::Backend {
         backend: format!("comedi://{dev}"),
-        message: if !exists {
-            format!(
-                "{dev} does not exist: load the drivers (modprobe pcl818 pcl726) and attach the \
-                 cards with comedi_config (pcl818hd, pcl727)"
-            )
-        } else {
-            format!(
-                "{dev} exists, but this build has no libcomedi backend yet: the card's \
-                 conversions are in hw::comedi_ranges; the FFI device backend is still to come"
-            )
-        },
-    })
+        message: "this beamtwin was built without the `comedi` feature: build it with \
+                  `cargo build --release -p twin --features comedi` (needs libcomedi-dev)"
+            .into(),
+    }))
 }

@@ -138,6 +138,13 @@ impl Truth for TwinBackend {
     }
 }
 
+#[cfg(feature = "comedi")]
+impl Truth for hw::comedi::ComediDaq {
+    fn truth(&self) -> (Option<f64>, Option<f64>, Option<f64>, Option<Vec<Pose>>) {
+        (None, None, None, None)
+    }
+}
+
 impl Truth for UdpDaq {
     fn truth(&self) -> (Option<f64>, Option<f64>, Option<f64>, Option<Vec<Pose>>) {
         let f = |n: &str| self.channel(n).map(|v| v as f64);
@@ -205,7 +212,13 @@ pub fn run_rig(
             let mut b = UdpDaq::connect(addr, opts)?;
             drive(cfg, spec, &mut b, false, stop, rt, |b| Some(b.stats()))
         }
-        BackendUrl::Comedi(dev) => Err(crate::comedi_backend::open_error(dev)),
+        #[cfg(feature = "comedi")]
+        BackendUrl::Comedi(dev) => {
+            let mut b = crate::comedi_backend::open(dev, cfg)?;
+            drive(cfg, spec, &mut b, true, stop, rt, |_| None)
+        }
+        #[cfg(not(feature = "comedi"))]
+        BackendUrl::Comedi(dev) => match crate::comedi_backend::open(dev, cfg)? {},
     }
 }
 
