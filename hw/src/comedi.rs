@@ -11,7 +11,7 @@ use std::ffi::{c_char, c_int, c_uint, CStr, CString};
 
 use controller::{Command, Sample};
 
-use crate::comedi_ranges::{range, Range, MAXDATA_12BIT, PCL727_AO, PCL818HD_AI};
+use crate::comedi_ranges::{range, ComediChannels, Range, MAXDATA_12BIT, PCL727_AO, PCL818HD_AI};
 use crate::{Backend, HwError};
 
 #[repr(C)]
@@ -45,29 +45,13 @@ extern "C" {
     ) -> c_int;
 }
 
-/// Which subdevice, channels, ranges and reference the rig uses.
+/// Which cards, subdevices, channels, ranges and reference the rig uses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ComediConfig {
     /// Device node of the analogue-input card (PCL-818HD).
     pub device: String,
-    /// Device node of the analogue-output card (PCL-727), when it is a separate device.
-    pub ao_device: Option<String>,
-    /// Analogue-input subdevice (PCL-818HD: 0).
-    pub ai_subdevice: u32,
-    /// Accelerometer channel.
-    pub accel_channel: u32,
-    /// PZT-sensor channel.
-    pub pzt_channel: u32,
-    /// Input range index into the PCL-818HD table (8 = ±10 V).
-    pub ai_range: usize,
-    /// Analogue-output subdevice (PCL-727 as its own device: 0).
-    pub ao_subdevice: u32,
-    /// Output channel.
-    pub ao_channel: u32,
-    /// Output range index into the PCL-727 table (2 = ±5 V).
-    pub ao_range: usize,
-    /// Analogue reference (0 = AREF_GROUND).
-    pub aref: u32,
+    /// Subdevices, channels, ranges (the rig file's `[comedi]`).
+    pub channels: ComediChannels,
     /// Sample period.
     pub sample_period_s: f64,
 }
@@ -106,12 +90,12 @@ impl ComediDaq {
             backend: backend.clone(),
             message: m,
         };
-        let ai = range(&PCL818HD_AI, cfg.ai_range, "PCL-818HD").map_err(err)?;
-        let ao = range(&PCL727_AO, cfg.ao_range, "PCL-727").map_err(err)?;
+        let ai = range(&PCL818HD_AI, cfg.channels.ai_range, "PCL-818HD").map_err(err)?;
+        let ao = range(&PCL727_AO, cfg.channels.ao_range, "PCL-727").map_err(err)?;
         if ao.unit != "V" {
             return Err(err(format!(
                 "PCL-727 range {} is a current range",
-                cfg.ao_range
+                cfg.channels.ao_range
             )));
         }
         let path = CString::new(cfg.device.clone())
@@ -125,7 +109,7 @@ impl ComediDaq {
                 last_error()
             )));
         }
-        let ao_it = match &cfg.ao_device {
+        let ao_it = match &cfg.channels.ao_device {
             None => it,
             Some(dev) => {
                 let p = CString::new(dev.clone())
@@ -152,8 +136,8 @@ impl ComediDaq {
                 CStr::from_ptr(b).to_string_lossy().into_owned()
             };
             (
-                comedi_get_maxdata(it, cfg.ai_subdevice, cfg.accel_channel),
-                comedi_get_maxdata(ao_it, cfg.ao_subdevice, cfg.ao_channel),
+                comedi_get_maxdata(it, cfg.channels.ai_subdevice, cfg.channels.accel_channel),
+                comedi_get_maxdata(ao_it, cfg.channels.ao_subdevice, cfg.channels.ao_channel),
                 board,
             )
         };
@@ -181,10 +165,10 @@ impl ComediDaq {
         let r = unsafe {
             comedi_data_read(
                 self.it,
-                self.cfg.ai_subdevice,
+                self.cfg.channels.ai_subdevice,
                 chan,
-                self.cfg.ai_range as c_uint,
-                self.cfg.aref,
+                self.cfg.channels.ai_range as c_uint,
+                self.cfg.channels.aref,
                 &mut raw,
             )
         };
@@ -216,8 +200,8 @@ impl Backend for ComediDaq {
     }
 
     fn read_sample(&mut self) -> Result<Sample, HwError> {
-        let accel_v = self.read(self.cfg.accel_channel)?;
-        let pzt_sensor_v = self.read(self.cfg.pzt_channel)?;
+        let accel_v = self.read(self.cfg.channels.accel_channel)?;
+        let pzt_sensor_v = self.read(self.cfg.channels.pzt_channel)?;
         Ok(Sample {
             time_s: self.t_s,
             accel_v,
@@ -231,10 +215,10 @@ impl Backend for ComediDaq {
         let r = unsafe {
             comedi_data_write(
                 self.ao_it,
-                self.cfg.ao_subdevice,
-                self.cfg.ao_channel,
-                self.cfg.ao_range as c_uint,
-                self.cfg.aref,
+                self.cfg.channels.ao_subdevice,
+                self.cfg.channels.ao_channel,
+                self.cfg.channels.ao_range as c_uint,
+                self.cfg.channels.aref,
                 raw,
             )
         };
@@ -257,41 +241,35 @@ impl Backend for ComediDaq {
 mod tests {
     use super::*;
 
+    fn channels(ao_range: usize) -> ComediChannels {
+        ComediChannels {
+            ao_device: None,
+            ai_subdevice: 0,
+            accel_channel: 0,
+            pzt_channel: 1,
+            ai_range: 8,
+            ao_subdevice: 0,
+            ao_channel: 0,
+            ao_range,
+            aref: 0,
+        }
+    }
+
     #[test]
     fn opening_a_missing_device_is_a_clear_error() {
-        let e = ComediDaq::open(ComediConfig {
-            device: "/dev/comedi-does-not-exist".into(),
-            ao_device: None,
-            ai_subdevice: 0,
-            accel_channel: 0,
-            pzt_channel: 1,
-            ai_range: 8,
-            ao_subdevice: 0,
-            ao_channel: 0,
-            ao_range: 2,
-            aref: 0,
-            sample_period_s: 0.002,
-        })
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+        let open = |device: &str, ao_range| {
+            ComediDaq::open(ComediConfig {
+                device: device.into(),
+                channels: channels(ao_range),
+                sample_period_s: 0.002,
+            })
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+        };
+        let e = open("/dev/comedi-does-not-exist", 2);
         assert!(e.contains("cannot open /dev/comedi-does-not-exist"), "{e}");
-        let e = ComediDaq::open(ComediConfig {
-            device: "/dev/comedi0".into(),
-            ao_device: None,
-            ai_subdevice: 0,
-            accel_channel: 0,
-            pzt_channel: 1,
-            ai_range: 8,
-            ao_subdevice: 0,
-            ao_channel: 0,
-            ao_range: 3,
-            aref: 0,
-            sample_period_s: 0.002,
-        })
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+        let e = open("/dev/comedi0", 3);
         assert!(e.contains("current range"), "{e}");
     }
 }

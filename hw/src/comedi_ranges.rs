@@ -7,6 +7,47 @@
 //! [min, max] and maxdata M, volts = min + raw·(max − min)/M and raw = round((v − min)·M/(max −
 //! min)), clipped to [0, M]; out-of-range inputs saturate as the card does.
 
+/// Where the rig's signals sit on the cards: the rig file's `[comedi]` table.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ComediChannels {
+    /// Output card's device node when separate from the input card's (PCL-727).
+    #[serde(default)]
+    pub ao_device: Option<String>,
+    /// PCL-818HD analogue-input subdevice.
+    pub ai_subdevice: u32,
+    /// Accelerometer input channel.
+    pub accel_channel: u32,
+    /// PZT-sensor input channel.
+    pub pzt_channel: u32,
+    /// Input range index (PCL-818HD table; 8 = ±10 V).
+    pub ai_range: usize,
+    /// PCL-727 analogue-output subdevice.
+    pub ao_subdevice: u32,
+    /// Actuator output channel.
+    pub ao_channel: u32,
+    /// Output range index (PCL-727 table; 2 = ±5 V).
+    pub ao_range: usize,
+    /// Analogue reference: 0 ground, 1 common, 2 differential, 3 other.
+    pub aref: u32,
+}
+
+impl ComediChannels {
+    /// Check the ranges and reference; `Err((key, message))` names the offending field.
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if self.ai_range >= PCL818HD_AI.len() {
+            return Err(("ai_range", "the PCL-818HD has ranges 0..8".into()));
+        }
+        if self.ao_range >= PCL727_AO.len() || PCL727_AO[self.ao_range].unit != "V" {
+            return Err(("ao_range", "the PCL-727 voltage ranges are 0..2".into()));
+        }
+        if self.aref > 3 {
+            return Err(("aref", "0 ground, 1 common, 2 differential, 3 other".into()));
+        }
+        Ok(())
+    }
+}
+
 /// One range of a comedi subdevice.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Range {

@@ -8,18 +8,9 @@ use crate::error::TwinError;
 /// Open the cards named by the URL's device and the rig's `[comedi]` table.
 #[cfg(feature = "comedi")]
 pub fn open(dev: &str, cfg: &BeamConfig) -> Result<hw::comedi::ComediDaq, TwinError> {
-    let c = &cfg.comedi;
     Ok(hw::comedi::ComediDaq::open(hw::comedi::ComediConfig {
         device: dev.to_string(),
-        ao_device: c.ao_device.clone(),
-        ai_subdevice: c.ai_subdevice,
-        accel_channel: c.accel_channel,
-        pzt_channel: c.pzt_channel,
-        ai_range: c.ai_range,
-        ao_subdevice: c.ao_subdevice,
-        ao_channel: c.ao_channel,
-        ao_range: c.ao_range,
-        aref: c.aref,
+        channels: cfg.comedi.clone(),
         sample_period_s: cfg.twin.tick_s,
     })?)
 }

@@ -35,32 +35,7 @@ pub struct BeamConfig {
     /// Default excitation amplitudes.
     pub excitation: crate::excitation::ExcitationDefaults,
     /// The comedi cards (for `run --backend comedi://…`).
-    pub comedi: ComediSettings,
-}
-
-/// `[comedi]`: subdevices, channels, ranges and reference of the paper's cards.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ComediSettings {
-    /// Output card's device node when separate from the URL's input card (PCL-727).
-    #[serde(default)]
-    pub ao_device: Option<String>,
-    /// PCL-818HD analogue-input subdevice.
-    pub ai_subdevice: u32,
-    /// Accelerometer input channel.
-    pub accel_channel: u32,
-    /// PZT-sensor input channel.
-    pub pzt_channel: u32,
-    /// Input range index (PCL-818HD table; 8 = ±10 V).
-    pub ai_range: usize,
-    /// PCL-727 analogue-output subdevice.
-    pub ao_subdevice: u32,
-    /// Actuator output channel.
-    pub ao_channel: u32,
-    /// Output range index (PCL-727 table; 2 = ±5 V).
-    pub ao_range: usize,
-    /// Analogue reference: 0 ground, 1 common, 2 differential.
-    pub aref: u32,
+    pub comedi: hw::comedi_ranges::ComediChannels,
 }
 
 /// Uniform host beam, clamped at x = 0.
@@ -386,22 +361,9 @@ impl BeamConfig {
             ));
         }
         self.signal_chain.validate(w.tick_s)?;
-        let c = &self.comedi;
-        if c.ai_range >= hw::comedi_ranges::PCL818HD_AI.len() {
-            return Err(bad("comedi.ai_range", "the PCL-818HD has ranges 0..8"));
-        }
-        if c.ao_range >= hw::comedi_ranges::PCL727_AO.len() || c.ao_range == 3 {
-            return Err(bad(
-                "comedi.ao_range",
-                "the PCL-727 voltage ranges are 0..2",
-            ));
-        }
-        if c.aref > 3 {
-            return Err(bad(
-                "comedi.aref",
-                "0 ground, 1 common, 2 differential, 3 other",
-            ));
-        }
+        self.comedi
+            .validate()
+            .map_err(|(k, m)| bad(&format!("comedi.{k}"), m))?;
         self.excitation.validate()?;
         Ok(())
     }

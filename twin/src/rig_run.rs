@@ -10,9 +10,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use controller::{Controller, OpenLoop};
-use hw::log::{
-    ControllerState, DaqCommand, DaqSample, LoopTiming, Pose, Recorder, RunMeta, TwinShape,
-};
+use hw::log::{ControllerState, DaqCommand, DaqSample, LoopTiming, Pose, Recorder, TwinShape};
 use hw::realtime::{Percentiles, RtStatus};
 use hw::safety::SafetyLimits;
 use hw::udp::{LinkStats, UdpDaq, UdpOptions};
@@ -248,20 +246,14 @@ fn drive<B: Truth>(
         .as_ref()
         .map_or(cfg.signal_chain.dac.range_v, |c| c.config.dac_limit_v)
         .min(cfg.signal_chain.dac.range_v);
-    let meta = RunMeta {
-        beamtwin_version: env!("CARGO_PKG_VERSION").into(),
-        backend: spec.backend_url.clone(),
-        law: law.name().to_string(),
-        excitation: spec.excitation.label(),
-        sample_period_s: dt,
-        seed: cfg.signal_chain.seed,
-        rig_toml: cfg.to_toml_string()?,
-        controller_toml: spec
-            .controller
-            .as_ref()
-            .map(|c| c.toml.clone())
-            .unwrap_or_default(),
-    };
+    let meta = crate::run::run_meta(
+        cfg,
+        &spec.backend_url,
+        law.name(),
+        &spec.excitation,
+        dt,
+        spec.controller.as_ref(),
+    )?;
     // The recorder runs on its own thread: the real-time loop only queues messages, so file
     // writes and chunk compression never delay a tick.
     let rec = Recorder::create(&spec.log_path, &meta)?;

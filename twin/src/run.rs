@@ -94,20 +94,14 @@ pub fn simulate(
     };
     let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
     let mut backend = TwinBackend::new(beam, spec.excitation.clone())?;
-    let meta = RunMeta {
-        beamtwin_version: env!("CARGO_PKG_VERSION").into(),
-        backend: "twin".into(),
-        law: law.name().to_string(),
-        excitation: spec.excitation.label(),
-        sample_period_s: dt,
-        seed: cfg.signal_chain.seed,
-        rig_toml: cfg.to_toml_string()?,
-        controller_toml: spec
-            .controller
-            .as_ref()
-            .map(|c| c.toml.clone())
-            .unwrap_or_default(),
-    };
+    let meta = run_meta(
+        cfg,
+        "twin",
+        law.name(),
+        &spec.excitation,
+        dt,
+        spec.controller.as_ref(),
+    )?;
     let mut recorder = match &spec.log_path {
         Some(p) => Some(Recorder::create(p, &meta)?),
         None => None,
@@ -203,6 +197,28 @@ pub fn simulate(
         },
     );
     Ok(RunResult { summary, trace })
+}
+
+/// The `/run/meta` record of a run: versions, backend, law, excitation, seed and the full
+/// configs.
+pub fn run_meta(
+    cfg: &BeamConfig,
+    backend: &str,
+    law: &str,
+    excitation: &Excitation,
+    sample_period_s: f64,
+    controller: Option<&ControllerSpec>,
+) -> Result<RunMeta, TwinError> {
+    Ok(RunMeta {
+        beamtwin_version: env!("CARGO_PKG_VERSION").into(),
+        backend: backend.into(),
+        law: law.to_string(),
+        excitation: excitation.label(),
+        sample_period_s,
+        seed: cfg.signal_chain.seed,
+        rig_toml: cfg.to_toml_string()?,
+        controller_toml: controller.map(|c| c.toml.clone()).unwrap_or_default(),
+    })
 }
 
 /// The joint parameters a run uses: the config's stored `[twin.tuning]`, or tuned now.
