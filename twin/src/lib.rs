@@ -26,7 +26,7 @@
 //! closed-loop run) and [`metrics`], [`log_identify`] (f, ζ, Lissajous lags from logs),
 //! [`loop_analysis`] and [`analysis_report`] (the law's loop on the twin's linearised tick map),
 //! [`plots`], [`presets`] (the shipped controllers), [`demo`], [`report`] (`beamtwin modes`),
-//! [`bench`].
+//! [`bench`](mod@bench).
 
 pub mod analysis_report;
 pub mod analytic;
