@@ -41,6 +41,7 @@ pub mod excitation;
 pub mod experiment;
 pub mod fe;
 pub mod identify;
+pub mod import;
 pub mod log_identify;
 pub mod loop_analysis;
 pub mod metrics;

@@ -230,6 +230,29 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// A DAQ logger's CSV → a run log with the twin's MCAP schema (resampled to a uniform grid).
+    #[command(
+        after_help = "Example:\n  beamtwin import rig.csv -o rig.mcap --map time=t_s,accel_v=ai0,pzt_v=ai1,dac_v=ao0 --time-unit ms --scale pzt_v=counts:12:10 --excitation tap\n\n--scale CHANNEL=FACTOR or CHANNEL=counts:BITS:RANGE_V (bipolar offset-binary codes)."
+    )]
+    Import {
+        /// The CSV (a header row, then numbers; `#` starts a comment).
+        csv: PathBuf,
+        /// MCAP log to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Column map: time=COL,accel_v=COL,pzt_v=COL[,dac_v=COL].
+        #[arg(long)]
+        map: String,
+        /// Unit of the time column: s, ms or us.
+        #[arg(long, default_value = "s")]
+        time_unit: String,
+        /// Channel scales (repeatable): accel_v=1.0, pzt_v=counts:12:10, dac_v=0.5.
+        #[arg(long)]
+        scale: Vec<String>,
+        /// What excited the rig (`tap`, `sine:16.41`, …), for `identify`.
+        #[arg(long, default_value = "unknown")]
+        excitation: String,
+    },
     /// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
     #[command(after_help = "Example:\n  beamtwin bench --json")]
     Bench {
@@ -291,6 +314,50 @@ fn controller_arg(arg: &str) -> Result<Option<twin::run::ControllerSpec>> {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Import {
+            csv,
+            output,
+            map,
+            time_unit,
+            scale,
+            excitation,
+        } => {
+            let time_unit_s = match time_unit.as_str() {
+                "s" => 1.0,
+                "ms" => 1e-3,
+                "us" => 1e-6,
+                other => anyhow::bail!("--time-unit `{other}`: use s, ms or us"),
+            };
+            let mut scales = [twin::import::Scale::Factor(1.0); 3];
+            for sc in &scale {
+                let (ch, v) = sc
+                    .split_once('=')
+                    .ok_or_else(|| anyhow::anyhow!("--scale `{sc}`: expected CHANNEL=SCALE"))?;
+                let i = match ch {
+                    "accel_v" => 0,
+                    "pzt_v" => 1,
+                    "dac_v" => 2,
+                    other => anyhow::bail!("--scale `{other}`: channels are accel_v, pzt_v, dac_v"),
+                };
+                scales[i] = twin::import::Scale::parse("--scale", v)?;
+            }
+            let spec = twin::import::ImportSpec {
+                map: twin::import::ColumnMap::parse(&map)?,
+                time_unit_s,
+                scales,
+                excitation,
+            };
+            let r = twin::import::import_csv(&csv, &output, &spec)
+                .with_context(|| format!("importing {}", csv.display()))?;
+            println!(
+                "imported {} rows → {} samples at {:.6} s (largest time-stamp offset {:.2e} s): {}",
+                r.rows,
+                r.samples,
+                r.sample_period_s,
+                r.max_time_jitter_s,
+                output.display()
+            );
+        }
         Command::Serve {
             listen,
             beam,

@@ -1,0 +1,386 @@
+//! `beamtwin import`: a CSV from any DAQ logger → a run log with the same MCAP schema as twin and
+//! hardware runs. Columns are mapped by name (`--map time=t_s,accel_v=ai0,pzt_v=ai1,dac_v=ao0`),
+//! time units and channel scales are converted (volts, raw counts of a bipolar converter, or any
+//! factor), and the samples are resampled by linear interpolation onto a uniform grid at the
+//! file's mean sample period (other rates than 500 Hz and non-uniform time stamps are fine).
+//! The source, the map and the resampling are recorded in the log's metadata.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use hw::log::{DaqCommand, DaqSample, Recorder, RunMeta};
+
+use crate::error::TwinError;
+
+/// Which CSV column feeds which channel.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ColumnMap {
+    /// Time column.
+    pub time: String,
+    /// Accelerometer channel column.
+    pub accel_v: String,
+    /// PZT-sensor channel column.
+    pub pzt_v: String,
+    /// Actuator command column (optional).
+    pub dac_v: Option<String>,
+}
+
+fn bad(key: &str, message: impl Into<String>) -> TwinError {
+    TwinError::Config {
+        key: key.into(),
+        message: message.into(),
+    }
+}
+
+impl ColumnMap {
+    /// Parse `time=t_s,accel_v=ai0,pzt_v=ai1[,dac_v=ao0]`.
+    pub fn parse(spec: &str) -> Result<Self, TwinError> {
+        let mut m = BTreeMap::new();
+        for part in spec.split(',').filter(|p| !p.is_empty()) {
+            let (k, v) = part
+                .split_once('=')
+                .ok_or_else(|| bad("--map", format!("`{part}`: expected channel=column")))?;
+            if !["time", "accel_v", "pzt_v", "dac_v"].contains(&k) {
+                return Err(bad(
+                    "--map",
+                    format!("`{k}`: channels are time, accel_v, pzt_v, dac_v"),
+                ));
+            }
+            m.insert(k.to_string(), v.to_string());
+        }
+        let need = |k: &str| {
+            m.get(k)
+                .cloned()
+                .ok_or_else(|| bad("--map", format!("missing `{k}=COLUMN`")))
+        };
+        Ok(ColumnMap {
+            time: need("time")?,
+            accel_v: need("accel_v")?,
+            pzt_v: need("pzt_v")?,
+            dac_v: m.get("dac_v").cloned(),
+        })
+    }
+}
+
+/// How a column's numbers become volts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Scale {
+    /// value × factor.
+    Factor(f64),
+    /// Raw codes of a bipolar offset-binary converter: `bits`, ±`range_v`.
+    Counts {
+        /// Resolution.
+        bits: u32,
+        /// Full scale.
+        range_v: f64,
+    },
+}
+
+impl Scale {
+    /// Parse `1.0` (a factor) or `counts:12:10` (12-bit codes over ±10 V).
+    pub fn parse(key: &str, spec: &str) -> Result<Self, TwinError> {
+        if let Some(rest) = spec.strip_prefix("counts:") {
+            let (b, r) = rest
+                .split_once(':')
+                .ok_or_else(|| bad(key, format!("`{spec}`: expected counts:BITS:RANGE_V")))?;
+            let bits: u32 = b
+                .parse()
+                .map_err(|_| bad(key, format!("`{b}` is not a bit count")))?;
+            let range_v: f64 = r
+                .parse()
+                .map_err(|_| bad(key, format!("`{r}` is not a range")))?;
+            if !((1..=32).contains(&bits) && range_v.is_finite() && range_v > 0.0) {
+                return Err(bad(key, format!("`{spec}`: bits 1..=32, range > 0")));
+            }
+            return Ok(Scale::Counts { bits, range_v });
+        }
+        let f: f64 = spec
+            .parse()
+            .map_err(|_| bad(key, format!("`{spec}`: a factor or counts:BITS:RANGE_V")))?;
+        if !f.is_finite() {
+            return Err(bad(key, "the factor must be finite"));
+        }
+        Ok(Scale::Factor(f))
+    }
+
+    fn apply(&self, x: f64) -> f64 {
+        match *self {
+            Scale::Factor(f) => x * f,
+            Scale::Counts { bits, range_v } => {
+                let max = ((1u64 << bits) - 1) as f64;
+                -range_v + x * 2.0 * range_v / max
+            }
+        }
+    }
+}
+
+/// Import settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportSpec {
+    /// Column map.
+    pub map: ColumnMap,
+    /// Seconds per time unit (1 for s, 1e-3 for ms, 1e-6 for µs).
+    pub time_unit_s: f64,
+    /// Scales of accel, pzt, dac.
+    pub scales: [Scale; 3],
+    /// Excitation label for the log (`tap`, `sine:16.41`, … ; identify reads it).
+    pub excitation: String,
+}
+
+/// What the import did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImportReport {
+    /// Rows read.
+    pub rows: usize,
+    /// Samples written (after resampling).
+    pub samples: usize,
+    /// The uniform sample period used (the rows' mean).
+    pub sample_period_s: f64,
+    /// Largest deviation of a row's time from the uniform grid (s).
+    pub max_time_jitter_s: f64,
+}
+
+/// Parsed rows: time, accel, pzt, dac.
+type Rows = Vec<[f64; 4]>;
+
+fn read_rows(text: &str, spec: &ImportSpec) -> Result<Rows, TwinError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
+    let headers = rdr
+        .headers()
+        .map_err(|e| bad("csv", format!("line 1: {e}")))?
+        .clone();
+    let col = |name: &str| {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            bad(
+                "csv",
+                format!(
+                    "line 1: no column `{name}` (columns: {})",
+                    headers.iter().collect::<Vec<_>>().join(", ")
+                ),
+            )
+        })
+    };
+    let ci = [
+        col(&spec.map.time)?,
+        col(&spec.map.accel_v)?,
+        col(&spec.map.pzt_v)?,
+    ];
+    let cd = spec.map.dac_v.as_deref().map(col).transpose()?;
+    let mut rows = Vec::new();
+    let mut last_t = f64::NEG_INFINITY;
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line());
+            bad("csv", format!("line {line}: {e}"))
+        })?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let num = |i: usize, name: &str| -> Result<f64, TwinError> {
+            let cell = rec.get(i).unwrap_or("");
+            cell.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    bad(
+                        "csv",
+                        format!("line {line}: column `{name}`: `{cell}` is not a number"),
+                    )
+                })
+        };
+        let t = num(ci[0], &spec.map.time)? * spec.time_unit_s;
+        if t <= last_t {
+            return Err(bad(
+                "csv",
+                format!("line {line}: time goes backwards or repeats ({t} s after {last_t} s)"),
+            ));
+        }
+        last_t = t;
+        let a = spec.scales[0].apply(num(ci[1], &spec.map.accel_v)?);
+        let p = spec.scales[1].apply(num(ci[2], &spec.map.pzt_v)?);
+        let d = match (cd, &spec.map.dac_v) {
+            (Some(i), Some(n)) => spec.scales[2].apply(num(i, n)?),
+            _ => 0.0,
+        };
+        rows.push([t, a, p, d]);
+    }
+    if rows.len() < 3 {
+        return Err(bad(
+            "csv",
+            format!("{} data rows; need at least 3", rows.len()),
+        ));
+    }
+    Ok(rows)
+}
+
+/// Linear resampling of the rows onto t0 + k·dt.
+fn resample(rows: &Rows, dt: f64) -> Vec<[f64; 4]> {
+    let t0 = rows[0][0];
+    let t1 = rows[rows.len() - 1][0];
+    let n = ((t1 - t0) / dt).floor() as usize + 1;
+    let mut out = Vec::with_capacity(n);
+    let mut j = 0;
+    for k in 0..n {
+        let t = t0 + k as f64 * dt;
+        while j + 2 < rows.len() && rows[j + 1][0] < t {
+            j += 1;
+        }
+        let (a, b) = (rows[j], rows[(j + 1).min(rows.len() - 1)]);
+        let f = if b[0] > a[0] {
+            ((t - a[0]) / (b[0] - a[0])).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        out.push([
+            t - t0,
+            a[1] + f * (b[1] - a[1]),
+            a[2] + f * (b[2] - a[2]),
+            a[3] + f * (b[3] - a[3]),
+        ]);
+    }
+    out
+}
+
+/// Import `csv_path` into the MCAP log `out`.
+pub fn import_csv(
+    csv_path: &Path,
+    out: &Path,
+    spec: &ImportSpec,
+) -> Result<ImportReport, TwinError> {
+    let text = std::fs::read_to_string(csv_path).map_err(|e| TwinError::Io {
+        path: csv_path.display().to_string(),
+        source: e,
+    })?;
+    let rows = read_rows(&text, spec)?;
+    // The mean period: time-stamp jitter of a uniform clock averages out (a median would pick
+    // one side of a periodic jitter pattern).
+    let dt = (rows[rows.len() - 1][0] - rows[0][0]) / (rows.len() - 1) as f64;
+    let t0 = rows[0][0];
+    let jitter = rows
+        .iter()
+        .map(|r| {
+            let k = ((r[0] - t0) / dt).round();
+            (r[0] - t0 - k * dt).abs()
+        })
+        .fold(0.0, f64::max);
+    let samples = resample(&rows, dt);
+    let meta = RunMeta {
+        beamtwin_version: env!("CARGO_PKG_VERSION").into(),
+        backend: format!("import:{}", csv_path.display()),
+        law: "imported".into(),
+        excitation: spec.excitation.clone(),
+        sample_period_s: dt,
+        seed: 0,
+        rig_toml: String::new(),
+        controller_toml: String::new(),
+    };
+    let mut rec = Recorder::create(out, &meta)?;
+    let mut md = BTreeMap::new();
+    md.insert("source".into(), csv_path.display().to_string());
+    md.insert(
+        "map".into(),
+        format!(
+            "time={},accel_v={},pzt_v={}{}",
+            spec.map.time,
+            spec.map.accel_v,
+            spec.map.pzt_v,
+            spec.map
+                .dac_v
+                .as_ref()
+                .map_or(String::new(), |d| format!(",dac_v={d}"))
+        ),
+    );
+    md.insert("rows".into(), rows.len().to_string());
+    md.insert(
+        "resampling".into(),
+        format!("linear onto a uniform {dt} s grid (the rows' mean period); largest row offset {jitter:.3e} s"),
+    );
+    rec.metadata("beamtwin.import", md)?;
+    for s in &samples {
+        rec.sample(&DaqSample {
+            t_s: s[0],
+            accel_v: s[1],
+            pzt_sensor_v: s[2],
+            tip_accel_mps2: None,
+            tip_deflection_m: None,
+        })?;
+        rec.command(&DaqCommand {
+            t_s: s[0],
+            dac_v: s[3],
+            amp_v: None,
+            generator_v: None,
+        })?;
+    }
+    rec.finish()?;
+    Ok(ImportReport {
+        rows: rows.len(),
+        samples: samples.len(),
+        sample_period_s: dt,
+        max_time_jitter_s: jitter,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> ImportSpec {
+        ImportSpec {
+            map: ColumnMap::parse("time=t,accel_v=ai0,pzt_v=ai1,dac_v=ao0").unwrap(),
+            time_unit_s: 1e-3,
+            scales: [
+                Scale::Factor(1.0),
+                Scale::parse("pzt", "counts:12:10").unwrap(),
+                Scale::Factor(2.0),
+            ],
+            excitation: "tap".into(),
+        }
+    }
+
+    fn err(text: &str) -> String {
+        read_rows(text, &spec()).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn units_counts_and_factors_convert_and_bad_rows_name_their_line() {
+        let rows = read_rows(
+            "t,ai0,ai1,ao0\n0,1.5,0,1\n1,2.5,4095,2\n2,0,2047.5,3\n",
+            &spec(),
+        )
+        .unwrap();
+        assert_eq!(rows[1][0], 0.001);
+        assert_eq!(rows[1][1], 2.5);
+        assert!((rows[0][2] + 10.0).abs() < 1e-12 && (rows[1][2] - 10.0).abs() < 1e-12);
+        assert!(rows[2][2].abs() < 1e-12);
+        assert_eq!(rows[2][3], 6.0);
+        assert!(err("t,ai0,ao0\n0,1,1\n").contains("no column `ai1`"));
+        let e = err("t,ai0,ai1,ao0\n0,1,1,1\n1,x,1,1\n2,1,1,1\n");
+        assert!(e.contains("line 3") && e.contains("`x`"), "{e}");
+        let e = err("t,ai0,ai1,ao0\n0,1,1,1\n2,1,1,1\n1,1,1,1\n");
+        assert!(e.contains("line 4") && e.contains("backwards"), "{e}");
+        assert!(ColumnMap::parse("time=t,accel_v=a")
+            .unwrap_err()
+            .to_string()
+            .contains("pzt_v"));
+        assert!(Scale::parse("k", "counts:12").is_err());
+    }
+
+    #[test]
+    fn non_uniform_time_stamps_resample_onto_the_mean_grid() {
+        // A 5 Hz sine sampled at 1 kHz with ±0.2 ms of time-stamp jitter.
+        let rows: Rows = (0..2000)
+            .map(|k| {
+                let t = k as f64 * 1e-3 + 2e-4 * ((k * 7919) % 5) as f64 / 4.0 - 1e-4;
+                let y = (2.0 * std::f64::consts::PI * 5.0 * t).sin();
+                [t, y, 0.0, 0.0]
+            })
+            .collect();
+        let out = resample(&rows, 1e-3);
+        for s in &out[10..out.len() - 10] {
+            let t = s[0] + rows[0][0];
+            let want = (2.0 * std::f64::consts::PI * 5.0 * t).sin();
+            assert!((s[1] - want).abs() < 2e-3, "t {t}: {} vs {want}", s[1]);
+        }
+    }
+}
