@@ -224,30 +224,51 @@ pub fn render_modes(
             t - slot as f64 * per_mode_s,
         );
         render_frame(&mut r, &f, &geo, &view, &o)?.write_png(out)?;
-        return Ok(RenderReport {
-            frames: 1,
-            duration_s: 0.0,
-            wall_s: t0.elapsed().as_secs_f64(),
-            adapter: r.adapter().name.clone(),
-        });
+        return Ok(still_report(t0, &r));
     }
     let per = (per_mode_s * fps).round().max(1.0) as u64;
     let total = per * which.len() as u64;
-    let pb = bar(total, spec.progress);
-    pb.set_message("modes");
+    let adapter = r.adapter().name.clone();
+    encode_video(spec, out, "modes", total, t0, adapter, |k| {
+        let m = which[(k / per) as usize] - 1;
+        let t = (k % per) as f64 / fps;
+        let (f, o) = mode_frame(cfg, &modes[m], m, betas.get(m).copied(), t);
+        Ok(render_frame(&mut r, &f, &geo, &view, &o)?)
+    })
+}
+
+/// The report of a one-frame still.
+fn still_report(t0: Instant, r: &Renderer) -> RenderReport {
+    RenderReport {
+        frames: 1,
+        duration_s: 0.0,
+        wall_s: t0.elapsed().as_secs_f64(),
+        adapter: r.adapter().name.clone(),
+    }
+}
+
+/// Encode `n` frames made by `frame(k)` into `out` (encoder on its own thread), with a
+/// progress bar labelled `label`.
+fn encode_video(
+    spec: &VideoSpec,
+    out: &Path,
+    label: &'static str,
+    n: u64,
+    t0: Instant,
+    adapter: String,
+    mut frame: impl FnMut(u64) -> Result<RgbaImage, TwinError>,
+) -> Result<RenderReport, TwinError> {
+    let pb = bar(n, spec.progress);
+    pb.set_message(label);
     let mut w: Box<dyn VideoWriter> = Box::new(render::video::BackgroundWriter::open(
         out,
         spec.width,
         spec.height,
         spec.video,
     )?);
-    for &m in which {
-        for k in 0..per {
-            let t = k as f64 / fps;
-            let (f, o) = mode_frame(cfg, &modes[m - 1], m - 1, betas.get(m - 1).copied(), t);
-            w.push(&render_frame(&mut r, &f, &geo, &view, &o)?)?;
-            pb.inc(1);
-        }
+    for k in 0..n {
+        w.push(&frame(k)?)?;
+        pb.inc(1);
     }
     pb.finish_and_clear();
     let stats = w.finish()?;
@@ -255,7 +276,7 @@ pub fn render_modes(
         frames: stats.frames,
         duration_s: stats.duration_s,
         wall_s: t0.elapsed().as_secs_f64(),
-        adapter: r.adapter().name.clone(),
+        adapter,
     })
 }
 
@@ -364,12 +385,7 @@ pub fn render_log(
     let t0 = Instant::now();
     if let Some(t) = still_s {
         render_frame(&mut r, &frame_at(t), &geo, &view, &overlay)?.write_png(out)?;
-        return Ok(RenderReport {
-            frames: 1,
-            duration_s: 0.0,
-            wall_s: t0.elapsed().as_secs_f64(),
-            adapter: r.adapter().name.clone(),
-        });
+        return Ok(still_report(t0, &r));
     }
     let t_end = log.shapes.last().map_or(0.0, |s| s.t_s);
     let fps = spec.video.fps;
@@ -383,26 +399,10 @@ pub fn render_log(
         }
         n = n.min((d * fps).round().max(1.0) as u64);
     }
-    let pb = bar(n, spec.progress);
-    pb.set_message("run");
-    let mut w: Box<dyn VideoWriter> = Box::new(render::video::BackgroundWriter::open(
-        out,
-        spec.width,
-        spec.height,
-        spec.video,
-    )?);
-    for k in 0..n {
+    let adapter = r.adapter().name.clone();
+    encode_video(spec, out, "run", n, t0, adapter, |k| {
         let t = k as f64 / fps * speed;
-        w.push(&render_frame(&mut r, &frame_at(t), &geo, &view, &overlay)?)?;
-        pb.inc(1);
-    }
-    pb.finish_and_clear();
-    let stats = w.finish()?;
-    Ok(RenderReport {
-        frames: stats.frames,
-        duration_s: stats.duration_s,
-        wall_s: t0.elapsed().as_secs_f64(),
-        adapter: r.adapter().name.clone(),
+        Ok(render_frame(&mut r, &frame_at(t), &geo, &view, &overlay)?)
     })
 }
 
