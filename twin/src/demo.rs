@@ -287,18 +287,29 @@ pub fn table(runs: &[RunSummary]) -> String {
 /// The identification table.
 pub fn identification_table(id: &Identification) -> String {
     let mut s = format!(
-        "{:<5} {:>10} {:>9} {:>12} {:>11} {:>11}\n",
-        "mode", "f_Hz", "zeta", "phi_deg", "dt_ms", "source"
+        "{:<5} {:>10} {:>9} {:>12} {:>11} {:>11} {:>11} {:>9} {:>8}\n",
+        "mode", "f_Hz", "zeta", "phi_deg", "dt_ms", "source", "ERA_f_Hz", "ERA_zeta", "ERA_q"
     );
     for m in &id.modes {
+        let (ef, ez, eq) = match &m.era {
+            Some(e) => (
+                format!("{:.4}", e.frequency_hz),
+                format!("{:.5}", e.damping_ratio),
+                format!("{:.2}", e.quality),
+            ),
+            None => ("-".into(), "-".into(), "-".into()),
+        };
         s += &format!(
-            "{:<5} {:>10.4} {:>9} {:>12.2} {:>11.2} {:>11}\n",
+            "{:<5} {:>10.4} {:>9} {:>12.2} {:>11.2} {:>11} {:>11} {:>9} {:>8}\n",
             m.mode,
             m.frequency_hz,
             opt(m.damping_ratio, 5),
             m.phase_lag_deg,
             m.phase_time_ms,
-            m.source
+            m.source,
+            ef,
+            ez,
+            eq
         );
     }
     if let Some(d) = id.delta_phi1_deg {

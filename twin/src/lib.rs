@@ -34,6 +34,7 @@ pub mod backend;
 pub mod bench;
 pub mod chain;
 pub mod comedi_backend;
+pub mod compare;
 pub mod config;
 pub mod demo;
 pub mod error;
@@ -53,6 +54,7 @@ pub mod rig_run;
 pub mod run;
 pub mod serve;
 pub mod signal_chain;
+pub mod sysid;
 pub mod tuning;
 pub mod video;
 

@@ -10,9 +10,13 @@
 //! squares at each trial); the PZT channel is then fitted with the same (ωᵢ, σᵢ). The lag
 //! φᵢ = phase(accelerometer) − phase(PZT), as a lag in (−360°, 0°].
 //!
-//! A tap or release log (free decay) gives f, ζ and φ for every mode in it; a persistent-sine
-//! log (`sine:F`) gives f = F and φ at F over its last 3 s. Several logs combine: a mode's
-//! persistent-excitation result wins over its decay result, as in the paper.
+//! A tap or release log (free decay) gives f, ζ and φ for every mode in it, and beside the fit an
+//! independent ERA estimate of f and ζ with its stabilisation quality ([`crate::sysid::era`]); a
+//! persistent-sine log (`sine:F`) gives f = F and φ at F over its last 3 s; a chirp or random log
+//! gives f at the peaks of the H1 estimate from the actuator drive to the accelerometer, ζ from
+//! the half-power bandwidth and φ from the PZT→accelerometer cross spectrum. Several logs
+//! combine: per mode a persistent-sine result wins over a decay result, which wins over a
+//! broadband (H1) one, as in the paper; damping comes from a decay whenever one was given.
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
@@ -21,6 +25,7 @@ use hw::log::RunLog;
 
 use crate::error::TwinError;
 use crate::identify::spectral_peak;
+use crate::sysid::{era, h1, welch, EraMode, EraOptions, Frf};
 
 /// One identified mode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -39,10 +44,49 @@ pub struct ModeIdentification {
     pub accel_amplitude_v: f64,
     /// Fitted PZT amplitude at the window start.
     pub pzt_amplitude_v: f64,
-    /// `decay` or `persistent`.
+    /// `decay`, `persistent` or `frf`.
     pub source: String,
     /// Fraction of the accelerometer window's variance the fit explains.
     pub fit_r2: f64,
+    /// The ERA estimate of the same mode (decay logs), with its stabilisation quality.
+    #[serde(default)]
+    pub era: Option<EraMode>,
+}
+
+impl ModeIdentification {
+    /// Damping from ERA when its stabilisation check passed, otherwise the fit's.
+    pub fn best_damping_ratio(&self) -> Option<f64> {
+        match &self.era {
+            Some(e) if e.is_stable() => Some(e.damping_ratio),
+            _ => self.damping_ratio,
+        }
+    }
+}
+
+/// The actuator drive of a log: the amplifier input, D/A command plus signal generator (the twin
+/// logs both; a rig or an import logs what it measured in `dac_v`).
+pub fn drive_v(log: &RunLog) -> Vec<f64> {
+    log.commands
+        .iter()
+        .map(|c| c.dac_v + c.generator_v.unwrap_or(0.0))
+        .collect()
+}
+
+/// Welch segment length: about 4 s of data, a power of two.
+fn segment_len(dt: f64) -> usize {
+    ((4.0 / dt) as usize).next_power_of_two()
+}
+
+/// H1 from the actuator drive to the accelerometer channel, if the log has a drive with power.
+pub fn drive_frf(log: &RunLog) -> Option<Frf> {
+    let dt = log.sample_period_s()?;
+    let x = drive_v(log);
+    if x.len() < 64 || x.iter().all(|v| v.abs() < 1e-9) {
+        return None;
+    }
+    let y: Vec<f64> = log.samples.iter().map(|s| s.accel_v).collect();
+    let n = x.len().min(y.len());
+    h1(&x[..n], &y[..n], dt, segment_len(dt)).ok()
 }
 
 /// Everything `beamtwin identify` reports.
@@ -179,6 +223,9 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<Vec<ModeIdentificatio
         .and_then(|r| r.split(':').next())
         .and_then(|f| f.parse::<f64>().ok());
 
+    if excitation.starts_with("chirp") || excitation.starts_with("random") {
+        return identify_broadband(log, &acc, &pzt, dt, split_hz);
+    }
     let (start, comps, free, persistent): (usize, Vec<(f64, f64)>, Vec<bool>, bool) =
         if let Some(fd) = sine_hz {
             // Persistent excitation: the last 3 s (the paper's record length), steady state.
@@ -224,6 +271,16 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<Vec<ModeIdentificatio
     let (ca, ra) = ls_fit(tw, aw, &comps);
     let (cp, _) = ls_fit(tw, pw, &comps);
     let r2 = 1.0 - ra / variance(aw).max(1e-300);
+    let era_result = if persistent {
+        None
+    } else {
+        let o = EraOptions {
+            f_min_hz: 0.3,
+            f_max_hz: (0.4 * nyq).min(40.0),
+            ..EraOptions::default()
+        };
+        era(&[aw, pw], dt, &o).ok()
+    };
     let tau = 2.0 * std::f64::consts::PI;
     let mut out = Vec::new();
     for (i, &(f, s)) in comps.iter().enumerate() {
@@ -245,9 +302,98 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<Vec<ModeIdentificatio
             pzt_amplitude_v: a2.hypot(b2),
             source: if persistent { "persistent" } else { "decay" }.into(),
             fit_r2: r2,
+            era: era_result.as_ref().and_then(|e| e.near(f, 0.05)).copied(),
         });
     }
     Ok(out)
+}
+
+/// Chirp or random drive: modes at the peaks of |H1| (drive → accelerometer) in each band, ζ
+/// from the half-power bandwidth, φ from the phase of the PZT → accelerometer cross spectrum.
+fn identify_broadband(
+    log: &RunLog,
+    acc: &[f64],
+    pzt: &[f64],
+    dt: f64,
+    split_hz: f64,
+) -> Result<Vec<ModeIdentification>, TwinError> {
+    let frf = drive_frf(log).ok_or_else(|| {
+        numerical("a chirp or random log needs the actuator drive in /daq/command")
+    })?;
+    let cross = welch(pzt, acc, dt, segment_len(dt))?;
+    let nyq = 0.5 / dt;
+    let mut out = Vec::new();
+    for (mode, lo, hi) in [(1, 0.3, split_hz), (2, split_hz, (0.9 * nyq).min(45.0))] {
+        let band: Vec<usize> = (1..frf.h.len())
+            .filter(|&k| frf.frequency_hz[k] >= lo && frf.frequency_hz[k] < hi)
+            .collect();
+        let Some(&kp) = band
+            .iter()
+            .max_by(|&&a, &&b| frf.h[a].norm().total_cmp(&frf.h[b].norm()))
+        else {
+            continue;
+        };
+        let mag = |k: usize| frf.h[k].norm();
+        // Peak frequency by a parabola through log |H| at the peak bin and its neighbours.
+        let df = frf.frequency_hz[1] - frf.frequency_hz[0];
+        let (a, b, c) = (
+            mag(kp.saturating_sub(1)).ln(),
+            mag(kp).ln(),
+            mag((kp + 1).min(frf.h.len() - 1)).ln(),
+        );
+        let den = a - 2.0 * b + c;
+        let delta = if den < 0.0 {
+            (0.5 * (a - c) / den).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        let fp = frf.frequency_hz[kp] + delta * df;
+        // Half-power points by linear interpolation of |H|.
+        let half = mag(kp) / 2f64.sqrt();
+        let cross_at = |range: &mut dyn Iterator<Item = usize>| -> Option<f64> {
+            let mut prev = kp;
+            for k in range {
+                if mag(k) < half {
+                    let (f0, f1) = (frf.frequency_hz[prev], frf.frequency_hz[k]);
+                    let (m0, m1) = (mag(prev), mag(k));
+                    return Some(f0 + (half - m0) * (f1 - f0) / (m1 - m0));
+                }
+                prev = k;
+            }
+            None
+        };
+        let lo_f = cross_at(&mut (0..kp).rev());
+        let hi_f = cross_at(&mut (kp + 1..frf.h.len()));
+        let damping = match (lo_f, hi_f) {
+            (Some(l), Some(h)) if h > l => Some((h - l) / (2.0 * fp)),
+            _ => None,
+        };
+        let phase = wrap_deg(cross.gxy[kp].arg().to_degrees());
+        out.push(ModeIdentification {
+            mode,
+            frequency_hz: fp,
+            damping_ratio: damping,
+            phase_lag_deg: phase,
+            phase_time_ms: phase / 360.0 * 1000.0 / fp,
+            accel_amplitude_v: mag(kp),
+            pzt_amplitude_v: (cross.gxx[kp] / frf.gxx[kp].max(1e-300)).sqrt(),
+            source: "frf".into(),
+            fit_r2: frf.coherence[kp],
+            era: None,
+        });
+    }
+    if out.is_empty() {
+        return Err(numerical("no H1 peak in either band"));
+    }
+    Ok(out)
+}
+
+fn rank(source: &str) -> u8 {
+    match source {
+        "persistent" => 2,
+        "decay" => 1,
+        _ => 0,
+    }
 }
 
 /// Combine several logs' results (persistent excitation wins per mode) and add Eq. 51.
@@ -256,14 +402,19 @@ pub fn combine(results: Vec<ModeIdentification>) -> Identification {
     for r in results {
         match modes.iter_mut().find(|m| m.mode == r.mode) {
             Some(m) => {
-                let better = r.source == "persistent" && m.source != "persistent";
-                let damping = m.damping_ratio.or(r.damping_ratio);
+                let better = rank(&r.source) > rank(&m.source);
+                // Damping from a decay beats a half-power estimate.
+                let decay = |x: &ModeIdentification| x.source == "decay";
+                let (damping, era) = if decay(m) || !decay(&r) {
+                    (m.damping_ratio.or(r.damping_ratio), m.era.or(r.era))
+                } else {
+                    (r.damping_ratio.or(m.damping_ratio), r.era.or(m.era))
+                };
                 if better {
                     *m = r;
-                    m.damping_ratio = m.damping_ratio.or(damping);
-                } else {
-                    m.damping_ratio = damping;
                 }
+                m.damping_ratio = damping;
+                m.era = era;
             }
             None => modes.push(r),
         }

@@ -253,6 +253,36 @@ enum Command {
         #[arg(long, default_value = "unknown")]
         excitation: String,
     },
+    /// How far two runs are apart (twin vs rig, or a run vs a reference): alignment, NRMSE and
+    /// correlation per channel, identified f, ζ, φ, settling and peak drive of each and their
+    /// differences; pictures, an HTML report and a Markdown summary with --out.
+    #[command(
+        after_help = "Example:\n  beamtwin compare twin.mcap rig.mcap --out cmp/ --fail-above accel_nrmse=0.2 --fail-above f1_diff_pct=0.5\n\nExit status: 0 when every threshold holds, 3 when one is exceeded (or its metric is not available), 1 on errors.\nMetrics: accel_nrmse, pzt_nrmse, drive_nrmse, accel_correlation_deficit, offset_s, f1_diff_pct, f2_diff_pct, zeta1_diff_pct, zeta2_diff_pct, phi1_diff_deg, phi2_diff_deg, settling_diff_s, peak_drive_diff_v."
+    )]
+    Compare {
+        /// Reference log A (e.g. the twin).
+        a: PathBuf,
+        /// Log B (e.g. the rig), placed on A's time axis.
+        b: PathBuf,
+        /// Folder for the pictures, report.html, report.md and comparison.json.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the comparison as JSON.
+        #[arg(long)]
+        json: bool,
+        /// `xcorr` (cross-correlation of the accelerometers), `none`, or an offset in seconds.
+        #[arg(long, default_value = "xcorr")]
+        align: String,
+        /// Largest offset the cross-correlation searches (s).
+        #[arg(long, default_value_t = 5.0)]
+        max_offset_s: f64,
+        /// Frequency between modes 1 and 2 for identification (Hz).
+        #[arg(long, default_value_t = 8.0)]
+        split_hz: f64,
+        /// METRIC=VALUE: fail (exit 3) when |METRIC| > VALUE (repeatable).
+        #[arg(long)]
+        fail_above: Vec<String>,
+    },
     /// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
     #[command(after_help = "Example:\n  beamtwin bench --json")]
     Bench {
@@ -312,8 +342,93 @@ fn controller_arg(arg: &str) -> Result<Option<twin::run::ControllerSpec>> {
     ))
 }
 
+/// `compare` found a threshold exceeded (exit status 3).
+#[derive(Debug)]
+struct ThresholdsExceeded(String);
+
+impl std::fmt::Display for ThresholdsExceeded {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "thresholds exceeded: {}", self.0)
+    }
+}
+
+impl std::error::Error for ThresholdsExceeded {}
+
+/// Read two logs at once (each on its own thread).
+fn read_two(
+    a: &std::path::Path,
+    b: &std::path::Path,
+) -> Result<(hw::log::RunLog, hw::log::RunLog)> {
+    let (ra, rb) = std::thread::scope(|s| {
+        let ha = s.spawn(|| hw::log::read_log(a));
+        let rb = hw::log::read_log(b);
+        (ha.join(), rb)
+    });
+    let ra = ra.map_err(|_| anyhow::anyhow!("reading {} panicked", a.display()))?;
+    Ok((
+        ra.with_context(|| format!("reading {}", a.display()))?,
+        rb.with_context(|| format!("reading {}", b.display()))?,
+    ))
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Compare {
+            a,
+            b,
+            out,
+            json,
+            align,
+            max_offset_s,
+            split_hz,
+            fail_above,
+        } => {
+            if !(max_offset_s.is_finite() && max_offset_s > 0.0) {
+                anyhow::bail!("--max-offset-s must be > 0, got {max_offset_s}");
+            }
+            if !(split_hz.is_finite() && split_hz > 0.0) {
+                anyhow::bail!("--split-hz must be > 0, got {split_hz}");
+            }
+            let opts = twin::compare::CompareOptions {
+                align: twin::compare::Align::parse(&align)?,
+                max_offset_s,
+                split_hz,
+                thresholds: fail_above
+                    .iter()
+                    .map(|t| twin::compare::Threshold::parse(t))
+                    .collect::<Result<_, _>>()?,
+                ..twin::compare::CompareOptions::default()
+            };
+            let (la, lb) = read_two(&a, &b)?;
+            let (an, bn) = (a.display().to_string(), b.display().to_string());
+            let (cmp, aligned) = twin::compare::compare_logs(&la, &an, &lb, &bn, &opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&cmp)?);
+            } else {
+                print!("{}", cmp.table());
+            }
+            if let Some(dir) = &out {
+                let files = twin::compare::write_report(dir, &cmp, &aligned, &la, &lb)?;
+                if !json {
+                    println!(
+                        "report: {} ({} pictures), {}, {}",
+                        files.html.display(),
+                        files.pictures.len(),
+                        files.markdown.display(),
+                        files.json.display()
+                    );
+                }
+            }
+            if !cmp.passed {
+                let failed: Vec<&str> = cmp
+                    .thresholds
+                    .iter()
+                    .filter(|t| t.exceeded)
+                    .map(|t| t.metric.as_str())
+                    .collect();
+                return Err(ThresholdsExceeded(failed.join(", ")).into());
+            }
+        }
         Command::Import {
             csv,
             output,
@@ -690,6 +805,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if e.is::<ThresholdsExceeded>() => {
+            eprintln!("{e}");
+            ExitCode::from(3)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

@@ -239,3 +239,140 @@ pub fn lissajous(
         .map_err(|e| plot_err(path, e))?;
     root.present().map_err(|e| plot_err(path, e))
 }
+
+/// One line of a [`panels`] figure.
+#[derive(Debug, Clone)]
+pub struct Line {
+    /// Legend text.
+    pub label: String,
+    /// Points (x, y); long series are thinned to ~4000 points, peaks kept.
+    pub points: Vec<(f64, f64)>,
+    /// Colour.
+    pub colour: RGBColor,
+}
+
+impl Line {
+    /// A line from matching x and y slices (thinned).
+    pub fn new(label: impl Into<String>, x: &[f64], y: &[f64], colour: RGBColor) -> Self {
+        Line {
+            label: label.into(),
+            points: thin(x, y),
+            colour,
+        }
+    }
+}
+
+/// One panel of a [`panels`] figure.
+#[derive(Debug, Clone)]
+pub struct Panel {
+    /// x-axis label.
+    pub x_label: String,
+    /// y-axis label.
+    pub y_label: String,
+    /// Lines, drawn in order, with a legend.
+    pub lines: Vec<Line>,
+    /// Logarithmic y axis (values floored at 1e-5 of the largest).
+    pub log_y: bool,
+    /// Same range on both axes (Lissajous figures).
+    pub square: bool,
+}
+
+/// A figure of panels side by side (`columns`) and stacked, each with its own axes and legend.
+pub fn panels(
+    path: &Path,
+    title: &str,
+    size: (u32, u32),
+    columns: usize,
+    panels: &[Panel],
+) -> Result<(), TwinError> {
+    font();
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let root = root
+        .titled(title, ("sans-serif", 24))
+        .map_err(|e| plot_err(path, e))?;
+    let cols = columns.max(1);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let areas = root.split_evenly((rows, cols));
+    for (area, p) in areas.iter().zip(panels) {
+        let all = || p.lines.iter().flat_map(|l| l.points.iter());
+        let xs: Vec<f64> = all().map(|q| q.0).collect();
+        let ys: Vec<f64> = all().map(|q| q.1).collect();
+        let (mut x0, mut x1) = range(&xs);
+        let (mut y0, mut y1) = range(&ys);
+        if p.square {
+            let m = [x0, x1, y0, y1].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            (x0, x1, y0, y1) = (-m, m, -m, m);
+        } else if !xs.is_empty() {
+            // Time and frequency axes start where the data do, without padding.
+            x0 = xs.iter().copied().fold(f64::INFINITY, f64::min);
+            x1 = xs
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max)
+                .max(x0 + 1e-9);
+        }
+        let mut builder = ChartBuilder::on(area);
+        builder
+            .margin(10)
+            .x_label_area_size(40)
+            .y_label_area_size(75);
+        macro_rules! draw {
+            ($chart:expr, $map:expr) => {{
+                let mut chart = $chart.map_err(|e| plot_err(path, e))?;
+                let y_fmt = |v: &f64| {
+                    if p.log_y {
+                        format!("{v:.0e}")
+                    } else {
+                        format!("{v:.3}")
+                    }
+                };
+                chart
+                    .configure_mesh()
+                    .y_label_formatter(&y_fmt)
+                    .x_desc(p.x_label.as_str())
+                    .y_desc(p.y_label.as_str())
+                    .label_style(("sans-serif", 14))
+                    .axis_desc_style(("sans-serif", 16))
+                    .draw()
+                    .map_err(|e| plot_err(path, e))?;
+                for l in &p.lines {
+                    let colour = l.colour;
+                    chart
+                        .draw_series(LineSeries::new(
+                            l.points.iter().map($map),
+                            colour.stroke_width(1),
+                        ))
+                        .map_err(|e| plot_err(path, e))?
+                        .label(l.label.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                        });
+                }
+                chart
+                    .configure_series_labels()
+                    .label_font(("sans-serif", 14))
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(|e| plot_err(path, e))?;
+            }};
+        }
+        if p.log_y {
+            let hi = ys.iter().copied().fold(1e-300f64, f64::max) * 2.0;
+            let lo = hi * 1e-5;
+            draw!(
+                builder.build_cartesian_2d(x0..x1, (lo..hi).log_scale()),
+                move |q: &(f64, f64)| (q.0, q.1.max(lo))
+            );
+        } else {
+            draw!(builder.build_cartesian_2d(x0..x1, y0..y1), |q: &(
+                f64,
+                f64
+            )| {
+                *q
+            });
+        }
+    }
+    root.present().map_err(|e| plot_err(path, e))
+}
