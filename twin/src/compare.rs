@@ -5,7 +5,7 @@
 //!    two. The offset of B against A is the peak of the cross-correlation of the accelerometer
 //!    channels over the first `align_window_s` ([`crate::sysid::estimate_delay`], refined below one
 //!    sample), or given, or none.
-//! 2. On the overlap: NRMSE ‖b − a‖/‖a − ā‖ and the correlation of the accelerometer, the PZT
+//! 2. On the overlap (optionally from `skip_s` into it): NRMSE ‖b − a‖/‖a − ā‖ and the correlation of the accelerometer, the PZT
 //!    sensor and the actuator drive (D/A + generator, the amplifier input).
 //! 3. Each log is identified on its own ([`crate::log_identify`]: f, ζ, φ per mode, ERA beside
 //!    the fit), its settling time (5 % of the first 0.4 s peak) and peak drive taken; the
@@ -131,6 +131,9 @@ pub struct CompareOptions {
     pub align_window_s: f64,
     /// Frequency between modes 1 and 2 for identification (Hz).
     pub split_hz: f64,
+    /// Channel metrics start this long after the overlap begins (s): e.g. 0.5 s to leave out a
+    /// tap's first spike, which depends on the sample rate and the hammer more than on the beam.
+    pub skip_s: f64,
     /// Thresholds.
     pub thresholds: Vec<Threshold>,
 }
@@ -142,6 +145,7 @@ impl Default for CompareOptions {
             max_offset_s: 5.0,
             align_window_s: 120.0,
             split_hz: 8.0,
+            skip_s: 0.0,
             thresholds: Vec::new(),
         }
     }
@@ -210,6 +214,8 @@ pub struct Alignment {
     pub common_rate_hz: f64,
     /// Length of the overlap.
     pub overlap_s: f64,
+    /// Channel metrics start this long into the overlap.
+    pub skip_s: f64,
 }
 
 /// A threshold and its outcome.
@@ -431,10 +437,21 @@ pub fn compare_logs(
     let t: Vec<f64> = (0..n).map(|k| t0 + k as f64 * dt).collect();
     let ga: [Vec<f64>; 3] = std::array::from_fn(|c| sa.grid(c, t0, dt, n));
     let gb: [Vec<f64>; 3] = std::array::from_fn(|c| sb.grid(c, t0 + offset_s, dt, n));
+    let ks = (o.skip_s.max(0.0) / dt).round() as usize;
+    if ks + 10 >= n {
+        return Err(TwinError::Config {
+            key: "--skip-s".into(),
+            message: format!(
+                "{} s leaves nothing of the {:.3} s overlap",
+                o.skip_s,
+                t1 - t0
+            ),
+        });
+    }
     let channels: Vec<ChannelMetrics> = ["accel", "pzt", "drive"]
         .iter()
         .enumerate()
-        .map(|(c, name)| channel_metrics(name, &ga[c], &gb[c]))
+        .map(|(c, name)| channel_metrics(name, &ga[c][ks..], &gb[c][ks..]))
         .collect();
     let la = summary(a, a_name, o.split_hz, &t, &ga);
     let lb = summary(b, b_name, o.split_hz, &t, &gb);
@@ -494,6 +511,7 @@ pub fn compare_logs(
             correlation,
             common_rate_hz: 1.0 / dt,
             overlap_s: t1 - t0,
+            skip_s: ks as f64 * dt,
         },
         channels,
         metrics,
@@ -583,6 +601,9 @@ impl Comparison {
             al.common_rate_hz,
             al.overlap_s
         );
+        if al.skip_s > 0.0 {
+            s += &format!("channel metrics from {:.3} s into the overlap\n", al.skip_s);
+        }
         s += &format!(
             "{:<8} {:>9} {:>12} {:>10} {:>10}\n",
             "channel", "NRMSE", "correlation", "rms_A", "rms_B"

@@ -32,6 +32,7 @@ pub mod analysis_report;
 pub mod analytic;
 pub mod backend;
 pub mod bench;
+pub mod calibrate;
 pub mod chain;
 pub mod comedi_backend;
 pub mod compare;

@@ -364,8 +364,9 @@ fn identify_broadband(
         };
         let lo_f = cross_at(&mut (0..kp).rev());
         let hi_f = cross_at(&mut (kp + 1..frf.h.len()));
+        // A bandwidth narrower than three bins is not resolved: no damping then.
         let damping = match (lo_f, hi_f) {
-            (Some(l), Some(h)) if h > l => Some((h - l) / (2.0 * fp)),
+            (Some(l), Some(h)) if h - l > 3.0 * df => Some((h - l) / (2.0 * fp)),
             _ => None,
         };
         let phase = wrap_deg(cross.gxy[kp].arg().to_degrees());

@@ -279,6 +279,9 @@ enum Command {
         /// Frequency between modes 1 and 2 for identification (Hz).
         #[arg(long, default_value_t = 8.0)]
         split_hz: f64,
+        /// Start the channel metrics this long into the overlap (s), e.g. 0.5 after a tap.
+        #[arg(long, default_value_t = 0.0)]
+        skip_s: f64,
         /// METRIC=VALUE: fail (exit 3) when |METRIC| > VALUE (repeatable).
         #[arg(long)]
         fail_above: Vec<String>,
@@ -381,8 +384,12 @@ fn run(cli: Cli) -> Result<()> {
             align,
             max_offset_s,
             split_hz,
+            skip_s,
             fail_above,
         } => {
+            if !(skip_s.is_finite() && skip_s >= 0.0) {
+                anyhow::bail!("--skip-s must be >= 0, got {skip_s}");
+            }
             if !(max_offset_s.is_finite() && max_offset_s > 0.0) {
                 anyhow::bail!("--max-offset-s must be > 0, got {max_offset_s}");
             }
@@ -393,6 +400,7 @@ fn run(cli: Cli) -> Result<()> {
                 align: twin::compare::Align::parse(&align)?,
                 max_offset_s,
                 split_hz,
+                skip_s,
                 thresholds: fail_above
                     .iter()
                     .map(|t| twin::compare::Threshold::parse(t))

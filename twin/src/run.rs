@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use controller::{Controller, ControllerConfig, OpenLoop};
-use hw::log::{ControllerState, DaqCommand, DaqSample, Pose, Recorder, RunMeta, TwinShape};
+use hw::log::{ControllerState, DaqCommand, DaqSample, Pose, Recorder, RunLog, RunMeta, TwinShape};
 
 use crate::backend::TwinBackend;
 use crate::chain::{Beam, JointParams};
@@ -60,10 +60,41 @@ pub struct RunTrace {
     pub dac_v: Vec<f64>,
     /// Actuator volts.
     pub amp_v: Vec<f64>,
+    /// Signal generator at the amplifier input.
+    pub generator_v: Vec<f64>,
     /// True tip acceleration.
     pub tip_accel_mps2: Vec<f64>,
     /// True tip deflection.
     pub tip_deflection_m: Vec<f64>,
+}
+
+impl RunTrace {
+    /// The trace as an in-memory run log (samples and commands; no controller state or
+    /// shapes), for identification and comparison without a file.
+    pub fn to_log(&self, meta: RunMeta) -> RunLog {
+        let n = self.t_s.len();
+        RunLog {
+            meta: Some(meta),
+            samples: (0..n)
+                .map(|k| DaqSample {
+                    t_s: self.t_s[k],
+                    accel_v: self.accel_v[k],
+                    pzt_sensor_v: self.pzt_sensor_v[k],
+                    tip_accel_mps2: Some(self.tip_accel_mps2[k]),
+                    tip_deflection_m: Some(self.tip_deflection_m[k]),
+                })
+                .collect(),
+            commands: (0..n)
+                .map(|k| DaqCommand {
+                    t_s: self.t_s[k],
+                    dac_v: self.dac_v[k],
+                    amp_v: Some(self.amp_v[k]),
+                    generator_v: Some(self.generator_v[k]),
+                })
+                .collect(),
+            ..RunLog::default()
+        }
+    }
 }
 
 /// A finished run.
@@ -73,6 +104,8 @@ pub struct RunResult {
     pub summary: RunSummary,
     /// The time series.
     pub trace: RunTrace,
+    /// The `/run/meta` record the run had (also when no log was written).
+    pub meta: RunMeta,
 }
 
 /// Run `spec` on a beam built from `cfg` with joint parameters `params` (tune once, run many).
@@ -124,6 +157,7 @@ pub fn simulate(
         trace.pzt_sensor_v.push(s.pzt_sensor_v);
         trace.dac_v.push(c.dac_v);
         trace.amp_v.push(drive.amp_v);
+        trace.generator_v.push(b.generator_v());
         trace.tip_accel_mps2.push(out.tip_accel_mps2);
         trace.tip_deflection_m.push(out.tip_deflection_m);
         if let Some(rec) = recorder.as_mut().filter(|_| log_error.is_none()) {
@@ -196,7 +230,11 @@ pub fn simulate(
             adc_full_scale_v: cfg.signal_chain.adc.range_v,
         },
     );
-    Ok(RunResult { summary, trace })
+    Ok(RunResult {
+        summary,
+        trace,
+        meta,
+    })
 }
 
 /// The `/run/meta` record of a run: versions, backend, law, excitation, seed and the full

@@ -1,0 +1,183 @@
+//! Calibration against a synthetic "rig": the twin with perturbed parameters (stiffness +3 %,
+//! damping ×1.5, a different sensor lag, actuator gain −10 %, more noise, a 37 ms clock offset),
+//! sampled at 1 kHz, exported to CSV as a DAQ logger would (ms time stamps, the PZT channel as
+//! 12-bit codes) and imported. `calibrate` must recover the perturbation and `compare` must find
+//! the offset and show the calibrated twin much closer to the rig than the base twin.
+#![allow(clippy::unwrap_used)]
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use twin::calibrate::{calibrate, calibrated_toml, CalibrationOptions};
+use twin::config::{BeamConfig, QIU2009_TOML};
+use twin::excitation::Excitation;
+use twin::import::{import_csv, ColumnMap, ImportSpec, Scale};
+use twin::run::{simulate, tuned_params, RunSpec};
+
+const OFFSET_S: f64 = 0.037;
+const STIFFNESS: f64 = 1.03;
+const DAMPING: f64 = 1.5;
+const RIG_LAG_S: f64 = 0.050;
+const GAIN: f64 = 0.9;
+
+fn rig_config() -> BeamConfig {
+    let mut c = BeamConfig::qiu2009();
+    // Stiffness +3 % raises every frequency by √1.03; the tuner puts the rig's modes there.
+    let s = STIFFNESS.sqrt();
+    c.targets.frequencies_hz = [2.50 * s, 16.41 * s];
+    c.targets.damping_ratios = [0.0052 * DAMPING, 0.0050 * DAMPING];
+    c.signal_chain.accelerometer.lag_s = RIG_LAG_S;
+    c.actuator.moment_scale = GAIN;
+    c.signal_chain.accelerometer.noise_rms_v = 0.010;
+    c.signal_chain.pzt_sensor.noise_rms_v = 0.004;
+    c.signal_chain.seed = 42;
+    c.twin.tick_s = 0.001; // a 1 kHz DAQ
+    c.validate().unwrap();
+    c
+}
+
+/// Run the rig and write what its logger would: 37 ms of quiet before the run starts.
+fn rig_csv(cfg: &BeamConfig, excite: &str, duration_s: f64, path: &Path) {
+    let params = tuned_params(cfg).unwrap();
+    let r = simulate(
+        cfg,
+        &params,
+        &RunSpec {
+            controller: None,
+            excitation: Excitation::parse(excite, &cfg.excitation).unwrap(),
+            duration_s,
+            shape_rate_hz: 0.0,
+            log_path: None,
+        },
+    )
+    .unwrap();
+    let tr = &r.trace;
+    let code = |v: f64| ((v + 10.0) / 20.0 * 4095.0).round().clamp(0.0, 4095.0);
+    let mut s = String::from("# synthetic rig, 1 kHz\nt_ms,ai0,ai1,ao0\n");
+    let pre = (OFFSET_S / cfg.twin.tick_s).round() as usize;
+    let mut state: u64 = 7;
+    for k in 0..pre {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let u = ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 0.03;
+        writeln!(s, "{},{u:.5},{},0", k as f64, code(0.0)).unwrap();
+    }
+    for k in 0..tr.t_s.len() {
+        writeln!(
+            s,
+            "{},{:.5},{},{:.5}",
+            (pre + k) as f64,
+            tr.accel_v[k],
+            code(tr.pzt_sensor_v[k]),
+            tr.dac_v[k] + tr.generator_v[k]
+        )
+        .unwrap();
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+fn import(csv: &Path, excitation: &str) -> (String, hw::log::RunLog) {
+    let out = csv.with_extension("mcap");
+    let spec = ImportSpec {
+        map: ColumnMap::parse("time=t_ms,accel_v=ai0,pzt_v=ai1,dac_v=ao0").unwrap(),
+        time_unit_s: 1e-3,
+        scales: [
+            Scale::Factor(1.0),
+            Scale::parse("pzt_v", "counts:12:10").unwrap(),
+            Scale::Factor(1.0),
+        ],
+        excitation: excitation.into(),
+    };
+    let rep = import_csv(csv, &out, &spec).unwrap();
+    assert!((rep.sample_period_s - 1e-3).abs() < 1e-9);
+    (out.display().to_string(), hw::log::read_log(&out).unwrap())
+}
+
+fn dir() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("beamtwin-calibration-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn calibrating_against_a_perturbed_rig_recovers_its_modes_lag_and_gain_and_cuts_the_error() {
+    let d = dir();
+    let rig = rig_config();
+    rig_csv(&rig, "tap:0.004", 20.0, &d.join("tap.csv"));
+    rig_csv(&rig, "chirp:1:40:1", 12.0, &d.join("chirp.csv"));
+    let logs = vec![
+        import(&d.join("tap.csv"), "tap:0.004"),
+        import(&d.join("chirp.csv"), "chirp:1:40:1"),
+    ];
+    let base = BeamConfig::qiu2009();
+    let (r, cal) = calibrate(&base, &logs, &CalibrationOptions::default()).unwrap();
+    eprintln!("{}", r.table());
+
+    // Modal targets: f to 0.5 %, ζ to 10 % of the rig's true values.
+    for i in 0..2 {
+        let (f, z) = (rig.targets.frequencies_hz[i], rig.targets.damping_ratios[i]);
+        let ef = r.after.frequencies_hz[i] / f - 1.0;
+        let ez = r.after.damping_ratios[i] / z - 1.0;
+        assert!(
+            ef.abs() < 0.005,
+            "f{}: {} vs {f}",
+            i + 1,
+            r.after.frequencies_hz[i]
+        );
+        assert!(
+            ez.abs() < 0.10,
+            "zeta{}: {} vs {z}",
+            i + 1,
+            r.after.damping_ratios[i]
+        );
+    }
+    // Actuator gain to 5 %.
+    let eg = r.after.moment_scale / GAIN - 1.0;
+    assert!(
+        eg.abs() < 0.05,
+        "moment_scale {} vs {GAIN}",
+        r.after.moment_scale
+    );
+
+    let tap = &r.validation[0];
+    assert_eq!(tap.excitation, "tap:0.004");
+    // Phase lags of the calibrated twin within 3° of the rig's, both modes.
+    for i in 0..2 {
+        let d = tap.after.phi_diff_deg[i].unwrap();
+        assert!(d.abs() < 3.0, "phi{} rig − twin = {d}°", i + 1);
+    }
+    // The uncalibrated twin was further off in lag at mode 2 than the tolerance.
+    assert!(tap.before.phi_diff_deg[1].unwrap().abs() > 3.0);
+    for v in &r.validation {
+        // compare finds the 37 ms clock offset to within one rig sample (1 ms).
+        assert!(
+            (v.after.offset_s - OFFSET_S).abs() < 1e-3,
+            "{}: offset {}",
+            v.log,
+            v.after.offset_s
+        );
+        // The calibrated twin's accelerometer NRMSE is at least 3× lower.
+        let (b, a) = (v.before.accel_nrmse.unwrap(), v.after.accel_nrmse.unwrap());
+        assert!(b >= 3.0 * a, "{}: NRMSE before {b}, after {a}", v.log);
+    }
+
+    // The written file is the base file with the new values (comments kept) and loads back.
+    let text = calibrated_toml(QIU2009_TOML, &r).unwrap();
+    assert!(text.starts_with("# Calibrated by `beamtwin calibrate`"));
+    assert!(text.contains("# The smart cantilever of Qiu"));
+    let back = BeamConfig::from_toml_str(&text).unwrap();
+    for i in 0..2 {
+        assert!(
+            (back.targets.frequencies_hz[i] / cal.targets.frequencies_hz[i] - 1.0).abs() < 1e-5
+        );
+        assert!(
+            (back.targets.damping_ratios[i] / cal.targets.damping_ratios[i] - 1.0).abs() < 1e-5
+        );
+    }
+    assert!((back.actuator.moment_scale / cal.actuator.moment_scale - 1.0).abs() < 1e-5);
+    assert!(
+        (back.signal_chain.accelerometer.lag_s - cal.signal_chain.accelerometer.lag_s).abs() < 1e-8
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
