@@ -269,6 +269,11 @@ fn log_err(path: &Path, message: impl std::fmt::Display) -> HwError {
     }
 }
 
+/// `t_s` rounded to whole nanoseconds.
+fn on_ns_grid(t_s: f64) -> f64 {
+    (t_s * 1e9).round() / 1e9
+}
+
 fn nanos(t_s: f64) -> u64 {
     (t_s.max(0.0) * 1e9).round() as u64
 }
@@ -363,12 +368,22 @@ impl Recorder {
     }
 
     /// Log one input sample.
+    /// Its time is written on the nanosecond grid of the MCAP log time, so `t_s` and
+    /// `log_time` agree exactly and the JSON stays short (0.30000000000000004 → 0.3).
     pub fn sample(&mut self, m: &DaqSample) -> Result<(), HwError> {
-        self.write(topic::SAMPLE, m.t_s, m)
+        let m = DaqSample {
+            t_s: on_ns_grid(m.t_s),
+            ..*m
+        };
+        self.write(topic::SAMPLE, m.t_s, &m)
     }
-    /// Log one command.
+    /// Log one command (time on the nanosecond grid, as for samples).
     pub fn command(&mut self, m: &DaqCommand) -> Result<(), HwError> {
-        self.write(topic::COMMAND, m.t_s, m)
+        let m = DaqCommand {
+            t_s: on_ns_grid(m.t_s),
+            ..*m
+        };
+        self.write(topic::COMMAND, m.t_s, &m)
     }
     /// Log the law's internals.
     pub fn controller_state(&mut self, m: &ControllerState) -> Result<(), HwError> {
@@ -454,12 +469,14 @@ impl RunLog {
     fn push(&mut self, topic: &str, data: &[u8]) -> Result<(), String> {
         let bad = |e: serde_json::Error| format!("{topic}: {e}");
         match topic {
-            topic::SAMPLE => self
-                .samples
-                .push(serde_json::from_slice(data).map_err(bad)?),
-            topic::COMMAND => self
-                .commands
-                .push(serde_json::from_slice(data).map_err(bad)?),
+            topic::SAMPLE => self.samples.push(match flat::sample(data) {
+                Some(m) => m,
+                None => serde_json::from_slice(data).map_err(bad)?,
+            }),
+            topic::COMMAND => self.commands.push(match flat::command(data) {
+                Some(m) => m,
+                None => serde_json::from_slice(data).map_err(bad)?,
+            }),
             topic::CONTROLLER => self
                 .controller
                 .push(serde_json::from_slice(data).map_err(bad)?),
@@ -469,6 +486,211 @@ impl RunLog {
             _ => {}
         }
         Ok(())
+    }
+}
+
+/// A fast path for the two high-rate messages (one of each per tick: 3.6 million in an hour's
+/// log), which are flat objects of numbers: `{"key":number|null,...}`. Anything else — other
+/// keys, duplicates, strings, numbers outside JSON's grammar or f64's range — returns `None`
+/// and the message goes through serde_json, so the result never differs from serde's except
+/// that numbers are parsed correctly rounded (Rust's `f64::from_str`). Halves the decode time of
+/// long logs (`beamtwin bench`).
+mod flat {
+    use super::{DaqCommand, DaqSample};
+
+    /// Is `t` a JSON number (RFC 8259 §6)?
+    fn json_number(t: &[u8]) -> bool {
+        let mut i = 0;
+        if t.get(i) == Some(&b'-') {
+            i += 1;
+        }
+        match t.get(i) {
+            Some(b'0') => i += 1,
+            Some(b'1'..=b'9') => {
+                while t.get(i).is_some_and(u8::is_ascii_digit) {
+                    i += 1;
+                }
+            }
+            _ => return false,
+        }
+        if t.get(i) == Some(&b'.') {
+            i += 1;
+            let s = i;
+            while t.get(i).is_some_and(u8::is_ascii_digit) {
+                i += 1;
+            }
+            if i == s {
+                return false;
+            }
+        }
+        if matches!(t.get(i), Some(b'e' | b'E')) {
+            i += 1;
+            if matches!(t.get(i), Some(b'+' | b'-')) {
+                i += 1;
+            }
+            let s = i;
+            while t.get(i).is_some_and(u8::is_ascii_digit) {
+                i += 1;
+            }
+            if i == s {
+                return false;
+            }
+        }
+        i == t.len()
+    }
+
+    /// Parse `{"k":v,...}` with keys from `keys` into `out` (each at most once).
+    /// `out[i]` = Some(Some(x)) for a number, Some(None) for null, None if absent.
+    fn fields<const N: usize>(d: &[u8], keys: [&[u8]; N]) -> Option<[Option<Option<f64>>; N]> {
+        let mut out = [None; N];
+        let ws = |d: &[u8], mut i: usize| {
+            while d
+                .get(i)
+                .is_some_and(|c| matches!(c, b' ' | b'\t' | b'\n' | b'\r'))
+            {
+                i += 1;
+            }
+            i
+        };
+        let mut i = ws(d, 0);
+        if d.get(i) != Some(&b'{') {
+            return None;
+        }
+        i = ws(d, i + 1);
+        if d.get(i) == Some(&b'}') {
+            return (ws(d, i + 1) == d.len()).then_some(out);
+        }
+        loop {
+            if d.get(i) != Some(&b'"') {
+                return None;
+            }
+            let start = i + 1;
+            let len = d.get(start..)?.iter().position(|c| *c == b'"')?;
+            let key = &d[start..start + len];
+            let slot = keys.iter().position(|k| *k == key)?;
+            if out[slot].is_some() {
+                return None;
+            }
+            i = ws(d, start + len + 1);
+            if d.get(i) != Some(&b':') {
+                return None;
+            }
+            i = ws(d, i + 1);
+            let vs = i;
+            while d
+                .get(i)
+                .is_some_and(|c| !matches!(c, b',' | b'}' | b' ' | b'\t' | b'\n' | b'\r'))
+            {
+                i += 1;
+            }
+            let tok = &d[vs..i];
+            out[slot] = Some(if tok == b"null" {
+                None
+            } else {
+                if !json_number(tok) {
+                    return None;
+                }
+                let x: f64 = std::str::from_utf8(tok).ok()?.parse().ok()?;
+                if !x.is_finite() {
+                    return None;
+                }
+                Some(x)
+            });
+            i = ws(d, i);
+            match d.get(i) {
+                Some(b',') => i = ws(d, i + 1),
+                Some(b'}') => return (ws(d, i + 1) == d.len()).then_some(out),
+                _ => return None,
+            }
+        }
+    }
+
+    pub(super) fn sample(d: &[u8]) -> Option<DaqSample> {
+        let [t, a, p, ta, td] = fields(
+            d,
+            [
+                b"t_s",
+                b"accel_v",
+                b"pzt_sensor_v",
+                b"tip_accel_mps2",
+                b"tip_deflection_m",
+            ],
+        )?;
+        Some(DaqSample {
+            t_s: t??,
+            accel_v: a??,
+            pzt_sensor_v: p??,
+            tip_accel_mps2: ta.flatten(),
+            tip_deflection_m: td.flatten(),
+        })
+    }
+
+    pub(super) fn command(d: &[u8]) -> Option<DaqCommand> {
+        let [t, dac, amp, generator] = fields(d, [b"t_s", b"dac_v", b"amp_v", b"generator_v"])?;
+        Some(DaqCommand {
+            t_s: t??,
+            dac_v: dac??,
+            amp_v: amp.flatten(),
+            generator_v: generator.flatten(),
+        })
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn opt() -> impl Strategy<Value = Option<f64>> {
+            prop_oneof![
+                Just(None),
+                any::<f64>()
+                    .prop_filter("finite", |x| x.is_finite())
+                    .prop_map(Some)
+            ]
+        }
+
+        proptest! {
+            #[test]
+            fn fast_path_reads_back_what_serde_wrote_exactly(
+                t in -1e6f64..1e6, a in any::<f64>().prop_filter("finite", |x| x.is_finite()),
+                p in -10.0f64..10.0, ta in opt(), td in opt(), amp in opt(), generator in opt(),
+            ) {
+                let s = DaqSample { t_s: t, accel_v: a, pzt_sensor_v: p, tip_accel_mps2: ta, tip_deflection_m: td };
+                let bytes = serde_json::to_vec(&s).unwrap();
+                prop_assert_eq!(sample(&bytes), Some(s));
+                let c = DaqCommand { t_s: t, dac_v: p, amp_v: amp, generator_v: generator };
+                let bytes = serde_json::to_vec(&c).unwrap();
+                prop_assert_eq!(command(&bytes), Some(c));
+            }
+
+            #[test]
+            fn on_any_bytes_the_fast_path_agrees_with_serde_or_defers_to_it(data in proptest::collection::vec(any::<u8>(), 0..80)) {
+                if let Some(s) = sample(&data) {
+                    let via_serde: DaqSample = serde_json::from_slice(&data).unwrap();
+                    prop_assert_eq!(s.tip_accel_mps2.is_some(), via_serde.tip_accel_mps2.is_some());
+                    prop_assert!((s.t_s - via_serde.t_s).abs() <= 1e-15 * s.t_s.abs());
+                }
+            }
+        }
+
+        #[test]
+        fn what_is_not_plain_json_numbers_goes_to_serde() {
+            for bad in [
+                &br#"{"t_s":1,"dac_v":.5}"#[..],
+                br#"{"t_s":1,"dac_v":+5}"#,
+                br#"{"t_s":1,"dac_v":1e999}"#,
+                br#"{"t_s":1,"dac_v":NaN}"#,
+                br#"{"t_s":1,"t_s":2,"dac_v":0}"#,
+                br#"{"t_s":1,"dac_v":"0"}"#,
+                br#"{"t_s":1,"dac_v":0,"other":1}"#,
+                br#"{"t_s":1,"dac_v":0} x"#,
+                br#"{"t_s":1}"#,
+            ] {
+                assert_eq!(command(bad), None, "{}", String::from_utf8_lossy(bad));
+            }
+            let c = command(br#" { "t_s" : 0.5 , "dac_v":-1.25e-3,"amp_v":null } "#).unwrap();
+            assert_eq!((c.t_s, c.dac_v, c.amp_v), (0.5, -1.25e-3, None));
+        }
     }
 }
 
@@ -484,8 +706,9 @@ pub struct DecodeFailure {
 /// Decode MCAP bytes (I/O-free). A file without a footer or with a damaged record gives a
 /// [`DecodeFailure`] holding everything readable before the damage.
 pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
-    use mcap::read::{ChunkReader, LinearReader, Options};
+    use mcap::read::parse_record;
     use mcap::records::Record;
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let mut log = RunLog::default();
     let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let fail = |log: &RunLog, message: String| {
@@ -494,44 +717,54 @@ pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
             prefix: log.clone(),
         })
     };
-    let reader = LinearReader::new_with_options(bytes, Options::IgnoreEndMagic.into())
-        .map_err(|e| fail(&log, format!("not an MCAP file: {e}")))?;
+    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
+        return Err(fail(
+            &log,
+            "not an MCAP file: no MCAP magic at the start".into(),
+        ));
+    }
+    // The sans-I/O reader decompresses each chunk once and hands out records borrowed from its
+    // buffer: no allocation per message (the iterator API copies every message).
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_emit_chunks(false),
+    );
+    let mut rest = bytes;
     let mut saw_footer = false;
-    let handle = |rec: Record<'_>,
-                  log: &mut RunLog,
-                  topics: &mut BTreeMap<u16, String>|
-     -> Result<(), String> {
-        match rec {
-            Record::Channel(c) => {
-                topics.insert(c.id, c.topic.clone());
-            }
-            Record::Message { header, data } => {
-                let t = topics
-                    .get(&header.channel_id)
-                    .ok_or_else(|| format!("message on unknown channel {}", header.channel_id))?;
-                log.push(t, &data)?;
-            }
-            Record::Metadata(m) => {
-                log.metadata.insert(m.name.clone(), m.metadata.clone());
-            }
-            _ => {}
-        }
-        Ok(())
-    };
-    for rec in reader {
-        let rec = rec.map_err(|e| fail(&log, format!("damaged or truncated: {e}")))?;
-        match rec {
-            Record::Chunk { header, data } => {
-                let inner = ChunkReader::new(header, &data)
-                    .map_err(|e| fail(&log, format!("bad chunk: {e}")))?;
-                for r in inner {
-                    let r = r.map_err(|e| fail(&log, format!("bad chunk record: {e}")))?;
-                    handle(r, &mut log, &mut topics).map_err(|m| fail(&log, m))?;
+    while let Some(event) = reader.next_event() {
+        let event = event.map_err(|e| fail(&log, format!("damaged or truncated: {e}")))?;
+        let need = match event {
+            LinearReadEvent::ReadRequest(need) => need,
+            LinearReadEvent::Record { data, opcode } => {
+                let rec = parse_record(opcode, data)
+                    .map_err(|e| fail(&log, format!("damaged record: {e}")))?;
+                match rec {
+                    Record::Channel(c) => {
+                        topics.insert(c.id, c.topic.clone());
+                    }
+                    Record::Message { header, data } => {
+                        let t = topics.get(&header.channel_id).ok_or_else(|| {
+                            fail(
+                                &log,
+                                format!("message on unknown channel {}", header.channel_id),
+                            )
+                        })?;
+                        log.push(t, &data).map_err(|m| fail(&log, m))?;
+                    }
+                    Record::Metadata(m) => {
+                        log.metadata.insert(m.name.clone(), m.metadata.clone());
+                    }
+                    Record::Footer(_) => saw_footer = true,
+                    _ => {}
                 }
+                continue;
             }
-            Record::Footer(_) => saw_footer = true,
-            other => handle(other, &mut log, &mut topics).map_err(|m| fail(&log, m))?,
-        }
+        };
+        let len = need.min(rest.len());
+        reader.insert(len).copy_from_slice(&rest[..len]);
+        reader.notify_read(len);
+        rest = &rest[len..];
     }
     if !saw_footer {
         return Err(fail(

@@ -36,6 +36,8 @@ pub struct BenchReport {
     pub render_adapter: Option<String>,
     /// Why the render numbers are missing, if they are.
     pub render_error: Option<String>,
+    /// `compare` of two long logs (`--compare-hours`).
+    pub compare: Option<CompareBench>,
 }
 
 /// Time `sim_s` simulated seconds of a tapped, tuned beam for each N (tuning excluded).
@@ -73,6 +75,7 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
         render_encode_fps: None,
         render_adapter: None,
         render_error: None,
+        compare: None,
     })
 }
 
@@ -87,4 +90,121 @@ pub fn add_render(report: &mut BenchReport, cfg: &BeamConfig, frames: u64) {
         }
         Err(e) => report.render_error = Some(e.to_string()),
     }
+}
+
+/// `compare` of two long logs: where the time goes.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareBench {
+    /// Length of each log.
+    pub hours: f64,
+    /// Samples per log.
+    pub samples: usize,
+    /// Reading and decoding both logs (two threads).
+    pub read_s: f64,
+    /// Alignment, metrics, identification of both.
+    pub analyse_s: f64,
+    /// Pictures, HTML, Markdown, JSON.
+    pub report_s: f64,
+    /// All of it: what `beamtwin compare A B --out DIR` costs.
+    pub total_s: f64,
+}
+
+/// Write two synthetic `hours`-long 500 Hz logs of a randomly driven two-mode beam (B: 37 ms
+/// later, 0.5 % stiffer), quantised as the rig's 12-bit A/D and D/A cards deliver them, into
+/// `dir` and time `compare` with a full report on them.
+pub fn compare_bench(dir: &std::path::Path, hours: f64) -> Result<CompareBench, TwinError> {
+    use hw::log::{DaqCommand, DaqSample, Recorder, RunMeta};
+    let dt = 0.002;
+    let n = (hours * 3600.0 / dt).round() as usize;
+    std::fs::create_dir_all(dir).map_err(|e| TwinError::Io {
+        path: dir.display().to_string(),
+        source: e,
+    })?;
+    let write = |path: &std::path::Path, delay: usize, stiff: f64| -> Result<(), TwinError> {
+        let meta = RunMeta {
+            beamtwin_version: env!("CARGO_PKG_VERSION").into(),
+            backend: "synthetic".into(),
+            law: "open-loop".into(),
+            excitation: "random:0.5".into(),
+            sample_period_s: dt,
+            seed: 7,
+            rig_toml: String::new(),
+            controller_toml: String::new(),
+        };
+        let mut rec = Recorder::create(path, &meta)?;
+        // Two resonators (2.5 and 16.41 Hz) driven by the same pseudo-random sequence.
+        let tau = 2.0 * std::f64::consts::PI;
+        let modes = [(2.5 * stiff, 0.0052, 0.8), (16.41 * stiff, 0.005, 0.3)];
+        let coef: Vec<(f64, f64, f64)> = modes
+            .iter()
+            .map(|&(f, z, g)| {
+                let r = (-z * tau * f * dt).exp();
+                (2.0 * r * (tau * f * dt).cos(), -r * r, g)
+            })
+            .collect();
+        let mut y = [[0.0f64; 2]; 2];
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut drive = vec![0.0; delay];
+        for k in 0..n + delay {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1.7;
+            drive.push(u);
+            if k < delay {
+                continue;
+            }
+            let x = drive[k - delay];
+            let mut acc = 0.0;
+            for (m, c) in coef.iter().enumerate() {
+                let v = c.0 * y[m][0] + c.1 * y[m][1] + c.2 * x;
+                y[m] = [v, y[m][0]];
+                acc += v;
+            }
+            let t = (k - delay) as f64 * dt;
+            // What the rig's 12-bit cards deliver: codes on ±10 V (A/D) and ±5 V (D/A).
+            let adc = |v: f64| ((v.clamp(-10.0, 10.0) / 20.0 * 4096.0).round()) * 20.0 / 4096.0;
+            let dac = |v: f64| ((v.clamp(-5.0, 5.0) / 10.0 * 4096.0).round()) * 10.0 / 4096.0;
+            rec.sample(&DaqSample {
+                t_s: t,
+                accel_v: adc(acc),
+                pzt_sensor_v: adc(0.7 * y[0][0] - 0.2 * y[1][0]),
+                tip_accel_mps2: None,
+                tip_deflection_m: None,
+            })?;
+            rec.command(&DaqCommand {
+                t_s: t,
+                dac_v: dac(drive[k]),
+                amp_v: None,
+                generator_v: None,
+            })?;
+        }
+        rec.finish()?;
+        Ok(())
+    };
+    let (pa, pb) = (dir.join("bench_a.mcap"), dir.join("bench_b.mcap"));
+    write(&pa, 0, 1.0)?;
+    write(&pb, 18, 1.005)?;
+    let t0 = Instant::now();
+    let (a, b) = crate::compare::read_pair(&pa, &pb)?;
+    let t1 = Instant::now();
+    let (cmp, aligned) = crate::compare::compare_logs(
+        &a,
+        "bench_a",
+        &b,
+        "bench_b",
+        &crate::compare::CompareOptions::default(),
+    )?;
+    let t2 = Instant::now();
+    crate::compare::write_report(&dir.join("report"), &cmp, &aligned, &a, &b)?;
+    let t3 = Instant::now();
+    std::hint::black_box(&cmp);
+    Ok(CompareBench {
+        hours,
+        samples: n,
+        read_s: (t1 - t0).as_secs_f64(),
+        analyse_s: (t2 - t1).as_secs_f64(),
+        report_s: (t3 - t2).as_secs_f64(),
+        total_s: (t3 - t0).as_secs_f64(),
+    })
 }

@@ -263,6 +263,20 @@ pub struct Aligned {
     pub dt_s: f64,
 }
 
+/// Read two logs at once, each on its own thread (the JSON decoding dominates on long logs).
+pub fn read_pair(a: &Path, b: &Path) -> Result<(RunLog, RunLog), TwinError> {
+    let (ra, rb) = std::thread::scope(|s| {
+        let ha = s.spawn(|| hw::log::read_log(a));
+        let rb = hw::log::read_log(b);
+        (ha.join(), rb)
+    });
+    let ra = ra.map_err(|_| TwinError::Numerical {
+        what: "compare",
+        message: format!("reading {} panicked", a.display()),
+    })?;
+    Ok((ra?, rb?))
+}
+
 /// A log's channels as uniform series.
 struct Series {
     dt: f64,
@@ -453,8 +467,16 @@ pub fn compare_logs(
         .enumerate()
         .map(|(c, name)| channel_metrics(name, &ga[c][ks..], &gb[c][ks..]))
         .collect();
-    let la = summary(a, a_name, o.split_hz, &t, &ga);
-    let lb = summary(b, b_name, o.split_hz, &t, &gb);
+    // Each log's identification is independent: one on its own thread.
+    let (la, lb) = std::thread::scope(|sc| {
+        let ha = sc.spawn(|| summary(a, a_name, o.split_hz, &t, &ga));
+        let lb = summary(b, b_name, o.split_hz, &t, &gb);
+        (ha.join(), lb)
+    });
+    let la = la.map_err(|_| TwinError::Numerical {
+        what: "compare",
+        message: format!("identifying {a_name} panicked"),
+    })?;
 
     let mut metrics = BTreeMap::new();
     for ch in &channels {

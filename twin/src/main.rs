@@ -286,6 +286,29 @@ enum Command {
         #[arg(long)]
         fail_above: Vec<String>,
     },
+    /// Fit the twin to rig logs (a tap or release log and a chirp, random or sine log): modal
+    /// targets f and ζ of modes 1–2, actuator gain, accelerometer-chain lag; writes the base rig
+    /// file with the new values and prints the twin-vs-rig metrics before and after.
+    #[command(
+        after_help = "Example:\n  beamtwin calibrate rig-tap.mcap rig-chirp.mcap --beam assets/beams/qiu2009.toml -o my-rig.toml\n  beamtwin simulate --beam my-rig.toml --controller apf"
+    )]
+    Calibrate {
+        /// Rig logs (MCAP; CSV logs go through `beamtwin import` first).
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// Base rig config (TOML); default: the embedded rig.
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// Where to write the calibrated rig config.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Frequency between modes 1 and 2 (Hz).
+        #[arg(long, default_value_t = 8.0)]
+        split_hz: f64,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
     #[command(after_help = "Example:\n  beamtwin bench --json")]
     Bench {
@@ -301,6 +324,9 @@ enum Command {
         /// Frames for the render/encode measurement at 1280x720 (0 skips it).
         #[arg(long, default_value_t = 120)]
         render_frames: u64,
+        /// Length of the two synthetic 500 Hz logs `compare` is timed on (hours; 0 skips it).
+        #[arg(long, default_value_t = 1.0)]
+        compare_hours: f64,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -357,25 +383,51 @@ impl std::fmt::Display for ThresholdsExceeded {
 
 impl std::error::Error for ThresholdsExceeded {}
 
-/// Read two logs at once (each on its own thread).
-fn read_two(
-    a: &std::path::Path,
-    b: &std::path::Path,
-) -> Result<(hw::log::RunLog, hw::log::RunLog)> {
-    let (ra, rb) = std::thread::scope(|s| {
-        let ha = s.spawn(|| hw::log::read_log(a));
-        let rb = hw::log::read_log(b);
-        (ha.join(), rb)
-    });
-    let ra = ra.map_err(|_| anyhow::anyhow!("reading {} panicked", a.display()))?;
-    Ok((
-        ra.with_context(|| format!("reading {}", a.display()))?,
-        rb.with_context(|| format!("reading {}", b.display()))?,
-    ))
-}
-
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Calibrate {
+            logs,
+            beam,
+            output,
+            split_hz,
+            json,
+        } => {
+            if !(split_hz.is_finite() && split_hz > 0.0) {
+                anyhow::bail!("--split-hz must be > 0, got {split_hz}");
+            }
+            let base_text = match &beam {
+                Some(p) => std::fs::read_to_string(p)
+                    .with_context(|| format!("reading {}", p.display()))?,
+                None => twin::config::QIU2009_TOML.to_string(),
+            };
+            let base = BeamConfig::from_toml_str(&base_text).with_context(|| {
+                format!(
+                    "loading {}",
+                    beam.as_ref()
+                        .map_or("the embedded rig".into(), |p| p.display().to_string())
+                )
+            })?;
+            let mut rig_logs = Vec::new();
+            for p in &logs {
+                let log =
+                    hw::log::read_log(p).with_context(|| format!("reading {}", p.display()))?;
+                rig_logs.push((p.display().to_string(), log));
+            }
+            let (report, _) = twin::calibrate::calibrate(
+                &base,
+                &rig_logs,
+                &twin::calibrate::CalibrationOptions { split_hz },
+            )?;
+            let text = twin::calibrate::calibrated_toml(&base_text, &report)?;
+            std::fs::write(&output, text)
+                .with_context(|| format!("writing {}", output.display()))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", report.table());
+                println!("wrote {}", output.display());
+            }
+        }
         Command::Compare {
             a,
             b,
@@ -407,7 +459,7 @@ fn run(cli: Cli) -> Result<()> {
                     .collect::<Result<_, _>>()?,
                 ..twin::compare::CompareOptions::default()
             };
-            let (la, lb) = read_two(&a, &b)?;
+            let (la, lb) = twin::compare::read_pair(&a, &b)?;
             let (an, bn) = (a.display().to_string(), b.display().to_string());
             let (cmp, aligned) = twin::compare::compare_logs(&la, &an, &lb, &bn, &opts)?;
             if json {
@@ -770,8 +822,12 @@ fn run(cli: Cli) -> Result<()> {
             sim_s,
             segments,
             render_frames,
+            compare_hours,
             json,
         } => {
+            if !(compare_hours.is_finite() && compare_hours >= 0.0) {
+                anyhow::bail!("--compare-hours must be >= 0, got {compare_hours}");
+            }
             if !(sim_s.is_finite() && sim_s > 0.0) {
                 anyhow::bail!("--sim-s must be a positive number of seconds, got {sim_s}");
             }
@@ -779,6 +835,13 @@ fn run(cli: Cli) -> Result<()> {
             let mut report = twin::bench::run(&cfg, &segments, sim_s)?;
             if render_frames > 0 {
                 twin::bench::add_render(&mut report, &cfg, render_frames);
+            }
+            if compare_hours > 0.0 {
+                let dir =
+                    std::env::temp_dir().join(format!("beamtwin-bench-{}", std::process::id()));
+                let r = twin::bench::compare_bench(&dir, compare_hours);
+                std::fs::remove_dir_all(&dir).ok();
+                report.compare = Some(r?);
             }
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
@@ -802,6 +865,12 @@ fn run(cli: Cli) -> Result<()> {
                     ),
                     (None, Some(e)) => println!("render: not measured: {e}"),
                     _ => {}
+                }
+                if let Some(c) = &report.compare {
+                    println!(
+                        "compare of two {} h 500 Hz logs ({} samples each): {:.2} s (read {:.2} s, analyse {:.2} s, report {:.2} s)",
+                        c.hours, c.samples, c.total_s, c.read_s, c.analyse_s, c.report_s
+                    );
                 }
             }
         }
