@@ -879,4 +879,44 @@ mod tests {
         assert!(read_log(&junk).is_err());
         std::fs::remove_dir_all(dir).ok();
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Any cut, any flipped bytes, any garbage: an error or a log, never a panic; a cut
+        /// file is always an error.
+        #[test]
+        fn corrupt_or_truncated_bytes_never_panic_the_decoder(
+            cut in 0usize..100_000,
+            flips in proptest::collection::vec((0usize..100_000, 1u8..=255), 0..6),
+            garbage in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..200),
+        ) {
+            let bytes = small_log_bytes();
+            let n = bytes.len();
+            let cut = cut % n;
+            proptest::prop_assert!(decode_log(&bytes[..cut]).is_err());
+            let mut flipped = bytes.to_vec();
+            for (at, x) in &flips {
+                flipped[at % n] ^= x;
+            }
+            let _ = decode_log(&flipped);
+            let mut g = mcap::MAGIC.to_vec();
+            g.extend_from_slice(&garbage);
+            proptest::prop_assert!(decode_log(&g).is_err());
+            proptest::prop_assert!(decode_log(&garbage).is_err());
+        }
+    }
+
+    /// A 3000-sample log, written once per test process.
+    fn small_log_bytes() -> &'static [u8] {
+        static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+        BYTES.get_or_init(|| {
+            let dir = std::env::temp_dir().join(format!("hwlog-fuzz-{}", std::process::id()));
+            let path = dir.join("run.mcap");
+            write_run(&path, 3000);
+            let b = std::fs::read(&path).unwrap();
+            std::fs::remove_dir_all(dir).ok();
+            b
+        })
+    }
 }

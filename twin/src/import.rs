@@ -143,7 +143,9 @@ pub struct ImportReport {
 /// Parsed rows: time, accel, pzt, dac.
 type Rows = Vec<[f64; 4]>;
 
-fn read_rows(text: &str, spec: &ImportSpec) -> Result<Rows, TwinError> {
+/// Parse CSV text into rows of (time s, accel V, PZT V, drive V) with the spec's map and scales
+/// (I/O-free; [`import_csv`] reads the file and writes the log). Errors name the line.
+pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinError> {
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
@@ -252,7 +254,7 @@ pub fn import_csv(
         path: csv_path.display().to_string(),
         source: e,
     })?;
-    let rows = read_rows(&text, spec)?;
+    let rows = parse_csv(&text, spec)?;
     // The mean period: time-stamp jitter of a uniform clock averages out (a median would pick
     // one side of a periodic jitter pattern).
     let dt = (rows[rows.len() - 1][0] - rows[0][0]) / (rows.len() - 1) as f64;
@@ -339,12 +341,12 @@ mod tests {
     }
 
     fn err(text: &str) -> String {
-        read_rows(text, &spec()).unwrap_err().to_string()
+        parse_csv(text, &spec()).unwrap_err().to_string()
     }
 
     #[test]
     fn units_counts_and_factors_convert_and_bad_rows_name_their_line() {
-        let rows = read_rows(
+        let rows = parse_csv(
             "t,ai0,ai1,ao0\n0,1.5,0,1\n1,2.5,4095,2\n2,0,2047.5,3\n",
             &spec(),
         )

@@ -1,0 +1,165 @@
+//! `beamtwin compare` and `beamtwin calibrate` from the command line: reports, thresholds and
+//! exit codes, clear errors on damaged logs, and a calibration of the twin against its own logs
+//! that changes (almost) nothing.
+
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use beamtwin_tests::{beamtwin, stderr, tmp_dir};
+use serde_json::Value;
+
+fn simulate(d: &Path, name: &str, args: &[&str]) -> PathBuf {
+    let p = d.join(name);
+    let mut a = vec!["simulate", "-o", p.to_str().unwrap()];
+    a.extend_from_slice(args);
+    let o = beamtwin(&a).unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    p
+}
+
+#[test]
+fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceeded() -> Result<()> {
+    let d = tmp_dir("compare");
+    let common = ["--excite", "tap:0.004", "--duration", "6"];
+    let a = simulate(
+        &d,
+        "a.mcap",
+        &[&common[..], &["--controller", "none"]].concat(),
+    );
+    let b = simulate(
+        &d,
+        "b.mcap",
+        &[&common[..], &["--controller", "none", "--seed", "9"]].concat(),
+    );
+    let c = simulate(
+        &d,
+        "c.mcap",
+        &[&common[..], &["--controller", "apf"]].concat(),
+    );
+    let out = d.join("report");
+    let o = beamtwin(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--fail-above",
+        "accel_nrmse=0.2",
+        "--fail-above",
+        "f1_diff_pct=0.1",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("PASSED"), "{text}");
+    // Self-contained HTML: every picture inlined, none linked.
+    let html = std::fs::read_to_string(out.join("report.html"))?;
+    assert!(html.matches("src=\"data:image/png;base64,").count() >= 4);
+    assert!(!html.contains("src=\"time.png\""));
+    // Markdown: tables and links to pictures that exist.
+    let md = std::fs::read_to_string(out.join("report.md"))?;
+    assert!(md.contains("| accel |"), "{md}");
+    for pic in ["time.png", "spectra.png", "lissajous.png", "error.png"] {
+        assert!(md.contains(&format!("]({pic})")), "{pic} not linked");
+        assert!(out.join(pic).metadata()?.len() > 10_000, "{pic}");
+    }
+    let j: Value = serde_json::from_str(&std::fs::read_to_string(out.join("comparison.json"))?)?;
+    assert!(j["metrics"]["accel_nrmse"].as_f64().unwrap() < 0.2);
+    // Same run, other noise: aligned to well below one sample.
+    assert!(j["alignment"]["offset_s"].as_f64().unwrap().abs() < 1e-4);
+    assert_eq!(j["passed"], true);
+
+    // Open loop against APF: far apart; the threshold fails with exit status 3 and is named.
+    let o = beamtwin(&[
+        "compare",
+        a.to_str().unwrap(),
+        c.to_str().unwrap(),
+        "--json",
+        "--fail-above",
+        "accel_nrmse=0.2",
+    ])?;
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(stderr(&o).contains("accel_nrmse"), "{}", stderr(&o));
+    let j: Value = serde_json::from_slice(&o.stdout)?;
+    assert!(j["metrics"]["accel_nrmse"].as_f64().unwrap() > 0.2);
+    assert_eq!(j["thresholds"][0]["exceeded"], true);
+
+    // A metric that does not exist is a usage error naming it.
+    let o = beamtwin(&[
+        "compare",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--fail-above",
+        "bogus=1",
+    ])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("unknown metric `bogus`"),
+        "{}",
+        stderr(&o)
+    );
+
+    // A truncated log: a clear error, not a panic.
+    let bytes = std::fs::read(&b)?;
+    let cut = d.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2])?;
+    let o = beamtwin(&["compare", a.to_str().unwrap(), cut.to_str().unwrap()])?;
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("cut.mcap") && e.contains("truncated"), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    std::fs::remove_dir_all(&d).ok();
+    Ok(())
+}
+
+#[test]
+fn calibrating_the_twin_against_its_own_logs_leaves_it_as_it_was() -> Result<()> {
+    let d = tmp_dir("calibrate");
+    let tap = simulate(
+        &d,
+        "tap.mcap",
+        &["--excite", "tap:0.004", "--duration", "12", "--seed", "4"],
+    );
+    let chirp = simulate(
+        &d,
+        "chirp.mcap",
+        &["--excite", "chirp:1:40:1", "--duration", "12"],
+    );
+    let out = d.join("my-rig.toml");
+    let o = beamtwin(&[
+        "calibrate",
+        tap.to_str().unwrap(),
+        chirp.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: Value = serde_json::from_slice(&o.stdout)?;
+    assert!(r["gain_bins"].as_u64().unwrap() > 20);
+    let cfg = twin::config::BeamConfig::from_file(&out)?;
+    let base = twin::config::BeamConfig::qiu2009();
+    for i in 0..2 {
+        let ef = cfg.targets.frequencies_hz[i] / base.targets.frequencies_hz[i] - 1.0;
+        let ez = cfg.targets.damping_ratios[i] / base.targets.damping_ratios[i] - 1.0;
+        assert!(ef.abs() < 1e-3, "f{}: {ef}", i + 1);
+        assert!(ez.abs() < 0.05, "zeta{}: {ez}", i + 1);
+    }
+    assert!((cfg.actuator.moment_scale - 1.0).abs() < 0.02);
+    assert!(
+        (cfg.signal_chain.accelerometer.lag_s - base.signal_chain.accelerometer.lag_s).abs() < 5e-4
+    );
+
+    // Without a free decay there is no damping to fit: the error says what to give.
+    let o = beamtwin(&[
+        "calibrate",
+        chirp.to_str().unwrap(),
+        "-o",
+        d.join("x.toml").to_str().unwrap(),
+    ])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("tap or release log"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&d).ok();
+    Ok(())
+}
