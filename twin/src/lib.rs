@@ -24,6 +24,9 @@
 //! [`experiment`] (free decay), [`signal_chain`] (sensors, charge amplifiers, A/D, D/A, HV
 //! amplifier), [`excitation`], [`backend`] (the twin behind `hw::Backend`), [`run`] (one logged
 //! closed-loop run) and [`metrics`], [`log_identify`] (f, ζ, Lissajous lags from logs),
+//! [`sysid`] (ERA with stabilisation, Welch/H1, cross-correlation delay), [`import`] (a DAQ
+//! logger's CSV to a run log), [`compare`] (twin against rig: alignment, metrics, reports),
+//! [`calibrate`] (fit modal targets, actuator gain and sensor lag to rig logs),
 //! [`loop_analysis`] and [`analysis_report`] (the law's loop on the twin's linearised tick map),
 //! [`plots`], [`presets`] (the shipped controllers), [`demo`], [`report`] (`beamtwin modes`),
 //! [`bench`](mod@bench).

@@ -198,7 +198,7 @@ pub fn era(outputs: &[&[f64]], dt_s: f64, o: &EraOptions) -> Result<EraResult, T
     idx.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
     let sv: Vec<f64> = idx.iter().map(|&i| svd.singular_values[i]).collect();
     let s0 = sv.first().copied().unwrap_or(0.0);
-    if !(s0 > 0.0) {
+    if s0.is_nan() || s0 <= 0.0 {
         return Err(numerical(WHAT, "the data are all zero"));
     }
     let top = o.max_order.min(sv.len() - sv.len() % 2);
