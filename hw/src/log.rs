@@ -32,6 +32,51 @@ pub mod topic {
     pub const META: &str = "/run/meta";
     /// Real-time loop timing (rig and paced runs).
     pub const TIMING: &str = "/loop/timing";
+    /// What a trainee (or a script) did (`beamtwin train`).
+    pub const OPERATOR: &str = "/operator/action";
+    /// Scenario events: disturbances, faults, hints (`beamtwin train`).
+    pub const EVENT: &str = "/scenario/event";
+    /// The running score (`beamtwin train`).
+    pub const SCORE: &str = "/score";
+}
+
+/// One `/operator/action` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OperatorAction {
+    /// When it took effect.
+    pub t_s: f64,
+    /// The action as typed (`set gain 1.5`, `estop`, …).
+    pub action: String,
+    /// `operator` (keys) or `script`.
+    pub source: String,
+    /// Whether it was carried out (a rejected one says why in `detail`).
+    pub accepted: bool,
+    /// What it did, or why not.
+    pub detail: String,
+}
+
+/// One `/scenario/event` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioEvent {
+    /// When.
+    pub t_s: f64,
+    /// `tap`, `fault`, `hint`, `objective`, …
+    pub kind: String,
+    /// Human-readable detail.
+    pub detail: String,
+}
+
+/// One `/score` message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScoreState {
+    /// When.
+    pub t_s: f64,
+    /// Score so far (0–100).
+    pub score: f64,
+    /// Whether the objective holds at this moment.
+    pub objective_met: bool,
+    /// What is being measured against what.
+    pub detail: String,
 }
 
 /// One `/loop/timing` message.
@@ -242,6 +287,44 @@ pub fn schemas() -> Vec<(&'static str, &'static str, String)> {
             ),
         ),
         (
+            topic::OPERATOR,
+            "beamtwin.OperatorAction",
+            schema(
+                "beamtwin.OperatorAction",
+                &[
+                    ("t_s", NUM),
+                    ("action", STR),
+                    ("source", STR),
+                    ("accepted", r#"{"type":"boolean"}"#),
+                    ("detail", STR),
+                ],
+                &["t_s", "action", "source", "accepted"],
+            ),
+        ),
+        (
+            topic::EVENT,
+            "beamtwin.ScenarioEvent",
+            schema(
+                "beamtwin.ScenarioEvent",
+                &[("t_s", NUM), ("kind", STR), ("detail", STR)],
+                &["t_s", "kind", "detail"],
+            ),
+        ),
+        (
+            topic::SCORE,
+            "beamtwin.ScoreState",
+            schema(
+                "beamtwin.ScoreState",
+                &[
+                    ("t_s", NUM),
+                    ("score", NUM),
+                    ("objective_met", r#"{"type":"boolean"}"#),
+                    ("detail", STR),
+                ],
+                &["t_s", "score", "objective_met"],
+            ),
+        ),
+        (
             topic::META,
             "beamtwin.RunMeta",
             schema(
@@ -385,6 +468,18 @@ impl Recorder {
         };
         self.write(topic::COMMAND, m.t_s, &m)
     }
+    /// Log an operator action.
+    pub fn operator_action(&mut self, m: &OperatorAction) -> Result<(), HwError> {
+        self.write(topic::OPERATOR, m.t_s, m)
+    }
+    /// Log a scenario event.
+    pub fn scenario_event(&mut self, m: &ScenarioEvent) -> Result<(), HwError> {
+        self.write(topic::EVENT, m.t_s, m)
+    }
+    /// Log the running score.
+    pub fn score(&mut self, m: &ScoreState) -> Result<(), HwError> {
+        self.write(topic::SCORE, m.t_s, m)
+    }
     /// Log the law's internals.
     pub fn controller_state(&mut self, m: &ControllerState) -> Result<(), HwError> {
         self.write(topic::CONTROLLER, m.t_s, m)
@@ -454,6 +549,12 @@ pub struct RunLog {
     pub shapes: Vec<TwinShape>,
     /// `/loop/timing`.
     pub timing: Vec<LoopTiming>,
+    /// `/operator/action`.
+    pub actions: Vec<OperatorAction>,
+    /// `/scenario/event`.
+    pub events: Vec<ScenarioEvent>,
+    /// `/score`.
+    pub scores: Vec<ScoreState>,
 }
 
 impl RunLog {
@@ -482,6 +583,11 @@ impl RunLog {
                 .push(serde_json::from_slice(data).map_err(bad)?),
             topic::SHAPE => self.shapes.push(serde_json::from_slice(data).map_err(bad)?),
             topic::TIMING => self.timing.push(serde_json::from_slice(data).map_err(bad)?),
+            topic::OPERATOR => self
+                .actions
+                .push(serde_json::from_slice(data).map_err(bad)?),
+            topic::EVENT => self.events.push(serde_json::from_slice(data).map_err(bad)?),
+            topic::SCORE => self.scores.push(serde_json::from_slice(data).map_err(bad)?),
             topic::META => self.meta = Some(serde_json::from_slice(data).map_err(bad)?),
             _ => {}
         }

@@ -18,6 +18,8 @@ pub struct TwinBackend {
     drive: Drive,
     generator_v: f64,
     tick_s: f64,
+    pending_impulse_n_s: f64,
+    amp_limit_v: Option<f64>,
 }
 
 impl TwinBackend {
@@ -43,7 +45,20 @@ impl TwinBackend {
             drive: Drive::default(),
             generator_v,
             tick_s,
+            pending_impulse_n_s: 0.0,
+            amp_limit_v: None,
         })
+    }
+
+    /// Tap the tip with `impulse_n_s` during the next tick (on top of the excitation).
+    pub fn tap(&mut self, impulse_n_s: f64) {
+        self.pending_impulse_n_s += impulse_n_s;
+    }
+
+    /// An amplifier fault: its output can reach only ±`limit_v` (0: failed, no output);
+    /// `None` restores it.
+    pub fn set_amplifier_limit(&mut self, limit_v: Option<f64>) {
+        self.amp_limit_v = limit_v.map(f64::abs);
     }
 
     /// The beam (for poses, true outputs).
@@ -87,14 +102,18 @@ impl Backend for TwinBackend {
 
     fn write_command(&mut self, command: &Command) -> Result<(), HwError> {
         self.drive = self.chain.drive(command.dac_v, self.generator_v);
+        if let Some(l) = self.amp_limit_v {
+            self.drive.amp_v = self.drive.amp_v.clamp(-l, l);
+        }
         self.beam.set_actuator_voltage(self.drive.amp_v);
         Ok(())
     }
 
     fn tick(&mut self) -> Result<(), HwError> {
         let t = self.beam.time_s();
+        let tap = std::mem::take(&mut self.pending_impulse_n_s) / self.tick_s;
         self.beam
-            .set_tip_force(self.excitation.tip_force_n(t, self.tick_s));
+            .set_tip_force(self.excitation.tip_force_n(t, self.tick_s) + tap);
         let out = self.beam.step();
         if !out.tip_accel_mps2.is_finite() {
             return Err(HwError::Backend {

@@ -59,6 +59,7 @@ pub mod run;
 pub mod serve;
 pub mod signal_chain;
 pub mod sysid;
+pub mod train;
 pub mod tuning;
 pub mod video;
 

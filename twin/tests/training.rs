@@ -1,0 +1,137 @@
+//! Training scenarios: every shipped scenario's reference solution meets its objective, its
+//! typical mistake fails it for the stated physical reason, bad scenario files name the key,
+//! and faults act where they should.
+#![allow(clippy::unwrap_used)]
+
+use twin::config::BeamConfig;
+use twin::run::tuned_params;
+use twin::train::{run_headless, Scenario, Script, Session, Source, SCENARIOS};
+
+#[test]
+fn every_shipped_scenario_is_solved_by_its_reference_and_failed_by_its_mistake() {
+    let cfg = BeamConfig::qiu2009();
+    let params = tuned_params(&cfg).unwrap();
+    assert!(SCENARIOS.len() >= 5);
+    for (name, text) in SCENARIOS {
+        let sc = Scenario::from_toml_str(text).unwrap();
+        let good = run_headless(
+            &cfg,
+            &params,
+            &sc,
+            Script::from_lines(&sc.reference).unwrap(),
+            None,
+        )
+        .unwrap();
+        eprintln!("{name} reference:\n{}", good.text());
+        assert!(
+            good.objective_met,
+            "{name}: reference fails: {:?}",
+            good.findings
+        );
+        assert!(good.score > 60.0, "{name}: {}", good.score);
+        let bad = run_headless(
+            &cfg,
+            &params,
+            &sc,
+            Script::from_lines(&sc.mistake).unwrap(),
+            None,
+        )
+        .unwrap();
+        eprintln!("{name} mistake:\n{}", bad.text());
+        assert!(!bad.objective_met, "{name}: the mistake passes");
+        assert_eq!(bad.score, 0.0);
+        assert!(
+            bad.findings
+                .iter()
+                .any(|f| f.contains(&sc.mistake_fails_because)),
+            "{name}: expected `{}` in {:?}",
+            sc.mistake_fails_because,
+            bad.findings
+        );
+    }
+}
+
+#[test]
+fn bad_scenario_files_name_the_offending_key() {
+    let base = twin::train::preset_scenario("tune_apf").unwrap();
+    let err = |t: &str| Scenario::from_toml_str(t).unwrap_err().to_string();
+    let e = err(&base.replace("duration_s = 12.0", "duration_s = 12.0\ncolour = 3"));
+    assert!(e.contains("colour"), "{e}");
+    let e = err(&base.replace("controller = \"apf\"", "controller = \"pid\""));
+    assert!(e.contains("initial.controller") && e.contains("pid"), "{e}");
+    let e = err(&base.replace("by_s = 10.0", "by_s = 30.0"));
+    assert!(e.contains("objective.by_s"), "{e}");
+    let e = err(&base.replace("\"1.0 set gain 1.5\"", "\"1.0 set gian 1.5\""));
+    assert!(
+        e.contains("reference") && e.contains("script line 1"),
+        "{e}"
+    );
+    let e = err(&base.replace("excitation = \"tap:0.01\"", "excitation = \"hammer\""));
+    assert!(e.contains("initial.excitation"), "{e}");
+    let e = err(&format!(
+        "{base}\n[[events]]\nat_s = 50.0\nkind = \"tap\"\nvalue = 0.01\n"
+    ));
+    assert!(e.contains("events[0].at_s"), "{e}");
+    let e = err(&format!(
+        "{base}\n[[events]]\nat_s = 5.0\nkind = \"earthquake\"\n"
+    ));
+    assert!(e.contains("earthquake") || e.contains("kind"), "{e}");
+    assert!(Script::from_lines(&["2.0 tap", "1.0 arm"])
+        .unwrap_err()
+        .to_string()
+        .contains("script line 2"));
+}
+
+#[test]
+fn an_amplifier_fault_caps_the_voltage_and_an_estop_holds_zero_and_all_is_logged() {
+    let cfg = BeamConfig::qiu2009();
+    let params = tuned_params(&cfg).unwrap();
+    let text = twin::train::preset_scenario("stabilise_mode2")
+        .unwrap()
+        .to_string()
+        + "\n[[events]]\nat_s = 1.0\nkind = \"amp_limit\"\nvalue = 100.0\nduration_s = 3.0\n";
+    let sc = Scenario::from_toml_str(&text).unwrap();
+    let dir = std::env::temp_dir().join(format!("beamtwin-train-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("session.mcap");
+    let mut s = Session::new(&cfg, &params, sc, Script::default(), Some(&log)).unwrap();
+    let mut peak_in_fault: f64 = 0.0;
+    while s.time_s() < 6.0 {
+        s.step().unwrap();
+        let t = s.time_s();
+        if (1.1..3.9).contains(&t) {
+            peak_in_fault = peak_in_fault.max(s.actuator_v().abs());
+        }
+    }
+    // Without Δt the loop drives mode 2 to the limit; during the fault the amplifier caps at 100 V.
+    assert!(
+        peak_in_fault <= 100.0 + 1e-9 && peak_in_fault > 50.0,
+        "{peak_in_fault}"
+    );
+    assert!(s.act("set gian 2", Source::Operator).is_err());
+    s.act("estop", Source::Operator).unwrap();
+    assert!(s.act("arm", Source::Operator).is_err(), "e-stop latched");
+    for _ in 0..500 {
+        s.step().unwrap();
+        assert_eq!(s.actuator_v(), 0.0);
+    }
+    let card = s.finish().unwrap();
+    assert!(!card.objective_met);
+    let back = hw::log::read_log(&log).unwrap();
+    assert_eq!(back.actions.len(), 3);
+    assert_eq!(back.actions[0].action, "set gian 2");
+    assert!(!back.actions[0].accepted);
+    assert!(back.actions[1].accepted && back.actions[1].source == "operator");
+    assert!(back
+        .events
+        .iter()
+        .any(|e| e.kind == "fault" && e.detail.contains("100")));
+    assert!(back
+        .events
+        .iter()
+        .any(|e| e.kind == "fault" && e.detail.contains("back to normal")));
+    assert!(back.scores.len() >= 60);
+    assert!(back.metadata["beamtwin.training"]["scenario"].contains("mode 2"));
+    assert_eq!(back.samples.len(), back.commands.len());
+    std::fs::remove_dir_all(&dir).ok();
+}
