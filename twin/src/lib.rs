@@ -60,6 +60,7 @@ pub mod serve;
 pub mod signal_chain;
 pub mod sysid;
 pub mod train;
+pub mod train_console;
 pub mod tuning;
 pub mod video;
 

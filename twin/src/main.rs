@@ -309,6 +309,40 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Operator training on the twin: a scenario in real time with a live console (or headless
+    /// with a script), faults, scoring, a recorded session and a debrief against the reference.
+    #[command(
+        after_help = "Examples:\n  beamtwin train --scenario stabilise_mode2\n  beamtwin train --scenario tune_apf --speed 0.25\n  beamtwin train --scenario my.toml --script demo.txt --headless --json\n  beamtwin train --list\n\nScript lines: T_S ACTION ARGS, e.g. `3.0 set dt_ms 28.8`; actions: tap [N_S], arm, disarm, estop, reset, controller NAME, set gain|dt_ms|q|k_r|sigma VALUE, report f1_hz|f2_hz VALUE, hint."
+    )]
+    Train {
+        /// A shipped scenario (see --list) or a scenario TOML file.
+        #[arg(long, default_value = "tune_apf")]
+        scenario: String,
+        /// Timed operator actions, one `T_S ACTION ARGS` per line (`#` comments).
+        #[arg(long)]
+        script: Option<PathBuf>,
+        /// No console: run as fast as the machine allows, same scoring.
+        #[arg(long)]
+        headless: bool,
+        /// Console pace: simulated seconds per wall second (0.25 = slow motion).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// The session's MCAP log.
+        #[arg(short, long, default_value = "out/train/session.mcap")]
+        output: PathBuf,
+        /// Rig config (TOML); default: the embedded rig.
+        #[arg(long)]
+        beam: Option<PathBuf>,
+        /// Print the score card and the debrief as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Skip the debrief (which replays the reference solution headless).
+        #[arg(long)]
+        no_debrief: bool,
+        /// List the shipped scenarios and exit.
+        #[arg(long)]
+        list: bool,
+    },
     /// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
     #[command(after_help = "Example:\n  beamtwin bench --json")]
     Bench {
@@ -385,6 +419,76 @@ impl std::error::Error for ThresholdsExceeded {}
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Train {
+            scenario,
+            script,
+            headless,
+            speed,
+            output,
+            beam,
+            json,
+            no_debrief,
+            list,
+        } => {
+            if list {
+                for (name, text) in twin::train::SCENARIOS {
+                    let sc = twin::train::Scenario::from_toml_str(text)?;
+                    println!("{name:<18} {} — {}", sc.name, sc.objective.text);
+                }
+                return Ok(());
+            }
+            if !(speed.is_finite() && speed > 0.0 && speed <= 10.0) {
+                anyhow::bail!("--speed must be in (0, 10], got {speed}");
+            }
+            let sc = twin::train::Scenario::load(&scenario)
+                .with_context(|| format!("loading scenario {scenario}"))?;
+            let script = match &script {
+                Some(p) => twin::train::Script::from_file(p)
+                    .with_context(|| format!("loading script {}", p.display()))?,
+                None => twin::train::Script::default(),
+            };
+            let cfg = load(&beam, None)?;
+            let params = twin::run::tuned_params(&cfg)?;
+            if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+            }
+            let card = if headless {
+                twin::train::run_headless(&cfg, &params, &sc, script, Some(&output))?
+            } else {
+                use std::io::IsTerminal as _;
+                if !std::io::stdout().is_terminal() {
+                    anyhow::bail!(
+                        "the console needs a terminal: run with --headless (and --script) instead"
+                    );
+                }
+                let session =
+                    twin::train::Session::new(&cfg, &params, sc.clone(), script, Some(&output))?;
+                twin::train_console::run(session, speed)?
+            };
+            let debrief = if no_debrief {
+                None
+            } else {
+                Some(twin::train::debrief(&cfg, &params, &sc, card.clone())?)
+            };
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&serde_json::json!({
+                        "score_card": card,
+                        "debrief": debrief,
+                        "log": output.display().to_string(),
+                    }))?
+                );
+            } else {
+                print!("{}", card.text());
+                if let Some(d) = &debrief {
+                    println!();
+                    print!("{}", d.text());
+                }
+                println!("session log: {}", output.display());
+            }
+        }
         Command::Calibrate {
             logs,
             beam,

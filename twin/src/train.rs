@@ -695,6 +695,7 @@ pub struct Session {
     true_f_hz: [f64; 2],
     dac_limit_v: f64,
     last_command: Command,
+    segment_length_m: f64,
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
 }
@@ -805,6 +806,7 @@ impl Session {
             true_f_hz: cfg.targets.frequencies_hz,
             dac_limit_v: cfg.signal_chain.dac.range_v,
             last_command: Command { dac_v: 0.0 },
+            segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
         };
         let brief = format!("{}: {}", s.scenario.name, s.scenario.objective.text);
@@ -881,6 +883,10 @@ impl Session {
     /// The beam's segment poses (for the sketch).
     pub fn poses(&self) -> Vec<crate::chain::SegmentPose> {
         self.backend.beam().segment_poses()
+    }
+    /// Length of one rigid segment.
+    pub fn segment_length_m(&self) -> f64 {
+        self.segment_length_m
     }
     /// The actuator voltage now.
     pub fn actuator_v(&self) -> f64 {
