@@ -1252,8 +1252,10 @@ impl Session {
             (h.amp_v.iter().map(|v| v * v).sum::<f64>() / h.amp_v.len().max(1) as f64).sqrt();
         let win = self.window(end);
         let final_rms = self.accel_rms(win.clone());
+        // A window that is not full yet holds nothing.
+        let full = win.len() + 1 >= (o.window_s / self.tick_s).round() as usize;
         if let Some(lim) = o.accel_rms_below_v {
-            let ok = final_rms < lim;
+            let ok = full && final_rms < lim;
             met &= ok;
             let mut f = format!(
                 "accelerometer RMS over {:.1}–{:.1} s: {final_rms:.4} V (< {lim} V needed)",
@@ -1287,7 +1289,7 @@ impl Session {
             let e = win.end.min(n);
             let s = e.saturating_sub(2 * win.len());
             let idx = chattering_index(&h.dac_v[s..e], self.dac_limit_v);
-            let ok = idx < lim;
+            let ok = full && idx < lim;
             met &= ok;
             findings.push(if ok || !judged {
                 format!("chattering index {idx:.4} (< {lim} needed)")

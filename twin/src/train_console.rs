@@ -481,7 +481,8 @@ pub fn run(mut s: Session, speed: f64) -> Result<ScoreCard, TwinError> {
         let wall = now - last;
         last = now;
         // The clock starts when the opening help is closed.
-        if !ui.paused && !(ui.help && s.time_s() == 0.0) {
+        let waiting = ui.help && s.time_s() == 0.0;
+        if !(ui.paused || waiting) {
             sim_target += wall.as_secs_f64() * speed;
             while s.time_s() + 0.5 * s.tick_s() < sim_target && !s.done() {
                 s.step()?;

@@ -1,0 +1,178 @@
+//! `beamtwin train` from the command line: headless runs with a script, bad scenario files, and
+//! the live console end to end in a real terminal (tmux): it draws, takes keys, quits, restores
+//! the terminal and leaves a finalised session log.
+
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use beamtwin_tests::{beamtwin, beamtwin_path, stderr, tmp_dir};
+use serde_json::Value;
+
+#[test]
+fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<()> {
+    let d = tmp_dir("train-headless");
+    let script = d.join("late.txt");
+    std::fs::write(&script, "# the delay found late\n8.0 set dt_ms 28.8\n")?;
+    let log = d.join("s.mcap");
+    let o = beamtwin(&[
+        "train",
+        "--scenario",
+        "stabilise_mode2",
+        "--script",
+        script.to_str().unwrap(),
+        "--headless",
+        "--json",
+        "-o",
+        log.to_str().unwrap(),
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: Value = serde_json::from_slice(&o.stdout)?;
+    let card = &j["score_card"];
+    assert_eq!(card["objective_met"], true);
+    let late = card["time_to_objective_s"].as_f64().unwrap();
+    let reference = j["debrief"]["reference"]["time_to_objective_s"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        late > reference,
+        "acting at 8 s is slower than the reference's 3 s"
+    );
+    assert_eq!(j["debrief"]["key_action"], "set dt_ms");
+    assert_eq!(j["debrief"]["session_action_s"].as_f64(), Some(8.0));
+    assert!(card["score"].as_f64().unwrap() < j["debrief"]["reference"]["score"].as_f64().unwrap());
+    let back = hw::log::read_log(&log)?;
+    assert_eq!(back.actions.len(), 1);
+    assert_eq!(back.actions[0].source, "script");
+    assert!(back.events.iter().any(|e| e.kind == "end"));
+
+    let o = beamtwin(&["train", "--list"])?;
+    let text = String::from_utf8_lossy(&o.stdout);
+    for n in [
+        "identify_mode1",
+        "tune_apf",
+        "stabilise_mode2",
+        "cure_chattering",
+        "sensor_fault",
+    ] {
+        assert!(text.contains(n), "{text}");
+    }
+    let bad = d.join("bad.toml");
+    std::fs::write(
+        &bad,
+        twin::train::preset_scenario("tune_apf")
+            .unwrap()
+            .replace("by_s = 10.0", "by_s = -1.0"),
+    )?;
+    let o = beamtwin(&["train", "--scenario", bad.to_str().unwrap(), "--headless"])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("objective.by_s"), "{}", stderr(&o));
+    // Without a terminal the console refuses, saying what to do instead.
+    let o = beamtwin(&["train", "-o", d.join("x.mcap").to_str().unwrap()])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--headless"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&d).ok();
+    Ok(())
+}
+
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn cmd(&self, args: &[&str]) -> String {
+        let o = Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("tmux is installed (.ci/run installs it)");
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    }
+    fn screen(&self) -> String {
+        self.cmd(&["capture-pane", "-p", "-t", "bt"])
+    }
+    fn wait_for(&self, what: &str, timeout: Duration) -> String {
+        let t0 = Instant::now();
+        loop {
+            let s = self.screen();
+            if s.contains(what) || t0.elapsed() > timeout {
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .output();
+    }
+}
+
+#[test]
+fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()> {
+    let d = tmp_dir("train-tmux");
+    let log = d.join("session.mcap");
+    let bin = beamtwin_path()?;
+    let tmux = Tmux {
+        socket: format!("beamtwin-test-{}", std::process::id()),
+    };
+    let shell = format!(
+        "{} train --scenario tune_apf --no-debrief -o {}; echo BEAMTWIN-EXIT=$?; sleep 60",
+        bin.display(),
+        log.display()
+    );
+    tmux.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "bt",
+        "-x",
+        "132",
+        "-y",
+        "44",
+        &shell,
+    ]);
+    let s = tmux.wait_for("Help (h to close)", Duration::from_secs(30));
+    assert!(s.contains("Tune APF") && s.contains("Briefing"), "{s}");
+    tmux.cmd(&["send-keys", "-t", "bt", "x"]); // closes the opening help; the clock starts
+    let s = tmux.wait_for("law: apf", Duration::from_secs(10));
+    assert!(
+        s.contains("Tip acceleration (V)") && s.contains("ARMED"),
+        "{s}"
+    );
+    assert!(s.contains("gain   0.200 V/V"), "{s}");
+    tmux.cmd(&["send-keys", "-t", "bt", "+"]);
+    let s = tmux.wait_for("gain   0.250 V/V", Duration::from_secs(10));
+    assert!(s.contains("gain   0.250 V/V"), "{s}");
+    // A resize redraws at the new size.
+    tmux.cmd(&["resize-window", "-t", "bt", "-x", "100", "-y", "34"]);
+    std::thread::sleep(Duration::from_millis(600));
+    assert!(tmux.screen().contains("Tune APF"));
+    tmux.cmd(&["send-keys", "-t", "bt", "q"]);
+    let s = tmux.wait_for("BEAMTWIN-EXIT=", Duration::from_secs(20));
+    // Back on the normal screen: the score card is there, the console is gone.
+    assert!(s.contains("BEAMTWIN-EXIT=0"), "{s}");
+    assert!(s.contains("score:") && s.contains("session log:"), "{s}");
+    assert!(
+        !s.contains("Tip acceleration (V)"),
+        "alternate screen left behind:\n{s}"
+    );
+    let back = hw::log::read_log(&log)?;
+    let a = back
+        .actions
+        .iter()
+        .find(|a| a.action.starts_with("set gain"))
+        .unwrap();
+    assert_eq!(a.source, "operator");
+    assert!(a.accepted);
+    assert!(back.samples.len() > 100);
+    drop(tmux);
+    std::fs::remove_dir_all(&d).ok();
+    Ok(())
+}
