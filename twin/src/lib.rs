@@ -26,7 +26,8 @@
 //! closed-loop run) and [`metrics`], [`log_identify`] (f, ζ, Lissajous lags from logs),
 //! [`sysid`] (ERA with stabilisation, Welch/H1, cross-correlation delay), [`import`] (a DAQ
 //! logger's CSV to a run log), [`compare`] (twin against rig: alignment, metrics, reports),
-//! [`calibrate`] (fit modal targets, actuator gain and sensor lag to rig logs),
+//! [`calibrate`] (fit modal targets, actuator gain and sensor lag to rig logs), [`train`] and
+//! [`train_console`] (operator training: scenarios, faults, scoring, the live console),
 //! [`loop_analysis`] and [`analysis_report`] (the law's loop on the twin's linearised tick map),
 //! [`plots`], [`presets`] (the shipped controllers), [`demo`], [`report`] (`beamtwin modes`),
 //! [`bench`](mod@bench).
