@@ -464,7 +464,12 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 let session =
                     twin::train::Session::new(&cfg, &params, sc.clone(), script, Some(&output))?;
-                twin::train_console::run(session, speed)?
+                // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
+                let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+                let flag = stop.clone();
+                ctrlc::set_handler(move || flag.store(true, std::sync::atomic::Ordering::Relaxed))
+                    .context("installing the SIGINT/SIGTERM handler")?;
+                twin::train_console::run(session, speed, &stop)?
             };
             let debrief = if no_debrief {
                 None

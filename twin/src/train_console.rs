@@ -8,7 +8,9 @@
 
 use std::time::{Duration, Instant};
 
-use ratatui::crossterm::event::{self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind};
+use ratatui::crossterm::event::{
+    self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers,
+};
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols::Marker;
@@ -70,6 +72,11 @@ pub const HELP: [&str; 13] = [
 /// Turn a key into an action on the session. Returns the action carried out (or tried).
 pub fn handle_key(s: &mut Session, ui: &mut Ui, key: KeyEvent) -> Option<String> {
     if key.kind == KeyEventKind::Release {
+        return None;
+    }
+    // In raw mode Ctrl-C arrives as a key, not as SIGINT: it ends the session.
+    if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
+        ui.quit = true;
         return None;
     }
     if let Some((q, text)) = ui.input.as_mut() {
@@ -443,8 +450,13 @@ impl Drop for Restore {
 }
 
 /// Run the session in the terminal, paced at `speed` × real time (0.25 = slow motion), until it
-/// ends or the trainee quits. Ticks more than one frame behind the wall clock count as late.
-pub fn run(mut s: Session, speed: f64) -> Result<ScoreCard, TwinError> {
+/// ends, the trainee quits, or `stop` is raised (SIGTERM/SIGINT from outside). Ticks more than
+/// one frame behind the wall clock count as late.
+pub fn run(
+    mut s: Session,
+    speed: f64,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<ScoreCard, TwinError> {
     let io = |e: std::io::Error| TwinError::Io {
         path: "terminal".into(),
         source: e,
@@ -474,7 +486,7 @@ pub fn run(mut s: Session, speed: f64) -> Result<ScoreCard, TwinError> {
                 _ => {}
             }
         }
-        if ui.quit || s.done() {
+        if ui.quit || s.done() || stop.load(std::sync::atomic::Ordering::Relaxed) {
             break;
         }
         let now = Instant::now();
