@@ -29,6 +29,7 @@ use hw::log::RunLog;
 use crate::chain::JointParams;
 use crate::compare::{compare_logs, CompareOptions};
 use crate::config::BeamConfig;
+use crate::demo::opt;
 use crate::error::TwinError;
 use crate::excitation::Excitation;
 use crate::log_identify::{combine, drive_frf, identify_log, Identification};
@@ -404,10 +405,6 @@ fn round(x: f64, digits: i32) -> f64 {
     }
     let m = 10f64.powi(digits - 1 - x.abs().log10().floor() as i32);
     (x * m).round() / m
-}
-
-fn opt(v: Option<f64>, d: usize) -> String {
-    v.map_or("-".into(), |x| format!("{x:.d$}"))
 }
 
 impl CalibrationReport {

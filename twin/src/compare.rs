@@ -26,6 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use hw::log::RunLog;
 
+use crate::demo::opt;
 use crate::error::TwinError;
 use crate::log_identify::{combine, drive_frf, drive_v, identify_log, ModeIdentification};
 use crate::metrics::{summarise, SummaryInputs};
@@ -551,10 +552,6 @@ pub fn compare_logs(
     ))
 }
 
-fn opt(v: Option<f64>, digits: usize) -> String {
-    v.map_or("-".into(), |x| format!("{x:.digits$}"))
-}
-
 impl Comparison {
     /// The per-log identification and summary rows: (label, A, B, B − A).
     fn log_rows(&self) -> Vec<[String; 4]> {
@@ -599,24 +596,17 @@ impl Comparison {
         rows
     }
 
-    /// A plain-text table for the terminal.
-    pub fn table(&self) -> String {
+    /// The two logs and the alignment, one line each.
+    fn header(&self) -> [String; 3] {
         let al = &self.alignment;
-        let mut s = format!(
-            "A: {} ({}, {}, {}, {:.0} Hz)\nB: {} ({}, {}, {}, {:.0} Hz)\n",
-            self.a.path,
-            self.a.backend,
-            self.a.law,
-            self.a.excitation,
-            self.a.sample_rate_hz,
-            self.b.path,
-            self.b.backend,
-            self.b.law,
-            self.b.excitation,
-            self.b.sample_rate_hz
-        );
-        s += &format!(
-            "alignment: {} offset {:+.4} s (B later), correlation {}, common rate {:.0} Hz, overlap {:.2} s\n\n",
+        let who = |l: &LogSummary| {
+            format!(
+                "{} ({}, {}, {}, {:.0} Hz)",
+                l.path, l.backend, l.law, l.excitation, l.sample_rate_hz
+            )
+        };
+        let mut align = format!(
+            "alignment: {} offset {:+.4} s (B later), correlation {}, common rate {:.0} Hz, overlap {:.2} s",
             al.method,
             al.offset_s,
             opt(al.correlation, 3),
@@ -624,99 +614,114 @@ impl Comparison {
             al.overlap_s
         );
         if al.skip_s > 0.0 {
-            s += &format!("channel metrics from {:.3} s into the overlap\n", al.skip_s);
+            align += &format!("; channel metrics from {:.3} s into it", al.skip_s);
         }
-        s += &format!(
-            "{:<8} {:>9} {:>12} {:>10} {:>10}\n",
-            "channel", "NRMSE", "correlation", "rms_A", "rms_B"
-        );
+        [
+            format!("A: {}", who(&self.a)),
+            format!("B: {}", who(&self.b)),
+            align,
+        ]
+    }
+
+    /// The three tables (heading row, then rows) every format shows.
+    fn tables(&self) -> Vec<Vec<Vec<String>>> {
+        let head = |h: &[&str]| h.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let mut channels = vec![head(&["channel", "NRMSE", "correlation", "RMS A", "RMS B"])];
         for c in &self.channels {
-            s += &format!(
-                "{:<8} {:>9} {:>12} {:>10.4} {:>10.4}\n",
-                c.channel,
+            channels.push(vec![
+                c.channel.clone(),
                 opt(c.nrmse, 4),
                 opt(c.correlation, 4),
-                c.rms_a,
-                c.rms_b
-            );
+                format!("{:.4}", c.rms_a),
+                format!("{:.4}", c.rms_b),
+            ]);
         }
-        s += &format!("\n{:<16} {:>12} {:>12} {:>12}\n", "", "A", "B", "B - A");
-        for r in self.log_rows() {
-            s += &format!("{:<16} {:>12} {:>12} {:>12}\n", r[0], r[1], r[2], r[3]);
-        }
-        for (name, l) in [("A", &self.a), ("B", &self.b)] {
-            if let Some(e) = &l.identification_error {
-                s += &format!("identification of {name} failed: {e}\n");
-            }
-        }
+        let mut logs = vec![head(&["", "A", "B", "B − A"])];
+        logs.extend(self.log_rows().into_iter().map(Vec::from));
+        let mut out = vec![channels, logs];
         if !self.thresholds.is_empty() {
-            s += "\nthresholds:\n";
+            let mut th = vec![head(&["threshold", "limit", "value", "result"])];
             for t in &self.thresholds {
-                s += &format!(
-                    "  {:<26} |{}| <= {}: {}\n",
-                    t.metric,
+                th.push(vec![
+                    t.metric.clone(),
+                    t.limit.to_string(),
                     opt(t.value, 5),
-                    t.limit,
-                    if t.exceeded { "EXCEEDED" } else { "ok" }
-                );
+                    if t.exceeded { "EXCEEDED" } else { "ok" }.into(),
+                ]);
             }
-            s += if self.passed { "PASSED\n" } else { "FAILED\n" };
+            out.push(th);
+        }
+        out
+    }
+
+    fn failures(&self) -> Vec<String> {
+        [("A", &self.a), ("B", &self.b)]
+            .iter()
+            .filter_map(|(n, l)| {
+                l.identification_error
+                    .as_ref()
+                    .map(|e| format!("identification of {n} failed: {e}"))
+            })
+            .collect()
+    }
+
+    fn verdict(&self) -> Option<&'static str> {
+        (!self.thresholds.is_empty()).then_some(if self.passed { "PASSED" } else { "FAILED" })
+    }
+
+    /// A plain-text table for the terminal.
+    pub fn table(&self) -> String {
+        let mut s = self.header().join("\n") + "\n";
+        for t in self.tables() {
+            s += "\n";
+            for (i, row) in t.iter().enumerate() {
+                let cells: Vec<String> = row
+                    .iter()
+                    .enumerate()
+                    .map(|(j, c)| {
+                        if j == 0 {
+                            format!("{c:<26}")
+                        } else {
+                            format!("{c:>12}")
+                        }
+                    })
+                    .collect();
+                s += cells.join(" ").trim_end();
+                s += "\n";
+                if i == 0 {
+                    s += &"-".repeat(26 + 13 * (row.len() - 1));
+                    s += "\n";
+                }
+            }
+        }
+        for f in self.failures() {
+            s += &format!("{f}\n");
+        }
+        if let Some(v) = self.verdict() {
+            s += &format!("{v}\n");
         }
         s
     }
 
     /// The Markdown summary (pictures linked by file name).
     pub fn markdown(&self, pictures: &[(String, String)]) -> String {
-        let al = &self.alignment;
         let mut s = String::from("# beamtwin compare\n\n");
-        s += &format!(
-            "- **A**: `{}` — {}, {}, {}, {:.0} Hz\n- **B**: `{}` — {}, {}, {}, {:.0} Hz\n",
-            self.a.path,
-            self.a.backend,
-            self.a.law,
-            self.a.excitation,
-            self.a.sample_rate_hz,
-            self.b.path,
-            self.b.backend,
-            self.b.law,
-            self.b.excitation,
-            self.b.sample_rate_hz
-        );
-        s += &format!(
-            "- alignment: {}, offset {:+.4} s (B later), correlation {}, common rate {:.0} Hz, overlap {:.2} s\n",
-            al.method, al.offset_s, opt(al.correlation, 3), al.common_rate_hz, al.overlap_s
-        );
-        if !self.thresholds.is_empty() {
-            s += &format!(
-                "- thresholds: **{}**\n",
-                if self.passed { "passed" } else { "FAILED" }
-            );
+        for h in self.header() {
+            s += &format!("- {h}\n");
         }
-        s += "\n| channel | NRMSE | correlation | RMS A | RMS B |\n|---|---:|---:|---:|---:|\n";
-        for c in &self.channels {
-            s += &format!(
-                "| {} | {} | {} | {:.4} | {:.4} |\n",
-                c.channel,
-                opt(c.nrmse, 4),
-                opt(c.correlation, 4),
-                c.rms_a,
-                c.rms_b
-            );
+        if let Some(v) = self.verdict() {
+            s += &format!("- thresholds: **{v}**\n");
         }
-        s += "\n| | A | B | B − A |\n|---|---:|---:|---:|\n";
-        for r in self.log_rows() {
-            s += &format!("| {} | {} | {} | {} |\n", r[0], r[1], r[2], r[3]);
+        for f in self.failures() {
+            s += &format!("- {f}\n");
         }
-        if !self.thresholds.is_empty() {
-            s += "\n| threshold | limit | value | result |\n|---|---:|---:|---|\n";
-            for t in &self.thresholds {
-                s += &format!(
-                    "| {} | {} | {} | {} |\n",
-                    t.metric,
-                    t.limit,
-                    opt(t.value, 5),
-                    if t.exceeded { "exceeded" } else { "ok" }
-                );
+        for t in self.tables() {
+            s += "\n";
+            for (i, row) in t.iter().enumerate() {
+                s += &format!("| {} |\n", row.join(" | "));
+                if i == 0 {
+                    s += &format!("|---|{}\n", "---:|".repeat(row.len() - 1));
+                }
             }
         }
         s += "\n";
@@ -733,68 +738,42 @@ impl Comparison {
                 .replace('<', "&lt;")
                 .replace('>', "&gt;")
         };
-        let al = &self.alignment;
         let mut s = String::from(
             "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>beamtwin compare</title>\
              <style>body{font-family:sans-serif;max-width:1250px;margin:auto}\
              table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}\
              td:first-child,th:first-child{text-align:left}.fail{color:#b00;font-weight:bold}.ok{color:#070}\
-             img{max-width:100%}</style></head><body>\n<h1>beamtwin compare</h1>\n",
+             img{max-width:100%}</style></head><body>\n<h1>beamtwin compare</h1>\n<p>",
         );
-        s += &format!(
-            "<p><b>A</b>: {} — {}, {}, {}, {:.0} Hz<br><b>B</b>: {} — {}, {}, {}, {:.0} Hz<br>\
-             alignment: {}, offset {:+.4} s (B later), correlation {}, common rate {:.0} Hz, overlap {:.2} s</p>\n",
-            esc(&self.a.path),
-            esc(&self.a.backend),
-            esc(&self.a.law),
-            esc(&self.a.excitation),
-            self.a.sample_rate_hz,
-            esc(&self.b.path),
-            esc(&self.b.backend),
-            esc(&self.b.law),
-            esc(&self.b.excitation),
-            self.b.sample_rate_hz,
-            al.method,
-            al.offset_s,
-            opt(al.correlation, 3),
-            al.common_rate_hz,
-            al.overlap_s
-        );
-        s += "<table><tr><th>channel</th><th>NRMSE</th><th>correlation</th><th>RMS A</th><th>RMS B</th></tr>\n";
-        for c in &self.channels {
-            s += &format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{:.4}</td><td>{:.4}</td></tr>\n",
-                c.channel,
-                opt(c.nrmse, 4),
-                opt(c.correlation, 4),
-                c.rms_a,
-                c.rms_b
-            );
-        }
-        s += "</table>\n<table><tr><th></th><th>A</th><th>B</th><th>B − A</th></tr>\n";
-        for r in self.log_rows() {
-            s += &format!(
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
-                r[0], r[1], r[2], r[3]
-            );
-        }
-        s += "</table>\n";
-        if !self.thresholds.is_empty() {
-            s += "<table><tr><th>threshold</th><th>limit</th><th>value</th><th>result</th></tr>\n";
-            for t in &self.thresholds {
-                s += &format!(
-                    "<tr><td>{}</td><td>{}</td><td>{}</td><td class=\"{}\">{}</td></tr>\n",
-                    t.metric,
-                    t.limit,
-                    opt(t.value, 5),
-                    if t.exceeded { "fail" } else { "ok" },
-                    if t.exceeded { "exceeded" } else { "ok" }
-                );
+        let lines: Vec<String> = self
+            .header()
+            .iter()
+            .chain(&self.failures())
+            .map(|h| esc(h))
+            .collect();
+        s += &lines.join("<br>");
+        s += "</p>\n";
+        for t in self.tables() {
+            s += "<table>\n";
+            for (i, row) in t.iter().enumerate() {
+                let tag = if i == 0 { "th" } else { "td" };
+                s += "<tr>";
+                for c in row {
+                    let class = match c.as_str() {
+                        "EXCEEDED" => " class=\"fail\"",
+                        "ok" => " class=\"ok\"",
+                        _ => "",
+                    };
+                    s += &format!("<{tag}{class}>{}</{tag}>", esc(c));
+                }
+                s += "</tr>\n";
             }
+            s += "</table>\n";
+        }
+        if let Some(v) = self.verdict() {
             s += &format!(
-                "</table><p class=\"{}\">{}</p>\n",
-                if self.passed { "ok" } else { "fail" },
-                if self.passed { "PASSED" } else { "FAILED" }
+                "<p class=\"{}\">{v}</p>\n",
+                if self.passed { "ok" } else { "fail" }
             );
         }
         for (png, caption) in pictures {

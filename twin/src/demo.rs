@@ -258,7 +258,8 @@ fn render_videos(
 /// Playback speed of the demo's run video.
 pub const DEMO_VIDEO_SPEED: f64 = 0.5;
 
-fn opt(v: Option<f64>, prec: usize) -> String {
+/// A number to `prec` decimals, or `-` when there is none (every table's missing value).
+pub(crate) fn opt(v: Option<f64>, prec: usize) -> String {
     v.map_or_else(|| "-".to_string(), |x| format!("{x:.prec$}"))
 }
 
