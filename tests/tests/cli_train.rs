@@ -159,6 +159,8 @@ fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()
     // Back on the normal screen: the score card is there, the console is gone.
     assert!(s.contains("BEAMTWIN-EXIT=0"), "{s}");
     assert!(s.contains("score:") && s.contains("session log:"), "{s}");
+    // The pacing is reported: ticks that fell more than a frame behind the wall clock.
+    assert!(s.contains("pacing:") && s.contains("late ticks of"), "{s}");
     assert!(
         !s.contains("Tip acceleration (V)"),
         "alternate screen left behind:\n{s}"

@@ -694,7 +694,6 @@ pub struct Session {
     tick_s: f64,
     true_f_hz: [f64; 2],
     dac_limit_v: f64,
-    last_command: Command,
     segment_length_m: f64,
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
@@ -805,7 +804,6 @@ impl Session {
             tick_s,
             true_f_hz: cfg.targets.frequencies_hz,
             dac_limit_v: cfg.signal_chain.dac.range_v,
-            last_command: Command { dac_v: 0.0 },
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
         };
@@ -1180,7 +1178,6 @@ impl Session {
                 generator_v: Some(self.backend.generator_v()),
             })?;
         }
-        self.last_command = c;
         self.backend.tick()?;
         self.ticks += 1;
         // The running score, 10 times a second.
