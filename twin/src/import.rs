@@ -127,6 +127,126 @@ pub struct ImportSpec {
     pub excitation: String,
 }
 
+/// A time unit name → seconds per unit.
+fn time_unit(key: &str, u: &str) -> Result<f64, TwinError> {
+    match u {
+        "s" => Ok(1.0),
+        "ms" => Ok(1e-3),
+        "us" => Ok(1e-6),
+        other => Err(bad(key, format!("`{other}`: use s, ms or us"))),
+    }
+}
+
+fn channel_index(key: &str, ch: &str) -> Result<usize, TwinError> {
+    match ch {
+        "accel_v" => Ok(0),
+        "pzt_v" => Ok(1),
+        "dac_v" => Ok(2),
+        other => Err(bad(
+            key,
+            format!("`{other}`: channels are accel_v, pzt_v, dac_v"),
+        )),
+    }
+}
+
+/// The small TOML an import can be described by (`--map FILE.toml`).
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ImportFile {
+    map: MapTable,
+    #[serde(default)]
+    time_unit: Option<String>,
+    #[serde(default)]
+    scale: BTreeMap<String, String>,
+    #[serde(default)]
+    excitation: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MapTable {
+    time: String,
+    accel_v: String,
+    pzt_v: String,
+    #[serde(default)]
+    dac_v: Option<String>,
+}
+
+impl ImportSpec {
+    /// A spec from an import TOML:
+    ///
+    /// ```toml
+    /// time_unit = "ms"                 # s, ms or us (default s)
+    /// excitation = "tap:0.01"          # for identify (default unknown)
+    /// [map]
+    /// time = "t_ms"
+    /// accel_v = "ai0"
+    /// pzt_v = "ai1"
+    /// dac_v = "ao0"                    # optional
+    /// [scale]
+    /// pzt_v = "counts:12:10"           # or a factor, "1.0"
+    /// ```
+    pub fn from_toml_str(text: &str) -> Result<Self, TwinError> {
+        let f: ImportFile = toml::from_str(text).map_err(|e| TwinError::Parse {
+            key: "import map file".into(),
+            message: e.message().to_string(),
+        })?;
+        let mut scales = [Scale::Factor(1.0); 3];
+        for (ch, v) in &f.scale {
+            let key = format!("scale.{ch}");
+            scales[channel_index(&key, ch)?] = Scale::parse(&key, v)?;
+        }
+        Ok(ImportSpec {
+            map: ColumnMap {
+                time: f.map.time,
+                accel_v: f.map.accel_v,
+                pzt_v: f.map.pzt_v,
+                dac_v: f.map.dac_v,
+            },
+            time_unit_s: time_unit("time_unit", f.time_unit.as_deref().unwrap_or("s"))?,
+            scales,
+            excitation: f.excitation.unwrap_or_else(|| "unknown".into()),
+        })
+    }
+
+    /// The spec from the command line: `map` is `time=COL,…` or a path to an import TOML; the
+    /// other options, where given, override the file's.
+    pub fn from_args(
+        map: &str,
+        time_unit_name: Option<&str>,
+        scale: &[String],
+        excitation: Option<&str>,
+    ) -> Result<Self, TwinError> {
+        let mut spec = if map.ends_with(".toml") {
+            let text = std::fs::read_to_string(map).map_err(|e| TwinError::Io {
+                path: map.into(),
+                source: e,
+            })?;
+            Self::from_toml_str(&text)?
+        } else {
+            ImportSpec {
+                map: ColumnMap::parse(map)?,
+                time_unit_s: 1.0,
+                scales: [Scale::Factor(1.0); 3],
+                excitation: "unknown".into(),
+            }
+        };
+        if let Some(u) = time_unit_name {
+            spec.time_unit_s = time_unit("--time-unit", u)?;
+        }
+        for sc in scale {
+            let (ch, v) = sc
+                .split_once('=')
+                .ok_or_else(|| bad("--scale", format!("`{sc}`: expected CHANNEL=SCALE")))?;
+            spec.scales[channel_index("--scale", ch)?] = Scale::parse("--scale", v)?;
+        }
+        if let Some(e) = excitation {
+            spec.excitation = e.into();
+        }
+        Ok(spec)
+    }
+}
+
 /// What the import did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImportReport {
@@ -366,6 +486,39 @@ mod tests {
             .to_string()
             .contains("pzt_v"));
         assert!(Scale::parse("k", "counts:12").is_err());
+    }
+
+    #[test]
+    fn an_import_toml_gives_the_same_spec_as_the_flags_and_bad_keys_are_named() {
+        let file = ImportSpec::from_toml_str(
+            "time_unit = \"ms\"\nexcitation = \"tap\"\n[map]\ntime = \"t\"\naccel_v = \"ai0\"\npzt_v = \"ai1\"\ndac_v = \"ao0\"\n[scale]\npzt_v = \"counts:12:10\"\ndac_v = \"2.0\"\n",
+        )
+        .unwrap();
+        assert_eq!(file, spec());
+        let flags = ImportSpec::from_args(
+            "time=t,accel_v=ai0,pzt_v=ai1,dac_v=ao0",
+            Some("ms"),
+            &["pzt_v=counts:12:10".into(), "dac_v=2.0".into()],
+            Some("tap"),
+        )
+        .unwrap();
+        assert_eq!(flags, spec());
+        let e = ImportSpec::from_toml_str(
+            "[map]\ntime = \"t\"\naccel_v = \"a\"\npzt_v = \"p\"\n[scale]\nforce = \"1\"\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("scale.force"), "{e}");
+        let e = ImportSpec::from_toml_str("[map]\ntime = \"t\"\naccel_v = \"a\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("pzt_v"), "{e}");
+        assert!(
+            ImportSpec::from_args("time=t,accel_v=a,pzt_v=p", Some("h"), &[], None)
+                .unwrap_err()
+                .to_string()
+                .contains("--time-unit")
+        );
     }
 
     #[test]

@@ -240,18 +240,21 @@ enum Command {
         /// MCAP log to write.
         #[arg(short, long)]
         output: PathBuf,
-        /// Column map: time=COL,accel_v=COL,pzt_v=COL[,dac_v=COL].
+        /// Column map: time=COL,accel_v=COL,pzt_v=COL[,dac_v=COL], or an import TOML file
+        /// ([map], time_unit, [scale], excitation) whose settings the other options override.
         #[arg(long)]
         map: String,
-        /// Unit of the time column: s, ms or us.
-        #[arg(long, default_value = "s")]
-        time_unit: String,
-        /// Channel scales (repeatable): accel_v=1.0, pzt_v=counts:12:10, dac_v=0.5.
+        /// Unit of the time column: s, ms or us (default s).
+        #[arg(long)]
+        time_unit: Option<String>,
+        /// Channel scales (repeatable): accel_v=1.0 (m/s² at the charge amplifier's 1 V per
+        /// m/s²), pzt_v=counts:12:10, dac_v=0.5.
         #[arg(long)]
         scale: Vec<String>,
-        /// What excited the rig (`tap`, `sine:16.41`, …), for `identify`.
-        #[arg(long, default_value = "unknown")]
-        excitation: String,
+        /// What excited the rig (`tap:0.01`, `sine:16.41`, `chirp:1:40:1`, …), for `identify`,
+        /// `compare` and `calibrate` (default unknown).
+        #[arg(long)]
+        excitation: Option<String>,
     },
     /// How far two runs are apart (twin vs rig, or a run vs a reference): alignment, NRMSE and
     /// correlation per channel, identified f, ζ, φ, settling and peak drive of each and their
@@ -606,31 +609,12 @@ fn run(cli: Cli) -> Result<()> {
             scale,
             excitation,
         } => {
-            let time_unit_s = match time_unit.as_str() {
-                "s" => 1.0,
-                "ms" => 1e-3,
-                "us" => 1e-6,
-                other => anyhow::bail!("--time-unit `{other}`: use s, ms or us"),
-            };
-            let mut scales = [twin::import::Scale::Factor(1.0); 3];
-            for sc in &scale {
-                let (ch, v) = sc
-                    .split_once('=')
-                    .ok_or_else(|| anyhow::anyhow!("--scale `{sc}`: expected CHANNEL=SCALE"))?;
-                let i = match ch {
-                    "accel_v" => 0,
-                    "pzt_v" => 1,
-                    "dac_v" => 2,
-                    other => anyhow::bail!("--scale `{other}`: channels are accel_v, pzt_v, dac_v"),
-                };
-                scales[i] = twin::import::Scale::parse("--scale", v)?;
-            }
-            let spec = twin::import::ImportSpec {
-                map: twin::import::ColumnMap::parse(&map)?,
-                time_unit_s,
-                scales,
-                excitation,
-            };
+            let spec = twin::import::ImportSpec::from_args(
+                &map,
+                time_unit.as_deref(),
+                &scale,
+                excitation.as_deref(),
+            )?;
             let r = twin::import::import_csv(&csv, &output, &spec)
                 .with_context(|| format!("importing {}", csv.display()))?;
             println!(
