@@ -4,7 +4,7 @@
 //! 1. Both logs are resampled (linear interpolation) onto their common rate, the lower of the
 //!    two. The offset of B against A is the peak of the cross-correlation of the accelerometer
 //!    channels over the first `align_window_s` ([`crate::sysid::estimate_delay`], refined below one
-//!    sample), or given, or none.
+//!    sample), or a marker in both (the accelerometer's onset), or given, or none.
 //! 2. On the overlap (optionally from `skip_s` into it): NRMSE ‖b − a‖/‖a − ā‖ and the correlation of the accelerometer, the PZT
 //!    sensor and the actuator drive (D/A + generator, the amplifier input).
 //! 3. Each log is identified on its own ([`crate::log_identify`]: f, ζ, φ per mode, ERA beside
@@ -38,6 +38,9 @@ use crate::sysid::{estimate_delay, welch};
 pub enum Align {
     /// Cross-correlation of the accelerometer channels.
     CrossCorrelation,
+    /// A marker in both records: the first time the accelerometer's magnitude reaches half its
+    /// peak (a tap, a release, a drive switched on), interpolated between samples.
+    Onset,
     /// No shift.
     None,
     /// A given offset (s): b(t + offset) ≈ a(t).
@@ -45,10 +48,11 @@ pub enum Align {
 }
 
 impl Align {
-    /// Parse `xcorr`, `none` or a number of seconds.
+    /// Parse `xcorr`, `onset`, `none` or a number of seconds.
     pub fn parse(s: &str) -> Result<Self, TwinError> {
         match s {
             "xcorr" => Ok(Align::CrossCorrelation),
+            "onset" => Ok(Align::Onset),
             "none" => Ok(Align::None),
             v => v
                 .parse::<f64>()
@@ -57,7 +61,7 @@ impl Align {
                 .map(Align::Fixed)
                 .ok_or_else(|| TwinError::Config {
                     key: "--align".into(),
-                    message: format!("`{v}`: xcorr, none or an offset in seconds"),
+                    message: format!("`{v}`: xcorr, onset, none or an offset in seconds"),
                 }),
         }
     }
@@ -309,6 +313,25 @@ impl Series {
         })
     }
 
+    /// The first time |accel| reaches half its peak, interpolated.
+    fn onset_s(&self) -> Result<f64, TwinError> {
+        let y = &self.ch[0];
+        let half = 0.5 * y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let k = y
+            .iter()
+            .position(|v| v.abs() >= half && half > 0.0)
+            .ok_or_else(|| TwinError::Numerical {
+                what: "compare",
+                message: "--align onset: the accelerometer channel is all zero".into(),
+            })?;
+        if k == 0 {
+            return Ok(0.0);
+        }
+        let (a, b) = (y[k - 1].abs(), y[k].abs());
+        let f = if b > a { (half - a) / (b - a) } else { 1.0 };
+        Ok((k as f64 - 1.0 + f) * self.dt)
+    }
+
     fn duration(&self) -> f64 {
         (self.ch[0].len() - 1) as f64 * self.dt
     }
@@ -427,6 +450,7 @@ pub fn compare_logs(
     let (method, offset_s, correlation) = match o.align {
         Align::None => ("none", 0.0, None),
         Align::Fixed(x) => ("fixed", x, None),
+        Align::Onset => ("onset", sb.onset_s()? - sa.onset_s()?, None),
         Align::CrossCorrelation => {
             let win = |s: &Series| {
                 let n = ((s.duration().min(o.align_window_s)) / dt).floor() as usize + 1;
@@ -1071,6 +1095,18 @@ mod tests {
         assert!(c.channels[2].nrmse.is_none(), "a zero drive has no NRMSE");
         assert!(c.metrics["f1_diff_pct"].abs() < 0.05, "{:?}", c.metrics);
         assert_eq!(al.a[0].len(), al.t_s.len());
+        // The onset marker finds the same offset.
+        let o = CompareOptions {
+            align: Align::parse("onset").unwrap(),
+            ..CompareOptions::default()
+        };
+        let (c, _) = compare_logs(&a, "a", &b, "b", &o).unwrap();
+        assert!(
+            (c.alignment.offset_s - 0.037).abs() < 0.002,
+            "{:?}",
+            c.alignment
+        );
+        assert_eq!(c.alignment.method, "onset");
     }
 
     #[test]

@@ -273,7 +273,8 @@ enum Command {
         /// Print the comparison as JSON.
         #[arg(long)]
         json: bool,
-        /// `xcorr` (cross-correlation of the accelerometers), `none`, or an offset in seconds.
+        /// `xcorr` (cross-correlation of the accelerometers), `onset` (the first time each
+        /// accelerometer reaches half its peak: a tap marks both), `none`, or an offset in seconds.
         #[arg(long, default_value = "xcorr")]
         align: String,
         /// Largest offset the cross-correlation searches (s).
