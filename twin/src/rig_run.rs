@@ -117,16 +117,7 @@ trait Truth: Backend {
 impl Truth for TwinBackend {
     fn truth(&self) -> (Option<f64>, Option<f64>, Option<f64>, Option<Vec<Pose>>) {
         let o = self.beam().outputs();
-        let poses = self
-            .beam()
-            .segment_poses()
-            .iter()
-            .map(|p| Pose {
-                x_m: p.x_m,
-                z_m: p.z_m,
-                angle_rad: p.angle_rad,
-            })
-            .collect();
+        let poses = crate::run::log_poses(self.beam());
         (
             Some(o.tip_accel_mps2),
             Some(o.tip_deflection_m),

@@ -192,16 +192,7 @@ pub fn simulate(
                     t_s: s.time_s,
                     segment_length_m: seg_len,
                     actuator_v: drive.amp_v,
-                    poses: b
-                        .beam()
-                        .segment_poses()
-                        .iter()
-                        .map(|p| Pose {
-                            x_m: p.x_m,
-                            z_m: p.z_m,
-                            angle_rad: p.angle_rad,
-                        })
-                        .collect(),
+                    poses: log_poses(b.beam()),
                 });
             }
             if let Err(e) = res {
@@ -235,6 +226,18 @@ pub fn simulate(
         trace,
         meta,
     })
+}
+
+/// The beam's segment poses as `/twin/shape` records them.
+pub(crate) fn log_poses(beam: &Beam) -> Vec<Pose> {
+    beam.segment_poses()
+        .iter()
+        .map(|p| Pose {
+            x_m: p.x_m,
+            z_m: p.z_m,
+            angle_rad: p.angle_rad,
+        })
+        .collect()
 }
 
 /// The `/run/meta` record of a run: versions, backend, law, excitation, seed and the full
