@@ -1,14 +1,16 @@
 //! # hw — the seam between beamtwin's control laws and the world
 //!
 //! A [`Backend`] is anything that delivers input samples and takes actuator commands once per
-//! tick: the in-process twin, or a real DAQ. [`run_ticks`] is the one control loop all of them
-//! share: read a sample, let the [`controller::Controller`] compute, write the command, advance.
+//! tick: the in-process twin, or a real DAQ. [`Ticker`] is the one control loop all of them
+//! share (read a sample, let the [`controller::Controller`] compute, the safety layer, write the
+//! command, advance); [`run_loop`] drives it to the end.
 //! Nothing here knows about rapier. On every exit path the loop commands 0 V. [`log`] writes and
 //! reads the MCAP run logs every backend shares (one schema for twin and rig).
 //!
 //! ```
 //! use controller::{Command, OpenLoop, Sample};
-//! use hw::{run_ticks, Backend, HwError};
+//! use hw::{run_loop, Backend, HwError, LoopOptions};
+//! use hw::safety::SafetyLimits;
 //!
 //! /// A backend that counts ticks and remembers the last command.
 //! struct Counter { t: f64, last: f64 }
@@ -22,8 +24,10 @@
 //! }
 //!
 //! let mut b = Counter { t: 0.0, last: 1.0 };
-//! let stats = run_ticks(&mut b, &mut OpenLoop, 10, |_, _, _, _| {}).unwrap();
-//! assert_eq!(stats.ticks, 10);
+//! let safety = SafetyLimits { dac_limit_v: 5.0, slew_v_per_s: f64::INFINITY };
+//! let opts = LoopOptions { ticks: 10, safety, stop: None, pace: false };
+//! let report = run_loop(&mut b, &mut OpenLoop, &opts, |_, _, _| {}).unwrap();
+//! assert_eq!(report.ticks, 10);
 //! assert_eq!(b.last, 0.0);
 //! ```
 
@@ -98,6 +102,28 @@ pub trait Backend {
     fn shutdown(&mut self) -> Result<(), HwError> {
         Ok(())
     }
+    /// What the backend knows beyond the DAQ channels at the current tick (a twin knows the
+    /// true tip motion, amplifier output and generator voltage), for the log.
+    fn probes(&self) -> Probes {
+        Probes::default()
+    }
+    /// The beam's shape at the current tick, when the backend knows it (the twin).
+    fn shape(&self) -> Option<log::Shape> {
+        None
+    }
+}
+
+/// What a backend knows beyond the DAQ's channels; `None` where it does not.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Probes {
+    /// True tip acceleration (m/s²).
+    pub tip_accel_mps2: Option<f64>,
+    /// True tip deflection (m).
+    pub tip_deflection_m: Option<f64>,
+    /// Amplifier output reaching the PZT actuator (V).
+    pub amp_v: Option<f64>,
+    /// Signal-generator voltage at the amplifier input (V).
+    pub generator_v: Option<f64>,
 }
 
 /// How [`run_loop`] runs.
@@ -138,114 +164,138 @@ pub struct LoopReport {
     pub stopped: bool,
 }
 
-/// The control loop with its safety layer: read → law → clamp/slew → write → tick, for
-/// `opts.ticks` ticks or until `opts.stop` is set. `on_tick(backend, controller, sample,
-/// command, timing)` sees the command actually written. Whatever happens the actuator is left at
-/// 0 V and the backend shut down.
+/// One tick's exchange, as the per-tick hook sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    /// The sample the law saw.
+    pub sample: Sample,
+    /// The command actually written (after the safety layer).
+    pub command: Command,
+    /// Its timing.
+    pub timing: TickTiming,
+}
+
+/// The one control loop, a tick at a time: read → law → safety (finite check, clamp, slew) →
+/// write → tick, optionally paced to absolute deadlines. [`run_loop`] drives it to the end;
+/// a caller with work of its own between ticks (a training session) calls [`Ticker::tick`]
+/// itself and [`Ticker::finish`] at the end. A non-finite command is never written: the actuator
+/// goes to 0 V and the loop ends with [`HwError::NonFiniteCommand`] (one policy everywhere).
+pub struct Ticker {
+    dt_s: f64,
+    guard: safety::Safety,
+    pacer: Option<realtime::Pacer>,
+    report: LoopReport,
+}
+
+impl Ticker {
+    /// Start a loop on `backend` with `safety` limits; `pace` sleeps to absolute deadlines.
+    pub fn new<B: Backend + ?Sized>(backend: &B, safety: safety::SafetyLimits, pace: bool) -> Self {
+        let dt_s = backend.sample_period_s();
+        Ticker {
+            dt_s,
+            guard: safety::Safety::new(safety),
+            pacer: pace.then(|| realtime::Pacer::start(std::time::Duration::from_secs_f64(dt_s))),
+            report: LoopReport::default(),
+        }
+    }
+
+    /// One tick. `on_tick(backend, controller, tick)` runs after the command is written and
+    /// before the backend advances (the backend still shows the state the sample came from).
+    pub fn tick<B: Backend + ?Sized, C: Controller + ?Sized>(
+        &mut self,
+        backend: &mut B,
+        controller: &mut C,
+        mut on_tick: impl FnMut(&B, &C, &Tick),
+    ) -> Result<(), HwError> {
+        let (mut jitter_ns, mut missed) = (0, false);
+        if let Some(p) = &mut self.pacer {
+            (jitter_ns, missed) = p.wait();
+        }
+        let sample = backend.read_sample()?;
+        let t_in = realtime::monotonic_ns();
+        if let Some((j, m)) = backend.sample_timing() {
+            jitter_ns = j;
+            missed |= m;
+        }
+        let raw = controller.step(&sample, self.dt_s);
+        if !raw.dac_v.is_finite() {
+            return Err(HwError::NonFiniteCommand {
+                law: controller.name().to_string(),
+                time_s: sample.time_s,
+            });
+        }
+        let command = Command {
+            dac_v: self.guard.apply(raw.dac_v, self.dt_s),
+        };
+        backend.write_command(&command)?;
+        let timing = TickTiming {
+            jitter_ns,
+            latency_ns: realtime::monotonic_ns().saturating_sub(t_in),
+            missed,
+        };
+        self.report
+            .timing
+            .record(timing.jitter_ns, timing.latency_ns, timing.missed);
+        on_tick(
+            backend,
+            controller,
+            &Tick {
+                sample,
+                command,
+                timing,
+            },
+        );
+        backend.tick()?;
+        self.report.ticks += 1;
+        Ok(())
+    }
+
+    /// Ticks completed so far.
+    pub fn ticks(&self) -> u64 {
+        self.report.ticks
+    }
+
+    /// End the loop: 0 V to the actuator, the backend shut down, the report.
+    pub fn finish<B: Backend + ?Sized>(mut self, backend: &mut B) -> Result<LoopReport, HwError> {
+        self.report.safety = self.guard.counts();
+        let zero = backend.write_command(&Command { dac_v: 0.0 });
+        let down = backend.shutdown();
+        zero?;
+        down?;
+        Ok(self.report)
+    }
+}
+
+/// The control loop to the end: [`Ticker`] for `opts.ticks` ticks or until `opts.stop` is set.
+/// Whatever happens the actuator is left at 0 V and the backend shut down.
 pub fn run_loop<B: Backend + ?Sized, C: Controller + ?Sized>(
     backend: &mut B,
     controller: &mut C,
     opts: &LoopOptions,
-    mut on_tick: impl FnMut(&B, &C, &Sample, &Command, &TickTiming),
+    mut on_tick: impl FnMut(&B, &C, &Tick),
 ) -> Result<LoopReport, HwError> {
-    let dt = backend.sample_period_s();
-    let mut report = LoopReport::default();
-    let mut guard = safety::Safety::new(opts.safety);
-    let mut pacer = opts
-        .pace
-        .then(|| realtime::Pacer::start(std::time::Duration::from_secs_f64(dt)));
-    let result = (|| {
-        for _ in 0..opts.ticks {
-            if opts
-                .stop
-                .as_ref()
-                .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
-            {
-                report.stopped = true;
-                break;
-            }
-            let (mut jitter_ns, mut missed) = (0, false);
-            if let Some(p) = &mut pacer {
-                (jitter_ns, missed) = p.wait();
-            }
-            let sample = backend.read_sample()?;
-            let t_in = realtime::monotonic_ns();
-            if let Some((j, m)) = backend.sample_timing() {
-                jitter_ns = j;
-                missed |= m;
-            }
-            let raw = controller.step(&sample, dt);
-            if !raw.dac_v.is_finite() {
-                return Err(HwError::NonFiniteCommand {
-                    law: controller.name().to_string(),
-                    time_s: sample.time_s,
-                });
-            }
-            let command = Command {
-                dac_v: guard.apply(raw.dac_v, dt),
-            };
-            backend.write_command(&command)?;
-            let timing = TickTiming {
-                jitter_ns,
-                latency_ns: realtime::monotonic_ns().saturating_sub(t_in),
-                missed,
-            };
-            report
-                .timing
-                .record(timing.jitter_ns, timing.latency_ns, timing.missed);
-            on_tick(backend, controller, &sample, &command, &timing);
-            backend.tick()?;
-            report.ticks += 1;
+    let mut ticker = Ticker::new(backend, opts.safety, opts.pace);
+    let mut stopped = false;
+    let mut result = Ok(());
+    for _ in 0..opts.ticks {
+        if opts
+            .stop
+            .as_ref()
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+        {
+            stopped = true;
+            break;
         }
-        Ok(())
-    })();
-    report.safety = guard.counts();
-    let zero = backend.write_command(&Command { dac_v: 0.0 });
-    let down = backend.shutdown();
+        result = ticker.tick(backend, controller, &mut on_tick);
+        if result.is_err() {
+            break;
+        }
+    }
+    let finished = ticker.finish(backend);
     result?;
-    zero?;
-    down?;
+    let mut report = finished?;
+    report.stopped = stopped;
     Ok(report)
-}
-
-/// What a loop run did.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct LoopStats {
-    /// Ticks completed.
-    pub ticks: u64,
-}
-
-/// Run the control loop for `ticks` ticks; `on_tick(backend, controller, sample, command)` sees
-/// every exchange after the command is written (for logging). Whatever happens, the actuator is left at 0 V.
-pub fn run_ticks<B: Backend + ?Sized, C: Controller + ?Sized>(
-    backend: &mut B,
-    controller: &mut C,
-    ticks: u64,
-    mut on_tick: impl FnMut(&B, &C, &Sample, &Command),
-) -> Result<LoopStats, HwError> {
-    let dt = backend.sample_period_s();
-    let mut stats = LoopStats::default();
-    let result = (|| {
-        for _ in 0..ticks {
-            let sample = backend.read_sample()?;
-            let command = controller.step(&sample, dt);
-            if !command.dac_v.is_finite() {
-                return Err(HwError::NonFiniteCommand {
-                    law: controller.name().to_string(),
-                    time_s: sample.time_s,
-                });
-            }
-            backend.write_command(&command)?;
-            on_tick(backend, controller, &sample, &command);
-            backend.tick()?;
-            stats.ticks += 1;
-        }
-        Ok(())
-    })();
-    let zero = backend.write_command(&Command { dac_v: 0.0 });
-    result?;
-    zero?;
-    Ok(stats)
 }
 
 #[cfg(test)]
@@ -302,6 +352,24 @@ mod tests {
         fn reset(&mut self) {}
     }
 
+    fn run_ticks<C: Controller>(
+        p: &mut Plant,
+        c: &mut C,
+        ticks: u64,
+        on_tick: impl FnMut(&Plant, &C, &Tick),
+    ) -> Result<LoopReport, HwError> {
+        let opts = LoopOptions {
+            ticks,
+            safety: safety::SafetyLimits {
+                dac_limit_v: 1e3,
+                slew_v_per_s: f64::INFINITY,
+            },
+            stop: None,
+            pace: false,
+        };
+        run_loop(p, c, &opts, on_tick)
+    }
+
     fn plant(fail_at: Option<u64>) -> Plant {
         Plant {
             y: 1.0,
@@ -315,12 +383,12 @@ mod tests {
     #[test]
     fn feedback_through_the_loop_speeds_up_the_decay() {
         let mut open = plant(None);
-        run_ticks(&mut open, &mut controller::OpenLoop, 100, |_, _, _, _| {}).unwrap();
+        run_ticks(&mut open, &mut controller::OpenLoop, 100, |_, _, _| {}).unwrap();
         let mut closed = plant(None);
         let mut seen = 0;
-        run_ticks(&mut closed, &mut Gain(4.0), 100, |_, _, _, c| {
+        run_ticks(&mut closed, &mut Gain(4.0), 100, |_, _, t| {
             seen += 1;
-            assert!(c.dac_v <= 0.0);
+            assert!(t.command.dac_v <= 0.0);
         })
         .unwrap();
         assert_eq!(seen, 100);
@@ -335,7 +403,7 @@ mod tests {
     #[test]
     fn a_backend_error_still_leaves_the_actuator_at_zero() {
         let mut p = plant(Some(5));
-        let err = run_ticks(&mut p, &mut Gain(4.0), 100, |_, _, _, _| {}).unwrap_err();
+        let err = run_ticks(&mut p, &mut Gain(4.0), 100, |_, _, _| {}).unwrap_err();
         assert!(err.to_string().contains("cable pulled"));
         assert_eq!(p.u, 0.0);
     }
@@ -343,7 +411,7 @@ mod tests {
     #[test]
     fn a_nan_command_is_refused_and_the_actuator_zeroed() {
         let mut p = plant(None);
-        let err = run_ticks(&mut p, &mut Gain(f64::NAN), 10, |_, _, _, _| {}).unwrap_err();
+        let err = run_ticks(&mut p, &mut Gain(f64::NAN), 10, |_, _, _| {}).unwrap_err();
         assert!(matches!(err, HwError::NonFiniteCommand { .. }), "{err}");
         assert_eq!(p.u, 0.0);
     }

@@ -166,6 +166,152 @@ pub struct TwinShape {
     pub poses: Vec<Pose>,
 }
 
+/// The beam's shape as a backend knows it (segment length and poses, clamp to tip).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shape {
+    /// Segment length.
+    pub segment_length_m: f64,
+    /// Segment poses, clamp to tip.
+    pub poses: Vec<Pose>,
+}
+
+/// One tick's log messages, built in one place from what the loop saw ([`TickMessages::new`]) and
+/// written by [`Recorder::tick`] — inline, or on a writer thread for real-time runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickMessages {
+    /// `/daq/sample`.
+    pub sample: DaqSample,
+    /// `/daq/command`.
+    pub command: DaqCommand,
+    /// `/controller/state`.
+    pub state: ControllerState,
+    /// `/loop/timing` (paced and rig runs).
+    pub timing: Option<LoopTiming>,
+    /// `/twin/shape` (at its own rate).
+    pub shape: Option<TwinShape>,
+}
+
+impl TickMessages {
+    /// The messages of one tick: the exchange, what the backend knows beyond it, the law's
+    /// internals; `timing` adds `/loop/timing`, `shape` adds `/twin/shape`.
+    pub fn new(
+        tick: &crate::Tick,
+        probes: &crate::Probes,
+        law: &str,
+        internals: &controller::Internals,
+        timing: bool,
+        shape: Option<Shape>,
+    ) -> Self {
+        let t_s = tick.sample.time_s;
+        TickMessages {
+            sample: DaqSample {
+                t_s,
+                accel_v: tick.sample.accel_v,
+                pzt_sensor_v: tick.sample.pzt_sensor_v,
+                tip_accel_mps2: probes.tip_accel_mps2,
+                tip_deflection_m: probes.tip_deflection_m,
+            },
+            command: DaqCommand {
+                t_s,
+                dac_v: tick.command.dac_v,
+                amp_v: probes.amp_v,
+                generator_v: probes.generator_v,
+            },
+            state: ControllerState {
+                t_s,
+                law: law.to_string(),
+                filtered_v: internals.filtered_v,
+                sliding_v: internals.sliding_v,
+                ppf_v: internals.ppf_v,
+            },
+            timing: timing.then(|| LoopTiming {
+                t_s,
+                jitter_us: tick.timing.jitter_ns as f64 / 1e3,
+                latency_us: tick.timing.latency_ns as f64 / 1e3,
+                missed: tick.timing.missed,
+            }),
+            shape: shape.map(|sh| TwinShape {
+                t_s,
+                segment_length_m: sh.segment_length_m,
+                actuator_v: probes.amp_v.unwrap_or(0.0),
+                poses: sh.poses,
+            }),
+        }
+    }
+}
+
+/// The recorded time series of a run, one trace type for every run: the DAQ's channels and
+/// commands every tick, and what the backend knows beyond them (columns left empty where it does
+/// not).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trace {
+    /// Sample times.
+    pub t_s: Vec<f64>,
+    /// Accelerometer channel as the DAQ read it.
+    pub accel_v: Vec<f64>,
+    /// PZT-sensor channel.
+    pub pzt_sensor_v: Vec<f64>,
+    /// D/A commands written.
+    pub dac_v: Vec<f64>,
+    /// Actuator volts (the backend's, or the D/A command times the nominal amplifier gain).
+    pub amp_v: Vec<f64>,
+    /// Signal generator at the amplifier input (empty when unknown).
+    pub generator_v: Vec<f64>,
+    /// True tip acceleration (empty when unknown).
+    pub tip_accel_mps2: Vec<f64>,
+    /// True tip deflection (empty when unknown).
+    pub tip_deflection_m: Vec<f64>,
+}
+
+impl Trace {
+    /// Append one tick; `amp_gain` turns a D/A command into actuator volts when the backend does
+    /// not say.
+    pub fn push(&mut self, tick: &crate::Tick, probes: &crate::Probes, amp_gain: f64) {
+        self.t_s.push(tick.sample.time_s);
+        self.accel_v.push(tick.sample.accel_v);
+        self.pzt_sensor_v.push(tick.sample.pzt_sensor_v);
+        self.dac_v.push(tick.command.dac_v);
+        self.amp_v
+            .push(probes.amp_v.unwrap_or(tick.command.dac_v * amp_gain));
+        for (col, v) in [
+            (&mut self.generator_v, probes.generator_v),
+            (&mut self.tip_accel_mps2, probes.tip_accel_mps2),
+            (&mut self.tip_deflection_m, probes.tip_deflection_m),
+        ] {
+            if let Some(v) = v {
+                col.push(v);
+            }
+        }
+    }
+
+    /// The trace as an in-memory run log (samples and commands; no controller state or
+    /// shapes), for identification and comparison without a file.
+    pub fn to_log(&self, meta: RunMeta) -> RunLog {
+        let n = self.t_s.len();
+        RunLog {
+            meta: Some(meta),
+            samples: (0..n)
+                .map(|k| DaqSample {
+                    t_s: self.t_s[k],
+                    accel_v: self.accel_v[k],
+                    pzt_sensor_v: self.pzt_sensor_v[k],
+                    tip_accel_mps2: self.tip_accel_mps2.get(k).copied(),
+                    tip_deflection_m: self.tip_deflection_m.get(k).copied(),
+                })
+                .collect(),
+            commands: (0..n)
+                .map(|k| DaqCommand {
+                    t_s: self.t_s[k],
+                    dac_v: self.dac_v[k],
+                    amp_v: Some(self.amp_v[k]),
+                    generator_v: self.generator_v.get(k).copied(),
+                })
+                .collect(),
+            ..RunLog::default()
+        }
+    }
+}
+
 /// The `/run/meta` message and the `beamtwin` metadata record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunMeta {
@@ -487,6 +633,20 @@ impl Recorder {
     /// Log the beam's shape.
     pub fn shape(&mut self, m: &TwinShape) -> Result<(), HwError> {
         self.write(topic::SHAPE, m.t_s, m)
+    }
+
+    /// Log one tick's messages.
+    pub fn tick(&mut self, m: &TickMessages) -> Result<(), HwError> {
+        self.sample(&m.sample)?;
+        self.command(&m.command)?;
+        self.controller_state(&m.state)?;
+        if let Some(t) = &m.timing {
+            self.timing(t)?;
+        }
+        if let Some(sh) = &m.shape {
+            self.shape(sh)?;
+        }
+        Ok(())
     }
 
     /// Log one tick's timing.

@@ -328,6 +328,17 @@ impl Backend for UdpDaq {
         Some((self.jitter_ns, self.missed_flag))
     }
 
+    /// The emulator's truth channels, when the device sends them.
+    fn probes(&self) -> crate::Probes {
+        let f = |n: &str| self.channel(n).map(f64::from);
+        crate::Probes {
+            tip_accel_mps2: f("tip_accel_mps2"),
+            tip_deflection_m: f("tip_deflection_m"),
+            amp_v: f("amp_v"),
+            generator_v: None,
+        }
+    }
+
     fn shutdown(&mut self) -> Result<(), HwError> {
         let _ = self.sock.send(&encode(&Frame::Stop { reason: 0 }));
         Ok(())

@@ -108,7 +108,7 @@ fn tune_writes_a_config_whose_stored_tuning_reproduces_the_targets() -> Result<(
         .tuning
         .clone()
         .expect("tuned config has [twin.tuning]");
-    let modes = twin::tuning::evaluate(&cfg, &t, 2)?;
+    let modes = twin::model::tuning::evaluate(&cfg, &t, 2)?;
     assert!((modes[0].frequency_hz / 2.50 - 1.0).abs() < 0.002);
     let out = beamtwin(&["modes", "--json", "--beam", path.to_str().unwrap()])?;
     let v: Value = serde_json::from_slice(&out.stdout)?;

@@ -12,9 +12,9 @@ use render::RgbaImage;
 fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
     use twin::config::BeamConfig;
     let cfg = BeamConfig::qiu2009();
-    let params = twin::run::tuned_params(&cfg)?;
-    let mut beam = twin::chain::Beam::with_params(&cfg, cfg.twin.segments, params)?;
-    let modes = twin::modal::twin_modes(&mut beam, 2)?;
+    let params = twin::model::tuned_params(&cfg)?;
+    let mut beam = twin::model::chain::Beam::with_params(&cfg, cfg.twin.segments, params)?;
+    let modes = twin::model::modal::twin_modes(&mut beam, 2)?;
     let d = beamtwin_tests::tmp_dir("render-modes");
     let (w, h) = (1280u32, 720u32);
     let vp = camera(CameraPreset::Side, w as f64 / h as f64);

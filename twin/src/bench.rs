@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::chain::Beam;
+use crate::model::chain::Beam;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 
@@ -77,19 +77,6 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
         render_error: None,
         compare: None,
     })
-}
-
-/// Add the render/encode numbers (`frames` frames at 1280×720) to a report.
-pub fn add_render(report: &mut BenchReport, cfg: &BeamConfig, frames: u64) {
-    match crate::video::bench_render(cfg, 1280, 720, frames) {
-        Ok(b) => {
-            report.render_fps = Some(b.render_fps);
-            report.encode_fps = Some(b.encode_fps);
-            report.render_encode_fps = Some(b.render_encode_fps);
-            report.render_adapter = Some(b.adapter);
-        }
-        Err(e) => report.render_error = Some(e.to_string()),
-    }
 }
 
 /// `compare` of two long logs: where the time goes.

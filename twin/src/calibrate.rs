@@ -26,14 +26,16 @@ use serde::{Deserialize, Serialize};
 
 use hw::log::RunLog;
 
-use crate::chain::JointParams;
+use crate::model::params::JointParams;
 use crate::compare::{compare_logs, CompareOptions};
 use crate::config::BeamConfig;
-use crate::demo::opt;
+use crate::text::opt;
 use crate::error::TwinError;
-use crate::excitation::Excitation;
-use crate::log_identify::{combine, drive_frf, identify_log, Identification};
-use crate::run::{simulate, tuned_params, ControllerSpec, RunSpec};
+use crate::model::excitation::Excitation;
+use crate::ident::from_log::{combine, drive_frf, identify_log, Identification};
+use crate::config::ControllerSpec;
+use crate::model::tuned_params;
+use crate::runs::simulate::{simulate, RunSpec};
 
 fn fail(message: impl Into<String>) -> TwinError {
     TwinError::Numerical {

@@ -12,10 +12,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::BeamConfig;
 use crate::error::TwinError;
-use crate::excitation::Excitation;
-use crate::log_identify::{combine, identify_log, Identification};
-use crate::metrics::RunSummary;
-use crate::run::{simulate, tuned_params, ControllerSpec, RunSpec};
+use crate::model::excitation::Excitation;
+use crate::ident::from_log::{combine, identify_log, Identification};
+use crate::runs::metrics::RunSummary;
+use crate::config::resolve;
+use crate::model::tuned_params;
+use crate::runs::{simulate, RunSpec};
 
 /// The control runs of the demo: (run name, preset controller or `None` for open loop).
 pub const CONTROL_RUNS: [(&str, Option<&str>); 7] = [
@@ -52,25 +54,13 @@ pub struct DemoReport {
     pub video_skipped: Option<String>,
 }
 
-fn controller_spec(name: Option<&str>) -> Result<Option<ControllerSpec>, TwinError> {
-    match name {
-        None => Ok(None),
-        Some(n) => {
-            let text = crate::presets::controller(n).ok_or_else(|| TwinError::Config {
-                key: "controller".into(),
-                message: format!("no shipped controller `{n}`"),
-            })?;
-            Ok(Some(ControllerSpec::from_toml(text)?))
-        }
-    }
-}
-
-/// Run the whole set, writing under `out`; `progress` hears about each step. With `video`,
-/// also render the mode-shape video and the saturated-VSC run's video into `out/videos/`.
+/// Run the whole set, writing under `out`; `progress(step, total, what)` hears about each step,
+/// counting `later_steps` more that the caller takes after this (the videos, drawn by the
+/// command line).
 pub fn run_demo(
     cfg: &BeamConfig,
     out: &Path,
-    video: bool,
+    later_steps: usize,
     mut progress: impl FnMut(usize, usize, &str),
 ) -> Result<DemoReport, TwinError> {
     let params = tuned_params(cfg)?;
@@ -82,7 +72,7 @@ pub fn run_demo(
             source: e,
         })?;
     }
-    let total = 2 + CONTROL_RUNS.len() + if video { 2 } else { 0 };
+    let total = 2 + CONTROL_RUNS.len() + later_steps;
     let mut files = Vec::new();
     let dt = cfg.twin.tick_s;
     let f2 = cfg.targets.frequencies_hz[1];
@@ -175,7 +165,7 @@ pub fn run_demo(
             cfg,
             &params,
             &RunSpec {
-                controller: controller_spec(*preset)?,
+                controller: resolve(preset.unwrap_or("none"))?,
                 excitation: Excitation::Tap {
                     impulse_n_s: CONTROL_TAP_N_S,
                 },
@@ -198,126 +188,11 @@ pub fn run_demo(
             ..r.summary
         });
     }
-    let mut video_skipped = None;
-    if video {
-        match render_videos(cfg, &params, out, &runs_dir, total, &mut progress) {
-            Ok(v) => files.extend(v),
-            // No adapter is the machine, not the run: everything else is written; say so.
-            Err(TwinError::Render(e @ render::RenderError::NoAdapter { .. })) => {
-                video_skipped = Some(e.to_string())
-            }
-            Err(e) => return Err(e),
-        }
-    }
     Ok(DemoReport {
         identification,
         runs,
         files,
-        video_skipped,
+        video_skipped: None,
     })
 }
 
-fn render_videos(
-    cfg: &BeamConfig,
-    params: &crate::chain::JointParams,
-    out: &Path,
-    runs_dir: &Path,
-    total: usize,
-    progress: &mut impl FnMut(usize, usize, &str),
-) -> Result<Vec<PathBuf>, TwinError> {
-    let mut files = Vec::new();
-    {
-        let dir = out.join("videos");
-        std::fs::create_dir_all(&dir).map_err(|e| TwinError::Io {
-            path: dir.display().to_string(),
-            source: e,
-        })?;
-        let spec = crate::video::VideoSpec {
-            width: 1280,
-            height: 720,
-            video: render::video::VideoOptions::default(),
-            camera: render::CameraPreset::Side,
-            progress: false,
-            duration_s: None,
-        };
-        progress(total - 1, total, "video: mode shapes 1-3");
-        let mut beam = crate::chain::Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
-        let modes = crate::modal::twin_modes(&mut beam, 3)?;
-        let p = dir.join("modes.mp4");
-        crate::video::render_modes(cfg, &modes, &[1, 2, 3], &p, &spec, None)?;
-        files.push(p);
-        progress(total, total, "video: saturated VSC run at half speed");
-        let log = hw::log::read_log(&runs_dir.join("vsc_saturated.mcap"))?;
-        let p = dir.join("vsc_saturated.mp4");
-        crate::video::render_log(&log, cfg, &p, &spec, DEMO_VIDEO_SPEED, None)?;
-        files.push(p);
-    }
-    Ok(files)
-}
-
-/// Playback speed of the demo's run video.
-pub const DEMO_VIDEO_SPEED: f64 = 0.5;
-
-/// A number to `prec` decimals, or `-` when there is none (every table's missing value).
-pub(crate) fn opt(v: Option<f64>, prec: usize) -> String {
-    v.map_or_else(|| "-".to_string(), |x| format!("{x:.prec$}"))
-}
-
-/// The comparison table.
-pub fn table(runs: &[RunSummary]) -> String {
-    let mut s = format!(
-        "{:<14} {:>11} {:>13} {:>10} {:>10} {:>11} {:>7}\n",
-        "run", "settle_5%_s", "resid_5s_V", "peak_V", "rms_V", "chattering", "stable"
-    );
-    for r in runs {
-        s += &format!(
-            "{:<14} {:>11} {:>13} {:>10} {:>10} {:>11.4} {:>7}\n",
-            r.law,
-            r.settling_time_s
-                .map_or_else(|| format!(">{:.0}", r.duration_s), |t| format!("{t:.2}")),
-            opt(r.residual_after_5s_v, 4),
-            opt(r.peak_amp_v, 1),
-            opt(r.rms_amp_v, 1),
-            r.chattering_index,
-            if r.stable { "yes" } else { "NO" }
-        );
-    }
-    s
-}
-
-/// The identification table.
-pub fn identification_table(id: &Identification) -> String {
-    let mut s = format!(
-        "{:<5} {:>10} {:>9} {:>12} {:>11} {:>11} {:>11} {:>9} {:>8}\n",
-        "mode", "f_Hz", "zeta", "phi_deg", "dt_ms", "source", "ERA_f_Hz", "ERA_zeta", "ERA_q"
-    );
-    for m in &id.modes {
-        let (ef, ez, eq) = match &m.era {
-            Some(e) => (
-                format!("{:.4}", e.frequency_hz),
-                format!("{:.5}", e.damping_ratio),
-                format!("{:.2}", e.quality),
-            ),
-            None => ("-".into(), "-".into(), "-".into()),
-        };
-        s += &format!(
-            "{:<5} {:>10.4} {:>9} {:>12.2} {:>11.2} {:>11} {:>11} {:>9} {:>8}\n",
-            m.mode,
-            m.frequency_hz,
-            opt(m.damping_ratio, 5),
-            m.phase_lag_deg,
-            m.phase_time_ms,
-            m.source,
-            ef,
-            ez,
-            eq
-        );
-    }
-    if let Some(d) = id.delta_phi1_deg {
-        s += &format!("Eq. 51: residual mode-1 lag after compensation = {d:.2} deg\n");
-    }
-    if let Some(c) = id.compensation_ms {
-        s += &format!("phase-shift time to compensate mode 2: dt = {c:.1} ms\n");
-    }
-    s
-}

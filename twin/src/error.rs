@@ -48,9 +48,24 @@ pub enum TwinError {
     /// The loop, a backend or a log failed.
     #[error(transparent)]
     Hw(#[from] hw::HwError),
-    /// Rendering or encoding failed.
-    #[error("render: {0}")]
-    Render(#[from] render::RenderError),
+    /// An argument of a library call is out of its range (`duration_s`, `excitation`, …; the
+    /// command line maps these names to its flags).
+    #[error("invalid {name}: {message}")]
+    Argument {
+        /// The argument's name in the library (snake case).
+        name: &'static str,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// An error with what was being done when it happened.
+    #[error("{context}")]
+    Context {
+        /// What was being done (`controller apf.toml`, `the rig config stored in run.mcap`).
+        context: String,
+        /// The cause.
+        #[source]
+        source: Box<TwinError>,
+    },
     /// A controller file or parameter is invalid.
     #[error(transparent)]
     Controller(#[from] controller::ControllerError),

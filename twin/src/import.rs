@@ -32,6 +32,22 @@ fn bad(key: &str, message: impl Into<String>) -> TwinError {
     }
 }
 
+/// An argument of the call (not a file key) is wrong.
+fn arg(name: &'static str, message: impl Into<String>) -> TwinError {
+    TwinError::Argument {
+        name,
+        message: message.into(),
+    }
+}
+
+/// A key-checking helper's error, re-attributed to the call's argument `name`.
+fn as_arg(name: &'static str) -> impl Fn(TwinError) -> TwinError {
+    move |e| match e {
+        TwinError::Config { message, .. } => arg(name, message),
+        other => other,
+    }
+}
+
 impl ColumnMap {
     /// Parse `time=t_s,accel_v=ai0,pzt_v=ai1[,dac_v=ao0]`.
     pub fn parse(spec: &str) -> Result<Self, TwinError> {
@@ -39,10 +55,10 @@ impl ColumnMap {
         for part in spec.split(',').filter(|p| !p.is_empty()) {
             let (k, v) = part
                 .split_once('=')
-                .ok_or_else(|| bad("--map", format!("`{part}`: expected channel=column")))?;
+                .ok_or_else(|| arg("map", format!("`{part}`: expected channel=column")))?;
             if !["time", "accel_v", "pzt_v", "dac_v"].contains(&k) {
-                return Err(bad(
-                    "--map",
+                return Err(arg(
+                    "map",
                     format!("`{k}`: channels are time, accel_v, pzt_v, dac_v"),
                 ));
             }
@@ -51,7 +67,7 @@ impl ColumnMap {
         let need = |k: &str| {
             m.get(k)
                 .cloned()
-                .ok_or_else(|| bad("--map", format!("missing `{k}=COLUMN`")))
+                .ok_or_else(|| arg("map", format!("missing `{k}=COLUMN`")))
         };
         Ok(ColumnMap {
             time: need("time")?,
@@ -232,13 +248,14 @@ impl ImportSpec {
             }
         };
         if let Some(u) = time_unit_name {
-            spec.time_unit_s = time_unit("--time-unit", u)?;
+            spec.time_unit_s = time_unit("time_unit", u).map_err(as_arg("time_unit"))?;
         }
         for sc in scale {
             let (ch, v) = sc
                 .split_once('=')
-                .ok_or_else(|| bad("--scale", format!("`{sc}`: expected CHANNEL=SCALE")))?;
-            spec.scales[channel_index("--scale", ch)?] = Scale::parse("--scale", v)?;
+                .ok_or_else(|| arg("scale", format!("`{sc}`: expected CHANNEL=SCALE")))?;
+            spec.scales[channel_index("scale", ch).map_err(as_arg("scale"))?] =
+                Scale::parse("scale", v).map_err(as_arg("scale"))?;
         }
         if let Some(e) = excitation {
             spec.excitation = e.into();
@@ -517,7 +534,7 @@ mod tests {
             ImportSpec::from_args("time=t,accel_v=a,pzt_v=p", Some("h"), &[], None)
                 .unwrap_err()
                 .to_string()
-                .contains("--time-unit")
+                .contains("time_unit")
         );
     }
 

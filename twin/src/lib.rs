@@ -1,10 +1,12 @@
-//! # twin — beamtwin's physics
+//! # twin — beamtwin's physics and analysis, as a library
 //!
 //! The Qiu et al. 2009 smart cantilever as a **rapier3d-f64 multibody chain**: N rigid segments,
 //! revolute joints with implicit springs, PZT moments as joint torques, the tip accelerometer as a
 //! point mass. Beside it, independent references (analytic Euler–Bernoulli, a Hermite FE beam),
 //! the modal analysis of the twin's own discrete step map, and the tuning that makes the twin's
-//! modes 1–2 hit the rig's measured frequency and damping.
+//! modes 1–2 hit the rig's measured frequency and damping; runs on the twin and on a rig, the
+//! identification, comparison and calibration of their logs, and operator training.
+//! The command-line program is the `beamtwin` package (`twin/cli`).
 //!
 //! ```
 //! use twin::prelude::*;
@@ -19,62 +21,41 @@
 //! assert!((modes[0].frequency_hz - 2.50).abs() < 0.005);
 //! ```
 //!
-//! Modules: [`config`] (rig TOML and validation), [`chain`] (the rapier twin), [`analytic`] and
-//! [`fe`] (references), [`modal`] (step-map eigen-analysis), [`tuning`], [`identify`] and
-//! [`experiment`] (free decay), [`signal_chain`] (sensors, charge amplifiers, A/D, D/A, HV
-//! amplifier), [`excitation`], [`backend`] (the twin behind `hw::Backend`), [`run`] (one logged
-//! closed-loop run) and [`metrics`], [`log_identify`] (f, ζ, Lissajous lags from logs),
-//! [`sysid`] (ERA with stabilisation, Welch/H1, cross-correlation delay), [`import`] (a DAQ
-//! logger's CSV to a run log), [`compare`] (twin against rig: alignment, metrics, reports),
-//! [`calibrate`] (fit modal targets, actuator gain and sensor lag to rig logs), [`train`] and
-//! [`train_console`] (operator training: scenarios, faults, scoring, the live console),
-//! [`loop_analysis`] and [`analysis_report`] (the law's loop on the twin's linearised tick map),
-//! [`plots`], [`presets`] (the shipped controllers), [`demo`], [`report`] (`beamtwin modes`),
-//! [`bench`](mod@bench).
+//! Floors, bottom up (a module imports only from its own floor's files below it and from lower
+//! floors; `ARCHITECTURE.md` has the map):
+//! 1. [`error`], [`config`] — data and validation;
+//! 2. [`reference`] — analytic and FE references;
+//! 3. [`model`] — the rapier twin, its linear model, modal analysis, tuning, signal chain,
+//!    excitations, the twin backend;
+//! 4. [`ident`], [`runs`], [`analysis`] — identification, runs (simulate, rig, emulator,
+//!    metrics), loop analysis;
+//! 5. [`text`], [`plots`], [`import`] — tables, pictures, CSV import;
+//! 6. [`compare`], [`calibrate`], [`train`], [`demo`], [`bench`](mod@bench) — what the
+//!    commands do.
 
-pub mod analysis_report;
-pub mod analytic;
-pub mod backend;
+pub mod analysis;
 pub mod bench;
 pub mod calibrate;
-pub mod chain;
-pub mod comedi_backend;
 pub mod compare;
 pub mod config;
 pub mod demo;
 pub mod error;
-pub mod excitation;
-pub mod experiment;
-pub mod fe;
-pub mod identify;
+pub mod ident;
 pub mod import;
-pub mod log_identify;
-pub mod loop_analysis;
-pub mod metrics;
-pub mod modal;
+pub mod model;
 pub mod plots;
-pub mod presets;
-pub mod report;
-pub mod rig_run;
-pub mod run;
-pub mod serve;
-pub mod signal_chain;
-pub mod sysid;
+pub mod reference;
+pub mod runs;
+pub mod text;
 pub mod train;
-pub mod train_console;
-pub mod tuning;
-pub mod video;
 
 /// The usual imports.
 pub mod prelude {
-    pub use crate::analytic::Cantilever;
-    pub use crate::backend::TwinBackend;
-    pub use crate::chain::{Beam, BeamOutputs, ChainLayout, ChainState, JointParams};
     pub use crate::config::BeamConfig;
     pub use crate::error::TwinError;
-    pub use crate::excitation::Excitation;
-    pub use crate::fe::{FeBeam, FeOptions};
-    pub use crate::modal::{twin_modes, TwinMode};
-    pub use crate::signal_chain::SignalChain;
-    pub use crate::tuning::{tune, TuningParams};
+    pub use crate::model::{
+        twin_modes, Beam, BeamOutputs, ChainLayout, ChainState, Excitation, JointParams,
+        SignalChain, TwinBackend, TwinMode,
+    };
+    pub use crate::reference::{Cantilever, FeBeam, FeOptions};
 }

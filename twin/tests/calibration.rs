@@ -10,9 +10,10 @@ use std::path::{Path, PathBuf};
 
 use twin::calibrate::{calibrate, calibrated_toml, CalibrationOptions};
 use twin::config::{BeamConfig, QIU2009_TOML};
-use twin::excitation::Excitation;
+use twin::model::excitation::Excitation;
 use twin::import::{import_csv, ColumnMap, ImportSpec, Scale};
-use twin::run::{simulate, tuned_params, RunSpec};
+use twin::model::tuned_params;
+use twin::runs::simulate::{simulate, RunSpec};
 
 const OFFSET_S: f64 = 0.037;
 const STIFFNESS: f64 = 1.03;

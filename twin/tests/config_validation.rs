@@ -2,7 +2,7 @@
 
 use twin::config::BeamConfig;
 use twin::error::TwinError;
-use twin::tuning::TuningParams;
+use twin::config::TuningParams;
 
 fn key_of(err: TwinError) -> String {
     match err {

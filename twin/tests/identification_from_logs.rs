@@ -4,9 +4,10 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use twin::config::BeamConfig;
-use twin::excitation::Excitation;
-use twin::log_identify::{combine, identify_log};
-use twin::run::{simulate, tuned_params, RunSpec};
+use twin::model::excitation::Excitation;
+use twin::ident::from_log::{combine, identify_log};
+use twin::model::tuned_params;
+use twin::runs::simulate::{simulate, RunSpec};
 
 #[test]
 fn twin_logs_of_the_papers_identification_runs_give_its_frequencies_damping_and_phase_lags() {

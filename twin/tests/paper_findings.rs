@@ -6,11 +6,13 @@
 
 use std::sync::OnceLock;
 
-use twin::chain::JointParams;
+use twin::model::JointParams;
 use twin::config::BeamConfig;
-use twin::excitation::Excitation;
-use twin::metrics::RunSummary;
-use twin::run::{simulate, tuned_params, ControllerSpec, RunResult, RunSpec};
+use twin::model::excitation::Excitation;
+use twin::runs::metrics::RunSummary;
+use twin::config::ControllerSpec;
+use twin::model::tuned_params;
+use twin::runs::simulate::{simulate, RunResult, RunSpec};
 
 fn rig() -> &'static (BeamConfig, JointParams) {
     static RIG: OnceLock<(BeamConfig, JointParams)> = OnceLock::new();
@@ -24,7 +26,7 @@ fn rig() -> &'static (BeamConfig, JointParams) {
 fn run(preset: Option<&str>) -> RunResult {
     let (cfg, params) = rig();
     let controller =
-        preset.map(|p| ControllerSpec::from_toml(twin::presets::controller(p).unwrap()).unwrap());
+        preset.map(|p| ControllerSpec::from_toml(twin::config::preset(p).unwrap()).unwrap());
     simulate(
         cfg,
         params,
@@ -172,10 +174,10 @@ fn finding_4_without_the_phase_shift_mode_2_grows_and_with_it_mode_2_is_damped()
 fn finding_4_linear_loop_apf_without_delay_is_unstable_at_every_gain_and_with_it_damps_both_modes()
 {
     use controller::{Apf, SensingPath};
-    use twin::loop_analysis::{closed_loop, plant_model, Channel};
+    use twin::analysis::loop_model::{closed_loop, plant_model, Channel};
     let (cfg, params) = rig();
     let dt = cfg.twin.tick_s;
-    let mut beam = twin::chain::Beam::with_params(cfg, cfg.twin.segments, params.clone()).unwrap();
+    let mut beam = twin::model::chain::Beam::with_params(cfg, cfg.twin.segments, params.clone()).unwrap();
     let plant = plant_model(&mut beam, Channel::Accelerometer).unwrap();
     let open = closed_loop(&plant, &controller::OpenLoop, dt).unwrap();
     let z_open = [
@@ -210,7 +212,7 @@ fn finding_4_linear_loop_apf_without_delay_is_unstable_at_every_gain_and_with_it
 fn finding_5_eq_20_is_hurwitz_stable_for_every_positive_gain_and_not_for_a_negative_one() {
     use controller::analysis::{apf_single_mode_polynomial, hurwitz_stable, polynomial_roots};
     let cfg = &rig().0;
-    let psi = twin::analysis_report::psi_mode1(cfg).unwrap();
+    let psi = twin::analysis::closed_loop::psi_mode1(cfg).unwrap();
     assert!(psi > 0.0, "the paper's Ψ > 0 for mode 1 (§3.1), got {psi}");
     let w1 = 2.0 * std::f64::consts::PI * 2.5;
     // Metric: Hurwitz determinants of Eq. 20 over Ka = 1e-4 … 1e5 (log sweep, 37 gains), each
@@ -232,14 +234,14 @@ fn finding_5_eq_20_is_hurwitz_stable_for_every_positive_gain_and_not_for_a_negat
 fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
     // Small release, no noise: the simulated APF loop stays linear, so its mode-1 decay rate
     // must match the analysis (tolerance 10 %).
-    use twin::loop_analysis::{closed_loop, plant_model, Channel};
+    use twin::analysis::loop_model::{closed_loop, plant_model, Channel};
     let (cfg, params) = rig();
     let mut cfg = cfg.clone();
     cfg.signal_chain.accelerometer.noise_rms_v = 0.0;
     cfg.signal_chain.pzt_sensor.noise_rms_v = 0.0;
-    let spec = ControllerSpec::from_toml(twin::presets::controller("apf").unwrap()).unwrap();
+    let spec = ControllerSpec::from_toml(twin::config::preset("apf").unwrap()).unwrap();
     let dt = cfg.twin.tick_s;
-    let mut beam = twin::chain::Beam::with_params(&cfg, cfg.twin.segments, params.clone()).unwrap();
+    let mut beam = twin::model::chain::Beam::with_params(&cfg, cfg.twin.segments, params.clone()).unwrap();
     let plant = plant_model(&mut beam, Channel::Accelerometer).unwrap();
     let law = spec.config.build(dt).unwrap();
     let predicted = closed_loop(&plant, law.as_ref(), dt)
@@ -262,7 +264,7 @@ fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
     .unwrap();
     let d = &r.trace.tip_deflection_m;
     let skip = (2.0 / dt) as usize;
-    let id = twin::identify::matrix_pencil(&twin::identify::decimate(&d[skip..], 5), 5.0 * dt, 4)
+    let id = twin::ident::fit::matrix_pencil(&twin::ident::fit::decimate(&d[skip..], 5), 5.0 * dt, 4)
         .unwrap();
     let m1 = id
         .iter()

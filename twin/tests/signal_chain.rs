@@ -4,10 +4,10 @@
 
 use controller::{Command, Controller};
 use hw::Backend;
-use twin::chain::BeamOutputs;
+use twin::model::chain::BeamOutputs;
 use twin::config::BeamConfig;
-use twin::excitation::Excitation;
-use twin::signal_chain::SignalChain;
+use twin::model::excitation::Excitation;
+use twin::model::signal_chain::SignalChain;
 
 fn quiet() -> BeamConfig {
     let mut cfg = BeamConfig::qiu2009();
@@ -118,9 +118,9 @@ fn the_drive_path_quantises_amplifies_by_52_and_saturates_at_260_volts() {
 #[test]
 fn release_starts_from_the_requested_static_tip_deflection_and_decays_at_mode_1() {
     let cfg = quiet();
-    let params = twin::run::tuned_params(&cfg).unwrap();
-    let beam = twin::chain::Beam::with_params(&cfg, cfg.twin.segments, params).unwrap();
-    let b = twin::backend::TwinBackend::new(
+    let params = twin::model::tuned_params(&cfg).unwrap();
+    let beam = twin::model::chain::Beam::with_params(&cfg, cfg.twin.segments, params).unwrap();
+    let b = twin::model::backend::TwinBackend::new(
         beam,
         Excitation::Release {
             tip_deflection_m: 0.01,
@@ -139,10 +139,10 @@ fn a_tap_delivers_its_impulse_as_tip_momentum() {
     // After one tick of F = J/T at the tip, the tip's velocity is J over the beam's effective
     // mass at the tip, which is between the accelerometer mass and the whole beam + it.
     let cfg = quiet();
-    let params = twin::run::tuned_params(&cfg).unwrap();
-    let beam = twin::chain::Beam::with_params(&cfg, cfg.twin.segments, params).unwrap();
+    let params = twin::model::tuned_params(&cfg).unwrap();
+    let beam = twin::model::chain::Beam::with_params(&cfg, cfg.twin.segments, params).unwrap();
     let mut b =
-        twin::backend::TwinBackend::new(beam, Excitation::Tap { impulse_n_s: 0.01 }).unwrap();
+        twin::model::backend::TwinBackend::new(beam, Excitation::Tap { impulse_n_s: 0.01 }).unwrap();
     let mut law = controller::OpenLoop;
     let s = b.read_sample().unwrap();
     b.write_command(&law.step(&s, 0.002)).unwrap();
@@ -193,7 +193,7 @@ fn bad_signal_chain_and_excitation_values_name_their_keys() {
     let d = BeamConfig::qiu2009().excitation;
     for bad in ["sine", "sine:abc", "tap:1:2", "wobble", "chirp:0:10"] {
         let e = Excitation::parse(bad, &d).unwrap_err().to_string();
-        assert!(e.contains("--excite") && e.contains(bad), "{bad}: {e}");
+        assert!(e.contains("excitation") && e.contains(bad), "{bad}: {e}");
     }
     assert_eq!(
         Excitation::parse("sine:16.41:2", &d).unwrap(),

@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 use twin::config::BeamConfig;
-use twin::run::tuned_params;
+use twin::model::tuned_params;
 use twin::train::{run_headless, Scenario, Script, Session, Source, SCENARIOS};
 
 #[test]

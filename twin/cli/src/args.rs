@@ -1,0 +1,137 @@
+//! What several commands share: the rig argument, value parsers for numbers with a range, the
+//! one stop flag (Ctrl-C/SIGTERM), the one JSON-or-text printer, and the one error report that
+//! maps the library's argument names to this program's flags.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, OnceLock};
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+use twin::config::BeamConfig;
+use twin::error::TwinError;
+
+/// `--beam FILE`: the rig config; the embedded Qiu et al. 2009 rig without it.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct RigArg {
+    /// Rig config (TOML); default: the embedded Qiu et al. 2009 rig.
+    #[arg(long)]
+    pub beam: Option<PathBuf>,
+}
+
+impl RigArg {
+    /// Load and validate the rig.
+    pub fn load(&self) -> Result<BeamConfig> {
+        load_rig(self.beam.as_deref(), None)
+    }
+}
+
+/// Load the rig (`beam` or the embedded one), with N overridden (any stored tuning is then
+/// dropped, so it is redone).
+pub fn load_rig(beam: Option<&Path>, segments: Option<usize>) -> Result<BeamConfig> {
+    let mut cfg = match beam {
+        Some(p) => BeamConfig::from_file(p).with_context(|| format!("loading {}", p.display()))?,
+        None => BeamConfig::qiu2009(),
+    };
+    if let Some(n) = segments {
+        if n != cfg.twin.segments {
+            cfg.twin.segments = n;
+            cfg.twin.tuning = None;
+        }
+        cfg.validate()
+            .with_context(|| "--segments gives an invalid twin.segments".to_string())?;
+    }
+    Ok(cfg)
+}
+
+fn number(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(format!("must be finite, got {s}"))
+    }
+}
+
+/// A finite number > 0.
+pub fn positive(s: &str) -> std::result::Result<f64, String> {
+    let v = number(s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be > 0, got {v}"))
+    }
+}
+
+/// A finite number >= 0.
+pub fn non_negative(s: &str) -> std::result::Result<f64, String> {
+    let v = number(s)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be >= 0, got {v}"))
+    }
+}
+
+/// A number > 0, infinity allowed (no limit).
+pub fn positive_or_infinite(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be > 0 (inf for no limit), got {s}"))
+    }
+}
+
+/// Print `value` as pretty JSON, or else the text `text()` makes.
+pub fn print_json_or<T: Serialize>(json: bool, value: &T, text: impl FnOnce() -> String) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(value)?);
+    } else {
+        print!("{}", text());
+    }
+    Ok(())
+}
+
+/// The one stop flag, set by Ctrl-C and SIGTERM (installed on first use).
+pub fn stop_flag() -> Result<Arc<AtomicBool>> {
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    if let Some(f) = FLAG.get() {
+        return Ok(f.clone());
+    }
+    let flag = Arc::new(AtomicBool::new(false));
+    let f = flag.clone();
+    ctrlc::set_handler(move || f.store(true, std::sync::atomic::Ordering::Relaxed))
+        .context("installing the Ctrl-C/SIGTERM handler")?;
+    Ok(FLAG.get_or_init(|| flag).clone())
+}
+
+/// Create the folder a file is to be written in.
+pub fn create_parent(path: &Path) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// The flag that sets a library argument.
+fn flag(name: &str) -> String {
+    match name {
+        "duration_s" => "--duration".into(),
+        "excitation" => "--excite".into(),
+        other => format!("--{}", other.replace('_', "-")),
+    }
+}
+
+/// The error chain as one line, each cause once, library argument names as flags.
+pub fn report(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| match c.downcast_ref::<TwinError>() {
+            Some(TwinError::Argument { name, message }) => {
+                format!("invalid {}: {message}", flag(name))
+            }
+            _ => c.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join(": ")
+}

@@ -1,0 +1,80 @@
+//! `beamtwin bench`: real-time factor of the twin, render/encode rates, compare's time.
+
+use anyhow::Result;
+
+use crate::args::{non_negative, positive, print_json_or, RigArg};
+
+/// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
+#[derive(clap::Args)]
+#[command(after_help = "Example:\n  beamtwin bench --json")]
+pub struct Args {
+    #[command(flatten)]
+    rig: RigArg,
+    /// Simulated seconds per run.
+    #[arg(long, default_value_t = 10.0, value_parser = positive)]
+    sim_s: f64,
+    /// Segment counts to time.
+    #[arg(long, value_delimiter = ',', default_values_t = vec![10, 20, 40])]
+    segments: Vec<usize>,
+    /// Frames for the render/encode measurement at 1280x720 (0 skips it).
+    #[arg(long, default_value_t = 120)]
+    render_frames: u64,
+    /// Length of the two synthetic 500 Hz logs `compare` is timed on (hours; 0 skips it).
+    #[arg(long, default_value_t = 1.0, value_parser = non_negative)]
+    compare_hours: f64,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run it.
+pub fn run(a: Args) -> Result<()> {
+    let cfg = a.rig.load()?;
+    let mut report = twin::bench::run(&cfg, &a.segments, a.sim_s)?;
+    if a.render_frames > 0 {
+        match crate::video::bench_render(&cfg, 1280, 720, a.render_frames) {
+            Ok(b) => {
+                report.render_fps = Some(b.render_fps);
+                report.encode_fps = Some(b.encode_fps);
+                report.render_encode_fps = Some(b.render_encode_fps);
+                report.render_adapter = Some(b.adapter);
+            }
+            Err(e) => report.render_error = Some(e.to_string()),
+        }
+    }
+    if a.compare_hours > 0.0 {
+        let dir = std::env::temp_dir().join(format!("beamtwin-bench-{}", std::process::id()));
+        let r = twin::bench::compare_bench(&dir, a.compare_hours);
+        std::fs::remove_dir_all(&dir).ok();
+        report.compare = Some(r?);
+    }
+    print_json_or(a.json, &report, || {
+        let mut s = format!(
+            "{:>8} {:>12} {:>12} {:>10}\n",
+            "segments", "substep_s", "real_time_x", "tick_us"
+        );
+        for r in &report.runs {
+            s += &format!(
+                "{:>8} {:>12} {:>12.2} {:>10.1}\n",
+                r.segments, r.substep_s, r.real_time_factor, r.tick_us
+            );
+        }
+        match (&report.render_adapter, &report.render_error) {
+            (Some(ad), _) => s += &format!(
+                "render 1280x720 on {ad}: render {:.1} fps, encode {:.1} fps, render+encode {:.1} fps\n",
+                report.render_fps.unwrap_or(0.0),
+                report.encode_fps.unwrap_or(0.0),
+                report.render_encode_fps.unwrap_or(0.0)
+            ),
+            (None, Some(e)) => s += &format!("render: not measured: {e}\n"),
+            _ => {}
+        }
+        if let Some(c) = &report.compare {
+            s += &format!(
+                "compare of two {} h 500 Hz logs ({} samples each): {:.2} s (read {:.2} s, analyse {:.2} s, report {:.2} s)\n",
+                c.hours, c.samples, c.total_s, c.read_s, c.analyse_s, c.report_s
+            );
+        }
+        s
+    })
+}

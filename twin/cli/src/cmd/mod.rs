@@ -1,0 +1,17 @@
+//! One module per subcommand: its arguments (clap) and what it does with them, over the
+//! libraries. Shared argument handling is `crate::args`.
+
+pub mod analyse;
+pub mod bench;
+pub mod calibrate;
+pub mod compare;
+pub mod demo;
+pub mod identify;
+pub mod import;
+pub mod modes;
+pub mod render;
+pub mod run;
+pub mod serve;
+pub mod simulate;
+pub mod train;
+pub mod tune;

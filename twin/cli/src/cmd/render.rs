@@ -1,0 +1,103 @@
+//! `beamtwin render`: offscreen videos and stills of the twin's modes or of a run log.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use twin::config::BeamConfig;
+
+use crate::args::{create_parent, load_rig, positive};
+use crate::video::{render_log, render_modes, VideoSpec};
+
+/// Offscreen videos and stills (wgpu; Mesa lavapipe without a GPU): the twin's mode shapes, or a
+/// run log's deflection over time with its traces.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Examples:\n  beamtwin render modes --modes 1,2,3 -o out/modes.mp4\n  beamtwin render modes --still 0.25 -o mode1.png\n  beamtwin render out/runs/vsc_saturated.mcap -o run.mp4 --speed 0.25\n  beamtwin render run.mcap --still 1.5 -o frame.png --camera 3/4\n\nOutput by extension: .mp4 (H.264), .gif, .png (with --still), or a directory (PNG frames).\nBackend: BEAMTWIN_WGPU_BACKEND=auto|vulkan|gl|metal|dx12."
+)]
+pub struct Args {
+    /// `modes`, or an MCAP run log.
+    target: String,
+    /// Output file or directory.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Modes to animate (with `modes`).
+    #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2, 3])]
+    modes: Vec<usize>,
+    /// Rig config for `modes` (a log carries its own).
+    #[arg(long)]
+    beam: Option<PathBuf>,
+    /// Playback speed for a log: video seconds per simulated second.
+    #[arg(long, default_value_t = 0.25, value_parser = positive)]
+    speed: f64,
+    /// Render one PNG still at this time (video time for modes, simulated time for a log).
+    #[arg(long)]
+    still: Option<f64>,
+    /// Camera: side, 3/4, top.
+    #[arg(long, default_value = "side")]
+    camera: String,
+    /// Frame width.
+    #[arg(long, default_value_t = 1280)]
+    width: u32,
+    /// Frame height.
+    #[arg(long, default_value_t = 720)]
+    height: u32,
+    /// Frames per second.
+    #[arg(long, default_value_t = 30.0)]
+    fps: f64,
+    /// H.264 bitrate (bits/s).
+    #[arg(long, default_value_t = 4_000_000)]
+    bitrate_bps: u32,
+    /// Video length (s): per mode for `modes` (default 3), at most this much for a log.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Run it.
+pub fn run(a: Args) -> Result<()> {
+    let spec = VideoSpec {
+        width: a.width,
+        height: a.height,
+        video: render::video::VideoOptions {
+            fps: a.fps,
+            bitrate_bps: a.bitrate_bps,
+        },
+        camera: a.camera.parse()?,
+        progress: !a.quiet,
+        duration_s: a.duration,
+    };
+    create_parent(&a.output)?;
+    let report = if a.target == "modes" {
+        let cfg = load_rig(a.beam.as_deref(), None)?;
+        let params = twin::model::tuned_params(&cfg)?;
+        let mut b = twin::model::Beam::with_params(&cfg, cfg.twin.segments, params)?;
+        let n = a.modes.iter().copied().max().unwrap_or(1).max(1);
+        let m = twin::model::twin_modes(&mut b, n)?;
+        render_modes(&cfg, &m, &a.modes, &a.output, &spec, a.still)?
+    } else {
+        let log = hw::log::read_log(std::path::Path::new(&a.target))?;
+        let rig = log
+            .meta
+            .as_ref()
+            .map(|m| m.rig_toml.clone())
+            .filter(|t| !t.is_empty());
+        let cfg = match (&a.beam, rig) {
+            (Some(_), _) => load_rig(a.beam.as_deref(), None)?,
+            (None, Some(t)) => BeamConfig::from_toml_str(&t)
+                .with_context(|| format!("the rig config stored in {}", a.target))?,
+            (None, None) => BeamConfig::qiu2009(),
+        };
+        render_log(&log, &cfg, &a.output, &spec, a.speed, a.still)?
+    };
+    eprintln!(
+        "wrote {} ({} frames, {:.1} s of video) in {:.1} s on {}",
+        a.output.display(),
+        report.frames,
+        report.duration_s,
+        report.wall_s,
+        report.adapter
+    );
+    Ok(())
+}

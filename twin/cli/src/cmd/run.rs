@@ -1,0 +1,85 @@
+//! `beamtwin run`: the controller against a backend in real time.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use crate::args::{positive_or_infinite, print_json_or, stop_flag, RigArg};
+
+/// The controller against a backend in real time: the same loop and log schema as `simulate`.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Examples:\n  beamtwin run --backend twin --controller vsc_saturated --duration 10 -o rig.mcap\n  beamtwin run --backend udp://127.0.0.1:47800 --controller vsc_saturated --excite tap --duration 10 -o rig.mcap\n  beamtwin run --backend comedi:///dev/comedi0 --controller apf --duration 30 -o rig.mcap"
+)]
+pub struct Args {
+    /// twin | udp://HOST:PORT | comedi:///dev/comediN
+    #[arg(long)]
+    backend: String,
+    /// Controller file, `none`, or a preset name.
+    #[arg(long, default_value = "none")]
+    controller: String,
+    /// Excitation (in-process twin, or asked of the emulator).
+    #[arg(long, default_value = "none")]
+    excite: String,
+    /// Run length (s).
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// MCAP log to write.
+    #[arg(short, long)]
+    output: PathBuf,
+    #[command(flatten)]
+    rig: RigArg,
+    /// D/A slew limit (V/s).
+    #[arg(long, default_value_t = f64::INFINITY, value_parser = positive_or_infinite)]
+    slew_v_per_s: f64,
+    /// Network DAQ: periods a missing sample is held before inputs read 0 V.
+    #[arg(long, default_value_t = 5)]
+    hold_periods: u32,
+    /// Network DAQ: periods of silence that end the run.
+    #[arg(long, default_value_t = 250)]
+    fail_after_periods: u32,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run it.
+pub fn run(a: Args) -> Result<()> {
+    let cfg = a.rig.load()?;
+    let spec = twin::runs::rig::RigRunSpec {
+        backend: twin::runs::rig::BackendUrl::parse(&a.backend)?,
+        backend_url: a.backend.clone(),
+        controller: twin::config::resolve(&a.controller)?,
+        excitation: twin::model::Excitation::parse(&a.excite, &cfg.excitation)?,
+        duration_s: a.duration,
+        log_path: a.output.clone(),
+        slew_v_per_s: a.slew_v_per_s,
+        udp: hw::udp::UdpOptions {
+            hold_periods: a.hold_periods,
+            fail_after_periods: a.fail_after_periods,
+            ..Default::default()
+        },
+    };
+    let params = twin::model::tuned_params(&cfg)?;
+    let stop = stop_flag()?;
+    let rt = hw::realtime::try_realtime(80);
+    eprintln!("run: {}", rt.note());
+    let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt).with_context(|| {
+        format!("run on {} (log {} finalised)", a.backend, a.output.display())
+    })?;
+    print_json_or(a.json, &r, || {
+        let mut s = twin::text::table(std::slice::from_ref(&r.summary));
+        s += &format!(
+            "ticks {}  jitter p50/p99/max {:.0}/{:.0}/{:.0} us  latency p50/p99 {:.0}/{:.0} us  missed {}  clamped {}\n",
+            r.ticks, r.jitter.p50_us, r.jitter.p99_us, r.jitter.max_us,
+            r.latency.p50_us, r.latency.p99_us, r.missed_ticks, r.clamped
+        );
+        if let Some(l) = &r.link {
+            s += &format!("link: {}\n", serde_json::to_string(l).unwrap_or_default());
+        }
+        if r.stopped_by_signal {
+            s += "stopped by signal: actuator 0 V, log finalised\n";
+        }
+        s + &format!("log: {}\n", a.output.display())
+    })
+}

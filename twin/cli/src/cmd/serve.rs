@@ -1,0 +1,47 @@
+//! `beamtwin serve`: the rig emulator behind the network-DAQ protocol.
+
+use anyhow::Result;
+
+use crate::args::{positive, RigArg};
+
+/// Rig emulator: the twin behind the network-DAQ protocol (hw/PROTOCOL.md), in real time.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01"
+)]
+pub struct Args {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:47800")]
+    listen: String,
+    #[command(flatten)]
+    rig: RigArg,
+    /// Periods without a command before the watchdog drives the actuator to 0 V.
+    #[arg(long, default_value_t = 25)]
+    watchdog_periods: u32,
+    /// End a session after the client has been silent this long (s).
+    #[arg(long, default_value_t = 2.0, value_parser = positive)]
+    idle_timeout_s: f64,
+    /// Exit after this many sessions.
+    #[arg(long)]
+    sessions: Option<u32>,
+    /// Fault injection on the sample stream: loss=P,reorder=P,duplicate=P,corrupt=P,garbage=P,seed=N.
+    #[arg(long, default_value = "")]
+    inject: String,
+}
+
+/// Run it.
+pub fn run(a: Args) -> Result<()> {
+    let cfg = a.rig.load()?;
+    let params = twin::model::tuned_params(&cfg)?;
+    let rt = hw::realtime::try_realtime(80);
+    eprintln!("serve: {}", rt.note());
+    let opts = twin::runs::serve::ServeOptions {
+        listen: a.listen,
+        watchdog_periods: a.watchdog_periods,
+        idle_timeout_s: a.idle_timeout_s,
+        sessions: a.sessions,
+        inject: twin::runs::serve::Inject::parse(&a.inject)?,
+    };
+    twin::runs::serve::serve(&cfg, &params, &opts, |m| eprintln!("serve: {m}"))?;
+    Ok(())
+}

@@ -1,0 +1,62 @@
+//! `beamtwin simulate`: one closed-loop run on the twin, logged.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use crate::args::{non_negative, print_json_or, RigArg};
+
+/// One closed-loop run on the twin, logged to MCAP, with a summary.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Examples:\n  beamtwin simulate --controller assets/controllers/vsc_saturated.toml --excite tap --duration 10 -o run.mcap\n  beamtwin simulate --controller none --excite sine:16.41 --duration 8 -o sine.mcap --json\n\n--controller takes a file, `none`, or a shipped preset name (apf, apf_no_delay,\nvsc_switching, vsc_saturated, apf_vsc, ppf).\n--excite: tap[:N_S] | release[:M] | sine:HZ[:V] | chirp[:F0:F1[:V]] | random[:V_RMS] | none"
+)]
+pub struct Args {
+    #[command(flatten)]
+    rig: RigArg,
+    /// Controller file, `none`, or a preset name.
+    #[arg(long, default_value = "none")]
+    controller: String,
+    /// Excitation.
+    #[arg(long, default_value = "tap")]
+    excite: String,
+    /// Run length (s).
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// MCAP log to write.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Override the sensor-noise seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Rate of the /twin/shape channel (Hz; 0 = none).
+    #[arg(long, default_value_t = 50.0, value_parser = non_negative)]
+    shape_rate_hz: f64,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Run it.
+pub fn run(a: Args) -> Result<()> {
+    let mut cfg = a.rig.load()?;
+    if let Some(s) = a.seed {
+        cfg.signal_chain.seed = s;
+    }
+    let spec = twin::runs::RunSpec {
+        controller: twin::config::resolve(&a.controller)?,
+        excitation: twin::model::Excitation::parse(&a.excite, &cfg.excitation)?,
+        duration_s: a.duration,
+        shape_rate_hz: a.shape_rate_hz,
+        log_path: Some(a.output.clone()),
+    };
+    let params = twin::model::tuned_params(&cfg)?;
+    let r = twin::runs::simulate(&cfg, &params, &spec)?;
+    print_json_or(a.json, &r.summary, || {
+        format!(
+            "{}log: {}\n",
+            twin::text::table(std::slice::from_ref(&r.summary)),
+            a.output.display()
+        )
+    })
+}

@@ -1,0 +1,102 @@
+//! `beamtwin train`: operator training on the twin, with the console or headless.
+
+use std::io::IsTerminal as _;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use twin::train::{debrief, run_headless, Scenario, Script, Session, SCENARIOS};
+
+use crate::args::{create_parent, stop_flag, RigArg};
+
+/// Operator training on the twin: a scenario in real time with a live console (or headless with a
+/// script), faults, scoring, a recorded session and a debrief against the reference.
+#[derive(clap::Args)]
+#[command(
+    after_help = "Examples:\n  beamtwin train --scenario stabilise_mode2\n  beamtwin train --scenario tune_apf --speed 0.25\n  beamtwin train --scenario my.toml --script demo.txt --headless --json\n  beamtwin train --list\n\nScript lines: T_S ACTION ARGS, e.g. `3.0 set dt_ms 28.8`; actions: tap [N_S], arm, disarm, estop, reset, controller NAME, set gain|dt_ms|q|k_r|sigma VALUE, report f1_hz|f2_hz VALUE, hint."
+)]
+pub struct Args {
+    /// A shipped scenario (see --list) or a scenario TOML file.
+    #[arg(long, default_value = "tune_apf")]
+    scenario: String,
+    /// Timed operator actions, one `T_S ACTION ARGS` per line (`#` comments).
+    #[arg(long)]
+    script: Option<PathBuf>,
+    /// No console: run as fast as the machine allows, same scoring.
+    #[arg(long)]
+    headless: bool,
+    /// Console pace: simulated seconds per wall second (0.25 = slow motion), in (0, 10].
+    #[arg(long, default_value_t = 1.0, value_parser = speed)]
+    speed: f64,
+    /// The session's MCAP log.
+    #[arg(short, long, default_value = "out/train/session.mcap")]
+    output: PathBuf,
+    #[command(flatten)]
+    rig: RigArg,
+    /// Print the score card and the debrief as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Skip the debrief (which replays the reference solution headless).
+    #[arg(long)]
+    no_debrief: bool,
+    /// List the shipped scenarios and exit.
+    #[arg(long)]
+    list: bool,
+}
+
+fn speed(s: &str) -> std::result::Result<f64, String> {
+    let v = crate::args::positive(s)?;
+    if v <= 10.0 {
+        Ok(v)
+    } else {
+        Err(format!("must be in (0, 10], got {v}"))
+    }
+}
+
+/// Run it.
+pub fn run(a: Args) -> Result<()> {
+    if a.list {
+        for (name, text) in SCENARIOS {
+            let sc = Scenario::from_toml_str(text)?;
+            println!("{name:<18} {} — {}", sc.name, sc.objective.text);
+        }
+        return Ok(());
+    }
+    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario))?;
+    let script = match &a.script {
+        Some(p) => {
+            Script::from_file(p).with_context(|| format!("loading script {}", p.display()))?
+        }
+        None => Script::default(),
+    };
+    let cfg = a.rig.load()?;
+    let params = twin::model::tuned_params(&cfg)?;
+    create_parent(&a.output)?;
+    let card = if a.headless {
+        run_headless(&cfg, &params, &sc, script, Some(&a.output))?
+    } else {
+        if !std::io::stdout().is_terminal() {
+            anyhow::bail!("the console needs a terminal: run with --headless (and --script) instead");
+        }
+        let session = Session::new(&cfg, &params, sc.clone(), script, Some(&a.output))?;
+        // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
+        crate::console::run(session, a.speed, &*stop_flag()?)?
+    };
+    let debrief = if a.no_debrief {
+        None
+    } else {
+        Some(debrief(&cfg, &params, &sc, card.clone())?)
+    };
+    let doc = serde_json::json!({
+        "score_card": card,
+        "debrief": debrief,
+        "log": a.output.display().to_string(),
+    });
+    crate::args::print_json_or(a.json, &doc, || {
+        let mut s = card.text();
+        if let Some(d) = &debrief {
+            s += "\n";
+            s += &d.text();
+        }
+        s + &format!("session log: {}\n", a.output.display())
+    })
+}

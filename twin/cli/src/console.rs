@@ -1,0 +1,518 @@
+//! The live terminal console of `beamtwin train` (ratatui): strip charts of the accelerometer,
+//! the PZT sensor and the actuator voltage over the last 5 s, a deflection sketch of the beam,
+//! the active law and its parameters, the objective, the time left, the running score and the
+//! event log. [`draw`] renders one frame of a [`Session`] (testable on ratatui's `TestBackend`);
+//! [`handle_key`] turns a key into an operator action; [`run`] paces the session in real time
+//! (or slow motion) in the terminal and restores it on every exit path, panics included
+//! (ratatui's `init` installs the restoring panic hook; a guard restores on errors and returns).
+
+use std::time::{Duration, Instant};
+
+use ratatui::crossterm::event::{
+    self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers,
+};
+use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::canvas::{Canvas, Line as CLine};
+use ratatui::widgets::{Axis, Block, Borders, Chart, Clear, Dataset, GraphType, Paragraph, Wrap};
+use ratatui::Frame;
+
+use twin::error::TwinError;
+use twin::train::{ScoreCard, Session, Source};
+
+/// Console state beside the session.
+#[derive(Debug, Clone, Default)]
+pub struct Ui {
+    /// The help overlay is shown.
+    pub help: bool,
+    /// Typing a report: (quantity, text so far).
+    pub input: Option<(String, String)>,
+    /// Simulation paused.
+    pub paused: bool,
+    /// Quit asked for.
+    pub quit: bool,
+    /// Slow-motion factor shown in the title.
+    pub speed: f64,
+}
+
+/// The controllers `c` cycles through: none, then every shipped one.
+pub fn cycle() -> Vec<&'static str> {
+    std::iter::once("none")
+        .chain(twin::config::CONTROLLERS.iter().map(|(n, _)| *n))
+        .collect()
+}
+
+/// The one-line key reminder at the bottom.
+pub const KEYS: &str =
+    "t tap · a arm · e E-STOP · r reset · c law · +/- gain · [ ] Δt · s/S σ · f report · ? hint · h help · q quit";
+
+/// The keys in full, for the help overlay.
+pub const HELP: [&str; 13] = [
+    "t        tap the tip (0.01 N·s)",
+    "a / d    arm / disarm the controller (disarmed: 0 V)",
+    "e        E-STOP: 0 V, latched until r",
+    "r        reset the e-stop (control stays off until a)",
+    "c        next controller: none, then each shipped one (apf, apf_no_delay, …)",
+    "+ / -    APF gain ×1.25 / ÷1.25",
+    "] / [    phase-shift delay Δt +1 / −1 ms   (} / { : ±5 ms)",
+    "s / S    VSC boundary layer σ ×1.5 / ÷1.5 (from 0: 0.05 V)",
+    "f / F    report f1 / f2: type the number, Enter",
+    "?        the next hint now (costs points)",
+    "space    pause / resume",
+    "h        this help",
+    "q / Esc  end the session (score card and debrief follow)",
+];
+
+/// Turn a key into an action on the session. Returns the action carried out (or tried).
+pub fn handle_key(s: &mut Session, ui: &mut Ui, key: KeyEvent) -> Option<String> {
+    if key.kind == KeyEventKind::Release {
+        return None;
+    }
+    // In raw mode Ctrl-C arrives as a key, not as SIGINT: it ends the session.
+    if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
+        ui.quit = true;
+        return None;
+    }
+    if let Some((q, text)) = ui.input.as_mut() {
+        match key.code {
+            KeyCode::Enter => {
+                let a = format!("report {q} {text}");
+                ui.input = None;
+                let _ = s.act(&a, Source::Operator);
+                return Some(a);
+            }
+            KeyCode::Esc => ui.input = None,
+            KeyCode::Backspace => {
+                text.pop();
+            }
+            KeyCode::Char(c) if c.is_ascii_digit() || c == '.' => text.push(c),
+            _ => {}
+        }
+        return None;
+    }
+    let current = |name: &str| -> Option<f64> {
+        s.params()
+            .iter()
+            .find(|(n, _)| *n == name)
+            .and_then(|(_, v)| v.split_whitespace().next()?.parse().ok())
+    };
+    let action = match key.code {
+        KeyCode::Char('t') => Some("tap 0.01".to_string()),
+        KeyCode::Char('a') => Some(if s.armed() { "disarm" } else { "arm" }.to_string()),
+        KeyCode::Char('d') => Some("disarm".into()),
+        KeyCode::Char('e') => Some("estop".into()),
+        KeyCode::Char('r') => Some("reset".into()),
+        KeyCode::Char('?') => Some("hint".into()),
+        KeyCode::Char('c') => {
+            let laws = cycle();
+            let i = laws.iter().position(|n| *n == s.law_name()).unwrap_or(0);
+            Some(format!("controller {}", laws[(i + 1) % laws.len()]))
+        }
+        KeyCode::Char('+') | KeyCode::Char('=') => {
+            current("gain").map(|g| format!("set gain {:.4}", g * 1.25))
+        }
+        KeyCode::Char('-') => current("gain").map(|g| format!("set gain {:.4}", g / 1.25)),
+        KeyCode::Char(c @ ('[' | ']' | '{' | '}')) => current("dt").map(|d| {
+            let step = match c {
+                '[' => -1.0,
+                ']' => 1.0,
+                '{' => -5.0,
+                _ => 5.0,
+            };
+            format!("set dt_ms {:.1}", (d + step).max(0.0))
+        }),
+        KeyCode::Char(c @ ('s' | 'S')) => {
+            let now = current("sigma").unwrap_or(0.0);
+            let next = if c == 's' {
+                if now > 0.0 {
+                    now * 1.5
+                } else {
+                    0.05
+                }
+            } else {
+                now / 1.5
+            };
+            Some(format!("set sigma {next:.4}"))
+        }
+        KeyCode::Char('f') => {
+            ui.input = Some(("f1_hz".into(), String::new()));
+            None
+        }
+        KeyCode::Char('F') => {
+            ui.input = Some(("f2_hz".into(), String::new()));
+            None
+        }
+        KeyCode::Char(' ') => {
+            ui.paused = !ui.paused;
+            None
+        }
+        KeyCode::Char('h') => {
+            ui.help = !ui.help;
+            None
+        }
+        KeyCode::Char('q') | KeyCode::Esc => {
+            ui.quit = true;
+            None
+        }
+        _ => None,
+    };
+    if let Some(a) = &action {
+        // A rejected action is shown in the event log; nothing else to do here.
+        let _ = s.act(a, Source::Operator);
+    }
+    action
+}
+
+/// The last `window_s` of one history channel as chart points, at most `max_points`.
+fn trace(t: &[f64], y: &[f64], window_s: f64, max_points: usize) -> Vec<(f64, f64)> {
+    let n = t.len().min(y.len());
+    if n == 0 {
+        return Vec::new();
+    }
+    let t_end = t[n - 1];
+    let start = t.partition_point(|x| *x < t_end - window_s);
+    let step = ((n - start) / max_points.max(1)).max(1);
+    (start..n).step_by(step).map(|k| (t[k], y[k])).collect()
+}
+
+fn chart<'a>(title: &'a str, pts: &'a [(f64, f64)], t0: f64, t1: f64, colour: Color) -> Chart<'a> {
+    let m = pts.iter().fold(0.0f64, |m, p| m.max(p.1.abs())).max(1e-3) * 1.1;
+    let ds = Dataset::default()
+        .marker(Marker::Braille)
+        .graph_type(GraphType::Line)
+        .style(Style::default().fg(colour))
+        .data(pts);
+    Chart::new(vec![ds])
+        .block(Block::default().borders(Borders::ALL).title(title))
+        .x_axis(
+            Axis::default()
+                .bounds([t0, t1])
+                .labels([format!("{t0:.1} s"), format!("{t1:.1} s")]),
+        )
+        .y_axis(Axis::default().bounds([-m, m]).labels([
+            format!("{:.3}", -m),
+            "0".to_string(),
+            format!("{m:.3}"),
+        ]))
+}
+
+/// Draw one frame of the console.
+pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
+    let area = f.area();
+    let rows = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([
+            Constraint::Length(3),
+            Constraint::Min(10),
+            Constraint::Length(1),
+        ])
+        .split(area);
+    let card = s.judge();
+    let state = if s.estopped() {
+        Span::styled(
+            " E-STOP ",
+            Style::default()
+                .fg(Color::White)
+                .bg(Color::Red)
+                .add_modifier(Modifier::BOLD),
+        )
+    } else if s.armed() {
+        Span::styled(
+            " ARMED ",
+            Style::default().fg(Color::Black).bg(Color::Green),
+        )
+    } else {
+        Span::styled(
+            " DISARMED ",
+            Style::default().fg(Color::Black).bg(Color::Yellow),
+        )
+    };
+    let title = Line::from(vec![
+        Span::styled(
+            format!(" {} ", s.scenario().name),
+            Style::default().add_modifier(Modifier::BOLD),
+        ),
+        Span::raw(format!(
+            "  t = {:.2} s / {:.1} s   left {:.2} s   score {:.0}{}{}  ",
+            s.time_s(),
+            s.scenario().duration_s,
+            s.time_left_s(),
+            card.score,
+            if ui.paused { "   PAUSED" } else { "" },
+            if ui.speed > 0.0 && (ui.speed - 1.0).abs() > 1e-9 {
+                format!("   speed ×{}", ui.speed)
+            } else {
+                String::new()
+            }
+        )),
+        state,
+    ]);
+    let objective = Line::from(format!(
+        " objective: {}  [{}]",
+        s.scenario().objective.text,
+        if card.objective_met {
+            "holds"
+        } else {
+            "not yet"
+        }
+    ));
+    f.render_widget(
+        Paragraph::new(vec![title, objective]).block(Block::default().borders(Borders::BOTTOM)),
+        rows[0],
+    );
+
+    let cols = Layout::default()
+        .direction(Direction::Horizontal)
+        .constraints([Constraint::Percentage(62), Constraint::Percentage(38)])
+        .split(rows[1]);
+    let charts = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([
+            Constraint::Ratio(1, 3),
+            Constraint::Ratio(1, 3),
+            Constraint::Ratio(1, 3),
+        ])
+        .split(cols[0]);
+    let h = s.history();
+    let t1 = s.time_s().max(5.0);
+    let t0 = t1 - 5.0;
+    let w = (cols[0].width as usize * 2).max(50);
+    let acc = trace(&h.t_s, &h.accel_v, 5.0, w);
+    let pzt = trace(&h.t_s, &h.pzt_v, 5.0, w);
+    let amp = trace(&h.t_s, &h.amp_v, 5.0, w);
+    f.render_widget(
+        chart("Tip acceleration (V)", &acc, t0, t1, Color::Cyan),
+        charts[0],
+    );
+    f.render_widget(
+        chart("PZT sensor (V)", &pzt, t0, t1, Color::Magenta),
+        charts[1],
+    );
+    f.render_widget(
+        chart("Actuator voltage (V)", &amp, t0, t1, Color::Red),
+        charts[2],
+    );
+
+    let right = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([
+            Constraint::Length(9),
+            Constraint::Length(8),
+            Constraint::Length(6),
+            Constraint::Min(3),
+        ])
+        .split(cols[1]);
+    draw_beam(f, s, right[0]);
+    let mut ctl = vec![Line::from(format!(
+        "law: {}   actuator {:+.1} V",
+        s.law_name(),
+        s.actuator_v()
+    ))];
+    for (n, v) in s.params() {
+        ctl.push(Line::from(format!("  {n:<6} {v}")));
+    }
+    f.render_widget(
+        Paragraph::new(ctl).block(Block::default().borders(Borders::ALL).title("Controller")),
+        right[1],
+    );
+    let findings: Vec<Line> = card
+        .findings
+        .iter()
+        .map(|x| Line::from(x.clone()))
+        .collect();
+    f.render_widget(
+        Paragraph::new(findings).wrap(Wrap { trim: true }).block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title("Objective status"),
+        ),
+        right[2],
+    );
+    let room = right[3].height.saturating_sub(2) as usize;
+    let lines: Vec<&String> = s.log_lines().collect();
+    let shown: Vec<Line> = lines[lines.len().saturating_sub(room)..]
+        .iter()
+        .map(|l| Line::from((*l).clone()))
+        .collect();
+    f.render_widget(
+        Paragraph::new(shown).block(Block::default().borders(Borders::ALL).title("Events")),
+        right[3],
+    );
+    let footer = match &ui.input {
+        Some((q, text)) => format!(" report {q}: {text}_   (Enter to send, Esc to cancel)"),
+        None => format!(" {KEYS}"),
+    };
+    f.render_widget(Paragraph::new(footer), rows[2]);
+
+    if ui.help {
+        let r = centred(area, 80, 80);
+        f.render_widget(Clear, r);
+        let mut text = vec![Line::from(Span::styled(
+            "Briefing",
+            Style::default().add_modifier(Modifier::BOLD),
+        ))];
+        text.extend(
+            s.scenario()
+                .briefing
+                .lines()
+                .map(|l| Line::from(l.to_string())),
+        );
+        text.push(Line::from(""));
+        text.push(Line::from(Span::styled(
+            "Keys",
+            Style::default().add_modifier(Modifier::BOLD),
+        )));
+        for k in HELP {
+            text.push(Line::from(format!("  {k}")));
+        }
+        f.render_widget(
+            Paragraph::new(text).wrap(Wrap { trim: false }).block(
+                Block::default()
+                    .borders(Borders::ALL)
+                    .title("Help (h to close)"),
+            ),
+            r,
+        );
+    }
+}
+
+fn centred(area: Rect, pct_x: u16, pct_y: u16) -> Rect {
+    let w = area.width * pct_x / 100;
+    let h = area.height * pct_y / 100;
+    Rect::new(
+        area.x + (area.width - w) / 2,
+        area.y + (area.height - h) / 2,
+        w,
+        h,
+    )
+}
+
+/// The beam seen from above the bending plane, deflection magnified to fill the box.
+fn draw_beam(f: &mut Frame<'_>, s: &Session, area: Rect) {
+    let poses = s.poses();
+    let max = poses.iter().fold(1e-4f64, |m, p| m.max(p.z_m.abs()));
+    let mag = (0.04 / max).clamp(1.0, 2000.0);
+    let seg: Vec<(f64, f64, f64, f64)> = poses
+        .iter()
+        .map(|p| {
+            let half = 0.5 * s.segment_length_m();
+            let (dx, dz) = (half * p.angle_rad.cos(), half * p.angle_rad.sin());
+            (
+                p.x_m - dx,
+                (p.z_m - dz) * mag,
+                p.x_m + dx,
+                (p.z_m + dz) * mag,
+            )
+        })
+        .collect();
+    let canvas = Canvas::default()
+        .block(
+            Block::default()
+                .borders(Borders::ALL)
+                .title(format!("Beam (deflection ×{mag:.0})")),
+        )
+        .marker(Marker::Braille)
+        .x_bounds([-0.02, 0.64])
+        .y_bounds([-0.05, 0.05])
+        .paint(move |ctx| {
+            ctx.draw(&CLine {
+                x1: 0.0,
+                y1: -0.05,
+                x2: 0.0,
+                y2: 0.05,
+                color: Color::Gray,
+            });
+            for &(x1, y1, x2, y2) in &seg {
+                ctx.draw(&CLine {
+                    x1,
+                    y1,
+                    x2,
+                    y2,
+                    color: Color::Yellow,
+                });
+            }
+        });
+    f.render_widget(canvas, area);
+}
+
+/// Restores the terminal when dropped (errors and early returns; panics go through the hook).
+struct Restore;
+
+impl Drop for Restore {
+    fn drop(&mut self) {
+        ratatui::restore();
+    }
+}
+
+/// Run the session in the terminal, paced at `speed` × real time (0.25 = slow motion), until it
+/// ends, the trainee quits, or `stop` is raised (SIGTERM/SIGINT from outside). Ticks more than
+/// one frame behind the wall clock count as late.
+pub fn run(
+    mut s: Session,
+    speed: f64,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<ScoreCard, TwinError> {
+    let io = |e: std::io::Error| TwinError::Io {
+        path: "terminal".into(),
+        source: e,
+    };
+    let mut terminal = ratatui::try_init().map_err(io)?;
+    let _restore = Restore;
+    let mut ui = Ui {
+        speed,
+        help: true,
+        ..Ui::default()
+    };
+    let frame = Duration::from_millis(33);
+    let mut sim_target = s.time_s();
+    let mut last = Instant::now();
+    loop {
+        while event::poll(Duration::ZERO).map_err(io)? {
+            match event::read().map_err(io)? {
+                TermEvent::Key(k) => {
+                    // Any key closes the opening help, then keys act.
+                    if ui.help && !matches!(k.code, KeyCode::Char('h')) && s.time_s() == 0.0 {
+                        ui.help = false;
+                        continue;
+                    }
+                    handle_key(&mut s, &mut ui, k);
+                }
+                TermEvent::Resize(_, _) => terminal.autoresize().map_err(io)?,
+                _ => {}
+            }
+        }
+        if ui.quit || s.done() || stop.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
+        let now = Instant::now();
+        let wall = now - last;
+        last = now;
+        // The clock starts when the opening help is closed.
+        let waiting = ui.help && s.time_s() == 0.0;
+        if !(ui.paused || waiting) {
+            sim_target += wall.as_secs_f64() * speed;
+            while s.time_s() + 0.5 * s.tick_s() < sim_target && !s.done() {
+                s.step()?;
+                if Instant::now() - now > frame {
+                    break;
+                }
+            }
+            let behind = sim_target - s.time_s();
+            if behind > frame.as_secs_f64() * speed {
+                s.late_ticks += (behind / s.tick_s()) as u64;
+                sim_target = s.time_s();
+            }
+        } else {
+            sim_target = s.time_s();
+        }
+        terminal.draw(|f| draw(f, &s, &ui)).map_err(io)?;
+        let spent = Instant::now() - now;
+        if spent < frame {
+            std::thread::sleep(frame - spent);
+        }
+    }
+    drop(_restore);
+    s.finish()
+}

@@ -1,0 +1,235 @@
+//! The report files: pictures (time series, spectra, Lissajous, error, H1), the self-contained
+//! HTML report and the Markdown summary.
+
+use std::path::{Path, PathBuf};
+
+use plotters::style::RGBColor;
+
+use hw::log::RunLog;
+
+use crate::error::TwinError;
+use crate::ident::from_log::drive_frf;
+use crate::plots::{panels, Line, Panel};
+use crate::ident::sysid::welch;
+use super::*;
+
+/// Files written by [`write_report`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReportFiles {
+    /// The self-contained HTML report.
+    pub html: PathBuf,
+    /// The Markdown summary.
+    pub markdown: PathBuf,
+    /// `comparison.json`.
+    pub json: PathBuf,
+    /// The PNG pictures.
+    pub pictures: Vec<PathBuf>,
+}
+
+pub(super) const BLUE_A: RGBColor = RGBColor(30, 90, 200);
+pub(super) const RED_B: RGBColor = RGBColor(210, 50, 40);
+
+/// Draw the pictures and write `report.html`, `report.md` and `comparison.json` into `dir`.
+pub fn write_report(
+    dir: &Path,
+    cmp: &Comparison,
+    al: &Aligned,
+    a: &RunLog,
+    b: &RunLog,
+) -> Result<ReportFiles, TwinError> {
+    let io = |p: &Path, e: std::io::Error| TwinError::Io {
+        path: p.display().to_string(),
+        source: e,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let names = ["accelerometer (V)", "PZT sensor (V)", "drive (V)"];
+    let mut pics: Vec<(PathBuf, String)> = Vec::new();
+
+    let p = dir.join("time.png");
+    let time_panels: Vec<Panel> = (0..3)
+        .map(|c| Panel {
+            x_label: "time on A's axis (s)".into(),
+            y_label: names[c].into(),
+            lines: vec![
+                Line::new("A", &al.t_s, &al.a[c], BLUE_A),
+                Line::new("B", &al.t_s, &al.b[c], RED_B),
+            ],
+            log_y: false,
+            square: false,
+        })
+        .collect();
+    panels(
+        &p,
+        "time series, B aligned on A",
+        (1400, 1000),
+        1,
+        &time_panels,
+    )?;
+    pics.push((p, "Overlaid time series (B shifted by the offset)".into()));
+
+    let p = dir.join("spectra.png");
+    let seg = ((4.0 / al.dt_s) as usize).next_power_of_two();
+    let spec = |y: &[f64]| -> Result<(Vec<f64>, Vec<f64>), TwinError> {
+        let w = welch(y, y, al.dt_s, seg)?;
+        let keep = w.frequency_hz.iter().take_while(|f| **f <= 50.0).count();
+        Ok((
+            w.frequency_hz[..keep].to_vec(),
+            w.gxx[..keep].iter().map(|g| g.sqrt()).collect(),
+        ))
+    };
+    let spec_panels: Vec<Panel> = (0..2)
+        .map(|c| -> Result<Panel, TwinError> {
+            let (fa, sa) = spec(&al.a[c])?;
+            let (fb, sb) = spec(&al.b[c])?;
+            Ok(Panel {
+                x_label: "frequency (Hz)".into(),
+                y_label: format!("{} ASD (V/√Hz)", &names[c][..names[c].len() - 4]),
+                lines: vec![
+                    Line::new("A", &fa, &sa, BLUE_A),
+                    Line::new("B", &fb, &sb, RED_B),
+                ],
+                log_y: true,
+                square: false,
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    panels(
+        &p,
+        "spectra (Welch, Hann, 4 s segments)",
+        (1400, 900),
+        1,
+        &spec_panels,
+    )?;
+    pics.push((p, "Amplitude spectral densities".into()));
+
+    let p = dir.join("lissajous.png");
+    let nl = al.t_s.len().min((4.0 / al.dt_s) as usize);
+    let liss = |name: &str, ch: &[Vec<f64>; 3], colour| Panel {
+        x_label: "PZT sensor (V)".into(),
+        y_label: "accelerometer (V)".into(),
+        lines: vec![Line {
+            label: name.into(),
+            points: ch[1][..nl]
+                .iter()
+                .zip(&ch[0][..nl])
+                .map(|(x, y)| (*x, *y))
+                .collect(),
+            colour,
+        }],
+        log_y: false,
+        square: true,
+    };
+    panels(
+        &p,
+        "Lissajous figures, first 4 s of the overlap",
+        (1400, 720),
+        2,
+        &[liss("A", &al.a, BLUE_A), liss("B", &al.b, RED_B)],
+    )?;
+    pics.push((p, "PZT sensor against accelerometer (Figs. 10, 12)".into()));
+
+    let p = dir.join("error.png");
+    let err: Vec<f64> = al.b[0].iter().zip(&al.a[0]).map(|(y, x)| y - x).collect();
+    let w = ((1.0 / al.dt_s) as usize).max(1);
+    let (mut acc, mut run) = (0.0, Vec::with_capacity(err.len()));
+    for (k, e) in err.iter().enumerate() {
+        acc += e * e;
+        if k >= w {
+            acc -= err[k - w] * err[k - w];
+        }
+        run.push((acc.max(0.0) / (k + 1).min(w) as f64).sqrt());
+    }
+    panels(
+        &p,
+        "accelerometer error B − A",
+        (1400, 800),
+        1,
+        &[
+            Panel {
+                x_label: "time on A's axis (s)".into(),
+                y_label: "B − A (V)".into(),
+                lines: vec![Line::new("B − A", &al.t_s, &err, RED_B)],
+                log_y: false,
+                square: false,
+            },
+            Panel {
+                x_label: "time on A's axis (s)".into(),
+                y_label: "RMS over 1 s (V)".into(),
+                lines: vec![Line::new("running RMS", &al.t_s, &run, RGBColor(0, 0, 0))],
+                log_y: false,
+                square: false,
+            },
+        ],
+    )?;
+    pics.push((p, "Error over time".into()));
+
+    if let (Some(fa), Some(fb)) = (drive_frf(a), drive_frf(b)) {
+        let p = dir.join("frf.png");
+        let cut = |f: &crate::ident::sysid::Frf| f.frequency_hz.iter().take_while(|x| **x <= 50.0).count();
+        let (ka, kb) = (cut(&fa), cut(&fb));
+        let mag = |f: &crate::ident::sysid::Frf, k: usize| -> Vec<f64> {
+            f.h[..k].iter().map(|h| h.norm()).collect()
+        };
+        let ph = |f: &crate::ident::sysid::Frf, k: usize| -> Vec<f64> {
+            f.h[..k].iter().map(|h| h.arg().to_degrees()).collect()
+        };
+        panels(
+            &p,
+            "H1: drive → accelerometer",
+            (1400, 900),
+            1,
+            &[
+                Panel {
+                    x_label: "frequency (Hz)".into(),
+                    y_label: "|H1| (V/V)".into(),
+                    lines: vec![
+                        Line::new("A", &fa.frequency_hz[..ka], &mag(&fa, ka), BLUE_A),
+                        Line::new("B", &fb.frequency_hz[..kb], &mag(&fb, kb), RED_B),
+                    ],
+                    log_y: true,
+                    square: false,
+                },
+                Panel {
+                    x_label: "frequency (Hz)".into(),
+                    y_label: "phase (deg)".into(),
+                    lines: vec![
+                        Line::new("A", &fa.frequency_hz[..ka], &ph(&fa, ka), BLUE_A),
+                        Line::new("B", &fb.frequency_hz[..kb], &ph(&fb, kb), RED_B),
+                    ],
+                    log_y: false,
+                    square: false,
+                },
+            ],
+        )?;
+        pics.push((p, "Frequency response H1 from the actuator drive".into()));
+    }
+
+    let mut inlined = Vec::new();
+    for (p, c) in &pics {
+        inlined.push((std::fs::read(p).map_err(|e| io(p, e))?, c.clone()));
+    }
+    let html = dir.join("report.html");
+    std::fs::write(&html, cmp.html(&inlined)).map_err(|e| io(&html, e))?;
+    let md = dir.join("report.md");
+    let linked: Vec<(String, String)> = pics
+        .iter()
+        .map(|(p, c)| {
+            (
+                p.file_name()
+                    .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
+                c.clone(),
+            )
+        })
+        .collect();
+    std::fs::write(&md, cmp.markdown(&linked)).map_err(|e| io(&md, e))?;
+    let json = dir.join("comparison.json");
+    let text =
+        serde_json::to_string_pretty(cmp).map_err(|e| TwinError::Serialize(e.to_string()))?;
+    std::fs::write(&json, text).map_err(|e| io(&json, e))?;
+    Ok(ReportFiles {
+        html,
+        markdown: md,
+        json,
+        pictures: pics.into_iter().map(|(p, _)| p).collect(),
+    })
+}

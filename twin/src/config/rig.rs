@@ -1,0 +1,501 @@
+//! Rig configuration: the beam, its accelerometer, PZT patches, modal targets and twin settings.
+//!
+//! Everything is SI. A config is parsed from TOML ([`BeamConfig::from_toml_str`]) and validated;
+//! every validation error names the offending key with its full TOML path (e.g.
+//! `accelerometer.position_m`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::TwinError;
+
+/// The embedded default rig: Qiu et al. 2009, §2.2 (`assets/beams/qiu2009.toml`).
+pub const QIU2009_TOML: &str = include_str!("../../../assets/beams/qiu2009.toml");
+
+/// Complete description of one rig.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamConfig {
+    /// Free text naming the rig.
+    #[serde(default)]
+    pub name: String,
+    /// The host beam.
+    pub beam: BeamSection,
+    /// The tip accelerometer (a concentrated mass).
+    pub accelerometer: Accelerometer,
+    /// The PZT actuator patches (one channel, driven in parallel).
+    pub actuator: PztActuator,
+    /// The PZT sensor patch.
+    pub sensor: PztSensor,
+    /// Measured modal targets the twin is tuned to.
+    pub targets: ModalTargets,
+    /// Twin discretisation and integration settings.
+    pub twin: TwinSettings,
+    /// Sensors, charge amplifiers, A/D, D/A and the high-voltage amplifier.
+    pub signal_chain: crate::config::SignalChainConfig,
+    /// Default excitation amplitudes.
+    pub excitation: crate::config::ExcitationDefaults,
+    /// The comedi cards (for `run --backend comedi://…`).
+    pub comedi: hw::comedi_ranges::ComediChannels,
+}
+
+/// Uniform host beam, clamped at x = 0.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamSection {
+    /// Free length from the clamp to the tip, L.
+    pub length_m: f64,
+    /// Width b.
+    pub width_m: f64,
+    /// Thickness h_b.
+    pub thickness_m: f64,
+    /// Young's modulus E_b.
+    pub youngs_modulus_pa: f64,
+    /// Poisson's ratio ν_b (recorded; Euler–Bernoulli bending does not use it).
+    pub poisson_ratio: f64,
+    /// Mass density ρ_b.
+    pub density_kg_m3: f64,
+}
+
+/// Accelerometer, modelled as a point mass on the neutral axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Accelerometer {
+    /// Mass including the mounting bolt.
+    pub mass_kg: f64,
+    /// Distance of its centre from the clamp, l.
+    pub position_m: f64,
+}
+
+/// Actuator patches: `patches_per_side` patches side by side on each of the two faces,
+/// spanning x1..x2, all wired in parallel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PztActuator {
+    /// Patch start, x1.
+    pub x1_m: f64,
+    /// Patch end, x2.
+    pub x2_m: f64,
+    /// Width of one patch.
+    pub patch_width_m: f64,
+    /// Thickness of one patch, h_pe.
+    pub thickness_m: f64,
+    /// Patches side by side on each face.
+    pub patches_per_side: u32,
+    /// Young's modulus E_pe.
+    pub youngs_modulus_pa: f64,
+    /// Poisson's ratio ν_pe (recorded).
+    pub poisson_ratio: f64,
+    /// Mass density ρ_pe.
+    pub density_kg_m3: f64,
+    /// Piezoelectric strain constant d31 (negative for PZT).
+    pub d31_m_per_v: f64,
+    /// Multiplier on the paper's moment constant c (1 = the paper's formula); a calibration knob.
+    #[serde(default = "one")]
+    pub moment_scale: f64,
+}
+
+/// Sensor patch on one face spanning x3..x4.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PztSensor {
+    /// Patch start, x3.
+    pub x3_m: f64,
+    /// Patch end, x4.
+    pub x4_m: f64,
+    /// Patch width b_s.
+    pub width_m: f64,
+    /// Patch thickness.
+    pub thickness_m: f64,
+    /// Young's modulus.
+    pub youngs_modulus_pa: f64,
+    /// Mass density.
+    pub density_kg_m3: f64,
+    /// Piezoelectric strain constant d31; e31 = d31 · E.
+    pub d31_m_per_v: f64,
+}
+
+/// Measured modal targets for modes 1 and 2.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModalTargets {
+    /// Natural frequencies f1, f2.
+    pub frequencies_hz: [f64; 2],
+    /// Damping ratios ζ1, ζ2.
+    pub damping_ratios: [f64; 2],
+}
+
+/// How the twin is discretised and integrated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwinSettings {
+    /// Number of rigid segments N.
+    pub segments: usize,
+    /// Control/sample period: one `Beam::step` advances this much.
+    pub tick_s: f64,
+    /// Physics substeps per tick; substep h = tick_s / substeps.
+    pub substeps: usize,
+    /// Gravity vector (x along the beam, z the bending direction). `[0,0,0]` for a rig whose
+    /// bending plane is horizontal, as the paper's.
+    pub gravity_mps2: [f64; 3],
+    /// Add the PZT patches' mass to the segments under them.
+    pub patch_mass: bool,
+    /// Add the PZT patches' bending stiffness to the joints under them.
+    pub patch_stiffness: bool,
+    /// Clamp-joint stiffness as a multiple of EI/Δx (2 = the half-segment at the clamp).
+    pub clamp_stiffness_factor: f64,
+    /// Tuned spring/damping parameters; absent means "tune at load".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tuning: Option<crate::config::TuningParams>,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn bad(key: &str, why: impl Into<String>) -> TwinError {
+    TwinError::Config {
+        key: key.to_string(),
+        message: why.into(),
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), TwinError> {
+    if !v.is_finite() {
+        return Err(bad(key, format!("must be finite, got {v}")));
+    }
+    if v <= 0.0 {
+        return Err(bad(key, format!("must be > 0, got {v}")));
+    }
+    Ok(())
+}
+
+fn finite(key: &str, v: f64) -> Result<(), TwinError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(key, format!("must be finite, got {v}")))
+    }
+}
+
+fn in_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), TwinError> {
+    finite(key, v)?;
+    if v < lo || v > hi {
+        return Err(bad(key, format!("must lie in [{lo}, {hi}], got {v}")));
+    }
+    Ok(())
+}
+
+impl BeamConfig {
+    /// The embedded default rig (Qiu et al. 2009).
+    pub fn qiu2009() -> Self {
+        // The embedded file is covered by tests; failing here is a build defect, not user input.
+        Self::from_toml_str(QIU2009_TOML).expect("embedded assets/beams/qiu2009.toml is valid")
+    }
+
+    /// Parse and validate a TOML rig description.
+    pub fn from_toml_str(text: &str) -> Result<Self, TwinError> {
+        let cfg: BeamConfig = toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            // toml reports the path of the failing value in its span; name the key where we can.
+            let key = e
+                .span()
+                .and_then(|s| text.get(..s.start))
+                .map(key_path_before)
+                .unwrap_or_default();
+            TwinError::Parse { key, message: msg }
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Read, parse and validate a TOML file.
+    pub fn from_file(path: &std::path::Path) -> Result<Self, TwinError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TwinError::Io {
+            path: path.display().to_string(),
+            source: e,
+        })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// Serialise back to TOML (e.g. after tuning).
+    pub fn to_toml_string(&self) -> Result<String, TwinError> {
+        toml::to_string_pretty(self).map_err(|e| TwinError::Serialize(e.to_string()))
+    }
+
+    /// Check every rule; the error names the first offending key.
+    pub fn validate(&self) -> Result<(), TwinError> {
+        let b = &self.beam;
+        positive("beam.length_m", b.length_m)?;
+        positive("beam.width_m", b.width_m)?;
+        positive("beam.thickness_m", b.thickness_m)?;
+        if b.thickness_m >= b.width_m || b.thickness_m >= b.length_m / 10.0 {
+            return Err(bad(
+                "beam.thickness_m",
+                "must be much smaller than width and length (slender-beam model)",
+            ));
+        }
+        positive("beam.youngs_modulus_pa", b.youngs_modulus_pa)?;
+        in_range("beam.poisson_ratio", b.poisson_ratio, -1.0, 0.5)?;
+        positive("beam.density_kg_m3", b.density_kg_m3)?;
+
+        let a = &self.accelerometer;
+        finite("accelerometer.mass_kg", a.mass_kg)?;
+        if a.mass_kg < 0.0 {
+            return Err(bad("accelerometer.mass_kg", "must be >= 0"));
+        }
+        positive("accelerometer.position_m", a.position_m)?;
+        if a.position_m > b.length_m {
+            return Err(bad(
+                "accelerometer.position_m",
+                format!(
+                    "{} m lies beyond the beam's free length beam.length_m = {} m",
+                    a.position_m, b.length_m
+                ),
+            ));
+        }
+
+        let p = &self.actuator;
+        finite("actuator.x1_m", p.x1_m)?;
+        if p.x1_m < 0.0 {
+            return Err(bad("actuator.x1_m", "must be >= 0 (on the free span)"));
+        }
+        positive("actuator.x2_m", p.x2_m)?;
+        if p.x2_m <= p.x1_m {
+            return Err(bad("actuator.x2_m", "must be greater than actuator.x1_m"));
+        }
+        if p.x2_m > b.length_m {
+            return Err(bad("actuator.x2_m", "patch runs off the end of the beam"));
+        }
+        positive("actuator.patch_width_m", p.patch_width_m)?;
+        if p.patch_width_m * f64::from(p.patches_per_side) > b.width_m {
+            return Err(bad(
+                "actuator.patch_width_m",
+                "patches side by side are wider than the beam",
+            ));
+        }
+        positive("actuator.thickness_m", p.thickness_m)?;
+        if p.patches_per_side == 0 {
+            return Err(bad("actuator.patches_per_side", "must be >= 1"));
+        }
+        positive("actuator.youngs_modulus_pa", p.youngs_modulus_pa)?;
+        in_range("actuator.poisson_ratio", p.poisson_ratio, -1.0, 0.5)?;
+        positive("actuator.density_kg_m3", p.density_kg_m3)?;
+        finite("actuator.d31_m_per_v", p.d31_m_per_v)?;
+        if p.d31_m_per_v == 0.0 {
+            return Err(bad("actuator.d31_m_per_v", "must be non-zero"));
+        }
+        finite("actuator.moment_scale", p.moment_scale)?;
+
+        let s = &self.sensor;
+        finite("sensor.x3_m", s.x3_m)?;
+        if s.x3_m < 0.0 {
+            return Err(bad("sensor.x3_m", "must be >= 0 (on the free span)"));
+        }
+        positive("sensor.x4_m", s.x4_m)?;
+        if s.x4_m <= s.x3_m {
+            return Err(bad("sensor.x4_m", "must be greater than sensor.x3_m"));
+        }
+        if s.x4_m > b.length_m {
+            return Err(bad("sensor.x4_m", "patch runs off the end of the beam"));
+        }
+        positive("sensor.width_m", s.width_m)?;
+        if s.width_m > b.width_m {
+            return Err(bad("sensor.width_m", "wider than the beam"));
+        }
+        positive("sensor.thickness_m", s.thickness_m)?;
+        positive("sensor.youngs_modulus_pa", s.youngs_modulus_pa)?;
+        positive("sensor.density_kg_m3", s.density_kg_m3)?;
+        finite("sensor.d31_m_per_v", s.d31_m_per_v)?;
+        if s.d31_m_per_v == 0.0 {
+            return Err(bad("sensor.d31_m_per_v", "must be non-zero"));
+        }
+
+        let t = &self.targets;
+        for (i, f) in t.frequencies_hz.iter().enumerate() {
+            positive(&format!("targets.frequencies_hz[{i}]"), *f)?;
+        }
+        if t.frequencies_hz[1] <= t.frequencies_hz[0] {
+            return Err(bad(
+                "targets.frequencies_hz[1]",
+                "mode 2 must be above mode 1",
+            ));
+        }
+        for (i, z) in t.damping_ratios.iter().enumerate() {
+            let key = format!("targets.damping_ratios[{i}]");
+            positive(&key, *z)?;
+            if *z >= 0.2 {
+                return Err(bad(
+                    &key,
+                    format!("{z} is not a lightly damped mode (< 0.2)"),
+                ));
+            }
+        }
+
+        let w = &self.twin;
+        if !(2..=400).contains(&w.segments) {
+            return Err(bad(
+                "twin.segments",
+                format!("must be in 2..=400, got {}", w.segments),
+            ));
+        }
+        positive("twin.tick_s", w.tick_s)?;
+        if w.tick_s > 0.1 {
+            return Err(bad("twin.tick_s", "must be <= 0.1 s"));
+        }
+        if w.substeps == 0 || w.substeps > 1000 {
+            return Err(bad("twin.substeps", "must be in 1..=1000"));
+        }
+        for (i, g) in w.gravity_mps2.iter().enumerate() {
+            finite(&format!("twin.gravity_mps2[{i}]"), *g)?;
+        }
+        positive("twin.clamp_stiffness_factor", w.clamp_stiffness_factor)?;
+        if let Some(tp) = &w.tuning {
+            tp.validate()?;
+        }
+        // A mode above the sample-rate Nyquist limit cannot be controlled or identified.
+        let nyquist = 0.5 / w.tick_s;
+        if t.frequencies_hz[1] >= nyquist {
+            return Err(bad(
+                "twin.tick_s",
+                format!("Nyquist {nyquist} Hz is below targets.frequencies_hz[1]"),
+            ));
+        }
+        self.signal_chain.validate(w.tick_s)?;
+        self.comedi
+            .validate()
+            .map_err(|(k, m)| bad(&format!("comedi.{k}"), m))?;
+        self.excitation.validate()?;
+        Ok(())
+    }
+
+    /// Physics substep h = tick / substeps.
+    pub fn substep_s(&self) -> f64 {
+        self.twin.tick_s / self.twin.substeps as f64
+    }
+}
+
+/// Derived section properties shared by all models.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Section {
+    /// Bending stiffness E·I.
+    pub ei_nm2: f64,
+    /// Mass per unit length ρ·A.
+    pub mass_per_length_kg_m: f64,
+}
+
+impl BeamConfig {
+    /// Host-beam section properties (without patches).
+    pub fn section(&self) -> Section {
+        let b = &self.beam;
+        let i = b.width_m * b.thickness_m.powi(3) / 12.0;
+        Section {
+            ei_nm2: b.youngs_modulus_pa * i,
+            mass_per_length_kg_m: b.density_kg_m3 * b.width_m * b.thickness_m,
+        }
+    }
+
+    /// Host-beam mass ρ·A·L.
+    pub fn beam_mass_kg(&self) -> f64 {
+        self.section().mass_per_length_kg_m * self.beam.length_m
+    }
+
+    /// The paper's actuator moment constant c (N·m/V), §2.1: M = c·V between x1 and x2.
+    pub fn moment_per_volt(&self) -> f64 {
+        let hb = self.beam.thickness_m;
+        let hp = self.actuator.thickness_m;
+        let eb = self.beam.youngs_modulus_pa;
+        let ep = self.actuator.youngs_modulus_pa;
+        let ei = self.section().ei_nm2;
+        let num = 3.0 * self.actuator.d31_m_per_v * ei * ep * ((hb + hp).powi(2) - hb * hb);
+        let den = 2.0 * hp * (ep * ((hb + hp).powi(3) - hb.powi(3)) + eb * hb.powi(3));
+        self.actuator.moment_scale * num / den
+    }
+
+    /// PZT sensing factor K_s = −e31·b_s·r (C per radian of slope difference), Eq. 6,
+    /// with e31 = d31·E_s and r the distance between the sensor's and the beam's mid-planes.
+    pub fn sensor_factor_c_per_rad(&self) -> f64 {
+        let s = &self.sensor;
+        let e31 = s.d31_m_per_v * s.youngs_modulus_pa;
+        let r = 0.5 * (self.beam.thickness_m + s.thickness_m);
+        -e31 * s.width_m * r
+    }
+
+    /// Extra mass per length over x1..x2 from the actuator patches (both faces).
+    pub fn actuator_mass_per_length_kg_m(&self) -> f64 {
+        let p = &self.actuator;
+        2.0 * f64::from(p.patches_per_side) * p.patch_width_m * p.thickness_m * p.density_kg_m3
+    }
+
+    /// Extra bending stiffness over x1..x2 from the actuator patches (both faces, perfect bond).
+    pub fn actuator_ei_nm2(&self) -> f64 {
+        let p = &self.actuator;
+        let d = 0.5 * (self.beam.thickness_m + p.thickness_m);
+        let one = p.patch_width_m * p.thickness_m.powi(3) / 12.0
+            + p.patch_width_m * p.thickness_m * d * d;
+        2.0 * f64::from(p.patches_per_side) * p.youngs_modulus_pa * one
+    }
+
+    /// Extra mass per length over x3..x4 from the sensor patch.
+    pub fn sensor_mass_per_length_kg_m(&self) -> f64 {
+        let s = &self.sensor;
+        s.width_m * s.thickness_m * s.density_kg_m3
+    }
+
+    /// Extra bending stiffness over x3..x4 from the sensor patch (one face).
+    pub fn sensor_ei_nm2(&self) -> f64 {
+        let s = &self.sensor;
+        let d = 0.5 * (self.beam.thickness_m + s.thickness_m);
+        s.youngs_modulus_pa
+            * (s.width_m * s.thickness_m.powi(3) / 12.0 + s.width_m * s.thickness_m * d * d)
+    }
+
+    /// Mass and bending stiffness per unit length at x, honouring the patch switches.
+    pub fn distributed_at(&self, x_m: f64) -> Section {
+        let mut sec = self.section();
+        let w = &self.twin;
+        let in_act = x_m >= self.actuator.x1_m && x_m < self.actuator.x2_m;
+        let in_sen = x_m >= self.sensor.x3_m && x_m < self.sensor.x4_m;
+        if w.patch_mass {
+            if in_act {
+                sec.mass_per_length_kg_m += self.actuator_mass_per_length_kg_m();
+            }
+            if in_sen {
+                sec.mass_per_length_kg_m += self.sensor_mass_per_length_kg_m();
+            }
+        }
+        if w.patch_stiffness {
+            if in_act {
+                sec.ei_nm2 += self.actuator_ei_nm2();
+            }
+            if in_sen {
+                sec.ei_nm2 += self.sensor_ei_nm2();
+            }
+        }
+        sec
+    }
+}
+
+/// The dotted key path of the last `key = ` or `[table]` seen before a byte offset.
+fn key_path_before(prefix: &str) -> String {
+    let mut table = String::new();
+    let mut key = String::new();
+    for line in prefix.lines() {
+        let l = line.trim();
+        if l.starts_with('[') {
+            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            key.clear();
+        } else if let Some((k, _)) = l.split_once('=') {
+            key = k.trim().to_string();
+        }
+    }
+    // The failing span starts at the value, so the current line's key is the last one seen.
+    let last = prefix.rsplit('\n').next().unwrap_or("");
+    if let Some((k, _)) = last.split_once('=') {
+        key = k.trim().to_string();
+    }
+    match (table.is_empty(), key.is_empty()) {
+        (true, _) => key,
+        (false, true) => table,
+        (false, false) => format!("{table}.{key}"),
+    }
+}

@@ -1,0 +1,10 @@
+//! Identification: damped-sinusoid fits and matrix pencil, system identification (ERA with a
+//! stabilisation sweep, Welch/H1, delay by cross-correlation), f, ζ and the Lissajous phase
+//! lags from run logs, and the twin's own free-decay experiment.
+
+pub mod experiment;
+pub mod fit;
+pub mod from_log;
+pub mod sysid;
+
+pub use from_log::{combine, identify_log, Identification, ModeIdentification};

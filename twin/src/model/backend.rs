@@ -1,0 +1,147 @@
+//! The twin behind the [`hw::Backend`] seam: the rapier beam, its signal chain and an
+//! excitation, advanced one sample period per tick. The control loop cannot tell it from a DAQ.
+
+use controller::{Command, Sample};
+use hw::log::Shape;
+use hw::{Backend, HwError, Probes};
+
+use crate::model::chain::Beam;
+use crate::error::TwinError;
+use crate::model::excitation::{Excitation, ExcitationSource};
+use crate::model::signal_chain::{Drive, Sensed, SignalChain};
+
+/// The in-process twin as a backend.
+pub struct TwinBackend {
+    beam: Beam,
+    chain: SignalChain,
+    excitation: ExcitationSource,
+    sensed: Sensed,
+    drive: Drive,
+    generator_v: f64,
+    tick_s: f64,
+    pending_impulse_n_s: f64,
+    amp_limit_v: Option<f64>,
+}
+
+impl TwinBackend {
+    /// Wrap a built beam; the chain comes from the beam's rig config.
+    pub fn new(mut beam: Beam, excitation: Excitation) -> Result<Self, TwinError> {
+        let cfg = beam.config().clone();
+        let tick_s = cfg.twin.tick_s;
+        let mut chain = SignalChain::new(&cfg.signal_chain, tick_s)?;
+        let excitation = ExcitationSource::start(excitation, &mut beam)?;
+        let out = beam.outputs();
+        let out = crate::model::chain::BeamOutputs {
+            time_s: beam.time_s(),
+            ..out
+        };
+        let sensed = chain.sense(&out);
+        let mut excitation = excitation;
+        let generator_v = excitation.generator_v(0.0);
+        Ok(TwinBackend {
+            beam,
+            chain,
+            excitation,
+            sensed,
+            drive: Drive::default(),
+            generator_v,
+            tick_s,
+            pending_impulse_n_s: 0.0,
+            amp_limit_v: None,
+        })
+    }
+
+    /// Tap the tip with `impulse_n_s` during the next tick (on top of the excitation).
+    pub fn tap(&mut self, impulse_n_s: f64) {
+        self.pending_impulse_n_s += impulse_n_s;
+    }
+
+    /// An amplifier fault: its output can reach only ±`limit_v` (0: failed, no output);
+    /// `None` restores it.
+    pub fn set_amplifier_limit(&mut self, limit_v: Option<f64>) {
+        self.amp_limit_v = limit_v.map(f64::abs);
+    }
+
+    /// The beam (for poses, true outputs).
+    pub fn beam(&self) -> &Beam {
+        &self.beam
+    }
+
+    /// What reached the actuator for the last command.
+    pub fn drive(&self) -> Drive {
+        self.drive
+    }
+
+    /// The signal generator's voltage in the current tick.
+    pub fn generator_v(&self) -> f64 {
+        self.generator_v
+    }
+
+    /// The signal chain (for its configuration).
+    pub fn chain(&self) -> &SignalChain {
+        &self.chain
+    }
+
+    /// The excitation in use.
+    pub fn excitation(&self) -> &Excitation {
+        self.excitation.kind()
+    }
+}
+
+impl Backend for TwinBackend {
+    fn sample_period_s(&self) -> f64 {
+        self.tick_s
+    }
+
+    fn read_sample(&mut self) -> Result<Sample, HwError> {
+        Ok(Sample {
+            time_s: self.beam.time_s(),
+            accel_v: self.sensed.accel_v,
+            pzt_sensor_v: self.sensed.pzt_sensor_v,
+        })
+    }
+
+    fn write_command(&mut self, command: &Command) -> Result<(), HwError> {
+        self.drive = self.chain.drive(command.dac_v, self.generator_v);
+        if let Some(l) = self.amp_limit_v {
+            self.drive.amp_v = self.drive.amp_v.clamp(-l, l);
+        }
+        self.beam.set_actuator_voltage(self.drive.amp_v);
+        Ok(())
+    }
+
+    fn tick(&mut self) -> Result<(), HwError> {
+        let t = self.beam.time_s();
+        let tap = std::mem::take(&mut self.pending_impulse_n_s) / self.tick_s;
+        self.beam
+            .set_tip_force(self.excitation.tip_force_n(t, self.tick_s) + tap);
+        let out = self.beam.step();
+        if !out.tip_accel_mps2.is_finite() {
+            return Err(HwError::Backend {
+                backend: "twin".into(),
+                message: format!("the beam state went non-finite at t = {} s", out.time_s),
+            });
+        }
+        self.sensed = self.chain.sense(&out);
+        // The generator's value for the coming tick; the next command adds to it.
+        self.generator_v = self.excitation.generator_v(self.beam.time_s());
+        Ok(())
+    }
+
+    fn probes(&self) -> Probes {
+        let out = self.beam.outputs();
+        Probes {
+            tip_accel_mps2: Some(out.tip_accel_mps2),
+            tip_deflection_m: Some(out.tip_deflection_m),
+            amp_v: Some(self.drive.amp_v),
+            generator_v: Some(self.generator_v),
+        }
+    }
+
+    fn shape(&self) -> Option<Shape> {
+        Some(Shape {
+            segment_length_m: self.beam.layout().dx_m,
+            poses: self.beam.segment_poses(),
+        })
+    }
+}

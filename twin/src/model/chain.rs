@@ -1,0 +1,419 @@
+//! The rapier3d multibody chain: N rigid segments joined by revolute joints with implicit
+//! joint springs. PZT moments act as joint torques; the accelerometer is a point mass.
+//!
+//! Frame: x along the beam from the clamp, z the bending (deflection) direction, joints rotate
+//! about −y so that a positive joint angle lifts the tip (+z).
+
+use hw::log::Pose;
+use rapier3d_f64::prelude::*;
+
+use crate::config::BeamConfig;
+use crate::error::TwinError;
+use crate::model::layout::ChainLayout;
+use crate::model::params::JointParams;
+
+/// Revolute joints' free angular axis in rapier's 6-DoF spatial layout (AngX of the joint frame).
+const FREE_AXIS: usize = 3;
+
+/// Complete state of the chain in joint coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChainState {
+    /// Joint angles θ_j (rad).
+    pub angle_rad: Vec<f64>,
+    /// Joint rates θ̇_j (rad/s).
+    pub rate_rad_s: Vec<f64>,
+}
+
+/// Sensor outputs of the beam at the end of a tick (before any signal chain).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BeamOutputs {
+    /// Simulated time at the end of the tick.
+    pub time_s: f64,
+    /// Acceleration of the accelerometer point along z (Eq. 7).
+    pub tip_accel_mps2: f64,
+    /// Deflection of the accelerometer point along z.
+    pub tip_deflection_m: f64,
+    /// PZT-sensor charge (Eq. 6).
+    pub pzt_charge_c: f64,
+}
+
+/// The beam twin: a rapier3d-f64 multibody chain stepping one control tick at a time.
+pub struct Beam {
+    world: PhysicsWorld,
+    segments: Vec<RigidBodyHandle>,
+    joints: Vec<MultibodyJointHandle>,
+    /// Per joint: (multibody link id, generalized-coordinate index), fixed once the root DoFs
+    /// have collapsed after the first step.
+    dof_index: Vec<(usize, usize)>,
+    layout: ChainLayout,
+    params: JointParams,
+    cfg: BeamConfig,
+    moment_per_volt: f64,
+    sensor_factor: f64,
+    substep_s: f64,
+    substeps: usize,
+    time_s: f64,
+    actuator_v: f64,
+    tip_force_n: f64,
+    outputs: BeamOutputs,
+}
+
+/// Local axis the revolute joints turn about.
+fn joint_axis() -> Vector {
+    Vector::new(0.0, -1.0, 0.0)
+}
+
+impl Beam {
+    /// Build the chain for `cfg` with explicit joint parameters.
+    pub fn with_params(
+        cfg: &BeamConfig,
+        segments: usize,
+        params: JointParams,
+    ) -> Result<Self, TwinError> {
+        let layout = ChainLayout::new(cfg, segments);
+        if params.stiffness_nm_per_rad.len() != segments
+            || params.damping_nms_per_rad.len() != segments
+        {
+            return Err(TwinError::Build(format!(
+                "joint parameter vectors must have {segments} entries"
+            )));
+        }
+        let h = cfg.substep_s();
+        let mut world = PhysicsWorld::new();
+        world.gravity = Vector::ZERO;
+        world.integration_parameters.dt = h;
+        world.integration_parameters.num_solver_iterations = 1;
+
+        let clamp = world.insert_body(RigidBodyBuilder::fixed().translation(Vector::ZERO));
+        let mut bodies = Vec::with_capacity(segments);
+        let mut joints = Vec::with_capacity(segments);
+        let dx = layout.dx_m;
+        let b = cfg.beam.width_m;
+        for i in 0..segments {
+            let centre = (i as f64 + 0.5) * dx;
+            let m = layout.segment_mass_kg[i];
+            let local_com = Vector::new(layout.segment_com_x_m[i] - centre, 0.0, 0.0);
+            let iy = layout.segment_inertia_kgm2[i];
+            // Rotary inertia about x (twist) and z (in-plane) for completeness; those axes are locked.
+            let ix = m * (b * b + cfg.beam.thickness_m.powi(2)) / 12.0;
+            let iz = iy + m * b * b / 12.0;
+            let mp = MassProperties::new(local_com, m, Vector::new(ix, iy, iz));
+            let rb = RigidBodyBuilder::dynamic()
+                .translation(Vector::new(centre, 0.0, 0.0))
+                .additional_mass_properties(mp)
+                .can_sleep(false);
+            let handle = world.insert_body(rb);
+            let (parent, anchor1) = if i == 0 {
+                (clamp, Vector::ZERO)
+            } else {
+                (bodies[i - 1], Vector::new(0.5 * dx, 0.0, 0.0))
+            };
+            let joint = RevoluteJointBuilder::new(joint_axis())
+                .local_anchor1(anchor1)
+                .local_anchor2(Vector::new(-0.5 * dx, 0.0, 0.0));
+            let jh = world
+                .insert_multibody_joint(parent, handle, joint)
+                .ok_or_else(|| TwinError::Build(format!("joint {i} would close a loop")))?;
+            bodies.push(handle);
+            joints.push(jh);
+        }
+        let mut beam = Beam {
+            world,
+            segments: bodies,
+            joints,
+            dof_index: Vec::new(),
+            layout,
+            params,
+            cfg: cfg.clone(),
+            moment_per_volt: cfg.moment_per_volt(),
+            sensor_factor: cfg.sensor_factor_c_per_rad(),
+            substep_s: h,
+            substeps: cfg.twin.substeps,
+            time_s: 0.0,
+            actuator_v: 0.0,
+            tip_force_n: 0.0,
+            outputs: BeamOutputs::default(),
+        };
+        // One step at rest collapses the fixed root's 6 provisional DoFs; only then is the
+        // DoF layout final and the damping vector ours to set.
+        beam.world.step();
+        beam.apply_joint_params()?;
+        let g = cfg.twin.gravity_mps2;
+        beam.world.gravity = Vector::new(g[0], g[1], g[2]);
+        beam.set_state(&ChainState {
+            angle_rad: vec![0.0; segments],
+            rate_rad_s: vec![0.0; segments],
+        })?;
+        beam.time_s = 0.0;
+        beam.outputs = beam.measure(0.0);
+        Ok(beam)
+    }
+
+    /// Build the chain with untuned springs (k = EI/Δx) and zero joint damping.
+    pub fn untuned(cfg: &BeamConfig, segments: usize) -> Result<Self, TwinError> {
+        let layout = ChainLayout::new(cfg, segments);
+        let params = JointParams::untuned(&layout);
+        Self::with_params(cfg, segments, params)
+    }
+
+    fn apply_joint_params(&mut self) -> Result<(), TwinError> {
+        self.dof_index.clear();
+        for (j, jh) in self.joints.iter().enumerate() {
+            let (mb, link_id) = self
+                .world
+                .multibody_joints
+                .get_mut(*jh)
+                .ok_or_else(|| TwinError::Build(format!("joint {j} vanished")))?;
+            let k = self.params.stiffness_nm_per_rad[j];
+            let d = self.params.damping_nms_per_rad[j];
+            let link = mb
+                .link_mut(link_id)
+                .ok_or_else(|| TwinError::Build(format!("link {link_id} missing")))?;
+            link.joint.set_spring(FREE_AXIS, k, 0.0);
+            let idx = link.assembly_id();
+            let ndofs = mb.ndofs();
+            if idx >= ndofs {
+                return Err(TwinError::Build(format!(
+                    "joint {j}: DoF index {idx} outside the {ndofs} DoFs of the chain"
+                )));
+            }
+            mb.damping_mut()[idx] = d;
+            self.dof_index.push((link_id, idx));
+        }
+        let ndofs = self.multibody().ndofs();
+        if ndofs != self.segments.len() {
+            return Err(TwinError::Build(format!(
+                "chain has {ndofs} DoFs, expected one per segment ({})",
+                self.segments.len()
+            )));
+        }
+        Ok(())
+    }
+
+    fn multibody(&self) -> &Multibody {
+        // Every joint belongs to the one multibody rooted at the clamp.
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get(self.joints[0])
+            .expect("chain joints exist for the beam's lifetime");
+        mb
+    }
+
+    fn multibody_mut(&mut self) -> &mut Multibody {
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.joints[0])
+            .expect("chain joints exist for the beam's lifetime");
+        mb
+    }
+
+    /// Joint angles and rates.
+    pub fn state(&self) -> ChainState {
+        let mb = self.multibody();
+        let v = mb.generalized_velocity();
+        let mut angle = Vec::with_capacity(self.dof_index.len());
+        let mut rate = Vec::with_capacity(self.dof_index.len());
+        for &(link_id, idx) in &self.dof_index {
+            let link = mb.link(link_id).expect("link of a live joint");
+            angle.push(link.joint().coords()[FREE_AXIS]);
+            rate.push(v[idx]);
+        }
+        ChainState {
+            angle_rad: angle,
+            rate_rad_s: rate,
+        }
+    }
+
+    /// Overwrite the joint angles and rates (e.g. an initial deflection, or a linearisation probe).
+    pub fn set_state(&mut self, s: &ChainState) -> Result<(), TwinError> {
+        let n = self.joints.len();
+        if s.angle_rad.len() != n || s.rate_rad_s.len() != n {
+            return Err(TwinError::Build(format!(
+                "state vectors must have {n} entries"
+            )));
+        }
+        let current = self.state();
+        let ids: Vec<usize> = self.dof_index.iter().map(|&(_, idx)| idx).collect();
+        let mut disp = vec![0.0; n];
+        for j in 0..n {
+            disp[ids[j]] = s.angle_rad[j] - current.angle_rad[j];
+        }
+        let mb = self.multibody_mut();
+        mb.apply_displacements(&disp);
+        {
+            let mut v = mb.generalized_velocity_mut();
+            for j in 0..n {
+                v[ids[j]] = s.rate_rad_s[j];
+            }
+        }
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.joints[0])
+            .expect("chain joints exist for the beam's lifetime");
+        mb.forward_kinematics(&self.world.bodies, false);
+        mb.update_rigid_bodies(&mut self.world.bodies, true);
+        Ok(())
+    }
+
+    /// Command the PZT actuator voltage (held over the following ticks).
+    pub fn set_actuator_voltage(&mut self, volts: f64) {
+        self.actuator_v = volts;
+    }
+
+    /// Apply a z force at the accelerometer point (held until changed; set 0 to release).
+    pub fn set_tip_force(&mut self, newtons: f64) {
+        self.tip_force_n = newtons;
+    }
+
+    /// Advance one control tick (cfg.twin.tick_s) in `substeps` rapier steps.
+    pub fn step(&mut self) -> BeamOutputs {
+        let xa = self.cfg.accelerometer.position_m;
+        let mut v_prev = 0.0;
+        for _ in 0..self.substeps {
+            self.apply_loads();
+            v_prev = self.point_velocity_z(xa);
+            self.world.step();
+        }
+        self.time_s += self.substep_s * self.substeps as f64;
+        let v_now = self.point_velocity_z(xa);
+        let accel = (v_now - v_prev) / self.substep_s;
+        self.outputs = self.measure(accel);
+        self.outputs
+    }
+
+    /// Advance one physics substep only (used by the step-map linearisation).
+    pub fn substep(&mut self) {
+        self.apply_loads();
+        self.world.step();
+        self.time_s += self.substep_s;
+    }
+
+    fn apply_loads(&mut self) {
+        // Joint torques τ_j = M_int · w_j, with M_int = −c·V (Eq. 4: EI w'' = −cV over x1..x2),
+        // realised as body torques T_b = τ_b − τ_{b+1}: equal and opposite pairs at the patch ends.
+        let m_int = -self.moment_per_volt * self.actuator_v;
+        let n = self.segments.len();
+        let mut tau: Vec<f64> = self
+            .layout
+            .actuator_weights
+            .iter()
+            .map(|w| m_int * w)
+            .collect();
+        if !self.params.modal_corrections.is_empty() {
+            let rate = self.state().rate_rad_s;
+            for mc in &self.params.modal_corrections {
+                let g = &mc.mass_times_shape;
+                let eta_dot: f64 = g.iter().zip(&rate).map(|(a, b)| a * b).sum();
+                for (t, gj) in tau.iter_mut().zip(g) {
+                    *t -= mc.modal_damping_per_s * gj * eta_dot;
+                }
+            }
+        }
+        let xa = self.cfg.accelerometer.position_m;
+        let tip_point = self.point_world(xa);
+        for b in 0..n {
+            let t = tau[b] - if b + 1 < n { tau[b + 1] } else { 0.0 };
+            let rb = &mut self.world.bodies[self.segments[b]];
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            if t != 0.0 {
+                rb.add_torque(joint_axis() * t, false);
+            }
+            if b == self.layout.accel_segment && self.tip_force_n != 0.0 {
+                rb.add_force_at_point(Vector::new(0.0, 0.0, self.tip_force_n), tip_point, false);
+            }
+        }
+    }
+
+    /// World position of the material point at undeformed x (on the neutral axis).
+    fn point_world(&self, x_m: f64) -> Vector {
+        let i = ((x_m / self.layout.dx_m).floor() as usize).min(self.segments.len() - 1);
+        let centre = (i as f64 + 0.5) * self.layout.dx_m;
+        let rb = &self.world.bodies[self.segments[i]];
+        rb.position() * Vector::new(x_m - centre, 0.0, 0.0)
+    }
+
+    fn point_velocity_z(&self, x_m: f64) -> f64 {
+        let i = ((x_m / self.layout.dx_m).floor() as usize).min(self.segments.len() - 1);
+        let rb = &self.world.bodies[self.segments[i]];
+        rb.velocity_at_point(self.point_world(x_m)).z
+    }
+
+    fn measure(&self, accel: f64) -> BeamOutputs {
+        let s = self.state();
+        let slope_diff: f64 = s
+            .angle_rad
+            .iter()
+            .zip(&self.layout.sensor_weights)
+            .map(|(a, w)| a * w)
+            .sum();
+        BeamOutputs {
+            time_s: self.time_s,
+            tip_accel_mps2: accel,
+            tip_deflection_m: self.point_world(self.cfg.accelerometer.position_m).z,
+            pzt_charge_c: self.sensor_factor * slope_diff,
+        }
+    }
+
+    /// Outputs at the end of the last tick.
+    pub fn outputs(&self) -> BeamOutputs {
+        self.outputs
+    }
+
+    /// Deflection w(x) along z of the material point at undeformed x.
+    pub fn deflection_at(&self, x_m: f64) -> f64 {
+        self.point_world(x_m).z
+    }
+
+    /// Segment poses for rendering/logging.
+    pub fn segment_poses(&self) -> Vec<Pose> {
+        let s = self.state();
+        let mut angle = 0.0;
+        self.segments
+            .iter()
+            .zip(&s.angle_rad)
+            .map(|(h, a)| {
+                angle += a;
+                let p = self.world.bodies[*h].position().translation;
+                Pose {
+                    x_m: p.x,
+                    z_m: p.z,
+                    angle_rad: angle,
+                }
+            })
+            .collect()
+    }
+
+    /// Simulated time.
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    /// Lumped layout in use.
+    pub fn layout(&self) -> &ChainLayout {
+        &self.layout
+    }
+
+    /// Joint parameters in use.
+    pub fn joint_params(&self) -> &JointParams {
+        &self.params
+    }
+
+    /// The config this beam was built from.
+    pub fn config(&self) -> &BeamConfig {
+        &self.cfg
+    }
+
+    /// Physics substep h.
+    pub fn substep_s(&self) -> f64 {
+        self.substep_s
+    }
+
+    /// The actuator moment constant c (N·m/V) in use.
+    pub fn moment_per_volt(&self) -> f64 {
+        self.moment_per_volt
+    }
+}

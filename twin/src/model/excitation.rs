@@ -1,0 +1,345 @@
+//! Ways to set the beam moving: the paper's tip tap and release, and PZT drives from a signal
+//! generator at the amplifier input (sine at a mode for persistent excitation, chirp, random).
+//!
+//! Defaults live in the rig file's `[excitation]` table; the CLI spec `tap`, `tap:0.02`,
+//! `release:0.01`, `sine:16.41`, `sine:16.41:2.0`, `chirp`, `chirp:1:30`, `random`,
+//! `random:0.5` overrides the first numbers.
+
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+use crate::model::chain::{Beam, ChainState};
+use crate::config::ExcitationDefaults;
+use crate::error::TwinError;
+
+/// One excitation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Excitation {
+    /// Nothing: the beam starts at rest.
+    None,
+    /// Force impulse at the tip during the first tick.
+    Tap {
+        /// Impulse (N·s).
+        impulse_n_s: f64,
+    },
+    /// Start from the static deflection under a tip load.
+    Release {
+        /// Initial tip deflection (m).
+        tip_deflection_m: f64,
+    },
+    /// Sine from the signal generator.
+    Sine {
+        /// Frequency.
+        frequency_hz: f64,
+        /// Amplitude at the amplifier input.
+        amplitude_v: f64,
+        /// Ramp-in time.
+        ramp_s: f64,
+    },
+    /// Linear chirp.
+    Chirp {
+        /// Start.
+        start_hz: f64,
+        /// End.
+        end_hz: f64,
+        /// Sweep time.
+        sweep_s: f64,
+        /// Amplitude.
+        amplitude_v: f64,
+    },
+    /// White Gaussian generator voltage, one value per sample.
+    Random {
+        /// RMS.
+        rms_v: f64,
+        /// Seed.
+        seed: u64,
+    },
+}
+
+fn spec_err(spec: &str, message: impl Into<String>) -> TwinError {
+    TwinError::Argument {
+        name: "excitation",
+        message: format!("`{spec}`: {}", message.into()),
+    }
+}
+
+impl Excitation {
+    /// Parse a CLI spec with the rig's defaults.
+    pub fn parse(spec: &str, d: &ExcitationDefaults) -> Result<Self, TwinError> {
+        let mut parts = spec.split(':');
+        let kind = parts.next().unwrap_or_default();
+        let nums: Vec<f64> = parts
+            .map(|p| {
+                p.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| spec_err(spec, format!("`{p}` is not a number")))
+            })
+            .collect::<Result<_, _>>()?;
+        let arg = |i: usize, default: f64| nums.get(i).copied().unwrap_or(default);
+        let max_args = |n: usize| {
+            if nums.len() > n {
+                Err(spec_err(
+                    spec,
+                    format!("`{kind}` takes at most {n} numbers"),
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        let e = match kind {
+            "none" => {
+                max_args(0)?;
+                Excitation::None
+            }
+            "tap" => {
+                max_args(1)?;
+                Excitation::Tap {
+                    impulse_n_s: arg(0, d.tap_impulse_n_s),
+                }
+            }
+            "release" => {
+                max_args(1)?;
+                Excitation::Release {
+                    tip_deflection_m: arg(0, d.release_tip_deflection_m),
+                }
+            }
+            "sine" => {
+                max_args(2)?;
+                let f = nums
+                    .first()
+                    .copied()
+                    .ok_or_else(|| spec_err(spec, "give the frequency: sine:HZ[:VOLTS]"))?;
+                if f <= 0.0 {
+                    return Err(spec_err(spec, "frequency must be > 0"));
+                }
+                Excitation::Sine {
+                    frequency_hz: f,
+                    amplitude_v: arg(1, d.sine_amplitude_v),
+                    ramp_s: d.sine_ramp_s,
+                }
+            }
+            "chirp" => {
+                max_args(3)?;
+                Excitation::Chirp {
+                    start_hz: arg(0, d.chirp_start_hz),
+                    end_hz: arg(1, d.chirp_end_hz),
+                    sweep_s: d.chirp_sweep_s,
+                    amplitude_v: arg(2, d.chirp_amplitude_v),
+                }
+            }
+            "random" => {
+                max_args(1)?;
+                Excitation::Random {
+                    rms_v: arg(0, d.random_rms_v),
+                    seed: d.random_seed,
+                }
+            }
+            other => {
+                return Err(spec_err(
+                    spec,
+                    format!("unknown kind `{other}` (tap, release, sine:HZ, chirp, random, none)"),
+                ))
+            }
+        };
+        if let Excitation::Chirp {
+            start_hz, end_hz, ..
+        } = e
+        {
+            if start_hz <= 0.0 || end_hz <= 0.0 {
+                return Err(spec_err(spec, "chirp frequencies must be > 0"));
+            }
+        }
+        Ok(e)
+    }
+
+    /// A short label for logs and tables.
+    pub fn label(&self) -> String {
+        match self {
+            Excitation::None => "none".into(),
+            Excitation::Tap { impulse_n_s } => format!("tap:{impulse_n_s}"),
+            Excitation::Release { tip_deflection_m } => format!("release:{tip_deflection_m}"),
+            Excitation::Sine {
+                frequency_hz,
+                amplitude_v,
+                ..
+            } => format!("sine:{frequency_hz}:{amplitude_v}"),
+            Excitation::Chirp {
+                start_hz,
+                end_hz,
+                amplitude_v,
+                ..
+            } => format!("chirp:{start_hz}:{end_hz}:{amplitude_v}"),
+            Excitation::Random { rms_v, .. } => format!("random:{rms_v}"),
+        }
+    }
+}
+
+/// The excitation as it runs: what it applies at each tick.
+#[derive(Debug, Clone)]
+pub struct ExcitationSource {
+    kind: Excitation,
+    rng: Option<(StdRng, Normal<f64>)>,
+}
+
+impl ExcitationSource {
+    /// Prepare `kind`; a release sets the beam's initial state here.
+    pub fn start(kind: Excitation, beam: &mut Beam) -> Result<Self, TwinError> {
+        let rng = match &kind {
+            Excitation::Random { rms_v, seed } if *rms_v > 0.0 => Some((
+                StdRng::seed_from_u64(*seed),
+                Normal::new(0.0, *rms_v).map_err(|e| TwinError::Config {
+                    key: "excitation.random_rms_v".into(),
+                    message: e.to_string(),
+                })?,
+            )),
+            _ => None,
+        };
+        if let Excitation::Release { tip_deflection_m } = kind {
+            beam.set_state(&static_tip_load_state(beam, tip_deflection_m))?;
+        }
+        Ok(ExcitationSource { kind, rng })
+    }
+
+    /// The excitation in use.
+    pub fn kind(&self) -> &Excitation {
+        &self.kind
+    }
+
+    /// Tip force to hold during the tick that starts at `t_s`.
+    pub fn tip_force_n(&self, t_s: f64, tick_s: f64) -> f64 {
+        match self.kind {
+            Excitation::Tap { impulse_n_s } if t_s < 0.5 * tick_s => impulse_n_s / tick_s,
+            _ => 0.0,
+        }
+    }
+
+    /// Signal-generator voltage (amplifier input) for the tick that starts at `t_s`.
+    pub fn generator_v(&mut self, t_s: f64) -> f64 {
+        let tau = 2.0 * std::f64::consts::PI;
+        match self.kind {
+            Excitation::Sine {
+                frequency_hz,
+                amplitude_v,
+                ramp_s,
+            } => {
+                let ramp = if ramp_s > 0.0 {
+                    (t_s / ramp_s).min(1.0)
+                } else {
+                    1.0
+                };
+                ramp * amplitude_v * (tau * frequency_hz * t_s).sin()
+            }
+            Excitation::Chirp {
+                start_hz,
+                end_hz,
+                sweep_s,
+                amplitude_v,
+            } => {
+                let t = t_s.rem_euclid(sweep_s);
+                let k = (end_hz - start_hz) / sweep_s;
+                amplitude_v * (tau * (start_hz * t + 0.5 * k * t * t)).sin()
+            }
+            Excitation::Random { .. } => match &mut self.rng {
+                Some((rng, n)) => n.sample(rng),
+                None => 0.0,
+            },
+            _ => 0.0,
+        }
+    }
+}
+
+/// The chain's static shape under a tip load giving `tip_m` at the accelerometer: each joint
+/// turns by its bending moment over its spring, θ_j = F·(x_a − x_j)/k_j, scaled to the target.
+pub fn static_tip_load_state(beam: &Beam, tip_m: f64) -> ChainState {
+    let xa = beam.config().accelerometer.position_m;
+    let lay = beam.layout();
+    let k = &beam.joint_params().stiffness_nm_per_rad;
+    let theta: Vec<f64> = lay
+        .joint_x_m
+        .iter()
+        .zip(k)
+        .map(|(x, k)| (xa - x).max(0.0) / k)
+        .collect();
+    // Small-angle tip deflection of the unit-load shape: Σ θ_j (x_a − x_j).
+    let w: f64 = theta
+        .iter()
+        .zip(&lay.joint_x_m)
+        .map(|(t, x)| t * (xa - x).max(0.0))
+        .sum();
+    let scale = if w > 0.0 { tip_m / w } else { 0.0 };
+    ChainState {
+        angle_rad: theta.iter().map(|t| t * scale).collect(),
+        rate_rad_s: vec![0.0; theta.len()],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn source(kind: Excitation) -> ExcitationSource {
+        let rng = match &kind {
+            Excitation::Random { rms_v, seed } => Some((
+                StdRng::seed_from_u64(*seed),
+                Normal::new(0.0, *rms_v).unwrap(),
+            )),
+            _ => None,
+        };
+        ExcitationSource { kind, rng }
+    }
+
+    #[test]
+    fn chirp_sweeps_its_instantaneous_frequency_linearly() {
+        let mut s = source(Excitation::Chirp {
+            start_hz: 1.0,
+            end_hz: 41.0,
+            sweep_s: 10.0,
+            amplitude_v: 1.0,
+        });
+        // Count zero crossings in 1 s windows: 2 per cycle at the window's mean frequency.
+        let dt = 0.0005;
+        let v: Vec<f64> = (0..20_000).map(|k| s.generator_v(k as f64 * dt)).collect();
+        for (t0, f_mid) in [(0.0, 3.0), (5.0, 23.0), (9.0, 39.0)] {
+            let a = (t0 / dt) as usize;
+            let w = &v[a..a + 2000];
+            let zc = w.windows(2).filter(|p| p[0] * p[1] < 0.0).count() as f64;
+            assert!((zc / 2.0 - f_mid).abs() <= 1.0, "t0 {t0}: {} Hz", zc / 2.0);
+        }
+        assert!(v.iter().all(|x| x.abs() <= 1.0));
+    }
+
+    #[test]
+    fn random_generator_is_seeded_with_the_requested_rms_and_sine_ramps_in() {
+        let draw = |seed| {
+            let mut s = source(Excitation::Random { rms_v: 0.5, seed });
+            (0..20_000)
+                .map(|k| s.generator_v(k as f64))
+                .collect::<Vec<f64>>()
+        };
+        let (a, b) = (draw(7), draw(7));
+        assert_eq!(a, b);
+        let rms = (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt();
+        assert!((rms / 0.5 - 1.0).abs() < 0.03, "{rms}");
+        let mut s = source(Excitation::Sine {
+            frequency_hz: 16.41,
+            amplitude_v: 2.0,
+            ramp_s: 0.5,
+        });
+        let peak = |s: &mut ExcitationSource, t0: f64| {
+            (0..200)
+                .map(|k| s.generator_v(t0 + k as f64 * 0.0005).abs())
+                .fold(0.0, f64::max)
+        };
+        assert!(
+            peak(&mut s, 0.0) <= 0.4 + 1e-9,
+            "ramping in: at most 2 V × 0.1 s / 0.5 s"
+        );
+        assert!((peak(&mut s, 2.0) - 2.0).abs() < 0.01);
+        // Only the tap pushes the tip, and only in the first tick.
+        let tap = source(Excitation::Tap { impulse_n_s: 0.01 });
+        assert_eq!(tap.tip_force_n(0.0, 0.002), 5.0);
+        assert_eq!(tap.tip_force_n(0.002, 0.002), 0.0);
+    }
+}

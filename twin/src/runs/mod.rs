@@ -1,0 +1,12 @@
+//! Runs: one logged closed-loop run on the twin (`simulate`), the same loop against a backend by
+//! URL in real time (`run`), the rig emulator behind the network-DAQ protocol (`serve`), the
+//! comedi backend's opener, and the metrics every run is summarised by.
+
+pub mod comedi;
+pub mod metrics;
+pub mod rig;
+pub mod serve;
+pub mod simulate;
+
+pub use metrics::{summarise, RunSummary, SummaryInputs};
+pub use simulate::{run_meta, simulate, RunResult, RunSpec};

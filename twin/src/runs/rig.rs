@@ -1,0 +1,272 @@
+//! `beamtwin run`: the same controller code and loop as `simulate`, against a backend chosen by
+//! URL — `twin` (in-process, paced in real time), `udp://HOST:PORT` (a network DAQ or
+//! `beamtwin serve`), `comedi:///dev/comediN` (the paper's cards, cargo feature `comedi`) — with
+//! the safety layer, per-tick timing on `/loop/timing`, and the same log schema as a twin run
+//! plus the backend's metadata.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use controller::{Controller, OpenLoop};
+use hw::log::{Recorder, TickMessages, Trace};
+use hw::realtime::{Percentiles, RtStatus};
+use hw::udp::{LinkStats, UdpDaq, UdpOptions};
+use hw::{Backend, LoopOptions};
+use serde::Serialize;
+
+use crate::model::backend::TwinBackend;
+use crate::model::chain::Beam;
+use crate::model::params::JointParams;
+use crate::config::BeamConfig;
+use crate::error::TwinError;
+use crate::model::excitation::Excitation;
+use crate::runs::metrics::{summarise, RunSummary, SummaryInputs};
+use crate::config::ControllerSpec;
+use crate::runs::simulate::loop_safety;
+
+/// Which backend.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum BackendUrl {
+    /// The in-process twin.
+    Twin,
+    /// A network DAQ at HOST:PORT.
+    Udp(String),
+    /// A comedi device node.
+    Comedi(String),
+}
+
+impl BackendUrl {
+    /// Parse `twin`, `udp://HOST:PORT`, `comedi:///dev/comediN`.
+    pub fn parse(url: &str) -> Result<Self, TwinError> {
+        let bad = |m: &str| TwinError::Argument {
+            name: "backend",
+            message: format!("`{url}`: {m}"),
+        };
+        if url == "twin" {
+            Ok(BackendUrl::Twin)
+        } else if let Some(a) = url.strip_prefix("udp://") {
+            if a.rsplit_once(':')
+                .is_none_or(|(_, p)| p.parse::<u16>().is_err())
+            {
+                return Err(bad("expected udp://HOST:PORT"));
+            }
+            Ok(BackendUrl::Udp(a.to_string()))
+        } else if let Some(d) = url.strip_prefix("comedi://") {
+            if !d.starts_with("/dev/") {
+                return Err(bad("expected comedi:///dev/comediN"));
+            }
+            Ok(BackendUrl::Comedi(d.to_string()))
+        } else {
+            Err(bad("use twin, udp://HOST:PORT or comedi:///dev/comediN"))
+        }
+    }
+}
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct RigRunSpec {
+    /// Backend.
+    pub backend: BackendUrl,
+    /// The URL as given (logged).
+    pub backend_url: String,
+    /// Law (`None`: open loop).
+    pub controller: Option<ControllerSpec>,
+    /// Excitation (in-process twin, or asked of an emulator).
+    pub excitation: Excitation,
+    /// Length.
+    pub duration_s: f64,
+    /// Log file.
+    pub log_path: PathBuf,
+    /// Command slew limit (V/s at the D/A).
+    pub slew_v_per_s: f64,
+    /// Client policy for a network DAQ.
+    pub udp: UdpOptions,
+}
+
+/// What `run` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct RigRunReport {
+    /// The same metrics as `simulate`.
+    pub summary: RunSummary,
+    /// Ticks completed.
+    pub ticks: u64,
+    /// Jitter of wake-ups (twin) or sample arrivals (network DAQ).
+    pub jitter: Percentiles,
+    /// Sample → command latency.
+    pub latency: Percentiles,
+    /// Missed ticks (late deadline or missing samples).
+    pub missed_ticks: u64,
+    /// Commands clamped / slew-limited.
+    pub clamped: u64,
+    /// Commands slowed by the slew limit.
+    pub slew_limited: u64,
+    /// Network link counters (network DAQ only).
+    pub link: Option<LinkStats>,
+    /// Real-time privileges obtained.
+    pub realtime: String,
+    /// Stopped by Ctrl-C / SIGTERM.
+    pub stopped_by_signal: bool,
+}
+
+enum LogMsg {
+    Tick(Box<TickMessages>),
+    Finish(BTreeMap<String, String>),
+}
+
+/// The log writer thread: everything the loop queued, then the final metadata, then finish.
+fn write_log(mut rec: Recorder, rx: std::sync::mpsc::Receiver<LogMsg>) -> Result<(), hw::HwError> {
+    let mut first_err = None;
+    for m in rx {
+        let r = match m {
+            LogMsg::Tick(t) => rec.tick(&t),
+            LogMsg::Finish(md) => rec.metadata("beamtwin.backend", md),
+        };
+        if let (Err(e), None) = (r, &first_err) {
+            first_err = Some(e);
+        }
+    }
+    let fin = rec.finish();
+    match first_err {
+        Some(e) => Err(e),
+        None => fin,
+    }
+}
+
+/// Run `spec`; `stop` is set by the signal handler.
+pub fn run_rig(
+    cfg: &BeamConfig,
+    params: &JointParams,
+    spec: &RigRunSpec,
+    stop: Arc<AtomicBool>,
+    rt: RtStatus,
+) -> Result<RigRunReport, TwinError> {
+    match &spec.backend {
+        BackendUrl::Twin => {
+            let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
+            let mut b = TwinBackend::new(beam, spec.excitation.clone())?;
+            drive(cfg, spec, &mut b, true, stop, rt, |_| None)
+        }
+        BackendUrl::Udp(addr) => {
+            let mut opts = spec.udp.clone();
+            if !matches!(spec.excitation, Excitation::None) {
+                opts.device_options = format!("excite={}", spec.excitation.label());
+            }
+            let mut b = UdpDaq::connect(addr, opts)?;
+            drive(cfg, spec, &mut b, false, stop, rt, |b| Some(b.stats()))
+        }
+        #[cfg(feature = "comedi")]
+        BackendUrl::Comedi(dev) => {
+            let mut b = crate::runs::comedi::open(dev, cfg)?;
+            drive(cfg, spec, &mut b, true, stop, rt, |_| None)
+        }
+        #[cfg(not(feature = "comedi"))]
+        BackendUrl::Comedi(dev) => match crate::runs::comedi::open(dev, cfg)? {},
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive<B: Backend>(
+    cfg: &BeamConfig,
+    spec: &RigRunSpec,
+    backend: &mut B,
+    pace: bool,
+    stop: Arc<AtomicBool>,
+    rt: RtStatus,
+    link: impl Fn(&B) -> Option<LinkStats>,
+) -> Result<RigRunReport, TwinError> {
+    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
+        return Err(TwinError::Argument {
+            name: "duration_s",
+            message: format!("must be > 0 s, got {}", spec.duration_s),
+        });
+    }
+    let dt = backend.sample_period_s();
+    let mut law: Box<dyn Controller + Send> = match &spec.controller {
+        Some(c) => c.config.build(dt)?,
+        None => Box::new(OpenLoop),
+    };
+    let meta = crate::runs::simulate::run_meta(
+        cfg,
+        &spec.backend_url,
+        law.name(),
+        &spec.excitation,
+        dt,
+        spec.controller.as_ref(),
+    )?;
+    // The recorder runs on its own thread: the real-time loop only queues messages, so file
+    // writes and chunk compression never delay a tick.
+    let rec = Recorder::create(&spec.log_path, &meta)?;
+    let (tx, rx) = std::sync::mpsc::channel::<LogMsg>();
+    let writer = std::thread::spawn(move || write_log(rec, rx));
+    let mut trace = Trace::default();
+    let amp_gain = cfg.signal_chain.amplifier.gain;
+    let shape_every = ((0.02 / dt).round() as u64).max(1);
+    let mut k = 0u64;
+    let opts = LoopOptions {
+        ticks: (spec.duration_s / dt).round() as u64,
+        safety: loop_safety(cfg, spec.controller.as_ref(), spec.slew_v_per_s),
+        stop: Some(stop),
+        pace,
+    };
+    let result = hw::run_loop(backend, law.as_mut(), &opts, |b, l, tick| {
+        let probes = b.probes();
+        trace.push(tick, &probes, amp_gain);
+        let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
+        let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), true, shape);
+        let _ = tx.send(LogMsg::Tick(Box::new(m)));
+        k += 1;
+    });
+    // Whatever happened, the log is finalised with the backend's statistics.
+    let stats = link(backend);
+    let mut md = BTreeMap::new();
+    md.insert("backend".to_string(), spec.backend_url.clone());
+    md.insert("realtime".to_string(), rt.note());
+    if let Some(s) = &stats {
+        if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(s) {
+            for (k, v) in m {
+                md.insert(k, v.to_string());
+            }
+        }
+    }
+    if let Err(e) = &result {
+        md.insert("error".to_string(), e.to_string());
+    }
+    let _ = tx.send(LogMsg::Finish(md));
+    drop(tx);
+    let finish = writer.join().unwrap_or_else(|_| {
+        Err(hw::HwError::Log {
+            path: spec.log_path.display().to_string(),
+            message: "the log writer thread panicked".into(),
+        })
+    });
+    let report = result?;
+    finish?;
+    let summary = summarise(
+        law.name(),
+        &spec.excitation.label(),
+        &SummaryInputs {
+            t_s: &trace.t_s,
+            accel_v: &trace.accel_v,
+            dac_v: &trace.dac_v,
+            amp_v: Some(&trace.amp_v),
+            tip_accel_mps2: (!trace.tip_accel_mps2.is_empty()).then_some(&trace.tip_accel_mps2[..]),
+            window_s: 1.0 / cfg.targets.frequencies_hz[0],
+            dac_full_scale_v: cfg.signal_chain.dac.range_v,
+            adc_full_scale_v: cfg.signal_chain.adc.range_v,
+        },
+    );
+    Ok(RigRunReport {
+        summary,
+        ticks: report.ticks,
+        jitter: report.timing.jitter(),
+        latency: report.timing.latency(),
+        missed_ticks: report.timing.missed,
+        clamped: report.safety.clamped,
+        slew_limited: report.safety.slew_limited,
+        link: stats,
+        realtime: rt.note(),
+        stopped_by_signal: report.stopped,
+    })
+}

@@ -1,0 +1,167 @@
+//! One closed-loop run on the twin: build the backend, run the shared loop
+//! ([`hw::run_ticks`]), record the MCAP log, summarise.
+
+use std::path::PathBuf;
+
+use controller::{Controller, OpenLoop};
+use hw::log::{Recorder, RunMeta, TickMessages, Trace};
+use hw::safety::SafetyLimits;
+use hw::{Backend, LoopOptions};
+
+use crate::config::ControllerSpec;
+use crate::model::backend::TwinBackend;
+use crate::model::chain::Beam;
+use crate::model::params::JointParams;
+use crate::config::BeamConfig;
+use crate::error::TwinError;
+use crate::model::excitation::Excitation;
+use crate::runs::metrics::{summarise, RunSummary, SummaryInputs};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct RunSpec {
+    /// The law (`None`: open loop).
+    pub controller: Option<ControllerSpec>,
+    /// The excitation.
+    pub excitation: Excitation,
+    /// Run length.
+    pub duration_s: f64,
+    /// `/twin/shape` rate (Hz); 0 logs no shapes.
+    pub shape_rate_hz: f64,
+    /// Where to write the MCAP log (`None`: no log).
+    pub log_path: Option<PathBuf>,
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Metrics.
+    pub summary: RunSummary,
+    /// The time series.
+    pub trace: Trace,
+    /// The `/run/meta` record the run had (also when no log was written).
+    pub meta: RunMeta,
+}
+
+/// Run `spec` on a beam built from `cfg` with joint parameters `params` (tune once, run many).
+pub fn simulate(
+    cfg: &BeamConfig,
+    params: &JointParams,
+    spec: &RunSpec,
+) -> Result<RunResult, TwinError> {
+    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
+        return Err(TwinError::Argument {
+            name: "duration_s",
+            message: format!("must be > 0 s, got {}", spec.duration_s),
+        });
+    }
+    let dt = cfg.twin.tick_s;
+    let mut law: Box<dyn Controller + Send> = match &spec.controller {
+        Some(c) => c.config.build(dt)?,
+        None => Box::new(OpenLoop),
+    };
+    let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
+    let mut backend = TwinBackend::new(beam, spec.excitation.clone())?;
+    let meta = run_meta(
+        cfg,
+        "twin",
+        law.name(),
+        &spec.excitation,
+        dt,
+        spec.controller.as_ref(),
+    )?;
+    let mut recorder = match &spec.log_path {
+        Some(p) => Some(Recorder::create(p, &meta)?),
+        None => None,
+    };
+    let shape_every = if spec.shape_rate_hz > 0.0 {
+        ((1.0 / (spec.shape_rate_hz * dt)).round() as u64).max(1)
+    } else {
+        0
+    };
+    let opts = LoopOptions {
+        ticks: (spec.duration_s / dt).round() as u64,
+        safety: loop_safety(cfg, spec.controller.as_ref(), f64::INFINITY),
+        stop: None,
+        pace: false,
+    };
+    let amp_gain = cfg.signal_chain.amplifier.gain;
+    let mut trace = Trace::default();
+    let mut log_error: Option<hw::HwError> = None;
+    let mut k: u64 = 0;
+    let result = hw::run_loop(&mut backend, law.as_mut(), &opts, |b, l, tick| {
+        let probes = b.probes();
+        trace.push(tick, &probes, amp_gain);
+        if let Some(rec) = recorder.as_mut().filter(|_| log_error.is_none()) {
+            let shape = (shape_every > 0 && k % shape_every == 0)
+                .then(|| b.shape())
+                .flatten();
+            let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
+            if let Err(e) = rec.tick(&m) {
+                log_error = Some(e);
+            }
+        }
+        k += 1;
+    });
+    let finish = recorder.map(|r| r.finish()).unwrap_or(Ok(()));
+    result?;
+    if let Some(e) = log_error {
+        return Err(e.into());
+    }
+    finish?;
+    let summary = summarise(
+        law.name(),
+        &spec.excitation.label(),
+        &SummaryInputs {
+            t_s: &trace.t_s,
+            accel_v: &trace.accel_v,
+            dac_v: &trace.dac_v,
+            amp_v: Some(&trace.amp_v),
+            tip_accel_mps2: Some(&trace.tip_accel_mps2),
+            window_s: 1.0 / cfg.targets.frequencies_hz[0],
+            dac_full_scale_v: cfg.signal_chain.dac.range_v,
+            adc_full_scale_v: cfg.signal_chain.adc.range_v,
+        },
+    );
+    Ok(RunResult {
+        summary,
+        trace,
+        meta,
+    })
+}
+
+/// The `/run/meta` record of a run: versions, backend, law, excitation, seed and the full
+/// configs.
+pub fn run_meta(
+    cfg: &BeamConfig,
+    backend: &str,
+    law: &str,
+    excitation: &Excitation,
+    sample_period_s: f64,
+    controller: Option<&ControllerSpec>,
+) -> Result<RunMeta, TwinError> {
+    Ok(RunMeta {
+        beamtwin_version: env!("CARGO_PKG_VERSION").into(),
+        backend: backend.into(),
+        law: law.to_string(),
+        excitation: excitation.label(),
+        sample_period_s,
+        seed: cfg.signal_chain.seed,
+        rig_toml: cfg.to_toml_string()?,
+        controller_toml: controller.map(|c| c.toml.clone()).unwrap_or_default(),
+    })
+}
+
+/// The safety layer's limits for a run: the D/A's range, or the law's own `dac_limit_v` when it
+/// is lower (one rule for simulated and real runs), and the slew limit.
+pub fn loop_safety(
+    cfg: &BeamConfig,
+    controller: Option<&ControllerSpec>,
+    slew_v_per_s: f64,
+) -> SafetyLimits {
+    let range = cfg.signal_chain.dac.range_v;
+    SafetyLimits {
+        dac_limit_v: controller.map_or(range, |c| c.config.dac_limit_v.min(range)),
+        slew_v_per_s,
+    }
+}
