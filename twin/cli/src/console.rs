@@ -280,7 +280,7 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
     let t0 = t1 - 5.0;
     let w = (cols[0].width as usize * 2).max(50);
     let acc = trace(&h.t_s, &h.accel_v, 5.0, w);
-    let pzt = trace(&h.t_s, &h.pzt_v, 5.0, w);
+    let pzt = trace(&h.t_s, &h.pzt_sensor_v, 5.0, w);
     let amp = trace(&h.t_s, &h.amp_v, 5.0, w);
     f.render_widget(
         chart("Tip acceleration (V)", &acc, t0, t1, Color::Cyan),

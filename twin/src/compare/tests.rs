@@ -1,5 +1,7 @@
 //! Tests of the comparison on closed-form and synthetic logs.
 
+use hw::log::RunLog;
+
 use super::*;
 use hw::log::{DaqCommand, DaqSample, RunMeta};
 

@@ -133,6 +133,7 @@ impl SignalChain {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::{Amplifier, Converter};
 
     fn converter(bits: u32, range_v: f64) -> Converter {
         Converter { bits, range_v }

@@ -21,12 +21,14 @@
 //! layer, 0 = switching), `report QUANTITY VALUE` (`f1_hz`, `f2_hz`), `hint` (next hint now).
 
 mod debrief;
+mod faults;
 mod scenario;
 mod score;
 mod script;
 mod session;
 
 pub use debrief::*;
+pub use faults::{Faults, FaultyDaq};
 pub use scenario::*;
 pub use score::*;
 pub use script::*;

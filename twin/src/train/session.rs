@@ -4,14 +4,14 @@
 use std::collections::VecDeque;
 use std::path::Path;
 
-use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
 
 use controller::{Command, Controller, ControllerConfig, OpenLoop};
 use hw::log::{
-    DaqCommand, DaqSample, OperatorAction, Recorder, RunMeta, ScenarioEvent, ScoreState,
+    OperatorAction, Recorder, RunMeta, ScenarioEvent, ScoreState,
 };
-use hw::Backend;
+use hw::log::{TickMessages, Trace};
+use hw::safety::SafetyLimits;
+use hw::{Backend, Ticker};
 
 use crate::model::backend::TwinBackend;
 use crate::model::{Beam, JointParams};
@@ -20,33 +20,36 @@ use crate::error::TwinError;
 use crate::model::excitation::Excitation;
 use super::*;
 
-/// The recorded history (for the charts and the judging).
-#[derive(Debug, Clone, Default)]
-pub struct History {
-    /// Sample times.
-    pub t_s: Vec<f64>,
-    /// Accelerometer channel as the DAQ read it (faults included).
-    pub accel_v: Vec<f64>,
-    /// PZT-sensor channel.
-    pub pzt_v: Vec<f64>,
-    /// Actuator voltage.
-    pub amp_v: Vec<f64>,
-    /// D/A command.
-    pub dac_v: Vec<f64>,
+/// The law, or 0 V when the session has it off (disarmed or e-stopped): what the loop steps.
+struct Gate<'a> {
+    law: &'a mut (dyn Controller + Send),
+    on: bool,
 }
-/// Active sensor/amplifier faults.
-#[derive(Debug, Clone, Default)]
-pub(super) struct Faults {
-    pub(super) accel_gain: Option<(f64, f64)>,
-    pub(super) accel_stuck: Option<(f64, f64)>,
-    pub(super) noise: Option<(f64, f64)>,
-    pub(super) amp: Option<(f64, f64)>,
+
+impl Controller for Gate<'_> {
+    fn name(&self) -> &str {
+        self.law.name()
+    }
+    fn step(&mut self, sample: &controller::Sample, dt_s: f64) -> Command {
+        if self.on {
+            self.law.step(sample, dt_s)
+        } else {
+            Command { dac_v: 0.0 }
+        }
+    }
+    fn reset(&mut self) {
+        self.law.reset()
+    }
+    fn internals(&self) -> controller::Internals {
+        self.law.internals()
+    }
 }
 
 /// One training session on the twin.
 pub struct Session {
     pub(super) scenario: Scenario,
-    pub(super) backend: TwinBackend,
+    pub(super) backend: FaultyDaq<TwinBackend>,
+    pub(super) ticker: Option<Ticker>,
     pub(super) law: Box<dyn Controller + Send>,
     pub(super) law_cfg: Option<ControllerConfig>,
     pub(super) law_name: String,
@@ -56,9 +59,7 @@ pub struct Session {
     pub(super) next_script: usize,
     pub(super) next_event: usize,
     pub(super) next_hint: usize,
-    pub(super) faults: Faults,
-    pub(super) rng: rand::rngs::StdRng,
-    pub(super) history: History,
+    pub(super) history: Trace,
     pub(super) log: VecDeque<String>,
     pub(super) recorder: Option<Recorder>,
     pub(super) reports: Vec<(f64, String, f64)>,
@@ -70,6 +71,7 @@ pub struct Session {
     pub(super) ticks_total: u64,
     pub(super) tick_s: f64,
     pub(super) true_f_hz: [f64; 2],
+    pub(super) amp_gain: f64,
     pub(super) dac_limit_v: f64,
     pub(super) segment_length_m: f64,
     /// Ticks that ran late (set by the paced runner).
@@ -94,7 +96,19 @@ impl Session {
     ) -> Result<Self, TwinError> {
         let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
         let excitation = Excitation::parse(&scenario.initial.excitation, &cfg.excitation)?;
-        let backend = TwinBackend::new(beam, excitation.clone())?;
+        let backend = FaultyDaq::new(
+            TwinBackend::new(beam, excitation.clone())?,
+            cfg.signal_chain.seed ^ 0x5eed,
+        );
+        // The D/A's range bounds every command (the law clamps to its own limit first).
+        let ticker = Ticker::new(
+            &backend,
+            SafetyLimits {
+                dac_limit_v: cfg.signal_chain.dac.range_v,
+                slew_v_per_s: f64::INFINITY,
+            },
+            false,
+        );
         let tick_s = cfg.twin.tick_s;
         let mut law_cfg = law_config(&scenario.initial.controller)?;
         if let Some(c) = law_cfg.as_mut() {
@@ -151,15 +165,14 @@ impl Session {
             ticks_total: (scenario.duration_s / tick_s).round() as u64,
             scenario,
             backend,
+            ticker: Some(ticker),
             law,
             law_cfg,
             script,
             next_script: 0,
             next_event: 0,
             next_hint: 0,
-            faults: Faults::default(),
-            rng: rand::rngs::StdRng::seed_from_u64(cfg.signal_chain.seed ^ 0x5eed),
-            history: History::default(),
+            history: Trace::default(),
             log: VecDeque::new(),
             recorder,
             reports: Vec::new(),
@@ -170,6 +183,7 @@ impl Session {
             ticks: 0,
             tick_s,
             true_f_hz: cfg.targets.frequencies_hz,
+            amp_gain: cfg.signal_chain.amplifier.gain,
             dac_limit_v: cfg.signal_chain.dac.range_v,
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
@@ -200,7 +214,7 @@ impl Session {
         (self.ticks_total - self.ticks.min(self.ticks_total)) as f64 * self.tick_s
     }
     /// The recorded history.
-    pub fn history(&self) -> &History {
+    pub fn history(&self) -> &Trace {
         &self.history
     }
     /// The event log, newest last.
@@ -247,7 +261,7 @@ impl Session {
     }
     /// The beam's segment poses (for the sketch).
     pub fn poses(&self) -> Vec<hw::log::Pose> {
-        self.backend.beam().segment_poses()
+        self.backend.inner().beam().segment_poses()
     }
     /// Length of one rigid segment.
     pub fn segment_length_m(&self) -> f64 {
@@ -255,7 +269,7 @@ impl Session {
     }
     /// The actuator voltage now.
     pub fn actuator_v(&self) -> f64 {
-        self.backend.drive().amp_v
+        self.backend.inner().drive().amp_v
     }
 
     fn note(&mut self, line: String) {
@@ -322,7 +336,7 @@ impl Session {
                 if !(*j > 0.0 && *j <= 0.1) {
                     return Err(bad("tap", "impulse must be in (0, 0.1] N·s"));
                 }
-                self.backend.tap(*j);
+                self.backend.inner_mut().tap(*j);
                 format!("tip tapped with {j} N·s")
             }
             Action::Arm => {
@@ -399,33 +413,33 @@ impl Session {
         }
         let detail = match e.kind {
             EventKind::Tap => {
-                self.backend.tap(e.value);
+                self.backend.inner_mut().tap(e.value);
                 format!("the tip is tapped ({} N·s)", e.value)
             }
             EventKind::AccelDropout => {
-                self.faults.accel_gain = Some((0.0, end));
+                self.backend.faults.accel_gain = Some((0.0, end));
                 "accelerometer signal lost (reads 0 V)".into()
             }
             EventKind::AccelGain => {
-                self.faults.accel_gain = Some((e.value, end));
+                self.backend.faults.accel_gain = Some((e.value, end));
                 format!("accelerometer gain now ×{}", e.value)
             }
             EventKind::AccelStuck => {
-                self.faults.accel_stuck = Some((e.value, end));
+                self.backend.faults.accel_stuck = Some((e.value, end));
                 format!("accelerometer channel stuck at {} V", e.value)
             }
             EventKind::NoiseBurst => {
-                self.faults.noise = Some((e.value, end));
+                self.backend.faults.noise = Some((e.value, end));
                 format!("noise burst, {} V RMS on the inputs", e.value)
             }
             EventKind::AmpLimit => {
-                self.faults.amp = Some((e.value, end));
-                self.backend.set_amplifier_limit(Some(e.value));
+                self.backend.faults.amp = Some((e.value, end));
+                self.backend.inner_mut().set_amplifier_limit(Some(e.value));
                 format!("amplifier saturates at ±{} V", e.value)
             }
             EventKind::AmpFailure => {
-                self.faults.amp = Some((0.0, end));
-                self.backend.set_amplifier_limit(Some(0.0));
+                self.backend.faults.amp = Some((0.0, end));
+                self.backend.inner_mut().set_amplifier_limit(Some(0.0));
                 "amplifier failed: no output".into()
             }
             EventKind::WrongDelay => {
@@ -446,7 +460,7 @@ impl Session {
 
     fn expire_faults(&mut self, t: f64) -> Result<(), TwinError> {
         let mut ended = Vec::new();
-        let f = &mut self.faults;
+        let f = &mut self.backend.faults;
         for (slot, name) in [
             (&mut f.accel_gain, "accelerometer gain"),
             (&mut f.accel_stuck, "accelerometer channel"),
@@ -459,7 +473,7 @@ impl Session {
         }
         if f.amp.is_some_and(|(_, end)| t >= end) {
             f.amp = None;
-            self.backend.set_amplifier_limit(None);
+            self.backend.inner_mut().set_amplifier_limit(None);
             ended.push("amplifier");
         }
         for n in ended {
@@ -496,56 +510,29 @@ impl Session {
         }
         self.expire_faults(t)?;
 
-        let mut s = self.backend.read_sample()?;
-        if let Some((g, _)) = self.faults.accel_gain {
-            s.accel_v *= g;
-        }
-        if let Some((v, _)) = self.faults.accel_stuck {
-            s.accel_v = v;
-        }
-        if let Some((rms, _)) = self.faults.noise {
-            if let Ok(n) = Normal::new(0.0, rms) {
-                s.accel_v += n.sample(&mut self.rng);
-                s.pzt_sensor_v += n.sample(&mut self.rng);
-            }
-        }
-        let c = if self.armed && !self.estopped {
-            let c = self.law.step(&s, self.tick_s);
-            Command {
-                dac_v: if c.dac_v.is_finite() {
-                    c.dac_v.clamp(-self.dac_limit_v, self.dac_limit_v)
-                } else {
-                    0.0
-                },
-            }
-        } else {
-            Command { dac_v: 0.0 }
+        let mut gate = Gate {
+            law: self.law.as_mut(),
+            on: self.armed && !self.estopped,
         };
-        self.backend.write_command(&c)?;
-        let drive = self.backend.drive();
-        let h = &mut self.history;
-        h.t_s.push(s.time_s);
-        h.accel_v.push(s.accel_v);
-        h.pzt_v.push(s.pzt_sensor_v);
-        h.amp_v.push(drive.amp_v);
-        h.dac_v.push(c.dac_v);
-        if let Some(r) = self.recorder.as_mut() {
-            let out = self.backend.beam().outputs();
-            r.sample(&DaqSample {
-                t_s: s.time_s,
-                accel_v: s.accel_v,
-                pzt_sensor_v: s.pzt_sensor_v,
-                tip_accel_mps2: Some(out.tip_accel_mps2),
-                tip_deflection_m: Some(out.tip_deflection_m),
-            })?;
-            r.command(&DaqCommand {
-                t_s: s.time_s,
-                dac_v: c.dac_v,
-                amp_v: Some(drive.amp_v),
-                generator_v: Some(self.backend.generator_v()),
-            })?;
+        let ticker = self.ticker.as_mut().ok_or_else(|| bad("session", "already finished"))?;
+        let (trace, recorder) = (&mut self.history, &mut self.recorder);
+        let shape_every = ((0.02 / self.tick_s).round() as u64).max(1);
+        let (k, amp_gain) = (self.ticks, self.amp_gain);
+        let mut log_error = None;
+        ticker.tick(&mut self.backend, &mut gate, |b, l, tick| {
+            let probes = b.probes();
+            trace.push(tick, &probes, amp_gain);
+            if let Some(r) = recorder.as_mut().filter(|_| log_error.is_none()) {
+                let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
+                let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
+                if let Err(e) = r.tick(&m) {
+                    log_error = Some(e);
+                }
+            }
+        })?;
+        if let Some(e) = log_error {
+            return Err(e.into());
         }
-        self.backend.tick()?;
         self.ticks += 1;
         // The running score, 10 times a second.
         if self.ticks % ((0.1 / self.tick_s).round().max(1.0) as u64) == 0 {
@@ -565,7 +552,9 @@ impl Session {
 
     /// End the session: actuator to 0 V, the log finalised, the score card.
     pub fn finish(mut self) -> Result<ScoreCard, TwinError> {
-        self.backend.write_command(&Command { dac_v: 0.0 })?;
+        if let Some(t) = self.ticker.take() {
+            t.finish(&mut self.backend)?;
+        }
         let card = self.judge();
         let detail = format!(
             "objective {}; score {:.0}",
