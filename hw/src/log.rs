@@ -517,7 +517,8 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// Create `path`, register the channels, write the metadata and the `/run/meta` message.
+    /// Create `path`, write the metadata and the `/run/meta` message; each channel is registered
+    /// with its first message.
     pub fn create(path: &Path, meta: &RunMeta) -> Result<Self, HwError> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| log_err(path, e))?;
@@ -530,16 +531,6 @@ impl Recorder {
             .library(format!("beamtwin {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|e| log_err(path, e))?;
-        let mut channels = BTreeMap::new();
-        for (topic, name, schema) in schemas() {
-            let sid = writer
-                .add_schema(name, "jsonschema", schema.as_bytes())
-                .map_err(|e| log_err(path, e))?;
-            let cid = writer
-                .add_channel(sid, topic, "json", &BTreeMap::new())
-                .map_err(|e| log_err(path, e))?;
-            channels.insert(topic, cid);
-        }
         let mut md = BTreeMap::new();
         let value = serde_json::to_value(meta).map_err(|e| log_err(path, e))?;
         if let serde_json::Value::Object(m) = value {
@@ -560,7 +551,7 @@ impl Recorder {
         let mut rec = Recorder {
             path: path.to_path_buf(),
             writer: Some(writer),
-            channels,
+            channels: BTreeMap::new(),
             sequence: 0,
         };
         rec.write(topic::META, 0.0, meta)?;
@@ -574,14 +565,29 @@ impl Recorder {
         msg: &T,
     ) -> Result<(), HwError> {
         let data = serde_json::to_vec(msg).map_err(|e| log_err(&self.path, e))?;
-        let channel_id = *self
-            .channels
-            .get(topic)
-            .ok_or_else(|| log_err(&self.path, format!("no channel {topic}")))?;
         let w = self
             .writer
             .as_mut()
             .ok_or_else(|| log_err(&self.path, "recorder already finished"))?;
+        // A channel is registered with its first message, so a log lists only the channels
+        // it has data on.
+        let channel_id = match self.channels.get(topic) {
+            Some(id) => *id,
+            None => {
+                let (_, name, schema) = schemas()
+                    .into_iter()
+                    .find(|(t, _, _)| *t == topic)
+                    .ok_or_else(|| log_err(&self.path, format!("no schema for {topic}")))?;
+                let sid = w
+                    .add_schema(name, "jsonschema", schema.as_bytes())
+                    .map_err(|e| log_err(&self.path, e))?;
+                let cid = w
+                    .add_channel(sid, topic, "json", &BTreeMap::new())
+                    .map_err(|e| log_err(&self.path, e))?;
+                self.channels.insert(topic, cid);
+                cid
+            }
+        };
         self.sequence = self.sequence.wrapping_add(1);
         let t = nanos(t_s);
         w.write_to_known_channel(

@@ -3,7 +3,9 @@ use) and check what a Foxglove user relies on: every channel has a jsonschema sc
 message is JSON that carries the schema's required fields, log times are the sample times,
 and the `beamtwin` metadata record holds the configs.
 
-usage: python3 check_mcap.py LOG.mcap EXPECTED_SAMPLES
+usage: python3 check_mcap.py LOG.mcap EXPECTED_SAMPLES [TOPIC ...]
+
+Every channel the log lists must carry messages; each TOPIC given must be among them.
 """
 
 import json
@@ -12,7 +14,7 @@ import sys
 from mcap.reader import make_reader
 
 
-def main(path: str, expected_samples: int) -> None:
+def main(path: str, expected_samples: int, topics: list[str]) -> None:
     counts: dict[str, int] = {}
     with open(path, "rb") as f:
         reader = make_reader(f)
@@ -35,9 +37,14 @@ def main(path: str, expected_samples: int) -> None:
     assert counts.get("/daq/sample") == expected_samples, counts
     assert counts.get("/daq/command") == expected_samples, counts
     assert counts.get("/run/meta") == 1, counts
+    listed = {ch.topic for ch in summary.channels.values()}
+    empty = sorted(listed - set(counts))
+    assert not empty, f"channels registered without messages: {empty}"
+    missing = [t for t in topics if t not in counts]
+    assert not missing, f"expected channels missing: {missing} (have {sorted(counts)})"
     assert "[signal_chain]" in meta["beamtwin"]["rig_toml"], "rig config in metadata"
     print(f"{path}: official mcap reader OK: {counts}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]))
+    main(sys.argv[1], int(sys.argv[2]), sys.argv[3:])

@@ -47,6 +47,36 @@ fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<(
     assert_eq!(back.actions.len(), 1);
     assert_eq!(back.actions[0].source, "script");
     assert!(back.events.iter().any(|e| e.kind == "end"));
+    // The session log is a twin run like any other: the law's state every tick and the beam's
+    // shape at 50 Hz, so `render` draws it.
+    assert_eq!(back.controller.len(), back.samples.len());
+    assert!(
+        back.controller.iter().all(|c| c.law == "apf"),
+        "{:?}",
+        back.controller.first()
+    );
+    let n_shapes = back.shapes.len();
+    assert!(
+        n_shapes * 10 >= back.samples.len(),
+        "{n_shapes} shapes for {} samples",
+        back.samples.len()
+    );
+    let png = d.join("frame.png");
+    let o = beamtwin(&[
+        "render",
+        log.to_str().unwrap(),
+        "--still",
+        "5.0",
+        "-o",
+        png.to_str().unwrap(),
+        "--quiet",
+    ])?;
+    assert!(
+        o.status.success(),
+        "render of a session log: {}",
+        stderr(&o)
+    );
+    assert!(std::fs::metadata(&png)?.len() > 1000);
 
     let o = beamtwin(&["train", "--list"])?;
     let text = String::from_utf8_lossy(&o.stdout);

@@ -4,9 +4,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::model::chain::Beam;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
+use crate::model::chain::Beam;
 
 /// One benchmark run.
 #[derive(Debug, Clone, Serialize)]

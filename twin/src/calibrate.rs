@@ -26,16 +26,16 @@ use serde::{Deserialize, Serialize};
 
 use hw::log::RunLog;
 
-use crate::model::params::JointParams;
 use crate::compare::{compare_logs, CompareOptions};
 use crate::config::BeamConfig;
-use crate::text::opt;
-use crate::error::TwinError;
-use crate::model::excitation::Excitation;
-use crate::ident::from_log::{combine, drive_frf, identify_log, Identification};
 use crate::config::ControllerSpec;
+use crate::error::TwinError;
+use crate::ident::from_log::{combine, drive_frf, identify_log, Identification};
+use crate::model::excitation::Excitation;
+use crate::model::params::JointParams;
 use crate::model::tuned_params;
 use crate::runs::simulate::{simulate, RunSpec};
+use crate::text::opt;
 
 fn fail(message: impl Into<String>) -> TwinError {
     TwinError::Numerical {

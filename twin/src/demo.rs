@@ -10,13 +10,13 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::resolve;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
-use crate::model::excitation::Excitation;
 use crate::ident::from_log::{combine, identify_log, Identification};
-use crate::runs::metrics::RunSummary;
-use crate::config::resolve;
+use crate::model::excitation::Excitation;
 use crate::model::tuned_params;
+use crate::runs::metrics::RunSummary;
 use crate::runs::{simulate, RunSpec};
 
 /// The control runs of the demo: (run name, preset controller or `None` for open loop).
@@ -195,4 +195,3 @@ pub fn run_demo(
         video_skipped: None,
     })
 }
-

@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 
 use twin::calibrate::{calibrate, calibrated_toml, CalibrationOptions};
 use twin::config::{BeamConfig, QIU2009_TOML};
-use twin::model::excitation::Excitation;
 use twin::import::{import_csv, ColumnMap, ImportSpec, Scale};
+use twin::model::excitation::Excitation;
 use twin::model::tuned_params;
 use twin::runs::simulate::{simulate, RunSpec};
 

@@ -1,8 +1,8 @@
 //! Every validation rule rejects bad input with an error that names the offending key.
 
 use twin::config::BeamConfig;
-use twin::error::TwinError;
 use twin::config::TuningParams;
+use twin::error::TwinError;
 
 fn key_of(err: TwinError) -> String {
     match err {

@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use twin::config::BeamConfig;
-use twin::model::excitation::Excitation;
 use twin::ident::from_log::{combine, identify_log};
+use twin::model::excitation::Excitation;
 use twin::model::tuned_params;
 use twin::runs::simulate::{simulate, RunSpec};
 

@@ -6,12 +6,12 @@
 
 use std::sync::OnceLock;
 
-use twin::model::JointParams;
 use twin::config::BeamConfig;
-use twin::model::excitation::Excitation;
-use twin::runs::metrics::RunSummary;
 use twin::config::ControllerSpec;
+use twin::model::excitation::Excitation;
 use twin::model::tuned_params;
+use twin::model::JointParams;
+use twin::runs::metrics::RunSummary;
 use twin::runs::simulate::{simulate, RunResult, RunSpec};
 
 fn rig() -> &'static (BeamConfig, JointParams) {
@@ -177,7 +177,8 @@ fn finding_4_linear_loop_apf_without_delay_is_unstable_at_every_gain_and_with_it
     use twin::analysis::loop_model::{closed_loop, plant_model, Channel};
     let (cfg, params) = rig();
     let dt = cfg.twin.tick_s;
-    let mut beam = twin::model::chain::Beam::with_params(cfg, cfg.twin.segments, params.clone()).unwrap();
+    let mut beam =
+        twin::model::chain::Beam::with_params(cfg, cfg.twin.segments, params.clone()).unwrap();
     let plant = plant_model(&mut beam, Channel::Accelerometer).unwrap();
     let open = closed_loop(&plant, &controller::OpenLoop, dt).unwrap();
     let z_open = [
@@ -241,7 +242,8 @@ fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
     cfg.signal_chain.pzt_sensor.noise_rms_v = 0.0;
     let spec = ControllerSpec::from_toml(twin::config::preset("apf").unwrap()).unwrap();
     let dt = cfg.twin.tick_s;
-    let mut beam = twin::model::chain::Beam::with_params(&cfg, cfg.twin.segments, params.clone()).unwrap();
+    let mut beam =
+        twin::model::chain::Beam::with_params(&cfg, cfg.twin.segments, params.clone()).unwrap();
     let plant = plant_model(&mut beam, Channel::Accelerometer).unwrap();
     let law = spec.config.build(dt).unwrap();
     let predicted = closed_loop(&plant, law.as_ref(), dt)
@@ -264,8 +266,9 @@ fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
     .unwrap();
     let d = &r.trace.tip_deflection_m;
     let skip = (2.0 / dt) as usize;
-    let id = twin::ident::fit::matrix_pencil(&twin::ident::fit::decimate(&d[skip..], 5), 5.0 * dt, 4)
-        .unwrap();
+    let id =
+        twin::ident::fit::matrix_pencil(&twin::ident::fit::decimate(&d[skip..], 5), 5.0 * dt, 4)
+            .unwrap();
     let m1 = id
         .iter()
         .min_by(|a, b| {

@@ -1,9 +1,9 @@
 //! The analytic and FE references against the paper's printed numbers and each other.
 
-use twin::reference::analytic::Cantilever;
-use twin::config::BeamConfig;
-use twin::reference::fe::{FeBeam, FeOptions};
 use twin::analysis::modes::paper;
+use twin::config::BeamConfig;
+use twin::reference::analytic::Cantilever;
+use twin::reference::fe::{FeBeam, FeOptions};
 
 /// Half a unit in the last printed digit, plus 1e-6 because the paper's inputs are themselves
 /// rounded (β1 with tip mass computes to 1.663500, exactly on the rounding boundary).

@@ -4,8 +4,8 @@
 
 use controller::{Command, Controller};
 use hw::Backend;
-use twin::model::chain::BeamOutputs;
 use twin::config::BeamConfig;
+use twin::model::chain::BeamOutputs;
 use twin::model::excitation::Excitation;
 use twin::model::signal_chain::SignalChain;
 
@@ -141,8 +141,8 @@ fn a_tap_delivers_its_impulse_as_tip_momentum() {
     let cfg = quiet();
     let params = twin::model::tuned_params(&cfg).unwrap();
     let beam = twin::model::chain::Beam::with_params(&cfg, cfg.twin.segments, params).unwrap();
-    let mut b =
-        twin::model::backend::TwinBackend::new(beam, Excitation::Tap { impulse_n_s: 0.01 }).unwrap();
+    let mut b = twin::model::backend::TwinBackend::new(beam, Excitation::Tap { impulse_n_s: 0.01 })
+        .unwrap();
     let mut law = controller::OpenLoop;
     let s = b.read_sample().unwrap();
     b.write_command(&law.step(&s, 0.002)).unwrap();

@@ -1,12 +1,12 @@
 //! The rapier twin against the references, its tuning, actuation, and determinism.
 
-use twin::reference::analytic::{static_moment_deflection, Cantilever};
-use twin::model::{Beam, ChainLayout, JointParams};
 use twin::config::BeamConfig;
 use twin::ident::experiment::{identify_free_decay, tap_free_decay};
-use twin::reference::fe::{FeBeam, FeOptions};
 use twin::model::modal::twin_modes;
 use twin::model::tuning;
+use twin::model::{Beam, ChainLayout, JointParams};
+use twin::reference::analytic::{static_moment_deflection, Cantilever};
+use twin::reference::fe::{FeBeam, FeOptions};
 
 fn rel(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()

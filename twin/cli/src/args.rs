@@ -84,7 +84,11 @@ pub fn positive_or_infinite(s: &str) -> std::result::Result<f64, String> {
 }
 
 /// Print `value` as pretty JSON, or else the text `text()` makes.
-pub fn print_json_or<T: Serialize>(json: bool, value: &T, text: impl FnOnce() -> String) -> Result<()> {
+pub fn print_json_or<T: Serialize>(
+    json: bool,
+    value: &T,
+    text: impl FnOnce() -> String,
+) -> Result<()> {
     if json {
         println!("{}", serde_json::to_string_pretty(value)?);
     } else {

@@ -417,12 +417,7 @@ pub struct RenderBench {
 }
 
 /// Time `frames` frames of a tapped-beam run with the inset at `width` × `height`.
-pub fn bench_render(
-    cfg: &BeamConfig,
-    width: u32,
-    height: u32,
-    frames: u64,
-) -> Result<RenderBench> {
+pub fn bench_render(cfg: &BeamConfig, width: u32, height: u32, frames: u64) -> Result<RenderBench> {
     let params = twin::model::tuned_params(cfg)?;
     let dir = std::env::temp_dir().join(format!("beamtwin-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;

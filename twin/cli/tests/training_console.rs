@@ -2,13 +2,13 @@
 //! labels, the scenario, the live values, and the effect of keys.
 #![allow(clippy::unwrap_used)]
 
+use beamtwin::console::{draw, handle_key, Ui};
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::Terminal;
 use twin::config::BeamConfig;
 use twin::model::tuned_params;
 use twin::train::{Scenario, Script, Session};
-use beamtwin::console::{draw, handle_key, Ui};
 
 fn screen(t: &Terminal<TestBackend>) -> String {
     let b = t.backend().buffer();

@@ -7,12 +7,12 @@ use serde::{Deserialize, Serialize};
 use controller::analysis::{apf_single_mode_polynomial, hurwitz_stable, polynomial_roots};
 use controller::{Apf, ControllerConfig, Law, SensingPath};
 
-use crate::reference::analytic::Cantilever;
-use crate::model::chain::Beam;
+use crate::analysis::loop_model::{closed_loop, plant_model, Channel};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
-use crate::analysis::loop_model::{closed_loop, plant_model, Channel};
+use crate::model::chain::Beam;
 use crate::model::tuned_params;
+use crate::reference::analytic::Cantilever;
 
 /// One beam mode, open and closed loop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

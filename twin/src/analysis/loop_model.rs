@@ -14,8 +14,8 @@ use controller::analysis::{
 use controller::{Controller, DelayLine, HighPass1};
 use nalgebra::{DMatrix, DVector, RowDVector};
 
-use crate::model::chain::{Beam, ChainState};
 use crate::error::TwinError;
+use crate::model::chain::{Beam, ChainState};
 
 /// Which sensor channel the plant model outputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -2,13 +2,13 @@
 
 use serde::Serialize;
 
-use crate::reference::analytic::Cantilever;
-use crate::model::chain::Beam;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
-use crate::reference::fe::{FeBeam, FeOptions};
+use crate::model::chain::Beam;
 use crate::model::modal::twin_modes;
 use crate::model::tuning;
+use crate::reference::analytic::Cantilever;
+use crate::reference::fe::{FeBeam, FeOptions};
 
 /// Values printed in Qiu et al. 2009 §2.2 and §4.2 (for the report's "paper" column).
 pub mod paper {

@@ -4,14 +4,13 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-
 use hw::log::RunLog;
 
+use super::*;
 use crate::error::TwinError;
 use crate::ident::from_log::{combine, drive_v, identify_log};
-use crate::runs::metrics::{summarise, SummaryInputs};
 use crate::ident::sysid::estimate_delay;
-use super::*;
+use crate::runs::metrics::{summarise, SummaryInputs};
 
 /// Read two logs at once, each on its own thread (the JSON decoding dominates on long logs).
 pub fn read_pair(a: &Path, b: &Path) -> Result<(RunLog, RunLog), TwinError> {
@@ -129,7 +128,13 @@ pub(super) fn channel_metrics(name: &str, a: &[f64], b: &[f64]) -> ChannelMetric
     }
 }
 
-pub(super) fn summary(log: &RunLog, path: &str, split_hz: f64, t: &[f64], ch: &[Vec<f64>; 3]) -> LogSummary {
+pub(super) fn summary(
+    log: &RunLog,
+    path: &str,
+    split_hz: f64,
+    t: &[f64],
+    ch: &[Vec<f64>; 3],
+) -> LogSummary {
     let meta = log.meta.clone().unwrap_or_else(|| hw::log::RunMeta {
         beamtwin_version: String::new(),
         backend: "unknown".into(),

@@ -17,14 +17,13 @@
 //! over time, H1 when both logs have a drive) and writes one self-contained HTML report (PNGs
 //! inlined) and a Markdown summary beside them.
 
-
 mod align;
 mod options;
 mod pictures;
 mod result;
-mod text;
 #[cfg(test)]
 mod tests;
+mod text;
 
 pub use align::*;
 pub use options::*;

@@ -1,9 +1,7 @@
 //! What `compare` is asked: the alignment method, the thresholds (`METRIC=VALUE`) and the
 //! options.
 
-
 use serde::{Deserialize, Serialize};
-
 
 use crate::error::TwinError;
 

@@ -7,11 +7,11 @@ use plotters::style::RGBColor;
 
 use hw::log::RunLog;
 
+use super::*;
 use crate::error::TwinError;
 use crate::ident::from_log::drive_frf;
-use crate::plots::{panels, Line, Panel};
 use crate::ident::sysid::welch;
-use super::*;
+use crate::plots::{panels, Line, Panel};
 
 /// Files written by [`write_report`].
 #[derive(Debug, Clone, PartialEq)]
@@ -165,7 +165,9 @@ pub fn write_report(
 
     if let (Some(fa), Some(fb)) = (drive_frf(a), drive_frf(b)) {
         let p = dir.join("frf.png");
-        let cut = |f: &crate::ident::sysid::Frf| f.frequency_hz.iter().take_while(|x| **x <= 50.0).count();
+        let cut = |f: &crate::ident::sysid::Frf| {
+            f.frequency_hz.iter().take_while(|x| **x <= 50.0).count()
+        };
         let (ka, kb) = (cut(&fa), cut(&fb));
         let mag = |f: &crate::ident::sysid::Frf, k: usize| -> Vec<f64> {
             f.h[..k].iter().map(|h| h.norm()).collect()

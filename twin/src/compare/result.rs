@@ -4,7 +4,6 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-
 use crate::ident::from_log::ModeIdentification;
 
 /// One log's own numbers.

@@ -1,13 +1,11 @@
 //! The comparison as text: one set of header lines and tables, rendered as plain text, Markdown
 //! and HTML.
 
-
 use base64::Engine as _;
 
-
-use crate::text::opt;
-use crate::ident::from_log::ModeIdentification;
 use super::*;
+use crate::ident::from_log::ModeIdentification;
+use crate::text::opt;
 
 impl Comparison {
     /// The per-log identification and summary rows: (label, A, B, B − A).

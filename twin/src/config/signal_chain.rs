@@ -189,4 +189,3 @@ impl SignalChainConfig {
         Ok(())
     }
 }
-

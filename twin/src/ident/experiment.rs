@@ -1,8 +1,8 @@
 //! Open-loop experiments on the twin: a tip tap and its free decay, identified.
 
-use crate::model::chain::{Beam, BeamOutputs};
 use crate::error::TwinError;
 use crate::ident::fit::{decimate, matrix_pencil, spectral_peak, IdentifiedMode};
+use crate::model::chain::{Beam, BeamOutputs};
 
 /// Tap the tip with an impulse `impulse_ns` (a force held for one tick) and record
 /// `duration_s` of free decay, one sample per tick.

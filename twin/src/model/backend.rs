@@ -5,8 +5,8 @@ use controller::{Command, Sample};
 use hw::log::Shape;
 use hw::{Backend, HwError, Probes};
 
-use crate::model::chain::Beam;
 use crate::error::TwinError;
+use crate::model::chain::Beam;
 use crate::model::excitation::{Excitation, ExcitationSource};
 use crate::model::signal_chain::{Drive, Sensed, SignalChain};
 

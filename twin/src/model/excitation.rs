@@ -9,9 +9,9 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
-use crate::model::chain::{Beam, ChainState};
 use crate::config::ExcitationDefaults;
 use crate::error::TwinError;
+use crate::model::chain::{Beam, ChainState};
 
 /// One excitation.
 #[derive(Debug, Clone, PartialEq)]

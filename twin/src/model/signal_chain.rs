@@ -24,9 +24,9 @@ use rand_distr::{Distribution, Normal};
 
 use controller::{DelayLine, HighPass1};
 
-use crate::model::chain::BeamOutputs;
 use crate::config::SignalChainConfig;
 use crate::error::TwinError;
+use crate::model::chain::BeamOutputs;
 
 /// What the A/D delivers this sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -132,7 +132,6 @@ impl SignalChain {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use crate::config::{Amplifier, Converter};
 
     fn converter(bits: u32, range_v: f64) -> Converter {

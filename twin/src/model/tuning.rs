@@ -1,6 +1,5 @@
 //! Tuning the joint springs and damping so the twin's modes 1–2 hit the measured targets.
 
-
 use crate::config::{BeamConfig, TuningParams};
 use crate::error::TwinError;
 use crate::model::chain::Beam;

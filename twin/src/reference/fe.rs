@@ -153,7 +153,6 @@ impl FeBeam {
     }
 }
 
-
 fn element_stiffness(ei: f64, l: f64) -> [[f64; 4]; 4] {
     let c = ei / l.powi(3);
     let l2 = l * l;

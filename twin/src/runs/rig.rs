@@ -16,15 +16,15 @@ use hw::udp::{LinkStats, UdpDaq, UdpOptions};
 use hw::{Backend, LoopOptions};
 use serde::Serialize;
 
+use crate::config::BeamConfig;
+use crate::config::ControllerSpec;
+use crate::error::TwinError;
 use crate::model::backend::TwinBackend;
 use crate::model::chain::Beam;
-use crate::model::params::JointParams;
-use crate::config::BeamConfig;
-use crate::error::TwinError;
 use crate::model::excitation::Excitation;
-use crate::runs::metrics::{summarise, RunSummary, SummaryInputs};
-use crate::config::ControllerSpec;
-use crate::runs::simulate::loop_safety;
+use crate::model::params::JointParams;
+use crate::runs::metrics::RunSummary;
+use crate::runs::simulate::{loop_safety, summarise_trace};
 
 /// Which backend.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -243,20 +243,7 @@ fn drive<B: Backend>(
     });
     let report = result?;
     finish?;
-    let summary = summarise(
-        law.name(),
-        &spec.excitation.label(),
-        &SummaryInputs {
-            t_s: &trace.t_s,
-            accel_v: &trace.accel_v,
-            dac_v: &trace.dac_v,
-            amp_v: Some(&trace.amp_v),
-            tip_accel_mps2: (!trace.tip_accel_mps2.is_empty()).then_some(&trace.tip_accel_mps2[..]),
-            window_s: 1.0 / cfg.targets.frequencies_hz[0],
-            dac_full_scale_v: cfg.signal_chain.dac.range_v,
-            adc_full_scale_v: cfg.signal_chain.adc.range_v,
-        },
-    );
+    let summary = summarise_trace(cfg, law.name(), &spec.excitation, &trace);
     Ok(RigRunReport {
         summary,
         ticks: report.ticks,

@@ -14,11 +14,11 @@ use hw::Backend;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use crate::model::backend::TwinBackend;
-use crate::model::{Beam, JointParams};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
+use crate::model::backend::TwinBackend;
 use crate::model::excitation::Excitation;
+use crate::model::{Beam, JointParams};
 
 /// Faults injected into the sample stream (probabilities per sample).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

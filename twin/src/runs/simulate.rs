@@ -1,5 +1,5 @@
 //! One closed-loop run on the twin: build the backend, run the shared loop
-//! ([`hw::run_ticks`]), record the MCAP log, summarise.
+//! ([`hw::run_loop`]), record the MCAP log, summarise.
 
 use std::path::PathBuf;
 
@@ -8,13 +8,13 @@ use hw::log::{Recorder, RunMeta, TickMessages, Trace};
 use hw::safety::SafetyLimits;
 use hw::{Backend, LoopOptions};
 
+use crate::config::BeamConfig;
 use crate::config::ControllerSpec;
+use crate::error::TwinError;
 use crate::model::backend::TwinBackend;
 use crate::model::chain::Beam;
-use crate::model::params::JointParams;
-use crate::config::BeamConfig;
-use crate::error::TwinError;
 use crate::model::excitation::Excitation;
+use crate::model::params::JointParams;
 use crate::runs::metrics::{summarise, RunSummary, SummaryInputs};
 
 /// What to run.
@@ -109,20 +109,7 @@ pub fn simulate(
         return Err(e.into());
     }
     finish?;
-    let summary = summarise(
-        law.name(),
-        &spec.excitation.label(),
-        &SummaryInputs {
-            t_s: &trace.t_s,
-            accel_v: &trace.accel_v,
-            dac_v: &trace.dac_v,
-            amp_v: Some(&trace.amp_v),
-            tip_accel_mps2: Some(&trace.tip_accel_mps2),
-            window_s: 1.0 / cfg.targets.frequencies_hz[0],
-            dac_full_scale_v: cfg.signal_chain.dac.range_v,
-            adc_full_scale_v: cfg.signal_chain.adc.range_v,
-        },
-    );
+    let summary = summarise_trace(cfg, law.name(), &spec.excitation, &trace);
     Ok(RunResult {
         summary,
         trace,
@@ -164,4 +151,28 @@ pub fn loop_safety(
         dac_limit_v: controller.map_or(range, |c| c.config.dac_limit_v.min(range)),
         slew_v_per_s,
     }
+}
+
+/// A run's summary from its trace: the one place that sets the metrics' windows and full scales
+/// from the rig (simulated and real runs alike).
+pub fn summarise_trace(
+    cfg: &BeamConfig,
+    law: &str,
+    excitation: &Excitation,
+    trace: &Trace,
+) -> RunSummary {
+    summarise(
+        law,
+        &excitation.label(),
+        &SummaryInputs {
+            t_s: &trace.t_s,
+            accel_v: &trace.accel_v,
+            dac_v: &trace.dac_v,
+            amp_v: Some(&trace.amp_v),
+            tip_accel_mps2: (!trace.tip_accel_mps2.is_empty()).then_some(&trace.tip_accel_mps2[..]),
+            window_s: 1.0 / cfg.targets.frequencies_hz[0],
+            dac_full_scale_v: cfg.signal_chain.dac.range_v,
+            adc_full_scale_v: cfg.signal_chain.adc.range_v,
+        },
+    )
 }

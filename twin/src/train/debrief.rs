@@ -1,13 +1,11 @@
 //! The debrief: the reference solution replayed headless on the same twin, side by side.
 
-
 use serde::{Deserialize, Serialize};
 
-
-use crate::model::JointParams;
+use super::*;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
-use super::*;
+use crate::model::JointParams;
 
 /// The session set against the scenario's reference solution.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

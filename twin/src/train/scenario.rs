@@ -1,14 +1,12 @@
 //! The scenario file: initial law and excitation, timed disturbances and faults, the objective
 //! with its scoring rules, hints and the reference solution; the five shipped scenarios.
 
-
 use serde::{Deserialize, Serialize};
 
-
+use super::*;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::excitation::Excitation;
-use super::*;
 
 /// The shipped scenarios, in the paper's order.
 pub const SCENARIOS: [(&str, &str); 5] = [

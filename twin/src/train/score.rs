@@ -1,12 +1,10 @@
 //! Judging a session: the objective's conditions, the score and the score card.
 
-
 use serde::{Deserialize, Serialize};
 
-
+use super::*;
 use crate::ident::fit::spectral_peak;
 use crate::runs::metrics::chattering_index;
-use super::*;
 
 /// The score card at the end of a session.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

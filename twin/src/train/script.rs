@@ -2,10 +2,8 @@
 
 use std::path::Path;
 
-
-
-use crate::error::TwinError;
 use super::*;
+use crate::error::TwinError;
 
 /// An operator action.
 #[derive(Debug, Clone, PartialEq)]

@@ -4,21 +4,18 @@
 use std::collections::VecDeque;
 use std::path::Path;
 
-
 use controller::{Command, Controller, ControllerConfig, OpenLoop};
-use hw::log::{
-    OperatorAction, Recorder, RunMeta, ScenarioEvent, ScoreState,
-};
+use hw::log::{OperatorAction, Recorder, RunMeta, ScenarioEvent, ScoreState};
 use hw::log::{TickMessages, Trace};
 use hw::safety::SafetyLimits;
 use hw::{Backend, Ticker};
 
-use crate::model::backend::TwinBackend;
-use crate::model::{Beam, JointParams};
+use super::*;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
+use crate::model::backend::TwinBackend;
 use crate::model::excitation::Excitation;
-use super::*;
+use crate::model::{Beam, JointParams};
 
 /// The law, or 0 V when the session has it off (disarmed or e-stopped): what the loop steps.
 struct Gate<'a> {
@@ -514,7 +511,10 @@ impl Session {
             law: self.law.as_mut(),
             on: self.armed && !self.estopped,
         };
-        let ticker = self.ticker.as_mut().ok_or_else(|| bad("session", "already finished"))?;
+        let ticker = self
+            .ticker
+            .as_mut()
+            .ok_or_else(|| bad("session", "already finished"))?;
         let (trace, recorder) = (&mut self.history, &mut self.recorder);
         let shape_every = ((0.02 / self.tick_s).round() as u64).max(1);
         let (k, amp_gain) = (self.ticks, self.amp_gain);
@@ -537,15 +537,7 @@ impl Session {
         // The running score, 10 times a second.
         if self.ticks % ((0.1 / self.tick_s).round().max(1.0) as u64) == 0 {
             let card = self.judge();
-            let now = self.time_s();
-            if let Some(r) = self.recorder.as_mut() {
-                r.score(&ScoreState {
-                    t_s: now,
-                    score: card.score,
-                    objective_met: card.objective_met,
-                    detail: card.findings.join("; "),
-                })?;
-            }
+            self.log_score(&card)?;
         }
         Ok(())
     }
@@ -562,17 +554,25 @@ impl Session {
             card.score
         );
         self.event("end", &detail)?;
-        let now = self.time_s();
-        if let Some(mut r) = self.recorder.take() {
+        self.log_score(&card)?;
+        if let Some(r) = self.recorder.take() {
+            r.finish()?;
+        }
+        Ok(card)
+    }
+
+    /// The score as it stands, on `/score`.
+    fn log_score(&mut self, card: &ScoreCard) -> Result<(), TwinError> {
+        let t_s = self.time_s();
+        if let Some(r) = self.recorder.as_mut() {
             r.score(&ScoreState {
-                t_s: now,
+                t_s,
                 score: card.score,
                 objective_met: card.objective_met,
                 detail: card.findings.join("; "),
             })?;
-            r.finish()?;
         }
-        Ok(card)
+        Ok(())
     }
 }
 

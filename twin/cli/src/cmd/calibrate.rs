@@ -35,7 +35,9 @@ pub struct Args {
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
     let base_text = match &a.beam {
-        Some(p) => std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        Some(p) => {
+            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?
+        }
         None => twin::config::QIU2009_TOML.to_string(),
     };
     let base = BeamConfig::from_toml_str(&base_text).with_context(|| {

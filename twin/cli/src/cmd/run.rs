@@ -65,7 +65,11 @@ pub fn run(a: Args) -> Result<()> {
     let rt = hw::realtime::try_realtime(80);
     eprintln!("run: {}", rt.note());
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt).with_context(|| {
-        format!("run on {} (log {} finalised)", a.backend, a.output.display())
+        format!(
+            "run on {} (log {} finalised)",
+            a.backend,
+            a.output.display()
+        )
     })?;
     print_json_or(a.json, &r, || {
         let mut s = twin::text::table(std::slice::from_ref(&r.summary));

@@ -61,7 +61,8 @@ pub fn run(a: Args) -> Result<()> {
         }
         return Ok(());
     }
-    let sc = Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario))?;
+    let sc =
+        Scenario::load(&a.scenario).with_context(|| format!("loading scenario {}", a.scenario))?;
     let script = match &a.script {
         Some(p) => {
             Script::from_file(p).with_context(|| format!("loading script {}", p.display()))?
@@ -75,7 +76,9 @@ pub fn run(a: Args) -> Result<()> {
         run_headless(&cfg, &params, &sc, script, Some(&a.output))?
     } else {
         if !std::io::stdout().is_terminal() {
-            anyhow::bail!("the console needs a terminal: run with --headless (and --script) instead");
+            anyhow::bail!(
+                "the console needs a terminal: run with --headless (and --script) instead"
+            );
         }
         let session = Session::new(&cfg, &params, sc.clone(), script, Some(&a.output))?;
         // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
