@@ -6,7 +6,8 @@ use std::path::Path;
 
 use hw::log::RunLog;
 
-use super::*;
+use super::options::{Align, CompareOptions};
+use super::result::{Aligned, Alignment, ChannelMetrics, Comparison, LogSummary, ThresholdResult};
 use crate::error::TwinError;
 use crate::ident::from_log::{combine, drive_v, identify_log};
 use crate::ident::sysid::estimate_delay;

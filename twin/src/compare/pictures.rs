@@ -7,7 +7,7 @@ use plotters::style::RGBColor;
 
 use hw::log::RunLog;
 
-use super::*;
+use super::result::{Aligned, Comparison};
 use crate::error::TwinError;
 use crate::ident::from_log::drive_frf;
 use crate::ident::sysid::welch;

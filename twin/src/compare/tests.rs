@@ -2,7 +2,8 @@
 
 use hw::log::RunLog;
 
-use super::*;
+use super::align::compare_logs;
+use super::options::{Align, CompareOptions, Threshold};
 use hw::log::{DaqCommand, DaqSample, RunMeta};
 
 fn log(dt: f64, n: usize, delay_s: f64, f1: f64) -> RunLog {

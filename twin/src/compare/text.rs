@@ -3,7 +3,7 @@
 
 use base64::Engine as _;
 
-use super::*;
+use super::result::{Comparison, LogSummary};
 use crate::ident::from_log::ModeIdentification;
 use crate::text::opt;
 

@@ -2,7 +2,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::*;
+use super::scenario::Scenario;
+use super::score::ScoreCard;
+use super::script::{Action, Script};
+use super::session::run_headless;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::JointParams;

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::*;
+use super::script::{bad, Script};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::excitation::Excitation;
@@ -35,13 +35,6 @@ pub const SCENARIOS: [(&str, &str); 5] = [
 /// A shipped scenario's TOML by name.
 pub fn preset_scenario(name: &str) -> Option<&'static str> {
     SCENARIOS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
-}
-
-pub(super) fn bad(key: &str, message: impl Into<String>) -> TwinError {
-    TwinError::Config {
-        key: key.into(),
-        message: message.into(),
-    }
 }
 
 /// How the session starts.

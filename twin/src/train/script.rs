@@ -2,8 +2,15 @@
 
 use std::path::Path;
 
-use super::*;
 use crate::error::TwinError;
+
+/// A training file or action error naming its key.
+pub(super) fn bad(key: &str, message: impl Into<String>) -> TwinError {
+    TwinError::Config {
+        key: key.into(),
+        message: message.into(),
+    }
+}
 
 /// An operator action.
 #[derive(Debug, Clone, PartialEq)]
