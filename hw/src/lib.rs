@@ -250,11 +250,6 @@ impl Ticker {
         Ok(())
     }
 
-    /// Ticks completed so far.
-    pub fn ticks(&self) -> u64 {
-        self.report.ticks
-    }
-
     /// End the loop: 0 V to the actuator, the backend shut down, the report.
     pub fn finish<B: Backend + ?Sized>(mut self, backend: &mut B) -> Result<LoopReport, HwError> {
         self.report.safety = self.guard.counts();

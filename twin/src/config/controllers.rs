@@ -55,12 +55,6 @@ impl ControllerSpec {
             toml: text.to_string(),
         })
     }
-
-    /// Parameters edited in memory (the text is regenerated from them).
-    pub fn from_config(config: ControllerConfig) -> Self {
-        let toml = toml::to_string(&config).unwrap_or_default();
-        ControllerSpec { config, toml }
-    }
 }
 
 /// The one controller resolver: `none` (open loop: `None`), a controller file, or a shipped
