@@ -977,16 +977,19 @@ pub struct DecodeFailure {
 
 /// Decode MCAP bytes (I/O-free). A file without a footer or with a damaged record gives a
 /// [`DecodeFailure`] holding everything readable before the damage.
+///
+/// The sans-I/O reader walks the file's top-level records; chunks are unpacked here, with their
+/// claimed uncompressed size checked against [`record_length_limit`] and their CRC checked, so
+/// that no damaged length field can make the decoder allocate or spin without bound (mcap
+/// 0.24's own chunk decompression loops forever on a chunk that claims more than it holds).
 pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
-    use mcap::read::parse_record;
     use mcap::records::Record;
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-    let mut log = RunLog::default();
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
-    let fail = |log: &RunLog, message: String| {
+    let mut log = Decoded::default();
+    let fail = |log: &Decoded, message: String| {
         Box::new(DecodeFailure {
             message,
-            prefix: log.clone(),
+            prefix: log.log.clone(),
         })
     };
     if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
@@ -995,12 +998,12 @@ pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
             "not an MCAP file: no MCAP magic at the start".into(),
         ));
     }
-    // The sans-I/O reader decompresses each chunk once and hands out records borrowed from its
-    // buffer: no allocation per message (the iterator API copies every message).
+    let limit = record_length_limit(bytes.len());
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_end_magic(true)
-            .with_emit_chunks(false),
+            .with_emit_chunks(true)
+            .with_record_length_limit(limit),
     );
     let mut rest = bytes;
     let mut saw_footer = false;
@@ -1009,30 +1012,32 @@ pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
         let need = match event {
             LinearReadEvent::ReadRequest(need) => need,
             LinearReadEvent::Record { data, opcode } => {
-                let rec = parse_record(opcode, data)
+                let rec = mcap::read::parse_record(opcode, data)
                     .map_err(|e| fail(&log, format!("damaged record: {e}")))?;
                 match rec {
-                    Record::Channel(c) => {
-                        topics.insert(c.id, c.topic.clone());
-                    }
-                    Record::Message { header, data } => {
-                        let t = topics.get(&header.channel_id).ok_or_else(|| {
-                            fail(
-                                &log,
-                                format!("message on unknown channel {}", header.channel_id),
-                            )
-                        })?;
-                        log.push(t, &data).map_err(|m| fail(&log, m))?;
-                    }
-                    Record::Metadata(m) => {
-                        log.metadata.insert(m.name.clone(), m.metadata.clone());
+                    Record::Chunk { header, data } => {
+                        let inner = unpack_chunk(&header, &data, limit)
+                            .map_err(|m| fail(&log, format!("damaged chunk: {m}")))?;
+                        let mut at = 0;
+                        while at < inner.len() {
+                            let (opcode, body) = split_record(&inner[at..]).ok_or_else(|| {
+                                fail(&log, "damaged chunk: a record runs past its end".into())
+                            })?;
+                            at += 9 + body.len();
+                            let rec = mcap::read::parse_record(opcode, body)
+                                .map_err(|e| fail(&log, format!("damaged record: {e}")))?;
+                            log.take(rec).map_err(|m| fail(&log, m))?;
+                        }
                     }
                     Record::Footer(_) => saw_footer = true,
-                    _ => {}
+                    rec => log.take(rec).map_err(|m| fail(&log, m))?,
                 }
                 continue;
             }
         };
+        if rest.is_empty() {
+            break;
+        }
         let len = need.min(rest.len());
         reader.insert(len).copy_from_slice(&rest[..len]);
         reader.notify_read(len);
@@ -1044,7 +1049,93 @@ pub fn decode_log(bytes: &[u8]) -> Result<RunLog, Box<DecodeFailure>> {
             "truncated: the file ends before its footer".into(),
         ));
     }
-    Ok(log)
+    Ok(log.log)
+}
+
+/// A log being decoded: what has been read and the channel ids seen so far.
+#[derive(Default)]
+struct Decoded {
+    log: RunLog,
+    topics: BTreeMap<u16, String>,
+}
+
+impl Decoded {
+    /// Take one record that is not a chunk or the footer.
+    fn take(&mut self, rec: mcap::records::Record<'_>) -> Result<(), String> {
+        use mcap::records::Record;
+        match rec {
+            Record::Channel(c) => {
+                self.topics.insert(c.id, c.topic.clone());
+            }
+            Record::Message { header, data } => {
+                let t = self
+                    .topics
+                    .get(&header.channel_id)
+                    .ok_or_else(|| format!("message on unknown channel {}", header.channel_id))?;
+                self.log.push(t, &data)?;
+            }
+            Record::Metadata(m) => {
+                self.log.metadata.insert(m.name.clone(), m.metadata.clone());
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// One record at the start of `bytes`: its opcode and body, or `None` if it runs past the end.
+fn split_record(bytes: &[u8]) -> Option<(u8, &[u8])> {
+    let len = u64::from_le_bytes(bytes.get(1..9)?.try_into().ok()?);
+    let end = usize::try_from(len).ok()?.checked_add(9)?;
+    Some((bytes[0], bytes.get(9..end)?))
+}
+
+/// A chunk's records, decompressed, after checking the claimed size and the CRC.
+fn unpack_chunk(
+    header: &mcap::records::ChunkHeader,
+    data: &[u8],
+    limit: usize,
+) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let size = usize::try_from(header.uncompressed_size)
+        .ok()
+        .filter(|&n| n <= limit)
+        .ok_or_else(|| {
+            format!(
+                "it claims {} bytes uncompressed, more than the {limit} bytes a log this size can hold",
+                header.uncompressed_size
+            )
+        })?;
+    let out = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, size).map_err(|e| format!("zstd: {e}"))?,
+        "lz4" => {
+            let mut out = Vec::with_capacity(size);
+            lz4::Decoder::new(data)
+                .and_then(|d| d.take(size as u64 + 1).read_to_end(&mut out))
+                .map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => return Err(format!("unknown compression `{other}`")),
+    };
+    if out.len() != size {
+        return Err(format!(
+            "it holds {} bytes uncompressed, not the {size} its header claims",
+            out.len()
+        ));
+    }
+    if header.uncompressed_crc != 0 && crc32fast::hash(&out) != header.uncompressed_crc {
+        return Err("its CRC does not match its contents".into());
+    }
+    Ok(out)
+}
+
+/// The largest record (or chunk, compressed or not) [`decode_log`] accepts from `file_len` bytes.
+/// Our writer closes a chunk at 256 KiB, so real records are far smaller; the limit only stops a
+/// damaged length field (a flipped bit in a chunk's `uncompressed_size`) from asking for exabytes.
+/// It grows with the file (a chunk may expand ~100× when decompressed) between 16 MiB and 1 GiB.
+pub fn record_length_limit(file_len: usize) -> usize {
+    file_len.saturating_mul(128).clamp(16 << 20, 1 << 30)
 }
 
 /// Read a log file. A truncated or damaged file gives [`HwError::TruncatedLog`] with the
@@ -1177,6 +1268,55 @@ mod tests {
             proptest::prop_assert!(decode_log(&g).is_err());
             proptest::prop_assert!(decode_log(&garbage).is_err());
         }
+    }
+
+    /// Offsets of the top-level records after the magic: (opcode, offset of the opcode byte).
+    fn records(bytes: &[u8]) -> Vec<(u8, usize)> {
+        let mut at = 8;
+        let mut out = Vec::new();
+        while at + 9 <= bytes.len() {
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+            out.push((bytes[at], at));
+            at += 9 + len;
+        }
+        out
+    }
+
+    #[test]
+    fn a_chunk_claiming_an_absurd_uncompressed_size_is_an_error_not_an_abort() {
+        // CI once aborted here: a random bit flip made a chunk claim 5.98e18 bytes, and the
+        // reader tried to allocate them. Every chunk gets the same treatment on purpose.
+        let bytes = small_log_bytes();
+        let chunks: Vec<usize> = records(bytes)
+            .into_iter()
+            .filter(|(op, _)| *op == 0x06)
+            .map(|(_, at)| at)
+            .collect();
+        assert!(!chunks.is_empty(), "the test log is chunked");
+        for (claim, at) in [
+            (u64::MAX / 3, chunks[0]),
+            (1 << 40, *chunks.last().unwrap()),
+        ] {
+            let mut bad = bytes.to_vec();
+            // opcode, record length, start time, end time, then uncompressed_size
+            let field = at + 1 + 8 + 8 + 8;
+            bad[field..field + 8].copy_from_slice(&claim.to_le_bytes());
+            let err = decode_log(&bad).expect_err("an impossible chunk size is refused");
+            assert!(
+                err.message.contains("damaged chunk: it claims"),
+                "{}",
+                err.message
+            );
+        }
+        // A claim within the limit but beyond what the chunk holds: refused, not awaited.
+        let field = chunks[0] + 1 + 8 + 8 + 8;
+        let real = u64::from_le_bytes(bytes[field..field + 8].try_into().unwrap());
+        let mut bad = bytes.to_vec();
+        bad[field..field + 8].copy_from_slice(&(real + 4096).to_le_bytes());
+        let err = decode_log(&bad).expect_err("a chunk shorter than it claims is refused");
+        assert!(err.message.contains("damaged chunk"), "{}", err.message);
+        assert!(record_length_limit(bytes.len()) >= 16 << 20);
+        assert_eq!(record_length_limit(usize::MAX), 1 << 30);
     }
 
     /// A 3000-sample log, written once per test process.
