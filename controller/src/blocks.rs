@@ -55,6 +55,33 @@ impl Section1 {
     }
 }
 
+/// The methods a first-order Tustin filter (a newtype over `Section1`) forwards to its section.
+macro_rules! first_order_section {
+    ($t:ident) => {
+        impl $t {
+            /// Filter one sample.
+            pub fn step(&mut self, x: f64) -> f64 {
+                self.0.step(x)
+            }
+
+            /// Discrete frequency response at `f_hz` for period `dt_s` (magnitude, phase in rad).
+            pub fn response(&self, f_hz: f64, dt_s: f64) -> (f64, f64) {
+                self.0.response(f_hz, dt_s)
+            }
+
+            /// Clear the state.
+            pub fn reset(&mut self) {
+                self.0.reset()
+            }
+
+            /// Exact discrete state-space model.
+            pub fn linear(&self) -> Siso {
+                self.0.linear()
+            }
+        }
+    };
+}
+
 /// First-order low-pass a/(s + a), a = 2π·corner, discretised by Tustin's (bilinear) rule:
 /// H(z) = a·T(1 + z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). Tustin keeps the block stable for any
 /// corner and matches the continuous response to 0.5 % up to 16 Hz, 1.5 % at 35 Hz (tested).
@@ -69,27 +96,9 @@ impl LowPass1 {
         let b0 = at / (2.0 + at);
         Ok(LowPass1(Section1::new(b0, b0, (at - 2.0) / (2.0 + at))))
     }
-
-    /// Filter one sample.
-    pub fn step(&mut self, x: f64) -> f64 {
-        self.0.step(x)
-    }
-
-    /// Discrete frequency response at `f_hz` for period `dt_s` (magnitude, phase in rad).
-    pub fn response(&self, f_hz: f64, dt_s: f64) -> (f64, f64) {
-        self.0.response(f_hz, dt_s)
-    }
-
-    /// Clear the state.
-    pub fn reset(&mut self) {
-        self.0.reset()
-    }
-
-    /// Exact discrete state-space model.
-    pub fn linear(&self) -> Siso {
-        self.0.linear()
-    }
 }
+
+first_order_section!(LowPass1);
 
 /// First-order high-pass s/(s + a), a = 2π·corner, by Tustin's rule:
 /// H(z) = 2(1 − z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). The charge amplifiers' 0.03 Hz corner.
@@ -104,27 +113,9 @@ impl HighPass1 {
         let b0 = 2.0 / (2.0 + at);
         Ok(HighPass1(Section1::new(b0, -b0, (at - 2.0) / (2.0 + at))))
     }
-
-    /// Filter one sample.
-    pub fn step(&mut self, x: f64) -> f64 {
-        self.0.step(x)
-    }
-
-    /// Discrete frequency response at `f_hz` for period `dt_s` (magnitude, phase in rad).
-    pub fn response(&self, f_hz: f64, dt_s: f64) -> (f64, f64) {
-        self.0.response(f_hz, dt_s)
-    }
-
-    /// Clear the state.
-    pub fn reset(&mut self) {
-        self.0.reset()
-    }
-
-    /// Exact discrete state-space model.
-    pub fn linear(&self) -> Siso {
-        self.0.linear()
-    }
 }
+
+first_order_section!(HighPass1);
 
 /// Second-order low-pass ω²/(s² + 2ζωs + ω²) by Tustin's rule prewarped at ω, so the discrete
 /// resonance sits exactly at the design frequency: the PPF filter.

@@ -1,7 +1,9 @@
 //! MCAP run logs: one schema for twin and rig runs, JSON messages with `jsonschema` schemas
-//! (Foxglove plots them directly), chunked and zstd-compressed.
+//! generated from the message structs (schemars; Foxglove plots them directly), chunked and
+//! zstd-compressed.
 //!
 //! Channels: `/daq/sample`, `/daq/command`, `/controller/state`, `/twin/shape` (twin runs),
+//! `/loop/timing` (paced runs), and any [`Message`] type of another crate (the training channels),
 //! `/run/meta` (one message at t = 0). `log_time` is the sample time in ns. A metadata record
 //! named `beamtwin` holds the full rig and controller configs, versions and seed.
 //!
@@ -14,6 +16,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::HwError;
@@ -32,55 +35,63 @@ pub mod topic {
     pub const META: &str = "/run/meta";
     /// Real-time loop timing (rig and paced runs).
     pub const TIMING: &str = "/loop/timing";
-    /// What a trainee (or a script) did (`beamtwin train`).
-    pub const OPERATOR: &str = "/operator/action";
-    /// Scenario events: disturbances, faults, hints (`beamtwin train`).
-    pub const EVENT: &str = "/scenario/event";
-    /// The running score (`beamtwin train`).
-    pub const SCORE: &str = "/score";
 }
 
-/// One `/operator/action` message.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct OperatorAction {
-    /// When it took effect.
-    pub t_s: f64,
-    /// The action as typed (`set gain 1.5`, `estop`, …).
-    pub action: String,
-    /// `operator` (keys) or `script`.
-    pub source: String,
-    /// Whether it was carried out (a rejected one says why in `detail`).
-    pub accepted: bool,
-    /// What it did, or why not.
-    pub detail: String,
+/// A message type with a channel of its own. The channel's JSON schema is generated from the
+/// struct (so it cannot drift from the fields); other crates log their own messages through
+/// [`Recorder::message`] and read them back with [`RunLog::messages`] (the training messages
+/// live with the training engine).
+pub trait Message: Serialize + serde::de::DeserializeOwned + JsonSchema {
+    /// The channel's topic.
+    const TOPIC: &'static str;
+    /// The schema's name (`beamtwin.DaqSample`).
+    const SCHEMA: &'static str;
+    /// The message's time (its MCAP log time).
+    fn t_s(&self) -> f64;
 }
 
-/// One `/scenario/event` message.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ScenarioEvent {
-    /// When.
-    pub t_s: f64,
-    /// `tap`, `fault`, `hint`, `objective`, …
-    pub kind: String,
-    /// Human-readable detail.
-    pub detail: String,
+macro_rules! message {
+    ($ty:ty, $topic:expr, $name:literal) => {
+        impl Message for $ty {
+            const TOPIC: &'static str = $topic;
+            const SCHEMA: &'static str = $name;
+            fn t_s(&self) -> f64 {
+                self.t_s
+            }
+        }
+    };
+}
+message!(DaqSample, topic::SAMPLE, "beamtwin.DaqSample");
+message!(DaqCommand, topic::COMMAND, "beamtwin.DaqCommand");
+message!(
+    ControllerState,
+    topic::CONTROLLER,
+    "beamtwin.ControllerState"
+);
+message!(TwinShape, topic::SHAPE, "beamtwin.TwinShape");
+message!(LoopTiming, topic::TIMING, "beamtwin.LoopTiming");
+
+impl Message for RunMeta {
+    const TOPIC: &'static str = topic::META;
+    const SCHEMA: &'static str = "beamtwin.RunMeta";
+    fn t_s(&self) -> f64 {
+        0.0
+    }
 }
 
-/// One `/score` message.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ScoreState {
-    /// When.
-    pub t_s: f64,
-    /// Score so far (0–100).
-    pub score: f64,
-    /// Whether the objective holds at this moment.
-    pub objective_met: bool,
-    /// What is being measured against what.
-    pub detail: String,
+/// The JSON schema (draft 2020-12, sub-schemas inlined so a viewer needs no `$ref`) of a message
+/// type, titled with its schema name.
+pub fn schema_of<M: Message>() -> String {
+    let mut schema = schemars::generate::SchemaSettings::draft2020_12()
+        .with(|s| s.inline_subschemas = true)
+        .into_generator()
+        .into_root_schema_for::<M>();
+    schema.insert("title".into(), M::SCHEMA.into());
+    schema.to_value().to_string()
 }
 
 /// One `/loop/timing` message.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LoopTiming {
     /// Sample time.
     pub t_s: f64,
@@ -93,7 +104,7 @@ pub struct LoopTiming {
 }
 
 /// One `/daq/sample` message.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct DaqSample {
     /// Sample time.
     pub t_s: f64,
@@ -110,7 +121,7 @@ pub struct DaqSample {
 }
 
 /// One `/daq/command` message.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct DaqCommand {
     /// Time the command was written.
     pub t_s: f64,
@@ -125,7 +136,7 @@ pub struct DaqCommand {
 }
 
 /// One `/controller/state` message.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ControllerState {
     /// Time.
     pub t_s: f64,
@@ -143,7 +154,7 @@ pub struct ControllerState {
 }
 
 /// One segment's pose in the bending plane.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Pose {
     /// Centre x.
     pub x_m: f64,
@@ -154,7 +165,7 @@ pub struct Pose {
 }
 
 /// One `/twin/shape` message.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TwinShape {
     /// Time.
     pub t_s: f64,
@@ -313,7 +324,7 @@ impl Trace {
 }
 
 /// The `/run/meta` message and the `beamtwin` metadata record.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct RunMeta {
     /// beamtwin version.
     pub beamtwin_version: String,
@@ -331,164 +342,6 @@ pub struct RunMeta {
     pub rig_toml: String,
     /// Full controller config (TOML), empty for open loop.
     pub controller_toml: String,
-}
-
-fn schema(title: &str, props: &[(&str, &str)], required: &[&str]) -> String {
-    let p: serde_json::Map<String, serde_json::Value> = props
-        .iter()
-        .map(|(k, t)| {
-            let v: serde_json::Value = serde_json::from_str(t).unwrap_or(serde_json::Value::Null);
-            (k.to_string(), v)
-        })
-        .collect();
-    serde_json::json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": title,
-        "type": "object",
-        "properties": p,
-        "required": required,
-    })
-    .to_string()
-}
-
-const NUM: &str = r#"{"type":"number"}"#;
-const STR: &str = r#"{"type":"string"}"#;
-
-/// The JSON schema of each channel, by topic.
-pub fn schemas() -> Vec<(&'static str, &'static str, String)> {
-    vec![
-        (
-            topic::SAMPLE,
-            "beamtwin.DaqSample",
-            schema(
-                "beamtwin.DaqSample",
-                &[
-                    ("t_s", NUM),
-                    ("accel_v", NUM),
-                    ("pzt_sensor_v", NUM),
-                    ("tip_accel_mps2", NUM),
-                    ("tip_deflection_m", NUM),
-                ],
-                &["t_s", "accel_v", "pzt_sensor_v"],
-            ),
-        ),
-        (
-            topic::COMMAND,
-            "beamtwin.DaqCommand",
-            schema(
-                "beamtwin.DaqCommand",
-                &[
-                    ("t_s", NUM),
-                    ("dac_v", NUM),
-                    ("amp_v", NUM),
-                    ("generator_v", NUM),
-                ],
-                &["t_s", "dac_v"],
-            ),
-        ),
-        (
-            topic::CONTROLLER,
-            "beamtwin.ControllerState",
-            schema(
-                "beamtwin.ControllerState",
-                &[
-                    ("t_s", NUM),
-                    ("law", STR),
-                    ("filtered_v", NUM),
-                    ("sliding_v", NUM),
-                    ("ppf_v", r#"{"type":"array","items":{"type":"number"}}"#),
-                ],
-                &["t_s", "law"],
-            ),
-        ),
-        (
-            topic::SHAPE,
-            "beamtwin.TwinShape",
-            schema(
-                "beamtwin.TwinShape",
-                &[
-                    ("t_s", NUM),
-                    ("segment_length_m", NUM),
-                    ("actuator_v", NUM),
-                    (
-                        "poses",
-                        r#"{"type":"array","items":{"type":"object","properties":{"x_m":{"type":"number"},"z_m":{"type":"number"},"angle_rad":{"type":"number"}}}}"#,
-                    ),
-                ],
-                &["t_s", "segment_length_m", "poses"],
-            ),
-        ),
-        (
-            topic::TIMING,
-            "beamtwin.LoopTiming",
-            schema(
-                "beamtwin.LoopTiming",
-                &[
-                    ("t_s", NUM),
-                    ("jitter_us", NUM),
-                    ("latency_us", NUM),
-                    ("missed", r#"{"type":"boolean"}"#),
-                ],
-                &["t_s", "jitter_us", "latency_us", "missed"],
-            ),
-        ),
-        (
-            topic::OPERATOR,
-            "beamtwin.OperatorAction",
-            schema(
-                "beamtwin.OperatorAction",
-                &[
-                    ("t_s", NUM),
-                    ("action", STR),
-                    ("source", STR),
-                    ("accepted", r#"{"type":"boolean"}"#),
-                    ("detail", STR),
-                ],
-                &["t_s", "action", "source", "accepted"],
-            ),
-        ),
-        (
-            topic::EVENT,
-            "beamtwin.ScenarioEvent",
-            schema(
-                "beamtwin.ScenarioEvent",
-                &[("t_s", NUM), ("kind", STR), ("detail", STR)],
-                &["t_s", "kind", "detail"],
-            ),
-        ),
-        (
-            topic::SCORE,
-            "beamtwin.ScoreState",
-            schema(
-                "beamtwin.ScoreState",
-                &[
-                    ("t_s", NUM),
-                    ("score", NUM),
-                    ("objective_met", r#"{"type":"boolean"}"#),
-                    ("detail", STR),
-                ],
-                &["t_s", "score", "objective_met"],
-            ),
-        ),
-        (
-            topic::META,
-            "beamtwin.RunMeta",
-            schema(
-                "beamtwin.RunMeta",
-                &[
-                    ("beamtwin_version", STR),
-                    ("backend", STR),
-                    ("law", STR),
-                    ("excitation", STR),
-                    ("sample_period_s", NUM),
-                    ("seed", NUM),
-                    ("rig_toml", STR),
-                    ("controller_toml", STR),
-                ],
-                &["beamtwin_version", "backend", "law"],
-            ),
-        ),
-    ]
 }
 
 fn log_err(path: &Path, message: impl std::fmt::Display) -> HwError {
@@ -554,16 +407,12 @@ impl Recorder {
             channels: BTreeMap::new(),
             sequence: 0,
         };
-        rec.write(topic::META, 0.0, meta)?;
+        rec.message(meta)?;
         Ok(rec)
     }
 
-    fn write<T: Serialize>(
-        &mut self,
-        topic: &'static str,
-        t_s: f64,
-        msg: &T,
-    ) -> Result<(), HwError> {
+    /// Log one message on its own channel (registered, with its schema, by its first message).
+    pub fn message<M: Message>(&mut self, msg: &M) -> Result<(), HwError> {
         let data = serde_json::to_vec(msg).map_err(|e| log_err(&self.path, e))?;
         let w = self
             .writer
@@ -571,25 +420,21 @@ impl Recorder {
             .ok_or_else(|| log_err(&self.path, "recorder already finished"))?;
         // A channel is registered with its first message, so a log lists only the channels
         // it has data on.
-        let channel_id = match self.channels.get(topic) {
+        let channel_id = match self.channels.get(M::TOPIC) {
             Some(id) => *id,
             None => {
-                let (_, name, schema) = schemas()
-                    .into_iter()
-                    .find(|(t, _, _)| *t == topic)
-                    .ok_or_else(|| log_err(&self.path, format!("no schema for {topic}")))?;
                 let sid = w
-                    .add_schema(name, "jsonschema", schema.as_bytes())
+                    .add_schema(M::SCHEMA, "jsonschema", schema_of::<M>().as_bytes())
                     .map_err(|e| log_err(&self.path, e))?;
                 let cid = w
-                    .add_channel(sid, topic, "json", &BTreeMap::new())
+                    .add_channel(sid, M::TOPIC, "json", &BTreeMap::new())
                     .map_err(|e| log_err(&self.path, e))?;
-                self.channels.insert(topic, cid);
+                self.channels.insert(M::TOPIC, cid);
                 cid
             }
         };
         self.sequence = self.sequence.wrapping_add(1);
-        let t = nanos(t_s);
+        let t = nanos(msg.t_s());
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id,
@@ -610,7 +455,7 @@ impl Recorder {
             t_s: on_ns_grid(m.t_s),
             ..*m
         };
-        self.write(topic::SAMPLE, m.t_s, &m)
+        self.message(&m)
     }
     /// Log one command (time on the nanosecond grid, as for samples).
     pub fn command(&mut self, m: &DaqCommand) -> Result<(), HwError> {
@@ -618,46 +463,20 @@ impl Recorder {
             t_s: on_ns_grid(m.t_s),
             ..*m
         };
-        self.write(topic::COMMAND, m.t_s, &m)
+        self.message(&m)
     }
-    /// Log an operator action.
-    pub fn operator_action(&mut self, m: &OperatorAction) -> Result<(), HwError> {
-        self.write(topic::OPERATOR, m.t_s, m)
-    }
-    /// Log a scenario event.
-    pub fn scenario_event(&mut self, m: &ScenarioEvent) -> Result<(), HwError> {
-        self.write(topic::EVENT, m.t_s, m)
-    }
-    /// Log the running score.
-    pub fn score(&mut self, m: &ScoreState) -> Result<(), HwError> {
-        self.write(topic::SCORE, m.t_s, m)
-    }
-    /// Log the law's internals.
-    pub fn controller_state(&mut self, m: &ControllerState) -> Result<(), HwError> {
-        self.write(topic::CONTROLLER, m.t_s, m)
-    }
-    /// Log the beam's shape.
-    pub fn shape(&mut self, m: &TwinShape) -> Result<(), HwError> {
-        self.write(topic::SHAPE, m.t_s, m)
-    }
-
     /// Log one tick's messages.
     pub fn tick(&mut self, m: &TickMessages) -> Result<(), HwError> {
         self.sample(&m.sample)?;
         self.command(&m.command)?;
-        self.controller_state(&m.state)?;
+        self.message(&m.state)?;
         if let Some(t) = &m.timing {
-            self.timing(t)?;
+            self.message(t)?;
         }
         if let Some(sh) = &m.shape {
-            self.shape(sh)?;
+            self.message(sh)?;
         }
         Ok(())
-    }
-
-    /// Log one tick's timing.
-    pub fn timing(&mut self, m: &LoopTiming) -> Result<(), HwError> {
-        self.write(topic::TIMING, m.t_s, m)
     }
 
     /// Add a metadata record (e.g. link statistics at the end of a rig run).
@@ -715,12 +534,9 @@ pub struct RunLog {
     pub shapes: Vec<TwinShape>,
     /// `/loop/timing`.
     pub timing: Vec<LoopTiming>,
-    /// `/operator/action`.
-    pub actions: Vec<OperatorAction>,
-    /// `/scenario/event`.
-    pub events: Vec<ScenarioEvent>,
-    /// `/score`.
-    pub scores: Vec<ScoreState>,
+    /// Messages on the other channels (as written, by topic), for their owners to read with
+    /// [`RunLog::messages`].
+    pub other: BTreeMap<String, Vec<Vec<u8>>>,
 }
 
 impl RunLog {
@@ -749,15 +565,30 @@ impl RunLog {
                 .push(serde_json::from_slice(data).map_err(bad)?),
             topic::SHAPE => self.shapes.push(serde_json::from_slice(data).map_err(bad)?),
             topic::TIMING => self.timing.push(serde_json::from_slice(data).map_err(bad)?),
-            topic::OPERATOR => self
-                .actions
-                .push(serde_json::from_slice(data).map_err(bad)?),
-            topic::EVENT => self.events.push(serde_json::from_slice(data).map_err(bad)?),
-            topic::SCORE => self.scores.push(serde_json::from_slice(data).map_err(bad)?),
             topic::META => self.meta = Some(serde_json::from_slice(data).map_err(bad)?),
-            _ => {}
+            other => self
+                .other
+                .entry(other.to_string())
+                .or_default()
+                .push(data.to_vec()),
         }
         Ok(())
+    }
+
+    /// The messages of type `M` (on its topic), decoded; an error names the topic and message.
+    pub fn messages<M: Message>(&self) -> Result<Vec<M>, HwError> {
+        let Some(raw) = self.other.get(M::TOPIC) else {
+            return Ok(Vec::new());
+        };
+        raw.iter()
+            .enumerate()
+            .map(|(i, d)| {
+                serde_json::from_slice(d).map_err(|e| HwError::Log {
+                    path: M::TOPIC.to_string(),
+                    message: format!("message {}: {e}", i + 1),
+                })
+            })
+            .collect()
     }
 }
 
@@ -1268,6 +1099,129 @@ mod tests {
             proptest::prop_assert!(decode_log(&g).is_err());
             proptest::prop_assert!(decode_log(&garbage).is_err());
         }
+    }
+
+    /// The generated schema of `full` (every optional field set) lists exactly its fields, with
+    /// the JSON type of each, and requires exactly the ones that are always written.
+    fn schema_matches<M: Message>(full: M, always: &[&str]) {
+        let schema: serde_json::Value = serde_json::from_str(&schema_of::<M>()).unwrap();
+        assert_eq!(schema["title"], M::SCHEMA);
+        assert!(!schema.to_string().contains("$ref"), "inlined: {schema}");
+        let props = schema["properties"].as_object().unwrap();
+        let value = serde_json::to_value(&full).unwrap();
+        let fields = value.as_object().unwrap();
+        let names = |m: &serde_json::Map<String, serde_json::Value>| {
+            let mut k = m.keys().cloned().collect::<Vec<_>>();
+            k.sort();
+            k
+        };
+        assert_eq!(names(props), names(fields), "{}", M::SCHEMA);
+        for (k, v) in fields {
+            let ty = &props[k]["type"];
+            let want = match v {
+                serde_json::Value::Number(n) if n.is_f64() => "number",
+                serde_json::Value::Number(_) => "integer",
+                serde_json::Value::String(_) => "string",
+                serde_json::Value::Bool(_) => "boolean",
+                serde_json::Value::Array(_) => "array",
+                _ => "object",
+            };
+            let ok = ty == want
+                || (want == "integer" && ty == "number")
+                || ty.as_array().is_some_and(|t| t.iter().any(|t| t == want));
+            assert!(ok, "{}.{k}: schema type {ty} for {v}", M::SCHEMA);
+        }
+        let mut required: Vec<&str> = schema["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r.as_str().unwrap())
+            .collect();
+        required.sort_unstable();
+        let mut always = always.to_vec();
+        always.sort_unstable();
+        assert_eq!(required, always, "{}", M::SCHEMA);
+    }
+
+    #[test]
+    fn every_channel_schema_is_generated_from_its_struct_field_for_field() {
+        schema_matches(
+            DaqSample {
+                t_s: 0.5,
+                accel_v: 0.1,
+                pzt_sensor_v: 0.2,
+                tip_accel_mps2: Some(1.5),
+                tip_deflection_m: Some(0.01),
+            },
+            &["t_s", "accel_v", "pzt_sensor_v"],
+        );
+        schema_matches(
+            DaqCommand {
+                t_s: 0.5,
+                dac_v: 0.1,
+                amp_v: Some(5.2),
+                generator_v: Some(0.5),
+            },
+            &["t_s", "dac_v"],
+        );
+        schema_matches(
+            ControllerState {
+                t_s: 0.5,
+                law: "apf".into(),
+                filtered_v: Some(0.1),
+                sliding_v: Some(0.2),
+                ppf_v: Some([0.1, 0.2]),
+            },
+            &["t_s", "law"],
+        );
+        schema_matches(
+            TwinShape {
+                t_s: 0.5,
+                segment_length_m: 0.031,
+                actuator_v: 1.5,
+                poses: vec![Pose {
+                    x_m: 0.1,
+                    z_m: 0.2,
+                    angle_rad: 0.3,
+                }],
+            },
+            &["t_s", "segment_length_m", "actuator_v", "poses"],
+        );
+        let pose = serde_json::from_str::<serde_json::Value>(&schema_of::<TwinShape>()).unwrap()
+            ["properties"]["poses"]["items"]["properties"]
+            .as_object()
+            .map(|m| {
+                let mut k = m.keys().cloned().collect::<Vec<_>>();
+                k.sort();
+                k
+            });
+        assert_eq!(
+            pose,
+            Some(vec!["angle_rad".into(), "x_m".into(), "z_m".into()])
+        );
+        schema_matches(
+            LoopTiming {
+                t_s: 0.5,
+                jitter_us: 3.5,
+                latency_us: 20.5,
+                missed: false,
+            },
+            &["t_s", "jitter_us", "latency_us", "missed"],
+        );
+        let m = meta();
+        schema_matches(
+            m,
+            &[
+                "beamtwin_version",
+                "backend",
+                "law",
+                "excitation",
+                "sample_period_s",
+                "seed",
+                "rig_toml",
+                "controller_toml",
+            ],
+        );
     }
 
     /// Offsets of the top-level records after the magic: (opcode, offset of the opcode byte).

@@ -182,6 +182,14 @@ impl<'a> Reader<'a> {
         let t = self.take(4)?;
         Ok(f32::from_le_bytes([t[0], t[1], t[2], t[3]]))
     }
+    /// A count byte, then that many items.
+    fn list<T>(
+        &mut self,
+        mut item: impl FnMut(&mut Self) -> Result<T, DecodeError>,
+    ) -> Result<Vec<T>, DecodeError> {
+        let n = self.u8()? as usize;
+        (0..n).map(|_| item(self)).collect()
+    }
     fn str(&mut self) -> Result<String, DecodeError> {
         let n = self.u8()? as usize;
         let b = self.take(n)?;
@@ -314,33 +322,16 @@ pub fn decode(bytes: &[u8]) -> Result<Frame, DecodeError> {
             sample_period_ns: r.u32()?,
             options: r.str()?,
         },
-        kind::CONFIG => {
-            let sample_period_ns = r.u32()?;
-            let n = r.u8()? as usize;
-            let mut channels = Vec::with_capacity(n.min(32));
-            for _ in 0..n {
-                channels.push(r.str()?);
-            }
-            Frame::Config {
-                sample_period_ns,
-                channels,
-                device: r.str()?,
-            }
-        }
-        kind::SAMPLE => {
-            let seq = r.u32()?;
-            let device_time_ns = r.u64()?;
-            let n = r.u8()? as usize;
-            let mut values = Vec::with_capacity(n.min(32));
-            for _ in 0..n {
-                values.push(r.f32()?);
-            }
-            Frame::Sample {
-                seq,
-                device_time_ns,
-                values,
-            }
-        }
+        kind::CONFIG => Frame::Config {
+            sample_period_ns: r.u32()?,
+            channels: r.list(Reader::str)?,
+            device: r.str()?,
+        },
+        kind::SAMPLE => Frame::Sample {
+            seq: r.u32()?,
+            device_time_ns: r.u64()?,
+            values: r.list(Reader::f32)?,
+        },
         kind::COMMAND => Frame::Command {
             seq: r.u32()?,
             dac_v: r.f32()?,

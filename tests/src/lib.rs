@@ -1,15 +1,30 @@
 //! End-to-end tests of beamtwin, driving the `beamtwin` binary the way a user does.
 //!
 //! The helpers here locate the binary that `cargo test --workspace` builds beside the test
-//! executables.
+//! executables and run it. A command line is given either as a slice of arguments
+//! ([`beamtwin`]) or as one string split on whitespace followed by extra arguments that are
+//! passed as they are: paths, and anything else that may hold spaces ([`beamtwin_line`],
+//! [`beamtwin_command`], [`beamtwin_ok`], [`beamtwin_json`], [`simulate_log`]).
+//!
+//! [`beamtwin_ok`], [`beamtwin_json`] and [`simulate_log`] expect the command to succeed and
+//! panic with its command line, exit status and stderr when it does not; [`beamtwin`],
+//! [`beamtwin_line`] and [`beamtwin_command`] leave the exit status to the test, for commands
+//! that are meant to fail.
 //!
 //! ```no_run
-//! let out = beamtwin_tests::beamtwin(&["modes", "--json"]).unwrap();
-//! assert!(out.status.success());
+//! let out = beamtwin_tests::beamtwin(&["modes", "--segments", "1"]).unwrap();
+//! assert!(!out.status.success());
+//! let v = beamtwin_tests::beamtwin_json("modes --json --segments 10", &[]);
+//! assert_eq!(v["segments"], 10);
+//! let dir = beamtwin_tests::tmp_dir("doc");
+//! let log = beamtwin_tests::simulate_log(&dir, "tap.mcap", "--excite tap --duration 4");
+//! let id = beamtwin_tests::beamtwin_json("identify --json", &[log.to_str().unwrap()]);
 //! ```
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+
+use serde_json::Value;
 
 /// Path of the `beamtwin` binary of the current build profile.
 pub fn beamtwin_path() -> std::io::Result<PathBuf> {
@@ -33,6 +48,82 @@ pub fn beamtwin_path() -> std::io::Result<PathBuf> {
 /// Run `beamtwin` with arguments and capture its output.
 pub fn beamtwin(args: &[&str]) -> std::io::Result<Output> {
     Command::new(beamtwin_path()?).args(args).output()
+}
+
+/// The arguments of `line` split on whitespace, followed by `extra` unsplit.
+fn line_args<'a>(line: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    line.split_whitespace()
+        .chain(extra.iter().copied())
+        .collect()
+}
+
+/// `beamtwin ARGS` as a shell would show it: arguments that are empty or hold whitespace are
+/// quoted.
+fn shown(args: &[&str]) -> String {
+    let mut s = String::from("beamtwin");
+    for a in args {
+        s.push(' ');
+        if a.is_empty() || a.contains(char::is_whitespace) {
+            s.push_str(&format!("{a:?}"));
+        } else {
+            s.push_str(a);
+        }
+    }
+    s
+}
+
+/// A `beamtwin` command, not yet started, with the arguments of `line` split on whitespace
+/// followed by `extra` as they are; the caller sets its environment and standard streams and
+/// runs it.
+pub fn beamtwin_command(line: &str, extra: &[&str]) -> std::io::Result<Command> {
+    let mut c = Command::new(beamtwin_path()?);
+    c.args(line_args(line, extra));
+    Ok(c)
+}
+
+/// Run `beamtwin` with the arguments of `line` split on whitespace followed by `extra` as they
+/// are, and capture its output; the exit status is left to the caller.
+pub fn beamtwin_line(line: &str, extra: &[&str]) -> std::io::Result<Output> {
+    beamtwin(&line_args(line, extra))
+}
+
+/// Run `beamtwin` as [`beamtwin_line`] does and expect it to succeed: panics with the command
+/// line, the exit status and stderr when it fails (or cannot be started). Returns its output.
+pub fn beamtwin_ok(line: &str, extra: &[&str]) -> Output {
+    let args = line_args(line, extra);
+    let o = beamtwin(&args).unwrap_or_else(|e| panic!("cannot run `{}`: {e}", shown(&args)));
+    assert!(
+        o.status.success(),
+        "`{}` failed ({}):\n{}",
+        shown(&args),
+        o.status,
+        stderr(&o)
+    );
+    o
+}
+
+/// Run `beamtwin` as [`beamtwin_ok`] does (it must succeed) and parse its stdout as JSON:
+/// panics with the command line and stdout when that is not JSON.
+pub fn beamtwin_json(line: &str, extra: &[&str]) -> Value {
+    let o = beamtwin_ok(line, extra);
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!(
+            "`{}` printed no JSON ({e}):\n{}",
+            shown(&line_args(line, extra)),
+            String::from_utf8_lossy(&o.stdout)
+        )
+    })
+}
+
+/// Simulate a run into the log `dir/name`: `beamtwin simulate LINE -o dir/name`, with `line`
+/// split on whitespace; it must succeed, as for [`beamtwin_ok`]. Returns the log's path.
+pub fn simulate_log(dir: &Path, name: &str, line: &str) -> PathBuf {
+    let p = dir.join(name);
+    let path = p
+        .to_str()
+        .unwrap_or_else(|| panic!("{} is not UTF-8", p.display()));
+    beamtwin_ok(&format!("simulate {line}"), &["-o", path]);
+    p
 }
 
 /// A fresh scratch directory for one test (`name` keeps tests apart; the process id keeps runs

@@ -4,53 +4,28 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use std::path::{Path, PathBuf};
-
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, stderr, tmp_dir};
+use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_line, beamtwin_ok, simulate_log};
+use beamtwin_tests::{stderr, tmp_dir};
 use serde_json::Value;
-
-fn simulate(d: &Path, name: &str, args: &[&str]) -> PathBuf {
-    let p = d.join(name);
-    let mut a = vec!["simulate", "-o", p.to_str().unwrap()];
-    a.extend_from_slice(args);
-    let o = beamtwin(&a).unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
-    p
-}
 
 #[test]
 fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceeded() -> Result<()> {
     let d = tmp_dir("compare");
-    let common = ["--excite", "tap:0.004", "--duration", "6"];
-    let a = simulate(
-        &d,
-        "a.mcap",
-        &[&common[..], &["--controller", "none"]].concat(),
-    );
-    let b = simulate(
+    let common = "--excite tap:0.004 --duration 6";
+    let a = simulate_log(&d, "a.mcap", &format!("{common} --controller none"));
+    let b = simulate_log(
         &d,
         "b.mcap",
-        &[&common[..], &["--controller", "none", "--seed", "9"]].concat(),
+        &format!("{common} --controller none --seed 9"),
     );
-    let c = simulate(
-        &d,
-        "c.mcap",
-        &[&common[..], &["--controller", "apf"]].concat(),
-    );
+    let c = simulate_log(&d, "c.mcap", &format!("{common} --controller apf"));
+    let [a_s, b_s, c_s] = [&a, &b, &c].map(|p| p.to_str().unwrap());
     let out = d.join("report");
-    let o = beamtwin(&[
-        "compare",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--fail-above",
-        "accel_nrmse=0.2",
-        "--fail-above",
-        "f1_diff_pct=0.1",
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = beamtwin_ok(
+        "compare --fail-above accel_nrmse=0.2 --fail-above f1_diff_pct=0.1",
+        &[a_s, b_s, "--out", out.to_str().unwrap()],
+    );
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("PASSED"), "{text}");
     // Self-contained HTML: every picture inlined, none linked.
@@ -71,14 +46,7 @@ fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceed
     assert_eq!(j["passed"], true);
 
     // Open loop against APF: far apart; the threshold fails with exit status 3 and is named.
-    let o = beamtwin(&[
-        "compare",
-        a.to_str().unwrap(),
-        c.to_str().unwrap(),
-        "--json",
-        "--fail-above",
-        "accel_nrmse=0.2",
-    ])?;
+    let o = beamtwin_line("compare --json --fail-above accel_nrmse=0.2", &[a_s, c_s])?;
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     assert!(stderr(&o).contains("accel_nrmse"), "{}", stderr(&o));
     let j: Value = serde_json::from_slice(&o.stdout)?;
@@ -86,13 +54,7 @@ fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceed
     assert_eq!(j["thresholds"][0]["exceeded"], true);
 
     // A metric that does not exist is a usage error naming it.
-    let o = beamtwin(&[
-        "compare",
-        a.to_str().unwrap(),
-        b.to_str().unwrap(),
-        "--fail-above",
-        "bogus=1",
-    ])?;
+    let o = beamtwin(&["compare", a_s, b_s, "--fail-above", "bogus=1"])?;
     assert_eq!(o.status.code(), Some(1));
     assert!(
         stderr(&o).contains("unknown metric `bogus`"),
@@ -104,7 +66,7 @@ fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceed
     let bytes = std::fs::read(&b)?;
     let cut = d.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2])?;
-    let o = beamtwin(&["compare", a.to_str().unwrap(), cut.to_str().unwrap()])?;
+    let o = beamtwin(&["compare", a_s, cut.to_str().unwrap()])?;
     assert_eq!(o.status.code(), Some(1));
     let e = stderr(&o);
     assert!(e.contains("cut.mcap") && e.contains("truncated"), "{e}");
@@ -116,27 +78,14 @@ fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceed
 #[test]
 fn calibrating_the_twin_against_its_own_logs_leaves_it_as_it_was() -> Result<()> {
     let d = tmp_dir("calibrate");
-    let tap = simulate(
-        &d,
-        "tap.mcap",
-        &["--excite", "tap:0.004", "--duration", "12", "--seed", "4"],
-    );
-    let chirp = simulate(
-        &d,
-        "chirp.mcap",
-        &["--excite", "chirp:1:40:1", "--duration", "12"],
-    );
+    let tap = simulate_log(&d, "tap.mcap", "--excite tap:0.004 --duration 12 --seed 4");
+    let chirp = simulate_log(&d, "chirp.mcap", "--excite chirp:1:40:1 --duration 12");
+    let (tap_s, chirp_s) = (tap.to_str().unwrap(), chirp.to_str().unwrap());
     let out = d.join("my-rig.toml");
-    let o = beamtwin(&[
-        "calibrate",
-        tap.to_str().unwrap(),
-        chirp.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--json",
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: Value = serde_json::from_slice(&o.stdout)?;
+    let r = beamtwin_json(
+        "calibrate --json",
+        &[tap_s, chirp_s, "-o", out.to_str().unwrap()],
+    );
     assert!(r["gain_bins"].as_u64().unwrap() > 20);
     let cfg = twin::config::BeamConfig::from_file(&out)?;
     let base = twin::config::BeamConfig::qiu2009();
@@ -154,7 +103,7 @@ fn calibrating_the_twin_against_its_own_logs_leaves_it_as_it_was() -> Result<()>
     // Without a free decay there is no damping to fit: the error says what to give.
     let o = beamtwin(&[
         "calibrate",
-        chirp.to_str().unwrap(),
+        chirp_s,
         "-o",
         d.join("x.toml").to_str().unwrap(),
     ])?;

@@ -6,23 +6,13 @@
 use std::fmt::Write as _;
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, stderr, tmp_dir};
+use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr, tmp_dir};
 use serde_json::Value;
 
 #[test]
 fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Result<()> {
     let d = tmp_dir("import");
-    let log = d.join("tap.mcap");
-    let o = beamtwin(&[
-        "simulate",
-        "--excite",
-        "tap:0.004",
-        "--duration",
-        "12",
-        "-o",
-        log.to_str().unwrap(),
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
+    let log = simulate_log(&d, "tap.mcap", "--excite tap:0.004 --duration 12");
     let run = hw::log::read_log(&log)?;
     let mut csv = String::from("# exported\nt_ms,ai0,ai1_counts,ao0\n");
     for (k, (s, c)) in run.samples.iter().zip(&run.commands).enumerate() {
@@ -34,43 +24,24 @@ fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Resu
     let csv_path = d.join("rig.csv");
     std::fs::write(&csv_path, csv)?;
     let imported = d.join("rig.mcap");
-    let o = beamtwin(&[
-        "import",
-        csv_path.to_str().unwrap(),
-        "-o",
-        imported.to_str().unwrap(),
-        "--map",
-        "time=t_ms,accel_v=ai0,pzt_v=ai1_counts,dac_v=ao0",
-        "--time-unit",
-        "ms",
-        "--scale",
-        "pzt_v=counts:12:10",
-        "--excitation",
-        "tap:0.004",
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
+    let (csv_s, imported_s) = (csv_path.to_str().unwrap(), imported.to_str().unwrap());
+    beamtwin_ok(
+        "import --map time=t_ms,accel_v=ai0,pzt_v=ai1_counts,dac_v=ao0 --time-unit ms \
+         --scale pzt_v=counts:12:10 --excitation tap:0.004",
+        &[csv_s, "-o", imported_s],
+    );
     let back = hw::log::read_log(&imported)?;
     assert!(back.metadata["beamtwin.import"]["source"].contains("rig.csv"));
     assert!((back.sample_period_s().unwrap() - 0.002).abs() < 1e-6);
-    let id = |p: &std::path::Path| -> Value {
-        let o = beamtwin(&["identify", p.to_str().unwrap(), "--json"]).unwrap();
-        assert!(o.status.success(), "{}", stderr(&o));
-        serde_json::from_slice(&o.stdout).unwrap()
-    };
+    let id = |p: &std::path::Path| beamtwin_json("identify --json", &[p.to_str().unwrap()]);
     let (a, b) = (id(&log), id(&imported));
     let f = |v: &Value, k: &str| v["modes"][0][k].as_f64().unwrap();
     assert!((f(&a, "frequency_hz") / f(&b, "frequency_hz") - 1.0).abs() < 0.001);
     assert!((f(&a, "phase_lag_deg") - f(&b, "phase_lag_deg")).abs() < 1.0);
     // Bad CSV: the error names the line.
     std::fs::write(&csv_path, "t_ms,ai0,ai1_counts,ao0\n0,1,2,3\n2,x,2,3\n")?;
-    let o = beamtwin(&[
-        "import",
-        csv_path.to_str().unwrap(),
-        "-o",
-        imported.to_str().unwrap(),
-        "--map",
-        "time=t_ms,accel_v=ai0,pzt_v=ai1_counts",
-    ])?;
+    let map = "time=t_ms,accel_v=ai0,pzt_v=ai1_counts";
+    let o = beamtwin(&["import", csv_s, "-o", imported_s, "--map", map])?;
     assert!(!o.status.success());
     assert!(stderr(&o).contains("line 3"), "{}", stderr(&o));
     std::fs::remove_dir_all(d).ok();

@@ -1,7 +1,7 @@
 //! `beamtwin modes`, `tune` and `bench` end to end.
 
 use anyhow::Result;
-use beamtwin_tests::beamtwin;
+use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, tmp_dir};
 use serde_json::Value;
 
 fn arr(v: &Value, path: &[&str], len: usize) -> Vec<f64> {
@@ -18,13 +18,7 @@ fn arr(v: &Value, path: &[&str], len: usize) -> Vec<f64> {
 
 #[test]
 fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> Result<()> {
-    let out = beamtwin(&["modes", "--json"])?;
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout)?;
+    let v = beamtwin_json("modes --json", &[]);
     assert_eq!(v["segments"].as_u64(), Some(20));
     assert!(v["substep_s"].as_f64().unwrap() > 0.0);
     let beta_tip = arr(&v, &["analytic", "beta_tip"], 3);
@@ -49,8 +43,7 @@ fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> 
 
 #[test]
 fn modes_table_names_every_row() -> Result<()> {
-    let out = beamtwin(&["modes", "--segments", "10"])?;
-    assert!(out.status.success());
+    let out = beamtwin_ok("modes --segments 10", &[]);
     let text = String::from_utf8(out.stdout)?;
     for row in [
         "paper: measured",
@@ -69,8 +62,7 @@ fn modes_table_names_every_row() -> Result<()> {
 
 #[test]
 fn a_bad_config_file_fails_with_the_key_named_and_a_nonzero_exit() -> Result<()> {
-    let dir = std::env::temp_dir().join(format!("beamtwin-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+    let dir = tmp_dir("modes-bad-config");
     let path = dir.join("bad.toml");
     let text = twin::config::QIU2009_TOML.replace("position_m = 0.60", "position_m = 0.75");
     std::fs::write(&path, text)?;
@@ -93,15 +85,9 @@ fn a_bad_config_file_fails_with_the_key_named_and_a_nonzero_exit() -> Result<()>
 
 #[test]
 fn tune_writes_a_config_whose_stored_tuning_reproduces_the_targets() -> Result<()> {
-    let dir = std::env::temp_dir().join(format!("beamtwin-tune-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+    let dir = tmp_dir("tune");
     let path = dir.join("tuned.toml");
-    let out = beamtwin(&["tune", "-o", path.to_str().unwrap()])?;
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    beamtwin_ok("tune -o", &[path.to_str().unwrap()]);
     let cfg = twin::config::BeamConfig::from_file(&path)?;
     let t = cfg
         .twin
@@ -121,19 +107,15 @@ fn tune_writes_a_config_whose_stored_tuning_reproduces_the_targets() -> Result<(
 
 #[test]
 fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
-    let out = beamtwin(&["bench", "--json", "--sim-s", "0.2", "--segments", "10,20"])?;
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout)?;
+    let v = beamtwin_json("bench --json --sim-s 0.2 --segments 10,20", &[]);
     let runs = v["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 2);
     for (r, n) in runs.iter().zip([10, 20]) {
         assert_eq!(r["segments"].as_u64(), Some(n));
         assert!(r["substep_s"].as_f64().unwrap() > 0.0);
         assert!(r["real_time_factor"].as_f64().unwrap() > 0.0);
+        // The whole closed loop (twin backend, APF, safety, through hw::run_loop) is timed too.
+        assert!(r["loop_real_time_factor"].as_f64().unwrap() > 0.0);
     }
     let out = beamtwin(&["bench", "--sim-s=-1"])?;
     assert!(!out.status.success());

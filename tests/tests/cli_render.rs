@@ -4,9 +4,16 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, stderr};
+use beamtwin_tests::{beamtwin_command, beamtwin_line, beamtwin_ok, simulate_log, stderr};
 use render::scene::{beam_row, camera, project, CameraPreset};
 use render::RgbaImage;
+
+/// A `BEAMTWIN_WGPU_BACKEND` that this OS has no adapter for, so rendering finds none.
+const NO_ADAPTER_BACKEND: &str = if cfg!(target_os = "macos") {
+    "dx12"
+} else {
+    "metal"
+};
 
 #[test]
 fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
@@ -21,18 +28,12 @@ fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
     for (k, mode) in modes.iter().enumerate() {
         // At video time 0.25 s the animation is at its positive peak (one cycle per second).
         let png = d.join(format!("mode{}.png", k + 1));
-        let o = beamtwin(&[
-            "render",
-            "modes",
-            "--modes",
-            &(k + 1).to_string(),
-            "--still",
-            "0.25",
-            "-o",
-            png.to_str().unwrap(),
-            "--quiet",
-        ])?;
-        assert!(o.status.success(), "{}", stderr(&o));
+        let mode_k = (k + 1).to_string();
+        let png_s = png.to_str().unwrap();
+        beamtwin_ok(
+            "render modes --still 0.25 --quiet",
+            &["--modes", &mode_k, "-o", png_s],
+        );
         let img = RgbaImage::read_png(&png)?;
         assert_eq!((img.width, img.height), (w, h));
         // Expected: tip amplitude 1 mm × 120, shape normalised at the tip, piecewise linear
@@ -69,80 +70,30 @@ fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
 #[test]
 fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Result<()> {
     let d = beamtwin_tests::tmp_dir("render-run");
-    let log = d.join("run.mcap");
-    let o = beamtwin(&[
-        "simulate",
-        "--controller",
-        "apf",
-        "--duration",
-        "1",
-        "-o",
-        log.to_str().unwrap(),
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
+    let log = simulate_log(&d, "run.mcap", "--controller apf --duration 1");
+    let log_s = log.to_str().unwrap();
     let mp4 = d.join("run.mp4");
-    let o = beamtwin(&[
-        "render",
-        log.to_str().unwrap(),
-        "-o",
-        mp4.to_str().unwrap(),
-        "--speed",
-        "1",
-        "--fps",
-        "20",
-        "--width",
-        "640",
-        "--height",
-        "360",
-        "--quiet",
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = beamtwin_ok(
+        "render --speed 1 --fps 20 --width 640 --height 360 --quiet",
+        &[log_s, "-o", mp4.to_str().unwrap()],
+    );
     // 1 s of shapes at 50 Hz, played at ×1 and 20 fps: 20 frames (0 … 0.98 s → 19.6 → 20).
     assert!(stderr(&o).contains("20 frames"), "{}", stderr(&o));
     let b = std::fs::read(&mp4)?;
     assert_eq!(&b[4..8], b"ftyp", "an MP4");
     let png = d.join("still.png");
-    let o = beamtwin(&[
-        "render",
-        log.to_str().unwrap(),
-        "--still",
-        "0.5",
-        "-o",
-        png.to_str().unwrap(),
-        "--camera",
-        "3/4",
-        "--quiet",
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
+    let png_s = png.to_str().unwrap();
+    beamtwin_ok(
+        "render --still 0.5 --camera 3/4 --quiet",
+        &[log_s, "-o", png_s],
+    );
     assert_eq!(RgbaImage::read_png(&png)?.width, 1280);
     // Errors: an unknown camera names the option; no adapter says what to install.
-    let o = beamtwin(&[
-        "render",
-        "modes",
-        "--camera",
-        "fish",
-        "-o",
-        png.to_str().unwrap(),
-    ])?;
+    let o = beamtwin_line("render modes --camera fish -o", &[png_s])?;
     assert!(!o.status.success());
     assert!(stderr(&o).contains("camera"), "{}", stderr(&o));
-    let o = std::process::Command::new(beamtwin_tests::beamtwin_path()?)
-        .args([
-            "render",
-            "modes",
-            "--still",
-            "0",
-            "-o",
-            png.to_str().unwrap(),
-        ])
-        .env(
-            "BEAMTWIN_WGPU_BACKEND",
-            if cfg!(target_os = "macos") {
-                "dx12"
-            } else {
-                "metal"
-            },
-        )
+    let o = beamtwin_command("render modes --still 0 -o", &[png_s])?
+        .env("BEAMTWIN_WGPU_BACKEND", NO_ADAPTER_BACKEND)
         .output()?;
     assert!(!o.status.success());
     assert!(stderr(&o).contains("mesa-vulkan-drivers"), "{}", stderr(&o));
@@ -154,16 +105,8 @@ fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Re
 fn demo_on_a_machine_without_an_adapter_writes_everything_else_and_says_why_videos_are_missing(
 ) -> Result<()> {
     let d = beamtwin_tests::tmp_dir("render-demo-noadapter");
-    let o = std::process::Command::new(beamtwin_tests::beamtwin_path()?)
-        .args(["demo", "--out", d.to_str().unwrap()])
-        .env(
-            "BEAMTWIN_WGPU_BACKEND",
-            if cfg!(target_os = "macos") {
-                "dx12"
-            } else {
-                "metal"
-            },
-        )
+    let o = beamtwin_command("demo --out", &[d.to_str().unwrap()])?
+        .env("BEAMTWIN_WGPU_BACKEND", NO_ADAPTER_BACKEND)
         .output()?;
     assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);

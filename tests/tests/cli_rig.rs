@@ -6,11 +6,12 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use std::io::{BufRead, BufReader};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_path, stderr, tmp_dir};
+use beamtwin_tests::{beamtwin_command, beamtwin_json, beamtwin_line, stderr, tmp_dir};
 use serde_json::Value;
 
 /// The rig tests measure real-time behaviour: run them one at a time so they do not starve
@@ -25,9 +26,8 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
 /// (The caller waits for or kills the child.)
 #[allow(clippy::zombie_processes)]
 fn serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
-    let mut child = Command::new(beamtwin_path().unwrap())
-        .args(["serve", "--listen", "127.0.0.1:0"])
-        .args(extra)
+    let mut child = beamtwin_command("serve --listen 127.0.0.1:0", extra)
+        .unwrap()
         .stderr(Stdio::piped())
         .stdout(Stdio::null())
         .spawn()
@@ -49,10 +49,24 @@ fn serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
     }
 }
 
-fn run_json(args: &[&str]) -> (std::process::Output, Option<Value>) {
-    let o = beamtwin(args).unwrap();
-    let v = serde_json::from_slice(&o.stdout).ok();
-    (o, v)
+/// `run` of the `vsc_saturated` law on a 4 s tap against the emulator at `addr`, logging to
+/// `log`; it must succeed. Returns its JSON summary.
+fn run_vsc_tap_over_udp(addr: &str, log: &Path) -> Value {
+    let backend = format!("udp://{addr}");
+    beamtwin_json(
+        "run --controller vsc_saturated --excite tap --duration 4 --json",
+        &["--backend", &backend, "-o", log.to_str().unwrap()],
+    )
+}
+
+/// `run` of the `apf` law on a 30 s tap on `backend`, logging to `log`, not yet started: the
+/// caller adds arguments, sets its standard streams and spawns it.
+fn apf_tap_run_30s(backend: &str, log: &Path) -> Command {
+    beamtwin_command(
+        "run --controller apf --excite tap --duration 30",
+        &["--backend", backend, "-o", log.to_str().unwrap()],
+    )
+    .unwrap()
 }
 
 fn settling(v: &Value) -> f64 {
@@ -65,35 +79,12 @@ fn udp_loop_against_the_emulator_damps_a_tap_like_the_in_process_twin() -> Resul
     let d = tmp_dir("rig-udp");
     let (mut child, addr, _lines) = serve(&["--sessions", "1"]);
     let log = d.join("rig.mcap");
-    let (o, v) = run_json(&[
-        "run",
-        "--backend",
-        &format!("udp://{addr}"),
-        "--controller",
-        "vsc_saturated",
-        "--excite",
-        "tap",
-        "--duration",
-        "4",
-        "-o",
-        log.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let rig = v.unwrap();
+    let rig = run_vsc_tap_over_udp(&addr, &log);
     let sim_log = d.join("sim.mcap");
-    let o = beamtwin(&[
-        "simulate",
-        "--controller",
-        "vsc_saturated",
-        "--excite",
-        "tap",
-        "--duration",
-        "4",
-        "-o",
-        sim_log.to_str().unwrap(),
-        "--json",
-    ])?;
+    let o = beamtwin_line(
+        "simulate --controller vsc_saturated --excite tap --duration 4 --json -o",
+        &[sim_log.to_str().unwrap()],
+    )?;
     let sim: Value = serde_json::from_slice(&o.stdout)?;
     let (a, b) = (settling(&rig), sim["settling_time_s"].as_f64().unwrap());
     // Criterion: settling time within 10 % of the in-process twin's.
@@ -126,23 +117,7 @@ fn injected_loss_reordering_duplicates_and_corruption_are_counted_and_the_loop_k
         "--inject",
         "loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,seed=11",
     ]);
-    let log = d.join("rig.mcap");
-    let (o, v) = run_json(&[
-        "run",
-        "--backend",
-        &format!("udp://{addr}"),
-        "--controller",
-        "vsc_saturated",
-        "--excite",
-        "tap",
-        "--duration",
-        "4",
-        "-o",
-        log.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v = v.unwrap();
+    let v = run_vsc_tap_over_udp(&addr, &d.join("rig.mcap"));
     let l = &v["link"];
     for key in [
         "lost",
@@ -172,20 +147,7 @@ fn killing_the_emulator_ends_the_run_within_a_second_with_a_clear_error_and_a_re
     let d = tmp_dir("rig-kill");
     let (mut child, addr, _lines) = serve(&["--sessions", "1"]);
     let log = d.join("rig.mcap");
-    let run = Command::new(beamtwin_path()?)
-        .args([
-            "run",
-            "--backend",
-            &format!("udp://{addr}"),
-            "--controller",
-            "apf",
-            "--excite",
-            "tap",
-            "--duration",
-            "30",
-            "-o",
-            log.to_str().unwrap(),
-        ])
+    let run = apf_tap_run_30s(&format!("udp://{addr}"), &log)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()?;
@@ -212,20 +174,7 @@ fn a_controller_that_stops_answering_trips_the_emulators_watchdog() -> Result<()
     let d = tmp_dir("rig-watchdog");
     let (mut child, addr, lines) = serve(&["--sessions", "1", "--watchdog-periods", "25"]);
     let log = d.join("rig.mcap");
-    let mut run = Command::new(beamtwin_path()?)
-        .args([
-            "run",
-            "--backend",
-            &format!("udp://{addr}"),
-            "--controller",
-            "apf",
-            "--excite",
-            "tap",
-            "--duration",
-            "30",
-            "-o",
-            log.to_str().unwrap(),
-        ])
+    let mut run = apf_tap_run_30s(&format!("udp://{addr}"), &log)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()?;
@@ -258,21 +207,8 @@ fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
     let _one = serial();
     let d = tmp_dir("rig-sigterm");
     let log = d.join("rig.mcap");
-    let run = Command::new(beamtwin_path()?)
-        .args([
-            "run",
-            "--backend",
-            "twin",
-            "--controller",
-            "apf",
-            "--excite",
-            "tap",
-            "--duration",
-            "30",
-            "-o",
-            log.to_str().unwrap(),
-            "--json",
-        ])
+    let run = apf_tap_run_30s("twin", &log)
+        .arg("--json")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()?;
@@ -301,28 +237,15 @@ fn the_comedi_backend_without_its_feature_or_card_fails_with_a_message_saying_wh
 ) -> Result<()> {
     let d = tmp_dir("rig-comedi");
     let log = d.join("rig.mcap");
-    let o = beamtwin(&[
-        "run",
-        "--backend",
-        "comedi:///dev/comedi0",
-        "--duration",
-        "1",
-        "-o",
-        log.to_str().unwrap(),
-    ])?;
+    let l = log.to_str().unwrap();
+    let o = beamtwin_line("run --backend comedi:///dev/comedi0 --duration 1 -o", &[l])?;
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(
         e.contains("comedi://") && e.contains("--features comedi"),
         "{e}"
     );
-    let o = beamtwin(&[
-        "run",
-        "--backend",
-        "comedi:/dev/x",
-        "-o",
-        log.to_str().unwrap(),
-    ])?;
+    let o = beamtwin_line("run --backend comedi:/dev/x -o", &[l])?;
     assert!(stderr(&o).contains("--backend"), "{}", stderr(&o));
     std::fs::remove_dir_all(d).ok();
     Ok(())

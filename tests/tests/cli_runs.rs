@@ -3,27 +3,17 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, stderr};
+use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr};
 use serde_json::Value;
 
 #[test]
 fn simulate_writes_a_self_describing_log_that_reads_back_sample_for_sample() -> Result<()> {
     let d = beamtwin_tests::tmp_dir("cli-sim");
     let log = d.join("run.mcap");
-    let out = beamtwin(&[
-        "simulate",
-        "--controller",
-        "vsc_saturated",
-        "--excite",
-        "tap",
-        "--duration",
-        "3",
-        "-o",
-        log.to_str().unwrap(),
-        "--json",
-    ])?;
-    assert!(out.status.success(), "{}", stderr(&out));
-    let summary: Value = serde_json::from_slice(&out.stdout)?;
+    let summary = beamtwin_json(
+        "simulate --controller vsc_saturated --excite tap --duration 3 --json -o",
+        &[log.to_str().unwrap()],
+    );
     assert_eq!(summary["law"], "vsc-saturated");
     assert!(summary["peak_amp_v"].as_f64().unwrap() <= 260.0);
     assert!(summary["peak_amp_v"].as_f64().unwrap() > 50.0);
@@ -59,27 +49,10 @@ fn simulate_writes_a_self_describing_log_that_reads_back_sample_for_sample() -> 
 #[test]
 fn identify_reads_the_papers_lags_from_simulated_identification_runs() -> Result<()> {
     let d = beamtwin_tests::tmp_dir("cli-id");
-    let (tap, sine) = (d.join("tap.mcap"), d.join("sine.mcap"));
-    for (exc, dur, path) in [("tap:0.004", "20", &tap), ("sine:16.41", "8", &sine)] {
-        let o = beamtwin(&[
-            "simulate",
-            "--excite",
-            exc,
-            "--duration",
-            dur,
-            "-o",
-            path.to_str().unwrap(),
-        ])?;
-        assert!(o.status.success(), "{}", stderr(&o));
-    }
-    let o = beamtwin(&[
-        "identify",
-        tap.to_str().unwrap(),
-        sine.to_str().unwrap(),
-        "--json",
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: Value = serde_json::from_slice(&o.stdout)?;
+    let tap = simulate_log(&d, "tap.mcap", "--excite tap:0.004 --duration 20");
+    let sine = simulate_log(&d, "sine.mcap", "--excite sine:16.41 --duration 8");
+    let logs = [tap.to_str().unwrap(), sine.to_str().unwrap()];
+    let v = beamtwin_json("identify --json", &logs);
     let modes = v["modes"].as_array().unwrap();
     let phi = |i: usize| modes[i]["phase_lag_deg"].as_f64().unwrap();
     assert!((phi(0) + 53.28).abs() < 1.0, "{}", phi(0));
@@ -134,9 +107,7 @@ fn bad_input_is_a_clear_error_naming_the_offending_key_and_a_failing_exit() -> R
 
 #[test]
 fn analyse_reports_the_stable_apf_gain_range_and_flags_the_no_delay_loop() -> Result<()> {
-    let o = beamtwin(&["analyse", "--controller", "apf", "--json"])?;
-    assert!(o.status.success(), "{}", stderr(&o));
-    let v: Value = serde_json::from_slice(&o.stdout)?;
+    let v = beamtwin_json("analyse --controller apf --json", &[]);
     assert_eq!(v["stable"], true);
     let kmax = v["apf_gain_sweep"]["max_stable_gain_v_per_v"]
         .as_f64()
@@ -157,8 +128,7 @@ fn analyse_reports_the_stable_apf_gain_range_and_flags_the_no_delay_loop() -> Re
 #[test]
 fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<()> {
     let d = beamtwin_tests::tmp_dir("cli-demo");
-    let o = beamtwin(&["demo", "--out", d.to_str().unwrap(), "--no-video"])?;
-    assert!(o.status.success(), "{}", stderr(&o));
+    let o = beamtwin_ok("demo --no-video --out", &[d.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     for needle in [
         "settle_5%_s",

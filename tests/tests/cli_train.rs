@@ -8,8 +8,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_path, stderr, tmp_dir};
-use serde_json::Value;
+use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, beamtwin_path, stderr, tmp_dir};
+use twin::train::{OperatorAction, ScenarioEvent};
 
 #[test]
 fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<()> {
@@ -17,19 +17,10 @@ fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<(
     let script = d.join("late.txt");
     std::fs::write(&script, "# the delay found late\n8.0 set dt_ms 28.8\n")?;
     let log = d.join("s.mcap");
-    let o = beamtwin(&[
-        "train",
-        "--scenario",
-        "stabilise_mode2",
-        "--script",
-        script.to_str().unwrap(),
-        "--headless",
-        "--json",
-        "-o",
-        log.to_str().unwrap(),
-    ])?;
-    assert!(o.status.success(), "{}", stderr(&o));
-    let j: Value = serde_json::from_slice(&o.stdout)?;
+    let j = beamtwin_json(
+        "train --scenario stabilise_mode2 --headless --json --script",
+        &[script.to_str().unwrap(), "-o", log.to_str().unwrap()],
+    );
     let card = &j["score_card"];
     assert_eq!(card["objective_met"], true);
     let late = card["time_to_objective_s"].as_f64().unwrap();
@@ -44,9 +35,11 @@ fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<(
     assert_eq!(j["debrief"]["session_action_s"].as_f64(), Some(8.0));
     assert!(card["score"].as_f64().unwrap() < j["debrief"]["reference"]["score"].as_f64().unwrap());
     let back = hw::log::read_log(&log)?;
-    assert_eq!(back.actions.len(), 1);
-    assert_eq!(back.actions[0].source, "script");
-    assert!(back.events.iter().any(|e| e.kind == "end"));
+    let actions = back.messages::<OperatorAction>()?;
+    assert_eq!(actions.len(), 1);
+    assert_eq!(actions[0].source, "script");
+    let events = back.messages::<ScenarioEvent>()?;
+    assert!(events.iter().any(|e| e.kind == "end"));
     // The session log is a twin run like any other: the law's state every tick and the beam's
     // shape at 50 Hz, so `render` draws it.
     assert_eq!(back.controller.len(), back.samples.len());
@@ -62,19 +55,10 @@ fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<(
         back.samples.len()
     );
     let png = d.join("frame.png");
-    let o = beamtwin(&[
-        "render",
-        log.to_str().unwrap(),
-        "--still",
-        "5.0",
-        "-o",
-        png.to_str().unwrap(),
-        "--quiet",
-    ])?;
-    assert!(
-        o.status.success(),
-        "render of a session log: {}",
-        stderr(&o)
+    // A render of the session log.
+    beamtwin_ok(
+        "render --still 5.0 --quiet",
+        &[log.to_str().unwrap(), "-o", png.to_str().unwrap()],
     );
     assert!(std::fs::metadata(&png)?.len() > 1000);
 
@@ -196,8 +180,8 @@ fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()
         "alternate screen left behind:\n{s}"
     );
     let back = hw::log::read_log(&log)?;
-    let a = back
-        .actions
+    let actions = back.messages::<OperatorAction>()?;
+    let a = actions
         .iter()
         .find(|a| a.action.starts_with("set gain"))
         .unwrap();

@@ -1,4 +1,8 @@
-//! `beamtwin bench`: the twin's real-time factor (simulated seconds per wall-clock second).
+//! `beamtwin bench`: the twin's real-time factor (simulated seconds per wall-clock second),
+//! twice per segment count: the bare physics step (what the integrator costs, the number #9's
+//! speed target is stated in) and the whole closed loop as `simulate` runs it — the twin
+//! backend (signal chain, quantisers, amplifier), the APF law and the safety stage, driven by
+//! the one tick loop `hw::run_loop` (no log written).
 
 use std::time::Instant;
 
@@ -6,7 +10,10 @@ use serde::Serialize;
 
 use crate::config::BeamConfig;
 use crate::error::TwinError;
+use crate::model::backend::TwinBackend;
 use crate::model::chain::Beam;
+use crate::model::excitation::Excitation;
+use crate::runs::simulate::loop_safety;
 
 /// One benchmark run.
 #[derive(Debug, Clone, Serialize)]
@@ -19,6 +26,9 @@ pub struct BenchRun {
     pub real_time_factor: f64,
     /// Wall time per control tick (µs).
     pub tick_us: f64,
+    /// Simulated seconds per wall second of the closed loop (twin backend + APF + safety,
+    /// through `hw::run_loop`, no log).
+    pub loop_real_time_factor: f64,
 }
 
 /// The `bench --json` document.
@@ -61,11 +71,13 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
         }
         let wall = t0.elapsed().as_secs_f64();
         std::hint::black_box(sink);
+        let loop_wall = closed_loop_wall_s(&c, ticks)?;
         runs.push(BenchRun {
             segments: n,
             substep_s: c.substep_s(),
             real_time_factor: ticks as f64 * c.twin.tick_s / wall,
             tick_us: wall / ticks as f64 * 1e6,
+            loop_real_time_factor: ticks as f64 * c.twin.tick_s / loop_wall,
         });
     }
     Ok(BenchReport {
@@ -77,6 +89,32 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
         render_error: None,
         compare: None,
     })
+}
+
+/// Wall seconds of `ticks` ticks of the tapped beam under APF through the one tick loop.
+fn closed_loop_wall_s(cfg: &BeamConfig, ticks: usize) -> Result<f64, TwinError> {
+    // "apf" is a shipped preset: `resolve` gives `None` only for "none".
+    let spec = crate::config::resolve("apf")?;
+    let mut law: Box<dyn controller::Controller> = match &spec {
+        Some(s) => s.config.build(cfg.twin.tick_s)?,
+        None => Box::new(controller::OpenLoop),
+    };
+    let excitation = Excitation::parse("tap", &cfg.excitation)?;
+    let mut backend = TwinBackend::new(Beam::new(cfg)?, excitation)?;
+    let opts = hw::LoopOptions {
+        ticks: ticks as u64,
+        safety: loop_safety(cfg, spec.as_ref(), f64::INFINITY),
+        stop: None,
+        pace: false,
+    };
+    let t0 = Instant::now();
+    let mut sink = 0.0;
+    hw::run_loop(&mut backend, law.as_mut(), &opts, |_, _, tick| {
+        sink += tick.sample.accel_v;
+    })?;
+    let wall = t0.elapsed().as_secs_f64();
+    std::hint::black_box(sink);
+    Ok(wall)
 }
 
 /// `compare` of two long logs: where the time goes.

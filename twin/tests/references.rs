@@ -12,40 +12,29 @@ fn printed(digits: i32) -> f64 {
 }
 
 #[test]
-fn analytic_betas_match_the_papers_printed_digits() {
+fn analytic_betas_and_frequencies_match_the_papers_printed_digits() {
     let cfg = BeamConfig::qiu2009();
     let bare = Cantilever::bare(&cfg).modes(2).unwrap();
     let tip = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
+    // (what, computed, printed, printed decimals): β to 3 decimals, f to 2 (paper Table 1).
     for i in 0..2 {
-        assert!(
-            (bare[i].beta - paper::BETA_NO_TIP[i]).abs() <= printed(3),
-            "{:?}",
-            bare[i]
-        );
-        assert!(
-            (tip[i].beta - paper::BETA_TIP[i]).abs() <= printed(3),
-            "{:?}",
-            tip[i]
-        );
-    }
-}
-
-#[test]
-fn analytic_frequencies_match_the_papers_printed_digits() {
-    let cfg = BeamConfig::qiu2009();
-    let bare = Cantilever::bare(&cfg).modes(2).unwrap();
-    let tip = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
-    for i in 0..2 {
-        assert!(
-            (bare[i].frequency_hz - paper::HZ_NO_TIP[i]).abs() <= printed(2),
-            "{:?}",
-            bare[i]
-        );
-        assert!(
-            (tip[i].frequency_hz - paper::HZ_TIP[i]).abs() <= printed(2),
-            "{:?}",
-            tip[i]
-        );
+        for (what, got, want, digits) in [
+            ("β, no tip mass", bare[i].beta, paper::BETA_NO_TIP[i], 3),
+            ("β, tip mass", tip[i].beta, paper::BETA_TIP[i], 3),
+            (
+                "f, no tip mass",
+                bare[i].frequency_hz,
+                paper::HZ_NO_TIP[i],
+                2,
+            ),
+            ("f, tip mass", tip[i].frequency_hz, paper::HZ_TIP[i], 2),
+        ] {
+            assert!(
+                (got - want).abs() <= printed(digits),
+                "mode {}: {what} {got} vs printed {want}",
+                i + 1
+            );
+        }
     }
 }
 
@@ -119,17 +108,14 @@ fn fe_mode_shape_matches_the_analytic_shape() {
 #[test]
 fn patch_mass_and_stiffness_raise_the_fe_mass_and_stiffness() {
     let cfg = BeamConfig::qiu2009();
-    let base = FeBeam::new(&cfg, FeOptions::paper(&cfg))
-        .unwrap()
-        .modes(1)
-        .unwrap()[0]
-        .frequency_hz;
+    let f1 = |opt: FeOptions| FeBeam::new(&cfg, opt).unwrap().modes(1).unwrap()[0].frequency_hz;
+    let base = f1(FeOptions::paper(&cfg));
     let mut opt = FeOptions::paper(&cfg);
     opt.patch_mass = true;
-    let heavy = FeBeam::new(&cfg, opt).unwrap().modes(1).unwrap()[0].frequency_hz;
+    let heavy = f1(opt);
     opt.patch_mass = false;
     opt.patch_stiffness = true;
-    let stiff = FeBeam::new(&cfg, opt).unwrap().modes(1).unwrap()[0].frequency_hz;
+    let stiff = f1(opt);
     assert!(
         heavy < base,
         "patch mass near the clamp must lower f1 ({heavy} vs {base})"

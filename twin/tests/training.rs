@@ -5,7 +5,10 @@
 
 use twin::config::BeamConfig;
 use twin::model::tuned_params;
-use twin::train::{run_headless, Scenario, Script, Session, Source, SCENARIOS};
+use twin::train::{
+    run_headless, OperatorAction, Scenario, ScenarioEvent, ScoreState, Script, Session, Source,
+    SCENARIOS,
+};
 
 #[test]
 fn every_shipped_scenario_is_solved_by_its_reference_and_failed_by_its_mistake() {
@@ -14,14 +17,10 @@ fn every_shipped_scenario_is_solved_by_its_reference_and_failed_by_its_mistake()
     assert!(SCENARIOS.len() >= 5);
     for (name, text) in SCENARIOS {
         let sc = Scenario::from_toml_str(text).unwrap();
-        let good = run_headless(
-            &cfg,
-            &params,
-            &sc,
-            Script::from_lines(&sc.reference).unwrap(),
-            None,
-        )
-        .unwrap();
+        let play = |lines: &[String]| {
+            run_headless(&cfg, &params, &sc, Script::from_lines(lines).unwrap(), None).unwrap()
+        };
+        let good = play(&sc.reference);
         eprintln!("{name} reference:\n{}", good.text());
         assert!(
             good.objective_met,
@@ -29,14 +28,7 @@ fn every_shipped_scenario_is_solved_by_its_reference_and_failed_by_its_mistake()
             good.findings
         );
         assert!(good.score > 60.0, "{name}: {}", good.score);
-        let bad = run_headless(
-            &cfg,
-            &params,
-            &sc,
-            Script::from_lines(&sc.mistake).unwrap(),
-            None,
-        )
-        .unwrap();
+        let bad = play(&sc.mistake);
         eprintln!("{name} mistake:\n{}", bad.text());
         assert!(!bad.objective_met, "{name}: the mistake passes");
         assert_eq!(bad.score, 0.0);
@@ -118,19 +110,19 @@ fn an_amplifier_fault_caps_the_voltage_and_an_estop_holds_zero_and_all_is_logged
     let card = s.finish().unwrap();
     assert!(!card.objective_met);
     let back = hw::log::read_log(&log).unwrap();
-    assert_eq!(back.actions.len(), 3);
-    assert_eq!(back.actions[0].action, "set gian 2");
-    assert!(!back.actions[0].accepted);
-    assert!(back.actions[1].accepted && back.actions[1].source == "operator");
-    assert!(back
-        .events
+    let actions = back.messages::<OperatorAction>().unwrap();
+    assert_eq!(actions.len(), 3);
+    assert_eq!(actions[0].action, "set gian 2");
+    assert!(!actions[0].accepted);
+    assert!(actions[1].accepted && actions[1].source == "operator");
+    let events = back.messages::<ScenarioEvent>().unwrap();
+    assert!(events
         .iter()
         .any(|e| e.kind == "fault" && e.detail.contains("100")));
-    assert!(back
-        .events
+    assert!(events
         .iter()
         .any(|e| e.kind == "fault" && e.detail.contains("back to normal")));
-    assert!(back.scores.len() >= 60);
+    assert!(back.messages::<ScoreState>().unwrap().len() >= 60);
     assert!(back.metadata["beamtwin.training"]["scenario"].contains("mode 2"));
     assert_eq!(back.samples.len(), back.commands.len());
     std::fs::remove_dir_all(&dir).ok();

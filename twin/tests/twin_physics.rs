@@ -26,6 +26,13 @@ fn assert_untuned_within(cfg: &BeamConfig, reference_hz: &[f64], tol: f64, what:
     }
 }
 
+/// The first `n` modes of the FE reference with the paper's options.
+fn paper_fe_modes(cfg: &BeamConfig, n: usize) -> Vec<twin::reference::fe::FeMode> {
+    FeBeam::new(cfg, FeOptions::paper(cfg))
+        .and_then(|fe| fe.modes(n))
+        .expect("the paper beam's FE modes")
+}
+
 #[test]
 fn untuned_twin_with_tip_mass_at_the_tip_is_within_1_percent_of_euler_bernoulli() {
     let mut cfg = BeamConfig::qiu2009();
@@ -38,10 +45,7 @@ fn untuned_twin_with_tip_mass_at_the_tip_is_within_1_percent_of_euler_bernoulli(
 #[test]
 fn untuned_twin_with_the_accelerometer_at_0_60_m_is_within_1_percent_of_fe() {
     let cfg = BeamConfig::qiu2009();
-    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg))
-        .unwrap()
-        .modes(2)
-        .unwrap();
+    let fe = paper_fe_modes(&cfg, 2);
     let reference: Vec<f64> = fe.iter().map(|m| m.frequency_hz).collect();
     assert_untuned_within(&cfg, &reference, 0.01, "FE");
 }
@@ -65,10 +69,7 @@ fn untuned_twin_damping_is_the_integrators_pi_f_h() {
 #[test]
 fn twin_mode_shapes_match_the_fe_shapes() {
     let cfg = BeamConfig::qiu2009();
-    let fe = FeBeam::new(&cfg, FeOptions::paper(&cfg))
-        .unwrap()
-        .modes(2)
-        .unwrap();
+    let fe = paper_fe_modes(&cfg, 2);
     let mut beam = Beam::untuned(&cfg, 20).unwrap();
     let modes = twin_modes(&mut beam, 2).unwrap();
     for (tw, f) in modes.iter().zip(&fe) {

@@ -4,13 +4,14 @@
 use std::path::{Path, PathBuf};
 
 use plotters::style::RGBColor;
+use rustfft::num_complex::Complex;
 
 use hw::log::RunLog;
 
 use super::result::{Aligned, Comparison};
 use crate::error::TwinError;
 use crate::ident::from_log::drive_frf;
-use crate::ident::sysid::welch;
+use crate::ident::sysid::{welch, Frf};
 use crate::plots::{panels, Line, Panel};
 
 /// Files written by [`write_report`].
@@ -165,15 +166,21 @@ pub fn write_report(
 
     if let (Some(fa), Some(fb)) = (drive_frf(a), drive_frf(b)) {
         let p = dir.join("frf.png");
-        let cut = |f: &crate::ident::sysid::Frf| {
-            f.frequency_hz.iter().take_while(|x| **x <= 50.0).count()
-        };
+        let cut = |f: &Frf| f.frequency_hz.iter().take_while(|x| **x <= 50.0).count();
         let (ka, kb) = (cut(&fa), cut(&fb));
-        let mag = |f: &crate::ident::sysid::Frf, k: usize| -> Vec<f64> {
-            f.h[..k].iter().map(|h| h.norm()).collect()
-        };
-        let ph = |f: &crate::ident::sysid::Frf, k: usize| -> Vec<f64> {
-            f.h[..k].iter().map(|h| h.arg().to_degrees()).collect()
+        // One panel of both logs' H1, `of` mapping each complex value to what is drawn.
+        let frf_panel = |y_label: &str, of: fn(&Complex<f64>) -> f64, log_y| {
+            let line = |name, f: &Frf, k: usize, colour| {
+                let y: Vec<f64> = f.h[..k].iter().map(of).collect();
+                Line::new(name, &f.frequency_hz[..k], &y, colour)
+            };
+            Panel {
+                x_label: "frequency (Hz)".into(),
+                y_label: y_label.into(),
+                lines: vec![line("A", &fa, ka, BLUE_A), line("B", &fb, kb, RED_B)],
+                log_y,
+                square: false,
+            }
         };
         panels(
             &p,
@@ -181,26 +188,8 @@ pub fn write_report(
             (1400, 900),
             1,
             &[
-                Panel {
-                    x_label: "frequency (Hz)".into(),
-                    y_label: "|H1| (V/V)".into(),
-                    lines: vec![
-                        Line::new("A", &fa.frequency_hz[..ka], &mag(&fa, ka), BLUE_A),
-                        Line::new("B", &fb.frequency_hz[..kb], &mag(&fb, kb), RED_B),
-                    ],
-                    log_y: true,
-                    square: false,
-                },
-                Panel {
-                    x_label: "frequency (Hz)".into(),
-                    y_label: "phase (deg)".into(),
-                    lines: vec![
-                        Line::new("A", &fa.frequency_hz[..ka], &ph(&fa, ka), BLUE_A),
-                        Line::new("B", &fb.frequency_hz[..kb], &ph(&fb, kb), RED_B),
-                    ],
-                    log_y: false,
-                    square: false,
-                },
+                frf_panel("|H1| (V/V)", |h| h.norm(), true),
+                frf_panel("phase (deg)", |h| h.arg().to_degrees(), false),
             ],
         )?;
         pics.push((p, "Frequency response H1 from the actuator drive".into()));

@@ -169,6 +169,23 @@ fn positive(key: &str, v: f64) -> Result<(), TwinError> {
     Ok(())
 }
 
+/// A patch's span from `start_m` to `end_m` along the free length (keys name the two ends):
+/// it starts at or after the clamp, ends after it starts, and stays on the beam.
+fn patch_span(keys: [&str; 2], start_m: f64, end_m: f64, length_m: f64) -> Result<(), TwinError> {
+    finite(keys[0], start_m)?;
+    if start_m < 0.0 {
+        return Err(bad(keys[0], "must be >= 0 (on the free span)"));
+    }
+    positive(keys[1], end_m)?;
+    if end_m <= start_m {
+        return Err(bad(keys[1], format!("must be greater than {}", keys[0])));
+    }
+    if end_m > length_m {
+        return Err(bad(keys[1], "patch runs off the end of the beam"));
+    }
+    Ok(())
+}
+
 fn finite(key: &str, v: f64) -> Result<(), TwinError> {
     if v.is_finite() {
         Ok(())
@@ -255,17 +272,12 @@ impl BeamConfig {
         }
 
         let p = &self.actuator;
-        finite("actuator.x1_m", p.x1_m)?;
-        if p.x1_m < 0.0 {
-            return Err(bad("actuator.x1_m", "must be >= 0 (on the free span)"));
-        }
-        positive("actuator.x2_m", p.x2_m)?;
-        if p.x2_m <= p.x1_m {
-            return Err(bad("actuator.x2_m", "must be greater than actuator.x1_m"));
-        }
-        if p.x2_m > b.length_m {
-            return Err(bad("actuator.x2_m", "patch runs off the end of the beam"));
-        }
+        patch_span(
+            ["actuator.x1_m", "actuator.x2_m"],
+            p.x1_m,
+            p.x2_m,
+            b.length_m,
+        )?;
         positive("actuator.patch_width_m", p.patch_width_m)?;
         if p.patch_width_m * f64::from(p.patches_per_side) > b.width_m {
             return Err(bad(
@@ -287,17 +299,7 @@ impl BeamConfig {
         finite("actuator.moment_scale", p.moment_scale)?;
 
         let s = &self.sensor;
-        finite("sensor.x3_m", s.x3_m)?;
-        if s.x3_m < 0.0 {
-            return Err(bad("sensor.x3_m", "must be >= 0 (on the free span)"));
-        }
-        positive("sensor.x4_m", s.x4_m)?;
-        if s.x4_m <= s.x3_m {
-            return Err(bad("sensor.x4_m", "must be greater than sensor.x3_m"));
-        }
-        if s.x4_m > b.length_m {
-            return Err(bad("sensor.x4_m", "patch runs off the end of the beam"));
-        }
+        patch_span(["sensor.x3_m", "sensor.x4_m"], s.x3_m, s.x4_m, b.length_m)?;
         positive("sensor.width_m", s.width_m)?;
         if s.width_m > b.width_m {
             return Err(bad("sensor.width_m", "wider than the beam"));

@@ -482,16 +482,22 @@ mod tests {
             .collect()
     }
 
+    /// The two modes of [`two_modes`] (2.5 Hz ζ 0.0052, 16.41 Hz ζ 0.0050) found by `r`, with
+    /// frequencies within `f_rel` and damping ratios within `zeta_rel` (relative).
+    fn two_modes_found(r: &EraResult, f_rel: f64, zeta_rel: f64) -> [&EraMode; 2] {
+        [(2.5, 0.0052), (16.41, 0.0050)].map(|(f, z)| {
+            let m = r.near(f, 0.05).expect("the mode is found");
+            assert!((m.frequency_hz / f - 1.0).abs() < f_rel, "{m:?}");
+            assert!((m.damping_ratio / z - 1.0).abs() < zeta_rel, "{m:?}");
+            m
+        })
+    }
+
     #[test]
     fn era_recovers_a_closed_form_two_mode_decay_to_a_tenth_of_a_percent_and_two_percent() {
         let y = two_modes(0.002, 10_000, 0.0);
         let r = era(&[&y], 0.002, &EraOptions::default()).unwrap();
-        let m1 = r.near(2.5, 0.05).expect("mode 1");
-        let m2 = r.near(16.41, 0.05).expect("mode 2");
-        assert!((m1.frequency_hz / 2.5 - 1.0).abs() < 1e-3, "{m1:?}");
-        assert!((m2.frequency_hz / 16.41 - 1.0).abs() < 1e-3, "{m2:?}");
-        assert!((m1.damping_ratio / 0.0052 - 1.0).abs() < 0.02, "{m1:?}");
-        assert!((m2.damping_ratio / 0.0050 - 1.0).abs() < 0.02, "{m2:?}");
+        let [m1, m2] = two_modes_found(&r, 1e-3, 0.02);
         assert!(m1.quality > 0.9 && m2.quality > 0.9);
         assert_eq!(r.stable_modes().count(), 2, "{:?}", r.modes);
     }
@@ -500,12 +506,7 @@ mod tests {
     fn era_with_noise_keeps_the_two_modes_stable_and_flags_noise_poles() {
         let y = two_modes(0.002, 10_000, 0.5);
         let r = era(&[&y], 0.002, &EraOptions::default()).unwrap();
-        let m1 = r.near(2.5, 0.05).expect("mode 1");
-        let m2 = r.near(16.41, 0.05).expect("mode 2");
-        assert!((m1.frequency_hz / 2.5 - 1.0).abs() < 2e-3, "{m1:?}");
-        assert!((m2.frequency_hz / 16.41 - 1.0).abs() < 2e-3, "{m2:?}");
-        assert!((m1.damping_ratio / 0.0052 - 1.0).abs() < 0.15, "{m1:?}");
-        assert!((m2.damping_ratio / 0.0050 - 1.0).abs() < 0.15, "{m2:?}");
+        two_modes_found(&r, 2e-3, 0.15);
         // Whatever else the highest order fits to the noise does not survive the sweep.
         assert!(r.stable_modes().count() <= 3, "{:?}", r.modes);
     }

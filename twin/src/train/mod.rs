@@ -22,6 +22,7 @@
 
 mod debrief;
 mod faults;
+mod messages;
 mod scenario;
 mod score;
 mod script;
@@ -29,6 +30,7 @@ mod session;
 
 pub use debrief::*;
 pub use faults::{Faults, FaultyDaq};
+pub use messages::{topic, OperatorAction, ScenarioEvent, ScoreState};
 pub use scenario::*;
 pub use score::*;
 pub use script::*;

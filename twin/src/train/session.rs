@@ -5,12 +5,13 @@ use std::collections::VecDeque;
 use std::path::Path;
 
 use controller::{Command, Controller, ControllerConfig, OpenLoop};
-use hw::log::{OperatorAction, Recorder, RunMeta, ScenarioEvent, ScoreState};
+use hw::log::{Recorder, RunMeta};
 use hw::log::{TickMessages, Trace};
 use hw::safety::SafetyLimits;
 use hw::{Backend, Ticker};
 
 use super::faults::FaultyDaq;
+use super::messages::{OperatorAction, ScenarioEvent, ScoreState};
 use super::scenario::{Event, EventKind, Scenario};
 use super::score::ScoreCard;
 use super::script::{bad, Action, Script, Source};
@@ -73,8 +74,6 @@ pub struct Session {
     pub(super) ticks_total: u64,
     pub(super) tick_s: f64,
     pub(super) true_f_hz: [f64; 2],
-    pub(super) amp_gain: f64,
-    pub(super) dac_limit_v: f64,
     pub(super) segment_length_m: f64,
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
@@ -185,8 +184,6 @@ impl Session {
             ticks: 0,
             tick_s,
             true_f_hz: cfg.targets.frequencies_hz,
-            amp_gain: cfg.signal_chain.amplifier.gain,
-            dac_limit_v: cfg.signal_chain.dac.range_v,
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
         };
@@ -285,7 +282,7 @@ impl Session {
         let t = self.time_s();
         self.note(format!("{t:6.2} s  {kind}: {detail}"));
         if let Some(r) = self.recorder.as_mut() {
-            r.scenario_event(&ScenarioEvent {
+            r.message(&ScenarioEvent {
                 t_s: t,
                 kind: kind.into(),
                 detail: detail.into(),
@@ -320,7 +317,7 @@ impl Session {
             self.actions.push((t, text.to_string()));
         }
         if let Some(r) = self.recorder.as_mut() {
-            r.operator_action(&OperatorAction {
+            r.message(&OperatorAction {
                 t_s: t,
                 action: text.into(),
                 source: source.label().into(),
@@ -522,7 +519,9 @@ impl Session {
             .ok_or_else(|| bad("session", "already finished"))?;
         let (trace, recorder) = (&mut self.history, &mut self.recorder);
         let shape_every = ((0.02 / self.tick_s).round() as u64).max(1);
-        let (k, amp_gain) = (self.ticks, self.amp_gain);
+        let k = self.ticks;
+        // The twin reports its actuator volts; the gain is only the trace's fallback.
+        let amp_gain = self.backend.inner().chain().config().amplifier.gain;
         let mut log_error = None;
         ticker.tick(&mut self.backend, &mut gate, |b, l, tick| {
             let probes = b.probes();
@@ -566,11 +565,16 @@ impl Session {
         Ok(card)
     }
 
+    /// The D/A's full-scale range, as the twin's signal chain has it.
+    fn dac_range_v(&self) -> f64 {
+        self.backend.inner().chain().config().dac.range_v
+    }
+
     /// The score as it stands, on `/score`.
     fn log_score(&mut self, card: &ScoreCard) -> Result<(), TwinError> {
         let t_s = self.time_s();
         if let Some(r) = self.recorder.as_mut() {
-            r.score(&ScoreState {
+            r.message(&ScoreState {
                 t_s,
                 score: card.score,
                 objective_met: card.objective_met,
@@ -723,7 +727,7 @@ impl Session {
             let n = h.dac_v.len();
             let e = win.end.min(n);
             let s = e.saturating_sub(2 * win.len());
-            let idx = chattering_index(&h.dac_v[s..e], self.dac_limit_v);
+            let idx = chattering_index(&h.dac_v[s..e], self.dac_range_v());
             let ok = full && idx < lim;
             met &= ok;
             findings.push(if ok || !judged {
