@@ -142,3 +142,21 @@ pub fn tmp_dir(name: &str) -> PathBuf {
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// Assert that `got` is within `tol` of `want` (|got − want| < tol); the failure names the
+/// expression, both values and the tolerance, then any extra format arguments.
+#[macro_export]
+macro_rules! assert_near {
+    ($got:expr, $want:expr, $tol:expr $(,)?) => {
+        $crate::assert_near!($got, $want, $tol, "")
+    };
+    ($got:expr, $want:expr, $tol:expr, $($fmt:tt)+) => {{
+        let (got, want, tol): (f64, f64, f64) = ($got, $want, $tol);
+        assert!(
+            (got - want).abs() < tol,
+            "{} = {got}, want {want} ± {tol} {}",
+            stringify!($got),
+            format_args!($($fmt)+)
+        );
+    }};
+}

@@ -5,7 +5,9 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_line, beamtwin_ok, simulate_log};
+use beamtwin_tests::{
+    assert_near, beamtwin, beamtwin_json, beamtwin_line, beamtwin_ok, simulate_log,
+};
 use beamtwin_tests::{stderr, tmp_dir};
 use serde_json::Value;
 
@@ -95,9 +97,11 @@ fn calibrating_the_twin_against_its_own_logs_leaves_it_as_it_was() -> Result<()>
         assert!(ef.abs() < 1e-3, "f{}: {ef}", i + 1);
         assert!(ez.abs() < 0.05, "zeta{}: {ez}", i + 1);
     }
-    assert!((cfg.actuator.moment_scale - 1.0).abs() < 0.02);
-    assert!(
-        (cfg.signal_chain.accelerometer.lag_s - base.signal_chain.accelerometer.lag_s).abs() < 5e-4
+    assert_near!(cfg.actuator.moment_scale, 1.0, 0.02);
+    assert_near!(
+        cfg.signal_chain.accelerometer.lag_s,
+        base.signal_chain.accelerometer.lag_s,
+        5e-4
     );
 
     // Without a free decay there is no damping to fit: the error says what to give.

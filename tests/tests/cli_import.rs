@@ -6,7 +6,9 @@
 use std::fmt::Write as _;
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr, tmp_dir};
+use beamtwin_tests::{
+    assert_near, beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr, tmp_dir,
+};
 use serde_json::Value;
 
 #[test]
@@ -32,12 +34,12 @@ fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Resu
     );
     let back = hw::log::read_log(&imported)?;
     assert!(back.metadata["beamtwin.import"]["source"].contains("rig.csv"));
-    assert!((back.sample_period_s().unwrap() - 0.002).abs() < 1e-6);
+    assert_near!(back.sample_period_s().unwrap(), 0.002, 1e-6);
     let id = |p: &std::path::Path| beamtwin_json("identify --json", &[p.to_str().unwrap()]);
     let (a, b) = (id(&log), id(&imported));
     let f = |v: &Value, k: &str| v["modes"][0][k].as_f64().unwrap();
-    assert!((f(&a, "frequency_hz") / f(&b, "frequency_hz") - 1.0).abs() < 0.001);
-    assert!((f(&a, "phase_lag_deg") - f(&b, "phase_lag_deg")).abs() < 1.0);
+    assert_near!(f(&a, "frequency_hz") / f(&b, "frequency_hz"), 1.0, 0.001);
+    assert_near!(f(&a, "phase_lag_deg"), f(&b, "phase_lag_deg"), 1.0);
     // Bad CSV: the error names the line.
     std::fs::write(&csv_path, "t_ms,ai0,ai1_counts,ao0\n0,1,2,3\n2,x,2,3\n")?;
     let map = "time=t_ms,accel_v=ai0,pzt_v=ai1_counts";

@@ -1,7 +1,7 @@
 //! `beamtwin modes`, `tune` and `bench` end to end.
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, tmp_dir};
+use beamtwin_tests::{assert_near, beamtwin, beamtwin_json, beamtwin_ok, tmp_dir};
 use serde_json::Value;
 
 fn arr(v: &Value, path: &[&str], len: usize) -> Vec<f64> {
@@ -32,11 +32,12 @@ fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> 
     let tuned_z = arr(&v, &["twin_tuned", "damping_ratio"], 3);
     let target = arr(&v, &["targets", "hz"], 2);
     let target_z = arr(&v, &["targets", "damping_ratio"], 2);
-    assert!((beta_tip[0] - 1.664).abs() < 1e-3 && (hz_tip[1] - 17.11).abs() < 6e-3);
+    assert_near!(beta_tip[0], 1.664, 1e-3);
+    assert_near!(hz_tip[1], 17.11, 6e-3);
     for i in 0..2 {
-        assert!((untuned[i] / fe[i] - 1.0).abs() < 0.01);
-        assert!((tuned[i] / target[i] - 1.0).abs() < 0.002);
-        assert!((tuned_z[i] / target_z[i] - 1.0).abs() < 0.05);
+        assert_near!(untuned[i] / fe[i], 1.0, 0.01);
+        assert_near!(tuned[i] / target[i], 1.0, 0.002);
+        assert_near!(tuned_z[i] / target_z[i], 1.0, 0.05);
     }
     Ok(())
 }
@@ -95,7 +96,7 @@ fn tune_writes_a_config_whose_stored_tuning_reproduces_the_targets() -> Result<(
         .clone()
         .expect("tuned config has [twin.tuning]");
     let modes = twin::model::tuning::evaluate(&cfg, &t, 2)?;
-    assert!((modes[0].frequency_hz / 2.50 - 1.0).abs() < 0.002);
+    assert_near!(modes[0].frequency_hz / 2.50, 1.0, 0.002);
     let out = beamtwin(&["modes", "--json", "--beam", path.to_str().unwrap()])?;
     let v: Value = serde_json::from_slice(&out.stdout)?;
     assert_eq!(

@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr};
+use beamtwin_tests::{assert_near, beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr};
 use serde_json::Value;
 
 #[test]
@@ -55,9 +55,9 @@ fn identify_reads_the_papers_lags_from_simulated_identification_runs() -> Result
     let v = beamtwin_json("identify --json", &logs);
     let modes = v["modes"].as_array().unwrap();
     let phi = |i: usize| modes[i]["phase_lag_deg"].as_f64().unwrap();
-    assert!((phi(0) + 53.28).abs() < 1.0, "{}", phi(0));
-    assert!((phi(1) + 170.2).abs() < 1.0, "{}", phi(1));
-    assert!((v["compensation_ms"].as_f64().unwrap() - 28.8).abs() < 0.3);
+    assert_near!(phi(0), -53.28, 1.0);
+    assert_near!(phi(1), -170.2, 1.0);
+    assert_near!(v["compensation_ms"].as_f64().unwrap(), 28.8, 0.3);
     // A truncated log: a clear error saying so, with what was readable, and a failing exit.
     let bytes = std::fs::read(&tap)?;
     let cut = d.join("cut.mcap");

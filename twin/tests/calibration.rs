@@ -5,6 +5,9 @@
 //! the offset and show the calibrated twin much closer to the rig than the base twin.
 #![allow(clippy::unwrap_used)]
 
+#[macro_use]
+mod common;
+
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -91,7 +94,7 @@ fn import(csv: &Path, excitation: &str) -> (String, hw::log::RunLog) {
         excitation: excitation.into(),
     };
     let rep = import_csv(csv, &out, &spec).unwrap();
-    assert!((rep.sample_period_s - 1e-3).abs() < 1e-9);
+    assert_near!(rep.sample_period_s, 1e-3, 1e-9);
     (out.display().to_string(), hw::log::read_log(&out).unwrap())
 }
 
@@ -152,12 +155,7 @@ fn calibrating_against_a_perturbed_rig_recovers_its_modes_lag_and_gain_and_cuts_
     assert!(tap.before.phi_diff_deg[1].unwrap().abs() > 3.0);
     for v in &r.validation {
         // compare finds the 37 ms clock offset to within one rig sample (1 ms).
-        assert!(
-            (v.after.offset_s - OFFSET_S).abs() < 1e-3,
-            "{}: offset {}",
-            v.log,
-            v.after.offset_s
-        );
+        assert_near!(v.after.offset_s, OFFSET_S, 1e-3, "{}", v.log);
         // The calibrated twin's accelerometer NRMSE is at least 3× lower.
         let (b, a) = (v.before.accel_nrmse.unwrap(), v.after.accel_nrmse.unwrap());
         assert!(b >= 3.0 * a, "{}: NRMSE before {b}, after {a}", v.log);
@@ -169,16 +167,26 @@ fn calibrating_against_a_perturbed_rig_recovers_its_modes_lag_and_gain_and_cuts_
     assert!(text.contains("# The smart cantilever of Qiu"));
     let back = BeamConfig::from_toml_str(&text).unwrap();
     for i in 0..2 {
-        assert!(
-            (back.targets.frequencies_hz[i] / cal.targets.frequencies_hz[i] - 1.0).abs() < 1e-5
+        assert_near!(
+            back.targets.frequencies_hz[i] / cal.targets.frequencies_hz[i],
+            1.0,
+            1e-5
         );
-        assert!(
-            (back.targets.damping_ratios[i] / cal.targets.damping_ratios[i] - 1.0).abs() < 1e-5
+        assert_near!(
+            back.targets.damping_ratios[i] / cal.targets.damping_ratios[i],
+            1.0,
+            1e-5
         );
     }
-    assert!((back.actuator.moment_scale / cal.actuator.moment_scale - 1.0).abs() < 1e-5);
-    assert!(
-        (back.signal_chain.accelerometer.lag_s - cal.signal_chain.accelerometer.lag_s).abs() < 1e-8
+    assert_near!(
+        back.actuator.moment_scale / cal.actuator.moment_scale,
+        1.0,
+        1e-5
+    );
+    assert_near!(
+        back.signal_chain.accelerometer.lag_s,
+        cal.signal_chain.accelerometer.lag_s,
+        1e-8
     );
     std::fs::remove_dir_all(&d).ok();
 }

@@ -3,6 +3,9 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+#[macro_use]
+mod common;
+
 use twin::config::BeamConfig;
 use twin::ident::from_log::{combine, identify_log};
 use twin::model::excitation::Excitation;
@@ -49,40 +52,16 @@ fn twin_logs_of_the_papers_identification_runs_give_its_frequencies_damping_and_
     let m2 = id.modes.iter().find(|m| m.mode == 2).unwrap();
     // Tolerances: f to 0.01 Hz, ζ1 to 5 %, φ to 1° (the paper quotes φ to 0.01 rad = 0.6°),
     // Δt2 to 0.3 ms.
-    assert!(
-        (m1.frequency_hz - 2.50).abs() < 0.01,
-        "f1 {}",
-        m1.frequency_hz
-    );
-    assert!(
-        (m2.frequency_hz - 16.41).abs() < 0.01,
-        "f2 {}",
-        m2.frequency_hz
-    );
+    assert_near!(m1.frequency_hz, 2.50, 0.01);
+    assert_near!(m2.frequency_hz, 16.41, 0.01);
     let z1 = m1.damping_ratio.unwrap();
-    assert!((z1 / 0.0052 - 1.0).abs() < 0.05, "zeta1 {z1}");
-    assert!(
-        (m1.phase_lag_deg + 53.28).abs() < 1.0,
-        "phi1 {}",
-        m1.phase_lag_deg
-    );
-    assert!(
-        (m2.phase_lag_deg + 170.2).abs() < 1.0,
-        "phi2 {}",
-        m2.phase_lag_deg
-    );
+    assert_near!(z1 / 0.0052, 1.0, 0.05);
+    assert_near!(m1.phase_lag_deg, -53.28, 1.0);
+    assert_near!(m2.phase_lag_deg, -170.2, 1.0);
     assert_eq!(m2.source, "persistent");
-    assert!(
-        (m2.phase_time_ms + 28.8).abs() < 0.3,
-        "dt2 {}",
-        m2.phase_time_ms
-    );
-    assert!(
-        (m1.phase_time_ms + 59.2).abs() < 1.2,
-        "dt1 {}",
-        m1.phase_time_ms
-    );
-    assert!((id.delta_phi1_deg.unwrap() + 27.36).abs() < 1.0);
+    assert_near!(m2.phase_time_ms, -28.8, 0.3);
+    assert_near!(m1.phase_time_ms, -59.2, 1.2);
+    assert_near!(id.delta_phi1_deg.unwrap(), -27.36, 1.0);
     std::fs::remove_dir_all(dir).ok();
 }
 

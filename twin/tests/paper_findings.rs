@@ -4,6 +4,9 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+#[macro_use]
+mod common;
+
 use std::sync::OnceLock;
 
 use twin::config::BeamConfig;
@@ -277,11 +280,6 @@ fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
                 .total_cmp(&(b.frequency_hz - 2.5).abs())
         })
         .unwrap();
-    assert!(
-        (m1.damping_ratio / predicted.damping_ratio - 1.0).abs() < 0.1,
-        "simulated ζ1 = {}, predicted {}",
-        m1.damping_ratio,
-        predicted.damping_ratio
-    );
-    assert!((m1.frequency_hz - predicted.frequency_hz).abs() < 0.02);
+    assert_near!(m1.damping_ratio / predicted.damping_ratio, 1.0, 0.1);
+    assert_near!(m1.frequency_hz, predicted.frequency_hz, 0.02);
 }

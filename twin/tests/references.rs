@@ -1,5 +1,8 @@
 //! The analytic and FE references against the paper's printed numbers and each other.
 
+#[macro_use]
+mod common;
+
 use twin::analysis::modes::paper;
 use twin::config::BeamConfig;
 use twin::reference::analytic::Cantilever;
@@ -44,7 +47,7 @@ fn bare_cantilever_betas_are_the_textbook_roots() {
     let cfg = BeamConfig::qiu2009();
     let b = Cantilever::bare(&cfg).betas(3).unwrap();
     for (got, want) in b.iter().zip([1.875_104_07, 4.694_091_13, 7.854_757_44]) {
-        assert!((got - want).abs() < 1e-7, "{got} vs {want}");
+        assert_near!(*got, want, 1e-7);
     }
 }
 
@@ -97,11 +100,7 @@ fn fe_mode_shape_matches_the_analytic_shape() {
     let tip_an = c.shape(beta, cfg.beam.length_m)[0];
     for (x, w) in fe.x_m.iter().zip(&fe.w) {
         let an = c.shape(beta, *x)[0] / tip_an;
-        assert!(
-            (w / tip_fe - an).abs() < 1e-3,
-            "x = {x}: FE {} vs EB {an}",
-            w / tip_fe
-        );
+        assert_near!(w / tip_fe, an, 1e-3, "x = {x}: FE vs EB");
     }
 }
 

@@ -2,6 +2,9 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+#[macro_use]
+mod common;
+
 use controller::{Command, Controller};
 use hw::Backend;
 use twin::config::BeamConfig;
@@ -56,11 +59,11 @@ fn accelerometer_channel_has_the_configured_sensitivity_and_lag() {
     // 50 pC/(m/s²) × 20 mV/pC = 1 V per m/s²; the 0.03 Hz high-pass costs 0.0002 % and 0.1°.
     let sc = &cfg.signal_chain.accelerometer;
     let want = 2.0 * sc.sensitivity_c_per_mps2 * sc.charge_amp_gain_v_per_c;
-    assert!((amp / want - 1.0).abs() < 0.012, "{amp} vs {want}");
+    assert_near!(amp / want, 1.0, 0.012);
     let hp = (0.03f64 / f).atan();
     // The lag is below one period of f (60.9 ms): unwrap the phase into [0, 2π).
     let lag = (-(ph - hp)).rem_euclid(2.0 * std::f64::consts::PI) / w;
-    assert!((lag - sc.lag_s).abs() < 1e-4, "lag {lag} s vs {}", sc.lag_s);
+    assert_near!(lag, sc.lag_s, 1e-4);
 }
 
 #[test]
@@ -73,7 +76,7 @@ fn charge_amplifier_clips_at_its_swing_and_the_adc_quantises_to_12_bits() {
     }
     assert!(last <= 10.0 && last > 9.99, "clipped at +10 V: {last}");
     let lsb = cfg.signal_chain.adc.lsb_v();
-    assert!((last / lsb - (last / lsb).round()).abs() < 1e-9);
+    assert_near!(last / lsb, (last / lsb).round(), 1e-9);
 }
 
 #[test]
@@ -95,7 +98,7 @@ fn sensor_noise_is_seeded_and_has_the_configured_rms() {
     // Quantisation adds LSB²/12 in quadrature.
     let lsb = cfg.signal_chain.adc.lsb_v();
     let expect = (want * want + lsb * lsb / 12.0).sqrt();
-    assert!((rms / expect - 1.0).abs() < 0.05, "{rms} vs {expect}");
+    assert_near!(rms / expect, 1.0, 0.05);
 }
 
 #[test]
@@ -105,7 +108,7 @@ fn the_drive_path_quantises_amplifies_by_52_and_saturates_at_260_volts() {
     let d = chain.drive(1.0, 0.0);
     let lsb = cfg.signal_chain.dac.lsb_v();
     assert!((d.dac_out_v - 1.0).abs() <= 0.5 * lsb);
-    assert!((d.amp_v - 52.0 * d.dac_out_v).abs() < 1e-9);
+    assert_near!(d.amp_v, 52.0 * d.dac_out_v, 1e-9);
     assert_eq!(chain.drive(50.0, 0.0).amp_v, 52.0 * (5.0 - lsb));
     assert_eq!(
         chain.drive(4.9, 1.0).amp_v,
@@ -128,10 +131,7 @@ fn release_starts_from_the_requested_static_tip_deflection_and_decays_at_mode_1(
     )
     .unwrap();
     let w0 = b.beam().deflection_at(cfg.accelerometer.position_m);
-    assert!(
-        (w0 / 0.01 - 1.0).abs() < 0.01,
-        "initial tip deflection {w0}"
-    );
+    assert_near!(w0 / 0.01, 1.0, 0.01);
 }
 
 #[test]

@@ -1,5 +1,8 @@
 //! The rapier twin against the references, its tuning, actuation, and determinism.
 
+#[macro_use]
+mod common;
+
 use twin::config::BeamConfig;
 use twin::ident::experiment::{identify_free_decay, tap_free_decay};
 use twin::model::modal::twin_modes;
@@ -85,11 +88,7 @@ fn twin_mode_shapes_match_the_fe_shapes() {
                 .max(1);
             let t = (x - f.x_m[k - 1]) / (f.x_m[k] - f.x_m[k - 1]);
             let wf = (f.w[k - 1] + t * (f.w[k] - f.w[k - 1])) / fe_tip;
-            assert!(
-                (w / tw_tip - wf).abs() < 0.03,
-                "x = {x}: twin {} vs FE {wf}",
-                w / tw_tip
-            );
+            assert_near!(w / tw_tip, wf, 0.03, "x = {x}: twin vs FE");
         }
     }
 }
