@@ -91,3 +91,52 @@ fn without_the_fitted_lag_the_twin_does_not_show_the_papers_phase_lags() {
     assert!(m1.phase_lag_deg.abs() < 5.0 || (m1.phase_lag_deg + 360.0).abs() < 5.0);
     std::fs::remove_file(path).ok();
 }
+
+/// φ1 (tap, 10 s) and φ2 (sine at f2, 8 s) identified from the twin's logs of `cfg`.
+fn identified_phase_lags_deg(cfg: &BeamConfig, tag: &str) -> (f64, f64) {
+    let params = tuned_params(cfg).unwrap();
+    let dir = std::env::temp_dir().join(format!("beamtwin-phi-{tag}-{}", std::process::id()));
+    let mut all = Vec::new();
+    for (name, excitation, duration_s) in [
+        ("tap", Excitation::Tap { impulse_n_s: 0.004 }, 10.0),
+        (
+            "sine",
+            Excitation::Sine {
+                frequency_hz: 16.41,
+                amplitude_v: 1.0,
+                ramp_s: 0.5,
+            },
+            8.0,
+        ),
+    ] {
+        let path = dir.join(format!("{name}.mcap"));
+        let spec = RunSpec {
+            controller: None,
+            excitation,
+            duration_s,
+            shape_rate_hz: 0.0,
+            log_path: Some(path.clone()),
+        };
+        simulate(cfg, &params, &spec).unwrap();
+        all.extend(identify_log(&hw::log::read_log(&path).unwrap(), 6.4).unwrap());
+    }
+    std::fs::remove_dir_all(dir).ok();
+    let id = combine(all);
+    let phi = |k| id.modes.iter().find(|m| m.mode == k).unwrap().phase_lag_deg;
+    (phi(1), phi(2))
+}
+
+#[test]
+fn the_phase_lags_do_not_move_when_the_substep_changes() {
+    // #9: with the acceleration estimate two substeps late, substeps 8 moved φ2 by ~9°; now the
+    // loop's phases are the physics' and the fitted lag's, whatever the integrator's substep.
+    let base = BeamConfig::qiu2009();
+    let (phi1_2, phi2_2) = identified_phase_lags_deg(&base, "s2");
+    let mut fine = base.clone();
+    fine.twin.substeps = 8;
+    let (phi1_8, phi2_8) = identified_phase_lags_deg(&fine, "s8");
+    assert_near!(phi1_2, -53.28, 1.0, "substeps 2");
+    assert_near!(phi2_2, -170.2, 1.0, "substeps 2");
+    assert_near!(phi1_8, phi1_2, 1.0, "substeps 8 vs 2");
+    assert_near!(phi2_8, phi2_2, 1.0, "substeps 8 vs 2");
+}

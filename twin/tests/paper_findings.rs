@@ -283,3 +283,34 @@ fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
     assert_near!(m1.damping_ratio / predicted.damping_ratio, 1.0, 0.1);
     assert_near!(m1.frequency_hz, predicted.frequency_hz, 0.02);
 }
+
+#[test]
+fn the_loop_analysis_agrees_with_itself_at_every_substep_count() {
+    // #9: at substeps 1 `analyse` called APF unstable (ζ1 0.859, ζ2 −0.095) while the simulated
+    // log decayed: its linear model faked the acceleration estimate's history. The history is
+    // now part of the linearised state. Closed-loop ζ1, ζ2 of APF within 15 % of substeps 2's.
+    let spec = ControllerSpec::from_toml(twin::config::preset("apf").unwrap()).unwrap();
+    let zetas = |substeps: usize| {
+        let mut cfg = BeamConfig::qiu2009();
+        cfg.twin.substeps = substeps;
+        let r = twin::analysis::closed_loop::analyse(&cfg, &spec.config).unwrap();
+        assert!(r.stable, "substeps {substeps}: {}", r.table());
+        [
+            r.modes[0].closed_damping_ratio,
+            r.modes[1].closed_damping_ratio,
+        ]
+    };
+    let base = zetas(2);
+    for substeps in [1, 4, 8] {
+        let z = zetas(substeps);
+        for k in 0..2 {
+            assert_near!(
+                z[k] / base[k],
+                1.0,
+                0.15,
+                "substeps {substeps}, mode {}",
+                k + 1
+            );
+        }
+    }
+}

@@ -263,3 +263,50 @@ fn tap_response_is_upwards_and_the_accelerometer_sees_it() {
         out[19].tip_deflection_m
     );
 }
+
+/// Lag (s) of the logged tip acceleration behind d²w/dt² of the logged tip deflection, by least
+/// squares on a(t) ≈ D2(t − τ) ≈ D2(t) − τ·D2'(t), both differences central at the tick rate
+/// (so they carry no lag of their own).
+fn accel_lag_s(substeps: usize) -> f64 {
+    let mut cfg = BeamConfig::qiu2009();
+    cfg.twin.substeps = substeps;
+    let tick = cfg.twin.tick_s;
+    let mut beam = Beam::untuned(&cfg, 20).expect("untuned twin builds");
+    beam.set_tip_force(0.004 / tick);
+    beam.step();
+    beam.set_tip_force(0.0);
+    let (mut a, mut w) = (Vec::new(), Vec::new());
+    for _ in 0..1500 {
+        let o = beam.step();
+        a.push(o.tip_accel_mps2);
+        w.push(o.tip_deflection_m);
+    }
+    let d2: Vec<f64> = (1..w.len() - 1)
+        .map(|k| (w[k + 1] - 2.0 * w[k] + w[k - 1]) / (tick * tick))
+        .collect();
+    let (mut num, mut den) = (0.0, 0.0);
+    for k in 1..d2.len() - 1 {
+        let d2_dot = (d2[k + 1] - d2[k - 1]) / (2.0 * tick);
+        num += (d2[k] - a[k + 1]) * d2_dot;
+        den += d2_dot * d2_dot;
+    }
+    num / den
+}
+
+#[test]
+fn the_tip_acceleration_is_on_the_physics_clock_within_a_quarter_substep() {
+    // #9: the acceleration used to lag d²w/dt² by two substeps (4/2/1/0.5 ms at 1/2/4/8).
+    for substeps in [1, 2, 4, 8] {
+        let h = BeamConfig::qiu2009().twin.tick_s / substeps as f64;
+        let lag = accel_lag_s(substeps);
+        eprintln!(
+            "substeps {substeps}: lag {:.3} ms = {:.3} substeps",
+            lag * 1e3,
+            lag / h
+        );
+        assert!(
+            lag.abs() < 0.25 * h,
+            "substeps {substeps}: lag {lag} s, h {h} s"
+        );
+    }
+}

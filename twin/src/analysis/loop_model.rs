@@ -1,7 +1,8 @@
 //! Linear analysis of the closed loop on the twin itself.
 //!
 //! [`plant_model`] linearises one control tick of the rapier beam by central differences —
-//! state x = [θ; θ̇] plus the last tick's tip acceleration, input the actuator voltage held
+//! state x = [θ; θ̇] plus the last tick's tip acceleration and the acceleration estimate's
+//! deflection history (three substeps: it is part of the twin's state), input the actuator voltage held
 //! over the tick (zero-order hold, as the D/A does) — and puts the signal chain's linear part
 //! around it: amplifier gain in front; the accelerometer lag, charge sensitivity and 0.03 Hz
 //! high-pass behind. Closing a law's own discrete model ([`controller::Controller::linear_model`])
@@ -43,43 +44,54 @@ pub fn beam_tick_model(beam: &mut Beam, channel: Channel) -> Result<Siso, TwinEr
     };
     let eps_rad = 1e-7;
     let eps_rate = eps_rad / beam.config().twin.tick_s;
+    let eps_w = eps_rad * beam.config().accelerometer.position_m;
     let eps_v = 1e-2;
-    // Columns: 2n state probes and one input probe. Rows: next state (2n) and the tick's accel.
+    // State layout: θ (n), θ̇ (n), the tick's accel (1, output only), the deflection history (3).
+    let hist = 2 * n + 1;
+    let m = hist + 3;
+    // Probe k < m perturbs state k (the accel entry has no column: nothing reads it); k = m is
+    // the input. Rows: the state after the tick.
     let probe = |beam: &mut Beam, k: usize, sign: f64| -> Result<Vec<f64>, TwinError> {
         let mut s = rest.clone();
+        let mut w = [0.0; 3];
         let mut v = 0.0;
         if k < n {
             s.angle_rad[k] = sign * eps_rad;
         } else if k < 2 * n {
             s.rate_rad_s[k - n] = sign * eps_rate;
+        } else if (hist..m).contains(&k) {
+            w[k - hist] = sign * eps_w;
         } else {
             v = sign * eps_v;
         }
         beam.set_state(&s)?;
+        beam.set_accel_history_m(w);
         beam.set_tip_force(0.0);
         beam.set_actuator_voltage(v);
         let out = beam.step();
         let st = beam.state();
         let mut row: Vec<f64> = st.angle_rad.into_iter().chain(st.rate_rad_s).collect();
         row.push(out.tip_accel_mps2);
+        row.extend(beam.accel_history_m());
         Ok(row)
     };
-    let m = 2 * n + 1;
     let mut a = DMatrix::zeros(m, m);
     let mut b = DVector::zeros(m);
-    for k in 0..=2 * n {
+    for k in (0..=m).filter(|&k| k != 2 * n) {
         let plus = probe(beam, k, 1.0)?;
         let minus = probe(beam, k, -1.0)?;
         let scale = if k < n {
             eps_rad
         } else if k < 2 * n {
             eps_rate
+        } else if k < m {
+            eps_w
         } else {
             eps_v
         };
         for r in 0..m {
             let d = (plus[r] - minus[r]) / (2.0 * scale);
-            if k < 2 * n {
+            if k < m {
                 a[(r, k)] = d;
             } else {
                 b[r] = d;

@@ -159,6 +159,7 @@ pub(super) fn summary(
             dac_v: &ch[2],
             amp_v: None,
             tip_accel_mps2: None,
+            tip_deflection_m: None,
             window_s: 0.4,
             dac_full_scale_v: f64::INFINITY,
             adc_full_scale_v: f64::INFINITY,

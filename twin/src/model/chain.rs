@@ -56,6 +56,9 @@ pub struct Beam {
     actuator_v: f64,
     tip_force_n: f64,
     outputs: BeamOutputs,
+    /// Deflection of the accelerometer point after each of the last three substeps, newest
+    /// first (the acceleration estimate's history).
+    w_hist_m: [f64; 3],
 }
 
 /// Local axis the revolute joints turn about.
@@ -133,6 +136,7 @@ impl Beam {
             actuator_v: 0.0,
             tip_force_n: 0.0,
             outputs: BeamOutputs::default(),
+            w_hist_m: [0.0; 3],
         };
         // One step at rest collapses the fixed root's 6 provisional DoFs; only then is the
         // DoF layout final and the damping vector ours to set.
@@ -255,7 +259,27 @@ impl Beam {
             .expect("chain joints exist for the beam's lifetime");
         mb.forward_kinematics(&self.world.bodies, false);
         mb.update_rigid_bodies(&mut self.world.bodies, true);
+        // The state is the beam's from now on: its deflection is what the outputs show (a
+        // release's first sample starts deflected), and the acceleration estimate's history
+        // restarts from it at its present velocity, unaccelerated.
+        let xa = self.cfg.accelerometer.position_m;
+        let (w, v) = (self.point_world(xa).z, self.point_velocity_z(xa));
+        let h = self.substep_s;
+        self.w_hist_m = [w - h * v, w - 2.0 * h * v, w - 3.0 * h * v];
+        self.outputs = self.measure(0.0);
         Ok(())
+    }
+
+    /// The acceleration estimate's history: the accelerometer point's deflection after each of
+    /// the last three substeps, newest first. Part of the twin's state for linear analysis
+    /// ([`Beam::set_state`] restarts it from the new state, unaccelerated).
+    pub fn accel_history_m(&self) -> [f64; 3] {
+        self.w_hist_m
+    }
+
+    /// Overwrite the acceleration estimate's history (a linearisation probe).
+    pub fn set_accel_history_m(&mut self, history_m: [f64; 3]) {
+        self.w_hist_m = history_m;
     }
 
     /// Command the PZT actuator voltage (held over the following ticks).
@@ -270,16 +294,13 @@ impl Beam {
 
     /// Advance one control tick (cfg.twin.tick_s) in `substeps` rapier steps.
     pub fn step(&mut self) -> BeamOutputs {
-        let xa = self.cfg.accelerometer.position_m;
-        let mut v_prev = 0.0;
+        let mut accel = 0.0;
         for _ in 0..self.substeps {
             self.apply_loads();
-            v_prev = self.point_velocity_z(xa);
             self.world.step();
+            accel = self.record_substep();
         }
         self.time_s += self.substep_s * self.substeps as f64;
-        let v_now = self.point_velocity_z(xa);
-        let accel = (v_now - v_prev) / self.substep_s;
         self.outputs = self.measure(accel);
         self.outputs
     }
@@ -288,7 +309,20 @@ impl Beam {
     pub fn substep(&mut self) {
         self.apply_loads();
         self.world.step();
+        self.record_substep();
         self.time_s += self.substep_s;
+    }
+
+    /// After a substep: the accelerometer point's acceleration now, d²w/dt² by the one-sided
+    /// second difference (2w₀ − 5w₋₁ + 4w₋₂ − w₋₃)/h² of its deflection, exact to O(h²) at
+    /// the current time. (The velocity difference it replaces sat two substeps late: rapier's
+    /// body velocities trail the positions, and a backward difference is centred half a step
+    /// back.)
+    fn record_substep(&mut self) -> f64 {
+        let w = self.point_world(self.cfg.accelerometer.position_m).z;
+        let [w1, w2, w3] = self.w_hist_m;
+        self.w_hist_m = [w, w1, w2];
+        (2.0 * w - 5.0 * w1 + 4.0 * w2 - w3) / (self.substep_s * self.substep_s)
     }
 
     fn apply_loads(&mut self) {

@@ -197,7 +197,19 @@ impl ExcitationSource {
             _ => None,
         };
         if let Excitation::Release { tip_deflection_m } = kind {
-            beam.set_state(&static_tip_load_state(beam, tip_deflection_m))?;
+            // The static shape is small-angle; a large release bends the chain's geometry, so
+            // scale the shape until the accelerometer point sits at the requested deflection.
+            let xa = beam.config().accelerometer.position_m;
+            let mut state = static_tip_load_state(beam, tip_deflection_m);
+            for _ in 0..8 {
+                beam.set_state(&state)?;
+                let w = beam.deflection_at(xa);
+                let ratio = tip_deflection_m / w;
+                if !ratio.is_finite() || (ratio - 1.0).abs() < 1e-12 {
+                    break;
+                }
+                state.angle_rad.iter_mut().for_each(|a| *a *= ratio);
+            }
         }
         Ok(ExcitationSource { kind, rng })
     }

@@ -13,9 +13,9 @@
 //! (Φ₂(l) < 0 while the sensor's slope difference keeps its sign). The paper measures
 //! φ₁ = −53.28° at 2.50 Hz and φ₂ = −170.2° at 16.41 Hz (Eqs. 47–48). One pure delay τ in the
 //! accelerometer path explains both: φ₁ ≈ −360°·f₁·τ, φ₂ ≈ −180° − 360°·f₂·τ (mod 360°), on top
-//! of what the twin itself shows with τ = 0 (−1.2° and −192.3°: the acceleration estimate lags
-//! the strain by half a substep, and at f₂ the sensor also sees the actuator's quasi-static
-//! strain). The least-squares τ over the two lags is 57.21 ms: the rig file's
+//! of what the twin itself shows with τ = 0 (−0.6° and −180.6°: the acceleration estimate is on
+//! the physics' clock, and at f₂ the sensor also sees the actuator's quasi-static strain). The
+//! least-squares τ over the two lags is 59.21 ms (the paper's Δt₁ = 59.2 ms): the rig file's
 //! `accelerometer.lag_s`.
 
 use rand::rngs::StdRng;

@@ -2,8 +2,10 @@
 //! vibration dies (settling time), what is left (residual), what it costs (voltage), and
 //! whether the command chatters.
 //!
-//! All metrics read the accelerometer channel (A/D volts) and the D/A command, so they apply
-//! unchanged to twin and rig logs.
+//! The metrics read the accelerometer channel (A/D volts) and the D/A command, so they apply
+//! unchanged to twin and rig logs. The accelerometer clips at the A/D's full scale (a large
+//! release pins it), so the summary says how much of it clipped, and where the tip deflection is
+//! known (twin runs) stability and a second settling time are judged on it: it cannot clip.
 
 use serde::{Deserialize, Serialize};
 
@@ -39,9 +41,19 @@ pub struct RunSummary {
     /// full scale: 0 for a smooth command, ≈ 1 for full-scale bang-bang at the Nyquist rate.
     /// A 16 Hz full-scale sine at 2 ms scores 0.015.
     pub chattering_index: f64,
-    /// The last window's peak is below the initial amplitude and the accelerometer is not
-    /// pinned at full scale at the end.
+    /// The run decays: the last window's peak is below the first's. Judged on the tip
+    /// deflection where it is known (it cannot clip) together with the accelerometer not
+    /// growing (a higher mode's growth hardly shows in the deflection); else on the
+    /// accelerometer alone, which must then also not be pinned at full scale at the end.
     pub stable: bool,
+    /// Fraction of accelerometer samples at the A/D's full scale (clipped); settling and the
+    /// initial amplitude on the accelerometer are understated when it is not 0.
+    #[serde(default)]
+    pub accel_clipped_fraction: f64,
+    /// Settling time (5 % of the first window's peak, as for the accelerometer) of the tip
+    /// deflection (twin runs).
+    #[serde(default)]
+    pub settling_time_deflection_s: Option<f64>,
 }
 
 /// Inputs to [`summarise`].
@@ -57,6 +69,8 @@ pub struct SummaryInputs<'a> {
     pub amp_v: Option<&'a [f64]>,
     /// True tip acceleration, if known.
     pub tip_accel_mps2: Option<&'a [f64]>,
+    /// True tip deflection, if known.
+    pub tip_deflection_m: Option<&'a [f64]>,
     /// Envelope window (one mode-1 period is natural: 0.4 s).
     pub window_s: f64,
     /// D/A full scale (±).
@@ -86,6 +100,32 @@ pub fn chattering_index(dac_v: &[f64], full_scale_v: f64) -> f64 {
     rms(&d2) / (4.0 * full_scale_v)
 }
 
+/// Peak |x| per window of `w` samples, with each window's start time.
+fn window_peaks(t_s: &[f64], x: &[f64], w: usize) -> Vec<(f64, f64)> {
+    x.chunks(w)
+        .zip(t_s.chunks(w))
+        .map(|(a, t)| (t[0], peak(a)))
+        .collect()
+}
+
+/// Time from `t0_s` after which no window's peak reaches 5 % of the first window's.
+fn settling_s(peaks: &[(f64, f64)], t0_s: f64) -> Option<f64> {
+    let threshold = 0.05 * peaks.first().map_or(0.0, |p| p.1);
+    match peaks.iter().rposition(|p| p.1 >= threshold) {
+        Some(i) if i + 1 < peaks.len() => Some(peaks[i + 1].0 - t0_s),
+        Some(_) => None,
+        None => Some(0.0),
+    }
+}
+
+/// Whether the envelope decays: the last window's peak is below the first's.
+fn decays(peaks: &[(f64, f64)]) -> bool {
+    match (peaks.first(), peaks.last()) {
+        (Some(first), Some(last)) => peaks.len() < 2 || last.1 < first.1,
+        _ => true,
+    }
+}
+
 /// Compute a run's summary.
 pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSummary {
     let n = x.t_s.len().min(x.accel_v.len());
@@ -95,19 +135,17 @@ pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSumma
         x.window_s
     };
     let w = ((x.window_s / dt).round() as usize).max(1);
-    let peaks: Vec<(f64, f64)> = x.accel_v[..n]
-        .chunks(w)
-        .zip(x.t_s.chunks(w))
-        .map(|(a, t)| (t[0], peak(a)))
-        .collect();
+    let t0 = x.t_s.first().copied().unwrap_or(0.0);
+    let peaks = window_peaks(&x.t_s[..n], &x.accel_v[..n], w);
     let initial = peaks.first().map_or(0.0, |p| p.1);
-    let threshold = 0.05 * initial;
-    // The first window after which no window exceeds the threshold.
-    let settling = match peaks.iter().rposition(|p| p.1 >= threshold) {
-        Some(i) if i + 1 < peaks.len() => Some(peaks[i + 1].0 - x.t_s[0]),
-        Some(_) => None,
-        None => Some(0.0),
-    };
+    let settling = settling_s(&peaks, t0);
+    let deflection_peaks = x
+        .tip_deflection_m
+        .map(|d| window_peaks(&x.t_s[..n.min(d.len())], &d[..n.min(d.len())], w));
+    let clipped = x.accel_v[..n]
+        .iter()
+        .filter(|v| v.abs() >= 0.999 * x.adc_full_scale_v)
+        .count();
     let residual = x
         .t_s
         .iter()
@@ -116,6 +154,15 @@ pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSumma
         .map(|i| peak(&x.accel_v[i..i + w]));
     let last = peaks.last().map_or(0.0, |p| p.1);
     let pinned = last >= 0.99 * x.adc_full_scale_v;
+    // The deflection is mode 1's signal and hides a higher mode's growth, which the
+    // accelerometer shows: growth there (a larger last window, or pinned at the end without
+    // having been pinned at the start) is instability even while the deflection decays.
+    let accel_grows =
+        peaks.len() >= 2 && (last > initial || (pinned && initial < 0.99 * x.adc_full_scale_v));
+    let stable = match &deflection_peaks {
+        Some(d) => decays(d) && !accel_grows,
+        None => !pinned && decays(&peaks),
+    };
     let duration = if n > 0 {
         x.t_s[n - 1] - x.t_s[0] + dt
     } else {
@@ -135,7 +182,13 @@ pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSumma
         peak_amp_v: x.amp_v.map(peak),
         rms_amp_v: x.amp_v.map(rms),
         chattering_index: chattering_index(x.dac_v, x.dac_full_scale_v),
-        stable: !pinned && (peaks.len() < 2 || last < initial),
+        stable,
+        accel_clipped_fraction: if n > 0 {
+            clipped as f64 / n as f64
+        } else {
+            0.0
+        },
+        settling_time_deflection_s: deflection_peaks.and_then(|d| settling_s(&d, t0)),
     }
 }
 
@@ -163,6 +216,7 @@ mod tests {
                 dac_v: &zeros,
                 amp_v: None,
                 tip_accel_mps2: None,
+                tip_deflection_m: None,
                 window_s: 0.4,
                 dac_full_scale_v: 5.0,
                 adc_full_scale_v: 10.0,
@@ -174,6 +228,55 @@ mod tests {
         assert!(s.stable);
         assert!(s.residual_after_5s_v.unwrap() < 0.04);
         assert_eq!(s.chattering_index, 0.0);
+    }
+
+    #[test]
+    fn a_clipping_accelerometer_is_reported_and_stability_is_judged_on_the_deflection() {
+        // A slowly decaying release whose accelerometer is pinned at ±10 V to the end (#9:
+        // passive releases of 0.1 m and more read `stable: false`).
+        let dt = 0.002;
+        let t: Vec<f64> = (0..5_000).map(|k| k as f64 * dt).collect();
+        let w: Vec<f64> = t
+            .iter()
+            .map(|t| 0.1 * (-t / 20.0).exp() * (2.0 * std::f64::consts::PI * 2.5 * t).cos())
+            .collect();
+        let a: Vec<f64> = w
+            .iter()
+            .map(|w| (-24.7 * 10.0 * w).clamp(-10.0, 10.0))
+            .collect();
+        let zeros = vec![0.0; t.len()];
+        let inputs = SummaryInputs {
+            t_s: &t,
+            accel_v: &a,
+            dac_v: &zeros,
+            amp_v: None,
+            tip_accel_mps2: None,
+            tip_deflection_m: Some(&w),
+            window_s: 0.4,
+            dac_full_scale_v: 5.0,
+            adc_full_scale_v: 10.0,
+        };
+        let s = summarise("none", "release:0.1", &inputs);
+        assert!(s.stable, "the deflection decays");
+        assert!(
+            s.accel_clipped_fraction > 0.3,
+            "{}",
+            s.accel_clipped_fraction
+        );
+        // 5 % of the initial deflection: τ ln 20 = 59.9 s, beyond this 10 s run.
+        assert_eq!(s.settling_time_deflection_s, None);
+        let blind = summarise(
+            "none",
+            "release:0.1",
+            &SummaryInputs {
+                tip_deflection_m: None,
+                ..inputs
+            },
+        );
+        assert!(
+            !blind.stable,
+            "on the pinned accelerometer alone it cannot be judged"
+        );
     }
 
     #[test]

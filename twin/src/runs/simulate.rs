@@ -170,6 +170,8 @@ pub fn summarise_trace(
             dac_v: &trace.dac_v,
             amp_v: Some(&trace.amp_v),
             tip_accel_mps2: (!trace.tip_accel_mps2.is_empty()).then_some(&trace.tip_accel_mps2[..]),
+            tip_deflection_m: (!trace.tip_deflection_m.is_empty())
+                .then_some(&trace.tip_deflection_m[..]),
             window_s: 1.0 / cfg.targets.frequencies_hz[0],
             dac_full_scale_v: cfg.signal_chain.dac.range_v,
             adc_full_scale_v: cfg.signal_chain.adc.range_v,
