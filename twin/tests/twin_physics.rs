@@ -310,3 +310,27 @@ fn the_tip_acceleration_is_on_the_physics_clock_within_a_quarter_substep() {
         );
     }
 }
+
+#[test]
+fn a_release_starts_exactly_at_its_deflection_and_the_first_sample_shows_it() {
+    // #9: `release:0.2` started at 0.194 m (a small-angle shape scaled), and the first
+    // /daq/sample of a release showed deflection 0.
+    use hw::Backend;
+    use twin::model::backend::TwinBackend;
+    use twin::model::excitation::Excitation;
+    let cfg = BeamConfig::qiu2009();
+    for tip in [0.01, 0.2] {
+        let beam = Beam::new(&cfg).expect("the tuned twin builds");
+        let excitation = Excitation::Release {
+            tip_deflection_m: tip,
+        };
+        let mut backend = TwinBackend::new(beam, excitation).expect("backend");
+        let first = backend.probes().tip_deflection_m.expect("the twin knows it");
+        assert_near!(first, tip, 1e-9 * tip.max(1.0), "release:{tip}");
+        let sample = backend.read_sample().expect("a sample");
+        assert!(sample.accel_v.is_finite());
+        backend.tick().expect("one tick");
+        let after = backend.probes().tip_deflection_m.expect("deflection");
+        assert!(after < tip && after > 0.9 * tip, "{after} one tick after release:{tip}");
+    }
+}
