@@ -43,6 +43,51 @@ fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> 
 }
 
 #[test]
+fn modes_json_lists_every_mode_below_nyquist_against_the_physical_model() -> Result<()> {
+    let v = beamtwin_json("modes --json", &[]);
+    let band = &v["band"];
+    assert_eq!(band["nyquist_hz"].as_f64(), Some(250.0), "0.5 / 2 ms");
+    let modes = band["modes"].as_array().expect("band.modes");
+    // The paper beam has five FE modes below 250 Hz (the sixth is above).
+    assert_eq!(modes.len(), 5, "{band}");
+    let fe = arr(&v, &["fe", "hz"], 3);
+    for (i, m) in modes.iter().enumerate() {
+        assert_eq!(m["mode"].as_u64(), Some(i as u64 + 1));
+        let f = |k: &str| {
+            m[k].as_f64()
+                .unwrap_or_else(|| panic!("band mode {}: {k}", i + 1))
+        };
+        assert!(f("model_hz") < 250.0 && f("twin_hz") > 0.0);
+        assert!(f("twin_damping_ratio") > 0.0 && f("model_damping_ratio") > 0.0);
+        if i < 3 {
+            // The band's model is the same FE beam as the `fe` block.
+            assert_near!(f("model_hz"), fe[i], 1e-9 * fe[i]);
+        }
+        if i < 4 {
+            assert!(f("mac") >= 0.99, "mode {}: MAC {}", i + 1, f("mac"));
+        }
+    }
+    let p = &v["model_params"];
+    for key in [
+        "length_m",
+        "width_m",
+        "thickness_m",
+        "youngs_modulus_pa",
+        "density_kg_m3",
+        "tip_mass_kg",
+        "tip_mass_position_m",
+        "tip_rotary_inertia_kgm2",
+    ] {
+        assert!(p[key].as_f64().is_some(), "model_params.{key}");
+    }
+    assert!(
+        p["clamp_rotational_stiffness_nm_per_rad"].is_null(),
+        "rigid clamp"
+    );
+    Ok(())
+}
+
+#[test]
 fn modes_table_names_every_row() -> Result<()> {
     let out = beamtwin_ok("modes --segments 10", &[]);
     let text = String::from_utf8(out.stdout)?;

@@ -325,12 +325,18 @@ fn a_release_starts_exactly_at_its_deflection_and_the_first_sample_shows_it() {
             tip_deflection_m: tip,
         };
         let mut backend = TwinBackend::new(beam, excitation).expect("backend");
-        let first = backend.probes().tip_deflection_m.expect("the twin knows it");
+        let first = backend
+            .probes()
+            .tip_deflection_m
+            .expect("the twin knows it");
         assert_near!(first, tip, 1e-9 * tip.max(1.0), "release:{tip}");
         let sample = backend.read_sample().expect("a sample");
         assert!(sample.accel_v.is_finite());
         backend.tick().expect("one tick");
         let after = backend.probes().tip_deflection_m.expect("deflection");
-        assert!(after < tip && after > 0.9 * tip, "{after} one tick after release:{tip}");
+        assert!(
+            after < tip && after > 0.9 * tip,
+            "{after} one tick after release:{tip}"
+        );
     }
 }

@@ -61,6 +61,64 @@ pub struct ModalBlock {
     pub damping_ratio: Vec<f64>,
 }
 
+/// One mode below the sampling Nyquist frequency: the tuned twin against the physical model.
+#[derive(Debug, Clone, Serialize)]
+pub struct BandMode {
+    /// Mode number (1 = lowest).
+    pub mode: usize,
+    /// The twin's frequency (its step map's eigenvalue).
+    pub twin_hz: f64,
+    /// The twin's damping ratio (tuned joint damping plus the integrator's own).
+    pub twin_damping_ratio: f64,
+    /// The physical model's frequency (the FE beam of [`ModelParams`]).
+    pub model_hz: f64,
+    /// The physical model's damping ratio (its damping law, [`BandBlock::damping_law`]).
+    pub model_damping_ratio: f64,
+    /// Modal assurance criterion of the twin's deflection shape against the FE shape, at the
+    /// twin's joints and tip.
+    pub mac: f64,
+}
+
+/// Every mode the sampled loop can see (below 1/(2·tick)).
+#[derive(Debug, Clone, Serialize)]
+pub struct BandBlock {
+    /// The sampling Nyquist frequency 1/(2·tick_s).
+    pub nyquist_hz: f64,
+    /// How the model damps modes without a measured ζ.
+    pub damping_law: String,
+    /// One entry per FE mode below `nyquist_hz`.
+    pub modes: Vec<BandMode>,
+}
+
+/// The physical model's parameters, so anyone can rebuild it with their own FE.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelParams {
+    /// Free length.
+    pub length_m: f64,
+    /// Width.
+    pub width_m: f64,
+    /// Thickness.
+    pub thickness_m: f64,
+    /// Young's modulus.
+    pub youngs_modulus_pa: f64,
+    /// Density.
+    pub density_kg_m3: f64,
+    /// The accelerometer's mass (a point mass).
+    pub tip_mass_kg: f64,
+    /// Where it sits.
+    pub tip_mass_position_m: f64,
+    /// Its rotary inertia (not modelled yet: 0).
+    pub tip_rotary_inertia_kgm2: f64,
+    /// Clamp rotational stiffness (`null`: rigid clamp).
+    pub clamp_rotational_stiffness_nm_per_rad: Option<f64>,
+    /// Whether the PZT patches' mass is included.
+    pub patch_mass: bool,
+    /// Whether the PZT patches' stiffness is included.
+    pub patch_stiffness: bool,
+    /// FE elements.
+    pub fe_elements: usize,
+}
+
 /// The whole `modes` report (its JSON is the `--json` output).
 #[derive(Debug, Clone, Serialize)]
 pub struct ModesReport {
@@ -80,6 +138,80 @@ pub struct ModesReport {
     pub targets: ModalBlock,
     /// The tuning parameters used.
     pub tuning: crate::config::TuningParams,
+    /// Every mode below the sampling Nyquist frequency, twin against the physical model.
+    pub band: BandBlock,
+    /// The physical model behind `band.modes[].model_*`.
+    pub model_params: ModelParams,
+}
+
+/// The physical model's damping law: the measured ζ where the config has one (`[targets]`),
+/// else the mean of the measured ones — a constant ζ, the usual assumption for a lightly
+/// damped composite beam whose higher modes were not measured.
+fn model_damping_ratio(cfg: &BeamConfig, mode: usize) -> f64 {
+    let z = cfg.targets.damping_ratios;
+    z.get(mode - 1)
+        .copied()
+        .unwrap_or(z.iter().sum::<f64>() / z.len() as f64)
+}
+
+/// MAC of two real shapes sampled at the same points.
+fn mac(a: &[f64], b: &[f64]) -> f64 {
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+    let d = dot(a, a) * dot(b, b);
+    if d > 0.0 {
+        dot(a, b).powi(2) / d
+    } else {
+        0.0
+    }
+}
+
+/// `w` (sampled at `x_m`, increasing) interpolated linearly at `at_m`.
+fn interpolate(x_m: &[f64], w: &[f64], at_m: f64) -> f64 {
+    let i = x_m.partition_point(|x| *x < at_m).clamp(1, x_m.len() - 1);
+    let (x0, x1) = (x_m[i - 1], x_m[i]);
+    let f = if x1 > x0 {
+        (at_m - x0) / (x1 - x0)
+    } else {
+        0.0
+    };
+    w[i - 1] + f * (w[i] - w[i - 1])
+}
+
+/// The band block: FE modes below Nyquist against the tuned twin's step-map modes.
+fn band(cfg: &BeamConfig, fe_opt: FeOptions) -> Result<BandBlock, TwinError> {
+    let nyquist_hz = 0.5 / cfg.twin.tick_s;
+    let fe: Vec<_> = FeBeam::new(cfg, fe_opt)?
+        .modes(cfg.twin.segments)?
+        .into_iter()
+        .filter(|m| m.frequency_hz < nyquist_hz)
+        .collect();
+    let mut beam = Beam::new(cfg)?;
+    let twin = twin_modes(&mut beam, fe.len())?;
+    let modes = fe
+        .iter()
+        .zip(&twin)
+        .enumerate()
+        .map(|(i, (f, t))| {
+            let fe_shape: Vec<f64> = t
+                .shape_x_m
+                .iter()
+                .map(|x| interpolate(&f.x_m, &f.w, *x))
+                .collect();
+            BandMode {
+                mode: i + 1,
+                twin_hz: t.frequency_hz,
+                twin_damping_ratio: t.damping_ratio,
+                model_hz: f.frequency_hz,
+                model_damping_ratio: model_damping_ratio(cfg, i + 1),
+                mac: mac(&t.shape, &fe_shape),
+            }
+        })
+        .collect();
+    Ok(BandBlock {
+        nyquist_hz,
+        damping_law: "measured ζ ([targets]) for modes 1–2; their mean, constant, above".into(),
+        modes,
+    })
 }
 
 impl ModesReport {
@@ -89,7 +221,8 @@ impl ModesReport {
         let bare = Cantilever::bare(cfg).modes(3)?;
         let tipc = Cantilever::with_tip_mass(cfg);
         let tip = tipc.modes(3)?;
-        let fe = FeBeam::new(cfg, FeOptions::paper(cfg))?.modes(3)?;
+        let fe_opt = FeOptions::paper(cfg);
+        let fe = FeBeam::new(cfg, fe_opt)?.modes(3)?;
         let mut untuned = Beam::untuned(cfg, n)?;
         let um = twin_modes(&mut untuned, 3)?;
         // Tuning already analysed the tuned twin; only a stored tuning needs evaluating.
@@ -129,6 +262,21 @@ impl ModesReport {
                 damping_ratio: cfg.targets.damping_ratios.to_vec(),
             },
             tuning: tp,
+            band: band(cfg, fe_opt)?,
+            model_params: ModelParams {
+                length_m: cfg.beam.length_m,
+                width_m: cfg.beam.width_m,
+                thickness_m: cfg.beam.thickness_m,
+                youngs_modulus_pa: cfg.beam.youngs_modulus_pa,
+                density_kg_m3: cfg.beam.density_kg_m3,
+                tip_mass_kg: cfg.accelerometer.mass_kg,
+                tip_mass_position_m: cfg.accelerometer.position_m,
+                tip_rotary_inertia_kgm2: 0.0,
+                clamp_rotational_stiffness_nm_per_rad: None,
+                patch_mass: fe_opt.patch_mass,
+                patch_stiffness: fe_opt.patch_stiffness,
+                fe_elements: fe_opt.elements,
+            },
         })
     }
 
@@ -185,6 +333,22 @@ impl ModesReport {
                 }
                 s.push('\n');
             }
+        }
+        s.push_str(&format!(
+            "\nband below Nyquist ({:.0} Hz): twin vs physical model (FE; damping: {})\n{:<6} {:>10} {:>10} {:>9} {:>10} {:>10} {:>7}\n",
+            self.band.nyquist_hz, self.band.damping_law, "mode", "twin_Hz", "model_Hz", "error", "twin_zeta", "model_zeta", "MAC"
+        ));
+        for m in &self.band.modes {
+            s.push_str(&format!(
+                "{:<6} {:>10.3} {:>10.3} {:>8.2}% {:>10.5} {:>10.5} {:>7.4}\n",
+                m.mode,
+                m.twin_hz,
+                m.model_hz,
+                100.0 * (m.twin_hz / m.model_hz - 1.0),
+                m.twin_damping_ratio,
+                m.model_damping_ratio,
+                m.mac
+            ));
         }
         s.push_str(&format!(
             "\nbeta (Eq. 3)        no tip mass: {:.4} {:.4} {:.4}   tip mass: {:.4} {:.4} {:.4}\n",
