@@ -7,47 +7,14 @@
 mod common;
 
 use twin::config::BeamConfig;
-use twin::ident::from_log::{combine, identify_log};
+use twin::ident::from_log::{combine, identify_log, Identification};
 use twin::model::excitation::Excitation;
 use twin::model::tuned_params;
 use twin::runs::simulate::{simulate, RunSpec};
 
 #[test]
 fn twin_logs_of_the_papers_identification_runs_give_its_frequencies_damping_and_phase_lags() {
-    let cfg = BeamConfig::qiu2009();
-    let params = tuned_params(&cfg).unwrap();
-    let dir = std::env::temp_dir().join(format!("beamtwin-id-{}", std::process::id()));
-    let mut all = Vec::new();
-    for (name, exc, dur) in [
-        ("tap", Excitation::Tap { impulse_n_s: 0.004 }, 20.0),
-        (
-            "sine",
-            Excitation::Sine {
-                frequency_hz: 16.41,
-                amplitude_v: 1.0,
-                ramp_s: 0.5,
-            },
-            8.0,
-        ),
-    ] {
-        let path = dir.join(format!("{name}.mcap"));
-        simulate(
-            &cfg,
-            &params,
-            &RunSpec {
-                controller: None,
-                excitation: exc,
-                duration_s: dur,
-                shape_rate_hz: 0.0,
-                log_path: Some(path.clone()),
-            },
-        )
-        .unwrap();
-        let log = hw::log::read_log(&path).unwrap();
-        assert_eq!(log.samples.len(), (dur / 0.002) as usize);
-        all.extend(identify_log(&log, 6.4).unwrap());
-    }
-    let id = combine(all);
+    let id = identify_paper_runs(&BeamConfig::qiu2009(), "id", 20.0);
     let m1 = id.modes.iter().find(|m| m.mode == 1).unwrap();
     let m2 = id.modes.iter().find(|m| m.mode == 2).unwrap();
     // Tolerances: f to 0.01 Hz, ζ1 to 5 %, φ to 1° (the paper quotes φ to 0.01 rad = 0.6°),
@@ -62,7 +29,6 @@ fn twin_logs_of_the_papers_identification_runs_give_its_frequencies_damping_and_
     assert_near!(m2.phase_time_ms, -28.8, 0.3);
     assert_near!(m1.phase_time_ms, -59.2, 1.2);
     assert_near!(id.delta_phi1_deg.unwrap(), -27.36, 1.0);
-    std::fs::remove_dir_all(dir).ok();
 }
 
 #[test]
@@ -92,13 +58,15 @@ fn without_the_fitted_lag_the_twin_does_not_show_the_papers_phase_lags() {
     std::fs::remove_file(path).ok();
 }
 
-/// φ1 (tap, 10 s) and φ2 (sine at f2, 8 s) identified from the twin's logs of `cfg`.
-fn identified_phase_lags_deg(cfg: &BeamConfig, tag: &str) -> (f64, f64) {
+/// The paper's two identification runs on the twin of `cfg` — a 0.004 N·s tap for `tap_s`
+/// seconds, a 1 V sine at f2 for 8 s — logged to MCAP, read back (every sample there) and
+/// identified together.
+fn identify_paper_runs(cfg: &BeamConfig, tag: &str, tap_s: f64) -> Identification {
     let params = tuned_params(cfg).unwrap();
-    let dir = std::env::temp_dir().join(format!("beamtwin-phi-{tag}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("beamtwin-{tag}-{}", std::process::id()));
     let mut all = Vec::new();
     for (name, excitation, duration_s) in [
-        ("tap", Excitation::Tap { impulse_n_s: 0.004 }, 10.0),
+        ("tap", Excitation::Tap { impulse_n_s: 0.004 }, tap_s),
         (
             "sine",
             Excitation::Sine {
@@ -118,10 +86,20 @@ fn identified_phase_lags_deg(cfg: &BeamConfig, tag: &str) -> (f64, f64) {
             log_path: Some(path.clone()),
         };
         simulate(cfg, &params, &spec).unwrap();
-        all.extend(identify_log(&hw::log::read_log(&path).unwrap(), 6.4).unwrap());
+        let log = hw::log::read_log(&path).unwrap();
+        assert_eq!(
+            log.samples.len(),
+            (duration_s / cfg.twin.tick_s).round() as usize
+        );
+        all.extend(identify_log(&log, 6.4).unwrap());
     }
     std::fs::remove_dir_all(dir).ok();
-    let id = combine(all);
+    combine(all)
+}
+
+/// φ1 and φ2 identified from the twin's logs of `cfg` (a 10 s tap).
+fn identified_phase_lags_deg(cfg: &BeamConfig, tag: &str) -> (f64, f64) {
+    let id = identify_paper_runs(cfg, tag, 10.0);
     let phi = |k| id.modes.iter().find(|m| m.mode == k).unwrap().phase_lag_deg;
     (phi(1), phi(2))
 }

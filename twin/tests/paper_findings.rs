@@ -314,3 +314,28 @@ fn the_loop_analysis_agrees_with_itself_at_every_substep_count() {
         }
     }
 }
+
+#[test]
+fn analyse_reports_every_band_mode_and_apf_takes_damping_from_mode_3() {
+    // The spillover the twin must show (#9): APF tuned for modes 1–2 lowers mode 3's damping.
+    // Today the twin's mode 3 carries the integrator's ζ ≈ 0.15, which hides how far: with a
+    // physical ζ3 ≈ 0.005 the loss below would make mode 3 unstable.
+    let spec = ControllerSpec::from_toml(twin::config::preset("apf").unwrap()).unwrap();
+    let r = twin::analysis::closed_loop::analyse(&BeamConfig::qiu2009(), &spec.config).unwrap();
+    assert_eq!(r.closed_loop_band.len(), 5, "five modes below 250 Hz");
+    for k in 0..2 {
+        assert_eq!(
+            r.closed_loop_band[k].damping_ratio,
+            r.modes[k].closed_damping_ratio
+        );
+    }
+    let m3 = &r.closed_loop_band[2];
+    eprintln!(
+        "mode 3: open ζ {} → closed ζ {} at {} Hz",
+        m3.open_damping_ratio, m3.damping_ratio, m3.hz
+    );
+    assert!(
+        m3.open_damping_ratio - m3.damping_ratio > 0.01,
+        "APF lowers ζ3 by more than a physical ζ3 of 0.005: {m3:?}"
+    );
+}

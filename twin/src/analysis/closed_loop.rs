@@ -13,6 +13,7 @@ use crate::error::TwinError;
 use crate::model::chain::Beam;
 use crate::model::tuned_params;
 use crate::reference::analytic::Cantilever;
+use crate::reference::fe::FeOptions;
 
 /// One beam mode, open and closed loop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,6 +71,9 @@ pub struct AnalysisReport {
     pub apf_gain_sweep: Option<GainSweep>,
     /// The paper's Eq. 20 check.
     pub hurwitz_eq20: HurwitzCheck,
+    /// The closed loop's f and ζ for every mode below the sampling Nyquist frequency (the same
+    /// modes as `beamtwin modes`' band): the pole nearest each of the twin's band modes.
+    pub closed_loop_band: Vec<BandLoopMode>,
 }
 
 /// Ψ of Eq. 19–20 with the analytic mode 1 (Eq. 2) of the bare beam and the rig's chain gains:
@@ -94,6 +98,19 @@ pub fn psi_mode1(cfg: &BeamConfig) -> Result<f64, TwinError> {
     // ω_f² = ab with the paper's 35 / 20 Hz corners; Ψ > 0 for mode 1 (paper §3.1).
     let wf2 = tau * 35.0 * tau * 20.0;
     Ok(-phi_l * cfg.moment_per_volt() * dphi * wf2 / modal_mass * chain)
+}
+
+/// One band mode in closed loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BandLoopMode {
+    /// Mode number.
+    pub mode: usize,
+    /// Closed-loop frequency.
+    pub hz: f64,
+    /// Closed-loop damping ratio.
+    pub damping_ratio: f64,
+    /// The same mode's damping ratio in open loop (the twin's own).
+    pub open_damping_ratio: f64,
 }
 
 /// Analyse `law` on the rig `cfg`.
@@ -123,6 +140,20 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
             });
         }
     }
+    let band = super::modes::band(cfg, FeOptions::paper(cfg))?;
+    let closed_loop_band = band
+        .modes
+        .iter()
+        .filter_map(|m| {
+            let (o, c) = (open.nearest(m.twin_hz)?, closed.nearest(m.twin_hz)?);
+            Some(BandLoopMode {
+                mode: m.mode,
+                hz: c.frequency_hz,
+                damping_ratio: c.damping_ratio,
+                open_damping_ratio: o.damping_ratio,
+            })
+        })
+        .collect();
     let apf_gain_sweep = match (&law.law, &law.apf) {
         (Law::Apf, Some(p)) => {
             let gains: Vec<f64> = (1..=40).map(|k| 0.25 * k as f64).collect();
@@ -165,6 +196,7 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
         stable: closed.stable(),
         spectral_radius: closed.spectral_radius,
         modes,
+        closed_loop_band,
         apf_gain_sweep,
         hurwitz_eq20: HurwitzCheck {
             psi_per_v_per_v: psi,
@@ -199,6 +231,16 @@ impl AnalysisReport {
                 m.open_damping_ratio,
                 m.closed_frequency_hz,
                 m.closed_damping_ratio
+            );
+        }
+        s += &format!(
+            "every mode below Nyquist:\n{:<5} {:>10} {:>10} {:>12}\n",
+            "mode", "open_zeta", "closed_Hz", "closed_zeta"
+        );
+        for m in &self.closed_loop_band {
+            s += &format!(
+                "{:<5} {:>10.5} {:>10.3} {:>12.5}\n",
+                m.mode, m.open_damping_ratio, m.hz, m.damping_ratio
             );
         }
         if let Some(g) = &self.apf_gain_sweep {

@@ -178,7 +178,7 @@ fn interpolate(x_m: &[f64], w: &[f64], at_m: f64) -> f64 {
 }
 
 /// The band block: FE modes below Nyquist against the tuned twin's step-map modes.
-fn band(cfg: &BeamConfig, fe_opt: FeOptions) -> Result<BandBlock, TwinError> {
+pub fn band(cfg: &BeamConfig, fe_opt: FeOptions) -> Result<BandBlock, TwinError> {
     let nyquist_hz = 0.5 / cfg.twin.tick_s;
     let fe: Vec<_> = FeBeam::new(cfg, fe_opt)?
         .modes(cfg.twin.segments)?
