@@ -3,9 +3,10 @@
 //! zstd-compressed.
 //!
 //! Channels: `/daq/sample`, `/daq/command`, `/controller/state`, `/twin/shape` (twin runs),
-//! `/loop/timing` (paced runs), and any [`Message`] type of another crate (the training channels),
-//! `/run/meta` (one message at t = 0). `log_time` is the sample time in ns. A metadata record
-//! named `beamtwin` holds the full rig and controller configs, versions and seed.
+//! `/loop/timing` (paced runs), `/run/meta` (one message at t = 0), and the channels of any
+//! other crate's [`Message`] types (the training engine's). `log_time` is the sample time in ns.
+//! A metadata record named `beamtwin` holds the full rig and controller configs, versions and
+//! seed.
 //!
 //! Reading is split into an I/O-free core ([`decode_log`], bytes in, typed records out) and a
 //! file adapter ([`read_log`]). A file cut short (crash, full disk) decodes up to the last
