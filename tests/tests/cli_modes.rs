@@ -1,7 +1,7 @@
 //! `beamtwin modes`, `tune` and `bench` end to end.
 
 use anyhow::Result;
-use beamtwin_tests::{assert_near, beamtwin, beamtwin_json, beamtwin_ok, tmp_dir};
+use beamtwin_tests::{assert_near, beamtwin, beamtwin_json, beamtwin_ok, stderr, tmp_dir};
 use serde_json::Value;
 
 fn arr(v: &Value, path: &[&str], len: usize) -> Vec<f64> {
@@ -162,6 +162,12 @@ fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
         assert!(r["real_time_factor"].as_f64().unwrap() > 0.0);
         // The whole closed loop (twin backend, APF, safety, through hw::run_loop) is timed too.
         assert!(r["loop_real_time_factor"].as_f64().unwrap() > 0.0);
+    }
+    // #16 (hostile input): 0 and 1 segments panicked in nalgebra; 1000 was accepted.
+    for bad in ["0", "1", "1000", "20,1"] {
+        let out = beamtwin(&["bench", "--segments", bad, "--render-frames", "0"])?;
+        assert_eq!(out.status.code(), Some(1), "bench --segments {bad}");
+        assert!(stderr(&out).contains("--segments"), "{}", stderr(&out));
     }
     let out = beamtwin(&["bench", "--sim-s=-1"])?;
     assert!(!out.status.success());

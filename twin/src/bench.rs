@@ -1,5 +1,5 @@
 //! `beamtwin bench`: the twin's real-time factor (simulated seconds per wall-clock second),
-//! twice per segment count: the bare physics step (what the integrator costs, the number #9's
+//! twice per segment count: the bare physics step (what the integrator costs, the number #13's
 //! speed target is stated in) and the whole closed loop as `simulate` runs it — the twin
 //! backend (signal chain, quantisers, amplifier), the APF law and the safety stage, driven by
 //! the one tick loop `hw::run_loop` (no log written).
@@ -53,6 +53,19 @@ pub struct BenchReport {
 /// Time `sim_s` simulated seconds of a tapped, tuned beam for each N (tuning excluded).
 pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchReport, TwinError> {
     let mut runs = Vec::new();
+    if let Some(n) = segments
+        .iter()
+        .find(|n| !crate::config::SEGMENTS.contains(n))
+    {
+        return Err(TwinError::Argument {
+            name: "segments",
+            message: format!(
+                "{n} segments: must be in {}..={} (as twin.segments)",
+                crate::config::SEGMENTS.start(),
+                crate::config::SEGMENTS.end()
+            ),
+        });
+    }
     for &n in segments {
         let mut c = cfg.clone();
         if c.twin.segments != n {

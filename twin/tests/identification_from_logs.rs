@@ -106,7 +106,7 @@ fn identified_phase_lags_deg(cfg: &BeamConfig, tag: &str) -> (f64, f64) {
 
 #[test]
 fn the_phase_lags_do_not_move_when_the_substep_changes() {
-    // #9: with the acceleration estimate two substeps late, substeps 8 moved φ2 by ~9°; now the
+    // #13: with the acceleration estimate two substeps late, substeps 8 moved φ2 by ~9°; now the
     // loop's phases are the physics' and the fitted lag's, whatever the integrator's substep.
     let base = BeamConfig::qiu2009();
     let (phi1_2, phi2_2) = identified_phase_lags_deg(&base, "s2");

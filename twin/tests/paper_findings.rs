@@ -286,7 +286,7 @@ fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
 
 #[test]
 fn the_loop_analysis_agrees_with_itself_at_every_substep_count() {
-    // #9: at substeps 1 `analyse` called APF unstable (ζ1 0.859, ζ2 −0.095) while the simulated
+    // #13: at substeps 1 `analyse` called APF unstable (ζ1 0.859, ζ2 −0.095) while the simulated
     // log decayed: its linear model faked the acceleration estimate's history. The history is
     // now part of the linearised state. Closed-loop ζ1, ζ2 of APF within 15 % of substeps 2's.
     let spec = ControllerSpec::from_toml(twin::config::preset("apf").unwrap()).unwrap();
@@ -317,7 +317,7 @@ fn the_loop_analysis_agrees_with_itself_at_every_substep_count() {
 
 #[test]
 fn analyse_reports_every_band_mode_and_apf_takes_damping_from_mode_3() {
-    // The spillover the twin must show (#9): APF tuned for modes 1–2 lowers mode 3's damping.
+    // The spillover the twin must show (#13): APF tuned for modes 1–2 lowers mode 3's damping.
     // Today the twin's mode 3 carries the integrator's ζ ≈ 0.15, which hides how far: with a
     // physical ζ3 ≈ 0.005 the loss below would make mode 3 unstable.
     let spec = ControllerSpec::from_toml(twin::config::preset("apf").unwrap()).unwrap();

@@ -295,7 +295,7 @@ fn accel_lag_s(substeps: usize) -> f64 {
 
 #[test]
 fn the_tip_acceleration_is_on_the_physics_clock_within_a_quarter_substep() {
-    // #9: the acceleration used to lag d²w/dt² by two substeps (4/2/1/0.5 ms at 1/2/4/8).
+    // #13: the acceleration used to lag d²w/dt² by two substeps (4/2/1/0.5 ms at 1/2/4/8).
     for substeps in [1, 2, 4, 8] {
         let h = BeamConfig::qiu2009().twin.tick_s / substeps as f64;
         let lag = accel_lag_s(substeps);
@@ -313,7 +313,7 @@ fn the_tip_acceleration_is_on_the_physics_clock_within_a_quarter_substep() {
 
 #[test]
 fn a_release_starts_exactly_at_its_deflection_and_the_first_sample_shows_it() {
-    // #9: `release:0.2` started at 0.194 m (a small-angle shape scaled), and the first
+    // #13: `release:0.2` started at 0.194 m (a small-angle shape scaled), and the first
     // /daq/sample of a release showed deflection 0.
     use hw::Backend;
     use twin::model::backend::TwinBackend;

@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::TwinError;
 
+/// The segment counts N a twin may have (`twin.segments`, and every command's `--segments`).
+pub const SEGMENTS: std::ops::RangeInclusive<usize> = 2..=400;
+
 /// The embedded default rig: Qiu et al. 2009, §2.2 (`assets/beams/qiu2009.toml`).
 pub const QIU2009_TOML: &str = include_str!("../../../assets/beams/qiu2009.toml");
 
@@ -334,7 +337,7 @@ impl BeamConfig {
         }
 
         let w = &self.twin;
-        if !(2..=400).contains(&w.segments) {
+        if !SEGMENTS.contains(&w.segments) {
             return Err(bad(
                 "twin.segments",
                 format!("must be in 2..=400, got {}", w.segments),

@@ -232,7 +232,7 @@ mod tests {
 
     #[test]
     fn a_clipping_accelerometer_is_reported_and_stability_is_judged_on_the_deflection() {
-        // A slowly decaying release whose accelerometer is pinned at ±10 V to the end (#9:
+        // A slowly decaying release whose accelerometer is pinned at ±10 V to the end (#13:
         // passive releases of 0.1 m and more read `stable: false`).
         let dt = 0.002;
         let t: Vec<f64> = (0..5_000).map(|k| k as f64 * dt).collect();
