@@ -250,3 +250,53 @@ fn the_comedi_backend_without_its_feature_or_card_fails_with_a_message_saying_wh
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn a_nan_command_is_applied_as_zero_volts_and_the_emulator_keeps_running() -> Result<()> {
+    // #16 item 1: after HELLO/CONFIG one COMMAND with dac_v = NaN (valid CRC) made `serve`
+    // exit 1 ("beam state went non-finite"). A device treats it as 0 V, counts it, runs on.
+    use hw::protocol::{decode, encode, Frame};
+    let _one = serial();
+    let (mut child, addr, lines) = serve(&["--sessions", "1"]);
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0")?;
+    sock.set_read_timeout(Some(Duration::from_secs(5)))?;
+    sock.connect(&addr)?;
+    sock.send(&encode(&Frame::Hello {
+        client_id: 7,
+        sample_period_ns: 0,
+        options: "excite=tap:0.01".into(),
+    }))?;
+    let mut buf = [0u8; 2048];
+    let mut samples = 0;
+    while samples < 300 {
+        let n = sock.recv(&mut buf)?;
+        if let Ok(Frame::Sample { seq, values, .. }) = decode(&buf[..n]) {
+            assert!(
+                values.iter().all(|v| v.is_finite()),
+                "sample {seq}: {values:?}"
+            );
+            samples += 1;
+            // Every third command is NaN or infinite; the rest are ordinary.
+            let dac_v = match seq % 3 {
+                0 => f32::NAN,
+                1 => f32::INFINITY,
+                _ => 0.5,
+            };
+            sock.send(&encode(&Frame::Command { seq, dac_v }))?;
+        }
+    }
+    sock.send(&encode(&Frame::Stop { reason: 0 }))?;
+    let status = child.wait()?;
+    assert!(status.success(), "serve exited {status}");
+    let said: Vec<String> = lines.try_iter().collect();
+    let end = said
+        .iter()
+        .find(|l| l.contains("session end"))
+        .unwrap_or_else(|| panic!("no session end in {said:?}"));
+    assert!(end.contains("non-finite applied as 0 V"), "{end}");
+    assert!(
+        !end.contains(" 0 non-finite"),
+        "the NaN commands are counted: {end}"
+    );
+    Ok(())
+}

@@ -107,6 +107,23 @@ pub struct SessionReport {
     pub watchdog_trips: u64,
     /// Ticks whose deadline had passed before the emulator slept.
     pub missed_ticks: u64,
+    /// Commands that were not finite numbers, applied as 0 V (a device does not stop on one).
+    pub non_finite_commands: u64,
+}
+
+/// The command a device applies for a received D/A value: a non-finite one (NaN, ±∞) is
+/// 0 V, and says so.
+fn device_command(dac_v: f32) -> (Command, bool) {
+    if dac_v.is_finite() {
+        (
+            Command {
+                dac_v: f64::from(dac_v),
+            },
+            false,
+        )
+    } else {
+        (Command { dac_v: 0.0 }, true)
+    }
 }
 
 /// Time reserved before each deadline for the physics step of the next sample (ns); commands
@@ -176,21 +193,22 @@ pub fn serve(
         ));
         let r = session(cfg, params, opts, &sock, peer, excitation, &mut say)?;
         say(&format!(
-            "{peer}: session end: {} samples, {} commands ({} late), {} watchdog trips, {} missed ticks",
-            r.samples, r.commands, r.late_commands, r.watchdog_trips, r.missed_ticks
+            "{peer}: session end: {} samples, {} commands ({} late, {} non-finite applied as 0 V), {} watchdog trips, {} missed ticks",
+            r.samples, r.commands, r.late_commands, r.non_finite_commands, r.watchdog_trips, r.missed_ticks
         ));
         reports.push(r);
     }
 }
 
-/// Wait for the first COMMAND, repeating sample 0 every 100 ms; `None` on timeout.
+/// Wait for the first COMMAND, repeating sample 0 every 100 ms; `None` on timeout, else whether
+/// the command was non-finite (applied as 0 V).
 fn wait_first_command(
     sock: &UdpSocket,
     peer: SocketAddr,
     twin: &mut TwinBackend,
     sample0: &[u8],
     opts: &ServeOptions,
-) -> Result<Option<()>, TwinError> {
+) -> Result<Option<bool>, TwinError> {
     let until = monotonic_ns() + (opts.idle_timeout_s * 1e9) as u64;
     let mut buf = [0u8; 2048];
     let mut next_repeat = monotonic_ns() + 100_000_000;
@@ -199,10 +217,9 @@ fn wait_first_command(
         if let Ok((n, from)) = sock.recv_from(&mut buf) {
             if from == peer {
                 if let Ok(Frame::Command { dac_v, .. }) = decode(&buf[..n]) {
-                    twin.write_command(&Command {
-                        dac_v: dac_v as f64,
-                    })?;
-                    return Ok(Some(()));
+                    let (command, non_finite) = device_command(dac_v);
+                    twin.write_command(&command)?;
+                    return Ok(Some(non_finite));
                 }
             }
         }
@@ -297,8 +314,9 @@ fn session(
             // not queue while the client gets ready. Sample 0 is repeated every 100 ms meanwhile.
             let sample0 = first.unwrap_or_default();
             match wait_first_command(sock, peer, &mut twin, &sample0, opts)? {
-                Some(()) => {
+                Some(non_finite) => {
                     r.commands += 1;
+                    r.non_finite_commands += u64::from(non_finite);
                     last_cmd_k = Some(0);
                     pacer = Pacer::start(Duration::from_secs_f64(period_s));
                     twin.tick()?;
@@ -329,9 +347,9 @@ fn session(
                         if (seq as u64) < k {
                             r.late_commands += 1;
                         }
-                        twin.write_command(&Command {
-                            dac_v: dac_v as f64,
-                        })?;
+                        let (command, non_finite) = device_command(dac_v);
+                        twin.write_command(&command)?;
+                        r.non_finite_commands += u64::from(non_finite);
                         r.commands += 1;
                         last_cmd_k = Some(k);
                         zeroed = false;
@@ -381,4 +399,20 @@ fn session(
         twin.tick()?;
     }
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_non_finite_command_is_applied_as_zero_volts_and_said_to_be() {
+        // #16 item 1: one NaN command made `serve` stop ("beam state went non-finite").
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let (c, flagged) = device_command(bad);
+            assert_eq!((c.dac_v, flagged), (0.0, true), "{bad}");
+        }
+        let (c, flagged) = device_command(-1.25);
+        assert_eq!((c.dac_v, flagged), (-1.25, false));
+    }
 }
