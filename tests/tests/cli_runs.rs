@@ -166,3 +166,24 @@ fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn a_log_that_cannot_be_written_is_a_clear_error_not_a_panic() -> Result<()> {
+    // #16 item 4: `simulate -o /dev/full` (also run, import, train) panicked with
+    // "unreachable: self.writer should never be None", exit 101.
+    for line in [
+        "simulate --duration 1 -o /dev/full",
+        "run --backend twin --controller apf --duration 0.2 -o /dev/full",
+        "train --scenario tune_apf --headless --no-debrief --script /dev/null -o /dev/full",
+    ] {
+        let o = beamtwin(&line.split_whitespace().collect::<Vec<_>>())?;
+        assert_eq!(o.status.code(), Some(1), "{line}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("log /dev/full"),
+            "{line}: {}",
+            stderr(&o)
+        );
+        assert!(!stderr(&o).contains("panicked"), "{line}: {}", stderr(&o));
+    }
+    Ok(())
+}
