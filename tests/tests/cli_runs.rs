@@ -3,7 +3,9 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use anyhow::Result;
-use beamtwin_tests::{assert_near, beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr};
+use beamtwin_tests::{
+    assert_near, beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr, tmp_dir,
+};
 use serde_json::Value;
 
 #[test]
@@ -185,5 +187,56 @@ fn a_log_that_cannot_be_written_is_a_clear_error_not_a_panic() -> Result<()> {
         );
         assert!(!stderr(&o).contains("panicked"), "{line}: {}", stderr(&o));
     }
+    Ok(())
+}
+
+#[test]
+fn excitations_outside_one_set_of_physical_bounds_are_refused() -> Result<()> {
+    // #16 item 8: tap:-5, tap:1e9 (tip acceleration 3.8e188), release:10, random:-1 and a sine
+    // above Nyquist were accepted.
+    let d = tmp_dir("excite-bounds");
+    let log = d.join("e.mcap");
+    for bad in [
+        "tap:-5",
+        "tap:1e9",
+        "release:10",
+        "random:-1",
+        "sine:300",
+        "sine:16:50",
+        "chirp:1:400",
+    ] {
+        let o = beamtwin(&[
+            "simulate",
+            "--excite",
+            bad,
+            "--duration",
+            "0.1",
+            "-o",
+            log.to_str().unwrap(),
+        ])?;
+        assert_eq!(o.status.code(), Some(1), "{bad}: {}", stderr(&o));
+        assert!(stderr(&o).contains("--excite"), "{bad}: {}", stderr(&o));
+    }
+    // The bounds leave the paper's experiments and a large release alone.
+    for good in [
+        "tap",
+        "tap:-0.01",
+        "release:0.2",
+        "sine:16.41",
+        "chirp:1:30",
+        "random",
+    ] {
+        let o = beamtwin(&[
+            "simulate",
+            "--excite",
+            good,
+            "--duration",
+            "0.1",
+            "-o",
+            log.to_str().unwrap(),
+        ])?;
+        assert!(o.status.success(), "{good}: {}", stderr(&o));
+    }
+    std::fs::remove_dir_all(d).ok();
     Ok(())
 }

@@ -57,6 +57,13 @@ pub enum Excitation {
     },
 }
 
+/// The largest tap (N·s, either direction) an excitation may give.
+pub const MAX_TAP_N_S: f64 = 0.1;
+/// The largest release, as a fraction of the free length.
+pub const MAX_RELEASE_FRACTION: f64 = 0.5;
+/// The largest signal-generator voltage (amplitude or RMS) at the amplifier input.
+pub const MAX_GENERATOR_V: f64 = 10.0;
+
 fn spec_err(spec: &str, message: impl Into<String>) -> TwinError {
     TwinError::Argument {
         name: "excitation",
@@ -151,7 +158,59 @@ impl Excitation {
                 return Err(spec_err(spec, "chirp frequencies must be > 0"));
             }
         }
+        e.check_bounds().map_err(|m| spec_err(spec, m))?;
         Ok(e)
+    }
+
+    /// The one set of physical bounds every command's excitation obeys (the CLI's `--excite`,
+    /// a scenario's, the demo's): a tap of at most [`MAX_TAP_N_S`], a release of at most
+    /// [`MAX_RELEASE_FRACTION`] of the free length (checked by the backend, which knows the
+    /// beam), generator voltages within [`MAX_GENERATOR_V`], and (checked by the backend, which
+    /// knows the tick) frequencies below the sampling Nyquist frequency.
+    fn check_bounds(&self) -> Result<(), String> {
+        let volts = |what: &str, v: f64| {
+            if (0.0..=MAX_GENERATOR_V).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{what} {v} V: must be in 0..={MAX_GENERATOR_V} V (the signal generator's range)"))
+            }
+        };
+        match *self {
+            Excitation::Tap { impulse_n_s } if impulse_n_s.abs() > MAX_TAP_N_S => Err(format!(
+                "a tap of {impulse_n_s} N·s: at most {MAX_TAP_N_S} N·s (a tap; beyond it the beam leaves small deflections)"
+            )),
+            Excitation::Sine { amplitude_v, .. } => volts("amplitude", amplitude_v.abs()),
+            Excitation::Chirp { amplitude_v, .. } => volts("amplitude", amplitude_v.abs()),
+            Excitation::Random { rms_v, .. } => volts("RMS", rms_v),
+            _ => Ok(()),
+        }
+    }
+
+    /// The bounds that need the rig: a release within [`MAX_RELEASE_FRACTION`] of the free
+    /// length, frequencies below the Nyquist frequency of `tick_s`.
+    pub fn check_for_rig(&self, length_m: f64, tick_s: f64) -> Result<(), TwinError> {
+        let nyquist_hz = 0.5 / tick_s;
+        let why = match *self {
+            Excitation::Release { tip_deflection_m }
+                if tip_deflection_m.abs() > MAX_RELEASE_FRACTION * length_m =>
+            {
+                format!(
+                    "a release of {tip_deflection_m} m: at most {} m ({MAX_RELEASE_FRACTION} of the free length)",
+                    MAX_RELEASE_FRACTION * length_m
+                )
+            }
+            Excitation::Sine { frequency_hz, .. } if frequency_hz >= nyquist_hz => format!(
+                "{frequency_hz} Hz is not below the sampling Nyquist frequency {nyquist_hz} Hz"
+            ),
+            Excitation::Chirp {
+                start_hz, end_hz, ..
+            } if start_hz.max(end_hz) >= nyquist_hz => format!(
+                "a chirp to {} Hz is not below the sampling Nyquist frequency {nyquist_hz} Hz",
+                start_hz.max(end_hz)
+            ),
+            _ => return Ok(()),
+        };
+        Err(spec_err(&self.label(), why))
     }
 
     /// A short label for logs and tables.
@@ -186,6 +245,7 @@ pub struct ExcitationSource {
 impl ExcitationSource {
     /// Prepare `kind`; a release sets the beam's initial state here.
     pub fn start(kind: Excitation, beam: &mut Beam) -> Result<Self, TwinError> {
+        kind.check_for_rig(beam.config().beam.length_m, beam.config().twin.tick_s)?;
         let rng = match &kind {
             Excitation::Random { rms_v, seed } if *rms_v > 0.0 => Some((
                 StdRng::seed_from_u64(*seed),
