@@ -210,14 +210,19 @@ pub struct DelayLine {
     frac: f64,
 }
 
+/// The longest delay a [`DelayLine`] takes (s): a phase-shift delay is a fraction of a mode's
+/// period (the paper's Δt is 28.8 ms; its beam's slowest period is 0.4 s), and a longer one
+/// only costs memory and, in the loop analysis, states.
+pub const MAX_DELAY_S: f64 = 1.0;
+
 impl DelayLine {
-    /// Delay by `delay_s` (≥ 0) at sample period `dt_s`.
+    /// Delay by `delay_s` (0 ≤ delay_s ≤ [`MAX_DELAY_S`]) at sample period `dt_s`.
     pub fn new(delay_s: f64, dt_s: f64) -> Result<Self, ControllerError> {
         check_period(dt_s)?;
-        if !(delay_s.is_finite() && delay_s >= 0.0) {
+        if !(delay_s.is_finite() && (0.0..=MAX_DELAY_S).contains(&delay_s)) {
             return Err(param(
                 "delay_s",
-                format!("must be finite and >= 0, got {delay_s}"),
+                format!("must be in 0..={MAX_DELAY_S} s, got {delay_s}"),
             ));
         }
         let d = delay_s / dt_s;

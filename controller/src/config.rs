@@ -307,6 +307,14 @@ sigma = 0.05
             key(&SAT.replace("delay_s = 0.0288", "delay_s = -1.0")),
             "vsc.delay_s"
         );
+        // #16 item 2: 1e20 overflowed the delay line's length (a segfault in `analyse`), 1e9
+        // ran out of memory.
+        for huge in ["1e20", "1e9", "1.5"] {
+            assert_eq!(
+                key(&SAT.replace("delay_s = 0.0288", &format!("delay_s = {huge}"))),
+                "vsc.delay_s"
+            );
+        }
         assert_eq!(
             key(&SAT.replace("d_hz = 20.0", "d_hz = 400.0")),
             "vsc.epsilon_hz/d_hz"

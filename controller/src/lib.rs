@@ -28,7 +28,7 @@ pub mod config;
 pub mod error;
 pub mod laws;
 
-pub use blocks::{DelayLine, HighPass1, LowPass1, Resonator};
+pub use blocks::{DelayLine, HighPass1, LowPass1, Resonator, MAX_DELAY_S};
 pub use config::{ControllerConfig, Law};
 pub use error::ControllerError;
 pub use laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
