@@ -140,7 +140,7 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
             });
         }
     }
-    let band = super::modes::band(cfg, FeOptions::paper(cfg))?;
+    let band = super::modes::band(&mut beam, FeOptions::paper(cfg))?;
     let closed_loop_band = band
         .modes
         .iter()

@@ -177,16 +177,17 @@ fn interpolate(x_m: &[f64], w: &[f64], at_m: f64) -> f64 {
     w[i - 1] + f * (w[i] - w[i - 1])
 }
 
-/// The band block: FE modes below Nyquist against the tuned twin's step-map modes.
-pub fn band(cfg: &BeamConfig, fe_opt: FeOptions) -> Result<BandBlock, TwinError> {
+/// The band block: FE modes below Nyquist against the step-map modes of `beam` (the tuned
+/// twin; left at rest).
+pub fn band(beam: &mut Beam, fe_opt: FeOptions) -> Result<BandBlock, TwinError> {
+    let cfg = &beam.config().clone();
     let nyquist_hz = 0.5 / cfg.twin.tick_s;
     let fe: Vec<_> = FeBeam::new(cfg, fe_opt)?
         .modes(cfg.twin.segments)?
         .into_iter()
         .filter(|m| m.frequency_hz < nyquist_hz)
         .collect();
-    let mut beam = Beam::new(cfg)?;
-    let twin = twin_modes(&mut beam, fe.len())?;
+    let twin = twin_modes(beam, fe.len())?;
     let modes = fe
         .iter()
         .zip(&twin)
@@ -262,7 +263,7 @@ impl ModesReport {
                 damping_ratio: cfg.targets.damping_ratios.to_vec(),
             },
             tuning: tp,
-            band: band(cfg, fe_opt)?,
+            band: band(&mut Beam::new(cfg)?, fe_opt)?,
             model_params: ModelParams {
                 length_m: cfg.beam.length_m,
                 width_m: cfg.beam.width_m,

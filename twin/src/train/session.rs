@@ -19,7 +19,7 @@ use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::ident::fit::spectral_peak;
 use crate::model::backend::TwinBackend;
-use crate::model::excitation::Excitation;
+use crate::model::excitation::{Excitation, MAX_TAP_N_S};
 use crate::model::{Beam, JointParams};
 use crate::runs::metrics::chattering_index;
 
@@ -332,8 +332,11 @@ impl Session {
         let t = self.time_s();
         Ok(match a {
             Action::Tap(j) => {
-                if !(*j > 0.0 && *j <= 0.1) {
-                    return Err(bad("tap", "impulse must be in (0, 0.1] N·s"));
+                if !(*j > 0.0 && *j <= MAX_TAP_N_S) {
+                    return Err(bad(
+                        "tap",
+                        format!("impulse must be in (0, {MAX_TAP_N_S}] N·s"),
+                    ));
                 }
                 self.backend.inner_mut().tap(*j);
                 format!("tip tapped with {j} N·s")
