@@ -68,10 +68,7 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
     }
     for &n in segments {
         let mut c = cfg.clone();
-        if c.twin.segments != n {
-            c.twin.segments = n;
-            c.twin.tuning = None;
-        }
+        c.twin.segments = n;
         let mut beam = Beam::new(&c)?;
         let ticks = (sim_s / c.twin.tick_s).round().max(1.0) as usize;
         beam.set_tip_force(0.01 / c.twin.tick_s);

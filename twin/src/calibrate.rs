@@ -27,13 +27,14 @@ use serde::{Deserialize, Serialize};
 use hw::log::RunLog;
 
 use crate::compare::{compare_logs, CompareOptions};
-use crate::config::BeamConfig;
+use crate::config::{BeamConfig, ModalTargets};
 use crate::config::ControllerSpec;
 use crate::error::TwinError;
 use crate::ident::from_log::{combine, drive_frf, identify_log, Identification};
 use crate::model::excitation::Excitation;
 use crate::model::params::JointParams;
 use crate::model::tuned_params;
+use crate::reference::PhysicalModel;
 use crate::runs::simulate::{simulate, RunSpec};
 use crate::text::opt;
 
@@ -58,21 +59,30 @@ pub struct TwinParameters {
 }
 
 impl TwinParameters {
-    fn of(cfg: &BeamConfig) -> Self {
-        TwinParameters {
-            frequencies_hz: cfg.targets.frequencies_hz,
-            damping_ratios: cfg.targets.damping_ratios,
+    /// The config's values; without `[targets]`, its physical model's modes 1–2.
+    fn of(cfg: &BeamConfig) -> Result<Self, TwinError> {
+        let (frequencies_hz, damping_ratios) = match &cfg.targets {
+            Some(t) => (t.frequencies_hz, t.damping_ratios),
+            None => {
+                let m = PhysicalModel::of(cfg)?;
+                (m.first_two_hz(), [m.damping_ratio(1), m.damping_ratio(2)])
+            }
+        };
+        Ok(TwinParameters {
+            frequencies_hz,
+            damping_ratios,
             moment_scale: cfg.actuator.moment_scale,
             lag_s: cfg.signal_chain.accelerometer.lag_s,
-        }
+        })
     }
 
     fn apply(&self, cfg: &mut BeamConfig) {
-        cfg.targets.frequencies_hz = self.frequencies_hz;
-        cfg.targets.damping_ratios = self.damping_ratios;
+        cfg.targets = Some(ModalTargets {
+            frequencies_hz: self.frequencies_hz,
+            damping_ratios: self.damping_ratios,
+        });
         cfg.actuator.moment_scale = self.moment_scale;
         cfg.signal_chain.accelerometer.lag_s = self.lag_s;
-        cfg.twin.tuning = None;
     }
 }
 
@@ -224,7 +234,7 @@ pub fn calibrate(
     }
     let rig = combine(per_log.iter().flatten().cloned().collect());
     let mode = |i: usize| rig.modes.iter().find(|m| m.mode == i);
-    let mut after = TwinParameters::of(base);
+    let mut after = TwinParameters::of(base)?;
     for i in 0..2 {
         let m = mode(i + 1).ok_or_else(|| {
             fail(format!(
@@ -338,7 +348,7 @@ pub fn calibrate(
         CalibrationReport {
             logs: logs.iter().map(|(n, _)| n.clone()).collect(),
             rig,
-            before: TwinParameters::of(base),
+            before: TwinParameters::of(base)?,
             after,
             lag_residual_deg,
             gain_bins: ratios.len(),
@@ -372,9 +382,6 @@ pub fn calibrated_toml(base_toml: &str, r: &CalibrationReport) -> Result<String,
         arr([round(p.damping_ratios[0], 7), round(p.damping_ratios[1], 7)]);
     doc["actuator"]["moment_scale"] = toml_edit::value(round(p.moment_scale, 6));
     doc["signal_chain"]["accelerometer"]["lag_s"] = toml_edit::value(round(p.lag_s, 7));
-    if let Some(t) = doc.get_mut("twin").and_then(|t| t.as_table_like_mut()) {
-        t.remove("tuning");
-    }
     let mut head = String::from("# Calibrated by `beamtwin calibrate` from:\n");
     for l in &r.logs {
         head += &format!("#   {l}\n");

@@ -75,8 +75,13 @@ pub fn run_demo(
     let total = 2 + CONTROL_RUNS.len() + later_steps;
     let mut files = Vec::new();
     let dt = cfg.twin.tick_s;
-    let f2 = cfg.targets.frequencies_hz[1];
-    let split = (cfg.targets.frequencies_hz[0] * f2).sqrt();
+    let mode_hz = |k: usize| {
+        params.model_hz(k).ok_or_else(|| {
+            TwinError::Build(format!("the twin has no mode {k} below the Nyquist frequency"))
+        })
+    };
+    let f2 = mode_hz(2)?;
+    let split = (mode_hz(1)? * f2).sqrt();
 
     // §4.2 identification runs.
     let mut id_results = Vec::new();

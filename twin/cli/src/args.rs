@@ -26,18 +26,14 @@ impl RigArg {
     }
 }
 
-/// Load the rig (`beam` or the embedded one), with N overridden (any stored tuning is then
-/// dropped, so it is redone).
+/// Load the rig (`beam` or the embedded one), with N overridden.
 pub fn load_rig(beam: Option<&Path>, segments: Option<usize>) -> Result<BeamConfig> {
     let mut cfg = match beam {
         Some(p) => BeamConfig::from_file(p).with_context(|| format!("loading {}", p.display()))?,
         None => BeamConfig::qiu2009(),
     };
     if let Some(n) = segments {
-        if n != cfg.twin.segments {
-            cfg.twin.segments = n;
-            cfg.twin.tuning = None;
-        }
+        cfg.twin.segments = n;
         cfg.validate()
             .with_context(|| "--segments gives an invalid twin.segments".to_string())?;
     }

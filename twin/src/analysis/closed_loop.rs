@@ -11,9 +11,9 @@ use crate::analysis::loop_model::{closed_loop, plant_model, Channel};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::chain::Beam;
-use crate::model::tuned_params;
+use crate::model::twin_params;
 use crate::reference::analytic::Cantilever;
-use crate::reference::fe::FeOptions;
+use crate::reference::PhysicalModel;
 
 /// One beam mode, open and closed loop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -116,8 +116,10 @@ pub struct BandLoopMode {
 /// Analyse `law` on the rig `cfg`.
 pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisReport, TwinError> {
     let dt = cfg.twin.tick_s;
-    let params = tuned_params(cfg)?;
+    let model = PhysicalModel::of(cfg)?;
+    let params = twin_params(&model)?;
     let mut beam = Beam::with_params(cfg, cfg.twin.segments, params)?;
+    let f12 = model.first_two_hz();
     let channel = if law.law == Law::Ppf {
         Channel::PztSensor
     } else {
@@ -128,7 +130,7 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
     let open = closed_loop(&plant, &controller::OpenLoop, dt)?;
     let closed = closed_loop(&plant, built.as_ref(), dt)?;
     let mut modes = Vec::new();
-    for (i, f) in cfg.targets.frequencies_hz.iter().enumerate() {
+    for (i, f) in f12.iter().enumerate() {
         let (o, c) = (open.nearest(*f), closed.nearest(*f));
         if let (Some(o), Some(c)) = (o, c) {
             modes.push(ModeChange {
@@ -140,7 +142,7 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
             });
         }
     }
-    let band = super::modes::band(&mut beam, FeOptions::paper(cfg))?;
+    let band = super::modes::band(&mut beam, &model)?;
     let closed_loop_band = band
         .modes
         .iter()
@@ -167,8 +169,8 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
                 stable.push(l.stable());
                 let z = |f: f64| l.nearest(f).map_or(f64::NAN, |m| m.damping_ratio);
                 zetas.push([
-                    z(cfg.targets.frequencies_hz[0]),
-                    z(cfg.targets.frequencies_hz[1]),
+                    z(f12[0]),
+                    z(f12[1]),
                 ]);
             }
             let run = stable.iter().take_while(|s| **s).count();
@@ -182,8 +184,8 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
         _ => None,
     };
     let psi = psi_mode1(cfg)?;
-    let w1 = 2.0 * std::f64::consts::PI * cfg.targets.frequencies_hz[0];
-    let z1 = cfg.targets.damping_ratios[0];
+    let w1 = 2.0 * std::f64::consts::PI * f12[0];
+    let z1 = model.damping_ratio(1);
     let gains: Vec<f64> = (-3..=4)
         .flat_map(|e| [1.0, 3.0].map(|m| m * 10f64.powi(e)))
         .collect();

@@ -5,10 +5,11 @@ use serde::Serialize;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::chain::Beam;
-use crate::model::modal::twin_modes;
-use crate::model::tuning;
+use crate::model::modal::{fe_shape_mac, twin_modes};
+use crate::model::{twin_params, StepPlacement};
 use crate::reference::analytic::Cantilever;
 use crate::reference::fe::{FeBeam, FeOptions};
+use crate::reference::{Calibration, PhysicalModel};
 
 /// Values printed in Qiu et al. 2009 §2.2 and §4.2 (for the report's "paper" column).
 pub mod paper {
@@ -68,7 +69,7 @@ pub struct BandMode {
     pub mode: usize,
     /// The twin's frequency (its step map's eigenvalue).
     pub twin_hz: f64,
-    /// The twin's damping ratio (tuned joint damping plus the integrator's own).
+    /// The twin's damping ratio (its step map's, placement included).
     pub twin_damping_ratio: f64,
     /// The physical model's frequency (the FE beam of [`ModelParams`]).
     pub model_hz: f64,
@@ -107,7 +108,7 @@ pub struct ModelParams {
     pub tip_mass_kg: f64,
     /// Where it sits.
     pub tip_mass_position_m: f64,
-    /// Its rotary inertia (not modelled yet: 0).
+    /// Its rotary inertia about the bending axis at its position.
     pub tip_rotary_inertia_kgm2: f64,
     /// Clamp rotational stiffness (`null`: rigid clamp).
     pub clamp_rotational_stiffness_nm_per_rad: Option<f64>,
@@ -115,8 +116,119 @@ pub struct ModelParams {
     pub patch_mass: bool,
     /// Whether the PZT patches' stiffness is included.
     pub patch_stiffness: bool,
-    /// FE elements.
+    /// FE elements (before the patch ends and the accelerometer become nodes).
     pub fe_elements: usize,
+    /// The PZT actuator patches: x1, x2, width of one patch, patches per face (two faces),
+    /// thickness, modulus, density.
+    pub actuator_patches: PatchParams,
+    /// The PZT sensor patch (one face).
+    pub sensor_patch: PatchParams,
+}
+
+/// One set of PZT patches as the model includes them.
+#[derive(Debug, Clone, Serialize)]
+pub struct PatchParams {
+    /// Start of the span.
+    pub start_m: f64,
+    /// End of the span.
+    pub end_m: f64,
+    /// Total width bonded on each face it covers.
+    pub width_per_face_m: f64,
+    /// Faces covered (2: both, 1: one).
+    pub faces: u32,
+    /// Thickness.
+    pub thickness_m: f64,
+    /// Young's modulus.
+    pub youngs_modulus_pa: f64,
+    /// Density.
+    pub density_kg_m3: f64,
+}
+
+impl ModelParams {
+    /// The parameters of `cfg`'s model (after calibration: pass the calibrated config).
+    pub fn of(cfg: &BeamConfig) -> Self {
+        let (a, s) = (&cfg.actuator, &cfg.sensor);
+        ModelParams {
+            length_m: cfg.beam.length_m,
+            width_m: cfg.beam.width_m,
+            thickness_m: cfg.beam.thickness_m,
+            youngs_modulus_pa: cfg.beam.youngs_modulus_pa,
+            density_kg_m3: cfg.beam.density_kg_m3,
+            tip_mass_kg: cfg.accelerometer.mass_kg,
+            tip_mass_position_m: cfg.accelerometer.position_m,
+            tip_rotary_inertia_kgm2: cfg.accelerometer.rotary_inertia_kgm2,
+            clamp_rotational_stiffness_nm_per_rad: cfg.beam.clamp_rotational_stiffness_nm_per_rad,
+            patch_mass: cfg.model.patch_mass,
+            patch_stiffness: cfg.model.patch_stiffness,
+            fe_elements: cfg.model.fe_elements,
+            actuator_patches: PatchParams {
+                start_m: a.x1_m,
+                end_m: a.x2_m,
+                width_per_face_m: a.patch_width_m * f64::from(a.patches_per_side),
+                faces: 2,
+                thickness_m: a.thickness_m,
+                youngs_modulus_pa: a.youngs_modulus_pa,
+                density_kg_m3: a.density_kg_m3,
+            },
+            sensor_patch: PatchParams {
+                start_m: s.x3_m,
+                end_m: s.x4_m,
+                width_per_face_m: s.width_m,
+                faces: 1,
+                thickness_m: s.thickness_m,
+                youngs_modulus_pa: s.youngs_modulus_pa,
+                density_kg_m3: s.density_kg_m3,
+            },
+        }
+    }
+}
+
+/// How the twin was made from the physical model: the calibration and the placed modes.
+#[derive(Debug, Clone, Serialize)]
+pub struct TuningBlock {
+    /// What calibration to `[targets]` fitted (`null` without targets).
+    pub calibration: Option<Calibration>,
+    /// The band modes whose step-map eigenvalues were placed: the integrator's own frequency
+    /// and damping before, the model's after.
+    pub placed_modes: Vec<PlacedModeBlock>,
+}
+
+/// One placed mode.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlacedModeBlock {
+    /// Mode number.
+    pub mode: usize,
+    /// The bare chain's frequency under the integrator.
+    pub from_hz: f64,
+    /// The bare chain's damping ratio (the integrator's numerical damping).
+    pub from_damping_ratio: f64,
+    /// The model's natural frequency.
+    pub to_hz: f64,
+    /// The model's damping ratio.
+    pub to_damping_ratio: f64,
+}
+
+impl TuningBlock {
+    fn new(calibration: Option<Calibration>, placement: Option<&StepPlacement>) -> Self {
+        TuningBlock {
+            calibration,
+            placed_modes: placement
+                .map(|p| {
+                    p.modes
+                        .iter()
+                        .enumerate()
+                        .map(|(i, m)| PlacedModeBlock {
+                            mode: i + 1,
+                            from_hz: m.from_hz,
+                            from_damping_ratio: m.from_damping_ratio,
+                            to_hz: m.to_hz,
+                            to_damping_ratio: m.to_damping_ratio,
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+        }
+    }
 }
 
 /// The whole `modes` report (its JSON is the `--json` output).
@@ -130,87 +242,54 @@ pub struct ModesReport {
     pub analytic: AnalyticBlock,
     /// FE model, accelerometer at its position.
     pub fe: HzBlock,
-    /// Twin with k = EI/Δx, no damping terms (its damping is the integrator's).
+    /// The bare chain of the config as written: k = EI/Δx, no placement (its damping is the
+    /// integrator's).
     pub twin_untuned: ModalBlock,
-    /// Twin after tuning.
+    /// The twin: the chain of the calibrated model with its band modes placed.
     pub twin_tuned: ModalBlock,
-    /// The config's targets.
+    /// The config's targets (empty without `[targets]`).
     pub targets: ModalBlock,
-    /// The tuning parameters used.
-    pub tuning: crate::config::TuningParams,
+    /// How the twin was made: calibration and placement.
+    pub tuning: TuningBlock,
     /// Every mode below the sampling Nyquist frequency, twin against the physical model.
     pub band: BandBlock,
     /// The physical model behind `band.modes[].model_*`.
     pub model_params: ModelParams,
 }
 
-/// The physical model's damping law: the measured ζ where the config has one (`[targets]`),
-/// else the mean of the measured ones — a constant ζ, the usual assumption for a lightly
-/// damped composite beam whose higher modes were not measured.
-fn model_damping_ratio(cfg: &BeamConfig, mode: usize) -> f64 {
-    let z = cfg.targets.damping_ratios;
-    z.get(mode - 1)
-        .copied()
-        .unwrap_or(z.iter().sum::<f64>() / z.len() as f64)
-}
-
-/// MAC of two real shapes sampled at the same points.
-fn mac(a: &[f64], b: &[f64]) -> f64 {
-    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
-    let d = dot(a, a) * dot(b, b);
-    if d > 0.0 {
-        dot(a, b).powi(2) / d
-    } else {
-        0.0
-    }
-}
-
-/// `w` (sampled at `x_m`, increasing) interpolated linearly at `at_m`.
-fn interpolate(x_m: &[f64], w: &[f64], at_m: f64) -> f64 {
-    let i = x_m.partition_point(|x| *x < at_m).clamp(1, x_m.len() - 1);
-    let (x0, x1) = (x_m[i - 1], x_m[i]);
-    let f = if x1 > x0 {
-        (at_m - x0) / (x1 - x0)
-    } else {
-        0.0
-    };
-    w[i - 1] + f * (w[i] - w[i - 1])
-}
-
-/// The band block: FE modes below Nyquist against the step-map modes of `beam` (the tuned
-/// twin; left at rest).
-pub fn band(beam: &mut Beam, fe_opt: FeOptions) -> Result<BandBlock, TwinError> {
-    let cfg = &beam.config().clone();
-    let nyquist_hz = 0.5 / cfg.twin.tick_s;
-    let fe: Vec<_> = FeBeam::new(cfg, fe_opt)?
-        .modes(cfg.twin.segments)?
-        .into_iter()
-        .filter(|m| m.frequency_hz < nyquist_hz)
-        .collect();
-    let twin = twin_modes(beam, fe.len())?;
+/// The band block: the physical model's modes below Nyquist against the step-map modes of
+/// `beam` (the twin; left at rest).
+pub fn band(beam: &mut Beam, model: &PhysicalModel) -> Result<BandBlock, TwinError> {
+    let nyquist_hz = 0.5 / beam.config().twin.tick_s;
+    let fe: Vec<_> = model.modes_below(nyquist_hz).collect();
+    // Every oscillatory mode of the step map, each FE mode paired with the twin's of best MAC.
+    let twin = twin_modes(beam, usize::MAX)?;
+    let mut used = vec![false; twin.len()];
     let modes = fe
         .iter()
-        .zip(&twin)
         .enumerate()
-        .map(|(i, (f, t))| {
-            let fe_shape: Vec<f64> = t
-                .shape_x_m
+        .filter_map(|(i, f)| {
+            let (j, m) = twin
                 .iter()
-                .map(|x| interpolate(&f.x_m, &f.w, *x))
-                .collect();
-            BandMode {
+                .enumerate()
+                .filter(|(j, _)| !used[*j])
+                .map(|(j, t)| (j, fe_shape_mac(t, f)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))?;
+            used[j] = true;
+            let t = &twin[j];
+            Some(BandMode {
                 mode: i + 1,
                 twin_hz: t.frequency_hz,
                 twin_damping_ratio: t.damping_ratio,
                 model_hz: f.frequency_hz,
-                model_damping_ratio: model_damping_ratio(cfg, i + 1),
-                mac: mac(&t.shape, &fe_shape),
-            }
+                model_damping_ratio: model.damping_ratio(i + 1),
+                mac: m,
+            })
         })
         .collect();
     Ok(BandBlock {
         nyquist_hz,
-        damping_law: "measured ζ ([targets]) for modes 1–2; their mean, constant, above".into(),
+        damping_law: model.damping_law(),
         modes,
     })
 }
@@ -222,17 +301,18 @@ impl ModesReport {
         let bare = Cantilever::bare(cfg).modes(3)?;
         let tipc = Cantilever::with_tip_mass(cfg);
         let tip = tipc.modes(3)?;
-        let fe_opt = FeOptions::paper(cfg);
-        let fe = FeBeam::new(cfg, fe_opt)?.modes(3)?;
+        let fe = FeBeam::new(cfg, FeOptions::paper(cfg))?.modes(3)?;
         let mut untuned = Beam::untuned(cfg, n)?;
         let um = twin_modes(&mut untuned, 3)?;
-        // Tuning already analysed the tuned twin; only a stored tuning needs evaluating.
-        let (tp, tm) = match &cfg.twin.tuning {
-            Some(t) => (t.clone(), tuning::evaluate(cfg, t, 3)?),
-            None => {
-                let r = tuning::tune(cfg)?;
-                (r.params, r.modes)
-            }
+        let model = PhysicalModel::of(cfg)?;
+        let params = twin_params(&model)?;
+        let tuning = TuningBlock::new(model.calibration.clone(), params.placement.as_ref());
+        let mut beam = Beam::with_params(&model.cfg, n, params)?;
+        let tm = twin_modes(&mut beam, 3)?;
+        let band = band(&mut beam, &model)?;
+        let block = |m: &[crate::model::TwinMode]| ModalBlock {
+            hz: m.iter().map(|m| m.frequency_hz).collect(),
+            damping_ratio: m.iter().map(|m| m.damping_ratio).collect(),
         };
         Ok(ModesReport {
             segments: n,
@@ -250,34 +330,21 @@ impl ModesReport {
             fe: HzBlock {
                 hz: fe.iter().map(|m| m.frequency_hz).collect(),
             },
-            twin_untuned: ModalBlock {
-                hz: um.iter().map(|m| m.frequency_hz).collect(),
-                damping_ratio: um.iter().map(|m| m.damping_ratio).collect(),
-            },
-            twin_tuned: ModalBlock {
-                hz: tm.iter().map(|m| m.frequency_hz).collect(),
-                damping_ratio: tm.iter().map(|m| m.damping_ratio).collect(),
-            },
+            twin_untuned: block(&um),
+            twin_tuned: block(&tm),
             targets: ModalBlock {
-                hz: cfg.targets.frequencies_hz.to_vec(),
-                damping_ratio: cfg.targets.damping_ratios.to_vec(),
+                hz: cfg
+                    .targets
+                    .as_ref()
+                    .map_or(Vec::new(), |t| t.frequencies_hz.to_vec()),
+                damping_ratio: cfg
+                    .targets
+                    .as_ref()
+                    .map_or(Vec::new(), |t| t.damping_ratios.to_vec()),
             },
-            tuning: tp,
-            band: band(&mut Beam::new(cfg)?, fe_opt)?,
-            model_params: ModelParams {
-                length_m: cfg.beam.length_m,
-                width_m: cfg.beam.width_m,
-                thickness_m: cfg.beam.thickness_m,
-                youngs_modulus_pa: cfg.beam.youngs_modulus_pa,
-                density_kg_m3: cfg.beam.density_kg_m3,
-                tip_mass_kg: cfg.accelerometer.mass_kg,
-                tip_mass_position_m: cfg.accelerometer.position_m,
-                tip_rotary_inertia_kgm2: 0.0,
-                clamp_rotational_stiffness_nm_per_rad: None,
-                patch_mass: fe_opt.patch_mass,
-                patch_stiffness: fe_opt.patch_stiffness,
-                fe_elements: fe_opt.elements,
-            },
+            tuning,
+            band,
+            model_params: ModelParams::of(&model.cfg),
         })
     }
 
@@ -298,8 +365,8 @@ impl ModesReport {
             ("analytic EB, no tip mass", some(&self.analytic.hz_no_tip)),
             ("analytic EB, tip mass at tip", some(&self.analytic.hz_tip)),
             ("FE, accelerometer at its position", some(&self.fe.hz)),
-            ("twin untuned (EI/dx springs)", some(&self.twin_untuned.hz)),
-            ("twin tuned", some(&self.twin_tuned.hz)),
+            ("bare chain (EI/dx springs)", some(&self.twin_untuned.hz)),
+            ("twin (placed on the model)", some(&self.twin_tuned.hz)),
             ("targets", some(&self.targets.hz)),
         ];
         let damping_rows = [
@@ -308,10 +375,10 @@ impl ModesReport {
                 vec![Some(paper::ZETA1_MEASURED), None, None],
             ),
             (
-                "twin untuned (integrator only)",
+                "bare chain (integrator only)",
                 some(&self.twin_untuned.damping_ratio),
             ),
-            ("twin tuned", some(&self.twin_tuned.damping_ratio)),
+            ("twin (placed on the model)", some(&self.twin_tuned.damping_ratio)),
             ("targets", some(&self.targets.damping_ratio)),
         ];
         for (title, rows, digits) in [
@@ -367,13 +434,23 @@ impl ModesReport {
             paper::SLOPE_DIFF[0],
             paper::SLOPE_DIFF[1]
         ));
-        s.push_str(&format!(
-            "tuning: stiffness_scale {:.6}, stiffness_tilt {:.6}, modal_damping_per_s [{:.6}, {:.6}]\n",
-            self.tuning.stiffness_scale,
-            self.tuning.stiffness_tilt,
-            self.tuning.modal_damping_per_s[0],
-            self.tuning.modal_damping_per_s[1]
-        ));
+        match &self.tuning.calibration {
+            Some(c) => s.push_str(&format!(
+                "calibrated to [targets] in {} passes: E {:.4} -> {:.4} GPa, accelerometer rotary inertia {:.3e} -> {:.3e} kg·m², clamp {} -> {}\n",
+                c.iterations,
+                c.before.youngs_modulus_pa / 1e9,
+                c.after.youngs_modulus_pa / 1e9,
+                c.before.tip_rotary_inertia_kgm2,
+                c.after.tip_rotary_inertia_kgm2,
+                clamp_text(c.before.clamp_rotational_stiffness_nm_per_rad),
+                clamp_text(c.after.clamp_rotational_stiffness_nm_per_rad),
+            )),
+            None => s.push_str("no [targets]: the model predicts from the rig file's parameters alone\n"),
+        }
         s
     }
+}
+
+fn clamp_text(k: Option<f64>) -> String {
+    k.map_or("rigid".into(), |k| format!("{k:.1} N·m/rad"))
 }

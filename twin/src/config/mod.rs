@@ -1,15 +1,15 @@
 //! Configuration: the rig file (beam, patches, accelerometer, targets, twin settings, signal
-//! chain, excitation defaults, stored tuning) with its validation, and the controller files.
+//! chain, excitation defaults, what the physical model includes) with its validation, and the controller files.
 //! Data only: this folder imports nothing of the crate but its error type.
 
 mod controllers;
 mod excitation;
+mod model;
 mod rig;
 mod signal_chain;
-mod tuning;
 
 pub use controllers::{preset, resolve, ControllerSpec, CONTROLLERS};
 pub use excitation::ExcitationDefaults;
 pub use rig::*;
 pub use signal_chain::*;
-pub use tuning::TuningParams;
+pub use model::{DampingLaw, ModelSettings, DEFAULT_DAMPING_RATIO};

@@ -29,8 +29,13 @@ pub struct BeamConfig {
     pub actuator: PztActuator,
     /// The PZT sensor patch.
     pub sensor: PztSensor,
-    /// Measured modal targets the twin is tuned to.
-    pub targets: ModalTargets,
+    /// Measured modal targets the physical model is calibrated to (absent: the model predicts
+    /// from its parameters alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub targets: Option<ModalTargets>,
+    /// What the physical model includes and how it damps unmeasured modes.
+    #[serde(default)]
+    pub model: crate::config::ModelSettings,
     /// Twin discretisation and integration settings.
     pub twin: TwinSettings,
     /// Sensors, charge amplifiers, A/D, D/A and the high-voltage amplifier.
@@ -57,6 +62,9 @@ pub struct BeamSection {
     pub poisson_ratio: f64,
     /// Mass density ρ_b.
     pub density_kg_m3: f64,
+    /// Rotational stiffness of the clamp (N·m/rad); absent = a rigid clamp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clamp_rotational_stiffness_nm_per_rad: Option<f64>,
 }
 
 /// Accelerometer, modelled as a point mass on the neutral axis.
@@ -67,6 +75,10 @@ pub struct Accelerometer {
     pub mass_kg: f64,
     /// Distance of its centre from the clamp, l.
     pub position_m: f64,
+    /// Its rotary inertia about the bending axis through the attachment point (kg·m²): the
+    /// body's own plus m·d² for its centre's height d above the neutral axis.
+    #[serde(default)]
+    pub rotary_inertia_kgm2: f64,
 }
 
 /// Actuator patches: `patches_per_side` patches side by side on each of the two faces,
@@ -127,6 +139,33 @@ pub struct ModalTargets {
     pub damping_ratios: [f64; 2],
 }
 
+impl ModalTargets {
+    /// Validate (keys under `targets`).
+    pub fn validate(&self) -> Result<(), TwinError> {
+        let t = self;
+        for (i, f) in t.frequencies_hz.iter().enumerate() {
+            positive(&format!("targets.frequencies_hz[{i}]"), *f)?;
+        }
+        if t.frequencies_hz[1] <= t.frequencies_hz[0] {
+            return Err(bad(
+                "targets.frequencies_hz[1]",
+                "mode 2 must be above mode 1",
+            ));
+        }
+        for (i, z) in t.damping_ratios.iter().enumerate() {
+            let key = format!("targets.damping_ratios[{i}]");
+            positive(&key, *z)?;
+            if *z >= 0.2 {
+                return Err(bad(
+                    &key,
+                    format!("{z} is not a lightly damped mode (< 0.2)"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// How the twin is discretised and integrated.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -140,15 +179,6 @@ pub struct TwinSettings {
     /// Gravity vector (x along the beam, z the bending direction). `[0,0,0]` for a rig whose
     /// bending plane is horizontal, as the paper's.
     pub gravity_mps2: [f64; 3],
-    /// Add the PZT patches' mass to the segments under them.
-    pub patch_mass: bool,
-    /// Add the PZT patches' bending stiffness to the joints under them.
-    pub patch_stiffness: bool,
-    /// Clamp-joint stiffness as a multiple of EI/Δx (2 = the half-segment at the clamp).
-    pub clamp_stiffness_factor: f64,
-    /// Tuned spring/damping parameters; absent means "tune at load".
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub tuning: Option<crate::config::TuningParams>,
 }
 
 fn one() -> f64 {
@@ -315,25 +345,15 @@ impl BeamConfig {
             return Err(bad("sensor.d31_m_per_v", "must be non-zero"));
         }
 
-        let t = &self.targets;
-        for (i, f) in t.frequencies_hz.iter().enumerate() {
-            positive(&format!("targets.frequencies_hz[{i}]"), *f)?;
+        if let Some(k) = b.clamp_rotational_stiffness_nm_per_rad {
+            positive("beam.clamp_rotational_stiffness_nm_per_rad", k)?;
         }
-        if t.frequencies_hz[1] <= t.frequencies_hz[0] {
-            return Err(bad(
-                "targets.frequencies_hz[1]",
-                "mode 2 must be above mode 1",
-            ));
+        finite("accelerometer.rotary_inertia_kgm2", a.rotary_inertia_kgm2)?;
+        if a.rotary_inertia_kgm2 < 0.0 {
+            return Err(bad("accelerometer.rotary_inertia_kgm2", "must be >= 0"));
         }
-        for (i, z) in t.damping_ratios.iter().enumerate() {
-            let key = format!("targets.damping_ratios[{i}]");
-            positive(&key, *z)?;
-            if *z >= 0.2 {
-                return Err(bad(
-                    &key,
-                    format!("{z} is not a lightly damped mode (< 0.2)"),
-                ));
-            }
+        if let Some(t) = &self.targets {
+            t.validate()?;
         }
 
         let w = &self.twin;
@@ -353,18 +373,17 @@ impl BeamConfig {
         for (i, g) in w.gravity_mps2.iter().enumerate() {
             finite(&format!("twin.gravity_mps2[{i}]"), *g)?;
         }
-        positive("twin.clamp_stiffness_factor", w.clamp_stiffness_factor)?;
-        if let Some(tp) = &w.tuning {
-            tp.validate()?;
-        }
         // A mode above the sample-rate Nyquist limit cannot be controlled or identified.
         let nyquist = 0.5 / w.tick_s;
-        if t.frequencies_hz[1] >= nyquist {
-            return Err(bad(
-                "twin.tick_s",
-                format!("Nyquist {nyquist} Hz is below targets.frequencies_hz[1]"),
-            ));
+        if let Some(t) = &self.targets {
+            if t.frequencies_hz[1] >= nyquist {
+                return Err(bad(
+                    "twin.tick_s",
+                    format!("Nyquist {nyquist} Hz is below targets.frequencies_hz[1]"),
+                ));
+            }
         }
+        self.model.validate(self.targets.is_some())?;
         self.signal_chain.validate(w.tick_s)?;
         self.comedi
             .validate()
@@ -457,7 +476,7 @@ impl BeamConfig {
     /// Mass and bending stiffness per unit length at x, honouring the patch switches.
     pub fn distributed_at(&self, x_m: f64) -> Section {
         let mut sec = self.section();
-        let w = &self.twin;
+        let w = &self.model;
         let in_act = x_m >= self.actuator.x1_m && x_m < self.actuator.x2_m;
         let in_sen = x_m >= self.sensor.x3_m && x_m < self.sensor.x4_m;
         if w.patch_mass {
@@ -470,10 +489,10 @@ impl BeamConfig {
         }
         if w.patch_stiffness {
             if in_act {
-                sec.ei_nm2 += self.actuator_ei_nm2();
+                sec.ei_nm2 += w.patch_stiffness_factor * self.actuator_ei_nm2();
             }
             if in_sen {
-                sec.ei_nm2 += self.sensor_ei_nm2();
+                sec.ei_nm2 += w.patch_stiffness_factor * self.sensor_ei_nm2();
             }
         }
         sec

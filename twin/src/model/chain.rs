@@ -67,12 +67,21 @@ fn joint_axis() -> Vector {
 }
 
 impl Beam {
-    /// Build the chain for `cfg` with explicit joint parameters.
+    /// Build the chain for `cfg` with explicit joint parameters (their calibrated physical
+    /// values, if any, replace the config's).
     pub fn with_params(
         cfg: &BeamConfig,
         segments: usize,
         params: JointParams,
     ) -> Result<Self, TwinError> {
+        let calibrated;
+        let cfg = match &params.fitted {
+            Some(f) => {
+                calibrated = f.apply(cfg);
+                &calibrated
+            }
+            None => cfg,
+        };
         let layout = ChainLayout::new(cfg, segments);
         if params.stiffness_nm_per_rad.len() != segments
             || params.damping_nms_per_rad.len() != segments
@@ -153,7 +162,8 @@ impl Beam {
         Ok(beam)
     }
 
-    /// Build the chain with untuned springs (k = EI/Δx) and zero joint damping.
+    /// Build the bare chain: physical springs (k = EI/Δx, the clamp in series), no damping, no
+    /// eigenvalue placement (its modes are the integrator's).
     pub fn untuned(cfg: &BeamConfig, segments: usize) -> Result<Self, TwinError> {
         let layout = ChainLayout::new(cfg, segments);
         let params = JointParams::untuned(&layout);
@@ -239,6 +249,22 @@ impl Beam {
             )));
         }
         let current = self.state();
+        self.write_state(s, &current);
+        // The state is the beam's from now on: its deflection is what the outputs show (a
+        // release's first sample starts deflected), and the acceleration estimate's history
+        // restarts from it at its present velocity, unaccelerated.
+        let xa = self.cfg.accelerometer.position_m;
+        let (w, v) = (self.point_world(xa).z, self.point_velocity_z(xa));
+        let h = self.substep_s;
+        self.w_hist_m = [w - h * v, w - 2.0 * h * v, w - 3.0 * h * v];
+        self.outputs = self.measure(0.0);
+        Ok(())
+    }
+
+    /// Write joint angles and rates into rapier (`current` is the state now) and update the
+    /// bodies; outputs and the acceleration history are left alone.
+    fn write_state(&mut self, s: &ChainState, current: &ChainState) {
+        let n = self.joints.len();
         let ids: Vec<usize> = self.dof_index.iter().map(|&(_, idx)| idx).collect();
         let mut disp = vec![0.0; n];
         for j in 0..n {
@@ -259,15 +285,30 @@ impl Beam {
             .expect("chain joints exist for the beam's lifetime");
         mb.forward_kinematics(&self.world.bodies, false);
         mb.update_rigid_bodies(&mut self.world.bodies, true);
-        // The state is the beam's from now on: its deflection is what the outputs show (a
-        // release's first sample starts deflected), and the acceleration estimate's history
-        // restarts from it at its present velocity, unaccelerated.
-        let xa = self.cfg.accelerometer.position_m;
-        let (w, v) = (self.point_world(xa).z, self.point_velocity_z(xa));
-        let h = self.substep_s;
-        self.w_hist_m = [w - h * v, w - 2.0 * h * v, w - 3.0 * h * v];
-        self.outputs = self.measure(0.0);
-        Ok(())
+    }
+
+    /// The band modes' eigenvalue placement, after a substep's outputs are read: x ← x + Σ
+    /// u (l·x). Reading the outputs before it keeps the input and output couplings of every mode
+    /// those of the substep itself (only the state carried into the next substep changes).
+    fn place(&mut self) {
+        let Some(p) = &self.params.placement else {
+            return;
+        };
+        let s = self.state();
+        let n = s.angle_rad.len();
+        let x: Vec<f64> = s.angle_rad.iter().chain(&s.rate_rad_s).copied().collect();
+        let mut next = s.clone();
+        for (u, l) in &p.terms {
+            let c: f64 = l.iter().zip(&x).map(|(a, b)| a * b).sum();
+            for (i, ui) in u.iter().enumerate() {
+                if i < n {
+                    next.angle_rad[i] += c * ui;
+                } else {
+                    next.rate_rad_s[i - n] += c * ui;
+                }
+            }
+        }
+        self.write_state(&next, &s);
     }
 
     /// The acceleration estimate's history: the accelerometer point's deflection after each of
@@ -294,14 +335,16 @@ impl Beam {
 
     /// Advance one control tick (cfg.twin.tick_s) in `substeps` rapier steps.
     pub fn step(&mut self) -> BeamOutputs {
-        let mut accel = 0.0;
-        for _ in 0..self.substeps {
+        for i in 0..self.substeps {
             self.apply_loads();
             self.world.step();
-            accel = self.record_substep();
+            let accel = self.record_substep();
+            if i + 1 == self.substeps {
+                self.time_s += self.substep_s * self.substeps as f64;
+                self.outputs = self.measure(accel);
+            }
+            self.place();
         }
-        self.time_s += self.substep_s * self.substeps as f64;
-        self.outputs = self.measure(accel);
         self.outputs
     }
 
@@ -311,6 +354,7 @@ impl Beam {
         self.world.step();
         self.record_substep();
         self.time_s += self.substep_s;
+        self.place();
     }
 
     /// After a substep: the accelerometer point's acceleration now, d²w/dt² by the one-sided
@@ -330,22 +374,12 @@ impl Beam {
         // realised as body torques T_b = τ_b − τ_{b+1}: equal and opposite pairs at the patch ends.
         let m_int = -self.moment_per_volt * self.actuator_v;
         let n = self.segments.len();
-        let mut tau: Vec<f64> = self
+        let tau: Vec<f64> = self
             .layout
             .actuator_weights
             .iter()
             .map(|w| m_int * w)
             .collect();
-        if !self.params.modal_corrections.is_empty() {
-            let rate = self.state().rate_rad_s;
-            for mc in &self.params.modal_corrections {
-                let g = &mc.mass_times_shape;
-                let eta_dot: f64 = g.iter().zip(&rate).map(|(a, b)| a * b).sum();
-                for (t, gj) in tau.iter_mut().zip(g) {
-                    *t -= mc.modal_damping_per_s * gj * eta_dot;
-                }
-            }
-        }
         let xa = self.cfg.accelerometer.position_m;
         let tip_point = self.point_world(xa);
         for b in 0..n {

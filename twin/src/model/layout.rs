@@ -10,7 +10,8 @@ pub struct ChainLayout {
     pub dx_m: f64,
     /// Joint positions x_j (joint j carries segment j).
     pub joint_x_m: Vec<f64>,
-    /// Untuned joint stiffness k_j = 1 / ∫_{domain j} dx/EI (N·m/rad).
+    /// Joint stiffness k_j = 1 / ∫_{domain j} dx/EI (N·m/rad), the clamp's compliance in
+    /// series at joint 0.
     pub base_stiffness_nm_per_rad: Vec<f64>,
     /// Segment masses (beam, patches if enabled, accelerometer on its segment).
     pub segment_mass_kg: Vec<f64>,
@@ -72,16 +73,13 @@ impl ChainLayout {
         let n = segments;
         let dx = l / n as f64;
         let joint_x: Vec<f64> = (0..n).map(|j| j as f64 * dx).collect();
-        // Joint j's compliance domain: the half segments either side; the clamp joint's domain
-        // is Δx / clamp_stiffness_factor long (factor 2 = the half segment at the root).
+        // Joint j's compliance domain: the half segments either side (the clamp joint: the half
+        // segment at the root), in series with the clamp's own compliance at joint 0.
+        let clamp_compliance = cfg
+            .beam
+            .clamp_rotational_stiffness_nm_per_rad
+            .map_or(0.0, |k| 1.0 / k);
         let domain = |j: usize| -> (f64, f64) {
-            if j == 0 {
-                (0.0, dx / cfg.twin.clamp_stiffness_factor)
-            } else {
-                (joint_x[j] - 0.5 * dx, (joint_x[j] + 0.5 * dx).min(l))
-            }
-        };
-        let geometric_domain = |j: usize| -> (f64, f64) {
             if j == 0 {
                 (0.0, 0.5 * dx)
             } else {
@@ -91,11 +89,12 @@ impl ChainLayout {
         let base_k: Vec<f64> = (0..n)
             .map(|j| {
                 let (a, b) = domain(j);
-                1.0 / flexibility(cfg, a, b)
+                let clamp = if j == 0 { clamp_compliance } else { 0.0 };
+                1.0 / (flexibility(cfg, a, b) + clamp)
             })
             .collect();
         let overlap_weight = |j: usize, p0: f64, p1: f64| -> f64 {
-            let (a, b) = geometric_domain(j);
+            let (a, b) = domain(j);
             let lo = a.max(p0);
             let hi = b.min(p1);
             if hi <= lo {
@@ -128,7 +127,9 @@ impl ChainLayout {
             if i == accel_segment && cfg.accelerometer.mass_kg > 0.0 {
                 let ma = cfg.accelerometer.mass_kg;
                 let c_new = (m * c + ma * xa) / (m + ma);
-                ic += m * (c - c_new).powi(2) + ma * (xa - c_new).powi(2);
+                ic += m * (c - c_new).powi(2)
+                    + ma * (xa - c_new).powi(2)
+                    + cfg.accelerometer.rotary_inertia_kgm2;
                 m += ma;
                 c = c_new;
             }

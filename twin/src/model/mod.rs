@@ -1,6 +1,6 @@
 //! The twin itself: the rapier3d multibody chain (layout, joint parameters, the beam), its
-//! linear model and step-map modal analysis, the tuner, the signal chain, the excitations and
-//! the twin behind `hw::Backend`.
+//! linear model and step-map modal analysis, the placement of its band modes at the physical
+//! model's, the signal chain, the excitations and the twin behind `hw::Backend`.
 
 pub mod backend;
 pub mod chain;
@@ -9,6 +9,7 @@ pub mod layout;
 pub mod linear;
 pub mod modal;
 pub mod params;
+pub mod placement;
 pub mod signal_chain;
 pub mod tuning;
 
@@ -18,6 +19,6 @@ pub use excitation::Excitation;
 pub use layout::ChainLayout;
 pub use linear::LinearChain;
 pub use modal::{twin_modes, TwinMode};
-pub use params::{JointParams, ModalCorrection};
+pub use params::{JointParams, PlacedMode, StepPlacement};
 pub use signal_chain::SignalChain;
-pub use tuning::{tune, tuned_params};
+pub use tuning::{tuned_params, twin_params};

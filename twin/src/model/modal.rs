@@ -7,6 +7,7 @@ use nalgebra::{Complex, DMatrix, DVector};
 use crate::error::TwinError;
 use crate::model::chain::{Beam, ChainState};
 use crate::model::layout::ChainLayout;
+use crate::reference::FeMode;
 
 /// One mode of the twin's discrete step map.
 #[derive(Debug, Clone, PartialEq)]
@@ -20,6 +21,8 @@ pub struct TwinMode {
     pub shape: Vec<f64>,
     /// Positions of `shape` samples (joint positions and the tip).
     pub shape_x_m: Vec<f64>,
+    /// The step map's eigenvalue λ (upper half-plane), as (re, im).
+    pub step_eigenvalue: (f64, f64),
 }
 
 /// Linearise one substep x⁺ = A x (x = [θ; θ̇]) of the beam around rest by central differences.
@@ -110,13 +113,14 @@ pub fn discrete_modes(
             damping_ratio: z,
             shape,
             shape_x_m: shape_x.clone(),
+            step_eigenvalue: (lambda.re, lambda.im),
         });
     }
     Ok(out)
 }
 
 /// Inverse iteration for the eigenvector of A at a (complex) eigenvalue.
-fn eigenvector(a: &DMatrix<f64>, lambda: Complex<f64>) -> Result<DVector<Complex<f64>>, TwinError> {
+pub(crate) fn eigenvector(a: &DMatrix<f64>, lambda: Complex<f64>) -> Result<DVector<Complex<f64>>, TwinError> {
     let n = a.nrows();
     let shift = lambda * Complex::new(1.0 + 1e-10, 1e-10);
     let mut ac: DMatrix<Complex<f64>> = a.map(|x| Complex::new(x, 0.0));
@@ -142,4 +146,38 @@ pub fn twin_modes(beam: &mut Beam, count: usize) -> Result<Vec<TwinMode>, TwinEr
     let layout = beam.layout().clone();
     let length = beam.config().beam.length_m;
     discrete_modes(&a, beam.substep_s(), &layout, length, count)
+}
+
+/// MAC of two real shapes sampled at the same points.
+pub fn mac(a: &[f64], b: &[f64]) -> f64 {
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+    let d = dot(a, a) * dot(b, b);
+    if d > 0.0 {
+        dot(a, b).powi(2) / d
+    } else {
+        0.0
+    }
+}
+
+/// `w` (sampled at `x_m`, increasing) interpolated linearly at `at_m`.
+pub fn interpolate(x_m: &[f64], w: &[f64], at_m: f64) -> f64 {
+    let i = x_m.partition_point(|x| *x < at_m).clamp(1, x_m.len() - 1);
+    let (x0, x1) = (x_m[i - 1], x_m[i]);
+    let f = if x1 > x0 {
+        (at_m - x0) / (x1 - x0)
+    } else {
+        0.0
+    };
+    w[i - 1] + f * (w[i] - w[i - 1])
+}
+
+
+/// MAC of a twin mode's deflection shape against an FE mode's, at the twin's joints and tip.
+pub fn fe_shape_mac(t: &TwinMode, f: &FeMode) -> f64 {
+    let fe: Vec<f64> = t
+        .shape_x_m
+        .iter()
+        .map(|x| interpolate(&f.x_m, &f.w, *x))
+        .collect();
+    mac(&t.shape, &fe)
 }

@@ -1,65 +1,65 @@
-//! The joint parameters actually given to rapier: spring stiffness and damping per joint, and
-//! the explicit rank-one modal damping terms.
+//! The parameters a twin is built with: the physical values it was calibrated to, the joint
+//! springs given to rapier, and the placement of its step map's band eigenvalues.
 
-use crate::config::TuningParams;
-use crate::error::TwinError;
 use crate::model::layout::ChainLayout;
-use crate::model::linear::LinearChain;
+use crate::reference::FittedParams;
 
-/// Joint stiffness and damping actually given to rapier.
+/// Everything a [`crate::model::Beam`] is built with besides its config.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointParams {
+    /// The calibrated physical values, written into the beam's config when it is built
+    /// (`None`: the config's own values).
+    pub fitted: Option<FittedParams>,
     /// Spring stiffness per joint (N·m/rad).
     pub stiffness_nm_per_rad: Vec<f64>,
     /// Viscous damping per joint DoF (N·m·s/rad), given to rapier (implicit).
     pub damping_nms_per_rad: Vec<f64>,
-    /// Explicit modal damping corrections: (g = M·φ_i, c_i) adds the joint torque
-    /// τ = −c_i·g·(gᵀθ̇), which changes mode i's damping only (φ_j ⟂_M φ_i).
-    pub modal_corrections: Vec<ModalCorrection>,
+    /// Placement of the band modes' step-map eigenvalues (`None`: the integrator's own).
+    pub placement: Option<StepPlacement>,
 }
 
-/// One rank-one modal damping term.
+/// A low-rank correction applied after every physics substep, x ← x + Σ u_r (l_r · x) with
+/// x = [θ; θ̇], that moves the eigenvalues of the band modes of the substep map to those of the
+/// physical model and leaves every other eigenvalue and every eigenvector as it was.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ModalCorrection {
-    /// M·φ_i for the mass-normalised mode φ_i (joint coordinates).
-    pub mass_times_shape: Vec<f64>,
-    /// Added modal damping c_i = 2·Δζ_i·ω_i (1/s); negative removes damping.
-    pub modal_damping_per_s: f64,
+pub struct StepPlacement {
+    /// The rank-one terms (u_r, l_r), two per placed mode (real and imaginary parts).
+    pub terms: Vec<(Vec<f64>, Vec<f64>)>,
+    /// The modes placed, lowest first.
+    pub modes: Vec<PlacedMode>,
+}
+
+/// One placed mode: its frequency and damping before and after.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacedMode {
+    /// The integrator's own (damped) frequency.
+    pub from_hz: f64,
+    /// The integrator's own damping ratio.
+    pub from_damping_ratio: f64,
+    /// The physical model's natural frequency.
+    pub to_hz: f64,
+    /// The physical model's damping ratio.
+    pub to_damping_ratio: f64,
 }
 
 impl JointParams {
-    /// Untuned: k_j from EI, no damping at all (rapier's default 0.1 removed).
+    /// Physical springs k_j from EI (and the clamp), no damping, no placement: the bare chain.
     pub fn untuned(layout: &ChainLayout) -> Self {
         JointParams {
+            fitted: None,
             stiffness_nm_per_rad: layout.base_stiffness_nm_per_rad.clone(),
             damping_nms_per_rad: vec![0.0; layout.segments()],
-            modal_corrections: Vec::new(),
+            placement: None,
         }
     }
 
-    /// Apply a tuning law to the layout's base stiffness.
-    pub fn tuned(layout: &ChainLayout, t: &TuningParams, length_m: f64) -> Result<Self, TwinError> {
-        let k: Vec<f64> = layout
-            .base_stiffness_nm_per_rad
-            .iter()
-            .zip(&layout.joint_x_m)
-            .map(|(k0, x)| k0 * t.stiffness_scale * (1.0 + t.stiffness_tilt * (x / length_m - 0.5)))
-            .collect();
-        let lin = LinearChain::new(layout, &k);
-        let (_, shapes) = lin.modes()?;
-        let modal_corrections = t
-            .modal_damping_per_s
-            .iter()
-            .enumerate()
-            .map(|(i, c)| ModalCorrection {
-                mass_times_shape: (&lin.m * shapes.column(i)).iter().copied().collect(),
-                modal_damping_per_s: *c,
-            })
-            .collect();
-        Ok(JointParams {
-            damping_nms_per_rad: vec![0.0; k.len()],
-            stiffness_nm_per_rad: k,
-            modal_corrections,
-        })
+    /// The physical model's natural frequency of placed band mode `mode` (1 = lowest): what the
+    /// twin's mode sits at (`None` without placement, or above the band).
+    pub fn model_hz(&self, mode: usize) -> Option<f64> {
+        self.placement
+            .as_ref()?
+            .modes
+            .get(mode.checked_sub(1)?)
+            .map(|m| m.to_hz)
     }
 }

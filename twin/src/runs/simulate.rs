@@ -172,9 +172,24 @@ pub fn summarise_trace(
             tip_accel_mps2: (!trace.tip_accel_mps2.is_empty()).then_some(&trace.tip_accel_mps2[..]),
             tip_deflection_m: (!trace.tip_deflection_m.is_empty())
                 .then_some(&trace.tip_deflection_m[..]),
-            window_s: 1.0 / cfg.targets.frequencies_hz[0],
+            window_s: 1.0 / mode1_hz(cfg),
             dac_full_scale_v: cfg.signal_chain.dac.range_v,
             adc_full_scale_v: cfg.signal_chain.adc.range_v,
         },
+    )
+}
+
+/// Mode 1's frequency for the metrics' window: the measured one, else Euler–Bernoulli's with
+/// the accelerometer as a tip mass (a window needs a period, not the last digit).
+fn mode1_hz(cfg: &BeamConfig) -> f64 {
+    cfg.targets.as_ref().map_or_else(
+        || {
+            crate::reference::Cantilever::with_tip_mass(cfg)
+                .modes(1)
+                .ok()
+                .and_then(|m| m.first().map(|m| m.frequency_hz))
+                .unwrap_or(1.0)
+        },
+        |t| t.frequencies_hz[0],
     )
 }

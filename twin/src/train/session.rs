@@ -183,7 +183,12 @@ impl Session {
             actions: Vec::new(),
             ticks: 0,
             tick_s,
-            true_f_hz: cfg.targets.frequencies_hz,
+            true_f_hz: [1, 2].map(|k| {
+                params
+                    .model_hz(k)
+                    .or(cfg.targets.as_ref().map(|t| t.frequencies_hz[k - 1]))
+                    .unwrap_or(f64::NAN)
+            }),
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
         };

@@ -13,7 +13,7 @@ pub struct Args {
     /// Rig config (TOML); default: the embedded Qiu et al. 2009 rig.
     #[arg(long)]
     beam: Option<PathBuf>,
-    /// Override the number of segments N (any stored tuning is then redone).
+    /// Override the number of segments N.
     #[arg(long)]
     segments: Option<usize>,
     /// Print JSON instead of a table.

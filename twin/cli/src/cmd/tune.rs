@@ -1,4 +1,5 @@
-//! `beamtwin tune`: tune the twin and write the config back with `[twin.tuning]`.
+//! `beamtwin tune`: calibrate the physical model to `[targets]`, place the twin's band modes on
+//! it, and write the config back with the calibrated values.
 
 use std::path::PathBuf;
 
@@ -6,36 +7,53 @@ use anyhow::{Context, Result};
 
 use crate::args::load_rig;
 
-/// Tune the twin to the config's modal targets and write the config back with `[twin.tuning]`.
+/// Calibrate the physical model to the config's `[targets]` (E and the accelerometer's rotary
+/// inertia, or the clamp's compliance), show the twin's placed band modes, and write the config
+/// with the calibrated values (loading it again calibrates in one pass).
 #[derive(clap::Args)]
-#[command(after_help = "Example:\n  beamtwin tune -o my-rig-tuned.toml")]
+#[command(after_help = "Example:\n  beamtwin tune -o my-rig-calibrated.toml")]
 pub struct Args {
     /// Rig config (TOML); default: the embedded rig.
     #[arg(long)]
     beam: Option<PathBuf>,
-    /// Override N before tuning.
+    /// Override N.
     #[arg(long)]
     segments: Option<usize>,
-    /// Where to write the tuned config.
+    /// Where to write the calibrated config.
     #[arg(short, long)]
     output: PathBuf,
 }
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
-    let mut cfg = load_rig(a.beam.as_deref(), a.segments)?;
-    let r = twin::model::tune(&cfg)?;
-    cfg.twin.tuning = Some(r.params.clone());
-    let text = cfg.to_toml_string()?;
+    let cfg = load_rig(a.beam.as_deref(), a.segments)?;
+    let model = twin::reference::PhysicalModel::of(&cfg)?;
+    let params = twin::model::twin_params(&model)?;
+    let text = model.cfg.to_toml_string()?;
     std::fs::write(&a.output, text).with_context(|| format!("writing {}", a.output.display()))?;
-    println!(
-        "tuned in {} iterations: f = {:.4} / {:.4} Hz, zeta = {:.5} / {:.5}; wrote {}",
-        r.iterations,
-        r.modes[0].frequency_hz,
-        r.modes[1].frequency_hz,
-        r.modes[0].damping_ratio,
-        r.modes[1].damping_ratio,
-        a.output.display()
-    );
+    match &model.calibration {
+        Some(c) => println!(
+            "calibrated in {} passes: fitted {}; E = {:.4} GPa, accelerometer rotary inertia = {:.4e} kg·m², clamp {}",
+            c.iterations,
+            c.fitted.join(", "),
+            c.after.youngs_modulus_pa / 1e9,
+            c.after.tip_rotary_inertia_kgm2,
+            c.after
+                .clamp_rotational_stiffness_nm_per_rad
+                .map_or("rigid".to_string(), |k| format!("{k:.2} N·m/rad")),
+        ),
+        None => println!("no [targets]: the model is the rig file's parameters"),
+    }
+    for (i, m) in params.placement.iter().flat_map(|p| &p.modes).enumerate() {
+        println!(
+            "mode {}: integrator {:.3} Hz, zeta {:.4} -> model {:.3} Hz, zeta {:.4}",
+            i + 1,
+            m.from_hz,
+            m.from_damping_ratio,
+            m.to_hz,
+            m.to_damping_ratio
+        );
+    }
+    println!("wrote {}", a.output.display());
     Ok(())
 }
