@@ -92,8 +92,12 @@ fn calibrating_the_twin_against_its_own_logs_leaves_it_as_it_was() -> Result<()>
     let cfg = twin::config::BeamConfig::from_file(&out)?;
     let base = twin::config::BeamConfig::qiu2009();
     for i in 0..2 {
-        let ef = cfg.targets.frequencies_hz[i] / base.targets.frequencies_hz[i] - 1.0;
-        let ez = cfg.targets.damping_ratios[i] / base.targets.damping_ratios[i] - 1.0;
+        let ef = cfg.targets.as_ref().unwrap().frequencies_hz[i]
+            / base.targets.as_ref().unwrap().frequencies_hz[i]
+            - 1.0;
+        let ez = cfg.targets.as_ref().unwrap().damping_ratios[i]
+            / base.targets.as_ref().unwrap().damping_ratios[i]
+            - 1.0;
         assert!(ef.abs() < 1e-3, "f{}: {ef}", i + 1);
         assert!(ez.abs() < 0.05, "zeta{}: {ez}", i + 1);
     }

@@ -25,9 +25,9 @@ fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> 
     arr(&v, &["analytic", "beta_no_tip"], 3);
     arr(&v, &["analytic", "hz_no_tip"], 3);
     let hz_tip = arr(&v, &["analytic", "hz_tip"], 3);
-    let fe = arr(&v, &["fe", "hz"], 3);
-    let untuned = arr(&v, &["twin_untuned", "hz"], 3);
-    arr(&v, &["twin_untuned", "damping_ratio"], 3);
+    arr(&v, &["fe", "hz"], 3);
+    arr(&v, &["twin_untuned", "hz"], 3);
+    let untuned_z = arr(&v, &["twin_untuned", "damping_ratio"], 3);
     let tuned = arr(&v, &["twin_tuned", "hz"], 3);
     let tuned_z = arr(&v, &["twin_tuned", "damping_ratio"], 3);
     let target = arr(&v, &["targets", "hz"], 2);
@@ -35,10 +35,13 @@ fn modes_json_has_the_documented_shape_and_the_tuned_twin_hits_its_targets() -> 
     assert_near!(beta_tip[0], 1.664, 1e-3);
     assert_near!(hz_tip[1], 17.11, 6e-3);
     for i in 0..2 {
-        assert_near!(untuned[i] / fe[i], 1.0, 0.01);
         assert_near!(tuned[i] / target[i], 1.0, 0.002);
         assert_near!(tuned_z[i] / target_z[i], 1.0, 0.05);
     }
+    // The bare chain's mode 3 carries the integrator's damping (ζ ≈ 0.16 at h = 1 ms); the
+    // twin's is the physical model's.
+    assert!(untuned_z[2] > 0.1, "bare chain ζ3 {}", untuned_z[2]);
+    assert_near!(tuned_z[2], 0.0051, 0.0005);
     Ok(())
 }
 
@@ -48,24 +51,34 @@ fn modes_json_lists_every_mode_below_nyquist_against_the_physical_model() -> Res
     let band = &v["band"];
     assert_eq!(band["nyquist_hz"].as_f64(), Some(250.0), "0.5 / 2 ms");
     let modes = band["modes"].as_array().expect("band.modes");
-    // The paper beam has five FE modes below 250 Hz (the sixth is above).
-    assert_eq!(modes.len(), 5, "{band}");
-    let fe = arr(&v, &["fe", "hz"], 3);
+    // The calibrated paper beam has six model modes below 250 Hz (the sixth at ~226 Hz).
+    assert_eq!(modes.len(), 6, "{band}");
     for (i, m) in modes.iter().enumerate() {
         assert_eq!(m["mode"].as_u64(), Some(i as u64 + 1));
         let f = |k: &str| {
             m[k].as_f64()
                 .unwrap_or_else(|| panic!("band mode {}: {k}", i + 1))
         };
-        assert!(f("model_hz") < 250.0 && f("twin_hz") > 0.0);
-        assert!(f("twin_damping_ratio") > 0.0 && f("model_damping_ratio") > 0.0);
-        if i < 3 {
-            // The band's model is the same FE beam as the `fe` block.
-            assert_near!(f("model_hz"), fe[i], 1e-9 * fe[i]);
-        }
+        assert!(f("model_hz") < 250.0);
+        // #13's acceptance: 0.3 % in frequency, 10 % in damping, MAC ≥ 0.99 for modes 1–4.
+        assert_near!(f("twin_hz") / f("model_hz"), 1.0, 0.003, "mode {}", i + 1);
+        assert_near!(
+            f("twin_damping_ratio") / f("model_damping_ratio"),
+            1.0,
+            0.1,
+            "mode {}",
+            i + 1
+        );
         if i < 4 {
             assert!(f("mac") >= 0.99, "mode {}: MAC {}", i + 1, f("mac"));
         }
+    }
+    // The calibrated model hits the measured f1, f2 (0.2 %) and takes ζ1, ζ2 as measured (5 %).
+    let (hz, z) = ([2.50, 16.41], [0.0052, 0.0050]);
+    for i in 0..2 {
+        let m = &modes[i];
+        assert_near!(m["model_hz"].as_f64().unwrap() / hz[i], 1.0, 0.002);
+        assert_near!(m["model_damping_ratio"].as_f64().unwrap() / z[i], 1.0, 0.05);
     }
     let p = &v["model_params"];
     for key in [
@@ -77,6 +90,7 @@ fn modes_json_lists_every_mode_below_nyquist_against_the_physical_model() -> Res
         "tip_mass_kg",
         "tip_mass_position_m",
         "tip_rotary_inertia_kgm2",
+        "patch_stiffness_factor",
     ] {
         assert!(p[key].as_f64().is_some(), "model_params.{key}");
     }
@@ -96,8 +110,8 @@ fn modes_table_names_every_row() -> Result<()> {
         "analytic EB, no tip mass",
         "analytic EB, tip mass at tip",
         "FE, accelerometer",
-        "twin untuned",
-        "twin tuned",
+        "bare chain",
+        "twin (placed on the model)",
         "targets",
         "N = 10 segments",
     ] {
@@ -130,24 +144,19 @@ fn a_bad_config_file_fails_with_the_key_named_and_a_nonzero_exit() -> Result<()>
 }
 
 #[test]
-fn tune_writes_a_config_whose_stored_tuning_reproduces_the_targets() -> Result<()> {
+fn tune_writes_the_calibrated_config_and_loading_it_calibrates_in_no_step() -> Result<()> {
     let dir = tmp_dir("tune");
     let path = dir.join("tuned.toml");
     beamtwin_ok("tune -o", &[path.to_str().unwrap()]);
-    let cfg = twin::config::BeamConfig::from_file(&path)?;
-    let t = cfg
-        .twin
-        .tuning
-        .clone()
-        .expect("tuned config has [twin.tuning]");
-    let modes = twin::model::tuning::evaluate(&cfg, &t, 2)?;
-    assert_near!(modes[0].frequency_hz / 2.50, 1.0, 0.002);
-    let out = beamtwin(&["modes", "--json", "--beam", path.to_str().unwrap()])?;
-    let v: Value = serde_json::from_slice(&out.stdout)?;
-    assert_eq!(
-        v["tuning"]["stiffness_scale"].as_f64(),
-        Some(t.stiffness_scale)
-    );
+    let base = beamtwin_json("modes --json", &[]);
+    let v = beamtwin_json("modes --json --beam", &[path.to_str().unwrap()]);
+    let e = |v: &Value| v["model_params"]["youngs_modulus_pa"].as_f64().unwrap();
+    // The written file holds the fitted E (well below the nominal 34.64 GPa: the bonded patches
+    // stiffen the root) and loading it refits nothing.
+    assert_near!(e(&v) / e(&base), 1.0, 1e-6);
+    assert!(e(&v) < 30e9, "E {}", e(&v));
+    let cal = &v["tuning"]["calibration"];
+    assert_eq!(cal["iterations"].as_u64(), Some(0), "{cal}");
     Ok(())
 }
 

@@ -95,7 +95,7 @@ fn bad_input_is_a_clear_error_naming_the_offending_key_and_a_failing_exit() -> R
         env!("CARGO_MANIFEST_DIR"),
         "/../assets/controllers/vsc_saturated.toml"
     ))?
-    .replace("k_r = 2.0", "k_r = -2.0");
+    .replace("k_r = 16.0", "k_r = -16.0");
     std::fs::write(&bad, text)?;
     let o = beamtwin(&["simulate", "--controller", bad.to_str().unwrap(), "-o", l])?;
     assert!(!o.status.success());
@@ -114,7 +114,8 @@ fn analyse_reports_the_stable_apf_gain_range_and_flags_the_no_delay_loop() -> Re
     let kmax = v["apf_gain_sweep"]["max_stable_gain_v_per_v"]
         .as_f64()
         .unwrap();
-    assert!(kmax > 1.5 && kmax < 10.0, "{kmax}");
+    // The shipped 6 V/V inside the range; mode 3 goes unstable above it (apf_high_gain).
+    assert!(kmax > 6.0 && kmax < 13.0, "{kmax}");
     assert!(v["hurwitz_eq20"]["hurwitz_stable"]
         .as_array()
         .unwrap()

@@ -160,10 +160,10 @@ fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()
         s.contains("Tip acceleration (V)") && s.contains("ARMED"),
         "{s}"
     );
-    assert!(s.contains("gain   0.200 V/V"), "{s}");
+    assert!(s.contains("gain   1.000 V/V"), "{s}");
     tmux.cmd(&["send-keys", "-t", "bt", "+"]);
-    let s = tmux.wait_for("gain   0.250 V/V", Duration::from_secs(10));
-    assert!(s.contains("gain   0.250 V/V"), "{s}");
+    let s = tmux.wait_for("gain   1.250 V/V", Duration::from_secs(10));
+    assert!(s.contains("gain   1.250 V/V"), "{s}");
     // A resize redraws at the new size.
     tmux.cmd(&["resize-window", "-t", "bt", "-x", "100", "-y", "34"]);
     std::thread::sleep(Duration::from_millis(600));

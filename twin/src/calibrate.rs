@@ -4,12 +4,16 @@
 //!
 //! 1. **Modal targets.** The rig's f₁, f₂ (a persistent sine wins, else the decay) and ζ₁, ζ₂
 //!    (from the decay: ERA when its stabilisation check passes, else the damped-sinusoid fit)
-//!    become `[targets]`; the tuner then sets the joint springs and modal damping so the twin's
-//!    own step map has exactly these modes.
+//!    become `[targets]`; the physical model is recalibrated to them (E and the patches' bond
+//!    or the accelerometer's rotary inertia, `reference::physical`) and the twin's band modes
+//!    placed on it. The report shows the model before and after: E, the fitted parameter, the
+//!    static compliance at the accelerometer and the actuator → accelerometer modal couplings.
 //! 2. **Sensor-chain lag.** Each rig log is replayed on the retuned twin (same excitation and
 //!    duration) and identified the same way. A pure delay δ of the acceleration signal shifts
 //!    every lag by −360°·f·δ, so the least-squares change of `signal_chain.accelerometer.lag_s`
-//!    over all modes of all logs is δ = −Σ Δφᵢfᵢ / (360 Σ fᵢ²), Δφᵢ = φᵢ(rig) − φᵢ(twin).
+//!    over the modes of the free-decay logs (of every log if none is a decay: in a driven log
+//!    the PZT sensor also carries the actuator's direct strain) is δ = −Σ Δφᵢfᵢ / (360 Σ fᵢ²),
+//!    Δφᵢ = φᵢ(rig) − φᵢ(twin).
 //! 3. **Actuator gain.** For logs with an actuator drive, the ratio |H1_rig|/|H1_twin| of the
 //!    drive → accelerometer responses over the bins where the drive had power and both
 //!    coherences are ≥ 0.9; its median scales `actuator.moment_scale` (the PZT moment per volt
@@ -27,8 +31,8 @@ use serde::{Deserialize, Serialize};
 use hw::log::RunLog;
 
 use crate::compare::{compare_logs, CompareOptions};
-use crate::config::{BeamConfig, ModalTargets};
 use crate::config::ControllerSpec;
+use crate::config::{BeamConfig, ModalTargets};
 use crate::error::TwinError;
 use crate::ident::from_log::{combine, drive_frf, identify_log, Identification};
 use crate::model::excitation::Excitation;
@@ -86,6 +90,34 @@ impl TwinParameters {
     }
 }
 
+/// A physical model's fitted values and what they mean for the loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelSummary {
+    /// The beam's E after calibration to the targets (Pa).
+    pub youngs_modulus_pa: f64,
+    /// The accelerometer's rotary inertia (kg·m²).
+    pub tip_rotary_inertia_kgm2: f64,
+    /// The patches' bond factor.
+    pub patch_stiffness_factor: f64,
+    /// Deflection at the accelerometer per newton there (m/N).
+    pub static_tip_compliance_m_per_n: f64,
+    /// Actuator → accelerometer modal residues of modes 1 and 2, c·Δφ′·φ(x_a) (m/(V·s²)).
+    pub modal_coupling: [Option<f64>; 2],
+}
+
+impl ModelSummary {
+    fn of(cfg: &BeamConfig) -> Result<Self, TwinError> {
+        let m = PhysicalModel::of(cfg)?;
+        Ok(ModelSummary {
+            youngs_modulus_pa: m.cfg.beam.youngs_modulus_pa,
+            tip_rotary_inertia_kgm2: m.cfg.accelerometer.rotary_inertia_kgm2,
+            patch_stiffness_factor: m.cfg.model.patch_stiffness_factor,
+            static_tip_compliance_m_per_n: m.static_tip_compliance_m_per_n()?,
+            modal_coupling: [m.modal_coupling(1), m.modal_coupling(2)],
+        })
+    }
+}
+
 /// Twin-against-rig agreement for one log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Agreement {
@@ -127,6 +159,10 @@ pub struct CalibrationReport {
     pub before: TwinParameters,
     /// The calibrated parameters.
     pub after: TwinParameters,
+    /// The base twin's physical model.
+    pub model_before: ModelSummary,
+    /// The calibrated twin's physical model.
+    pub model_after: ModelSummary,
     /// Lag residuals per mode after the lag fit, predicted (deg): rig − twin.
     pub lag_residual_deg: Vec<f64>,
     /// Bins the gain ratio was taken over (0: no driven log, gain kept).
@@ -281,9 +317,7 @@ pub fn calibrate(
                 .find(|t| t.mode == rm.mode && t.source == rm.source)
             {
                 let d = (rm.phase_lag_deg - tm.phase_lag_deg + 180.0).rem_euclid(360.0) - 180.0;
-                num += d * rm.frequency_hz;
-                den += rm.frequency_hz * rm.frequency_hz;
-                dphi.push((d, rm.frequency_hz));
+                dphi.push((d, rm.frequency_hz, rm.source == "decay"));
             }
         }
         if let (Some(hr), Some(ht)) = (drive_frf(log), drive_frf(&r.log)) {
@@ -302,6 +336,18 @@ pub fn calibrate(
             }
         }
     }
+    // The lag from free decays where there are any: there the accelerometer–PZT phase is the
+    // modes' and the sensor chain's alone. In a driven log the PZT sensor also carries the
+    // actuator's direct strain (the patches overlap at 0.05–0.07 m), whose share at each mode
+    // depends on that mode's damping, so its phase is not the lag's.
+    let any_decay = dphi.iter().any(|(_, _, decay)| *decay);
+    for (d, f, decay) in &dphi {
+        if *decay || !any_decay {
+            num += d * f;
+            den += f * f;
+        }
+    }
+    let dphi: Vec<(f64, f64)> = dphi.into_iter().map(|(d, f, _)| (d, f)).collect();
     if den > 0.0 {
         let delta = -num / (360.0 * den);
         after.lag_s = (after.lag_s + delta).max(0.0);
@@ -349,6 +395,8 @@ pub fn calibrate(
             logs: logs.iter().map(|(n, _)| n.clone()).collect(),
             rig,
             before: TwinParameters::of(base)?,
+            model_before: ModelSummary::of(base)?,
+            model_after: ModelSummary::of(&cfg)?,
             after,
             lag_residual_deg,
             gain_bins: ratios.len(),
@@ -433,6 +481,34 @@ impl CalibrationReport {
             ("accel lag (ms)", 1e3 * b.lag_s, 1e3 * a.lag_s),
         ] {
             s += &format!("{name:<22} {x:>12.5} {y:>12.5}\n");
+        }
+        let (mb, ma) = (&self.model_before, &self.model_after);
+        let c = |m: &ModelSummary, k: usize| m.modal_coupling[k].unwrap_or(f64::NAN);
+        for (name, x, y) in [
+            (
+                "model E (GPa)",
+                mb.youngs_modulus_pa / 1e9,
+                ma.youngs_modulus_pa / 1e9,
+            ),
+            (
+                "patch bond factor",
+                mb.patch_stiffness_factor,
+                ma.patch_stiffness_factor,
+            ),
+            (
+                "accel rotary inertia",
+                mb.tip_rotary_inertia_kgm2,
+                ma.tip_rotary_inertia_kgm2,
+            ),
+            (
+                "static compliance (mm/N)",
+                1e3 * mb.static_tip_compliance_m_per_n,
+                1e3 * ma.static_tip_compliance_m_per_n,
+            ),
+            ("coupling 1 (m/(V·s²))", c(mb, 0), c(ma, 0)),
+            ("coupling 2 (m/(V·s²))", c(mb, 1), c(ma, 1)),
+        ] {
+            s += &format!("{name:<22} {x:>12.5e} {y:>12.5e}\n");
         }
         s += &format!(
             "gain ratio {:.4} over {} bins; lag residuals {}\n\n",

@@ -77,7 +77,9 @@ pub fn run_demo(
     let dt = cfg.twin.tick_s;
     let mode_hz = |k: usize| {
         params.model_hz(k).ok_or_else(|| {
-            TwinError::Build(format!("the twin has no mode {k} below the Nyquist frequency"))
+            TwinError::Build(format!(
+                "the twin has no mode {k} below the Nyquist frequency"
+            ))
         })
     };
     let f2 = mode_hz(2)?;

@@ -28,8 +28,8 @@ fn rig_config() -> BeamConfig {
     let mut c = BeamConfig::qiu2009();
     // Stiffness +3 % raises every frequency by √1.03; the tuner puts the rig's modes there.
     let s = STIFFNESS.sqrt();
-    c.targets.frequencies_hz = [2.50 * s, 16.41 * s];
-    c.targets.damping_ratios = [0.0052 * DAMPING, 0.0050 * DAMPING];
+    c.targets.as_mut().unwrap().frequencies_hz = [2.50 * s, 16.41 * s];
+    c.targets.as_mut().unwrap().damping_ratios = [0.0052 * DAMPING, 0.0050 * DAMPING];
     c.signal_chain.accelerometer.lag_s = RIG_LAG_S;
     c.actuator.moment_scale = GAIN;
     c.signal_chain.accelerometer.noise_rms_v = 0.010;
@@ -120,7 +120,10 @@ fn calibrating_against_a_perturbed_rig_recovers_its_modes_lag_and_gain_and_cuts_
 
     // Modal targets: f to 0.5 %, ζ to 10 % of the rig's true values.
     for i in 0..2 {
-        let (f, z) = (rig.targets.frequencies_hz[i], rig.targets.damping_ratios[i]);
+        let (f, z) = (
+            rig.targets.as_ref().unwrap().frequencies_hz[i],
+            rig.targets.as_ref().unwrap().damping_ratios[i],
+        );
         let ef = r.after.frequencies_hz[i] / f - 1.0;
         let ez = r.after.damping_ratios[i] / z - 1.0;
         assert!(
@@ -168,12 +171,14 @@ fn calibrating_against_a_perturbed_rig_recovers_its_modes_lag_and_gain_and_cuts_
     let back = BeamConfig::from_toml_str(&text).unwrap();
     for i in 0..2 {
         assert_near!(
-            back.targets.frequencies_hz[i] / cal.targets.frequencies_hz[i],
+            back.targets.as_ref().unwrap().frequencies_hz[i]
+                / cal.targets.as_ref().unwrap().frequencies_hz[i],
             1.0,
             1e-5
         );
         assert_near!(
-            back.targets.damping_ratios[i] / cal.targets.damping_ratios[i],
+            back.targets.as_ref().unwrap().damping_ratios[i]
+                / cal.targets.as_ref().unwrap().damping_ratios[i],
             1.0,
             1e-5
         );

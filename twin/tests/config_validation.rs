@@ -1,7 +1,6 @@
 //! Every validation rule rejects bad input with an error that names the offending key.
 
 use twin::config::BeamConfig;
-use twin::config::TuningParams;
 use twin::error::TwinError;
 
 fn key_of(err: TwinError) -> String {
@@ -35,8 +34,12 @@ fn the_embedded_rig_is_valid_and_carries_the_papers_numbers() {
     assert_eq!((cfg.actuator.x1_m, cfg.actuator.x2_m), (0.02, 0.07));
     assert_eq!((cfg.sensor.x3_m, cfg.sensor.x4_m), (0.05, 0.10));
     assert_eq!(cfg.actuator.d31_m_per_v, -166e-12);
-    assert_eq!(cfg.targets.frequencies_hz, [2.50, 16.41]);
-    assert_eq!(cfg.targets.damping_ratios[0], 0.0052);
+    let t = cfg
+        .targets
+        .as_ref()
+        .expect("the paper rig has measured targets");
+    assert_eq!(t.frequencies_hz, [2.50, 16.41]);
+    assert_eq!(t.damping_ratios[0], 0.0052);
 }
 
 #[test]
@@ -127,23 +130,23 @@ fn sensor_rules_name_their_keys() {
 #[test]
 fn target_rules_name_their_keys() {
     rejects(
-        |c| c.targets.frequencies_hz[0] = 0.0,
+        |c| c.targets.as_mut().unwrap().frequencies_hz[0] = 0.0,
         "targets.frequencies_hz[0]",
     );
     rejects(
-        |c| c.targets.frequencies_hz[1] = f64::NAN,
+        |c| c.targets.as_mut().unwrap().frequencies_hz[1] = f64::NAN,
         "targets.frequencies_hz[1]",
     );
     rejects(
-        |c| c.targets.frequencies_hz[1] = 1.0,
+        |c| c.targets.as_mut().unwrap().frequencies_hz[1] = 1.0,
         "targets.frequencies_hz[1]",
     );
     rejects(
-        |c| c.targets.damping_ratios[0] = 0.0,
+        |c| c.targets.as_mut().unwrap().damping_ratios[0] = 0.0,
         "targets.damping_ratios[0]",
     );
     rejects(
-        |c| c.targets.damping_ratios[1] = 0.5,
+        |c| c.targets.as_mut().unwrap().damping_ratios[1] = 0.5,
         "targets.damping_ratios[1]",
     );
 }
@@ -160,28 +163,30 @@ fn twin_rules_name_their_keys() {
         |c| c.twin.gravity_mps2[2] = f64::NAN,
         "twin.gravity_mps2[2]",
     );
+}
+
+#[test]
+fn model_rules_name_their_keys() {
     rejects(
-        |c| c.twin.clamp_stiffness_factor = 0.0,
-        "twin.clamp_stiffness_factor",
-    );
-    let tuned = |f: fn(&mut TuningParams)| {
-        move |c: &mut BeamConfig| {
-            let mut t = TuningParams::identity();
-            f(&mut t);
-            c.twin.tuning = Some(t);
-        }
-    };
-    rejects(
-        tuned(|t| t.stiffness_scale = 0.0),
-        "twin.tuning.stiffness_scale",
+        |c| c.beam.clamp_rotational_stiffness_nm_per_rad = Some(0.0),
+        "beam.clamp_rotational_stiffness_nm_per_rad",
     );
     rejects(
-        tuned(|t| t.stiffness_tilt = 3.0),
-        "twin.tuning.stiffness_tilt",
+        |c| c.accelerometer.rotary_inertia_kgm2 = -1e-6,
+        "accelerometer.rotary_inertia_kgm2",
     );
     rejects(
-        tuned(|t| t.modal_damping_per_s[1] = f64::NAN),
-        "twin.tuning.modal_damping_per_s",
+        |c| c.model.patch_stiffness_factor = 1.5,
+        "model.patch_stiffness_factor",
+    );
+    rejects(|c| c.model.damping_ratio = Some(0.0), "model.damping_ratio");
+    rejects(|c| c.model.fe_elements = 2, "model.fe_elements");
+    rejects(
+        |c| {
+            c.targets = None;
+            c.model.damping_law = twin::config::DampingLaw::Rayleigh;
+        },
+        "model.damping_law",
     );
 }
 

@@ -135,7 +135,7 @@ fn finding_3_saturated_vsc_does_not_chatter_and_beats_apf_on_the_residual() {
 fn finding_4_without_the_phase_shift_mode_2_grows_and_with_it_mode_2_is_damped() {
     let cfg = &rig().0;
     let dt = cfg.twin.tick_s;
-    let f2 = cfg.targets.frequencies_hz[1];
+    let f2 = cfg.targets.as_ref().unwrap().frequencies_hz[1];
     let win =
         |y: &[f64], t0: f64, t1: f64| tone(&y[(t0 / dt) as usize..(t1 / dt) as usize], dt, f2);
     let open = run(None);
@@ -188,7 +188,7 @@ fn finding_4_linear_loop_apf_without_delay_is_unstable_at_every_gain_and_with_it
         open.nearest(2.5).unwrap().damping_ratio,
         open.nearest(16.41).unwrap().damping_ratio,
     ];
-    for ka in [0.25, 0.5, 1.0, 1.5, 2.0, 3.0] {
+    for ka in [1.0, 2.0, 4.0, 6.0, 8.0, 10.0] {
         let apf = |delay| {
             Apf::new(
                 ka,
@@ -316,26 +316,79 @@ fn the_loop_analysis_agrees_with_itself_at_every_substep_count() {
 }
 
 #[test]
-fn analyse_reports_every_band_mode_and_apf_takes_damping_from_mode_3() {
-    // The spillover the twin must show (#13): APF tuned for modes 1–2 lowers mode 3's damping.
-    // Today the twin's mode 3 carries the integrator's ζ ≈ 0.15, which hides how far: with a
-    // physical ζ3 ≈ 0.005 the loss below would make mode 3 unstable.
-    let spec = ControllerSpec::from_toml(twin::config::preset("apf").unwrap()).unwrap();
-    let r = twin::analysis::closed_loop::analyse(&BeamConfig::qiu2009(), &spec.config).unwrap();
-    assert_eq!(r.closed_loop_band.len(), 5, "five modes below 250 Hz");
+fn spillover_shows_the_high_gain_apf_destabilises_mode_3_in_analysis_and_in_a_simulated_run() {
+    // #13. The physics: APF feeds back the accelerometer through Δt = 28.8 ms, the 35/20 Hz
+    // low-pass and the sensor's 59 ms lag, phased for modes 1 and 2. At mode 3 (45.8 Hz) that
+    // phase removes damping; its physical ζ3 = 0.005 is all that stands against it. The shipped
+    // gain (6 V/V) keeps every band mode damped; apf_high_gain (14 V/V) overcomes ζ3.
+    let cfg = &rig().0;
+    let analyse = |name: &str| {
+        let spec = ControllerSpec::from_toml(twin::config::preset(name).unwrap()).unwrap();
+        twin::analysis::closed_loop::analyse(cfg, &spec.config).unwrap()
+    };
+    let safe = analyse("apf");
+    assert!(safe.stable);
+    assert_eq!(safe.closed_loop_band.len(), 6, "six modes below 250 Hz");
     for k in 0..2 {
         assert_eq!(
-            r.closed_loop_band[k].damping_ratio,
-            r.modes[k].closed_damping_ratio
+            safe.closed_loop_band[k].damping_ratio,
+            safe.modes[k].closed_damping_ratio
         );
     }
-    let m3 = &r.closed_loop_band[2];
-    eprintln!(
-        "mode 3: open ζ {} → closed ζ {} at {} Hz",
-        m3.open_damping_ratio, m3.damping_ratio, m3.hz
+    assert!(safe
+        .closed_loop_band
+        .iter()
+        .all(|m| m.damping_ratio > 0.001));
+    let hot = analyse("apf_high_gain");
+    assert!(!hot.stable, "14 V/V must be predicted unstable");
+    // Mode 3 is the one driven unstable (mode 4 follows at the margin, modes 1–2 stay damped).
+    let band = &hot.closed_loop_band;
+    let worst = band
+        .iter()
+        .min_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio))
+        .unwrap();
+    assert_eq!(worst.mode, 3, "{band:?}");
+    assert!(worst.damping_ratio < -0.001, "{band:?}");
+    assert!(
+        band[0].damping_ratio > 0.0 && band[1].damping_ratio > 0.0,
+        "{band:?}"
+    );
+    assert!(hot.modes[0].closed_damping_ratio > safe.modes[0].closed_damping_ratio);
+    // The simulated run (no noise, a light tap, so mode 3 starts below the D/A's 5 V at which
+    // its growth ends in a limit cycle): the 46 Hz residual grows while modes 1–2 decay.
+    let params = &rig().1;
+    let mut quiet = cfg.clone();
+    quiet.signal_chain.accelerometer.noise_rms_v = 0.0;
+    quiet.signal_chain.pzt_sensor.noise_rms_v = 0.0;
+    let spec = ControllerSpec::from_toml(twin::config::preset("apf_high_gain").unwrap()).unwrap();
+    let r = simulate(
+        &quiet,
+        params,
+        &RunSpec {
+            controller: Some(spec),
+            excitation: Excitation::Tap { impulse_n_s: 1e-4 },
+            duration_s: 16.0,
+            shape_rate_hz: 0.0,
+            log_path: None,
+        },
+    )
+    .unwrap();
+    let dt = cfg.twin.tick_s;
+    let d = &r.trace.tip_deflection_m;
+    let second = |t0: f64| {
+        let k = (t0 / dt) as usize;
+        &d[k..k + (2.0 / dt) as usize]
+    };
+    let f3 = hot.closed_loop_band[2].hz;
+    let (m3_early, m3_late) = (tone(second(2.0), dt, f3), tone(second(7.0), dt, f3));
+    let (m1_early, m1_late) = (tone(second(2.0), dt, 2.5), tone(second(7.0), dt, 2.5));
+    eprintln!("mode 3: {m3_early:e} -> {m3_late:e} m; mode 1: {m1_early:e} -> {m1_late:e} m");
+    assert!(
+        m3_late > 3.0 * m3_early,
+        "mode 3 must grow: {m3_early:e} -> {m3_late:e} m"
     );
     assert!(
-        m3.open_damping_ratio - m3.damping_ratio > 0.01,
-        "APF lowers ζ3 by more than a physical ζ3 of 0.005: {m3:?}"
+        m1_late < 0.5 * m1_early,
+        "mode 1 decays: {m1_early:e} -> {m1_late:e}"
     );
 }

@@ -53,7 +53,7 @@ fn bad_scenario_files_name_the_offending_key() {
     assert!(e.contains("initial.controller") && e.contains("pid"), "{e}");
     let e = err(&base.replace("by_s = 10.0", "by_s = 30.0"));
     assert!(e.contains("objective.by_s"), "{e}");
-    let e = err(&base.replace("\"1.0 set gain 1.5\"", "\"1.0 set gian 1.5\""));
+    let e = err(&base.replace("\"1.0 set gain 6\"", "\"1.0 set gian 6\""));
     assert!(
         e.contains("reference") && e.contains("script line 1"),
         "{e}"

@@ -6,10 +6,10 @@ mod common;
 use twin::config::BeamConfig;
 use twin::ident::experiment::{identify_free_decay, tap_free_decay};
 use twin::model::modal::twin_modes;
-use twin::model::tuning;
 use twin::model::{Beam, ChainLayout, JointParams};
 use twin::reference::analytic::{static_moment_deflection, Cantilever};
 use twin::reference::fe::{FeBeam, FeOptions};
+use twin::reference::PhysicalModel;
 
 fn rel(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
@@ -29,9 +29,10 @@ fn assert_untuned_within(cfg: &BeamConfig, reference_hz: &[f64], tol: f64, what:
     }
 }
 
-/// The first `n` modes of the FE reference with the paper's options.
+/// The first `n` modes of the FE reference with the chain's own content (the config's
+/// patches, accelerometer, clamp), uncalibrated.
 fn paper_fe_modes(cfg: &BeamConfig, n: usize) -> Vec<twin::reference::fe::FeMode> {
-    FeBeam::new(cfg, FeOptions::paper(cfg))
+    FeBeam::new(cfg, FeOptions::physical(cfg))
         .and_then(|fe| fe.modes(n))
         .expect("the paper beam's FE modes")
 }
@@ -40,6 +41,9 @@ fn paper_fe_modes(cfg: &BeamConfig, n: usize) -> Vec<twin::reference::fe::FeMode
 fn untuned_twin_with_tip_mass_at_the_tip_is_within_1_percent_of_euler_bernoulli() {
     let mut cfg = BeamConfig::qiu2009();
     cfg.accelerometer.position_m = cfg.beam.length_m;
+    // Euler–Bernoulli's uniform beam: no patches.
+    cfg.model.patch_mass = false;
+    cfg.model.patch_stiffness = false;
     let analytic = Cantilever::with_tip_mass(&cfg).modes(2).unwrap();
     let reference: Vec<f64> = analytic.iter().map(|m| m.frequency_hz).collect();
     assert_untuned_within(&cfg, &reference, 0.01, "EB");
@@ -47,7 +51,11 @@ fn untuned_twin_with_tip_mass_at_the_tip_is_within_1_percent_of_euler_bernoulli(
 
 #[test]
 fn untuned_twin_with_the_accelerometer_at_0_60_m_is_within_1_percent_of_fe() {
-    let cfg = BeamConfig::qiu2009();
+    // The uniform beam: the chain's own discretisation and integrator (with the stiff bonded
+    // patches the bare chain's mode 2 is 1.1 % low; placement takes that up, physical_model.rs).
+    let mut cfg = BeamConfig::qiu2009();
+    cfg.model.patch_mass = false;
+    cfg.model.patch_stiffness = false;
     let fe = paper_fe_modes(&cfg, 2);
     let reference: Vec<f64> = fe.iter().map(|m| m.frequency_hz).collect();
     assert_untuned_within(&cfg, &reference, 0.01, "FE");
@@ -94,21 +102,14 @@ fn twin_mode_shapes_match_the_fe_shapes() {
 }
 
 #[test]
-fn tuned_twin_hits_the_targets_by_its_own_eigen_analysis() {
+fn the_twin_hits_the_targets_by_its_own_eigen_analysis() {
     let cfg = BeamConfig::qiu2009();
-    let r = tuning::tune(&cfg).unwrap();
     let mut beam = Beam::new(&cfg).unwrap();
     let modes = twin_modes(&mut beam, 2).unwrap();
+    let t = cfg.targets.as_ref().unwrap();
     for (i, m) in modes.iter().enumerate() {
-        assert!(
-            rel(m.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002,
-            "{m:?}"
-        );
-        assert!(
-            rel(m.damping_ratio, cfg.targets.damping_ratios[i]) < 0.05,
-            "{m:?}"
-        );
-        assert!(rel(r.modes[i].frequency_hz, m.frequency_hz) < 1e-9);
+        assert!(rel(m.frequency_hz, t.frequencies_hz[i]) < 0.002, "{m:?}");
+        assert!(rel(m.damping_ratio, t.damping_ratios[i]) < 0.05, "{m:?}");
     }
 }
 
@@ -122,19 +123,28 @@ fn tuned_twin_hits_the_targets_in_a_simulated_free_decay() {
     for i in 0..2 {
         let m = id.pencil[i];
         assert!(
-            rel(m.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.002,
+            rel(
+                m.frequency_hz,
+                cfg.targets.as_ref().unwrap().frequencies_hz[i]
+            ) < 0.002,
             "mode {}: {m:?}",
             i + 1
         );
         assert!(
-            rel(m.damping_ratio, cfg.targets.damping_ratios[i]) < 0.05,
+            rel(
+                m.damping_ratio,
+                cfg.targets.as_ref().unwrap().damping_ratios[i]
+            ) < 0.05,
             "mode {}: {m:?}",
             i + 1
         );
         // The spectral peak cross-checks the frequency independently of the pencil.
         let s = id.spectral[i];
         assert!(
-            rel(s.frequency_hz, cfg.targets.frequencies_hz[i]) < 0.005,
+            rel(
+                s.frequency_hz,
+                cfg.targets.as_ref().unwrap().frequencies_hz[i]
+            ) < 0.005,
             "mode {}: {s:?}",
             i + 1
         );
@@ -142,22 +152,30 @@ fn tuned_twin_hits_the_targets_in_a_simulated_free_decay() {
 }
 
 #[test]
-fn tuning_is_reproducible_and_round_trips_through_the_config() {
+fn calibration_is_reproducible_and_the_calibrated_config_round_trips() {
     let cfg = BeamConfig::qiu2009();
-    let a = tuning::tune(&cfg).unwrap().params;
-    let b = tuning::tune(&cfg).unwrap().params;
-    assert_eq!(a, b);
-    let mut tuned = cfg.clone();
-    tuned.twin.tuning = Some(a.clone());
-    let back = BeamConfig::from_toml_str(&tuned.to_toml_string().unwrap()).unwrap();
-    assert_eq!(back.twin.tuning, Some(a));
-    let modes = tuning::evaluate(&back, back.twin.tuning.as_ref().unwrap(), 2).unwrap();
-    assert!(rel(modes[1].frequency_hz, cfg.targets.frequencies_hz[1]) < 0.002);
+    let a = PhysicalModel::of(&cfg).unwrap();
+    let mut other = cfg.clone();
+    other
+        .name
+        .push_str(" (a second config, so the memo does not answer)");
+    let b = PhysicalModel::of(&other).unwrap();
+    assert_eq!(
+        a.calibration.as_ref().unwrap().after,
+        b.calibration.as_ref().unwrap().after
+    );
+    let back = BeamConfig::from_toml_str(&a.cfg.to_toml_string().unwrap()).unwrap();
+    let again = PhysicalModel::of(&back).unwrap();
+    let cal = again.calibration.clone().unwrap();
+    assert_eq!(cal.iterations, 0, "a calibrated config needs no step");
+    assert!(rel(again.first_two_hz()[1], 16.41) < 1e-6);
 }
 
 #[test]
 fn a_pure_pzt_moment_bends_the_twin_like_the_static_beam_solution() {
-    let cfg = BeamConfig::qiu2009();
+    let mut cfg = BeamConfig::qiu2009();
+    // The static solution is for a uniform EI: no patch stiffness.
+    cfg.model.patch_stiffness = false;
     let layout = ChainLayout::new(&cfg, 20);
     let mut params = JointParams::untuned(&layout);
     // Heavy joint damping so the response settles to the static shape within a few seconds.

@@ -52,7 +52,7 @@ fn the_console_shows_charts_state_parameters_and_reacts_to_keys() {
         "Actuator voltage (V)",
         "Beam (deflection",
         "law: apf_no_delay",
-        "gain   1.500 V/V",
+        "gain   6.000 V/V",
         "dt     0.0 ms",
         "Objective status",
         "Events",
@@ -70,7 +70,7 @@ fn the_console_shows_charts_state_parameters_and_reacts_to_keys() {
     term.draw(|f| draw(f, &s, &ui)).unwrap();
     let text = screen(&term);
     assert!(text.contains("dt     15.0 ms"), "{text}");
-    assert!(text.contains("gain   1.875 V/V"), "{text}");
+    assert!(text.contains("gain   7.500 V/V"), "{text}");
     assert!(text.contains("> set dt_ms 15.0"), "{text}");
     // E-stop shows and holds 0 V; the help overlay opens with the keys.
     handle_key(&mut s, &mut ui, key('e'));

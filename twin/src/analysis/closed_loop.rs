@@ -158,7 +158,7 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
         .collect();
     let apf_gain_sweep = match (&law.law, &law.apf) {
         (Law::Apf, Some(p)) => {
-            let gains: Vec<f64> = (1..=40).map(|k| 0.25 * k as f64).collect();
+            let gains: Vec<f64> = (1..=40).map(|k| 0.5 * k as f64).collect();
             let mut stable = Vec::new();
             let mut zetas = Vec::new();
             let plant_a = plant_model(&mut beam, Channel::Accelerometer)?;
@@ -168,10 +168,7 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
                 let l = closed_loop(&plant_a, &apf, dt)?;
                 stable.push(l.stable());
                 let z = |f: f64| l.nearest(f).map_or(f64::NAN, |m| m.damping_ratio);
-                zetas.push([
-                    z(f12[0]),
-                    z(f12[1]),
-                ]);
+                zetas.push([z(f12[0]), z(f12[1])]);
             }
             let run = stable.iter().take_while(|s| **s).count();
             Some(GainSweep {

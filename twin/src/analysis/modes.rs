@@ -116,6 +116,8 @@ pub struct ModelParams {
     pub patch_mass: bool,
     /// Whether the PZT patches' stiffness is included.
     pub patch_stiffness: bool,
+    /// The share of the perfectly bonded patches' stiffness included (calibration may fit it).
+    pub patch_stiffness_factor: f64,
     /// FE elements (before the patch ends and the accelerometer become nodes).
     pub fe_elements: usize,
     /// The PZT actuator patches: x1, x2, width of one patch, patches per face (two faces),
@@ -160,6 +162,7 @@ impl ModelParams {
             clamp_rotational_stiffness_nm_per_rad: cfg.beam.clamp_rotational_stiffness_nm_per_rad,
             patch_mass: cfg.model.patch_mass,
             patch_stiffness: cfg.model.patch_stiffness,
+            patch_stiffness_factor: cfg.model.patch_stiffness_factor,
             fe_elements: cfg.model.fe_elements,
             actuator_patches: PatchParams {
                 start_m: a.x1_m,
@@ -378,7 +381,10 @@ impl ModesReport {
                 "bare chain (integrator only)",
                 some(&self.twin_untuned.damping_ratio),
             ),
-            ("twin (placed on the model)", some(&self.twin_tuned.damping_ratio)),
+            (
+                "twin (placed on the model)",
+                some(&self.twin_tuned.damping_ratio),
+            ),
             ("targets", some(&self.targets.damping_ratio)),
         ];
         for (title, rows, digits) in [

@@ -9,8 +9,12 @@ use controller::ControllerConfig;
 use crate::error::TwinError;
 
 /// (name, TOML) of every shipped controller.
-pub const CONTROLLERS: [(&str, &str); 6] = [
+pub const CONTROLLERS: [(&str, &str); 7] = [
     ("apf", include_str!("../../../assets/controllers/apf.toml")),
+    (
+        "apf_high_gain",
+        include_str!("../../../assets/controllers/apf_high_gain.toml"),
+    ),
     (
         "apf_no_delay",
         include_str!("../../../assets/controllers/apf_no_delay.toml"),

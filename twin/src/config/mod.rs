@@ -10,6 +10,6 @@ mod signal_chain;
 
 pub use controllers::{preset, resolve, ControllerSpec, CONTROLLERS};
 pub use excitation::ExcitationDefaults;
+pub use model::{DampingLaw, ModelSettings, DEFAULT_DAMPING_RATIO};
 pub use rig::*;
 pub use signal_chain::*;
-pub use model::{DampingLaw, ModelSettings, DEFAULT_DAMPING_RATIO};

@@ -120,7 +120,10 @@ pub fn discrete_modes(
 }
 
 /// Inverse iteration for the eigenvector of A at a (complex) eigenvalue.
-pub(crate) fn eigenvector(a: &DMatrix<f64>, lambda: Complex<f64>) -> Result<DVector<Complex<f64>>, TwinError> {
+pub(crate) fn eigenvector(
+    a: &DMatrix<f64>,
+    lambda: Complex<f64>,
+) -> Result<DVector<Complex<f64>>, TwinError> {
     let n = a.nrows();
     let shift = lambda * Complex::new(1.0 + 1e-10, 1e-10);
     let mut ac: DMatrix<Complex<f64>> = a.map(|x| Complex::new(x, 0.0));
@@ -170,7 +173,6 @@ pub fn interpolate(x_m: &[f64], w: &[f64], at_m: f64) -> f64 {
     };
     w[i - 1] + f * (w[i] - w[i - 1])
 }
-
 
 /// MAC of a twin mode's deflection shape against an FE mode's, at the twin's joints and tip.
 pub fn fe_shape_mac(t: &TwinMode, f: &FeMode) -> f64 {

@@ -22,7 +22,10 @@ pub const MIN_MAC: f64 = 0.5;
 
 /// The placement for `beam` (built without one) that gives its band modes the frequencies
 /// and damping of `model`. The beam is left at rest.
-pub fn place_band_modes(beam: &mut Beam, model: &PhysicalModel) -> Result<StepPlacement, TwinError> {
+pub fn place_band_modes(
+    beam: &mut Beam,
+    model: &PhysicalModel,
+) -> Result<StepPlacement, TwinError> {
     let h = beam.substep_s();
     let nyquist_hz = 0.5 / beam.config().twin.tick_s;
     let a = linearize_substep(beam, 1e-7)?;
@@ -43,7 +46,11 @@ pub fn place_band_modes(beam: &mut Beam, model: &PhysicalModel) -> Result<StepPl
             if m >= MIN_MAC {
                 used[j] = true;
                 let (re, im) = twin[j].step_eigenvalue;
-                pairs.push((f.frequency_hz, model.damping_ratio(i + 1), Complex::new(re, im)));
+                pairs.push((
+                    f.frequency_hz,
+                    model.damping_ratio(i + 1),
+                    Complex::new(re, im),
+                ));
             }
         }
     }

@@ -164,8 +164,12 @@ impl FeBeam {
             }
             None => 2,
         };
-        let k = kg.view((first, first), (ndof - first, ndof - first)).into_owned();
-        let m = mg.view((first, first), (ndof - first, ndof - first)).into_owned();
+        let k = kg
+            .view((first, first), (ndof - first, ndof - first))
+            .into_owned();
+        let m = mg
+            .view((first, first), (ndof - first, ndof - first))
+            .into_owned();
         Ok(FeBeam {
             nodes_m: nodes,
             k,
@@ -235,9 +239,13 @@ impl FeBeam {
             let y = chol.solve(&(&self.m * &x));
             let kr = y.transpose() * &self.k * &y;
             let mr = y.transpose() * &self.m * &y;
-            let (w2, q) = generalized_symmetric_eigen(&(0.5 * (&kr + kr.transpose())), &(0.5 * (&mr + mr.transpose())))?;
+            let (w2, q) = generalized_symmetric_eigen(
+                &(0.5 * (&kr + kr.transpose())),
+                &(0.5 * (&mr + mr.transpose())),
+            )?;
             x = &y * q;
-            let converged = (w2[0] / vals[0] - 1.0).abs() < 1e-12 && (w2[1] / vals[1] - 1.0).abs() < 1e-12;
+            let converged =
+                (w2[0] / vals[0] - 1.0).abs() < 1e-12 && (w2[1] / vals[1] - 1.0).abs() < 1e-12;
             vals = [w2[0], w2[1]];
             if converged {
                 break;

@@ -84,7 +84,10 @@ pub struct PhysicalModel {
 #[derive(Debug, Clone, Copy)]
 enum DampingModel {
     /// Measured ζ1, ζ2 (if any), one ζ above.
-    Constant { measured: Option<[f64; 2]>, other: f64 },
+    Constant {
+        measured: Option<[f64; 2]>,
+        other: f64,
+    },
     /// ζ(ω) = α/(2ω) + βω/2.
     Rayleigh { alpha_per_s: f64, beta_s: f64 },
 }
@@ -303,9 +306,10 @@ impl PhysicalModel {
         let damping = match cfg.model.damping_law {
             DampingLaw::Constant => DampingModel::Constant {
                 measured,
-                other: cfg.model.damping_ratio.unwrap_or(
-                    measured.map_or(DEFAULT_DAMPING_RATIO, |z| 0.5 * (z[0] + z[1])),
-                ),
+                other: cfg
+                    .model
+                    .damping_ratio
+                    .unwrap_or(measured.map_or(DEFAULT_DAMPING_RATIO, |z| 0.5 * (z[0] + z[1]))),
             },
             DampingLaw::Rayleigh => {
                 let (t, z) = match &cfg.targets {
@@ -371,15 +375,54 @@ impl PhysicalModel {
             DampingModel::Rayleigh {
                 alpha_per_s,
                 beta_s,
-            } => format!(
-                "rayleigh through ζ1, ζ2: α = {alpha_per_s:.4e} 1/s, β = {beta_s:.4e} s"
-            ),
+            } => format!("rayleigh through ζ1, ζ2: α = {alpha_per_s:.4e} 1/s, β = {beta_s:.4e} s"),
         }
     }
 
     /// The FE modes below `below_hz`.
     pub fn modes_below(&self, below_hz: f64) -> impl Iterator<Item = &FeMode> {
         self.modes.iter().filter(move |m| m.frequency_hz < below_hz)
+    }
+
+    /// Static compliance at the accelerometer: its deflection per newton applied there (m/N).
+    pub fn static_tip_compliance_m_per_n(&self) -> Result<f64, TwinError> {
+        let cfg = &self.cfg;
+        let fe = FeBeam::new(cfg, FeOptions::physical(cfg))?;
+        let xa = cfg.accelerometer.position_m;
+        let node = fe
+            .nodes_m
+            .iter()
+            .position(|x| (x - xa).abs() < 1e-12)
+            .ok_or(TwinError::Numerical {
+                what: "static compliance",
+                message: "the accelerometer is not an FE node".into(),
+            })?;
+        let skipped = 2 * fe.nodes_m.len() - fe.k.nrows();
+        let mut f = nalgebra::DVector::<f64>::zeros(fe.k.nrows());
+        f[2 * node - skipped] = 1.0;
+        let u =
+            fe.k.clone()
+                .cholesky()
+                .map(|c| c.solve(&f))
+                .ok_or(TwinError::Numerical {
+                    what: "static compliance",
+                    message: "stiffness matrix is not positive definite".into(),
+                })?;
+        Ok(u[2 * node - skipped])
+    }
+
+    /// Actuator → accelerometer modal coupling of mode `mode` (1 = lowest): the residue
+    /// r = c·(φ′(x2) − φ′(x1))·φ(x_a) of the voltage → deflection transfer function
+    /// Σ r_k / (s² + 2ζ_kω_k s + ω_k²) for mass-normalised φ (m/(V·s²)).
+    pub fn modal_coupling(&self, mode: usize) -> Option<f64> {
+        let m = self.modes.get(mode.checked_sub(1)?)?;
+        let at = |x: f64| m.x_m.iter().position(|n| (n - x).abs() < 1e-12);
+        let (i1, i2, ia) = (
+            at(self.cfg.actuator.x1_m)?,
+            at(self.cfg.actuator.x2_m)?,
+            at(self.cfg.accelerometer.position_m)?,
+        );
+        Some(self.cfg.moment_per_volt() * (m.slope[i2] - m.slope[i1]) * m.w[ia])
     }
 
     /// The model's f1, f2 (Hz).

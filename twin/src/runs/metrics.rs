@@ -157,8 +157,13 @@ pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSumma
     // The deflection is mode 1's signal and hides a higher mode's growth, which the
     // accelerometer shows: growth there (a larger last window, or pinned at the end without
     // having been pinned at the start) is instability even while the deflection decays.
-    let accel_grows =
-        peaks.len() >= 2 && (last > initial || (pinned && initial < 0.99 * x.adc_full_scale_v));
+    // A loop that ends with the D/A at its limit and the accelerometer not decayed from a
+    // start that clipped is a limit cycle held by the actuator's saturation, not a settled run.
+    let m = n.min(x.dac_v.len());
+    let held =
+        m >= w && peak(&x.dac_v[m - w..m]) >= 0.99 * x.dac_full_scale_v && last >= 0.9 * initial;
+    let accel_grows = peaks.len() >= 2
+        && (last > initial || (pinned && initial < 0.99 * x.adc_full_scale_v) || held);
     let stable = match &deflection_peaks {
         Some(d) => decays(d) && !accel_grows,
         None => !pinned && decays(&peaks),
