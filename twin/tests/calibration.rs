@@ -139,6 +139,22 @@ fn calibrating_against_a_perturbed_rig_recovers_its_modes_lag_and_gain_and_cuts_
             r.after.damping_ratios[i]
         );
     }
+    // The model is reported before and after: the rig is 3 % stiffer, so the calibrated static
+    // compliance at the accelerometer is ~3 % lower, and the couplings carry the fitted gain.
+    let (mb, ma) = (&r.model_before, &r.model_after);
+    assert_near!(
+        ma.static_tip_compliance_m_per_n / mb.static_tip_compliance_m_per_n,
+        1.0 / STIFFNESS,
+        0.01
+    );
+    for k in 0..2 {
+        let ratio = ma.modal_coupling[k].unwrap() / mb.modal_coupling[k].unwrap();
+        assert!(
+            ratio > 0.8 && ratio < 1.0,
+            "mode {} coupling ratio {ratio}",
+            k + 1
+        );
+    }
     // Actuator gain to 5 %.
     let eg = r.after.moment_scale / GAIN - 1.0;
     assert!(

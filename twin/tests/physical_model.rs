@@ -2,6 +2,8 @@
 //! `[targets]`, and the twin reproducing it in every mode below the sampling Nyquist frequency,
 //! for the paper beam and for beams nobody tuned for.
 
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
 #[macro_use]
 mod common;
 
