@@ -11,7 +11,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin_command, beamtwin_json, beamtwin_line, stderr, tmp_dir};
+use beamtwin_tests::{beamtwin, beamtwin_command, beamtwin_json, beamtwin_line, stderr, tmp_dir};
 use serde_json::Value;
 
 /// The rig tests measure real-time behaviour: run them one at a time so they do not starve
@@ -298,5 +298,26 @@ fn a_nan_command_is_applied_as_zero_volts_and_the_emulator_keeps_running() -> Re
         !end.contains(" 0 non-finite"),
         "the NaN commands are counted: {end}"
     );
+    Ok(())
+}
+
+#[test]
+fn serve_refuses_a_watchdog_that_never_trips_and_a_meaningless_idle_timeout() -> Result<()> {
+    // #16 item 8: `--watchdog-periods 0` kept the actuator at 0 V forever while `run` reported
+    // success; NaN, negative and zero idle timeouts were accepted.
+    for (flag, value) in [
+        ("--watchdog-periods", "0"),
+        ("--idle-timeout-s", "nan"),
+        ("--idle-timeout-s", "-1"),
+        ("--idle-timeout-s", "0"),
+    ] {
+        let out = beamtwin(&["serve", &format!("{flag}={value}")])?;
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "serve {flag} {value}: a bad value"
+        );
+        assert!(stderr(&out).contains(flag), "{}", stderr(&out));
+    }
     Ok(())
 }

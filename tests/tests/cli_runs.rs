@@ -241,3 +241,39 @@ fn excitations_outside_one_set_of_physical_bounds_are_refused() -> Result<()> {
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn a_command_refuses_to_write_its_log_or_config_over_its_own_input() -> Result<()> {
+    // #16 item 6: `import -o` onto its CSV and `simulate --beam X -o X` destroyed their input.
+    let d = beamtwin_tests::tmp_dir("cli-overwrite");
+    let rig = d.join("rig.toml");
+    std::fs::write(&rig, twin::config::QIU2009_TOML)?;
+    let r = rig.to_str().unwrap();
+    for args in [
+        vec!["simulate", "--beam", r, "-o", r],
+        vec!["run", "--backend", "twin", "--beam", r, "-o", r],
+        vec!["tune", "--beam", r, "-o", r],
+    ] {
+        let o = beamtwin(&args)?;
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert!(
+            stderr(&o).contains("refusing to overwrite"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    assert_eq!(std::fs::read_to_string(&rig)?, twin::config::QIU2009_TOML);
+    let csv = d.join("rig.csv");
+    std::fs::write(&csv, "t_s,accel_v\n0,0\n0.002,0.1\n")?;
+    let c = csv.to_str().unwrap();
+    let o = beamtwin(&["import", c, "--map", "t=t_s,accel=accel_v", "-o", c])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("refusing to overwrite"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(std::fs::read_to_string(&csv)?.starts_with("t_s,accel_v"));
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}

@@ -157,6 +157,8 @@ fn twin_rules_name_their_keys() {
     rejects(|c| c.twin.segments = 10_000, "twin.segments");
     rejects(|c| c.twin.tick_s = 0.0, "twin.tick_s");
     rejects(|c| c.twin.tick_s = 0.5, "twin.tick_s");
+    // #16 item 8: a nanosecond tick made a 0.01 s run take ten million ticks.
+    rejects(|c| c.twin.tick_s = 1e-9, "twin.tick_s");
     rejects(|c| c.twin.tick_s = 0.05, "twin.tick_s"); // Nyquist 10 Hz < f2
     rejects(|c| c.twin.substeps = 0, "twin.substeps");
     rejects(

@@ -26,6 +26,28 @@ impl RigArg {
     }
 }
 
+/// Refuse to write `output` over one of the command's own inputs (#16 item 6: `import -o` onto
+/// its CSV and `simulate --beam X -o X` destroyed what they read). Paths are compared after
+/// resolving links; an output that does not exist yet cannot be an input.
+pub fn refuse_overwrite<'a>(
+    output: &Path,
+    flag: &str,
+    inputs: impl IntoIterator<Item = &'a Path>,
+) -> Result<()> {
+    let Ok(out) = output.canonicalize() else {
+        return Ok(());
+    };
+    for input in inputs {
+        if input.canonicalize().is_ok_and(|i| i == out) {
+            anyhow::bail!(
+                "{flag} {} is also an input of this command: refusing to overwrite it",
+                output.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Load the rig (`beam` or the embedded one), with N overridden.
 pub fn load_rig(beam: Option<&Path>, segments: Option<usize>) -> Result<BeamConfig> {
     let mut cfg = match beam {

@@ -11,6 +11,10 @@ use crate::error::TwinError;
 /// The segment counts N a twin may have (`twin.segments`, and every command's `--segments`).
 pub const SEGMENTS: std::ops::RangeInclusive<usize> = 2..=400;
 
+/// The shortest control tick a rig may have (10 kHz): below it a run of seconds would take
+/// billions of ticks (#16).
+pub const MIN_TICK_S: f64 = 1e-4;
+
 /// The embedded default rig: Qiu et al. 2009, §2.2 (`assets/beams/qiu2009.toml`).
 pub const QIU2009_TOML: &str = include_str!("../../../assets/beams/qiu2009.toml");
 
@@ -364,8 +368,14 @@ impl BeamConfig {
             ));
         }
         positive("twin.tick_s", w.tick_s)?;
-        if w.tick_s > 0.1 {
-            return Err(bad("twin.tick_s", "must be <= 0.1 s"));
+        if !(MIN_TICK_S..=0.1).contains(&w.tick_s) {
+            return Err(bad(
+                "twin.tick_s",
+                format!(
+                    "must lie in [{MIN_TICK_S}, 0.1] s (10 kHz to 10 Hz), got {}",
+                    w.tick_s
+                ),
+            ));
         }
         if w.substeps == 0 || w.substeps > 1000 {
             return Err(bad("twin.substeps", "must be in 1..=1000"));

@@ -294,21 +294,41 @@ impl Beam {
         let Some(p) = &self.params.placement else {
             return;
         };
-        let s = self.state();
-        let n = s.angle_rad.len();
-        let x: Vec<f64> = s.angle_rad.iter().chain(&s.rate_rad_s).copied().collect();
-        let mut next = s.clone();
+        let n = self.dof_index.len();
+        let mb = self.multibody();
+        let v = mb.generalized_velocity();
+        let mut x = Vec::with_capacity(2 * n);
+        for &(link_id, _) in &self.dof_index {
+            x.push(
+                mb.link(link_id)
+                    .expect("link of a live joint")
+                    .joint()
+                    .coords()[FREE_AXIS],
+            );
+        }
+        x.extend(self.dof_index.iter().map(|&(_, idx)| v[idx]));
+        let mut dx = vec![0.0; 2 * n];
         for (u, l) in &p.terms {
             let c: f64 = l.iter().zip(&x).map(|(a, b)| a * b).sum();
-            for (i, ui) in u.iter().enumerate() {
-                if i < n {
-                    next.angle_rad[i] += c * ui;
-                } else {
-                    next.rate_rad_s[i - n] += c * ui;
-                }
+            for (d, ui) in dx.iter_mut().zip(u) {
+                *d += c * ui;
             }
         }
-        self.write_state(&next, &s);
+        // Write the corrected coordinates and rates straight into the multibody. Its link poses
+        // (and the rigid bodies) are refreshed by the next step's integration before anything
+        // reads a position; the correction is far too small to matter to the configuration-
+        // dependent mass matrix in between.
+        let ids: Vec<usize> = self.dof_index.iter().map(|&(_, idx)| idx).collect();
+        let mut disp = vec![0.0; n];
+        for j in 0..n {
+            disp[ids[j]] = dx[j];
+        }
+        let mb = self.multibody_mut();
+        mb.apply_displacements(&disp);
+        let mut v = mb.generalized_velocity_mut();
+        for j in 0..n {
+            v[ids[j]] += dx[n + j];
+        }
     }
 
     /// The acceleration estimate's history: the accelerometer point's deflection after each of

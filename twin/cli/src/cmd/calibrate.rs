@@ -34,6 +34,14 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    crate::args::refuse_overwrite(
+        &a.output,
+        "-o",
+        a.beam
+            .iter()
+            .map(|p| p.as_path())
+            .chain(a.logs.iter().map(|p| p.as_path())),
+    )?;
     let base_text = match &a.beam {
         Some(p) => {
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?

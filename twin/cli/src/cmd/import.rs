@@ -34,6 +34,7 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    crate::args::refuse_overwrite(&a.output, "-o", [a.csv.as_path()])?;
     let spec = twin::import::ImportSpec::from_args(
         &a.map,
         a.time_unit.as_deref(),

@@ -45,6 +45,7 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref())?;
     let cfg = a.rig.load()?;
     let spec = twin::runs::rig::RigRunSpec {
         backend: twin::runs::rig::BackendUrl::parse(&a.backend)?,

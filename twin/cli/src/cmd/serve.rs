@@ -16,7 +16,7 @@ pub struct Args {
     #[command(flatten)]
     rig: RigArg,
     /// Periods without a command before the watchdog drives the actuator to 0 V.
-    #[arg(long, default_value_t = 25)]
+    #[arg(long, default_value_t = 25, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     watchdog_periods: u32,
     /// End a session after the client has been silent this long (s).
     #[arg(long, default_value_t = 2.0, value_parser = positive)]

@@ -39,6 +39,7 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref())?;
     let mut cfg = a.rig.load()?;
     if let Some(s) = a.seed {
         cfg.signal_chain.seed = s;

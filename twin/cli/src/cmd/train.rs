@@ -71,6 +71,15 @@ pub fn run(a: Args) -> Result<()> {
     };
     let cfg = a.rig.load()?;
     let params = twin::model::tuned_params(&cfg)?;
+    let scenario_file = std::path::Path::new(&a.scenario);
+    crate::args::refuse_overwrite(
+        &a.output,
+        "-o",
+        [scenario_file]
+            .into_iter()
+            .chain(a.script.as_deref())
+            .chain(a.rig.beam.as_deref()),
+    )?;
     create_parent(&a.output)?;
     let card = if a.headless {
         run_headless(&cfg, &params, &sc, script, Some(&a.output))?

@@ -26,6 +26,7 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    crate::args::refuse_overwrite(&a.output, "-o", a.beam.as_deref())?;
     let cfg = load_rig(a.beam.as_deref(), a.segments)?;
     let model = twin::reference::PhysicalModel::of(&cfg)?;
     let params = twin::model::twin_params(&model)?;
