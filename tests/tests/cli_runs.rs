@@ -277,3 +277,37 @@ fn a_command_refuses_to_write_its_log_or_config_over_its_own_input() -> Result<(
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
+    // #16 item 5: SIGINT/SIGTERM during a long simulate left an unfinalised MCAP that no reader
+    // took. Now the loop ends at the next tick and the log is finalised.
+    let d = beamtwin_tests::tmp_dir("cli-sim-sigint");
+    for signal in [
+        nix::sys::signal::Signal::SIGINT,
+        nix::sys::signal::Signal::SIGTERM,
+    ] {
+        let log = d.join(format!("{signal}.mcap"));
+        let child = beamtwin_tests::beamtwin_command(
+            "simulate --controller apf --excite tap --duration 3000 -o",
+            &[log.to_str().unwrap()],
+        )?
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()?;
+        std::thread::sleep(std::time::Duration::from_millis(2500));
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), signal)?;
+        let out = child.wait_with_output()?;
+        assert!(out.status.success(), "{signal}: {}", stderr(&out));
+        assert!(stderr(&out).contains("finalised"), "{}", stderr(&out));
+        let run = hw::log::read_log(&log)?;
+        assert!(
+            run.samples.len() > 10,
+            "{signal}: {} samples",
+            run.samples.len()
+        );
+        assert!(run.samples.len() < 1_500_000, "it stopped early");
+    }
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}

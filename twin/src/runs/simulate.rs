@@ -41,6 +41,8 @@ pub struct RunResult {
     pub trace: Trace,
     /// The `/run/meta` record the run had (also when no log was written).
     pub meta: RunMeta,
+    /// Ended early by the stop flag (SIGINT/SIGTERM): the log holds the ticks run, finalised.
+    pub stopped_by_signal: bool,
 }
 
 /// Run `spec` on a beam built from `cfg` with joint parameters `params` (tune once, run many).
@@ -48,6 +50,17 @@ pub fn simulate(
     cfg: &BeamConfig,
     params: &JointParams,
     spec: &RunSpec,
+) -> Result<RunResult, TwinError> {
+    simulate_until(cfg, params, spec, None)
+}
+
+/// [`simulate`], ending early (0 V, log finalised, the summary of what ran) once `stop` is set —
+/// the command line sets it on SIGINT/SIGTERM (#16: an interrupted run kept an unreadable log).
+pub fn simulate_until(
+    cfg: &BeamConfig,
+    params: &JointParams,
+    spec: &RunSpec,
+    stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 ) -> Result<RunResult, TwinError> {
     if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
         return Err(TwinError::Argument {
@@ -82,7 +95,7 @@ pub fn simulate(
     let opts = LoopOptions {
         ticks: (spec.duration_s / dt).round() as u64,
         safety: loop_safety(cfg, spec.controller.as_ref(), f64::INFINITY),
-        stop: None,
+        stop,
         pace: false,
     };
     let amp_gain = cfg.signal_chain.amplifier.gain;
@@ -104,7 +117,7 @@ pub fn simulate(
         k += 1;
     });
     let finish = recorder.map(|r| r.finish()).unwrap_or(Ok(()));
-    result?;
+    let report = result?;
     if let Some(e) = log_error {
         return Err(e.into());
     }
@@ -114,6 +127,7 @@ pub fn simulate(
         summary,
         trace,
         meta,
+        stopped_by_signal: report.stopped,
     })
 }
 

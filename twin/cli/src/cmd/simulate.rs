@@ -39,6 +39,8 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    // First, so a signal at any point ends the run cleanly (and its log finalised).
+    let stop = crate::args::stop_flag()?;
     crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref())?;
     let mut cfg = a.rig.load()?;
     if let Some(s) = a.seed {
@@ -52,7 +54,14 @@ pub fn run(a: Args) -> Result<()> {
         log_path: Some(a.output.clone()),
     };
     let params = twin::model::tuned_params(&cfg)?;
-    let r = twin::runs::simulate(&cfg, &params, &spec)?;
+    let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop))?;
+    if r.stopped_by_signal {
+        eprintln!(
+            "simulate: stopped by signal after {:.3} s: log {} finalised",
+            r.summary.duration_s,
+            a.output.display()
+        );
+    }
     print_json_or(a.json, &r.summary, || {
         format!(
             "{}log: {}\n",
