@@ -124,3 +124,24 @@ fn demo_on_a_machine_without_an_adapter_writes_everything_else_and_says_why_vide
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn a_still_outside_the_video_or_the_log_is_refused() -> Result<()> {
+    // #16 item 9: `render --still nan|-1|1000` wrote a frame anyway.
+    let dir = beamtwin_tests::tmp_dir("render-still");
+    let png = dir.join("x.png");
+    let log = simulate_log(&dir, "run.mcap", "--excite tap --duration 1");
+    for v in ["nan", "-1", "1000"] {
+        for target in ["modes", log.to_str().unwrap()] {
+            let o = beamtwin_line(
+                &format!("render {target} --still={v} -o"),
+                &[png.to_str().unwrap()],
+            )?;
+            assert_eq!(o.status.code(), Some(1), "render {target} --still {v}");
+            assert!(stderr(&o).contains("--still"), "{}", stderr(&o));
+        }
+    }
+    assert!(!png.exists());
+    std::fs::remove_dir_all(dir).ok();
+    Ok(())
+}

@@ -211,6 +211,10 @@ pub fn render_modes(
     let t0 = Instant::now();
     let fps = spec.video.fps;
     if let Some(t) = still_s {
+        let length_s = per_mode_s * which.len() as f64;
+        if !(0.0..=length_s).contains(&t) {
+            anyhow::bail!("--still {t}: the video of modes {which:?} runs 0 to {length_s} s");
+        }
         let slot = ((t / per_mode_s).floor() as usize).min(which.len().saturating_sub(1));
         let m = which.get(slot).copied().unwrap_or(1) - 1;
         let (f, o) = mode_frame(
@@ -378,6 +382,13 @@ pub fn render_log(
     let mut r = Renderer::new(spec.width, spec.height, None)?;
     let t0 = Instant::now();
     if let Some(t) = still_s {
+        let (first, last) = (
+            log.shapes.first().map_or(0.0, |s| s.t_s),
+            log.shapes.last().map_or(0.0, |s| s.t_s),
+        );
+        if !(first..=last).contains(&t) {
+            anyhow::bail!("--still {t}: the log's /twin/shape runs {first} to {last} s");
+        }
         render_frame(&mut r, &frame_at(t), &geo, &view, &overlay)?.write_png(out)?;
         return Ok(still_report(t0, &r));
     }

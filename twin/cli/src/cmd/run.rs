@@ -65,12 +65,22 @@ pub fn run(a: Args) -> Result<()> {
     let stop = stop_flag()?;
     let rt = hw::realtime::try_realtime(80);
     eprintln!("run: {}", rt.note());
+    let started = std::time::SystemTime::now();
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt).with_context(|| {
-        format!(
-            "run on {} (log {} finalised)",
-            a.backend,
-            a.output.display()
-        )
+        // Say "finalised" only of a log this run wrote (#16 item 9: a dead port or a refused
+        // session made none).
+        let written = std::fs::metadata(&a.output)
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t >= started);
+        if written {
+            format!(
+                "run on {} (log {} finalised)",
+                a.backend,
+                a.output.display()
+            )
+        } else {
+            format!("run on {} (no log written)", a.backend)
+        }
     })?;
     print_json_or(a.json, &r, || {
         let mut s = twin::text::table(std::slice::from_ref(&r.summary));
