@@ -3,8 +3,10 @@
 //! The Qiu et al. 2009 smart cantilever as a **rapier3d-f64 multibody chain**: N rigid segments,
 //! revolute joints with implicit springs, PZT moments as joint torques, the tip accelerometer as a
 //! point mass. Beside it, independent references (analytic Euler–Bernoulli, a Hermite FE beam),
-//! the modal analysis of the twin's own discrete step map, and the tuning that makes the twin's
-//! modes 1–2 hit the rig's measured frequency and damping; runs on the twin and on a rig, the
+//! the physical model (that FE beam with the patches, the accelerometer's rotary inertia and the
+//! clamp, calibrated to the rig's measured f1, f2), the modal analysis of the twin's own discrete
+//! step map, and the placement of its eigenvalues that makes the twin reproduce the model in
+//! every mode below the sampling Nyquist frequency; runs on the twin and on a rig, the
 //! identification, comparison and calibration of their logs, and operator training.
 //! The command-line program is the `beamtwin` package (`twin/cli`).
 //!
@@ -12,7 +14,7 @@
 //! use twin::prelude::*;
 //!
 //! let cfg = BeamConfig::qiu2009();            // the embedded default rig
-//! let mut beam = Beam::new(&cfg).unwrap();    // tuned to f = 2.50 / 16.41 Hz
+//! let mut beam = Beam::new(&cfg).unwrap();    // on the model calibrated to 2.50 / 16.41 Hz
 //! beam.set_actuator_voltage(100.0);           // PZT moment M = −c·V over x1..x2
 //! let out = beam.step();                      // one 2 ms tick
 //! assert!(out.time_s > 0.0);
@@ -24,8 +26,8 @@
 //! Floors, bottom up (a module imports only from its own floor's files below it and from lower
 //! floors; `ARCHITECTURE.md` has the map):
 //! 1. [`error`], [`config`] — data and validation;
-//! 2. [`reference`] — analytic and FE references;
-//! 3. [`model`] — the rapier twin, its linear model, modal analysis, tuning, signal chain,
+//! 2. [`reference`] — analytic and FE references, the calibrated physical model;
+//! 3. [`model`] — the rapier twin, its linear model, modal analysis, placement, signal chain,
 //!    excitations, the twin backend;
 //! 4. [`ident`], [`runs`], [`analysis`] — identification, runs (simulate, rig, emulator,
 //!    metrics), loop analysis;
