@@ -192,3 +192,55 @@ fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()
     std::fs::remove_dir_all(&d).ok();
     Ok(())
 }
+
+#[test]
+fn a_lost_terminal_ends_the_session_like_q_with_the_log_finalised() -> Result<()> {
+    // #16 item 3: when the terminal went away (ssh drop, killed pane) `train` ran on at 70 % CPU,
+    // ignored SIGTERM, and left an unreadable log. Killing the tmux server hangs up the pane.
+    let d = tmp_dir("train-hangup");
+    let log = d.join("session.mcap");
+    let bin = beamtwin_path()?;
+    let tmux = Tmux {
+        socket: format!("beamtwin-hup-{}", std::process::id()),
+    };
+    let shell = format!(
+        "{} train --scenario tune_apf --no-debrief -o {}",
+        bin.display(),
+        log.display()
+    );
+    tmux.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "bt",
+        "-x",
+        "132",
+        "-y",
+        "44",
+        &shell,
+    ]);
+    tmux.wait_for("Help (h to close)", Duration::from_secs(30));
+    tmux.cmd(&["send-keys", "-t", "bt", "x"]);
+    let s = tmux.wait_for("law: apf", Duration::from_secs(10));
+    assert!(s.contains("ARMED"), "{s}");
+    std::thread::sleep(Duration::from_millis(1500));
+    tmux.cmd(&["kill-server"]);
+    // The session ends at once: the log is finalised and readable within seconds.
+    let t0 = Instant::now();
+    let back = loop {
+        match hw::log::read_log(&log) {
+            Ok(r) => break r,
+            Err(e) if t0.elapsed() > Duration::from_secs(15) => {
+                panic!("the log was not finalised after the hang-up: {e}")
+            }
+            Err(_) => std::thread::sleep(Duration::from_millis(200)),
+        }
+    };
+    assert!(back.samples.len() > 100, "{} samples", back.samples.len());
+    // It ended as a session ends (the `end` event, the score), not by being killed.
+    let events = back.messages::<ScenarioEvent>()?;
+    assert!(events.iter().any(|e| e.kind == "end"), "{events:?}");
+    drop(tmux);
+    std::fs::remove_dir_all(&d).ok();
+    Ok(())
+}

@@ -107,11 +107,18 @@ pub fn print_json_or<T: Serialize>(
     value: &T,
     text: impl FnOnce() -> String,
 ) -> Result<()> {
-    if json {
-        println!("{}", serde_json::to_string_pretty(value)?);
+    use std::io::Write;
+    let out = if json {
+        serde_json::to_string_pretty(value)? + "\n"
     } else {
-        print!("{}", text());
-    }
+        text()
+    };
+    // A write error (a closed pipe, a terminal that went away) is an error, not a panic.
+    let mut stdout = std::io::stdout().lock();
+    stdout
+        .write_all(out.as_bytes())
+        .and_then(|()| stdout.flush())
+        .context("writing the report to standard output")?;
     Ok(())
 }
 

@@ -6,6 +6,7 @@
 //! (or slow motion) in the terminal and restores it on every exit path, panics included
 //! (ratatui's `init` installs the restoring panic hook; a guard restores on errors and returns).
 
+use std::io::Write;
 use std::time::{Duration, Instant};
 
 use ratatui::crossterm::event::{
@@ -447,8 +448,10 @@ impl Drop for Restore {
 }
 
 /// Run the session in the terminal, paced at `speed` × real time (0.25 = slow motion), until it
-/// ends, the trainee quits, or `stop` is raised (SIGTERM/SIGINT from outside). Ticks more than
-/// one frame behind the wall clock count as late.
+/// ends, the trainee quits, `stop` is raised (SIGTERM/SIGINT/SIGHUP from outside), or the
+/// terminal goes away (EOF/EIO: an ssh drop, a killed pane) — each ends the session like `q`:
+/// the actuator at 0 V and the log finalised. Ticks more than one frame behind the wall clock
+/// count as late.
 pub fn run(
     mut s: Session,
     speed: f64,
@@ -459,60 +462,144 @@ pub fn run(
         source: e,
     };
     let mut terminal = ratatui::try_init().map_err(io)?;
-    let _restore = Restore;
+    let restore = Restore;
     let mut ui = Ui {
         speed,
         help: true,
         ..Ui::default()
     };
-    let frame = Duration::from_millis(33);
-    let mut sim_target = s.time_s();
-    let mut last = Instant::now();
-    loop {
-        while event::poll(Duration::ZERO).map_err(io)? {
-            match event::read().map_err(io)? {
-                TermEvent::Key(k) => {
-                    // Any key closes the opening help, then keys act.
-                    if ui.help && !matches!(k.code, KeyCode::Char('h')) && s.time_s() == 0.0 {
-                        ui.help = false;
-                        continue;
-                    }
-                    handle_key(&mut s, &mut ui, k);
-                }
-                TermEvent::Resize(_, _) => terminal.autoresize().map_err(io)?,
-                _ => {}
-            }
+    let mut pace = Pace {
+        sim_target: s.time_s(),
+        last: Instant::now(),
+    };
+    let ended = loop {
+        match frame(&mut terminal, &mut s, &mut ui, &mut pace, stop) {
+            Ok(true) => break Ok(()),
+            Ok(false) => {}
+            Err(e) => break Err(e),
         }
-        if ui.quit || s.done() || stop.load(std::sync::atomic::Ordering::Relaxed) {
-            break;
+    };
+    // Whatever ended the loop, the session ends as with `q` first: 0 V, log finalised — before
+    // anything touches the terminal again.
+    let card = s.finish();
+    match ended {
+        Ok(()) => {
+            drop(restore);
+            card
         }
-        let now = Instant::now();
-        let wall = now - last;
-        last = now;
-        // The clock starts when the opening help is closed.
-        let waiting = ui.help && s.time_s() == 0.0;
-        if !(ui.paused || waiting) {
-            sim_target += wall.as_secs_f64() * speed;
-            while s.time_s() + 0.5 * s.tick_s() < sim_target && !s.done() {
-                s.step()?;
-                if Instant::now() - now > frame {
-                    break;
-                }
-            }
-            let behind = sim_target - s.time_s();
-            if behind > frame.as_secs_f64() * speed {
-                s.late_ticks += (behind / s.tick_s()) as u64;
-                sim_target = s.time_s();
-            }
-        } else {
-            sim_target = s.time_s();
+        Err(FrameError::Terminal(e)) => {
+            // Nothing to restore on a terminal that is gone (and writing to it could fail).
+            std::mem::forget(restore);
+            let _ = writeln!(
+                std::io::stderr(),
+                "train: the terminal went away ({e}): session ended, log finalised"
+            );
+            card
         }
-        terminal.draw(|f| draw(f, &s, &ui)).map_err(io)?;
-        let spent = Instant::now() - now;
-        if spent < frame {
-            std::thread::sleep(frame - spent);
+        Err(FrameError::Session(e)) => {
+            drop(restore);
+            card?;
+            Err(e)
         }
     }
-    drop(_restore);
-    s.finish()
+}
+
+/// Whether the terminal on stdin has hung up (its pty's other end closed: an ssh drop, a killed
+/// pane). crossterm's poll reads the resulting EOF for ever without reporting it.
+fn terminal_hung_up() -> bool {
+    use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+    use std::os::fd::AsFd;
+    let stdin = std::io::stdin();
+    let mut fds = [PollFd::new(stdin.as_fd(), PollFlags::POLLIN)];
+    match poll(&mut fds, PollTimeout::ZERO) {
+        Ok(_) => fds[0].revents().is_some_and(|r| {
+            r.intersects(PollFlags::POLLHUP | PollFlags::POLLERR | PollFlags::POLLNVAL)
+        }),
+        Err(_) => false,
+    }
+}
+
+/// Terminal events handled per frame at most.
+const MAX_EVENTS_PER_FRAME: usize = 64;
+
+/// The wall-clock pacing state of the console loop.
+struct Pace {
+    sim_target: f64,
+    last: Instant,
+}
+
+/// Why a frame could not run: the terminal (it went away), or the session itself.
+enum FrameError {
+    Terminal(std::io::Error),
+    Session(TwinError),
+}
+
+/// One console frame: keys, pacing, simulation, drawing. `Ok(true)` when the session is over.
+fn frame(
+    terminal: &mut ratatui::DefaultTerminal,
+    s: &mut Session,
+    ui: &mut Ui,
+    pace: &mut Pace,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<bool, FrameError> {
+    let frame = Duration::from_millis(33);
+    // At most a frame's worth of events per frame: a terminal that went away can report input
+    // ready for ever, and the loop must still reach the stop flag and the next draw (which then
+    // fails with EIO and ends the session).
+    if terminal_hung_up() {
+        return Err(FrameError::Terminal(std::io::Error::new(
+            std::io::ErrorKind::BrokenPipe,
+            "hang-up on the terminal",
+        )));
+    }
+    let mut events = 0;
+    while events < MAX_EVENTS_PER_FRAME
+        && event::poll(Duration::ZERO).map_err(FrameError::Terminal)?
+    {
+        events += 1;
+        match event::read().map_err(FrameError::Terminal)? {
+            TermEvent::Key(k) => {
+                // Any key closes the opening help, then keys act.
+                if ui.help && !matches!(k.code, KeyCode::Char('h')) && s.time_s() == 0.0 {
+                    ui.help = false;
+                    continue;
+                }
+                handle_key(s, ui, k);
+            }
+            TermEvent::Resize(_, _) => terminal.autoresize().map_err(FrameError::Terminal)?,
+            _ => {}
+        }
+    }
+    if ui.quit || s.done() || stop.load(std::sync::atomic::Ordering::Relaxed) {
+        return Ok(true);
+    }
+    let now = Instant::now();
+    let wall = now - pace.last;
+    pace.last = now;
+    // The clock starts when the opening help is closed.
+    let waiting = ui.help && s.time_s() == 0.0;
+    if !(ui.paused || waiting) {
+        pace.sim_target += wall.as_secs_f64() * ui.speed;
+        while s.time_s() + 0.5 * s.tick_s() < pace.sim_target && !s.done() {
+            s.step().map_err(FrameError::Session)?;
+            if Instant::now() - now > frame {
+                break;
+            }
+        }
+        let behind = pace.sim_target - s.time_s();
+        if behind > frame.as_secs_f64() * ui.speed {
+            s.late_ticks += (behind / s.tick_s()) as u64;
+            pace.sim_target = s.time_s();
+        }
+    } else {
+        pace.sim_target = s.time_s();
+    }
+    terminal
+        .draw(|f| draw(f, s, ui))
+        .map_err(FrameError::Terminal)?;
+    let spent = Instant::now() - now;
+    if spent < frame {
+        std::thread::sleep(frame - spent);
+    }
+    Ok(false)
 }

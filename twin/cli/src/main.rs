@@ -2,6 +2,7 @@
 //! subcommand (`cmd/`), and maps the outcome to the exit status: 0, 1 (error or bad input),
 //! 2 (malformed command line), 3 (`compare` found a threshold exceeded).
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use beamtwin::{args, cmd};
@@ -64,12 +65,14 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // `let _ = writeln!`: a lost terminal or a closed stderr must not turn an error into a
+        // panic.
         Err(e) if e.is::<cmd::compare::ThresholdsExceeded>() => {
-            eprintln!("{e}");
+            let _ = writeln!(std::io::stderr(), "{e}");
             ExitCode::from(3)
         }
         Err(e) => {
-            eprintln!("error: {}", args::report(&e));
+            let _ = writeln!(std::io::stderr(), "error: {}", args::report(&e));
             ExitCode::FAILURE
         }
     }
