@@ -309,6 +309,7 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
     ];
     let cd = spec.map.dac_v.as_deref().map(col).transpose()?;
     let mut rows = Vec::new();
+    let mut lines = Vec::new();
     let mut last_t = f64::NEG_INFINITY;
     for rec in rdr.records() {
         let rec = rec.map_err(|e| {
@@ -342,7 +343,19 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
             (Some(i), Some(n)) => spec.scales[2].apply(num(i, n)?),
             _ => 0.0,
         };
+        for (v, name) in [(a, &spec.map.accel_v), (p, &spec.map.pzt_v)] {
+            if v.abs() > MAX_SIGNAL_V {
+                return Err(bad(
+                    "csv",
+                    format!(
+                        "line {line}: column `{name}`: {v} V is beyond ±{MAX_SIGNAL_V} V (no DAQ \
+                         channel reads that: a corrupt value, or a wrong --scale)"
+                    ),
+                ));
+            }
+        }
         rows.push([t, a, p, d]);
+        lines.push(line);
     }
     if rows.len() < 3 {
         return Err(bad(
@@ -350,8 +363,35 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
             format!("{} data rows; need at least 3", rows.len()),
         ));
     }
+    // A gap (one time stamp jumping far ahead) would stretch the resampled grid over the whole
+    // record: refuse it, naming the line.
+    let mut steps: Vec<f64> = rows.windows(2).map(|w| w[1][0] - w[0][0]).collect();
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    for (k, w) in rows.windows(2).enumerate() {
+        let step = w[1][0] - w[0][0];
+        if step > MAX_GAP_PERIODS * median {
+            return Err(bad(
+                "csv",
+                format!(
+                    "line {}: time jumps {step} s after {} s ({:.0}× the median period {median} \
+                     s): a gap in the record; split the file at this line",
+                    lines[k + 1],
+                    w[0][0],
+                    step / median
+                ),
+            ));
+        }
+    }
     Ok(rows)
 }
+
+/// The largest |value| an input channel may hold after scaling (V): the A/D reads ±10 V, the
+/// amplifier drives ±260 V; beyond a kilovolt a value is corrupt (#16 item 6: 1e308 was taken).
+pub const MAX_SIGNAL_V: f64 = 1e3;
+/// The largest step between time stamps, in median periods, before it is a gap (#16 item 6:
+/// a jump of 1e6 s resampled a whole record at a 100 s period).
+pub const MAX_GAP_PERIODS: f64 = 10.0;
 
 /// Linear resampling of the rows onto t0 + k·dt.
 fn resample(rows: &Rows, dt: f64) -> Vec<[f64; 4]> {
@@ -479,6 +519,26 @@ mod tests {
 
     fn err(text: &str) -> String {
         parse_csv(text, &spec()).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_gap_in_the_time_stamps_and_a_corrupt_value_are_refused_naming_the_line() {
+        // #16 item 6: one time stamp 1e6 s ahead resampled the whole record at a 100 s period;
+        // a value of 1e308 was accepted and broke compare later.
+        let e =
+            err("t,ai0,ai1,ao0\n0,1,1,1\n1,1,1,1\n2,1,1,1\n1000000003,1,1,1\n1000000004,1,1,1\n");
+        assert!(e.contains("line 5") && e.contains("gap"), "{e}");
+        let e = err("t,ai0,ai1,ao0\n0,1,1,1\n1,1e308,1,1\n2,1,1,1\n");
+        assert!(
+            e.contains("line 3") && e.contains("`ai0`") && e.contains("beyond"),
+            "{e}"
+        );
+        // Jitter and a few missing samples are not a gap.
+        assert!(parse_csv(
+            "t,ai0,ai1,ao0\n0,1,1,1\n1,1,1,1\n2.2,1,1,1\n3,1,1,1\n6,1,1,1\n7,1,1,1\n",
+            &spec()
+        )
+        .is_ok());
     }
 
     #[test]
