@@ -311,3 +311,16 @@ fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
+
+#[test]
+fn calibrate_refuses_a_directory_as_its_output_before_any_work() -> Result<()> {
+    // #16 item 6: `calibrate -o DIR` failed only after 29 s of work.
+    let d = beamtwin_tests::tmp_dir("cli-cal-dir");
+    let t0 = std::time::Instant::now();
+    let o = beamtwin(&["calibrate", "missing.mcap", "-o", d.to_str().unwrap()])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("is a directory"), "{}", stderr(&o));
+    assert!(t0.elapsed().as_secs_f64() < 10.0, "it did work first");
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}

@@ -34,6 +34,14 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    // Before any work (#16 item 6: `-o DIR` failed only after 29 s of calibration).
+    if a.output.is_dir() {
+        anyhow::bail!(
+            "-o {} is a directory: name the calibrated rig file to write",
+            a.output.display()
+        );
+    }
+    crate::args::create_parent(&a.output)?;
     crate::args::refuse_overwrite(
         &a.output,
         "-o",
