@@ -96,6 +96,33 @@ struct Tmux {
 }
 
 impl Tmux {
+    /// A tmux server (socket named after `tag`) running `beamtwin train --scenario tune_apf`
+    /// logging to `log` in a 132×44 window, followed by `then` in its shell; returns it with
+    /// the screen once the opening help shows.
+    fn console(tag: &str, log: &std::path::Path, then: &str) -> Result<(Tmux, String)> {
+        let tmux = Tmux {
+            socket: format!("beamtwin-{tag}-{}", std::process::id()),
+        };
+        let shell = format!(
+            "{} train --scenario tune_apf --no-debrief -o {}{then}",
+            beamtwin_path()?.display(),
+            log.display()
+        );
+        tmux.cmd(&[
+            "new-session",
+            "-d",
+            "-s",
+            "bt",
+            "-x",
+            "132",
+            "-y",
+            "44",
+            &shell,
+        ]);
+        let help = tmux.wait_for("Help (h to close)", Duration::from_secs(30));
+        Ok((tmux, help))
+    }
+
     fn cmd(&self, args: &[&str]) -> String {
         let o = Command::new("tmux")
             .arg("-L")
@@ -132,28 +159,11 @@ impl Drop for Tmux {
 fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()> {
     let d = tmp_dir("train-tmux");
     let log = d.join("session.mcap");
-    let bin = beamtwin_path()?;
-    let tmux = Tmux {
-        socket: format!("beamtwin-test-{}", std::process::id()),
-    };
-    let shell = format!(
-        "{} train --scenario tune_apf --no-debrief -o {}; echo BEAMTWIN-EXIT=$?; sleep 60",
-        bin.display(),
-        log.display()
+    let (tmux, help) = Tmux::console("test", &log, "; echo BEAMTWIN-EXIT=$?; sleep 60")?;
+    assert!(
+        help.contains("Tune APF") && help.contains("Briefing"),
+        "{help}"
     );
-    tmux.cmd(&[
-        "new-session",
-        "-d",
-        "-s",
-        "bt",
-        "-x",
-        "132",
-        "-y",
-        "44",
-        &shell,
-    ]);
-    let s = tmux.wait_for("Help (h to close)", Duration::from_secs(30));
-    assert!(s.contains("Tune APF") && s.contains("Briefing"), "{s}");
     tmux.cmd(&["send-keys", "-t", "bt", "x"]); // closes the opening help; the clock starts
     let s = tmux.wait_for("law: apf", Duration::from_secs(10));
     assert!(
@@ -199,27 +209,7 @@ fn a_lost_terminal_ends_the_session_like_q_with_the_log_finalised() -> Result<()
     // ignored SIGTERM, and left an unreadable log. Killing the tmux server hangs up the pane.
     let d = tmp_dir("train-hangup");
     let log = d.join("session.mcap");
-    let bin = beamtwin_path()?;
-    let tmux = Tmux {
-        socket: format!("beamtwin-hup-{}", std::process::id()),
-    };
-    let shell = format!(
-        "{} train --scenario tune_apf --no-debrief -o {}",
-        bin.display(),
-        log.display()
-    );
-    tmux.cmd(&[
-        "new-session",
-        "-d",
-        "-s",
-        "bt",
-        "-x",
-        "132",
-        "-y",
-        "44",
-        &shell,
-    ]);
-    tmux.wait_for("Help (h to close)", Duration::from_secs(30));
+    let (tmux, _) = Tmux::console("hup", &log, "")?;
     tmux.cmd(&["send-keys", "-t", "bt", "x"]);
     let s = tmux.wait_for("law: apf", Duration::from_secs(10));
     assert!(s.contains("ARMED"), "{s}");

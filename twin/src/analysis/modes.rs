@@ -5,7 +5,7 @@ use serde::Serialize;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::chain::Beam;
-use crate::model::modal::{fe_shape_mac, twin_modes};
+use crate::model::modal::{pair_by_mac, twin_modes};
 use crate::model::{twin_params, StepPlacement};
 use crate::reference::analytic::Cantilever;
 use crate::reference::fe::{FeBeam, FeOptions};
@@ -267,19 +267,12 @@ pub fn band(beam: &mut Beam, model: &PhysicalModel) -> Result<BandBlock, TwinErr
     let fe: Vec<_> = model.modes_below(nyquist_hz).collect();
     // Every oscillatory mode of the step map, each FE mode paired with the twin's of best MAC.
     let twin = twin_modes(beam, usize::MAX)?;
-    let mut used = vec![false; twin.len()];
-    let modes = fe
-        .iter()
+    let modes = pair_by_mac(&twin, fe.iter().copied(), 0.0)
+        .into_iter()
         .enumerate()
-        .filter_map(|(i, f)| {
-            let (j, m) = twin
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| !used[*j])
-                .map(|(j, t)| (j, fe_shape_mac(t, f)))
-                .max_by(|a, b| a.1.total_cmp(&b.1))?;
-            used[j] = true;
-            let t = &twin[j];
+        .filter_map(|(i, p)| {
+            let (j, m) = p?;
+            let (t, f) = (&twin[j], fe[i]);
             Some(BandMode {
                 mode: i + 1,
                 twin_hz: t.frequency_hz,

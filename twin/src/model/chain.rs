@@ -264,20 +264,13 @@ impl Beam {
     /// Write joint angles and rates into rapier (`current` is the state now) and update the
     /// bodies; outputs and the acceleration history are left alone.
     fn write_state(&mut self, s: &ChainState, current: &ChainState) {
-        let n = self.joints.len();
-        let ids: Vec<usize> = self.dof_index.iter().map(|&(_, idx)| idx).collect();
-        let mut disp = vec![0.0; n];
-        for j in 0..n {
-            disp[ids[j]] = s.angle_rad[j] - current.angle_rad[j];
-        }
-        let mb = self.multibody_mut();
-        mb.apply_displacements(&disp);
-        {
-            let mut v = mb.generalized_velocity_mut();
-            for j in 0..n {
-                v[ids[j]] = s.rate_rad_s[j];
-            }
-        }
+        let dtheta: Vec<f64> = s
+            .angle_rad
+            .iter()
+            .zip(&current.angle_rad)
+            .map(|(a, b)| a - b)
+            .collect();
+        self.move_joints(&dtheta, &s.rate_rad_s, false);
         let (mb, _) = self
             .world
             .multibody_joints
@@ -287,6 +280,22 @@ impl Beam {
         mb.update_rigid_bodies(&mut self.world.bodies, true);
     }
 
+    /// Turn joint j by `dtheta[j]` and set its rate to `rate[j]` (or add `rate[j]` to it), in
+    /// rapier's generalized coordinates; link poses and bodies are not refreshed.
+    fn move_joints(&mut self, dtheta: &[f64], rate: &[f64], add_rate: bool) {
+        let ids: Vec<usize> = self.dof_index.iter().map(|&(_, idx)| idx).collect();
+        let mut disp = vec![0.0; ids.len()];
+        for (j, &id) in ids.iter().enumerate() {
+            disp[id] = dtheta[j];
+        }
+        let mb = self.multibody_mut();
+        mb.apply_displacements(&disp);
+        let mut v = mb.generalized_velocity_mut();
+        for (j, &id) in ids.iter().enumerate() {
+            v[id] = if add_rate { v[id] + rate[j] } else { rate[j] };
+        }
+    }
+
     /// The band modes' eigenvalue placement, after a substep's outputs are read: x ← x + Σ
     /// u (l·x). Reading the outputs before it keeps the input and output couplings of every mode
     /// those of the substep itself (only the state carried into the next substep changes).
@@ -294,19 +303,9 @@ impl Beam {
         let Some(p) = &self.params.placement else {
             return;
         };
-        let n = self.dof_index.len();
-        let mb = self.multibody();
-        let v = mb.generalized_velocity();
-        let mut x = Vec::with_capacity(2 * n);
-        for &(link_id, _) in &self.dof_index {
-            x.push(
-                mb.link(link_id)
-                    .expect("link of a live joint")
-                    .joint()
-                    .coords()[FREE_AXIS],
-            );
-        }
-        x.extend(self.dof_index.iter().map(|&(_, idx)| v[idx]));
+        let s = self.state();
+        let n = s.angle_rad.len();
+        let x: Vec<f64> = s.angle_rad.iter().chain(&s.rate_rad_s).copied().collect();
         let mut dx = vec![0.0; 2 * n];
         for (u, l) in &p.terms {
             let c: f64 = l.iter().zip(&x).map(|(a, b)| a * b).sum();
@@ -314,21 +313,12 @@ impl Beam {
                 *d += c * ui;
             }
         }
-        // Write the corrected coordinates and rates straight into the multibody. Its link poses
+        // The corrected coordinates and rates go straight into the multibody. Its link poses
         // (and the rigid bodies) are refreshed by the next step's integration before anything
         // reads a position; the correction is far too small to matter to the configuration-
         // dependent mass matrix in between.
-        let ids: Vec<usize> = self.dof_index.iter().map(|&(_, idx)| idx).collect();
-        let mut disp = vec![0.0; n];
-        for j in 0..n {
-            disp[ids[j]] = dx[j];
-        }
-        let mb = self.multibody_mut();
-        mb.apply_displacements(&disp);
-        let mut v = mb.generalized_velocity_mut();
-        for j in 0..n {
-            v[ids[j]] += dx[n + j];
-        }
+        let (dtheta, drate) = dx.split_at(n);
+        self.move_joints(dtheta, drate, true);
     }
 
     /// The acceleration estimate's history: the accelerometer point's deflection after each of

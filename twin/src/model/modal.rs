@@ -183,3 +183,28 @@ pub fn fe_shape_mac(t: &TwinMode, f: &FeMode) -> f64 {
         .collect();
     mac(&t.shape, &fe)
 }
+
+/// Pair each FE mode, in order, with the not yet taken step-map mode of best MAC among `twin`
+/// (at high ωh the integrator can reorder frequencies, so order alone will not do); a mode whose
+/// best MAC is below `min_mac` (or with no mode left) stays unpaired: `None`.
+pub fn pair_by_mac<'a>(
+    twin: &[TwinMode],
+    fe: impl IntoIterator<Item = &'a FeMode>,
+    min_mac: f64,
+) -> Vec<Option<(usize, f64)>> {
+    let mut used = vec![false; twin.len()];
+    fe.into_iter()
+        .map(|f| {
+            let (j, m) = twin
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !used[*j])
+                .map(|(j, t)| (j, fe_shape_mac(t, f)))
+                .max_by(|a, b| a.1.total_cmp(&b.1))?;
+            (m >= min_mac).then(|| {
+                used[j] = true;
+                (j, m)
+            })
+        })
+        .collect()
+}

@@ -13,7 +13,7 @@ use nalgebra::{Complex, DVector};
 
 use crate::error::TwinError;
 use crate::model::chain::Beam;
-use crate::model::modal::{discrete_modes, eigenvector, fe_shape_mac, linearize_substep};
+use crate::model::modal::{discrete_modes, eigenvector, linearize_substep, pair_by_mac};
 use crate::model::params::{PlacedMode, StepPlacement};
 use crate::reference::PhysicalModel;
 
@@ -30,30 +30,23 @@ pub fn place_band_modes(
     let nyquist_hz = 0.5 / beam.config().twin.tick_s;
     let a = linearize_substep(beam, 1e-7)?;
     let layout = beam.layout().clone();
+    let band: Vec<_> = model.modes_below(nyquist_hz).collect();
     let twin = discrete_modes(&a, h, &layout, beam.config().beam.length_m, usize::MAX)?;
-    // Each model mode takes the step map's mode of best MAC (at high ωh the integrator can
-    // reorder frequencies); a mode with no recognisable partner is left unplaced.
-    let mut used = vec![false; twin.len()];
-    let mut pairs = Vec::new();
-    for (i, f) in model.modes_below(nyquist_hz).enumerate() {
-        let best = twin
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| !used[*j])
-            .map(|(j, t)| (j, fe_shape_mac(t, f)))
-            .max_by(|x, y| x.1.total_cmp(&y.1));
-        if let Some((j, m)) = best {
-            if m >= MIN_MAC {
-                used[j] = true;
-                let (re, im) = twin[j].step_eigenvalue;
-                pairs.push((
-                    f.frequency_hz,
-                    model.damping_ratio(i + 1),
-                    Complex::new(re, im),
-                ));
-            }
-        }
-    }
+    // Each model mode takes the step map's mode of best MAC; a mode with no recognisable
+    // partner is left unplaced.
+    let pairs: Vec<(f64, f64, Complex<f64>)> = pair_by_mac(&twin, band.iter().copied(), MIN_MAC)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, p)| {
+            let (j, _) = p?;
+            let (re, im) = twin[j].step_eigenvalue;
+            Some((
+                band[i].frequency_hz,
+                model.damping_ratio(i + 1),
+                Complex::new(re, im),
+            ))
+        })
+        .collect();
     let at = a.transpose();
     let mut terms = Vec::with_capacity(2 * pairs.len());
     let mut modes = Vec::with_capacity(pairs.len());
