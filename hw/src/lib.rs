@@ -71,6 +71,14 @@ pub enum HwError {
         /// The readable prefix.
         prefix: Box<log::RunLog>,
     },
+    /// A key file cannot be used.
+    #[error("key file {path}: {message}")]
+    Key {
+        /// The file.
+        path: String,
+        /// What is wrong and what to do.
+        message: String,
+    },
     /// A controller produced a non-finite command.
     #[error(
         "controller `{law}` produced a non-finite command at t = {time_s} s; actuator set to 0 V"

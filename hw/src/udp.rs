@@ -1,14 +1,16 @@
 //! `udp://HOST:PORT`: the network-DAQ client ([`crate::protocol`], `hw/PROTOCOL.md`). The device
 //! paces the loop: each sample frame is answered by one command frame. Lost, duplicated,
-//! reordered, malformed and CRC-bad frames are counted and dropped; a missing sample is covered
-//! by the hold-then-zero policy, and a device silent for too long ends the run with a clear error.
+//! reordered, malformed, forged and replayed frames are counted and dropped; a missing sample is
+//! covered by the hold-then-zero policy, and a device silent for too long ends the run with a
+//! clear error. Without a rig key the client talks to loopback addresses only.
 
-use std::net::UdpSocket;
+use std::net::{ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 
 use controller::{Command, Sample};
 
-use crate::protocol::{decode, encode, DecodeError, Frame};
+use crate::protocol::frame::v1;
+use crate::protocol::{ClientHandshake, DecodeError, Frame, Key, Link};
 use crate::realtime::monotonic_ns;
 use crate::{Backend, HwError};
 
@@ -23,6 +25,10 @@ pub struct UdpOptions {
     pub hold_periods: u32,
     /// … after which inputs read 0 V, until this many periods end the run.
     pub fail_after_periods: u32,
+    /// The rig key ([`Key::NONE`]: none, loopback only).
+    pub key: Key,
+    /// Allow a non-loopback device without a key (anyone on the path can then drive it).
+    pub insecure: bool,
 }
 
 impl Default for UdpOptions {
@@ -32,6 +38,8 @@ impl Default for UdpOptions {
             handshake_timeout: Duration::from_secs(2),
             hold_periods: 5,
             fail_after_periods: 250,
+            key: Key::NONE,
+            insecure: false,
         }
     }
 }
@@ -47,10 +55,14 @@ pub struct LinkStats {
     pub duplicates: u64,
     /// Samples older than the last accepted (arrived out of order).
     pub reordered: u64,
-    /// Frames that failed to decode (other than CRC).
+    /// Frames that failed to decode.
     pub malformed: u64,
-    /// Frames with a bad CRC.
-    pub crc_errors: u64,
+    /// Frames whose tag did not verify (corrupted or forged).
+    pub bad_tags: u64,
+    /// Frames of another session.
+    pub wrong_session: u64,
+    /// Authentic frames whose counter was not new (replays).
+    pub replayed: u64,
     /// Periods covered by holding the last sample.
     pub stale_holds: u64,
     /// Periods covered by zeroed inputs.
@@ -62,6 +74,7 @@ pub struct LinkStats {
 /// The network-DAQ backend.
 pub struct UdpDaq {
     sock: UdpSocket,
+    link: Link,
     addr: String,
     period_s: f64,
     channels: Vec<String>,
@@ -89,54 +102,24 @@ fn backend_err(addr: &str, message: impl Into<String>) -> HwError {
 impl UdpDaq {
     /// Open a session with the device at `addr` (`HOST:PORT`).
     pub fn connect(addr: &str, opts: UdpOptions) -> Result<Self, HwError> {
-        let bind = if addr.starts_with("127.") || addr.starts_with("localhost") {
-            "127.0.0.1:0"
-        } else {
-            "0.0.0.0:0"
-        };
+        let targets: Vec<std::net::SocketAddr> = addr
+            .to_socket_addrs()
+            .map_err(|e| backend_err(addr, format!("cannot resolve the address: {e}")))?
+            .collect();
+        let loopback = !targets.is_empty() && targets.iter().all(|a| a.ip().is_loopback());
+        if opts.key.is_none() && !loopback && !opts.insecure {
+            return Err(backend_err(
+                addr,
+                "not a loopback address, and no --key-file: anyone on the network could then drive the amplifier. \
+                 Make a key with `beamtwin keygen -o rig.key`, give the same file to `serve`/the device and to `run` \
+                 (--key-file rig.key), or pass --insecure on a network you trust",
+            ));
+        }
+        let bind = if loopback { "127.0.0.1:0" } else { "0.0.0.0:0" };
         let sock = UdpSocket::bind(bind).map_err(|e| backend_err(addr, e.to_string()))?;
         sock.connect(addr)
             .map_err(|e| backend_err(addr, format!("cannot reach the device: {e}")))?;
-        let hello = encode(&Frame::Hello {
-            client_id: std::process::id(),
-            sample_period_ns: 0,
-            options: opts.device_options.clone(),
-        });
-        let tries = 4u32;
-        let per_try = opts.handshake_timeout / tries;
-        let mut buf = [0u8; 2048];
-        let mut config = None;
-        'outer: for _ in 0..tries {
-            let _ = sock.send(&hello);
-            let until = monotonic_ns() + per_try.as_nanos() as u64;
-            while monotonic_ns() < until {
-                let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()).max(1000));
-                let _ = sock.set_read_timeout(Some(left));
-                match sock.recv(&mut buf) {
-                    Ok(n) => {
-                        if let Ok(Frame::Config {
-                            sample_period_ns,
-                            channels,
-                            ..
-                        }) = decode(&buf[..n])
-                        {
-                            config = Some((sample_period_ns, channels));
-                            break 'outer;
-                        }
-                    }
-                    Err(_) => break,
-                }
-            }
-        }
-        let (period_ns, channels) = config.ok_or_else(|| {
-            backend_err(
-                addr,
-                format!(
-                    "no CONFIG reply within {:.1} s: is `beamtwin serve` (or the DAQ) listening there?",
-                    opts.handshake_timeout.as_secs_f64()
-                ),
-            )
-        })?;
+        let (link, period_ns, channels) = handshake(&sock, addr, &opts)?;
         let find = |name: &str| {
             channels.iter().position(|c| c == name).ok_or_else(|| {
                 backend_err(
@@ -155,6 +138,7 @@ impl UdpDaq {
             idx_accel: find("accel_v")?,
             idx_pzt: find("pzt_sensor_v")?,
             sock,
+            link,
             addr: addr.to_string(),
             period_s: period_ns as f64 * 1e-9,
             channels,
@@ -192,6 +176,8 @@ impl UdpDaq {
         self.last_values.get(i).copied()
     }
 
+    /// Samples are judged by their sequence number (authenticated with them): a replayed one
+    /// is a duplicate or reordered, and dropped.
     fn accept(&mut self, seq: u32, t_ns: u64, values: Vec<f32>) -> bool {
         if let Some(last) = self.last_seq {
             if seq == last {
@@ -253,19 +239,26 @@ impl Backend for UdpDaq {
                 .sock
                 .set_read_timeout(Some(Duration::from_nanos(left.max(1000))));
             match self.sock.recv(&mut buf) {
-                Ok(n) => match decode(&buf[..n]) {
-                    Ok(Frame::Sample {
-                        seq,
-                        device_time_ns,
-                        values,
-                    }) => {
+                Ok(n) => match self.link.open(&buf[..n]) {
+                    Ok((
+                        _,
+                        Frame::Sample {
+                            seq,
+                            device_time_ns,
+                            values,
+                        },
+                    )) => {
                         if self.accept(seq, device_time_ns, values) {
                             return Ok(self.last);
                         }
                     }
-                    Ok(Frame::Watchdog { .. }) => self.stats.watchdogs += 1,
-                    Ok(_) => {}
-                    Err(DecodeError::Crc) => self.stats.crc_errors += 1,
+                    Ok((counter, f)) => match self.link.fresh(counter) {
+                        Err(_) => self.stats.replayed += 1,
+                        Ok(()) if matches!(f, Frame::Watchdog { .. }) => self.stats.watchdogs += 1,
+                        Ok(()) => {}
+                    },
+                    Err(DecodeError::BadTag) => self.stats.bad_tags += 1,
+                    Err(DecodeError::WrongSession { .. }) => self.stats.wrong_session += 1,
                     Err(_) => self.stats.malformed += 1,
                 },
                 Err(e)
@@ -311,7 +304,7 @@ impl Backend for UdpDaq {
     }
 
     fn write_command(&mut self, command: &Command) -> Result<(), HwError> {
-        let f = encode(&Frame::Command {
+        let f = self.link.seal(&Frame::Command {
             seq: self.last_seq.unwrap_or(0),
             dac_v: command.dac_v as f32,
         });
@@ -340,7 +333,110 @@ impl Backend for UdpDaq {
     }
 
     fn shutdown(&mut self) -> Result<(), HwError> {
-        let _ = self.sock.send(&encode(&Frame::Stop { reason: 0 }));
+        let stop = self.link.seal(&Frame::Stop { reason: 0 });
+        let _ = self.sock.send(&stop);
         Ok(())
     }
+}
+
+/// HELLO until an authentic CONFIG arrives, or say why none did: a REFUSE's reason, a
+/// version-1 device (probed once at the end), nothing listening, or silence.
+fn handshake(
+    sock: &UdpSocket,
+    addr: &str,
+    opts: &UdpOptions,
+) -> Result<(Link, u32, Vec<String>), HwError> {
+    let (client, hello) =
+        ClientHandshake::start(&opts.key, std::process::id(), 0, &opts.device_options)?;
+    let tries = 4u32;
+    let per_try = opts.handshake_timeout / tries;
+    let start = monotonic_ns();
+    let mut buf = [0u8; 2048];
+    let mut refusal: Option<String> = None;
+    let mut refused_port = false;
+    let mut bad_config = false;
+    for _ in 0..tries {
+        let _ = sock.send(&hello);
+        let until = monotonic_ns() + per_try.as_nanos() as u64;
+        while monotonic_ns() < until {
+            let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()).max(1000));
+            let _ = sock.set_read_timeout(Some(left));
+            match sock.recv(&mut buf) {
+                Ok(n) => {
+                    let b = &buf[..n];
+                    if let Ok((link, c)) = client.finish(b) {
+                        return Ok((link, c.sample_period_ns, c.channels));
+                    }
+                    if let Some(r) = ClientHandshake::refusal(b) {
+                        refusal = Some(r);
+                    } else if v1::is_frame(b) {
+                        return Err(v1_device(addr));
+                    } else if crate::protocol::parse(b)
+                        .is_ok_and(|s| s.header.kind == crate::protocol::kind::CONFIG)
+                    {
+                        bad_config = true;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {
+                    // Nothing listens there (ICMP port unreachable): wait out this try.
+                    refused_port = true;
+                    std::thread::sleep(Duration::from_nanos(
+                        until.saturating_sub(monotonic_ns()).min(50_000_000),
+                    ));
+                }
+                Err(_) => break,
+            }
+        }
+    }
+    let waited_s = (monotonic_ns() - start) as f64 * 1e-9;
+    if let Some(r) = refusal {
+        return Err(backend_err(
+            addr,
+            format!("the device refused the session: {r}"),
+        ));
+    }
+    if bad_config {
+        return Err(backend_err(
+            addr,
+            format!(
+                "the device's CONFIG does not authenticate under this key (id {}): the device holds another key",
+                opts.key.id_hex()
+            ),
+        ));
+    }
+    if refused_port {
+        return Err(backend_err(
+            addr,
+            format!("nothing listens there (port unreachable for {waited_s:.1} s): is `beamtwin serve` (or the DAQ) running?"),
+        ));
+    }
+    // Silence: perhaps a device that speaks only version 1 and ignores version-2 frames.
+    let _ = sock.send(&v1::hello(std::process::id()));
+    let until = monotonic_ns() + 300_000_000;
+    while monotonic_ns() < until {
+        let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()).max(1000));
+        let _ = sock.set_read_timeout(Some(left));
+        match sock.recv(&mut buf) {
+            Ok(n) if v1::is_frame(&buf[..n]) => {
+                let _ = sock.send(&v1::stop());
+                return Err(v1_device(addr));
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    Err(backend_err(
+        addr,
+        format!(
+            "no CONFIG reply within {waited_s:.1} s: is `beamtwin serve` (or the DAQ) listening there?"
+        ),
+    ))
+}
+
+fn v1_device(addr: &str) -> HwError {
+    backend_err(
+        addr,
+        "the device speaks protocol version 1 only; this beamtwin speaks version 2 (hw/PROTOCOL.md): \
+         update the device's firmware (or run `beamtwin serve` from this version)",
+    )
 }

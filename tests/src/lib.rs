@@ -21,8 +21,13 @@
 //! let id = beamtwin_tests::beamtwin_json("identify --json", &[log.to_str().unwrap()]);
 //! ```
 
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use hw::protocol::{ClientHandshake, Frame, Key, Link};
 
 use serde_json::Value;
 
@@ -159,4 +164,90 @@ macro_rules! assert_near {
             format_args!($($fmt)+)
         );
     }};
+}
+
+/// Start `beamtwin serve --listen 127.0.0.1:0` with `extra` arguments; returns the child, its address and its stderr lines.
+/// (The caller waits for or kills the child.)
+#[allow(clippy::zombie_processes)]
+pub fn spawn_serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
+    let mut child = beamtwin_command("serve --listen 127.0.0.1:0", extra)
+        .expect("serve starts")
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("serve starts");
+    let err = child.stderr.take().expect("serve starts");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let line = rx
+            .recv_timeout(deadline - Instant::now())
+            .expect("serve starts");
+        if let Some(rest) = line.split("listening on ").nth(1) {
+            let addr = rest
+                .split_whitespace()
+                .next()
+                .expect("serve starts")
+                .to_string();
+            return (child, addr, rx);
+        }
+    }
+}
+
+/// A hand-driven protocol client: the library's handshake and link over a plain socket, for
+/// tests that send what `run` never would (NaN commands, replays, forgeries).
+pub struct RawClient {
+    /// The socket, connected to the device.
+    pub sock: UdpSocket,
+    /// The session.
+    pub link: Link,
+    /// Every datagram sent, in order (what an eavesdropper would have captured).
+    pub sent: Vec<Vec<u8>>,
+}
+
+impl RawClient {
+    /// HELLO with `key` and `options` until the device's CONFIG (5 s at most).
+    pub fn connect(addr: &str, key: &Key, options: &str) -> std::io::Result<RawClient> {
+        let sock = UdpSocket::bind("127.0.0.1:0")?;
+        sock.connect(addr)?;
+        sock.set_read_timeout(Some(Duration::from_millis(200)))?;
+        let (hs, hello) = ClientHandshake::start(key, 7, 0, options)
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let mut buf = [0u8; 2048];
+        while Instant::now() < deadline {
+            sock.send(&hello)?;
+            if let Ok(n) = sock.recv(&mut buf) {
+                if let Ok((link, _)) = hs.finish(&buf[..n]) {
+                    sock.set_read_timeout(Some(Duration::from_secs(5)))?;
+                    return Ok(RawClient {
+                        sock,
+                        link,
+                        sent: vec![hello],
+                    });
+                }
+            }
+        }
+        Err(std::io::Error::other("no CONFIG within 5 s"))
+    }
+
+    /// Seal and send a frame.
+    pub fn send(&mut self, f: &Frame) -> std::io::Result<()> {
+        let b = self.link.seal(f);
+        self.sock.send(&b)?;
+        self.sent.push(b);
+        Ok(())
+    }
+
+    /// The next datagram, as a frame if it is an authentic one of this session.
+    pub fn recv(&mut self) -> std::io::Result<Option<Frame>> {
+        let mut buf = [0u8; 2048];
+        let n = self.sock.recv(&mut buf)?;
+        Ok(self.link.receive(&buf[..n]).ok())
+    }
 }

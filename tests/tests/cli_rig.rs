@@ -5,13 +5,14 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_command, beamtwin_json, beamtwin_line, stderr, tmp_dir};
+use beamtwin_tests::{
+    beamtwin, beamtwin_command, beamtwin_json, beamtwin_line, spawn_serve as serve, stderr, tmp_dir,
+};
 use serde_json::Value;
 
 /// The rig tests measure real-time behaviour: run them one at a time so they do not starve
@@ -20,33 +21,6 @@ static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// Start `serve` on an ephemeral port; returns the child, its address and its stderr lines.
-/// (The caller waits for or kills the child.)
-#[allow(clippy::zombie_processes)]
-fn serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
-    let mut child = beamtwin_command("serve --listen 127.0.0.1:0", extra)
-        .unwrap()
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let err = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(err).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let line = rx.recv_timeout(deadline - Instant::now()).unwrap();
-        if let Some(rest) = line.split("listening on ").nth(1) {
-            let addr = rest.split_whitespace().next().unwrap().to_string();
-            return (child, addr, rx);
-        }
-    }
 }
 
 /// `run` of the `vsc_saturated` law on a 4 s tap against the emulator at `addr`, logging to
@@ -90,7 +64,7 @@ fn udp_loop_against_the_emulator_damps_a_tap_like_the_in_process_twin() -> Resul
     // Criterion: settling time within 10 % of the in-process twin's.
     assert!((a / b - 1.0).abs() <= 0.10, "udp {a} s vs in-process {b} s");
     assert_eq!(rig["ticks"], 2000);
-    assert_eq!(rig["link"]["crc_errors"], 0);
+    assert_eq!(rig["link"]["bad_tags"], 0);
     // The rig log has the twin's schema plus timing and backend metadata.
     let run = hw::log::read_log(&log)?;
     assert_eq!(run.samples.len(), 2000);
@@ -123,7 +97,7 @@ fn injected_loss_reordering_duplicates_and_corruption_are_counted_and_the_loop_k
         "lost",
         "duplicates",
         "reordered",
-        "crc_errors",
+        "bad_tags",
         "malformed",
         "stale_holds",
     ] {
@@ -255,22 +229,13 @@ fn the_comedi_backend_without_its_feature_or_card_fails_with_a_message_saying_wh
 fn a_nan_command_is_applied_as_zero_volts_and_the_emulator_keeps_running() -> Result<()> {
     // #16 item 1: after HELLO/CONFIG one COMMAND with dac_v = NaN (valid CRC) made `serve`
     // exit 1 ("beam state went non-finite"). A device treats it as 0 V, counts it, runs on.
-    use hw::protocol::{decode, encode, Frame};
+    use hw::protocol::{Frame, Key};
     let _one = serial();
     let (mut child, addr, lines) = serve(&["--sessions", "1"]);
-    let sock = std::net::UdpSocket::bind("127.0.0.1:0")?;
-    sock.set_read_timeout(Some(Duration::from_secs(5)))?;
-    sock.connect(&addr)?;
-    sock.send(&encode(&Frame::Hello {
-        client_id: 7,
-        sample_period_ns: 0,
-        options: "excite=tap:0.01".into(),
-    }))?;
-    let mut buf = [0u8; 2048];
+    let mut c = beamtwin_tests::RawClient::connect(&addr, &Key::NONE, "excite=tap:0.01")?;
     let mut samples = 0;
     while samples < 300 {
-        let n = sock.recv(&mut buf)?;
-        if let Ok(Frame::Sample { seq, values, .. }) = decode(&buf[..n]) {
+        if let Some(Frame::Sample { seq, values, .. }) = c.recv()? {
             assert!(
                 values.iter().all(|v| v.is_finite()),
                 "sample {seq}: {values:?}"
@@ -282,10 +247,10 @@ fn a_nan_command_is_applied_as_zero_volts_and_the_emulator_keeps_running() -> Re
                 1 => f32::INFINITY,
                 _ => 0.5,
             };
-            sock.send(&encode(&Frame::Command { seq, dac_v }))?;
+            c.send(&Frame::Command { seq, dac_v })?;
         }
     }
-    sock.send(&encode(&Frame::Stop { reason: 0 }))?;
+    c.send(&Frame::Stop { reason: 0 })?;
     let status = child.wait()?;
     assert!(status.success(), "serve exited {status}");
     let said: Vec<String> = lines.try_iter().collect();
@@ -337,6 +302,8 @@ fn a_run_that_never_started_does_not_claim_a_finalised_log() -> Result<()> {
         e.contains("no log written") && !e.contains("finalised"),
         "{e}"
     );
+    // It said "no CONFIG reply within 2.0 s" after 0.3 s; now it says what it saw, and when.
+    assert!(e.contains("nothing listens there"), "{e}");
     assert!(!log.exists());
     std::fs::remove_dir_all(d).ok();
     Ok(())

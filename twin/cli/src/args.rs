@@ -26,6 +26,29 @@ impl RigArg {
     }
 }
 
+/// `--key-file FILE` and `--insecure`: how a network-DAQ link is secured (hw/PROTOCOL.md).
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct LinkKeyArg {
+    /// The rig key (from `beamtwin keygen`), the same file on both sides. Without one the link
+    /// is unauthenticated and allowed over loopback only.
+    #[arg(long)]
+    pub key_file: Option<PathBuf>,
+    /// Allow a non-loopback address without a key: anyone who can reach the port can then
+    /// drive the amplifier. For a network you trust, and tests.
+    #[arg(long)]
+    pub insecure: bool,
+}
+
+impl LinkKeyArg {
+    /// The key ([`hw::protocol::Key::NONE`] without `--key-file`).
+    pub fn key(&self) -> Result<hw::protocol::Key> {
+        Ok(match &self.key_file {
+            Some(p) => hw::protocol::Key::load(p)?,
+            None => hw::protocol::Key::NONE,
+        })
+    }
+}
+
 /// Refuse to write `output` over one of the command's own inputs (#16 item 6: `import -o` onto
 /// its CSV and `simulate --beam X -o X` destroyed what they read). Paths are compared after
 /// resolving links; an output that does not exist yet cannot be an input.

@@ -2,13 +2,16 @@
 //! protocol (`hw/PROTOCOL.md`), paced in real time at the configured sample period with
 //! absolute deadlines. Its own watchdog drives the actuator to 0 V when no command has arrived
 //! for `watchdog_periods` periods, and says so. Optional fault injection on the sample stream
-//! (loss, reordering, duplicates, corruption) exercises the client's defences.
+//! (loss, reordering, duplicates, corruption) exercises the client's defences. A session is
+//! authenticated (protocol v2): frames that are forged, replayed, from another session or from
+//! another address are dropped and counted, and a HELLO during a session is refused, never
+//! obeyed. Without a rig key it listens on loopback only.
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 
 use controller::Command;
-use hw::protocol::{decode, encode, Frame};
+use hw::protocol::{kind, parse, DecodeError, DeviceHandshake, Frame, HelloError, Key, Link};
 use hw::realtime::{monotonic_ns, Pacer};
 use hw::Backend;
 use rand::rngs::StdRng;
@@ -29,7 +32,7 @@ pub struct Inject {
     pub reorder: f64,
     /// Send it twice.
     pub duplicate: f64,
-    /// Flip a byte (the CRC catches it).
+    /// Flip a byte (the tag catches it).
     pub corrupt: f64,
     /// Send a garbage datagram as well.
     pub garbage: f64,
@@ -92,6 +95,10 @@ pub struct ServeOptions {
     pub sessions: Option<u32>,
     /// Fault injection.
     pub inject: Inject,
+    /// The rig key ([`Key::NONE`]: none, loopback only).
+    pub key: Key,
+    /// Allow a non-loopback address without a key.
+    pub insecure: bool,
 }
 
 /// What one session did.
@@ -109,6 +116,36 @@ pub struct SessionReport {
     pub missed_ticks: u64,
     /// Commands that were not finite numbers, applied as 0 V (a device does not stop on one).
     pub non_finite_commands: u64,
+    /// Datagrams from the peer whose tag or session id did not verify (forged, corrupted).
+    pub bad_tags: u64,
+    /// Authentic frames whose counter was not new: replays, duplicates, reordered commands.
+    pub replayed: u64,
+    /// Datagrams from any other address (a second sender changes nothing).
+    pub foreign: u64,
+    /// HELLOs during the session, from anyone: refused, the session goes on.
+    pub refused_hellos: u64,
+    /// Datagrams from the peer that are not frames.
+    pub malformed: u64,
+}
+
+impl SessionReport {
+    /// The one-line account `serve` prints at a session's end.
+    pub fn line(&self) -> String {
+        format!(
+            "{} samples, {} commands ({} late, {} non-finite applied as 0 V), {} watchdog trips, {} missed ticks; dropped: {} bad tags, {} replayed, {} foreign, {} malformed, {} HELLOs refused",
+            self.samples,
+            self.commands,
+            self.late_commands,
+            self.non_finite_commands,
+            self.watchdog_trips,
+            self.missed_ticks,
+            self.bad_tags,
+            self.replayed,
+            self.foreign,
+            self.malformed,
+            self.refused_hellos
+        )
+    }
 }
 
 /// The command a device applies for a received D/A value: a non-finite one (NaN, ±∞) is
@@ -148,6 +185,32 @@ fn excitation_from(options: &str, cfg: &BeamConfig) -> Result<Excitation, TwinEr
     Ok(Excitation::None)
 }
 
+/// Refuse to listen beyond loopback without a key (unless `insecure`).
+fn check_listen(opts: &ServeOptions) -> Result<(), TwinError> {
+    if !opts.key.is_none() || opts.insecure {
+        return Ok(());
+    }
+    let addrs: Vec<SocketAddr> = opts
+        .listen
+        .to_socket_addrs()
+        .map_err(|e| TwinError::Argument {
+            name: "listen",
+            message: format!("`{}`: {e}", opts.listen),
+        })?
+        .collect();
+    if addrs.is_empty() || addrs.iter().any(|a| !a.ip().is_loopback()) {
+        return Err(TwinError::Argument {
+            name: "listen",
+            message: format!(
+                "`{}` is not a loopback address, and there is no --key-file: anyone who can send it a datagram could drive the amplifier. \
+                 Make a key with `beamtwin keygen -o rig.key` and pass --key-file rig.key here and to `run`, or pass --insecure on a network you trust",
+                opts.listen
+            ),
+        });
+    }
+    Ok(())
+}
+
 /// Serve sessions until `opts.sessions` is reached (or forever). `say` hears every event.
 pub fn serve(
     cfg: &BeamConfig,
@@ -155,19 +218,27 @@ pub fn serve(
     opts: &ServeOptions,
     mut say: impl FnMut(&str),
 ) -> Result<Vec<SessionReport>, TwinError> {
+    check_listen(opts)?;
     let sock = UdpSocket::bind(&opts.listen).map_err(|e| TwinError::Argument {
         name: "listen",
         message: format!("cannot bind {}: {e}", opts.listen),
     })?;
     say(&format!(
-        "listening on {} (sample period {} ms, watchdog {} periods)",
+        "listening on {} (sample period {} ms, watchdog {} periods, {})",
         sock.local_addr()
             .map_or(opts.listen.clone(), |a| a.to_string()),
         cfg.twin.tick_s * 1e3,
-        opts.watchdog_periods
+        opts.watchdog_periods,
+        if opts.key.is_none() {
+            "no key: loopback only".to_string()
+        } else {
+            format!("key id {}", opts.key.id_hex())
+        }
     ));
+    let mut handshake = DeviceHandshake::new(opts.key.clone());
     let mut reports = Vec::new();
     let mut buf = [0u8; 2048];
+    let mut last_refusal: Option<String> = None;
     loop {
         if opts.sessions.is_some_and(|n| reports.len() as u32 >= n) {
             return Ok(reports);
@@ -177,13 +248,27 @@ pub fn serve(
             path: opts.listen.clone(),
             source: e,
         })?;
-        let Ok(Frame::Hello { options, .. }) = decode(&buf[..n]) else {
-            continue;
+        let mut refuse = |reason: &str, say: &mut dyn FnMut(&str)| {
+            // A client repeats its HELLO: say each refusal once, answer every time.
+            let line = format!("{peer}: refused: {reason}");
+            if last_refusal.as_deref() != Some(line.as_str()) {
+                say(&line);
+                last_refusal = Some(line);
+            }
+            let _ = sock.send_to(&DeviceHandshake::refuse(reason), peer);
         };
-        let excitation = match excitation_from(&options, cfg) {
+        let hello = match handshake.accept_hello(&buf[..n]) {
+            Ok(h) => h,
+            Err(HelloError::Refuse(reason)) => {
+                refuse(&reason, &mut say);
+                continue;
+            }
+            Err(HelloError::Ignore(_)) => continue,
+        };
+        let excitation = match excitation_from(&hello.options, cfg) {
             Ok(e) => e,
             Err(e) => {
-                say(&format!("{peer}: refused: {e}"));
+                refuse(&e.to_string(), &mut say);
                 continue;
             }
         };
@@ -191,20 +276,99 @@ pub fn serve(
             "{peer}: session start, excitation {}",
             excitation.label()
         ));
-        let r = session(cfg, params, opts, &sock, peer, excitation, &mut say)?;
-        say(&format!(
-            "{peer}: session end: {} samples, {} commands ({} late, {} non-finite applied as 0 V), {} watchdog trips, {} missed ticks",
-            r.samples, r.commands, r.late_commands, r.non_finite_commands, r.watchdog_trips, r.missed_ticks
-        ));
-        reports.push(r);
+        let (link, config) = handshake.start_session(
+            &hello,
+            (cfg.twin.tick_s * 1e9).round() as u32,
+            &CHANNELS,
+            &format!("beamtwin serve {}", env!("CARGO_PKG_VERSION")),
+        )?;
+        let mut s = Session {
+            sock: &sock,
+            peer,
+            link,
+            report: SessionReport::default(),
+            busy: format!(
+                "busy: a session with {peer} is running (it ends on its STOP or after {} s of silence)",
+                opts.idle_timeout_s
+            ),
+        };
+        let _ = sock.send_to(&config, peer);
+        run_session(cfg, params, opts, &mut s, excitation, &mut say)?;
+        say(&format!("{peer}: session end: {}", s.report.line()));
+        reports.push(s.report);
     }
 }
 
-/// Wait for the first COMMAND, repeating sample 0 every 100 ms; `None` on timeout, else whether
-/// the command was non-finite (applied as 0 V).
-fn wait_first_command(
-    sock: &UdpSocket,
+/// One session's socket, peer, link and counters.
+struct Session<'a> {
+    sock: &'a UdpSocket,
     peer: SocketAddr,
+    link: Link,
+    report: SessionReport,
+    busy: String,
+}
+
+/// What an incoming datagram asks of the session.
+enum Incoming {
+    /// An authentic, new command.
+    Command { seq: u32, dac_v: f32 },
+    /// An authentic, new STOP.
+    Stop,
+    /// Nothing (dropped and counted, or a frame with nothing to do).
+    Nothing,
+}
+
+impl Session<'_> {
+    fn send(&mut self, frame: &Frame) -> Vec<u8> {
+        let b = self.link.seal(frame);
+        let _ = self.sock.send_to(&b, self.peer);
+        b
+    }
+
+    /// Judge one datagram: HELLOs are refused (the session goes on), anything from another
+    /// address or failing the link's checks is dropped and counted.
+    fn incoming(&mut self, bytes: &[u8], from: SocketAddr) -> Incoming {
+        let parsed = parse(bytes);
+        if matches!(&parsed, Ok(s) if s.header.kind == kind::HELLO)
+            || matches!(parsed, Err(DecodeError::Version(_)))
+        {
+            self.report.refused_hellos += 1;
+            let _ = self
+                .sock
+                .send_to(&DeviceHandshake::refuse(&self.busy), from);
+            return Incoming::Nothing;
+        }
+        if from != self.peer {
+            self.report.foreign += 1;
+            return Incoming::Nothing;
+        }
+        let (counter, frame) = match self.link.open(bytes) {
+            Ok(x) => x,
+            Err(DecodeError::BadTag | DecodeError::WrongSession { .. }) => {
+                self.report.bad_tags += 1;
+                return Incoming::Nothing;
+            }
+            Err(_) => {
+                self.report.malformed += 1;
+                return Incoming::Nothing;
+            }
+        };
+        if self.link.fresh(counter).is_err() {
+            self.report.replayed += 1;
+            return Incoming::Nothing;
+        }
+        match frame {
+            Frame::Command { seq, dac_v } => Incoming::Command { seq, dac_v },
+            Frame::Stop { .. } => Incoming::Stop,
+            _ => Incoming::Nothing,
+        }
+    }
+}
+
+/// Wait for the first COMMAND, repeating sample 0 every 100 ms; `None` on timeout (or STOP),
+/// else whether the command was non-finite (applied as 0 V).
+fn wait_first_command(
+    s: &mut Session<'_>,
     twin: &mut TwinBackend,
     sample0: &[u8],
     opts: &ServeOptions,
@@ -213,49 +377,42 @@ fn wait_first_command(
     let mut buf = [0u8; 2048];
     let mut next_repeat = monotonic_ns() + 100_000_000;
     while monotonic_ns() < until {
-        sock.set_read_timeout(Some(Duration::from_millis(10))).ok();
-        if let Ok((n, from)) = sock.recv_from(&mut buf) {
-            if from == peer {
-                if let Ok(Frame::Command { dac_v, .. }) = decode(&buf[..n]) {
+        s.sock
+            .set_read_timeout(Some(Duration::from_millis(10)))
+            .ok();
+        if let Ok((n, from)) = s.sock.recv_from(&mut buf) {
+            match s.incoming(&buf[..n], from) {
+                Incoming::Command { dac_v, .. } => {
                     let (command, non_finite) = device_command(dac_v);
                     twin.write_command(&command)?;
                     return Ok(Some(non_finite));
                 }
+                Incoming::Stop => return Ok(None),
+                Incoming::Nothing => {}
             }
         }
         if monotonic_ns() >= next_repeat {
-            let _ = sock.send_to(sample0, peer);
+            let _ = s.sock.send_to(sample0, s.peer);
             next_repeat += 100_000_000;
         }
     }
     Ok(None)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn session(
+fn run_session(
     cfg: &BeamConfig,
     params: &JointParams,
     opts: &ServeOptions,
-    sock: &UdpSocket,
-    peer: SocketAddr,
+    s: &mut Session<'_>,
     excitation: Excitation,
     say: &mut impl FnMut(&str),
-) -> Result<SessionReport, TwinError> {
+) -> Result<(), TwinError> {
+    let peer = s.peer;
     let period_s = cfg.twin.tick_s;
     let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
     let mut twin = TwinBackend::new(beam, excitation)?;
-    let config = encode(&Frame::Config {
-        sample_period_ns: (period_s * 1e9).round() as u32,
-        channels: CHANNELS.iter().map(|c| c.to_string()).collect(),
-        device: format!("beamtwin serve {}", env!("CARGO_PKG_VERSION")),
-    });
-    let send = |b: &[u8]| {
-        let _ = sock.send_to(b, peer);
-    };
-    send(&config);
     let mut rng = StdRng::seed_from_u64(opts.inject.seed);
     let mut held: Option<Vec<u8>> = None;
-    let mut r = SessionReport::default();
     let mut pacer = Pacer::start(Duration::from_secs_f64(period_s));
     let t0 = monotonic_ns();
     let mut last_cmd_k: Option<u64> = None;
@@ -263,11 +420,11 @@ fn session(
     let idle_periods = (opts.idle_timeout_s / period_s).ceil() as u64;
     let mut buf = [0u8; 2048];
     for k in 0u64.. {
-        let s = twin.read_sample()?;
+        let smp = twin.read_sample()?;
         let out = twin.beam().outputs();
         let values = vec![
-            s.accel_v as f32,
-            s.pzt_sensor_v as f32,
+            smp.accel_v as f32,
+            smp.pzt_sensor_v as f32,
             out.tip_accel_mps2 as f32,
             out.tip_deflection_m as f32,
             twin.drive().amp_v as f32,
@@ -277,15 +434,18 @@ fn session(
         if k > 0 {
             let (_, missed) = pacer.wait();
             if missed {
-                r.missed_ticks += 1;
+                s.report.missed_ticks += 1;
             }
         }
-        let frame = encode(&Frame::Sample {
+        let frame = s.link.seal(&Frame::Sample {
             seq: k as u32,
             device_time_ns: monotonic_ns() - t0,
             values,
         });
         let first = (k == 0).then(|| frame.clone());
+        let send = |b: &[u8]| {
+            let _ = s.sock.send_to(b, peer);
+        };
         let inj = &opts.inject;
         if rng.random::<f64>() < inj.loss {
             // dropped
@@ -308,15 +468,15 @@ fn session(
         if rng.random::<f64>() < inj.garbage {
             send(b"\x00garbage that is not a frame");
         }
-        r.samples += 1;
+        s.report.samples += 1;
         if k == 0 {
             // Start-up: the session clock starts with the client's first command, so samples do
             // not queue while the client gets ready. Sample 0 is repeated every 100 ms meanwhile.
             let sample0 = first.unwrap_or_default();
-            match wait_first_command(sock, peer, &mut twin, &sample0, opts)? {
+            match wait_first_command(s, &mut twin, &sample0, opts)? {
                 Some(non_finite) => {
-                    r.commands += 1;
-                    r.non_finite_commands += u64::from(non_finite);
+                    s.report.commands += 1;
+                    s.report.non_finite_commands += u64::from(non_finite);
                     last_cmd_k = Some(0);
                     pacer = Pacer::start(Duration::from_secs_f64(period_s));
                     twin.tick()?;
@@ -327,7 +487,7 @@ fn session(
                         "{peer}: no first command within {:.1} s",
                         opts.idle_timeout_s
                     ));
-                    return Ok(r);
+                    return Ok(());
                 }
             }
         }
@@ -339,37 +499,32 @@ fn session(
             if now + 20_000 >= deadline {
                 break;
             }
-            sock.set_read_timeout(Some(Duration::from_nanos(deadline - now - 20_000)))
+            s.sock
+                .set_read_timeout(Some(Duration::from_nanos(deadline - now - 20_000)))
                 .ok();
-            match sock.recv_from(&mut buf) {
-                Ok((n, from)) if from == peer => match decode(&buf[..n]) {
-                    Ok(Frame::Command { seq, dac_v }) => {
-                        if (seq as u64) < k {
-                            r.late_commands += 1;
-                        }
-                        let (command, non_finite) = device_command(dac_v);
-                        twin.write_command(&command)?;
-                        r.non_finite_commands += u64::from(non_finite);
-                        r.commands += 1;
-                        last_cmd_k = Some(k);
-                        zeroed = false;
-                        if seq as u64 >= k {
-                            got = true;
-                        }
+            let Ok((n, from)) = s.sock.recv_from(&mut buf) else {
+                break;
+            };
+            match s.incoming(&buf[..n], from) {
+                Incoming::Command { seq, dac_v } => {
+                    if (seq as u64) < k {
+                        s.report.late_commands += 1;
                     }
-                    Ok(Frame::Stop { .. }) => {
-                        twin.write_command(&Command { dac_v: 0.0 })?;
-                        return Ok(r);
+                    let (command, non_finite) = device_command(dac_v);
+                    twin.write_command(&command)?;
+                    s.report.non_finite_commands += u64::from(non_finite);
+                    s.report.commands += 1;
+                    last_cmd_k = Some(k);
+                    zeroed = false;
+                    if seq as u64 >= k {
+                        got = true;
                     }
-                    Ok(Frame::Hello { .. }) => {
-                        // The client restarted: this session is over; it will re-handshake.
-                        twin.write_command(&Command { dac_v: 0.0 })?;
-                        return Ok(r);
-                    }
-                    _ => {}
-                },
-                Ok(_) => {}
-                Err(_) => break,
+                }
+                Incoming::Stop => {
+                    twin.write_command(&Command { dac_v: 0.0 })?;
+                    return Ok(());
+                }
+                Incoming::Nothing => {}
             }
             if got {
                 break;
@@ -379,11 +534,11 @@ fn session(
         if since >= opts.watchdog_periods as u64 && !zeroed {
             twin.write_command(&Command { dac_v: 0.0 })?;
             zeroed = true;
-            r.watchdog_trips += 1;
-            send(&encode(&Frame::Watchdog {
+            s.report.watchdog_trips += 1;
+            s.send(&Frame::Watchdog {
                 seq: k as u32,
                 missed_periods: since as u32,
-            }));
+            });
             say(&format!(
                 "{peer}: watchdog: no command for {since} periods ({:.0} ms); actuator 0 V",
                 since as f64 * period_s * 1e3
@@ -394,13 +549,12 @@ fn session(
                 "{peer}: client silent for {:.1} s",
                 opts.idle_timeout_s
             ));
-            return Ok(r);
+            return Ok(());
         }
         twin.tick()?;
     }
-    Ok(r)
+    Ok(())
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;

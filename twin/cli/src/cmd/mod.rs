@@ -8,6 +8,7 @@ pub mod compare;
 pub mod demo;
 pub mod identify;
 pub mod import;
+pub mod keygen;
 pub mod modes;
 pub mod render;
 pub mod run;

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use crate::args::{positive_or_infinite, print_json_or, stop_flag, RigArg};
+use crate::args::{positive_or_infinite, print_json_or, stop_flag, LinkKeyArg, RigArg};
 
 /// The controller against a backend in real time: the same loop and log schema as `simulate`.
 #[derive(clap::Args)]
@@ -29,6 +29,9 @@ pub struct Args {
     output: PathBuf,
     #[command(flatten)]
     rig: RigArg,
+    /// Network DAQ: the rig key and whether a keyless non-loopback link is allowed.
+    #[command(flatten)]
+    key: LinkKeyArg,
     /// D/A slew limit (V/s).
     #[arg(long, default_value_t = f64::INFINITY, value_parser = positive_or_infinite)]
     slew_v_per_s: f64,
@@ -58,6 +61,8 @@ pub fn run(a: Args) -> Result<()> {
         udp: hw::udp::UdpOptions {
             hold_periods: a.hold_periods,
             fail_after_periods: a.fail_after_periods,
+            key: a.key.key()?,
+            insecure: a.key.insecure,
             ..Default::default()
         },
     };

@@ -2,12 +2,12 @@
 
 use anyhow::Result;
 
-use crate::args::{positive, RigArg};
+use crate::args::{positive, LinkKeyArg, RigArg};
 
 /// Rig emulator: the twin behind the network-DAQ protocol (hw/PROTOCOL.md), in real time.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01"
+    after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin keygen -o rig.key && beamtwin serve --listen 0.0.0.0:47800 --key-file rig.key\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01"
 )]
 pub struct Args {
     /// Address to listen on.
@@ -15,6 +15,8 @@ pub struct Args {
     listen: String,
     #[command(flatten)]
     rig: RigArg,
+    #[command(flatten)]
+    key: LinkKeyArg,
     /// Periods without a command before the watchdog drives the actuator to 0 V.
     #[arg(long, default_value_t = 25, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     watchdog_periods: u32,
@@ -31,6 +33,7 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    let key = a.key.key()?;
     let cfg = a.rig.load()?;
     let params = twin::model::tuned_params(&cfg)?;
     let rt = hw::realtime::try_realtime(80);
@@ -41,6 +44,8 @@ pub fn run(a: Args) -> Result<()> {
         idle_timeout_s: a.idle_timeout_s,
         sessions: a.sessions,
         inject: twin::runs::serve::Inject::parse(&a.inject)?,
+        key,
+        insecure: a.key.insecure,
     };
     twin::runs::serve::serve(&cfg, &params, &opts, |m| eprintln!("serve: {m}"))?;
     Ok(())

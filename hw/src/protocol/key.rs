@@ -1,0 +1,273 @@
+//! The pre-shared rig key: 256 random bits in a text file (64 hex digits) named on both sides
+//! with `--key-file`, made by `beamtwin keygen`. One key per rig; whoever holds it can drive the
+//! amplifier, so the file must be readable by its owner only (as ssh insists for its keys).
+
+use std::fmt;
+use std::io::Write;
+use std::path::Path;
+
+use hmac::{Hmac, Mac};
+use sha2::Sha256;
+
+use super::frame::Nonce;
+use crate::HwError;
+
+/// Key bytes.
+pub const KEY_LEN: usize = 32;
+
+/// A 256-bit key (the rig's pre-shared key, or a session key derived from it).
+#[derive(Clone, PartialEq, Eq)]
+pub struct Key([u8; KEY_LEN]);
+
+impl fmt::Debug for Key {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        // Never print a key.
+        write!(f, "Key(id {})", hex(&self.id()))
+    }
+}
+
+fn hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+fn key_err(path: &Path, message: impl Into<String>) -> HwError {
+    HwError::Key {
+        path: path.display().to_string(),
+        message: message.into(),
+    }
+}
+
+impl Key {
+    /// The public all-zero key used when no key file is given: its tags catch corruption as a
+    /// CRC would, but authenticate nothing, so such a link is allowed over loopback only.
+    pub const NONE: Key = Key([0; KEY_LEN]);
+
+    /// Whether this is [`Key::NONE`].
+    pub fn is_none(&self) -> bool {
+        self.0 == [0; KEY_LEN]
+    }
+
+    /// 256 bits from the operating system's random source.
+    pub fn generate() -> Result<Key, HwError> {
+        let mut k = [0u8; KEY_LEN];
+        getrandom::fill(&mut k).map_err(|e| HwError::Backend {
+            backend: "random".into(),
+            message: format!("the operating system's random source failed: {e}"),
+        })?;
+        Ok(Key(k))
+    }
+
+    /// 64 hex digits → key.
+    pub fn from_hex(s: &str) -> Option<Key> {
+        let s = s.trim();
+        if s.len() != 2 * KEY_LEN || !s.is_ascii() {
+            return None;
+        }
+        let mut k = [0u8; KEY_LEN];
+        for (i, b) in k.iter_mut().enumerate() {
+            *b = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).ok()?;
+        }
+        Some(Key(k))
+    }
+
+    /// Read a key file: `#` comment lines, then one line of 64 hex digits. Refused, naming the
+    /// file: unreadable, malformed, the all-zero key, or readable by group or others.
+    pub fn load(path: &Path) -> Result<Key, HwError> {
+        let text = std::fs::read_to_string(path).map_err(|e| key_err(path, e.to_string()))?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(path)
+                .map_err(|e| key_err(path, e.to_string()))?
+                .permissions()
+                .mode();
+            if mode & 0o077 != 0 {
+                return Err(key_err(
+                    path,
+                    format!(
+                        "is readable by others (mode {:03o}); whoever reads it can drive the amplifier: chmod 600 {}",
+                        mode & 0o777,
+                        path.display()
+                    ),
+                ));
+            }
+        }
+        let lines: Vec<(usize, &str)> = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+            .collect();
+        let [(line, hexkey)] = lines[..] else {
+            return Err(key_err(
+                path,
+                format!(
+                    "expected one line of {} hex digits (a file from `beamtwin keygen`), found {} non-comment lines",
+                    2 * KEY_LEN,
+                    lines.len()
+                ),
+            ));
+        };
+        let key = Key::from_hex(hexkey).ok_or_else(|| {
+            key_err(
+                path,
+                format!(
+                    "line {line}: expected {} hex digits, got {} characters",
+                    2 * KEY_LEN,
+                    hexkey.chars().count()
+                ),
+            )
+        })?;
+        if key.is_none() {
+            return Err(key_err(
+                path,
+                format!("line {line}: the all-zero key is the public no-key"),
+            ));
+        }
+        Ok(key)
+    }
+
+    /// Make a new key and write it to `path` (which must not exist), readable by its owner only.
+    pub fn create(path: &Path) -> Result<Key, HwError> {
+        let key = Key::generate()?;
+        let mut o = std::fs::OpenOptions::new();
+        o.write(true).create_new(true);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::OpenOptionsExt;
+            o.mode(0o600);
+        }
+        let mut f = o.open(path).map_err(|e| key_err(path, e.to_string()))?;
+        let text = format!(
+            "# beamtwin rig key (id {}): the same file on the controller and the device; keep it secret\n{}\n",
+            hex(&key.id()),
+            hex(&key.0)
+        );
+        f.write_all(text.as_bytes())
+            .and_then(|_| f.sync_all())
+            .map_err(|e| key_err(path, e.to_string()))?;
+        Ok(key)
+    }
+
+    /// The raw bytes (for the MAC).
+    pub(crate) fn bytes(&self) -> &[u8] {
+        &self.0
+    }
+
+    fn prf(&self, parts: &[&[u8]]) -> [u8; 32] {
+        let mut m =
+            <Hmac<Sha256> as Mac>::new_from_slice(&self.0).expect("HMAC accepts any key length");
+        for p in parts {
+            m.update(p);
+        }
+        m.finalize().into_bytes().into()
+    }
+
+    /// A public fingerprint (8 bytes; all zero for [`Key::NONE`]), so the two sides can say
+    /// "different keys" rather than just "bad tag". It reveals nothing usable about the key.
+    pub fn id(&self) -> [u8; 8] {
+        if self.is_none() {
+            return [0; 8];
+        }
+        let h = self.prf(&[b"beamtwin-v2 key id"]);
+        let mut id = [0u8; 8];
+        id.copy_from_slice(&h[..8]);
+        id
+    }
+
+    /// The fingerprint as hex.
+    pub fn id_hex(&self) -> String {
+        hex(&self.id())
+    }
+
+    /// The session key: HMAC-SHA-256 under this key over a label, both nonces and the
+    /// session id. Fresh nonces make it fresh, so nothing from an earlier session verifies.
+    pub fn session_key(&self, client: &Nonce, device: &Nonce, session: u32) -> Key {
+        Key(self.prf(&[
+            b"beamtwin-v2 session",
+            client,
+            device,
+            &session.to_le_bytes(),
+        ]))
+    }
+}
+
+/// `n` random bytes for nonces and session ids.
+pub(crate) fn random<const N: usize>() -> Result<[u8; N], HwError> {
+    let mut b = [0u8; N];
+    getrandom::fill(&mut b).map_err(|e| HwError::Backend {
+        backend: "random".into(),
+        message: format!("the operating system's random source failed: {e}"),
+    })?;
+    Ok(b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("hw-key-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_file(&d);
+        d
+    }
+
+    #[test]
+    fn a_created_key_loads_back_and_is_private() {
+        let p = tmp("ok");
+        let k = Key::create(&p).unwrap();
+        assert_eq!(Key::load(&p).unwrap(), k);
+        assert!(!k.is_none());
+        // Not twice onto the same file.
+        assert!(Key::create(&p).is_err());
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o644)).unwrap();
+            let e = Key::load(&p).unwrap_err().to_string();
+            assert!(e.contains("chmod 600"), "{e}");
+        }
+        std::fs::remove_file(&p).ok();
+    }
+
+    #[test]
+    fn malformed_key_files_name_the_file_and_the_line() {
+        for (text, says) in [
+            ("", "found 0"),
+            ("abcd\n", "line 1"),
+            ("# c\n\nzz\n", "line 3"),
+            (
+                &format!("{}\n{}\n", "ab".repeat(32), "cd".repeat(32)),
+                "found 2",
+            ),
+            (&format!("{}\n", "00".repeat(32)), "no-key"),
+        ] {
+            let p = tmp("bad");
+            std::fs::write(&p, text).unwrap();
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
+            }
+            let e = Key::load(&p).unwrap_err().to_string();
+            assert!(
+                e.contains(&p.display().to_string()) && e.contains(says),
+                "{text:?}: {e}"
+            );
+            std::fs::remove_file(&p).ok();
+        }
+    }
+
+    #[test]
+    fn ids_tell_keys_apart_and_the_debug_form_hides_the_key() {
+        let a = Key::from_hex(&"11".repeat(32)).unwrap();
+        let b = Key::from_hex(&"12".repeat(32)).unwrap();
+        assert_ne!(a.id(), b.id());
+        assert_eq!(Key::NONE.id(), [0; 8]);
+        assert!(!format!("{a:?}").contains("1111"));
+        let s1 = a.session_key(&[1; 16], &[2; 16], 3);
+        assert_ne!(s1, a.session_key(&[1; 16], &[2; 16], 4));
+        assert_ne!(s1, a.session_key(&[9; 16], &[2; 16], 3));
+        assert_ne!(s1, b.session_key(&[1; 16], &[2; 16], 3));
+    }
+}

@@ -1,0 +1,421 @@
+//! The authenticated session, I/O-free. A client's [`ClientHandshake`] makes a HELLO with a fresh
+//! nonce, tagged with the rig key; the device's [`DeviceHandshake`] checks it (tag, a nonce never
+//! seen before) and answers with a CONFIG that echoes the client's nonce and carries its own.
+//! Both sides then derive the session key from the rig key, the two nonces and the session id,
+//! and every later frame goes through a [`Link`]: tagged with the session key, numbered by a
+//! per-sender counter, and accepted only if the session id, the tag and a counter above the
+//! last accepted all check — so a frame from an earlier session, a forged one and a replayed
+//! one are all refused, and counted by the caller.
+
+use std::collections::{HashSet, VecDeque};
+
+use super::frame::{kind, open_with, parse, seal, DecodeError, Frame, Nonce};
+use super::key::{random, Key};
+use crate::HwError;
+
+/// One side of an established session.
+#[derive(Debug, Clone)]
+pub struct Link {
+    key: Key,
+    session: u32,
+    sent: u64,
+    last_received: u64,
+}
+
+impl Link {
+    /// The session id.
+    pub fn session(&self) -> u32 {
+        self.session
+    }
+
+    /// Frame → datagram, with this side's next counter.
+    pub fn seal(&mut self, frame: &Frame) -> Vec<u8> {
+        self.sent += 1;
+        seal(frame, self.session, self.sent, &self.key)
+    }
+
+    /// Datagram → (counter, frame), if it belongs to this session and its tag verifies. Does
+    /// not judge freshness: see [`Link::fresh`].
+    pub fn open(&self, bytes: &[u8]) -> Result<(u64, Frame), DecodeError> {
+        let s = parse(bytes)?;
+        if s.header.session != self.session {
+            return Err(DecodeError::WrongSession {
+                got: s.header.session,
+                expected: self.session,
+            });
+        }
+        if !s.verify(&self.key) {
+            return Err(DecodeError::BadTag);
+        }
+        Ok((s.header.counter, s.frame()?))
+    }
+
+    /// Accept `counter` if it is above every counter accepted so far.
+    pub fn fresh(&mut self, counter: u64) -> Result<(), DecodeError> {
+        if counter <= self.last_received {
+            return Err(DecodeError::Replayed {
+                counter,
+                last: self.last_received,
+            });
+        }
+        self.last_received = counter;
+        Ok(())
+    }
+
+    /// [`Link::open`] and [`Link::fresh`]: the frame, if it is authentic and new.
+    pub fn receive(&mut self, bytes: &[u8]) -> Result<Frame, DecodeError> {
+        let (counter, frame) = self.open(bytes)?;
+        self.fresh(counter)?;
+        Ok(frame)
+    }
+}
+
+/// What the device's CONFIG announced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Configured {
+    /// Sample period (ns).
+    pub sample_period_ns: u32,
+    /// Channel names in sample order.
+    pub channels: Vec<String>,
+    /// The device's description.
+    pub device: String,
+}
+
+/// The client's half of the handshake.
+#[derive(Debug, Clone)]
+pub struct ClientHandshake {
+    key: Key,
+    nonce: Nonce,
+}
+
+impl ClientHandshake {
+    /// A fresh nonce and the HELLO carrying it, tagged with `key` ([`Key::NONE`]: no key).
+    pub fn start(
+        key: &Key,
+        client_id: u32,
+        sample_period_ns: u32,
+        options: &str,
+    ) -> Result<(Self, Vec<u8>), HwError> {
+        let nonce = random::<16>()?;
+        let hello = seal(
+            &Frame::Hello {
+                client_id,
+                sample_period_ns,
+                client_nonce: nonce,
+                key_id: key.id(),
+                options: options.to_string(),
+            },
+            0,
+            0,
+            key,
+        );
+        Ok((
+            ClientHandshake {
+                key: key.clone(),
+                nonce,
+            },
+            hello,
+        ))
+    }
+
+    /// The device's answer → the session, if it is a CONFIG for this HELLO whose tag verifies
+    /// under the session key (so the device holds the same rig key).
+    pub fn finish(&self, bytes: &[u8]) -> Result<(Link, Configured), DecodeError> {
+        let s = parse(bytes)?;
+        if s.header.kind != kind::CONFIG {
+            return Err(DecodeError::Payload("config"));
+        }
+        let Frame::Config {
+            sample_period_ns,
+            channels,
+            device,
+            client_nonce,
+            device_nonce,
+        } = s.frame()?
+        else {
+            return Err(DecodeError::Payload("config"));
+        };
+        if client_nonce != self.nonce || s.header.session == 0 {
+            return Err(DecodeError::BadTag);
+        }
+        let key = self
+            .key
+            .session_key(&self.nonce, &device_nonce, s.header.session);
+        if !s.verify(&key) {
+            return Err(DecodeError::BadTag);
+        }
+        let mut link = Link {
+            key,
+            session: s.header.session,
+            sent: 0,
+            last_received: 0,
+        };
+        link.fresh(s.header.counter)?;
+        Ok((
+            link,
+            Configured {
+                sample_period_ns,
+                channels,
+                device,
+            },
+        ))
+    }
+
+    /// The reason in a device's REFUSE, if `bytes` are one. REFUSE frames authenticate nothing
+    /// (the public no-key): show the reason, do not act on it beyond giving up in time.
+    pub fn refusal(bytes: &[u8]) -> Option<String> {
+        match open_with(bytes, &Key::NONE) {
+            Ok((_, Frame::Refuse { reason })) => Some(reason),
+            _ => None,
+        }
+    }
+}
+
+/// A HELLO the device accepted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HelloAccepted {
+    /// The client's id.
+    pub client_id: u32,
+    /// The period it asked for (0: the device's).
+    pub sample_period_ns: u32,
+    /// Its device options.
+    pub options: String,
+    client_nonce: Nonce,
+}
+
+/// Why a datagram did not open a session.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum HelloError {
+    /// Not a HELLO at all (garbage, another frame type): drop and count it.
+    Ignore(DecodeError),
+    /// A HELLO refused: tell the peer (a REFUSE frame) and the operator why.
+    Refuse(String),
+}
+
+/// How many HELLO nonces the device remembers to refuse their replay.
+pub const REMEMBERED_NONCES: usize = 4096;
+
+/// The device's half of the handshake: its key and the nonces it has seen.
+#[derive(Debug, Clone)]
+pub struct DeviceHandshake {
+    key: Key,
+    seen: VecDeque<Nonce>,
+    seen_set: HashSet<Nonce>,
+}
+
+impl DeviceHandshake {
+    /// A device holding `key` ([`Key::NONE`]: no key).
+    pub fn new(key: Key) -> Self {
+        DeviceHandshake {
+            key,
+            seen: VecDeque::new(),
+            seen_set: HashSet::new(),
+        }
+    }
+
+    /// Check a datagram as a HELLO.
+    pub fn accept_hello(&mut self, bytes: &[u8]) -> Result<HelloAccepted, HelloError> {
+        let s = match parse(bytes) {
+            Ok(s) => s,
+            Err(DecodeError::Version(v)) => {
+                return Err(HelloError::Refuse(format!(
+                    "the peer speaks protocol version {v}; this device speaks version 2 (hw/PROTOCOL.md): upgrade it"
+                )))
+            }
+            Err(e) => return Err(HelloError::Ignore(e)),
+        };
+        if s.header.kind != kind::HELLO {
+            return Err(HelloError::Ignore(DecodeError::Payload("hello")));
+        }
+        let Frame::Hello {
+            client_id,
+            sample_period_ns,
+            client_nonce,
+            key_id,
+            options,
+        } = s.frame().map_err(HelloError::Ignore)?
+        else {
+            return Err(HelloError::Ignore(DecodeError::Payload("hello")));
+        };
+        if !s.verify(&self.key) {
+            let hex = |b: &[u8]| b.iter().map(|x| format!("{x:02x}")).collect::<String>();
+            let reason = if key_id == [0; 8] && s.verify(&Key::NONE) {
+                "the client has no key and this device requires one: give `run` the device's --key-file".to_string()
+            } else if self.key.is_none() {
+                format!(
+                    "the client tags with key id {} but this device has no key: start it with that --key-file",
+                    hex(&key_id)
+                )
+            } else if key_id != self.key.id() {
+                format!(
+                    "the client's key (id {}) is not this device's (id {})",
+                    hex(&key_id),
+                    self.key.id_hex()
+                )
+            } else {
+                "HELLO failed authentication (forged or corrupted)".to_string()
+            };
+            return Err(HelloError::Refuse(reason));
+        }
+        if !self.seen_set.insert(client_nonce) {
+            return Err(HelloError::Refuse(
+                "replayed HELLO (its nonce opened a session before)".into(),
+            ));
+        }
+        self.seen.push_back(client_nonce);
+        if self.seen.len() > REMEMBERED_NONCES {
+            if let Some(old) = self.seen.pop_front() {
+                self.seen_set.remove(&old);
+            }
+        }
+        Ok(HelloAccepted {
+            client_id,
+            sample_period_ns,
+            options,
+            client_nonce,
+        })
+    }
+
+    /// Open the session `hello` asked for: a fresh nonce and session id, the session key, and
+    /// the CONFIG to send (the link's first frame).
+    pub fn start_session(
+        &self,
+        hello: &HelloAccepted,
+        sample_period_ns: u32,
+        channels: &[&str],
+        device: &str,
+    ) -> Result<(Link, Vec<u8>), HwError> {
+        let device_nonce = random::<16>()?;
+        let session = u32::from_le_bytes(random::<4>()?).max(1);
+        let mut link = Link {
+            key: self
+                .key
+                .session_key(&hello.client_nonce, &device_nonce, session),
+            session,
+            sent: 0,
+            last_received: 0,
+        };
+        let config = link.seal(&Frame::Config {
+            sample_period_ns,
+            channels: channels.iter().map(|c| c.to_string()).collect(),
+            device: device.to_string(),
+            client_nonce: hello.client_nonce,
+            device_nonce,
+        });
+        Ok((link, config))
+    }
+
+    /// A REFUSE frame carrying `reason` (tagged with the public no-key: informational only).
+    pub fn refuse(reason: &str) -> Vec<u8> {
+        let mut r = reason.to_string();
+        while r.len() > 255 {
+            r.pop();
+        }
+        seal(&Frame::Refuse { reason: r }, 0, 0, &Key::NONE)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(b: u8) -> Key {
+        Key::from_hex(&format!("{b:02x}").repeat(32)).unwrap()
+    }
+
+    fn session(client_key: &Key, device_key: &Key) -> Result<(Link, Link), String> {
+        let (c, hello) = ClientHandshake::start(client_key, 1, 0, "").unwrap();
+        let mut d = DeviceHandshake::new(device_key.clone());
+        let h = d.accept_hello(&hello).map_err(|e| format!("{e:?}"))?;
+        let (dl, config) = d.start_session(&h, 2_000_000, &["accel_v"], "t").unwrap();
+        let (cl, cfg) = c.finish(&config).map_err(|e| e.to_string())?;
+        assert_eq!(cfg.channels, vec!["accel_v".to_string()]);
+        Ok((cl, dl))
+    }
+
+    #[test]
+    fn a_keyed_session_carries_frames_both_ways_and_refuses_replays() {
+        let (mut c, mut d) = session(&key(1), &key(1)).unwrap();
+        for k in 0..5u32 {
+            let s = d.seal(&Frame::Sample {
+                seq: k,
+                device_time_ns: 0,
+                values: vec![0.5],
+            });
+            assert!(matches!(c.receive(&s), Ok(Frame::Sample { seq, .. }) if seq == k));
+            let cmd = c.seal(&Frame::Command { seq: k, dac_v: 1.0 });
+            assert!(d.receive(&cmd).is_ok());
+            assert!(matches!(d.receive(&cmd), Err(DecodeError::Replayed { .. })));
+        }
+    }
+
+    #[test]
+    fn nothing_from_another_session_or_key_verifies() {
+        let (mut c1, mut d1) = session(&key(1), &key(1)).unwrap();
+        let (mut c2, _d2) = session(&key(1), &key(1)).unwrap();
+        // A command of session 2 (same rig key) shown to session 1's device.
+        let cmd2 = c2.seal(&Frame::Command { seq: 0, dac_v: 9.0 });
+        assert!(matches!(
+            d1.receive(&cmd2),
+            Err(DecodeError::WrongSession { .. })
+        ));
+        // The same, with session 1's id patched in: the tag fails.
+        let mut forged = cmd2.clone();
+        forged[8..12].copy_from_slice(&d1.session().to_le_bytes());
+        assert_eq!(d1.receive(&forged), Err(DecodeError::BadTag));
+        // A fresh counter on an old frame: the tag fails.
+        let cmd1 = c1.seal(&Frame::Command { seq: 0, dac_v: 1.0 });
+        d1.receive(&cmd1).unwrap();
+        let mut bumped = cmd1.clone();
+        bumped[12] = 200;
+        assert_eq!(d1.receive(&bumped), Err(DecodeError::BadTag));
+    }
+
+    #[test]
+    fn the_device_says_why_a_hello_is_refused() {
+        let why = |c: &Key, d: &Key| session(c, d).unwrap_err();
+        assert!(why(&Key::NONE, &key(1)).contains("has no key"));
+        assert!(why(&key(1), &Key::NONE).contains("this device has no key"));
+        assert!(why(&key(1), &key(2)).contains("is not this device's"));
+        assert!(session(&Key::NONE, &Key::NONE).is_ok());
+        // A replayed HELLO.
+        let (_, hello) = ClientHandshake::start(&key(1), 1, 0, "").unwrap();
+        let mut d = DeviceHandshake::new(key(1));
+        assert!(d.accept_hello(&hello).is_ok());
+        assert!(
+            matches!(d.accept_hello(&hello), Err(HelloError::Refuse(r)) if r.contains("replayed"))
+        );
+        // A version-1 peer.
+        assert!(matches!(
+            d.accept_hello(&super::super::frame::v1::hello(3)),
+            Err(HelloError::Refuse(r)) if r.contains("version 1")
+        ));
+        // Garbage is ignored, not answered.
+        assert!(matches!(
+            d.accept_hello(b"garbage"),
+            Err(HelloError::Ignore(_))
+        ));
+        // A REFUSE reads back.
+        let r = DeviceHandshake::refuse(&"x".repeat(400));
+        assert_eq!(ClientHandshake::refusal(&r).map(|s| s.len()), Some(255));
+    }
+
+    #[test]
+    fn a_config_for_another_hello_or_from_another_key_is_not_accepted() {
+        let (c, hello) = ClientHandshake::start(&key(1), 1, 0, "").unwrap();
+        let (other, other_hello) = ClientHandshake::start(&key(1), 2, 0, "").unwrap();
+        let mut d = DeviceHandshake::new(key(1));
+        let h = d.accept_hello(&other_hello).unwrap();
+        let (_, config) = d.start_session(&h, 2_000_000, &["a"], "t").unwrap();
+        assert_eq!(c.finish(&config).err(), Some(DecodeError::BadTag));
+        assert!(other.finish(&config).is_ok());
+        // A device with the wrong key answering our HELLO (it cannot, but suppose it tried).
+        let mut wrong = DeviceHandshake::new(key(2));
+        let _ = wrong.accept_hello(&hello);
+        let forged_h = DeviceHandshake::new(key(1)).accept_hello(&hello).unwrap();
+        let (_, config) = wrong
+            .start_session(&forged_h, 2_000_000, &["a"], "t")
+            .unwrap();
+        assert_eq!(c.finish(&config).err(), Some(DecodeError::BadTag));
+    }
+}

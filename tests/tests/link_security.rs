@@ -1,0 +1,260 @@
+//! The authenticated network-DAQ link (protocol v2, `hw/PROTOCOL.md`), end to end: `keygen`,
+//! `serve` and `run` with a rig key; a wrong or missing key refused with a reason; no keyless
+//! link beyond loopback; a second sender and replayed or forged frames change nothing and are
+//! counted; a version-1 peer is named as such.
+
+#![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
+
+use std::net::UdpSocket;
+use std::time::Duration;
+
+use anyhow::Result;
+use beamtwin_tests::{
+    beamtwin, beamtwin_json, beamtwin_line, spawn_serve, stderr, tmp_dir, RawClient,
+};
+use hw::protocol::{ClientHandshake, Frame, Key};
+
+fn keygen(dir: &std::path::Path, name: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    let o = beamtwin_line("keygen -o", &[p.to_str().unwrap()]).unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    p
+}
+
+/// The session-end line `serve` printed.
+fn session_end(lines: &std::sync::mpsc::Receiver<String>) -> String {
+    let said: Vec<String> = lines.try_iter().collect();
+    said.iter()
+        .find(|l| l.contains("session end"))
+        .cloned()
+        .unwrap_or_else(|| panic!("no session end in {said:?}"))
+}
+
+/// The count before `what` in a session-end line ("… 3 replayed …" → 3).
+fn count(line: &str, what: &str) -> u64 {
+    let before = line.split(what).next().unwrap();
+    before.split_whitespace().last().unwrap().parse().unwrap()
+}
+
+#[test]
+fn with_a_key_the_loop_closes_and_a_wrong_or_missing_key_is_refused_with_its_reason() -> Result<()>
+{
+    let d = tmp_dir("link-keys");
+    let a = keygen(&d, "a.key");
+    let b = keygen(&d, "b.key");
+    // Never over an existing key.
+    let again = beamtwin_line("keygen -o", &[a.to_str().unwrap()])?;
+    assert_eq!(again.status.code(), Some(1));
+    assert!(stderr(&again).contains("a.key"), "{}", stderr(&again));
+    let (mut child, addr, lines) =
+        spawn_serve(&["--sessions", "1", "--key-file", a.to_str().unwrap()]);
+    let backend = format!("udp://{addr}");
+    let log = d.join("run.mcap");
+    let l = log.to_str().unwrap();
+    for (key, says) in [
+        (Some(&b), "is not this device's"),
+        (None, "has no key and this device requires one"),
+    ] {
+        let mut args = vec!["--backend", &backend, "-o", l];
+        if let Some(k) = key {
+            args.extend(["--key-file", k.to_str().unwrap()]);
+        }
+        let o = beamtwin_line("run --duration 1", &args)?;
+        assert_eq!(o.status.code(), Some(1));
+        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+    }
+    let v = beamtwin_json(
+        "run --controller apf --excite tap --duration 1 --json",
+        &[
+            "--backend",
+            &backend,
+            "-o",
+            l,
+            "--key-file",
+            a.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(v["ticks"], 500);
+    assert_eq!(v["link"]["bad_tags"], 0);
+    child.wait()?;
+    let said: Vec<String> = lines.try_iter().collect();
+    assert_eq!(
+        said.iter().filter(|l| l.contains("refused:")).count(),
+        2,
+        "the two bad sessions were refused: {said:?}"
+    );
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn without_a_key_nothing_listens_or_connects_beyond_loopback_unless_insecure() -> Result<()> {
+    let o = beamtwin(&["serve", "--listen", "0.0.0.0:0", "--sessions", "0"])?;
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.contains("not a loopback address")
+            && e.contains("--key-file")
+            && e.contains("--insecure"),
+        "{e}"
+    );
+    let o = beamtwin(&[
+        "serve",
+        "--listen",
+        "0.0.0.0:0",
+        "--sessions",
+        "0",
+        "--insecure",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("listening on 0.0.0.0"),
+        "{}",
+        stderr(&o)
+    );
+    let d = tmp_dir("link-nonloop");
+    let log = d.join("x.mcap");
+    // 192.0.2.0/24 is TEST-NET-1: refused before a datagram is sent.
+    let o = beamtwin_line(
+        "run --backend udp://192.0.2.1:47800 --duration 1 -o",
+        &[log.to_str().unwrap()],
+    )?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("not a loopback address"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn a_second_sender_and_replayed_or_forged_frames_change_nothing_and_are_counted() -> Result<()> {
+    let d = tmp_dir("link-hostile");
+    let kf = keygen(&d, "rig.key");
+    let key = Key::load(&kf)?;
+    let (mut child, addr, lines) =
+        spawn_serve(&["--sessions", "1", "--key-file", kf.to_str().unwrap()]);
+    let mut c = RawClient::connect(&addr, &key, "excite=tap:0.01")?;
+    let attacker = UdpSocket::bind("127.0.0.1:0")?;
+    attacker.connect(&addr)?;
+    attacker.set_read_timeout(Some(Duration::from_secs(2)))?;
+    let mut samples = 0u32;
+    let mut max_amp_v = 0f32;
+    let mut foreign_sent = 0;
+    let mut busy = String::new();
+    while samples < 400 {
+        let Some(Frame::Sample { seq, values, .. }) = c.recv()? else {
+            continue;
+        };
+        samples += 1;
+        max_amp_v = max_amp_v.max(values[4].abs());
+        c.send(&Frame::Command { seq, dac_v: 0.0 })?;
+        match samples {
+            50 => {
+                // A second client with the right key asks for the device: refused, "busy".
+                let (_, hello) = ClientHandshake::start(&key, 99, 0, "")?;
+                attacker.send(&hello)?;
+                let mut buf = [0u8; 2048];
+                loop {
+                    let n = attacker.recv(&mut buf)?;
+                    if let Some(r) = ClientHandshake::refusal(&buf[..n]) {
+                        busy = r;
+                        break;
+                    }
+                }
+                // The client's captured commands and a STOP of this session, from elsewhere.
+                let captured = c.sent.last().unwrap().clone();
+                attacker.send(&captured)?;
+                let stop = hw::protocol::seal(
+                    &Frame::Stop { reason: 0 },
+                    c.link.session(),
+                    1_000_000,
+                    &Key::NONE,
+                );
+                attacker.send(&stop)?;
+                attacker.send(b"garbage")?;
+                foreign_sent += 3;
+            }
+            100 => {
+                // Replays from the client's own address: old commands and an old HELLO-era frame.
+                for back in [2, 5, 9] {
+                    let old = c.sent[c.sent.len() - back].clone();
+                    c.sock.send(&old)?;
+                }
+                // Forgeries: 5 V (260 V on the patches) and a STOP, with a bad tag.
+                for f in [
+                    Frame::Command { seq, dac_v: 5.0 },
+                    Frame::Stop { reason: 0 },
+                ] {
+                    let mut b = c.link.clone().seal(&f);
+                    let last = b.len() - 1;
+                    b[last] ^= 1;
+                    c.sock.send(&b)?;
+                }
+            }
+            _ => {}
+        }
+    }
+    c.send(&Frame::Stop { reason: 0 })?;
+    assert!(child.wait()?.success());
+    let end = session_end(&lines);
+    assert!(busy.contains("busy"), "{busy}");
+    assert_eq!(count(&end, "replayed"), 3, "{end}");
+    assert_eq!(count(&end, "bad tags"), 2, "{end}");
+    assert_eq!(count(&end, "foreign"), foreign_sent, "{end}");
+    assert_eq!(count(&end, "HELLOs refused"), 1, "{end}");
+    // The session outlived all of it (400 samples) and the patches never saw a volt.
+    assert_eq!(max_amp_v, 0.0, "a forged or foreign command was applied");
+    assert_eq!(count(&end, "commands"), 400, "{end}");
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn a_version_1_peer_is_named_on_both_sides() -> Result<()> {
+    // A device that answers like version 1 (it echoes; our v1 probe comes back as a v1 frame).
+    let echo = UdpSocket::bind("127.0.0.1:0")?;
+    let addr = echo.local_addr()?;
+    std::thread::spawn(move || {
+        let mut buf = [0u8; 2048];
+        while let Ok((n, from)) = echo.recv_from(&mut buf) {
+            let _ = echo.send_to(&buf[..n], from);
+        }
+    });
+    let d = tmp_dir("link-v1");
+    let log = d.join("x.mcap");
+    let o = beamtwin_line(
+        &format!("run --backend udp://{addr} --duration 1 -o"),
+        &[log.to_str().unwrap()],
+    )?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("speaks protocol version 1 only"),
+        "{}",
+        stderr(&o)
+    );
+    // A version-1 client at a version-2 device: the device says so (and answers a REFUSE).
+    let (mut child, addr, lines) = spawn_serve(&["--sessions", "1"]);
+    let s = UdpSocket::bind("127.0.0.1:0")?;
+    s.connect(&addr)?;
+    s.set_read_timeout(Some(Duration::from_secs(5)))?;
+    s.send(&hw::protocol::frame::v1::hello(5))?;
+    let mut buf = [0u8; 2048];
+    let n = s.recv(&mut buf)?;
+    assert!(ClientHandshake::refusal(&buf[..n]).is_some_and(|r| r.contains("version 1")));
+    let said = (0..50)
+        .find_map(|_| {
+            lines
+                .recv_timeout(Duration::from_millis(100))
+                .ok()
+                .filter(|l| l.contains("refused"))
+        })
+        .unwrap();
+    assert!(said.contains("speaks protocol version 1"), "{said}");
+    child.kill()?;
+    child.wait()?;
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
