@@ -36,6 +36,7 @@ enum Command {
     Calibrate(cmd::calibrate::Args),
     Train(cmd::train::Args),
     Bench(cmd::bench::Args),
+    Soak(cmd::soak::Args),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +65,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => cmd::calibrate::run(a),
         Command::Train(a) => cmd::train::run(a),
         Command::Bench(a) => cmd::bench::run(a),
+        Command::Soak(a) => cmd::soak::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,6 +7,7 @@ pub mod metrics;
 pub mod rig;
 pub mod serve;
 pub mod simulate;
+pub mod soak;
 
 pub use metrics::{summarise, RunSummary, SummaryInputs};
 pub use simulate::{run_meta, simulate, RunResult, RunSpec};

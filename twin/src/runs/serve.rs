@@ -24,7 +24,7 @@ use crate::model::excitation::Excitation;
 use crate::model::{Beam, JointParams};
 
 /// Faults injected into the sample stream (probabilities per sample).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct Inject {
     /// Drop the sample.
     pub loss: f64,
@@ -44,42 +44,53 @@ impl Inject {
     /// Parse `loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,seed=3`.
     pub fn parse(spec: &str) -> Result<Self, TwinError> {
         let mut i = Inject::default();
-        for part in spec.split(',').filter(|p| !p.is_empty()) {
-            let (k, v) = part
-                .split_once('=')
-                .ok_or_else(|| bad(part, "expected key=value"))?;
-            let x: f64 = v.parse().map_err(|_| bad(part, "not a number"))?;
-            let p = || {
-                if (0.0..=1.0).contains(&x) {
-                    Ok(x)
-                } else {
-                    Err(bad(part, "a probability in [0, 1]"))
-                }
-            };
+        for (k, x) in fault_spec(
+            spec,
+            "inject",
+            &["loss", "reorder", "duplicate", "corrupt", "garbage"],
+        )? {
             match k {
-                "loss" => i.loss = p()?,
-                "reorder" => i.reorder = p()?,
-                "duplicate" => i.duplicate = p()?,
-                "corrupt" => i.corrupt = p()?,
-                "garbage" => i.garbage = p()?,
-                "seed" => i.seed = x as u64,
-                _ => {
-                    return Err(bad(
-                        part,
-                        "keys: loss, reorder, duplicate, corrupt, garbage, seed",
-                    ))
-                }
+                "loss" => i.loss = x,
+                "reorder" => i.reorder = x,
+                "duplicate" => i.duplicate = x,
+                "corrupt" => i.corrupt = x,
+                "garbage" => i.garbage = x,
+                _ => i.seed = x as u64,
             }
         }
         Ok(i)
     }
 }
 
-fn bad(part: &str, message: &str) -> TwinError {
-    TwinError::Argument {
-        name: "inject",
+/// `key=P,…,seed=N` → (key, value) pairs: each key one of `keys` with a probability in [0, 1],
+/// or `seed` with a whole number. Errors name the argument `name` and the part.
+pub fn fault_spec<'a>(
+    spec: &'a str,
+    name: &'static str,
+    keys: &[&str],
+) -> Result<Vec<(&'a str, f64)>, TwinError> {
+    let bad = |part: &str, message: String| TwinError::Argument {
+        name,
         message: format!("`{part}`: {message}"),
+    };
+    let mut out = Vec::new();
+    for part in spec.split(',').filter(|p| !p.is_empty()) {
+        let (k, v) = part
+            .split_once('=')
+            .ok_or_else(|| bad(part, "expected key=value".into()))?;
+        let x: f64 = v.parse().map_err(|_| bad(part, "not a number".into()))?;
+        if k == "seed" {
+            if !(x.is_finite() && x >= 0.0 && x.fract() == 0.0) {
+                return Err(bad(part, "a whole number ≥ 0".into()));
+            }
+        } else if !keys.contains(&k) {
+            return Err(bad(part, format!("keys: {}, seed", keys.join(", "))));
+        } else if !(0.0..=1.0).contains(&x) {
+            return Err(bad(part, "a probability in [0, 1]".into()));
+        }
+        out.push((k, x));
     }
+    Ok(out)
 }
 
 /// Emulator settings.
@@ -102,7 +113,7 @@ pub struct ServeOptions {
 }
 
 /// What one session did.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct SessionReport {
     /// Samples sent.
     pub samples: u64,

@@ -14,5 +14,6 @@ pub mod render;
 pub mod run;
 pub mod serve;
 pub mod simulate;
+pub mod soak;
 pub mod train;
 pub mod tune;
