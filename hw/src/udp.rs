@@ -115,9 +115,17 @@ impl UdpDaq {
                  (--key-file rig.key), or pass --insecure on a network you trust",
             ));
         }
-        let bind = if loopback { "127.0.0.1:0" } else { "0.0.0.0:0" };
+        // Bind in the target's family, and connect to the very addresses checked above (not a
+        // second resolution, whose answer could differ).
+        let v6 = targets.first().is_some_and(|a| a.is_ipv6());
+        let bind = match (v6, loopback) {
+            (false, true) => "127.0.0.1:0",
+            (false, false) => "0.0.0.0:0",
+            (true, true) => "[::1]:0",
+            (true, false) => "[::]:0",
+        };
         let sock = UdpSocket::bind(bind).map_err(|e| backend_err(addr, e.to_string()))?;
-        sock.connect(addr)
+        sock.connect(&targets[..])
             .map_err(|e| backend_err(addr, format!("cannot reach the device: {e}")))?;
         let (link, period_ns, channels) = handshake(&sock, addr, &opts)?;
         let find = |name: &str| {
@@ -252,11 +260,17 @@ impl Backend for UdpDaq {
                             return Ok(self.last);
                         }
                     }
-                    Ok((counter, f)) => match self.link.fresh(counter) {
-                        Err(_) => self.stats.replayed += 1,
-                        Ok(()) if matches!(f, Frame::Watchdog { .. }) => self.stats.watchdogs += 1,
-                        Ok(()) => {}
-                    },
+                    // Only the device's frame types; then the counter.
+                    Ok((counter, f @ (Frame::Watchdog { .. } | Frame::Heartbeat { .. }))) => {
+                        match self.link.fresh(counter) {
+                            Err(_) => self.stats.replayed += 1,
+                            Ok(()) if matches!(f, Frame::Watchdog { .. }) => {
+                                self.stats.watchdogs += 1
+                            }
+                            Ok(()) => {}
+                        }
+                    }
+                    Ok(_) => self.stats.malformed += 1,
                     Err(DecodeError::BadTag) => self.stats.bad_tags += 1,
                     Err(DecodeError::WrongSession { .. }) => self.stats.wrong_session += 1,
                     Err(_) => self.stats.malformed += 1,
@@ -370,7 +384,7 @@ fn handshake(
                     if let Some(r) = ClientHandshake::refusal(b) {
                         refusal = Some(r);
                     } else if v1::is_frame(b) {
-                        return Err(v1_device(addr));
+                        // A hint only (anyone can forge one): confirmed by the probe below.
                     } else if crate::protocol::parse(b)
                         .is_ok_and(|s| s.header.kind == crate::protocol::kind::CONFIG)
                     {
@@ -392,14 +406,14 @@ fn handshake(
     if let Some(r) = refusal {
         return Err(backend_err(
             addr,
-            format!("the device refused the session: {r}"),
+            format!("the device refused the session (its reason, unauthenticated): {r}"),
         ));
     }
     if bad_config {
         return Err(backend_err(
             addr,
             format!(
-                "the device's CONFIG does not authenticate under this key (id {}): the device holds another key",
+                "a CONFIG came back that does not authenticate under this key (id {}): the device holds another key, or someone else answered",
                 opts.key.id_hex()
             ),
         ));

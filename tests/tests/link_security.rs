@@ -23,7 +23,11 @@ fn keygen(dir: &std::path::Path, name: &str) -> std::path::PathBuf {
 
 /// The session-end line `serve` printed.
 fn session_end(lines: &std::sync::mpsc::Receiver<String>) -> String {
-    let said: Vec<String> = lines.try_iter().collect();
+    session_end_in(&lines.try_iter().collect::<Vec<_>>())
+}
+
+/// The session-end line among `said`.
+fn session_end_in(said: &[String]) -> String {
     said.iter()
         .find(|l| l.contains("session end"))
         .cloned()
@@ -207,7 +211,12 @@ fn a_second_sender_and_replayed_or_forged_frames_change_nothing_and_are_counted(
     assert_eq!(count(&end, "HELLOs refused"), 1, "{end}");
     // The session outlived all of it (400 samples) and the patches never saw a volt.
     assert_eq!(max_amp_v, 0.0, "a forged or foreign command was applied");
-    assert_eq!(count(&end, "commands"), 400, "{end}");
+    // Every genuine command was applied, or dropped as too old when the machine lagged.
+    assert_eq!(
+        count(&end, "commands") + count(&end, "too old"),
+        400,
+        "{end}"
+    );
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
@@ -256,5 +265,83 @@ fn a_version_1_peer_is_named_on_both_sides() -> Result<()> {
     child.kill()?;
     child.wait()?;
     std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn an_authentic_but_old_command_is_dropped_and_does_not_keep_the_watchdog_armed() -> Result<()> {
+    // Review finding: an on-path attacker holding back the client's commands and releasing them
+    // late kept stale voltages applied and the watchdog re-armed.
+    let (mut child, addr, lines) = spawn_serve(&["--sessions", "1"]);
+    let mut c = RawClient::connect(&addr, &Key::NONE, "")?;
+    let (mut samples, mut watchdogs, mut max_amp_v) = (0u32, 0, 0f32);
+    while samples < 200 {
+        match c.recv()? {
+            Some(Frame::Sample { seq, values, .. }) => {
+                samples += 1;
+                if samples > 100 {
+                    max_amp_v = max_amp_v.max(values[4].abs());
+                }
+                // First 100 answered in time at 0 V; then 1 V answers to samples 10 periods old.
+                let (answer, dac_v) = if samples <= 100 {
+                    (seq, 0.0)
+                } else {
+                    (seq - 10, 1.0)
+                };
+                c.send(&Frame::Command { seq: answer, dac_v })?;
+            }
+            Some(Frame::Watchdog { .. }) => watchdogs += 1,
+            _ => {}
+        }
+    }
+    c.send(&Frame::Stop { reason: 0 })?;
+    assert!(child.wait()?.success());
+    let end = session_end(&lines);
+    assert!(count(&end, "too old") >= 95, "{end}");
+    assert!(watchdogs >= 1, "the watchdog tripped: {end}");
+    assert_eq!(max_amp_v, 0.0, "no stale command was applied");
+    Ok(())
+}
+
+#[test]
+fn a_lost_config_is_sent_again_and_a_pending_session_yields_to_a_new_hello() -> Result<()> {
+    let (mut child, addr, lines) = spawn_serve(&["--sessions", "1"]);
+    let recv_config = |s: &UdpSocket| -> Vec<u8> {
+        let mut buf = [0u8; 2048];
+        loop {
+            let n = s.recv(&mut buf).unwrap();
+            if buf[5] == hw::protocol::kind::CONFIG {
+                return buf[..n].to_vec();
+            }
+        }
+    };
+    let a = UdpSocket::bind("127.0.0.1:0")?;
+    a.connect(&addr)?;
+    a.set_read_timeout(Some(Duration::from_secs(5)))?;
+    let (hs_a, hello_a) = ClientHandshake::start(&Key::NONE, 1, 0, "")?;
+    a.send(&hello_a)?;
+    let first = recv_config(&a);
+    // "Lost": the same HELLO again gets the same CONFIG again.
+    a.send(&hello_a)?;
+    assert_eq!(recv_config(&a), first);
+    assert!(hs_a.finish(&first).is_ok());
+    // Before A's first command, B says HELLO: B gets the device; A's session is gone.
+    let mut b = RawClient::connect(&addr, &Key::NONE, "")?;
+    let mut answered = 0;
+    while answered < 50 {
+        if let Some(Frame::Sample { seq, .. }) = b.recv()? {
+            b.send(&Frame::Command { seq, dac_v: 0.0 })?;
+            answered += 1;
+        }
+    }
+    b.send(&Frame::Stop { reason: 0 })?;
+    assert!(child.wait()?.success());
+    let said: Vec<String> = lines.try_iter().collect();
+    assert!(
+        said.iter()
+            .any(|l| l.contains("replaced before its first command")),
+        "{said:?}"
+    );
+    assert!(count(&session_end_in(&said), "commands") >= 50, "{said:?}");
     Ok(())
 }

@@ -213,7 +213,11 @@ impl Writer {
     }
     fn str(&mut self, s: &str) {
         let b = s.as_bytes();
-        let n = b.len().min(255);
+        // At most 255 bytes, cut on a character boundary.
+        let mut n = b.len().min(255);
+        while !s.is_char_boundary(n) {
+            n -= 1;
+        }
         self.u8(n as u8);
         self.0.extend_from_slice(&b[..n]);
     }
@@ -429,6 +433,11 @@ pub fn parse(bytes: &[u8]) -> Result<Sealed<'_>, DecodeError> {
 impl Sealed<'_> {
     /// Whether the tag verifies under `key` (constant-time comparison).
     pub fn verify(&self, key: &Key) -> bool {
+        // `parse` fixes the tag at TAG_LEN bytes; checked again here because the MAC crate
+        // accepts a tag of any length from 1 byte.
+        if self.tag.len() != TAG_LEN {
+            return false;
+        }
         let mut m = mac(key);
         m.update(self.authenticated);
         m.verify_truncated_left(self.tag).is_ok()

@@ -60,7 +60,7 @@ impl Key {
     /// 64 hex digits → key.
     pub fn from_hex(s: &str) -> Option<Key> {
         let s = s.trim();
-        if s.len() != 2 * KEY_LEN || !s.is_ascii() {
+        if s.len() != 2 * KEY_LEN || !s.bytes().all(|b| b.is_ascii_hexdigit()) {
             return None;
         }
         let mut k = [0u8; KEY_LEN];
@@ -71,16 +71,36 @@ impl Key {
     }
 
     /// Read a key file: `#` comment lines, then one line of 64 hex digits. Refused, naming the
-    /// file: unreadable, malformed, the all-zero key, or readable by group or others.
+    /// file: not a regular file, larger than 4 KiB, owned by someone else (other than root),
+    /// readable by group or others, malformed, or the all-zero key. The file is opened once and
+    /// checked through that handle, so what is checked is what is read.
     pub fn load(path: &Path) -> Result<Key, HwError> {
-        let text = std::fs::read_to_string(path).map_err(|e| key_err(path, e.to_string()))?;
+        use std::io::Read;
+        let mut f = std::fs::File::open(path).map_err(|e| key_err(path, e.to_string()))?;
+        let meta = f.metadata().map_err(|e| key_err(path, e.to_string()))?;
+        if !meta.is_file() {
+            return Err(key_err(path, "is not a regular file"));
+        }
+        if meta.len() > 4096 {
+            return Err(key_err(
+                path,
+                format!("is {} bytes; a key file is under 200", meta.len()),
+            ));
+        }
         #[cfg(unix)]
         {
-            use std::os::unix::fs::PermissionsExt;
-            let mode = std::fs::metadata(path)
-                .map_err(|e| key_err(path, e.to_string()))?
-                .permissions()
-                .mode();
+            use std::os::unix::fs::MetadataExt;
+            let me = nix::unistd::geteuid().as_raw();
+            if meta.uid() != me && meta.uid() != 0 {
+                return Err(key_err(
+                    path,
+                    format!(
+                        "belongs to user id {}, not to this user ({me}) or root: whoever owns it can replace the key",
+                        meta.uid()
+                    ),
+                ));
+            }
+            let mode = meta.mode();
             if mode & 0o077 != 0 {
                 return Err(key_err(
                     path,
@@ -92,6 +112,10 @@ impl Key {
                 ));
             }
         }
+        let mut text = String::new();
+        Read::take(&mut f, 4096)
+            .read_to_string(&mut text)
+            .map_err(|e| key_err(path, e.to_string()))?;
         let lines: Vec<(usize, &str)> = text
             .lines()
             .enumerate()
@@ -180,15 +204,16 @@ impl Key {
         hex(&self.id())
     }
 
-    /// The session key: HMAC-SHA-256 under this key over a label, both nonces and the
-    /// session id. Fresh nonces make it fresh, so nothing from an earlier session verifies.
-    pub fn session_key(&self, client: &Nonce, device: &Nonce, session: u32) -> Key {
-        Key(self.prf(&[
-            b"beamtwin-v2 session",
-            client,
-            device,
-            &session.to_le_bytes(),
-        ]))
+    /// The session's two keys, one per direction (client → device, device → client):
+    /// HMAC-SHA-256 under this key over a direction label, both nonces and the session id.
+    /// Fresh nonces make them fresh, so nothing from an earlier session verifies; one key per
+    /// direction means a frame sent back to its sender (reflected) does not verify either.
+    pub fn session_keys(&self, client: &Nonce, device: &Nonce, session: u32) -> (Key, Key) {
+        let one = |label: &[u8]| Key(self.prf(&[label, client, device, &session.to_le_bytes()]));
+        (
+            one(b"beamtwin-v2 client to device"),
+            one(b"beamtwin-v2 device to client"),
+        )
     }
 }
 
@@ -228,6 +253,8 @@ mod tests {
             assert!(e.contains("chmod 600"), "{e}");
         }
         std::fs::remove_file(&p).ok();
+        let e = Key::load(Path::new("/dev/zero")).unwrap_err().to_string();
+        assert!(e.contains("not a regular file"), "{e}");
     }
 
     #[test]
@@ -241,6 +268,7 @@ mod tests {
                 "found 2",
             ),
             (&format!("{}\n", "00".repeat(32)), "no-key"),
+            (&"0".repeat(5000), "bytes"),
         ] {
             let p = tmp("bad");
             std::fs::write(&p, text).unwrap();
@@ -265,9 +293,11 @@ mod tests {
         assert_ne!(a.id(), b.id());
         assert_eq!(Key::NONE.id(), [0; 8]);
         assert!(!format!("{a:?}").contains("1111"));
-        let s1 = a.session_key(&[1; 16], &[2; 16], 3);
-        assert_ne!(s1, a.session_key(&[1; 16], &[2; 16], 4));
-        assert_ne!(s1, a.session_key(&[9; 16], &[2; 16], 3));
-        assert_ne!(s1, b.session_key(&[1; 16], &[2; 16], 3));
+        let (up, down) = a.session_keys(&[1; 16], &[2; 16], 3);
+        assert_ne!(up, down);
+        assert_ne!(up, a.session_keys(&[1; 16], &[2; 16], 4).0);
+        assert_ne!(up, a.session_keys(&[9; 16], &[2; 16], 3).0);
+        assert_ne!(up, b.session_keys(&[1; 16], &[2; 16], 3).0);
+        assert!(Key::from_hex(&format!("+a{}", "00".repeat(31))).is_none());
     }
 }

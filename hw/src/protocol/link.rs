@@ -16,7 +16,8 @@ use crate::HwError;
 /// One side of an established session.
 #[derive(Debug, Clone)]
 pub struct Link {
-    key: Key,
+    send_key: Key,
+    recv_key: Key,
     session: u32,
     sent: u64,
     last_received: u64,
@@ -31,7 +32,7 @@ impl Link {
     /// Frame → datagram, with this side's next counter.
     pub fn seal(&mut self, frame: &Frame) -> Vec<u8> {
         self.sent += 1;
-        seal(frame, self.session, self.sent, &self.key)
+        seal(frame, self.session, self.sent, &self.send_key)
     }
 
     /// Datagram → (counter, frame), if it belongs to this session and its tag verifies. Does
@@ -44,7 +45,7 @@ impl Link {
                 expected: self.session,
             });
         }
-        if !s.verify(&self.key) {
+        if !s.verify(&self.recv_key) {
             return Err(DecodeError::BadTag);
         }
         Ok((s.header.counter, s.frame()?))
@@ -96,6 +97,15 @@ impl ClientHandshake {
         sample_period_ns: u32,
         options: &str,
     ) -> Result<(Self, Vec<u8>), HwError> {
+        if options.len() > 255 {
+            return Err(HwError::Backend {
+                backend: "udp".into(),
+                message: format!(
+                    "device options are {} bytes; a HELLO carries at most 255",
+                    options.len()
+                ),
+            });
+        }
         let nonce = random::<16>()?;
         let hello = seal(
             &Frame::Hello {
@@ -138,14 +148,15 @@ impl ClientHandshake {
         if client_nonce != self.nonce || s.header.session == 0 {
             return Err(DecodeError::BadTag);
         }
-        let key = self
+        let (up, down) = self
             .key
-            .session_key(&self.nonce, &device_nonce, s.header.session);
-        if !s.verify(&key) {
+            .session_keys(&self.nonce, &device_nonce, s.header.session);
+        if !s.verify(&down) {
             return Err(DecodeError::BadTag);
         }
         let mut link = Link {
-            key,
+            send_key: up,
+            recv_key: down,
             session: s.header.session,
             sent: 0,
             last_received: 0,
@@ -165,7 +176,13 @@ impl ClientHandshake {
     /// (the public no-key): show the reason, do not act on it beyond giving up in time.
     pub fn refusal(bytes: &[u8]) -> Option<String> {
         match open_with(bytes, &Key::NONE) {
-            Ok((_, Frame::Refuse { reason })) => Some(reason),
+            // Shown to an operator: no control characters (terminal escapes) from the network.
+            Ok((_, Frame::Refuse { reason })) => Some(
+                reason
+                    .chars()
+                    .map(|c| if c.is_control() { '?' } else { c })
+                    .collect(),
+            ),
             _ => None,
         }
     }
@@ -217,10 +234,12 @@ impl DeviceHandshake {
     pub fn accept_hello(&mut self, bytes: &[u8]) -> Result<HelloAccepted, HelloError> {
         let s = match parse(bytes) {
             Ok(s) => s,
-            Err(DecodeError::Version(v)) => {
-                return Err(HelloError::Refuse(format!(
-                    "the peer speaks protocol version {v}; this device speaks version 2 (hw/PROTOCOL.md): upgrade it"
-                )))
+            // Answered only for a whole, valid version-1 frame: a few bytes with a version
+            // byte must not buy a longer answer to a forged source address.
+            Err(DecodeError::Version(1)) if super::frame::v1::is_frame(bytes) => {
+                return Err(HelloError::Refuse(
+                    "the peer speaks protocol version 1; this device speaks version 2 (hw/PROTOCOL.md): upgrade it".into(),
+                ))
             }
             Err(e) => return Err(HelloError::Ignore(e)),
         };
@@ -287,10 +306,12 @@ impl DeviceHandshake {
     ) -> Result<(Link, Vec<u8>), HwError> {
         let device_nonce = random::<16>()?;
         let session = u32::from_le_bytes(random::<4>()?).max(1);
+        let (up, down) = self
+            .key
+            .session_keys(&hello.client_nonce, &device_nonce, session);
         let mut link = Link {
-            key: self
-                .key
-                .session_key(&hello.client_nonce, &device_nonce, session),
+            send_key: down,
+            recv_key: up,
             session,
             sent: 0,
             last_received: 0,
@@ -350,6 +371,20 @@ mod tests {
     }
 
     #[test]
+    fn a_frame_sent_back_to_its_sender_does_not_verify() {
+        let (mut c, mut d) = session(&key(1), &key(1)).unwrap();
+        let sample = d.seal(&Frame::Sample {
+            seq: 0,
+            device_time_ns: 0,
+            values: vec![],
+        });
+        assert_eq!(d.receive(&sample), Err(DecodeError::BadTag));
+        let cmd = c.seal(&Frame::Command { seq: 0, dac_v: 1.0 });
+        assert_eq!(c.receive(&cmd), Err(DecodeError::BadTag));
+        assert!(d.receive(&cmd).is_ok());
+    }
+
+    #[test]
     fn nothing_from_another_session_or_key_verifies() {
         let (mut c1, mut d1) = session(&key(1), &key(1)).unwrap();
         let (mut c2, _d2) = session(&key(1), &key(1)).unwrap();
@@ -395,9 +430,18 @@ mod tests {
             d.accept_hello(b"garbage"),
             Err(HelloError::Ignore(_))
         ));
-        // A REFUSE reads back.
+        // Five bytes with a version byte get no answer.
+        assert!(matches!(
+            d.accept_hello(b"BTDQ\x01"),
+            Err(HelloError::Ignore(_))
+        ));
+        // A REFUSE reads back, cut to 255 bytes, without control characters.
         let r = DeviceHandshake::refuse(&"x".repeat(400));
         assert_eq!(ClientHandshake::refusal(&r).map(|s| s.len()), Some(255));
+        let r = DeviceHandshake::refuse("busy\x1b[2J");
+        assert_eq!(ClientHandshake::refusal(&r).as_deref(), Some("busy?[2J"));
+        // Over-long options are refused at the client, not cut.
+        assert!(ClientHandshake::start(&key(1), 1, 0, &"o".repeat(256)).is_err());
     }
 
     #[test]

@@ -126,6 +126,34 @@ fn decays(peaks: &[(f64, f64)]) -> bool {
     }
 }
 
+/// Whether an excitation keeps forcing the beam for the whole run (its response is judged by
+/// staying bounded, not by decaying).
+fn persistent(excitation: &str) -> bool {
+    // `none` too: the sensor noise the loop feeds back keeps a beam "at rest" moving a little.
+    ["random", "sine", "chirp", "none"]
+        .iter()
+        .any(|k| excitation.starts_with(k))
+}
+
+/// Whether a forced response stays bounded: the last window's peak at most 1.5× the largest of
+/// the middle half's (growth e^{σT/4} > 1.5 is caught; a build-up from rest is not growth).
+fn bounded(peaks: &[(f64, f64)]) -> bool {
+    let n = peaks.len();
+    if n < 4 {
+        return true;
+    }
+    let middle = peaks[n / 4..3 * n / 4]
+        .iter()
+        .map(|p| p.1)
+        .fold(0.0, f64::max);
+    peaks[n - 1].1 <= 1.5 * middle
+}
+
+/// Every window's peak at or below `floor`: the beam is at rest (a run with nothing to decay).
+fn at_rest(peaks: &[(f64, f64)], floor: f64) -> bool {
+    peaks.iter().all(|p| p.1 <= floor)
+}
+
 /// Compute a run's summary.
 pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSummary {
     let n = x.t_s.len().min(x.accel_v.len());
@@ -162,11 +190,33 @@ pub fn summarise(law: &str, excitation: &str, x: &SummaryInputs<'_>) -> RunSumma
     let m = n.min(x.dac_v.len());
     let held =
         m >= w && peak(&x.dac_v[m - w..m]) >= 0.99 * x.dac_full_scale_v && last >= 0.9 * initial;
-    let accel_grows = peaks.len() >= 2
-        && (last > initial || (pinned && initial < 0.99 * x.adc_full_scale_v) || held);
-    let stable = match &deflection_peaks {
-        Some(d) => decays(d) && !accel_grows,
-        None => !pinned && decays(&peaks),
+    // Stable: a free response (tap, release, none) decays or is at rest; a forced one (random,
+    // sine, chirp; none, forced by sensor noise) stays bounded. The floors are far below one A/D step and any motion a
+    // sensor could see (#16 item 9: a beam at rest read `stable: false`).
+    let accel_floor = 1e-6 * x.adc_full_scale_v;
+    let deflection_floor = 1e-9;
+    // Bounded, and not by the actuator's saturation: a loop whose D/A sits at its limit for over
+    // a quarter of the last window is an unstable loop held by saturation.
+    let saturated = m >= w
+        && x.dac_v[m - w..m]
+            .iter()
+            .filter(|v| v.abs() >= 0.99 * x.dac_full_scale_v)
+            .count()
+            * 4
+            > w;
+    let stable = if persistent(excitation) {
+        let accel_ok = bounded(&peaks) && !(pinned && initial < 0.99 * x.adc_full_scale_v);
+        accel_ok && !saturated && deflection_peaks.as_deref().is_none_or(bounded)
+    } else {
+        let accel_grows = peaks.len() >= 2
+            && (last > initial.max(accel_floor)
+                || (pinned && initial < 0.99 * x.adc_full_scale_v)
+                || held);
+        !saturated
+            && match &deflection_peaks {
+                Some(d) => (at_rest(d, deflection_floor) || decays(d)) && !accel_grows,
+                None => !pinned && (at_rest(&peaks, accel_floor) || decays(&peaks)),
+            }
     };
     let duration = if n > 0 {
         x.t_s[n - 1] - x.t_s[0] + dt
@@ -295,5 +345,57 @@ mod tests {
             .collect();
         let c = chattering_index(&sine, 5.0);
         assert!(c < 0.02, "{c}");
+    }
+
+    /// `excitation`'s summary of a 20 s record whose accelerometer and deflection are `y(t)`
+    /// and whose D/A is `u(t)`.
+    fn judged(excitation: &str, y: impl Fn(f64) -> f64, u: impl Fn(f64) -> f64) -> bool {
+        let t: Vec<f64> = (0..10_000).map(|k| k as f64 * 0.002).collect();
+        let a: Vec<f64> = t.iter().map(|t| y(*t)).collect();
+        let d: Vec<f64> = a.iter().map(|v| v * 1e-3).collect();
+        let dac: Vec<f64> = t.iter().map(|t| u(*t)).collect();
+        summarise(
+            "x",
+            excitation,
+            &SummaryInputs {
+                t_s: &t,
+                accel_v: &a,
+                dac_v: &dac,
+                amp_v: None,
+                tip_accel_mps2: None,
+                tip_deflection_m: Some(&d),
+                window_s: 0.4,
+                dac_full_scale_v: 5.0,
+                adc_full_scale_v: 10.0,
+            },
+        )
+        .stable
+    }
+
+    #[test]
+    fn a_forced_response_is_judged_bounded_not_decaying_and_saturation_is_not_stability() {
+        use std::f64::consts::PI;
+        let sine = |t: f64| (2.0 * PI * 3.1 * t).sin();
+        // #16 item 9: a beam at rest (sensor noise only) read `stable: false`.
+        let noise = |t: f64| 0.01 * (2.0 * PI * 37.0 * t).sin() * (2.0 * PI * 0.7 * t).cos();
+        assert!(judged("none", noise, |_| 0.0));
+        // A forced response building up from rest to a steady amplitude is bounded.
+        assert!(judged(
+            "random:0.5",
+            |t| (1.0 - (-t).exp()) * sine(t),
+            |_| 0.0
+        ));
+        assert!(judged("sine:3.1:1", sine, |_| 0.0));
+        // Growth under forcing (e^{0.3 t}) is not.
+        assert!(!judged(
+            "random:0.5",
+            |t| 0.01 * (0.3 * t).exp() * sine(t),
+            |_| 0.0
+        ));
+        // Bounded only because the D/A is pinned at its limit: not stable, forced or free.
+        let bang = |t: f64| 5.0 * sine(t).signum();
+        assert!(!judged("random:0.5", sine, bang));
+        assert!(!judged("tap", |t| (-t).exp() * sine(t), bang));
+        assert!(judged("tap", |t| (-t).exp() * sine(t), |_| 0.0));
     }
 }

@@ -11,7 +11,9 @@ use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 
 use controller::Command;
-use hw::protocol::{kind, parse, DecodeError, DeviceHandshake, Frame, HelloError, Key, Link};
+use hw::protocol::{
+    kind, parse, DecodeError, DeviceHandshake, Frame, HelloAccepted, HelloError, Key, Link,
+};
 use hw::realtime::{monotonic_ns, Pacer};
 use hw::Backend;
 use rand::rngs::StdRng;
@@ -135,21 +137,24 @@ pub struct SessionReport {
     pub foreign: u64,
     /// HELLOs during the session, from anyone: refused, the session goes on.
     pub refused_hellos: u64,
-    /// Datagrams from the peer that are not frames.
+    /// Datagrams from the peer that are not frames (or not a client's frames).
     pub malformed: u64,
+    /// Authentic commands answering a sample over [`MAX_COMMAND_AGE_PERIODS`] old: dropped.
+    pub too_old: u64,
 }
 
 impl SessionReport {
     /// The one-line account `serve` prints at a session's end.
     pub fn line(&self) -> String {
         format!(
-            "{} samples, {} commands ({} late, {} non-finite applied as 0 V), {} watchdog trips, {} missed ticks; dropped: {} bad tags, {} replayed, {} foreign, {} malformed, {} HELLOs refused",
+            "{} samples, {} commands ({} late, {} non-finite applied as 0 V), {} watchdog trips, {} missed ticks; dropped: {} too old, {} bad tags, {} replayed, {} foreign, {} malformed, {} HELLOs refused",
             self.samples,
             self.commands,
             self.late_commands,
             self.non_finite_commands,
             self.watchdog_trips,
             self.missed_ticks,
+            self.too_old,
             self.bad_tags,
             self.replayed,
             self.foreign,
@@ -196,11 +201,8 @@ fn excitation_from(options: &str, cfg: &BeamConfig) -> Result<Excitation, TwinEr
     Ok(Excitation::None)
 }
 
-/// Refuse to listen beyond loopback without a key (unless `insecure`).
-fn check_listen(opts: &ServeOptions) -> Result<(), TwinError> {
-    if !opts.key.is_none() || opts.insecure {
-        return Ok(());
-    }
+/// The listen addresses, resolved once; beyond loopback only with a key or `insecure`.
+fn listen_addrs(opts: &ServeOptions) -> Result<Vec<SocketAddr>, TwinError> {
     let addrs: Vec<SocketAddr> = opts
         .listen
         .to_socket_addrs()
@@ -209,7 +211,8 @@ fn check_listen(opts: &ServeOptions) -> Result<(), TwinError> {
             message: format!("`{}`: {e}", opts.listen),
         })?
         .collect();
-    if addrs.is_empty() || addrs.iter().any(|a| !a.ip().is_loopback()) {
+    let loopback = !addrs.is_empty() && addrs.iter().all(|a| a.ip().is_loopback());
+    if !loopback && opts.key.is_none() && !opts.insecure {
         return Err(TwinError::Argument {
             name: "listen",
             message: format!(
@@ -219,7 +222,70 @@ fn check_listen(opts: &ServeOptions) -> Result<(), TwinError> {
             ),
         });
     }
-    Ok(())
+    Ok(addrs)
+}
+
+/// Commands answering a sample more than this many periods old are dropped, not applied: an
+/// on-path delay cannot replay stale voltages or keep the watchdog armed with them.
+pub const MAX_COMMAND_AGE_PERIODS: u64 = 2;
+
+/// REFUSE answers are rate-limited (a token bucket), so that forged sources cannot turn the
+/// device into a reflector, and refusal lines are said at most once a second.
+struct Refusals {
+    tokens: f64,
+    last_ns: u64,
+    said_ns: Option<u64>,
+    said: Option<String>,
+    suppressed: u64,
+}
+
+impl Refusals {
+    const PER_S: f64 = 20.0;
+
+    fn new() -> Self {
+        Refusals {
+            tokens: Self::PER_S,
+            last_ns: monotonic_ns(),
+            said_ns: None,
+            said: None,
+            suppressed: 0,
+        }
+    }
+
+    /// Answer `to` with `reason` if the budget allows; say it if a second has passed.
+    fn refuse(
+        &mut self,
+        sock: &UdpSocket,
+        to: SocketAddr,
+        reason: &str,
+        say: &mut dyn FnMut(&str),
+    ) {
+        let now = monotonic_ns();
+        self.tokens =
+            (self.tokens + (now - self.last_ns) as f64 * 1e-9 * Self::PER_S).min(Self::PER_S);
+        self.last_ns = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            let _ = sock.send_to(&DeviceHandshake::refuse(reason), to);
+        }
+        // Said when it differs from the last line said and a second has passed since: a
+        // client repeating its HELLO, or a flood from many ports, does not flood the log.
+        let line = format!("{to}: refused: {reason}");
+        let quiet = self.said_ns.is_some_and(|t| now - t < 1_000_000_000);
+        if quiet || self.said.as_deref() == Some(line.as_str()) {
+            self.suppressed += 1;
+            return;
+        }
+        let more = if self.suppressed > 0 {
+            format!(" ({} more refusals since the last line)", self.suppressed)
+        } else {
+            String::new()
+        };
+        say(&format!("{line}{more}"));
+        self.said_ns = Some(now);
+        self.said = Some(line);
+        self.suppressed = 0;
+    }
 }
 
 /// Serve sessions until `opts.sessions` is reached (or forever). `say` hears every event.
@@ -229,8 +295,8 @@ pub fn serve(
     opts: &ServeOptions,
     mut say: impl FnMut(&str),
 ) -> Result<Vec<SessionReport>, TwinError> {
-    check_listen(opts)?;
-    let sock = UdpSocket::bind(&opts.listen).map_err(|e| TwinError::Argument {
+    let addrs = listen_addrs(opts)?;
+    let sock = UdpSocket::bind(&addrs[..]).map_err(|e| TwinError::Argument {
         name: "listen",
         message: format!("cannot bind {}: {e}", opts.listen),
     })?;
@@ -247,39 +313,36 @@ pub fn serve(
         }
     ));
     let mut handshake = DeviceHandshake::new(opts.key.clone());
+    let mut refusals = Refusals::new();
     let mut reports = Vec::new();
     let mut buf = [0u8; 2048];
-    let mut last_refusal: Option<String> = None;
+    let mut next: Option<(HelloAccepted, SocketAddr, Vec<u8>)> = None;
     loop {
         if opts.sessions.is_some_and(|n| reports.len() as u32 >= n) {
             return Ok(reports);
         }
-        sock.set_read_timeout(None).ok();
-        let (n, peer) = sock.recv_from(&mut buf).map_err(|e| TwinError::Io {
-            path: opts.listen.clone(),
-            source: e,
-        })?;
-        let mut refuse = |reason: &str, say: &mut dyn FnMut(&str)| {
-            // A client repeats its HELLO: say each refusal once, answer every time.
-            let line = format!("{peer}: refused: {reason}");
-            if last_refusal.as_deref() != Some(line.as_str()) {
-                say(&line);
-                last_refusal = Some(line);
+        let (hello, peer, hello_bytes) = match next.take() {
+            Some(h) => h,
+            None => {
+                sock.set_read_timeout(None).ok();
+                let (n, peer) = sock.recv_from(&mut buf).map_err(|e| TwinError::Io {
+                    path: opts.listen.clone(),
+                    source: e,
+                })?;
+                match handshake.accept_hello(&buf[..n]) {
+                    Ok(h) => (h, peer, buf[..n].to_vec()),
+                    Err(HelloError::Refuse(reason)) => {
+                        refusals.refuse(&sock, peer, &reason, &mut say);
+                        continue;
+                    }
+                    Err(HelloError::Ignore(_)) => continue,
+                }
             }
-            let _ = sock.send_to(&DeviceHandshake::refuse(reason), peer);
-        };
-        let hello = match handshake.accept_hello(&buf[..n]) {
-            Ok(h) => h,
-            Err(HelloError::Refuse(reason)) => {
-                refuse(&reason, &mut say);
-                continue;
-            }
-            Err(HelloError::Ignore(_)) => continue,
         };
         let excitation = match excitation_from(&hello.options, cfg) {
             Ok(e) => e,
             Err(e) => {
-                refuse(&e.to_string(), &mut say);
+                refusals.refuse(&sock, peer, &e.to_string(), &mut say);
                 continue;
             }
         };
@@ -293,20 +356,35 @@ pub fn serve(
             &CHANNELS,
             &format!("beamtwin serve {}", env!("CARGO_PKG_VERSION")),
         )?;
+        let _ = sock.send_to(&config, peer);
         let mut s = Session {
             sock: &sock,
             peer,
             link,
             report: SessionReport::default(),
             busy: format!(
-                "busy: a session with {peer} is running (it ends on its STOP or after {} s of silence)",
+                "busy: another session is running (it ends on its STOP or after {} s of silence)",
                 opts.idle_timeout_s
             ),
+            hello: hello_bytes,
+            config,
+            pending: true,
+            handshake: &mut handshake,
+            refusals: &mut refusals,
         };
-        let _ = sock.send_to(&config, peer);
-        run_session(cfg, params, opts, &mut s, excitation, &mut say)?;
-        say(&format!("{peer}: session end: {}", s.report.line()));
-        reports.push(s.report);
+        match run_session(cfg, params, opts, &mut s, excitation, &mut say)? {
+            Some(replacement) => {
+                say(&format!(
+                    "{peer}: session replaced before its first command by a new HELLO from {}",
+                    replacement.1
+                ));
+                next = Some(replacement);
+            }
+            None => {
+                say(&format!("{peer}: session end: {}", s.report.line()));
+                reports.push(s.report);
+            }
+        }
     }
 }
 
@@ -317,6 +395,14 @@ struct Session<'a> {
     link: Link,
     report: SessionReport,
     busy: String,
+    /// The HELLO that opened it and the CONFIG that answered (sent again if the HELLO is).
+    hello: Vec<u8>,
+    config: Vec<u8>,
+    /// No command yet: a new authentic HELLO may still replace the session (a lost CONFIG, a
+    /// client restart, or a replayed HELLO that nobody can follow up).
+    pending: bool,
+    handshake: &'a mut DeviceHandshake,
+    refusals: &'a mut Refusals,
 }
 
 /// What an incoming datagram asks of the session.
@@ -325,6 +411,8 @@ enum Incoming {
     Command { seq: u32, dac_v: f32 },
     /// An authentic, new STOP.
     Stop,
+    /// A new authentic HELLO while the session is still pending.
+    Replace(HelloAccepted, SocketAddr, Vec<u8>),
     /// Nothing (dropped and counted, or a frame with nothing to do).
     Nothing,
 }
@@ -336,17 +424,24 @@ impl Session<'_> {
         b
     }
 
-    /// Judge one datagram: HELLOs are refused (the session goes on), anything from another
-    /// address or failing the link's checks is dropped and counted.
-    fn incoming(&mut self, bytes: &[u8], from: SocketAddr) -> Incoming {
-        let parsed = parse(bytes);
-        if matches!(&parsed, Ok(s) if s.header.kind == kind::HELLO)
-            || matches!(parsed, Err(DecodeError::Version(_)))
-        {
+    /// Judge one datagram: HELLOs are refused (the session goes on) unless it is still
+    /// pending; anything from another address or failing the link's checks is dropped and
+    /// counted.
+    fn incoming(&mut self, bytes: &[u8], from: SocketAddr, say: &mut dyn FnMut(&str)) -> Incoming {
+        let is_hello = matches!(parse(bytes), Ok(s) if s.header.kind == kind::HELLO);
+        if is_hello || hw::protocol::frame::v1::is_frame(bytes) {
+            if from == self.peer && bytes == self.hello.as_slice() {
+                // The client did not get the CONFIG: send it again.
+                let _ = self.sock.send_to(&self.config, self.peer);
+                return Incoming::Nothing;
+            }
+            if self.pending && is_hello {
+                if let Ok(h) = self.handshake.accept_hello(bytes) {
+                    return Incoming::Replace(h, from, bytes.to_vec());
+                }
+            }
             self.report.refused_hellos += 1;
-            let _ = self
-                .sock
-                .send_to(&DeviceHandshake::refuse(&self.busy), from);
+            self.refusals.refuse(self.sock, from, &self.busy, say);
             return Incoming::Nothing;
         }
         if from != self.peer {
@@ -364,6 +459,14 @@ impl Session<'_> {
                 return Incoming::Nothing;
             }
         };
+        // Only the client's frame types; then the counter.
+        if !matches!(
+            frame,
+            Frame::Command { .. } | Frame::Stop { .. } | Frame::Heartbeat { .. }
+        ) {
+            self.report.malformed += 1;
+            return Incoming::Nothing;
+        }
         if self.link.fresh(counter).is_err() {
             self.report.replayed += 1;
             return Incoming::Nothing;
@@ -376,15 +479,25 @@ impl Session<'_> {
     }
 }
 
-/// Wait for the first COMMAND, repeating sample 0 every 100 ms; `None` on timeout (or STOP),
-/// else whether the command was non-finite (applied as 0 V).
+/// How the start-up wait ended.
+enum FirstCommand {
+    /// Applied (whether it was non-finite, applied as 0 V).
+    Applied(bool),
+    /// A timeout or a STOP.
+    None,
+    /// A new HELLO took the pending session's place.
+    Replaced(HelloAccepted, SocketAddr, Vec<u8>),
+}
+
+/// Wait for the first COMMAND, repeating sample 0 every 100 ms.
 fn wait_first_command(
     s: &mut Session<'_>,
     twin: &mut TwinBackend,
     sample0: &[u8],
     opts: &ServeOptions,
-) -> Result<Option<bool>, TwinError> {
-    let until = monotonic_ns() + (opts.idle_timeout_s * 1e9) as u64;
+    say: &mut dyn FnMut(&str),
+) -> Result<FirstCommand, TwinError> {
+    let until = monotonic_ns().saturating_add((opts.idle_timeout_s * 1e9) as u64);
     let mut buf = [0u8; 2048];
     let mut next_repeat = monotonic_ns() + 100_000_000;
     while monotonic_ns() < until {
@@ -392,13 +505,15 @@ fn wait_first_command(
             .set_read_timeout(Some(Duration::from_millis(10)))
             .ok();
         if let Ok((n, from)) = s.sock.recv_from(&mut buf) {
-            match s.incoming(&buf[..n], from) {
+            match s.incoming(&buf[..n], from, say) {
                 Incoming::Command { dac_v, .. } => {
                     let (command, non_finite) = device_command(dac_v);
                     twin.write_command(&command)?;
-                    return Ok(Some(non_finite));
+                    s.pending = false;
+                    return Ok(FirstCommand::Applied(non_finite));
                 }
-                Incoming::Stop => return Ok(None),
+                Incoming::Stop => return Ok(FirstCommand::None),
+                Incoming::Replace(h, from, b) => return Ok(FirstCommand::Replaced(h, from, b)),
                 Incoming::Nothing => {}
             }
         }
@@ -407,7 +522,7 @@ fn wait_first_command(
             next_repeat += 100_000_000;
         }
     }
-    Ok(None)
+    Ok(FirstCommand::None)
 }
 
 fn run_session(
@@ -416,8 +531,8 @@ fn run_session(
     opts: &ServeOptions,
     s: &mut Session<'_>,
     excitation: Excitation,
-    say: &mut impl FnMut(&str),
-) -> Result<(), TwinError> {
+    say: &mut dyn FnMut(&str),
+) -> Result<Option<(HelloAccepted, SocketAddr, Vec<u8>)>, TwinError> {
     let peer = s.peer;
     let period_s = cfg.twin.tick_s;
     let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
@@ -484,8 +599,8 @@ fn run_session(
             // Start-up: the session clock starts with the client's first command, so samples do
             // not queue while the client gets ready. Sample 0 is repeated every 100 ms meanwhile.
             let sample0 = first.unwrap_or_default();
-            match wait_first_command(s, &mut twin, &sample0, opts)? {
-                Some(non_finite) => {
+            match wait_first_command(s, &mut twin, &sample0, opts, say)? {
+                FirstCommand::Applied(non_finite) => {
                     s.report.commands += 1;
                     s.report.non_finite_commands += u64::from(non_finite);
                     last_cmd_k = Some(0);
@@ -493,12 +608,13 @@ fn run_session(
                     twin.tick()?;
                     continue;
                 }
-                None => {
+                FirstCommand::Replaced(h, from, b) => return Ok(Some((h, from, b))),
+                FirstCommand::None => {
                     say(&format!(
                         "{peer}: no first command within {:.1} s",
                         opts.idle_timeout_s
                     ));
-                    return Ok(());
+                    return Ok(None);
                 }
             }
         }
@@ -516,7 +632,10 @@ fn run_session(
             let Ok((n, from)) = s.sock.recv_from(&mut buf) else {
                 break;
             };
-            match s.incoming(&buf[..n], from) {
+            match s.incoming(&buf[..n], from, say) {
+                Incoming::Command { seq, .. } if (seq as u64) + MAX_COMMAND_AGE_PERIODS < k => {
+                    s.report.too_old += 1;
+                }
                 Incoming::Command { seq, dac_v } => {
                     if (seq as u64) < k {
                         s.report.late_commands += 1;
@@ -533,9 +652,9 @@ fn run_session(
                 }
                 Incoming::Stop => {
                     twin.write_command(&Command { dac_v: 0.0 })?;
-                    return Ok(());
+                    return Ok(None);
                 }
-                Incoming::Nothing => {}
+                Incoming::Replace(..) | Incoming::Nothing => {}
             }
             if got {
                 break;
@@ -560,11 +679,11 @@ fn run_session(
                 "{peer}: client silent for {:.1} s",
                 opts.idle_timeout_s
             ));
-            return Ok(());
+            return Ok(None);
         }
         twin.tick()?;
     }
-    Ok(())
+    Ok(None)
 }
 #[cfg(test)]
 mod tests {

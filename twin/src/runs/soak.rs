@@ -275,8 +275,8 @@ fn account(
     };
     let checks = vec![
         check(
-            "commands applied = forwarded intact − overtaken",
-            device.commands,
+            "commands applied + dropped as too old = forwarded intact − overtaken",
+            device.commands + device.too_old,
             relay.forwarded - relay.reordered,
         ),
         check(
