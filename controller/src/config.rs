@@ -147,8 +147,49 @@ fn within(table: &str, e: ControllerError) -> ControllerError {
 impl ControllerConfig {
     /// Parse and validate.
     pub fn from_toml_str(text: &str) -> Result<Self, ControllerError> {
-        let cfg: ControllerConfig =
-            toml::from_str(text).map_err(|e| param("toml", e.message().to_string()))?;
+        let cfg: ControllerConfig = toml::from_str(text).map_err(|e| {
+            // Name the key the parser points at (with its table) and its line.
+            let Some(sp) = e.span() else {
+                return param("(file)", e.message().to_string());
+            };
+            let before = text.get(..sp.start).unwrap_or("");
+            let line = before.matches('\n').count() + 1;
+            let table = before
+                .lines()
+                .rev()
+                .map(|l| l.split('#').next().unwrap_or("").trim())
+                .find(|l| l.starts_with('['))
+                .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
+            let at = text.get(sp).unwrap_or("").trim();
+            let key = if !at.is_empty() && at.chars().all(|c| c.is_alphanumeric() || c == '_') {
+                at.to_string()
+            } else {
+                // A bad value: the key on its line.
+                before
+                    .rsplit('\n')
+                    .next()
+                    .unwrap_or("")
+                    .split('=')
+                    .next()
+                    .unwrap_or("")
+                    .trim()
+                    .to_string()
+            };
+            let key = match table {
+                Some(t) if !key.is_empty() => format!("{t}.{key}"),
+                Some(t) => t,
+                // A whole table is at fault (a missing field): its header.
+                None if key.is_empty() && at.starts_with('[') => at
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .trim_matches(|c| c == '[' || c == ']')
+                    .to_string(),
+                None if key.is_empty() => "(file)".to_string(),
+                None => key,
+            };
+            param(&key, format!("line {line}: {}", e.message()))
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }

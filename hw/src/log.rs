@@ -988,6 +988,26 @@ pub fn read_log(path: &Path) -> Result<RunLog, HwError> {
     })
 }
 
+/// Read a log, or — when it is truncated or damaged but holds at least two samples (a run that
+/// was killed, a disk that filled) — its readable prefix, with the reason as a warning for the
+/// user. Anything less readable is the error [`read_log`] gives.
+pub fn read_log_recovering(path: &Path) -> Result<(RunLog, Option<String>), HwError> {
+    match read_log(path) {
+        Ok(log) => Ok((log, None)),
+        Err(HwError::TruncatedLog {
+            path,
+            message,
+            prefix,
+        }) if prefix.samples.len() >= 2 => Ok((
+            *prefix,
+            Some(format!(
+                "log {path} is truncated or damaged ({message}); using its readable prefix"
+            )),
+        )),
+        Err(e) => Err(e),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1069,9 +1089,15 @@ mod tests {
             }
             other => panic!("expected TruncatedLog, got {other:?}"),
         }
+        // The recovering reader gives the same prefix, with a warning saying so.
+        let (log, warning) = read_log_recovering(&cut).unwrap();
+        assert!(log.samples.len() < 60_000 && log.samples.len() > 1);
+        assert!(warning.unwrap().contains("readable prefix"));
+        assert_eq!(read_log_recovering(&path).unwrap().1, None);
         let junk = dir.join("junk.mcap");
         std::fs::write(&junk, b"not an mcap file at all").unwrap();
         assert!(read_log(&junk).is_err());
+        assert!(read_log_recovering(&junk).is_err());
         std::fs::remove_dir_all(dir).ok();
     }
 

@@ -64,15 +64,23 @@ fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceed
         stderr(&o)
     );
 
-    // A truncated log: a clear error, not a panic.
+    // A truncated log is compared on its readable prefix, with a warning (#16 item 5).
     let bytes = std::fs::read(&b)?;
     let cut = d.join("cut.mcap");
-    std::fs::write(&cut, &bytes[..bytes.len() / 2])?;
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3])?;
+    let o = beamtwin(&["compare", "--json", a_s, cut.to_str().unwrap()])?;
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    assert!(
+        e.contains("cut.mcap") && e.contains("readable prefix"),
+        "{e}"
+    );
+    assert!(!e.contains("panicked"), "{e}");
+    // Nothing readable: a clear error.
+    std::fs::write(&cut, &bytes[..100])?;
     let o = beamtwin(&["compare", a_s, cut.to_str().unwrap()])?;
     assert_eq!(o.status.code(), Some(1));
-    let e = stderr(&o);
-    assert!(e.contains("cut.mcap") && e.contains("truncated"), "{e}");
-    assert!(!e.contains("panicked"), "{e}");
+    assert!(stderr(&o).contains("cut.mcap"), "{}", stderr(&o));
     std::fs::remove_dir_all(&d).ok();
     Ok(())
 }

@@ -92,6 +92,15 @@ fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Re
     let o = beamtwin_line("render modes --camera fish -o", &[png_s])?;
     assert!(!o.status.success());
     assert!(stderr(&o).contains("camera"), "{}", stderr(&o));
+    // #16 item 10: headless, the Vulkan probe printed "error: XDG_RUNTIME_DIR is invalid or
+    // not set" twice per video step. It says nothing now, and the frame is still drawn.
+    let o = beamtwin_command("render modes --still 0 --quiet -o", &[png_s])?
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("DISPLAY")
+        .output()?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"), "{}", stderr(&o));
     let o = beamtwin_command("render modes --still 0 -o", &[png_s])?
         .env("BEAMTWIN_WGPU_BACKEND", NO_ADAPTER_BACKEND)
         .output()?;

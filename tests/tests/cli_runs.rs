@@ -60,17 +60,27 @@ fn identify_reads_the_papers_lags_from_simulated_identification_runs() -> Result
     assert_near!(phi(0), -53.28, 1.0);
     assert_near!(phi(1), -170.2, 1.0);
     assert_near!(v["compensation_ms"].as_f64().unwrap(), 28.8, 0.3);
-    // A truncated log: a clear error saying so, with what was readable, and a failing exit.
+    // #16 item 5: a truncated log (a killed run, a full disk) is identified on its readable
+    // prefix, with a warning saying so; the prefix of a 20 s tap holds modes 1 and 2.
     let bytes = std::fs::read(&tap)?;
     let cut = d.join("cut.mcap");
-    std::fs::write(&cut, &bytes[..bytes.len() / 2])?;
-    let o = beamtwin(&["identify", cut.to_str().unwrap()])?;
-    assert!(!o.status.success());
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3])?;
+    let o = beamtwin(&["identify", "--json", cut.to_str().unwrap()])?;
+    assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
-        e.contains("truncated") && e.contains("samples readable"),
+        e.contains("warning") && e.contains("truncated") && e.contains("readable prefix"),
         "{e}"
     );
+    let cut_v: Value = serde_json::from_slice(&o.stdout)?;
+    let f = |v: &Value, i: usize| v["modes"][i]["frequency_hz"].as_f64().unwrap();
+    let whole = beamtwin_json("identify --json", &[logs[0]]);
+    assert_near!(f(&cut_v, 0), f(&whole, 0), 0.01 * f(&whole, 0));
+    // Too little left to read: still a clear error.
+    std::fs::write(&cut, &bytes[..bytes.len() / 50])?;
+    let o = beamtwin(&["identify", cut.to_str().unwrap()])?;
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }
@@ -321,6 +331,33 @@ fn calibrate_refuses_a_directory_as_its_output_before_any_work() -> Result<()> {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("is a directory"), "{}", stderr(&o));
     assert!(t0.elapsed().as_secs_f64() < 10.0, "it did work first");
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
+fn a_controller_limit_beyond_the_d_a_is_clamped_to_the_d_a_as_on_the_rig() -> Result<()> {
+    // #16 item 9: `simulate` logged dac_v = ±1000 when a controller's dac_limit_v exceeded the
+    // D/A range, while `run` clamped to ±5 V. One rule for both: the D/A's range.
+    let d = tmp_dir("cli-daclimit");
+    let law = d.join("wide.toml");
+    std::fs::write(
+        &law,
+        "law = \"apf\"\ndac_limit_v = 1000.0\n[apf]\ngain_v_per_v = 60.0\ndelay_s = 0.0288\ncorner_a_hz = 35.0\ncorner_b_hz = 20.0\n",
+    )?;
+    let log = d.join("wide.mcap");
+    let v = beamtwin_json(
+        "simulate --excite release --duration 1 --json",
+        &[
+            "--controller",
+            law.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(v["peak_dac_v"].as_f64().unwrap(), 5.0, "{v}");
+    let run = hw::log::read_log(&log)?;
+    assert!(run.commands.iter().all(|c| c.dac_v.abs() <= 5.0));
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }

@@ -221,7 +221,7 @@ pub fn compare_bench(dir: &std::path::Path, hours: f64) -> Result<CompareBench, 
     write(&pa, 0, 1.0)?;
     write(&pb, 18, 1.005)?;
     let t0 = Instant::now();
-    let (a, b) = crate::compare::read_pair(&pa, &pb)?;
+    let (a, b, _) = crate::compare::read_pair(&pa, &pb)?;
     let t1 = Instant::now();
     let (cmp, aligned) = crate::compare::compare_logs(
         &a,

@@ -411,12 +411,9 @@ pub fn calibrate(
 /// The base TOML text with the calibrated values written in (comments kept) and a header.
 pub fn calibrated_toml(base_toml: &str, r: &CalibrationReport) -> Result<String, TwinError> {
     let mut doc: toml_edit::DocumentMut =
-        base_toml
-            .parse()
-            .map_err(|e: toml_edit::TomlError| TwinError::Parse {
-                key: "(base rig file)".into(),
-                message: e.to_string(),
-            })?;
+        base_toml.parse().map_err(|e: toml_edit::TomlError| {
+            crate::config::parse_error(base_toml, e.span(), e.message().to_string())
+        })?;
     let p = &r.after;
     let arr = |v: [f64; 2]| {
         let mut a = toml_edit::Array::new();

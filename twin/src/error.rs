@@ -1,5 +1,14 @@
 //! The twin crate's one error type.
 
+fn location(line: usize, key: &str) -> String {
+    match (line, key.is_empty()) {
+        (0, true) => "(no position)".into(),
+        (0, false) => format!("at key `{key}`"),
+        (l, true) => format!("at line {l}"),
+        (l, false) => format!("at line {l}, key `{key}`"),
+    }
+}
+
 /// Everything that can go wrong in `twin`.
 #[derive(Debug, thiserror::Error)]
 pub enum TwinError {
@@ -12,10 +21,12 @@ pub enum TwinError {
         message: String,
     },
     /// The TOML could not be parsed or had the wrong shape.
-    #[error("cannot parse config (near key `{key}`): {message}")]
+    #[error("cannot parse config {}: {message}", location(*.line, .key))]
     Parse {
-        /// Best guess at the offending key path.
+        /// The offending key path (empty when there is none, e.g. a syntax error).
         key: String,
+        /// Its line, from 1 (0: unknown).
+        line: usize,
         /// The parser's message.
         message: String,
     },

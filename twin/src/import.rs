@@ -203,10 +203,8 @@ impl ImportSpec {
     /// pzt_v = "counts:12:10"           # or a factor, "1.0"
     /// ```
     pub fn from_toml_str(text: &str) -> Result<Self, TwinError> {
-        let f: ImportFile = toml::from_str(text).map_err(|e| TwinError::Parse {
-            key: "import map file".into(),
-            message: e.message().to_string(),
-        })?;
+        let f: ImportFile = toml::from_str(text)
+            .map_err(|e| crate::config::parse_error(text, e.span(), e.message().to_string()))?;
         let mut scales = [Scale::Factor(1.0); 3];
         for (ch, v) in &f.scale {
             let key = format!("scale.{ch}");

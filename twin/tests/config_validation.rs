@@ -217,3 +217,18 @@ fn validation_is_also_applied_on_parse() {
     let e = parse_with("x2_m = 0.07", "x2_m = 0.01");
     assert_eq!(key_of(e), "actuator.x2_m");
 }
+
+#[test]
+fn a_parse_error_names_the_line_and_the_key_never_a_comment() {
+    // #16 item 9: an unknown top-level key was reported "near key `# SI units…`".
+    let text = "# SI units = everywhere\nname = \"x\"\nbogus = 1\n";
+    let err = BeamConfig::from_toml_str(text).expect_err("an unknown key");
+    let msg = err.to_string();
+    assert!(msg.contains("line 3") && !msg.contains('#'), "{msg}");
+    assert_eq!(key_of(err), "bogus");
+    let err = BeamConfig::from_toml_str("[beam]\nlength_m = 0.62 # m\nbogus = 1\n").unwrap_err();
+    assert_eq!(key_of(err), "beam.bogus");
+    let err = BeamConfig::from_toml_str("[beam]\nlength_m = \"long\"\n").unwrap_err();
+    assert!(err.to_string().contains("line 2"), "{err}");
+    assert_eq!(key_of(err), "beam.length_m");
+}

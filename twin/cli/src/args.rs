@@ -158,6 +158,22 @@ pub fn stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(FLAG.get_or_init(|| flag).clone())
 }
 
+/// Say each warning on stderr (a closed stderr is not an error).
+pub fn warn_all(warnings: &[String]) {
+    use std::io::Write;
+    for w in warnings {
+        let _ = writeln!(std::io::stderr(), "warning: {w}");
+    }
+}
+
+/// Read a run log for analysis: a truncated one (a killed run, a full disk) gives its readable
+/// prefix, with a warning on stderr.
+pub fn read_log(path: &Path) -> Result<hw::log::RunLog> {
+    let (log, warning) = hw::log::read_log_recovering(path)?;
+    warn_all(warning.as_slice());
+    Ok(log)
+}
+
 /// Create the folder a file is to be written in.
 pub fn create_parent(path: &Path) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

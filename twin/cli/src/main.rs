@@ -40,6 +40,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    beamtwin::video::quiet_headless_vulkan();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         // A value out of its range is bad input (1); a malformed command line is usage (2).

@@ -16,6 +16,21 @@ use twin::config::BeamConfig;
 use twin::model::TwinMode;
 use twin::reference::Cantilever;
 
+/// On a machine with no display (neither `WAYLAND_DISPLAY` nor `DISPLAY`), turn off Mesa's
+/// Vulkan device-select layer (`NODEVICE_SELECT=1`) unless the user set it. That implicit layer
+/// asks libwayland for a display to rank GPUs by, and libwayland prints "error: XDG_RUNTIME_DIR
+/// is invalid or not set" — twice, on every video step — which a new user reads as a failure
+/// (#16 item 10). Without a display there is nothing for it to rank by; the adapter is still
+/// chosen by power preference, and real errors still print. Called first thing in `main`,
+/// before any thread exists (the environment is process-wide).
+pub fn quiet_headless_vulkan() {
+    let unset = |k: &str| std::env::var_os(k).is_none_or(|v| v.is_empty());
+    if unset("WAYLAND_DISPLAY") && unset("DISPLAY") && std::env::var_os("NODEVICE_SELECT").is_none()
+    {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
+}
+
 /// The rig's geometry as the renderer draws it.
 pub fn geometry(cfg: &BeamConfig) -> BeamGeometry {
     BeamGeometry {

@@ -13,18 +13,20 @@ use crate::ident::from_log::{combine, drive_v, identify_log};
 use crate::ident::sysid::estimate_delay;
 use crate::runs::metrics::{summarise, SummaryInputs};
 
-/// Read two logs at once, each on its own thread (the JSON decoding dominates on long logs).
-pub fn read_pair(a: &Path, b: &Path) -> Result<(RunLog, RunLog), TwinError> {
+/// Read two logs at once, each on its own thread (the JSON decoding dominates on long logs). A
+/// truncated log gives its readable prefix and a warning (see [`hw::log::read_log_recovering`]).
+pub fn read_pair(a: &Path, b: &Path) -> Result<(RunLog, RunLog, Vec<String>), TwinError> {
     let (ra, rb) = std::thread::scope(|s| {
-        let ha = s.spawn(|| hw::log::read_log(a));
-        let rb = hw::log::read_log(b);
+        let ha = s.spawn(|| hw::log::read_log_recovering(a));
+        let rb = hw::log::read_log_recovering(b);
         (ha.join(), rb)
     });
     let ra = ra.map_err(|_| TwinError::Numerical {
         what: "compare",
         message: format!("reading {} panicked", a.display()),
     })?;
-    Ok((ra?, rb?))
+    let ((la, wa), (lb, wb)) = (ra?, rb?);
+    Ok((la, lb, wa.into_iter().chain(wb).collect()))
 }
 
 /// A log's channels as uniform series.

@@ -231,26 +231,8 @@ pub struct Scenario {
 impl Scenario {
     /// Parse and validate; errors name the key.
     pub fn from_toml_str(text: &str) -> Result<Self, TwinError> {
-        let s: Scenario = toml::from_str(text).map_err(|e| {
-            // The nearest key or table header at or before the error.
-            let key = e
-                .span()
-                .and_then(|sp| text.get(..sp.end))
-                .and_then(|before| {
-                    before
-                        .lines()
-                        .rev()
-                        .map(str::trim)
-                        .find(|l| !l.is_empty() && !l.starts_with('#'))
-                        .map(|l| l.split('=').next().unwrap_or("").trim().to_string())
-                })
-                .filter(|k| !k.is_empty())
-                .unwrap_or_else(|| "(scenario)".into());
-            TwinError::Parse {
-                key,
-                message: e.message().to_string(),
-            }
-        })?;
+        let s: Scenario = toml::from_str(text)
+            .map_err(|e| crate::config::parse_error(text, e.span(), e.message().to_string()))?;
         s.validate()?;
         Ok(s)
     }

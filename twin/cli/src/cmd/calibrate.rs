@@ -66,7 +66,7 @@ pub fn run(a: Args) -> Result<()> {
     })?;
     let mut rig_logs = Vec::new();
     for p in &a.logs {
-        let log = hw::log::read_log(p).with_context(|| format!("reading {}", p.display()))?;
+        let log = crate::args::read_log(p).with_context(|| format!("reading {}", p.display()))?;
         rig_logs.push((p.display().to_string(), log));
     }
     let (report, _) = twin::calibrate::calibrate(

@@ -69,7 +69,8 @@ pub fn run(a: Args) -> Result<()> {
             .collect::<Result<_, _>>()?,
         ..CompareOptions::default()
     };
-    let (la, lb) = read_pair(&a.a, &a.b)?;
+    let (la, lb, warnings) = read_pair(&a.a, &a.b)?;
+    crate::args::warn_all(&warnings);
     let (an, bn) = (a.a.display().to_string(), a.b.display().to_string());
     let (cmp, aligned) = compare_logs(&la, &an, &lb, &bn, &opts)?;
     print_json_or(a.json, &cmp, || cmp.table())?;

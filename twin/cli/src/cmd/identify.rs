@@ -27,7 +27,7 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let mut all = Vec::new();
     for p in &a.logs {
-        let log = hw::log::read_log(p)?;
+        let log = crate::args::read_log(p)?;
         all.extend(
             twin::ident::identify_log(&log, a.split_hz)
                 .with_context(|| format!("identifying {}", p.display()))?,

@@ -77,7 +77,7 @@ pub fn run(a: Args) -> Result<()> {
         let m = twin::model::twin_modes(&mut b, n)?;
         render_modes(&cfg, &m, &a.modes, &a.output, &spec, a.still)?
     } else {
-        let log = hw::log::read_log(std::path::Path::new(&a.target))?;
+        let log = crate::args::read_log(std::path::Path::new(&a.target))?;
         let rig = log
             .meta
             .as_ref()
