@@ -361,6 +361,8 @@ sigma = 0.05
             "vsc.epsilon_hz/d_hz"
         );
         assert_eq!(key(&SAT.replace("k_r = 2.0", "k_r = -2.0")), "vsc.k_r");
+        // #16 item 2: gains have a physical range too (beyond 1000 V/V a gain is a relay).
+        assert_eq!(key(&SAT.replace("k_r = 2.0", "k_r = 2e3")), "vsc.k_r");
         assert_eq!(
             key(&SAT.replace("dac_limit_v = 5.0", "dac_limit_v = 0.0")),
             "dac_limit_v"
@@ -395,6 +397,10 @@ gain_v_per_v = 0.2
         assert_eq!(
             key(&PPF.replace("damping_ratio = 0.1", "damping_ratio = -0.1")),
             "ppf.filter[1].damping_ratio"
+        );
+        assert_eq!(
+            key(&PPF.replace("gain_v_per_v = 0.5", "gain_v_per_v = 1e6")),
+            "ppf.filter[0].gain_v_per_v"
         );
         assert_eq!(
             key(&PPF.replace("gain_v_per_v = 0.5", "gain_v_per_v = 0.0")),

@@ -81,6 +81,22 @@ fn clamp(u: f64, limit: f64) -> f64 {
     u.clamp(-limit, limit)
 }
 
+/// The largest loop gain a law accepts (V of D/A per V of sensor). At 1000 V/V one step of the
+/// 12-bit ±5 V A/D (2.4 mV) already drives the ±5 V D/A to its limit: a larger gain is no longer
+/// a gain but a relay, and a typo (`1e6` for `1e0`) is refused instead of run (#16 item 2).
+pub const MAX_LOOP_GAIN_V_PER_V: f64 = 1000.0;
+
+fn check_gain(key: &str, v: f64) -> Result<(), ControllerError> {
+    if v.is_finite() && v > 0.0 && v <= MAX_LOOP_GAIN_V_PER_V {
+        Ok(())
+    } else {
+        Err(param(
+            key,
+            format!("must lie in (0, {MAX_LOOP_GAIN_V_PER_V}] V/V, got {v}"),
+        ))
+    }
+}
+
 fn check_positive(key: &str, v: f64) -> Result<(), ControllerError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -108,7 +124,7 @@ impl Apf {
         path: SensingPath,
         limit_v: f64,
     ) -> Result<Self, ControllerError> {
-        check_positive("gain_v_per_v", gain_v_per_v)?;
+        check_gain("gain_v_per_v", gain_v_per_v)?;
         check_positive("dac_limit_v", limit_v)?;
         Ok(Apf {
             path,
@@ -198,8 +214,11 @@ impl SlidingMode {
             ));
         }
         check_positive("q_r_v", q_r_v)?;
-        if !(k_r.is_finite() && k_r >= 0.0) {
-            return Err(param("k_r", format!("must be finite and >= 0, got {k_r}")));
+        if !(k_r.is_finite() && (0.0..=MAX_LOOP_GAIN_V_PER_V).contains(&k_r)) {
+            return Err(param(
+                "k_r",
+                format!("must lie in [0, {MAX_LOOP_GAIN_V_PER_V}], got {k_r}"),
+            ));
         }
         if let Switching::Saturation { sigma } = switching {
             check_positive("sigma", sigma)?;
@@ -335,12 +354,7 @@ impl Ppf {
             ));
         }
         for (i, f) in filters.iter().enumerate() {
-            if !(f.gain_v_per_v.is_finite() && f.gain_v_per_v > 0.0) {
-                return Err(param(
-                    &format!("filter[{i}].gain_v_per_v"),
-                    "must be finite and > 0",
-                ));
-            }
+            check_gain(&format!("filter[{i}].gain_v_per_v"), f.gain_v_per_v)?;
         }
         check_positive("dac_limit_v", limit_v)?;
         Ok(Ppf {

@@ -31,7 +31,9 @@ pub mod laws;
 pub use blocks::{DelayLine, HighPass1, LowPass1, Resonator, MAX_DELAY_S};
 pub use config::{ControllerConfig, Law};
 pub use error::ControllerError;
-pub use laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
+pub use laws::{
+    Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching, MAX_LOOP_GAIN_V_PER_V,
+};
 
 /// One sample of the input channels, as the DAQ delivers them (volts at the A/D).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -462,4 +462,41 @@ mod tests {
             .unwrap();
         assert_eq!(c.finish(&config).err(), Some(DecodeError::BadTag));
     }
+
+    proptest::proptest! {
+        #[test]
+        fn mutated_handshakes_and_frames_never_panic_and_never_open_a_forged_session(
+            idx in proptest::collection::vec(0usize..400, 1..4),
+            bits in proptest::collection::vec(0u8..8, 1..4),
+            cut in 0usize..400,
+        ) {
+            let k = key(7);
+            let (c, hello) = ClientHandshake::start(&k, 1, 0, "excite=tap").unwrap();
+            let mut d = DeviceHandshake::new(k.clone());
+            // Flip bits at the positions (a bit flipped twice is flipped back: then flip one more).
+            let flip = |b: &[u8]| {
+                let mut out = b.to_vec();
+                for (i, bit) in idx.iter().zip(&bits) {
+                    let j = i % out.len();
+                    out[j] ^= 1 << bit;
+                }
+                if out == b {
+                    out[0] ^= 1;
+                }
+                out
+            };
+            // A damaged HELLO is refused or ignored, never accepted.
+            proptest::prop_assert!(d.accept_hello(&flip(&hello)).is_err());
+            let _ = d.accept_hello(&hello[..cut.min(hello.len() - 1)]);
+            let h = DeviceHandshake::new(k.clone()).accept_hello(&hello).unwrap();
+            let (mut dl, config) = d.start_session(&h, 2_000_000, &["accel_v", "pzt_sensor_v"], "t").unwrap();
+            proptest::prop_assert!(c.finish(&flip(&config)).is_err());
+            let _ = c.finish(&config[..cut.min(config.len() - 1)]);
+            let (mut cl, _) = c.finish(&config).unwrap();
+            let cmd = cl.seal(&Frame::Command { seq: 3, dac_v: 2.0 });
+            proptest::prop_assert!(dl.receive(&flip(&cmd)).is_err());
+            let _ = dl.receive(&cmd[..cut.min(cmd.len() - 1)]);
+            proptest::prop_assert!(dl.receive(&cmd).is_ok());
+        }
+    }
 }
