@@ -13,6 +13,38 @@ fn now_ns() -> u64 {
         .unwrap_or(0)
 }
 
+/// Receive one datagram on `sock`, waiting at most `timeout`; `Ok(None)` on timeout. The wait
+/// is `ppoll(2)` with a nanosecond timeout (an hrtimer), not the socket's `SO_RCVTIMEO`, which
+/// the kernel rounds up to whole jiffies (4 ms at HZ = 250): a sub-millisecond wait for a
+/// command became a missed 2 ms tick.
+pub fn recv_within(
+    sock: &std::net::UdpSocket,
+    buf: &mut [u8],
+    timeout: Duration,
+) -> std::io::Result<Option<(usize, std::net::SocketAddr)>> {
+    use std::os::fd::AsFd;
+    let mut fds = [nix::poll::PollFd::new(
+        sock.as_fd(),
+        nix::poll::PollFlags::POLLIN,
+    )];
+    let ready = match nix::poll::ppoll(&mut fds, Some(TimeSpec::from_duration(timeout)), None) {
+        Ok(n) => n > 0,
+        Err(nix::errno::Errno::EINTR) => false,
+        Err(e) => return Err(std::io::Error::from(e)),
+    };
+    if !ready {
+        return Ok(None);
+    }
+    sock.set_nonblocking(true)?;
+    let r = sock.recv_from(buf);
+    sock.set_nonblocking(false)?;
+    match r {
+        Ok(x) => Ok(Some(x)),
+        Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
 /// Monotonic clock reading (ns).
 pub fn monotonic_ns() -> u64 {
     now_ns()

@@ -11,7 +11,7 @@ use controller::{Command, Sample};
 
 use crate::protocol::frame::v1;
 use crate::protocol::{ClientHandshake, DecodeError, Frame, Key, Link};
-use crate::realtime::monotonic_ns;
+use crate::realtime::{monotonic_ns, recv_within};
 use crate::{Backend, HwError};
 
 /// Client settings.
@@ -243,11 +243,9 @@ impl Backend for UdpDaq {
             if left == 0 {
                 break;
             }
-            let _ = self
-                .sock
-                .set_read_timeout(Some(Duration::from_nanos(left.max(1000))));
-            match self.sock.recv(&mut buf) {
-                Ok(n) => match self.link.open(&buf[..n]) {
+            match recv_within(&self.sock, &mut buf, Duration::from_nanos(left.max(1000))) {
+                Ok(None) => break,
+                Ok(Some((n, _))) => match self.link.open(&buf[..n]) {
                     Ok((
                         _,
                         Frame::Sample {

@@ -345,3 +345,30 @@ fn a_lost_config_is_sent_again_and_a_pending_session_yields_to_a_new_hello() -> 
     assert!(count(&session_end_in(&said), "commands") >= 50, "{said:?}");
     Ok(())
 }
+
+#[test]
+fn a_short_soak_accounts_for_every_injected_fault_and_every_second_sender_datagram() -> Result<()> {
+    // The 10-minute soak runs in CI (`.ci/run`); this is the same accounting over 10 s.
+    let v = beamtwin_json("soak --duration-s 10 --json", &[]);
+    assert_eq!(v["passed"], true, "{}", v["checks"]);
+    assert_eq!(v["run"]["ticks"], 5000);
+    for c in v["checks"].as_array().unwrap() {
+        assert_eq!(c["device"], c["expected"], "{c}");
+    }
+    // Faults were injected in each category, and the second sender sent each kind.
+    for k in ["lost", "corrupted", "reordered", "duplicated", "replayed"] {
+        assert!(
+            v["relay"][k].as_u64().unwrap() > 0,
+            "relay {k}: {}",
+            v["relay"]
+        );
+    }
+    for k in ["garbage", "captured_replays", "forged_stops", "hellos"] {
+        assert!(
+            v["attacker"][k].as_u64().unwrap() > 0,
+            "{k}: {}",
+            v["attacker"]
+        );
+    }
+    Ok(())
+}

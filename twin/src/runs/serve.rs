@@ -14,7 +14,7 @@ use controller::Command;
 use hw::protocol::{
     kind, parse, DecodeError, DeviceHandshake, Frame, HelloAccepted, HelloError, Key, Link,
 };
-use hw::realtime::{monotonic_ns, Pacer};
+use hw::realtime::{monotonic_ns, recv_within, Pacer};
 use hw::Backend;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -501,10 +501,7 @@ fn wait_first_command(
     let mut buf = [0u8; 2048];
     let mut next_repeat = monotonic_ns() + 100_000_000;
     while monotonic_ns() < until {
-        s.sock
-            .set_read_timeout(Some(Duration::from_millis(10)))
-            .ok();
-        if let Ok((n, from)) = s.sock.recv_from(&mut buf) {
+        if let Ok(Some((n, from))) = recv_within(s.sock, &mut buf, Duration::from_millis(10)) {
             match s.incoming(&buf[..n], from, say) {
                 Incoming::Command { dac_v, .. } => {
                     let (command, non_finite) = device_command(dac_v);
@@ -626,10 +623,8 @@ fn run_session(
             if now + 20_000 >= deadline {
                 break;
             }
-            s.sock
-                .set_read_timeout(Some(Duration::from_nanos(deadline - now - 20_000)))
-                .ok();
-            let Ok((n, from)) = s.sock.recv_from(&mut buf) else {
+            let wait = Duration::from_nanos(deadline - now - 20_000);
+            let Ok(Some((n, from))) = recv_within(s.sock, &mut buf, wait) else {
                 break;
             };
             match s.incoming(&buf[..n], from, say) {

@@ -8,7 +8,7 @@
 //! exactly the client's genuine ones that arrived in order: the second sender changed nothing.
 
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
@@ -202,13 +202,19 @@ pub fn soak(
             .map_err(|e| io_err("relay", e))?;
         let relay_addr = relay_in.local_addr().map_err(|e| io_err("relay", e))?;
         let client: Arc<Mutex<Option<SocketAddr>>> = Arc::default();
+        let commands_seen = Arc::new(AtomicU64::new(0));
         let (capture_tx, capture_rx) = mpsc::channel::<Vec<u8>>();
         let clone = |s: &UdpSocket| s.try_clone().map_err(|e| io_err("relay", e));
         let (in2, out2) = (clone(&relay_in)?, clone(&relay_out)?);
         let relay = scope.spawn({
             let (client, done) = (client.clone(), done.clone());
             let faults = opts.command_faults;
-            move || relay_commands(&relay_in, &relay_out, &client, &done, faults, capture_tx)
+            let seen = commands_seen.clone();
+            move || {
+                relay_commands(
+                    &relay_in, &relay_out, &client, &done, faults, capture_tx, &seen,
+                )
+            }
         });
         let back = scope.spawn({
             let (client, done) = (client.clone(), done.clone());
@@ -218,9 +224,12 @@ pub fn soak(
             let done = done.clone();
             let key = opts.key.clone();
             let rate = opts.attacker_rate_hz;
-            // It stops a second before the run does, so that all it sent lands in the session.
-            let active = Duration::from_secs_f64((opts.duration_s - 1.0).max(0.0));
-            move || attack(device_addr, &key, rate, active, &done, capture_rx)
+            // It stops 1000 commands (2 s) before the run's last, so that all it sent lands in
+            // the session however the run's clock and the device's drift apart.
+            let ticks = (opts.duration_s / cfg.twin.tick_s).round() as u64;
+            let stop_at = ticks.saturating_sub(1000.min(ticks / 5));
+            let seen = commands_seen.clone();
+            move || attack(device_addr, &key, rate, (&seen, stop_at), &done, capture_rx)
         });
         let spec = RigRunSpec {
             backend: BackendUrl::Udp(relay_addr.to_string()),
@@ -326,6 +335,7 @@ fn relay_commands(
     done: &AtomicBool,
     f: RelayFaults,
     capture: mpsc::Sender<Vec<u8>>,
+    commands_seen: &AtomicU64,
 ) -> RelayCounts {
     let mut c = RelayCounts::default();
     let mut rng = StdRng::seed_from_u64(f.seed);
@@ -343,6 +353,7 @@ fn relay_commands(
         let b = buf[..n].to_vec();
         c.seen += 1;
         if b.get(5) == Some(&kind::COMMAND) {
+            commands_seen.fetch_add(1, Ordering::SeqCst);
             let _ = capture.send(b.clone());
         }
         let send = |x: &[u8]| {
@@ -417,12 +428,13 @@ fn relay_samples(
 }
 
 /// The second sender: at `rate_hz`, in turn, garbage, a captured client datagram, a forged
-/// STOP for the session it saw, and a HELLO with the right key.
+/// STOP for the session it saw, and a HELLO with the right key; until the client has sent
+/// `stop_at` commands.
 fn attack(
     device: SocketAddr,
     key: &Key,
     rate_hz: f64,
-    active: Duration,
+    (commands_seen, stop_at): (&AtomicU64, u64),
     done: &AtomicBool,
     capture: mpsc::Receiver<Vec<u8>>,
 ) -> AttackerCounts {
@@ -435,8 +447,8 @@ fn attack(
     let mut latest: Option<Vec<u8>> = None;
     let mut rng = StdRng::seed_from_u64(7);
     let mut buf = [0u8; 2048];
-    let mut until: Option<std::time::Instant> = None;
-    // Wait for the session to start (the first captured command), then attack for `active`.
+    // Wait for the session to start (the first captured command), then attack until the client
+    // has sent `stop_at` commands.
     for step in 0u64.. {
         std::thread::sleep(period);
         while let Ok((n, _)) = sock.recv_from(&mut buf) {
@@ -453,8 +465,7 @@ fn attack(
         let Some(captured) = latest.clone() else {
             continue;
         };
-        let end = *until.get_or_insert_with(|| std::time::Instant::now() + active);
-        if std::time::Instant::now() >= end {
+        if commands_seen.load(Ordering::SeqCst) >= stop_at {
             break;
         }
         let session = captured
