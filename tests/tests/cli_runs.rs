@@ -323,6 +323,42 @@ fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
 }
 
 #[test]
+fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()> {
+    // #16: a signal during `demo` killed it with the log in progress unfinalised.
+    let d = beamtwin_tests::tmp_dir("cli-demo-sigterm");
+    let out_dir = d.join("demo");
+    let child =
+        beamtwin_tests::beamtwin_command("demo --no-video --out", &[out_dir.to_str().unwrap()])?
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()?;
+    // Past the modes table, into the first identification run.
+    std::thread::sleep(std::time::Duration::from_millis(4000));
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )?;
+    let out = child.wait_with_output()?;
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("stopped by a signal"),
+        "{}",
+        stderr(&out)
+    );
+    assert!(!out_dir.join("summary.json").exists());
+    // Every log it began reads back whole (finalised, not a truncated prefix).
+    let logs: Vec<_> = std::fs::read_dir(out_dir.join("runs"))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    assert!(!logs.is_empty());
+    for l in &logs {
+        hw::log::read_log(l).map_err(|e| anyhow::anyhow!("{}: {e}", l.display()))?;
+    }
+    std::fs::remove_dir_all(d).ok();
+    Ok(())
+}
+
+#[test]
 fn calibrate_refuses_a_directory_as_its_output_before_any_work() -> Result<()> {
     // #16 item 6: `calibrate -o DIR` failed only after 29 s of work.
     let d = beamtwin_tests::tmp_dir("cli-cal-dir");

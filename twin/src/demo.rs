@@ -17,7 +17,8 @@ use crate::ident::from_log::{combine, identify_log, Identification};
 use crate::model::excitation::Excitation;
 use crate::model::tuned_params;
 use crate::runs::metrics::RunSummary;
-use crate::runs::{simulate, RunSpec};
+use crate::runs::simulate::simulate_until;
+use crate::runs::RunSpec;
 
 /// The control runs of the demo: (run name, preset controller or `None` for open loop).
 pub const CONTROL_RUNS: [(&str, Option<&str>); 7] = [
@@ -57,12 +58,29 @@ pub struct DemoReport {
 /// Run the whole set, writing under `out`; `progress(step, total, what)` hears about each step,
 /// counting `later_steps` more that the caller takes after this (the videos, drawn by the
 /// command line).
+///
+/// `stop` (set by Ctrl-C/SIGTERM) ends the demo at once: the run in progress stops at its next
+/// tick with its log finalised, and the demo returns an error naming what was written.
 pub fn run_demo(
     cfg: &BeamConfig,
     out: &Path,
     later_steps: usize,
+    stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     mut progress: impl FnMut(usize, usize, &str),
 ) -> Result<DemoReport, TwinError> {
+    let stopped = |r: &crate::runs::RunResult, log: &Path| -> Result<(), TwinError> {
+        if r.stopped_by_signal {
+            Err(TwinError::Argument {
+                name: "signal",
+                message: format!(
+                    "demo stopped by a signal; {} finalised (the demo's earlier logs and plots are complete)",
+                    log.display()
+                ),
+            })
+        } else {
+            Ok(())
+        }
+    };
     let params = tuned_params(cfg)?;
     let runs_dir = out.join("runs");
     let plots_dir = out.join("plots");
@@ -114,7 +132,7 @@ pub fn run_demo(
             &format!("identification run {name} ({})", exc.label()),
         );
         let log_path = runs_dir.join(format!("{name}.mcap"));
-        let r = simulate(
+        let r = simulate_until(
             cfg,
             &params,
             &RunSpec {
@@ -124,7 +142,9 @@ pub fn run_demo(
                 shape_rate_hz: 50.0,
                 log_path: Some(log_path.clone()),
             },
+            stop.clone(),
         )?;
+        stopped(&r, &log_path)?;
         let log = hw::log::read_log(&log_path)?;
         let ids = identify_log(&log, split)?;
         let tr = &r.trace;
@@ -168,7 +188,7 @@ pub fn run_demo(
     for (i, (name, preset)) in CONTROL_RUNS.iter().enumerate() {
         progress(3 + i, total, &format!("control run {name}"));
         let log_path = runs_dir.join(format!("{name}.mcap"));
-        let r = simulate(
+        let r = simulate_until(
             cfg,
             &params,
             &RunSpec {
@@ -180,7 +200,9 @@ pub fn run_demo(
                 shape_rate_hz: 50.0,
                 log_path: Some(log_path.clone()),
             },
+            stop.clone(),
         )?;
+        stopped(&r, &log_path)?;
         let png = plots_dir.join(format!("{name}.png"));
         crate::plots::time_response(
             &png,

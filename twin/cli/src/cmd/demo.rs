@@ -44,8 +44,9 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("[{i}/{n}] {what} ({:.1} s)", t0.elapsed().as_secs_f64());
     };
     let video_steps = if a.no_video { 0 } else { 2 };
-    let mut demo = run_demo(&cfg, &a.out, video_steps, &mut progress)?;
-    if !a.no_video {
+    let stop = crate::args::stop_flag()?;
+    let mut demo = run_demo(&cfg, &a.out, video_steps, Some(stop.clone()), &mut progress)?;
+    if !a.no_video && !stop.load(std::sync::atomic::Ordering::Relaxed) {
         let params = twin::model::tuned_params(&cfg)?;
         match render_videos(&cfg, &params, &a.out, &mut progress) {
             Ok(v) => demo.files.extend(v),
@@ -57,6 +58,12 @@ pub fn run(a: Args) -> Result<()> {
                 _ => return Err(e),
             },
         }
+    }
+    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        anyhow::bail!(
+            "demo stopped by a signal after its runs; logs and plots under {} are complete, summary.json not written",
+            a.out.display()
+        );
     }
     if let Some(why) = &demo.video_skipped {
         eprintln!("warning: videos skipped: {why}");
