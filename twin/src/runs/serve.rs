@@ -26,7 +26,8 @@ use crate::model::excitation::Excitation;
 use crate::model::{Beam, JointParams};
 
 /// Faults injected into the sample stream (probabilities per sample).
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct Inject {
     /// Drop the sample.
     pub loss: f64,
@@ -45,54 +46,50 @@ pub struct Inject {
 impl Inject {
     /// Parse `loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,seed=3`.
     pub fn parse(spec: &str) -> Result<Self, TwinError> {
-        let mut i = Inject::default();
-        for (k, x) in fault_spec(
+        fault_spec(
             spec,
             "inject",
             &["loss", "reorder", "duplicate", "corrupt", "garbage"],
-        )? {
-            match k {
-                "loss" => i.loss = x,
-                "reorder" => i.reorder = x,
-                "duplicate" => i.duplicate = x,
-                "corrupt" => i.corrupt = x,
-                "garbage" => i.garbage = x,
-                _ => i.seed = x as u64,
-            }
-        }
-        Ok(i)
+        )
     }
 }
 
-/// `key=P,…,seed=N` → (key, value) pairs: each key one of `keys` with a probability in [0, 1],
-/// or `seed` with a whole number. Errors name the argument `name` and the part.
-pub fn fault_spec<'a>(
-    spec: &'a str,
+/// `key=P,…,seed=N` → `T` (a struct of those fields, missing ones at their default): each key
+/// one of `keys` with a probability in [0, 1], or `seed` with a whole number. Errors name the
+/// argument `name` and the part.
+pub fn fault_spec<T: serde::de::DeserializeOwned>(
+    spec: &str,
     name: &'static str,
     keys: &[&str],
-) -> Result<Vec<(&'a str, f64)>, TwinError> {
+) -> Result<T, TwinError> {
     let bad = |part: &str, message: String| TwinError::Argument {
         name,
         message: format!("`{part}`: {message}"),
     };
-    let mut out = Vec::new();
+    let mut fields = serde_json::Map::new();
     for part in spec.split(',').filter(|p| !p.is_empty()) {
         let (k, v) = part
             .split_once('=')
             .ok_or_else(|| bad(part, "expected key=value".into()))?;
         let x: f64 = v.parse().map_err(|_| bad(part, "not a number".into()))?;
-        if k == "seed" {
-            if !(x.is_finite() && x >= 0.0 && x.fract() == 0.0) {
+        let value = if k == "seed" {
+            if !(x.is_finite() && x >= 0.0 && x.fract() == 0.0 && x < 2f64.powi(64)) {
                 return Err(bad(part, "a whole number ≥ 0".into()));
             }
+            serde_json::Value::from(x as u64)
         } else if !keys.contains(&k) {
             return Err(bad(part, format!("keys: {}, seed", keys.join(", "))));
         } else if !(0.0..=1.0).contains(&x) {
             return Err(bad(part, "a probability in [0, 1]".into()));
-        }
-        out.push((k, x));
+        } else {
+            serde_json::Value::from(x)
+        };
+        fields.insert(k.to_string(), value);
     }
-    Ok(out)
+    serde_json::from_value(serde_json::Value::Object(fields)).map_err(|e| TwinError::Argument {
+        name,
+        message: format!("`{spec}`: {e}"),
+    })
 }
 
 /// Emulator settings.

@@ -44,7 +44,8 @@ pub struct SoakOptions {
 }
 
 /// Fault probabilities on the command stream.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct RelayFaults {
     /// Drop.
     pub loss: f64,
@@ -63,26 +64,8 @@ pub struct RelayFaults {
 impl RelayFaults {
     /// Parse `loss=P,corrupt=P,reorder=P,duplicate=P,replay=P,seed=N`.
     pub fn parse(spec: &str) -> Result<Self, TwinError> {
-        let mut f = RelayFaults {
-            loss: 0.0,
-            corrupt: 0.0,
-            reorder: 0.0,
-            duplicate: 0.0,
-            replay: 0.0,
-            seed: 0,
-        };
         let keys = ["loss", "corrupt", "reorder", "duplicate", "replay"];
-        for (k, x) in crate::runs::serve::fault_spec(spec, "command-faults", &keys)? {
-            match k {
-                "loss" => f.loss = x,
-                "corrupt" => f.corrupt = x,
-                "reorder" => f.reorder = x,
-                "duplicate" => f.duplicate = x,
-                "replay" => f.replay = x,
-                _ => f.seed = x as u64,
-            }
-        }
-        Ok(f)
+        crate::runs::serve::fault_spec(spec, "command-faults", &keys)
     }
 }
 
