@@ -40,6 +40,39 @@ fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Resu
     let f = |v: &Value, k: &str| v["modes"][0][k].as_f64().unwrap();
     assert_near!(f(&a, "frequency_hz") / f(&b, "frequency_hz"), 1.0, 0.001);
     assert_near!(f(&a, "phase_lag_deg"), f(&b, "phase_lag_deg"), 1.0);
+    // #17: an import that does not say its excitation is looked at. A decay is identified as
+    // one and said to be; a random record without its drive is refused, saying what it looks
+    // like, never fitted as a free decay.
+    let unlabelled = d.join("unlabelled.mcap");
+    let unl_s = unlabelled.to_str().unwrap();
+    let map = "time=t_ms,accel_v=ai0,pzt_v=ai1_counts";
+    let scale = ["--time-unit", "ms", "--scale", "pzt_v=counts:12:10"];
+    let args = [&[csv_s, "-o", unl_s, "--map", map][..], &scale[..]].concat();
+    beamtwin_ok("import", &args);
+    let v = beamtwin_json("identify --json", &[unl_s]);
+    assert_eq!(v["excitation_detected"], "decay");
+    assert_near!(f(&v, "frequency_hz") / f(&a, "frequency_hz"), 1.0, 0.001);
+    let random = simulate_log(&d, "random.mcap", "--excite random --duration 30");
+    let run = hw::log::read_log(&random)?;
+    let mut csv = String::from("t_ms,ai0,ai1_counts\n");
+    for s in &run.samples {
+        let counts = ((s.pzt_sensor_v + 10.0) / 20.0 * 4095.0).round();
+        writeln!(csv, "{:.4},{:.6},{counts}", s.t_s * 1e3, s.accel_v)?;
+    }
+    std::fs::write(&csv_path, csv)?;
+    beamtwin_ok("import", &args);
+    let o = beamtwin(&["identify", unl_s])?;
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let e = stderr(&o);
+    assert!(
+        e.contains("looks broadband") && e.contains("not a free decay"),
+        "{e}"
+    );
     // Bad CSV: the error names the line.
     std::fs::write(&csv_path, "t_ms,ai0,ai1_counts,ao0\n0,1,2,3\n2,x,2,3\n")?;
     let map = "time=t_ms,accel_v=ai0,pzt_v=ai1_counts";

@@ -98,6 +98,115 @@ pub struct Identification {
     pub delta_phi1_deg: Option<f64>,
     /// The compensating phase-shift time the paper uses: |Δt₂| (ms).
     pub compensation_ms: Option<f64>,
+    /// What each record looked like ([`detect_excitation`]: `decay`, `sine`, `broadband`,
+    /// `quiet`), comma-separated in the order given; empty when not asked.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub excitation_detected: String,
+}
+
+/// What a record's accelerometer channel looks like, whatever its log says.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExcitationDetected {
+    /// `decay` (a free response dying out), `sine` (a steady response at one frequency),
+    /// `broadband` (a steady response over a band: random, chirp, ambient) or `quiet` (no signal
+    /// above a few A/D steps).
+    pub kind: String,
+    /// RMS of the last quarter over the RMS of the quarter from the largest sample on (≪ 1 for
+    /// a decay, ≈ 1 for a steady response); 1 when the largest sample comes late.
+    pub envelope_ratio: f64,
+    /// Share of the accelerometer's power within ±0.5 Hz of its spectral peak (→ 1 for a sine).
+    pub spectral_concentration: f64,
+    /// Whether the log has an actuator drive (D/A command or signal generator) above one D/A step.
+    pub drive_present: bool,
+}
+
+impl ExcitationDetected {
+    /// One line for messages.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} (envelope ratio {:.2}, spectral concentration {:.2}, drive {})",
+            self.kind,
+            self.envelope_ratio,
+            self.spectral_concentration,
+            if self.drive_present {
+                "present"
+            } else {
+                "absent"
+            }
+        )
+    }
+}
+
+fn rms(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+/// Classify a record by its accelerometer channel: decay vs steady, and steady as a sine or a
+/// band, so that a method that does not fit the record is not applied to it (#17: a random
+/// record was fitted as a free decay, exit 0). Thresholds: a decay's envelope ratio is below
+/// 0.6 (a 10 s open-loop tap of the paper beam gives ≈ 0.5, a stationary random record ≈ 1);
+/// a sine puts over 80 % of its power within ±0.5 Hz of its peak.
+pub fn detect_excitation(log: &RunLog) -> ExcitationDetected {
+    let acc: Vec<f64> = log.samples.iter().map(|s| s.accel_v).collect();
+    let n = acc.len();
+    let mean = acc.iter().sum::<f64>() / n.max(1) as f64;
+    let x: Vec<f64> = acc.iter().map(|v| v - mean).collect();
+    let drive = drive_v(log);
+    let drive_present = rms(&drive) > 5.0 / 2048.0;
+    let quiet = ExcitationDetected {
+        kind: "quiet".into(),
+        envelope_ratio: 1.0,
+        spectral_concentration: 0.0,
+        drive_present,
+    };
+    // A few 12-bit steps of a ±10 V A/D: nothing to identify.
+    if n < 16 || rms(&x) < 3.0 * 20.0 / 4096.0 {
+        return quiet;
+    }
+    let q = n / 4;
+    let peak = x
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+        .map_or(0, |(i, _)| i);
+    let envelope_ratio = if peak + q <= n - q {
+        rms(&x[n - q..]) / rms(&x[peak..peak + q]).max(1e-300)
+    } else {
+        1.0
+    };
+    let dt = log.sample_period_s().unwrap_or(0.002);
+    let spectral_concentration =
+        welch(&x, &x, dt, (n / 4).clamp(16, 1 << 14))
+            .ok()
+            .map_or(0.0, |w| {
+                let p = &w.gxx;
+                let total: f64 = p.iter().skip(1).sum();
+                let k = (1..p.len())
+                    .max_by(|&a, &b| p[a].total_cmp(&p[b]))
+                    .unwrap_or(1);
+                let df = w.frequency_hz.get(1).copied().unwrap_or(1.0);
+                let half = (0.5 / df).ceil() as usize;
+                let near: f64 = p[k.saturating_sub(half).max(1)..(k + half + 1).min(p.len())]
+                    .iter()
+                    .sum();
+                near / total.max(1e-300)
+            });
+    let kind = if envelope_ratio < 0.6 {
+        "decay"
+    } else if spectral_concentration > 0.8 {
+        "sine"
+    } else {
+        "broadband"
+    };
+    ExcitationDetected {
+        kind: kind.into(),
+        envelope_ratio,
+        spectral_concentration,
+        drive_present,
+    }
 }
 
 fn numerical(message: impl Into<String>) -> TwinError {
@@ -226,6 +335,35 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<Vec<ModeIdentificatio
     if excitation.starts_with("chirp") || excitation.starts_with("random") {
         return identify_broadband(log, &acc, &pzt, dt, split_hz);
     }
+    // A log that does not say how it was excited (an import without --excitation, `none`):
+    // look at the record, and apply only a method that fits it.
+    let labelled = ["tap", "release", "sine:"]
+        .iter()
+        .any(|k| excitation.starts_with(k));
+    let mut sine_hz = sine_hz;
+    if !labelled {
+        let d = detect_excitation(log);
+        match d.kind.as_str() {
+            "decay" => {}
+            "broadband" if d.drive_present => {
+                return identify_broadband(log, &acc, &pzt, dt, split_hz)
+            }
+            "sine" => {
+                let start = n.saturating_sub((3.0 / dt) as usize);
+                sine_hz = Some(spectral_peak(&acc[start..], dt, 0.3, 0.9 * nyq)?.frequency_hz);
+            }
+            _ => {
+                return Err(numerical(format!(
+                    "the log's excitation is `{}` and the record looks {}: not a free decay, and a \
+                     broadband record needs the actuator drive (output-only identification is not \
+                     available yet). Give `import` the drive column and --excitation random, or \
+                     --excitation tap for a decay",
+                    if excitation.is_empty() { "unknown" } else { &excitation },
+                    d.describe()
+                )))
+            }
+        }
+    }
     let (start, comps, free, persistent): (usize, Vec<(f64, f64)>, Vec<bool>, bool) =
         if let Some(fd) = sine_hz {
             // Persistent excitation: the last 3 s (the paper's record length), steady state.
@@ -268,6 +406,25 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<Vec<ModeIdentificatio
     let (tw, aw, pw) = (&t[start..end], &acc[start..end], &pzt[start..end]);
     let mut comps = comps;
     refine(tw, aw, &mut comps, &free);
+    // A damping that ran to the search's bound is not a mode (#17: `--split-hz 30` reported a
+    // "mode 2" at 100 Hz with ζ 0.196, the bound, and exit 0).
+    for (i, &(f, sigma)) in comps.iter().enumerate() {
+        let wmax = 0.2 * 2.0 * std::f64::consts::PI * f;
+        if free[i] && (sigma >= 0.99 * wmax || sigma <= -0.0199 * wmax) {
+            let band = if f < split_hz {
+                format!("below --split-hz {split_hz}")
+            } else {
+                format!("above --split-hz {split_hz}")
+            };
+            return Err(numerical(format!(
+                "no lightly damped mode {band}: the fit at {f:.2} Hz ran to its damping bound \
+                 (ζ {:.3}); put --split-hz between the two lowest modes (found near {:.2} and {:.2} Hz)",
+                sigma / sigma.hypot(2.0 * std::f64::consts::PI * f),
+                comps[0].0,
+                comps.get(1).map_or(f64::NAN, |c| c.0),
+            )));
+        }
+    }
     let (ca, ra) = ls_fit(tw, aw, &comps);
     let (cp, _) = ls_fit(tw, pw, &comps);
     let r2 = 1.0 - ra / variance(aw).max(1e-300);
@@ -435,6 +592,7 @@ pub fn combine(results: Vec<ModeIdentification>) -> Identification {
         modes,
         delta_phi1_deg,
         compensation_ms,
+        excitation_detected: String::new(),
     }
 }
 
@@ -523,5 +681,68 @@ mod tests {
         assert_eq!(id[0].source, "persistent");
         assert!((id[0].phase_lag_deg + 170.2).abs() < 0.05);
         assert!((id[0].accel_amplitude_v - 7.0).abs() < 0.01);
+    }
+
+    /// A log of `accel(t)` at 2 ms with an unknown excitation and no drive.
+    fn record(seconds: f64, accel: impl Fn(f64) -> f64) -> RunLog {
+        let mut log = RunLog::default();
+        let n = (seconds / 0.002) as usize;
+        for k in 0..n {
+            let t = k as f64 * 0.002;
+            log.samples.push(hw::log::DaqSample {
+                t_s: t,
+                accel_v: accel(t),
+                pzt_sensor_v: 0.0,
+                tip_accel_mps2: None,
+                tip_deflection_m: None,
+            });
+        }
+        log
+    }
+
+    #[test]
+    fn a_record_is_classified_as_decay_sine_broadband_or_quiet() {
+        use std::f64::consts::PI;
+        // The paper beam's mode 1 tapped and left for 10 s (ζ 0.0052): a decay.
+        let decay = record(10.0, |t| {
+            (-0.0052 * 2.0 * PI * 2.5 * t).exp() * (2.0 * PI * 2.5 * t).sin()
+        });
+        assert_eq!(detect_excitation(&decay).kind, "decay");
+        let sine = record(10.0, |t| (2.0 * PI * 16.41 * t).sin());
+        assert_eq!(detect_excitation(&sine).kind, "sine");
+        // Forty incommensurate tones with scattered phases: a band, steady.
+        let band = record(20.0, |t| {
+            (1..=40)
+                .map(|k| (2.0 * PI * (0.9 * k as f64 + 0.37) * t + (k * k) as f64).sin())
+                .sum::<f64>()
+                / 6.0
+        });
+        let d = detect_excitation(&band);
+        assert_eq!(d.kind, "broadband", "{}", d.describe());
+        assert!(!d.drive_present);
+        assert_eq!(detect_excitation(&record(10.0, |_| 0.001)).kind, "quiet");
+        // Without a drive, a broadband record is refused, saying what it looks like.
+        let e = identify_log(&band, 6.4).unwrap_err().to_string();
+        assert!(e.contains("looks broadband"), "{e}");
+    }
+
+    #[test]
+    fn a_fit_that_runs_to_its_damping_bound_is_refused_not_reported() {
+        use std::f64::consts::PI;
+        // #17: with --split-hz above both modes, "mode 2" was noise at a fit bound, exit 0.
+        let mut log = record(12.0, |t| {
+            let d = |f: f64, z: f64| (-z * 2.0 * PI * f * t).exp() * (2.0 * PI * f * t).sin();
+            d(2.5, 0.005)
+                + 0.3 * d(16.41, 0.005)
+                + 1e-3 * (2.0 * PI * 97.0 * t).sin() * (1.0 + (t * 37.0).sin())
+        });
+        log.meta = None;
+        let ok = identify_log(&log, 6.4).unwrap();
+        assert_eq!(ok.len(), 2);
+        let e = identify_log(&log, 30.0).unwrap_err().to_string();
+        assert!(
+            e.contains("damping bound") && e.contains("--split-hz"),
+            "{e}"
+        );
     }
 }

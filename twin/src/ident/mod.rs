@@ -7,4 +7,7 @@ pub mod fit;
 pub mod from_log;
 pub mod sysid;
 
-pub use from_log::{combine, identify_log, Identification, ModeIdentification};
+pub use from_log::{
+    combine, detect_excitation, identify_log, ExcitationDetected, Identification,
+    ModeIdentification,
+};

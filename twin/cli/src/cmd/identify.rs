@@ -26,13 +26,16 @@ pub struct Args {
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
     let mut all = Vec::new();
+    let mut detected = Vec::new();
     for p in &a.logs {
         let log = crate::args::read_log(p)?;
+        detected.push(twin::ident::detect_excitation(&log).kind);
         all.extend(
             twin::ident::identify_log(&log, a.split_hz)
                 .with_context(|| format!("identifying {}", p.display()))?,
         );
     }
-    let id = twin::ident::combine(all);
+    let mut id = twin::ident::combine(all);
+    id.excitation_detected = detected.join(", ");
     print_json_or(a.json, &id, || twin::text::identification_table(&id))
 }
