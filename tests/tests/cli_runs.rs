@@ -113,6 +113,23 @@ fn bad_input_is_a_clear_error_naming_the_offending_key_and_a_failing_exit() -> R
     let o = beamtwin(&["simulate", "--duration=0", "-o", l])?;
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--duration"), "{}", stderr(&o));
+    // #16 item 9: a missing file's cause was said twice ("…(os error 2): …(os error 2)").
+    for args in [
+        &[
+            "import",
+            "/nonexistent/rig.csv",
+            "-o",
+            l,
+            "--map",
+            "time=t,accel_v=a,pzt_v=p",
+        ][..],
+        &["train", "--headless", "--scenario", "/nonexistent/s.toml"][..],
+    ] {
+        let o = beamtwin(args)?;
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        let e = stderr(&o);
+        assert_eq!(e.matches("os error 2").count(), 1, "{args:?}: {e}");
+    }
     std::fs::remove_dir_all(d).ok();
     Ok(())
 }

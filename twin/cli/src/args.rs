@@ -193,13 +193,23 @@ fn flag(name: &str) -> String {
 
 /// The error chain as one line, each cause once, library argument names as flags.
 pub fn report(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| match c.downcast_ref::<TwinError>() {
+    let mut out = String::new();
+    for c in e.chain() {
+        let part = match c.downcast_ref::<TwinError>() {
             Some(TwinError::Argument { name, message }) => {
                 format!("invalid {}: {message}", flag(name))
             }
             _ => c.to_string(),
-        })
-        .collect::<Vec<_>>()
-        .join(": ")
+        };
+        // An error that prints its source already (`path: No such file…`) is not followed by
+        // that source again (#16 item 9: errors repeated their cause).
+        if out.ends_with(&part) || out.contains(&format!("{part}: ")) {
+            continue;
+        }
+        if !out.is_empty() {
+            out += ": ";
+        }
+        out += &part;
+    }
+    out
 }
