@@ -144,50 +144,76 @@ fn within(table: &str, e: ControllerError) -> ControllerError {
     }
 }
 
+/// Where a TOML parse error at `span` of `text` is: its line (from 1; 0 without a span) and
+/// the dotted key at fault — the key the span covers (an unknown field: `[apf] gain = 6` →
+/// `apf.gain`), the table whose header it covers (a missing field → `apf`), else the key whose
+/// value failed (`apf.gain_v_per_v`); empty when there is none. Comments are never keys. The
+/// one locator for every TOML file beamtwin reads (controller files here, the rig, scenarios
+/// and import maps in `twin`).
+pub fn toml_error_location(text: &str, span: Option<std::ops::Range<usize>>) -> (usize, String) {
+    let Some(sp) = span else {
+        return (0, String::new());
+    };
+    let before = text.get(..sp.start).unwrap_or("");
+    let line = before.matches('\n').count() + 1;
+    let at = text.get(sp).unwrap_or("").trim();
+    let (table, last_key) = table_and_key_before(before);
+    let is_key = !at.is_empty()
+        && at
+            .chars()
+            .all(|c| c.is_alphanumeric() || c == '_' || c == '-')
+        && at.parse::<f64>().is_err()
+        && !matches!(at, "true" | "false");
+    let key = if is_key {
+        dotted(&table, at)
+    } else if let Some(header) = at.strip_prefix('[') {
+        // The span is a whole table (a missing field): its header names it.
+        let name = header.lines().next().unwrap_or("");
+        name.trim_matches(|c| c == '[' || c == ']')
+            .trim()
+            .to_string()
+    } else {
+        dotted(&table, &last_key)
+    };
+    (line, key)
+}
+
+fn dotted(table: &str, key: &str) -> String {
+    match (table.is_empty(), key.is_empty()) {
+        (true, _) => key.to_string(),
+        (false, true) => table.to_string(),
+        (false, false) => format!("{table}.{key}"),
+    }
+}
+
+/// The table header and the last key assigned before the end of `prefix` (the failing span
+/// starts at a value, so the current line's key is the last one seen).
+fn table_and_key_before(prefix: &str) -> (String, String) {
+    let mut table = String::new();
+    let mut key = String::new();
+    for line in prefix.lines() {
+        // Comments are not keys (#16 item 9: "near key `# SI units…`").
+        let l = line.split('#').next().unwrap_or("").trim();
+        if l.starts_with('[') {
+            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            key.clear();
+        } else if let Some((k, _)) = l.split_once('=') {
+            key = k.trim().to_string();
+        }
+    }
+    let last = prefix.rsplit('\n').next().unwrap_or("");
+    if let Some((k, _)) = last.split('#').next().unwrap_or("").split_once('=') {
+        key = k.trim().to_string();
+    }
+    (table, key)
+}
+
 impl ControllerConfig {
     /// Parse and validate.
     pub fn from_toml_str(text: &str) -> Result<Self, ControllerError> {
         let cfg: ControllerConfig = toml::from_str(text).map_err(|e| {
-            // Name the key the parser points at (with its table) and its line.
-            let Some(sp) = e.span() else {
-                return param("(file)", e.message().to_string());
-            };
-            let before = text.get(..sp.start).unwrap_or("");
-            let line = before.matches('\n').count() + 1;
-            let table = before
-                .lines()
-                .rev()
-                .map(|l| l.split('#').next().unwrap_or("").trim())
-                .find(|l| l.starts_with('['))
-                .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string());
-            let at = text.get(sp).unwrap_or("").trim();
-            let key = if !at.is_empty() && at.chars().all(|c| c.is_alphanumeric() || c == '_') {
-                at.to_string()
-            } else {
-                // A bad value: the key on its line.
-                before
-                    .rsplit('\n')
-                    .next()
-                    .unwrap_or("")
-                    .split('=')
-                    .next()
-                    .unwrap_or("")
-                    .trim()
-                    .to_string()
-            };
-            let key = match table {
-                Some(t) if !key.is_empty() => format!("{t}.{key}"),
-                Some(t) => t,
-                // A whole table is at fault (a missing field): its header.
-                None if key.is_empty() && at.starts_with('[') => at
-                    .lines()
-                    .next()
-                    .unwrap_or("")
-                    .trim_matches(|c| c == '[' || c == ']')
-                    .to_string(),
-                None if key.is_empty() => "(file)".to_string(),
-                None => key,
-            };
+            let (line, key) = toml_error_location(text, e.span());
+            let key = if key.is_empty() { "(file)".into() } else { key };
             param(&key, format!("line {line}: {}", e.message()))
         })?;
         cfg.validate()?;
@@ -371,6 +397,16 @@ sigma = 0.05
         let e = ControllerConfig::from_toml_str(&SAT.replace("c1 = 1.0", "c1 = 1.0\nc2 = 3.0"))
             .unwrap_err();
         assert!(e.to_string().contains("c2"), "{e}");
+        // Parse errors name the table's key and the line; a missing field names its table.
+        assert_eq!(
+            key(&SAT.replace("c1 = 1.0", "c1 = 1.0\nc2 = 3.0")),
+            "vsc.c2"
+        );
+        assert_eq!(
+            key(&SAT.replace("sigma = 0.05", "sigma = \"x\"")),
+            "vsc.sigma"
+        );
+        assert_eq!(key(&SAT.replace("c1 = 1.0\n", "")), "vsc");
     }
 
     const PPF: &str = r#"

@@ -29,7 +29,7 @@ pub mod error;
 pub mod laws;
 
 pub use blocks::{DelayLine, HighPass1, LowPass1, Resonator, MAX_DELAY_S};
-pub use config::{ControllerConfig, Law};
+pub use config::{toml_error_location, ControllerConfig, Law};
 pub use error::ControllerError;
 pub use laws::{
     Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching, MAX_LOOP_GAIN_V_PER_V,

@@ -231,4 +231,13 @@ fn a_parse_error_names_the_line_and_the_key_never_a_comment() {
     let err = BeamConfig::from_toml_str("[beam]\nlength_m = \"long\"\n").unwrap_err();
     assert!(err.to_string().contains("line 2"), "{err}");
     assert_eq!(key_of(err), "beam.length_m");
+    // A missing field names its table, not the key before the table.
+    let text: String = twin::config::QIU2009_TOML
+        .lines()
+        .filter(|l| !l.starts_with("length_m"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let err = BeamConfig::from_toml_str(&text).unwrap_err();
+    assert!(err.to_string().contains("length_m"), "{err}");
+    assert_eq!(key_of(err), "beam");
 }

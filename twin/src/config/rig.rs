@@ -501,65 +501,10 @@ impl BeamConfig {
     }
 }
 
-/// The dotted key path of the last `key = ` or `[table]` seen before a byte offset.
-fn key_path_before(prefix: &str) -> String {
-    let (table, key) = table_and_key_before(prefix);
-    match (table.is_empty(), key.is_empty()) {
-        (true, _) => key,
-        (false, true) => table,
-        (false, false) => format!("{table}.{key}"),
-    }
-}
-
-/// The table header and the last key assigned before the end of `prefix`.
-fn table_and_key_before(prefix: &str) -> (String, String) {
-    let mut table = String::new();
-    let mut key = String::new();
-    for line in prefix.lines() {
-        // Comments are not keys (#16 item 9: "near key `# SI units…`").
-        let l = line.split('#').next().unwrap_or("").trim();
-        if l.starts_with('[') {
-            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
-            key.clear();
-        } else if let Some((k, _)) = l.split_once('=') {
-            key = k.trim().to_string();
-        }
-    }
-    // The failing span starts at the value, so the current line's key is the last one seen.
-    let last = prefix.rsplit('\n').next().unwrap_or("");
-    if let Some((k, _)) = last.split('#').next().unwrap_or("").split_once('=') {
-        key = k.trim().to_string();
-    }
-    (table, key)
-}
-
-/// A TOML error at `span` of `text` → [`TwinError::Parse`] naming the line and the key: the
-/// key the span covers (an unknown field: `[beam] bogus = 1` → `beam.bogus`), else the key whose
-/// value failed (`beam.length_m`). The one place every TOML file's parse errors are located.
+/// A TOML error at `span` of `text` → [`TwinError::Parse`] naming the line and the key
+/// ([`controller::toml_error_location`], the one locator): `[beam] bogus = 1` → `beam.bogus`,
+/// a bad value → `beam.length_m`, a missing field → `beam`.
 pub fn parse_error(text: &str, span: Option<std::ops::Range<usize>>, message: String) -> TwinError {
-    let Some(sp) = span else {
-        return TwinError::Parse {
-            key: String::new(),
-            line: 0,
-            message,
-        };
-    };
-    let before = text.get(..sp.start).unwrap_or("");
-    let line = before.matches('\n').count() + 1;
-    let at = text.get(sp).unwrap_or("").trim();
-    let is_key = !at.is_empty()
-        && at
-            .chars()
-            .all(|c| c.is_alphanumeric() || c == '_' || c == '-')
-        && at.parse::<f64>().is_err()
-        && !matches!(at, "true" | "false");
-    let key = if is_key {
-        match table_and_key_before(before).0 {
-            t if t.is_empty() => at.to_string(),
-            t => format!("{t}.{at}"),
-        }
-    } else {
-        key_path_before(before)
-    };
+    let (line, key) = controller::toml_error_location(text, span);
     TwinError::Parse { key, line, message }
 }
