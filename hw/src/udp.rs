@@ -4,7 +4,7 @@
 //! covered by the hold-then-zero policy, and a device silent for too long ends the run with a
 //! clear error. Without a rig key the client talks to loopback addresses only.
 
-use std::net::{ToSocketAddrs, UdpSocket};
+use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 
 use controller::{Command, Sample};
@@ -71,6 +71,30 @@ pub struct LinkStats {
     pub watchdogs: u64,
 }
 
+/// `addr` resolved once (the caller binds or connects to exactly these addresses, not to a
+/// second resolution), and whether all of them are loopback. Without a key and without
+/// `insecure`, anything but loopback is refused, saying why: anyone who can reach the port could
+/// drive the amplifier. The one rule for the client and the device (`beamtwin serve`).
+pub fn resolve_link_addr(
+    addr: &str,
+    key: &Key,
+    insecure: bool,
+) -> Result<(Vec<SocketAddr>, bool), String> {
+    let addrs: Vec<SocketAddr> = addr
+        .to_socket_addrs()
+        .map_err(|e| format!("cannot resolve `{addr}`: {e}"))?
+        .collect();
+    let loopback = !addrs.is_empty() && addrs.iter().all(|a| a.ip().is_loopback());
+    if !loopback && key.is_none() && !insecure {
+        return Err(format!(
+            "`{addr}` is not a loopback address, and there is no --key-file: anyone who can reach it could drive the amplifier. \
+             Make a key with `beamtwin keygen -o rig.key` and give the same --key-file to `serve` (or the device) and to `run`, \
+             or pass --insecure on a network you trust"
+        ));
+    }
+    Ok((addrs, loopback))
+}
+
 /// The network-DAQ backend.
 pub struct UdpDaq {
     sock: UdpSocket,
@@ -102,19 +126,8 @@ fn backend_err(addr: &str, message: impl Into<String>) -> HwError {
 impl UdpDaq {
     /// Open a session with the device at `addr` (`HOST:PORT`).
     pub fn connect(addr: &str, opts: UdpOptions) -> Result<Self, HwError> {
-        let targets: Vec<std::net::SocketAddr> = addr
-            .to_socket_addrs()
-            .map_err(|e| backend_err(addr, format!("cannot resolve the address: {e}")))?
-            .collect();
-        let loopback = !targets.is_empty() && targets.iter().all(|a| a.ip().is_loopback());
-        if opts.key.is_none() && !loopback && !opts.insecure {
-            return Err(backend_err(
-                addr,
-                "not a loopback address, and no --key-file: anyone on the network could then drive the amplifier. \
-                 Make a key with `beamtwin keygen -o rig.key`, give the same file to `serve`/the device and to `run` \
-                 (--key-file rig.key), or pass --insecure on a network you trust",
-            ));
-        }
+        let (targets, loopback) =
+            resolve_link_addr(addr, &opts.key, opts.insecure).map_err(|m| backend_err(addr, m))?;
         // Bind in the target's family, and connect to the very addresses checked above (not a
         // second resolution, whose answer could differ).
         let v6 = targets.first().is_some_and(|a| a.is_ipv6());
@@ -273,14 +286,6 @@ impl Backend for UdpDaq {
                     Err(DecodeError::WrongSession { .. }) => self.stats.wrong_session += 1,
                     Err(_) => self.stats.malformed += 1,
                 },
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
-                    break
-                }
                 // ECONNREFUSED after the device went away: treat as silence.
                 Err(_) => std::thread::sleep(Duration::from_micros(200)),
             }
@@ -372,17 +377,17 @@ fn handshake(
         let until = monotonic_ns() + per_try.as_nanos() as u64;
         while monotonic_ns() < until {
             let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()).max(1000));
-            let _ = sock.set_read_timeout(Some(left));
-            match sock.recv(&mut buf) {
-                Ok(n) => {
+            match recv_within(sock, &mut buf, left) {
+                Ok(None) => break,
+                Ok(Some((n, _))) => {
                     let b = &buf[..n];
                     if let Ok((link, c)) = client.finish(b) {
                         return Ok((link, c.sample_period_ns, c.channels));
                     }
+                    // A version-1 frame here is only a hint (anyone can forge one): the probe
+                    // below confirms a version-1 device.
                     if let Some(r) = ClientHandshake::refusal(b) {
                         refusal = Some(r);
-                    } else if v1::is_frame(b) {
-                        // A hint only (anyone can forge one): confirmed by the probe below.
                     } else if crate::protocol::parse(b)
                         .is_ok_and(|s| s.header.kind == crate::protocol::kind::CONFIG)
                     {
@@ -427,14 +432,17 @@ fn handshake(
     let until = monotonic_ns() + 300_000_000;
     while monotonic_ns() < until {
         let left = Duration::from_nanos(until.saturating_sub(monotonic_ns()).max(1000));
-        let _ = sock.set_read_timeout(Some(left));
-        match sock.recv(&mut buf) {
-            Ok(n) if v1::is_frame(&buf[..n]) => {
+        match recv_within(sock, &mut buf, left) {
+            Ok(Some((n, _))) if v1::is_frame(&buf[..n]) => {
                 let _ = sock.send(&v1::stop());
-                return Err(v1_device(addr));
+                return Err(backend_err(
+                    addr,
+                    "the device speaks protocol version 1 only; this beamtwin speaks version 2 (hw/PROTOCOL.md): \
+                     update the device's firmware (or run `beamtwin serve` from this version)",
+                ));
             }
-            Ok(_) => {}
-            Err(_) => break,
+            Ok(Some(_)) => {}
+            Ok(None) | Err(_) => break,
         }
     }
     Err(backend_err(
@@ -443,12 +451,4 @@ fn handshake(
             "no CONFIG reply within {waited_s:.1} s: is `beamtwin serve` (or the DAQ) listening there?"
         ),
     ))
-}
-
-fn v1_device(addr: &str) -> HwError {
-    backend_err(
-        addr,
-        "the device speaks protocol version 1 only; this beamtwin speaks version 2 (hw/PROTOCOL.md): \
-         update the device's firmware (or run `beamtwin serve` from this version)",
-    )
 }

@@ -4,8 +4,7 @@
 //! [`Sealed::frame`] decodes the payload — never a panic, whatever the bytes (property-tested).
 //! [`v1`] knows just enough of version 1 to recognise an old peer.
 
-use hmac::{Hmac, Mac};
-use sha2::Sha256;
+use hmac::Mac;
 
 use super::key::Key;
 
@@ -43,6 +42,21 @@ pub mod kind {
     pub const WATCHDOG: u8 = 0x41;
     /// Device → client: a HELLO was refused (busy, no key, wrong key, replay), with the reason.
     pub const REFUSE: u8 = 0x50;
+}
+
+/// A frame type code's name, `None` for an unknown code: the one list of valid codes.
+fn kind_name(code: u8) -> Option<&'static str> {
+    Some(match code {
+        kind::HELLO => "hello",
+        kind::CONFIG => "config",
+        kind::SAMPLE => "sample",
+        kind::COMMAND => "command",
+        kind::HEARTBEAT => "heartbeat",
+        kind::STOP => "stop",
+        kind::WATCHDOG => "watchdog",
+        kind::REFUSE => "refuse",
+        _ => return None,
+    })
 }
 
 /// One protocol frame.
@@ -186,13 +200,6 @@ pub struct Sealed<'a> {
     tag: &'a [u8],
 }
 
-type HmacSha256 = Hmac<Sha256>;
-
-fn mac(key: &Key) -> HmacSha256 {
-    // HMAC takes keys of any length: this cannot fail.
-    <HmacSha256 as Mac>::new_from_slice(key.bytes()).expect("HMAC accepts any key length")
-}
-
 struct Writer(Vec<u8>);
 
 impl Writer {
@@ -210,6 +217,14 @@ impl Writer {
     }
     fn bytes(&mut self, b: &[u8]) {
         self.0.extend_from_slice(b);
+    }
+    /// A count byte, then at most 32 items (the mirror of [`Reader::list`]).
+    fn list<T>(&mut self, items: &[T], mut item: impl FnMut(&mut Self, &T)) {
+        let n = items.len().min(32);
+        self.u8(n as u8);
+        for x in &items[..n] {
+            item(self, x);
+        }
     }
     fn str(&mut self, s: &str) {
         let b = s.as_bytes();
@@ -319,11 +334,7 @@ impl Frame {
                 device_nonce,
             } => {
                 p.u32(*sample_period_ns);
-                let n = channels.len().min(32);
-                p.u8(n as u8);
-                for c in &channels[..n] {
-                    p.str(c);
-                }
+                p.list(channels, |p, c| p.str(c));
                 p.str(device);
                 p.bytes(client_nonce);
                 p.bytes(device_nonce);
@@ -335,11 +346,7 @@ impl Frame {
             } => {
                 p.u32(*seq);
                 p.u64(*device_time_ns);
-                let n = values.len().min(32);
-                p.u8(n as u8);
-                for v in &values[..n] {
-                    p.f32(*v);
-                }
+                p.list(values, |p, v| p.f32(*v));
             }
             Frame::Command { seq, dac_v } => {
                 p.u32(*seq);
@@ -375,7 +382,7 @@ pub fn seal(frame: &Frame, session: u32, counter: u64, key: &Key) -> Vec<u8> {
     out.extend_from_slice(&session.to_le_bytes());
     out.extend_from_slice(&counter.to_le_bytes());
     out.extend_from_slice(&payload);
-    let mut m = mac(key);
+    let mut m = key.mac();
     m.update(&out);
     let tag = m.finalize().into_bytes();
     out.extend_from_slice(&tag[..TAG_LEN]);
@@ -400,17 +407,7 @@ pub fn parse(bytes: &[u8]) -> Result<Sealed<'_>, DecodeError> {
     if declared != actual || declared > MAX_PAYLOAD {
         return Err(DecodeError::Length { declared, actual });
     }
-    if !matches!(
-        code,
-        kind::HELLO
-            | kind::CONFIG
-            | kind::SAMPLE
-            | kind::COMMAND
-            | kind::HEARTBEAT
-            | kind::STOP
-            | kind::WATCHDOG
-            | kind::REFUSE
-    ) {
+    if kind_name(code).is_none() {
         return Err(DecodeError::UnknownType(code));
     }
     let mut s = [0u8; 4];
@@ -438,7 +435,7 @@ impl Sealed<'_> {
         if self.tag.len() != TAG_LEN {
             return false;
         }
-        let mut m = mac(key);
+        let mut m = key.mac();
         m.update(self.authenticated);
         m.verify_truncated_left(self.tag).is_ok()
     }
@@ -446,16 +443,8 @@ impl Sealed<'_> {
     /// Decode the payload as its type. Call [`Sealed::verify`] first: before that the
     /// content is only a claim.
     pub fn frame(&self) -> Result<Frame, DecodeError> {
-        let what = match self.header.kind {
-            kind::HELLO => "hello",
-            kind::CONFIG => "config",
-            kind::SAMPLE => "sample",
-            kind::COMMAND => "command",
-            kind::HEARTBEAT => "heartbeat",
-            kind::STOP => "stop",
-            kind::WATCHDOG => "watchdog",
-            _ => "refuse",
-        };
+        // `parse` admitted only known codes.
+        let what = kind_name(self.header.kind).unwrap_or("refuse");
         let mut r = Reader {
             b: self.payload,
             what,
@@ -668,7 +657,7 @@ mod tests {
             b.extend_from_slice(&(payload.len() as u16).to_le_bytes());
             b.extend_from_slice(&[0; 12]);
             b.extend_from_slice(&payload);
-            let mut m = mac(&key());
+            let mut m = key().mac();
             m.update(&b);
             let tag = m.finalize().into_bytes();
             b.extend_from_slice(&tag[..TAG_LEN]);

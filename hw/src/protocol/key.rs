@@ -26,7 +26,8 @@ impl fmt::Debug for Key {
     }
 }
 
-fn hex(b: &[u8]) -> String {
+/// Bytes as lower-case hex (key ids in messages and key files).
+pub(crate) fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
@@ -49,12 +50,7 @@ impl Key {
 
     /// 256 bits from the operating system's random source.
     pub fn generate() -> Result<Key, HwError> {
-        let mut k = [0u8; KEY_LEN];
-        getrandom::fill(&mut k).map_err(|e| HwError::Backend {
-            backend: "random".into(),
-            message: format!("the operating system's random source failed: {e}"),
-        })?;
-        Ok(Key(k))
+        Ok(Key(random()?))
     }
 
     /// 64 hex digits → key.
@@ -173,14 +169,14 @@ impl Key {
         Ok(key)
     }
 
-    /// The raw bytes (for the MAC).
-    pub(crate) fn bytes(&self) -> &[u8] {
-        &self.0
+    /// HMAC-SHA-256 keyed with this key: the frames' tags and the derivations below.
+    pub(crate) fn mac(&self) -> Hmac<Sha256> {
+        // HMAC takes keys of any length: this cannot fail.
+        <Hmac<Sha256> as Mac>::new_from_slice(&self.0).expect("HMAC accepts any key length")
     }
 
     fn prf(&self, parts: &[&[u8]]) -> [u8; 32] {
-        let mut m =
-            <Hmac<Sha256> as Mac>::new_from_slice(&self.0).expect("HMAC accepts any key length");
+        let mut m = self.mac();
         for p in parts {
             m.update(p);
         }

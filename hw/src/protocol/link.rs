@@ -1,8 +1,9 @@
 //! The authenticated session, I/O-free. A client's [`ClientHandshake`] makes a HELLO with a fresh
 //! nonce, tagged with the rig key; the device's [`DeviceHandshake`] checks it (tag, a nonce never
 //! seen before) and answers with a CONFIG that echoes the client's nonce and carries its own.
-//! Both sides then derive the session key from the rig key, the two nonces and the session id,
-//! and every later frame goes through a [`Link`]: tagged with the session key, numbered by a
+//! Both sides then derive the session keys (one per direction) from the rig key, the two nonces
+//! and the session id, and every later frame goes through a [`Link`]: tagged with the sender's
+//! direction key, numbered by a
 //! per-sender counter, and accepted only if the session id, the tag and a counter above the
 //! last accepted all check — so a frame from an earlier session, a forged one and a replayed
 //! one are all refused, and counted by the caller.
@@ -10,7 +11,7 @@
 use std::collections::{HashSet, VecDeque};
 
 use super::frame::{kind, open_with, parse, seal, DecodeError, Frame, Nonce};
-use super::key::{random, Key};
+use super::key::{hex, random, Key};
 use crate::HwError;
 
 /// One side of an established session.
@@ -24,6 +25,16 @@ pub struct Link {
 }
 
 impl Link {
+    fn new(send_key: Key, recv_key: Key, session: u32) -> Self {
+        Link {
+            send_key,
+            recv_key,
+            session,
+            sent: 0,
+            last_received: 0,
+        }
+    }
+
     /// The session id.
     pub fn session(&self) -> u32 {
         self.session
@@ -106,7 +117,7 @@ impl ClientHandshake {
                 ),
             });
         }
-        let nonce = random::<16>()?;
+        let nonce: Nonce = random()?;
         let hello = seal(
             &Frame::Hello {
                 client_id,
@@ -154,13 +165,7 @@ impl ClientHandshake {
         if !s.verify(&down) {
             return Err(DecodeError::BadTag);
         }
-        let mut link = Link {
-            send_key: up,
-            recv_key: down,
-            session: s.header.session,
-            sent: 0,
-            last_received: 0,
-        };
+        let mut link = Link::new(up, down, s.header.session);
         link.fresh(s.header.counter)?;
         Ok((
             link,
@@ -257,7 +262,6 @@ impl DeviceHandshake {
             return Err(HelloError::Ignore(DecodeError::Payload("hello")));
         };
         if !s.verify(&self.key) {
-            let hex = |b: &[u8]| b.iter().map(|x| format!("{x:02x}")).collect::<String>();
             let reason = if key_id == [0; 8] && s.verify(&Key::NONE) {
                 "the client has no key and this device requires one: give `run` the device's --key-file".to_string()
             } else if self.key.is_none() {
@@ -304,18 +308,12 @@ impl DeviceHandshake {
         channels: &[&str],
         device: &str,
     ) -> Result<(Link, Vec<u8>), HwError> {
-        let device_nonce = random::<16>()?;
+        let device_nonce: Nonce = random()?;
         let session = u32::from_le_bytes(random::<4>()?).max(1);
         let (up, down) = self
             .key
             .session_keys(&hello.client_nonce, &device_nonce, session);
-        let mut link = Link {
-            send_key: down,
-            recv_key: up,
-            session,
-            sent: 0,
-            last_received: 0,
-        };
+        let mut link = Link::new(down, up, session);
         let config = link.seal(&Frame::Config {
             sample_period_ns,
             channels: channels.iter().map(|c| c.to_string()).collect(),
@@ -326,13 +324,17 @@ impl DeviceHandshake {
         Ok((link, config))
     }
 
-    /// A REFUSE frame carrying `reason` (tagged with the public no-key: informational only).
+    /// A REFUSE frame carrying `reason` (cut to 255 bytes by the codec; tagged with the public
+    /// no-key: informational only).
     pub fn refuse(reason: &str) -> Vec<u8> {
-        let mut r = reason.to_string();
-        while r.len() > 255 {
-            r.pop();
-        }
-        seal(&Frame::Refuse { reason: r }, 0, 0, &Key::NONE)
+        seal(
+            &Frame::Refuse {
+                reason: reason.to_string(),
+            },
+            0,
+            0,
+            &Key::NONE,
+        )
     }
 }
 

@@ -7,7 +7,7 @@
 //! another address are dropped and counted, and a HELLO during a session is refused, never
 //! obeyed. Without a rig key it listens on loopback only.
 
-use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::net::{SocketAddr, UdpSocket};
 use std::time::Duration;
 
 use controller::Command;
@@ -198,28 +198,17 @@ fn excitation_from(options: &str, cfg: &BeamConfig) -> Result<Excitation, TwinEr
     Ok(Excitation::None)
 }
 
-/// The listen addresses, resolved once; beyond loopback only with a key or `insecure`.
-fn listen_addrs(opts: &ServeOptions) -> Result<Vec<SocketAddr>, TwinError> {
-    let addrs: Vec<SocketAddr> = opts
-        .listen
-        .to_socket_addrs()
-        .map_err(|e| TwinError::Argument {
-            name: "listen",
-            message: format!("`{}`: {e}", opts.listen),
-        })?
-        .collect();
-    let loopback = !addrs.is_empty() && addrs.iter().all(|a| a.ip().is_loopback());
-    if !loopback && opts.key.is_none() && !opts.insecure {
-        return Err(TwinError::Argument {
-            name: "listen",
-            message: format!(
-                "`{}` is not a loopback address, and there is no --key-file: anyone who can send it a datagram could drive the amplifier. \
-                 Make a key with `beamtwin keygen -o rig.key` and pass --key-file rig.key here and to `run`, or pass --insecure on a network you trust",
-                opts.listen
-            ),
-        });
-    }
-    Ok(addrs)
+/// Bind the emulator's socket on `opts.listen` (resolved once; beyond loopback only with a key
+/// or `insecure`, [`hw::udp::resolve_link_addr`]). [`serve_on`] serves on it; the caller can
+/// read its address first.
+pub fn bind(opts: &ServeOptions) -> Result<UdpSocket, TwinError> {
+    let listen_err = |message: String| TwinError::Argument {
+        name: "listen",
+        message,
+    };
+    let (addrs, _) =
+        hw::udp::resolve_link_addr(&opts.listen, &opts.key, opts.insecure).map_err(listen_err)?;
+    UdpSocket::bind(&addrs[..]).map_err(|e| listen_err(format!("cannot bind {}: {e}", opts.listen)))
 }
 
 /// Commands answering a sample more than this many periods old are dropped, not applied: an
@@ -231,8 +220,8 @@ pub const MAX_COMMAND_AGE_PERIODS: u64 = 2;
 struct Refusals {
     tokens: f64,
     last_ns: u64,
-    said_ns: Option<u64>,
-    said: Option<String>,
+    /// When the last refusal line was said, and the line.
+    said: Option<(u64, String)>,
     suppressed: u64,
 }
 
@@ -243,7 +232,6 @@ impl Refusals {
         Refusals {
             tokens: Self::PER_S,
             last_ns: monotonic_ns(),
-            said_ns: None,
             said: None,
             suppressed: 0,
         }
@@ -268,8 +256,11 @@ impl Refusals {
         // Said when it differs from the last line said and a second has passed since: a
         // client repeating its HELLO, or a flood from many ports, does not flood the log.
         let line = format!("{to}: refused: {reason}");
-        let quiet = self.said_ns.is_some_and(|t| now - t < 1_000_000_000);
-        if quiet || self.said.as_deref() == Some(line.as_str()) {
+        let quiet = self
+            .said
+            .as_ref()
+            .is_some_and(|(t, said)| now - t < 1_000_000_000 || *said == line);
+        if quiet {
             self.suppressed += 1;
             return;
         }
@@ -279,8 +270,7 @@ impl Refusals {
             String::new()
         };
         say(&format!("{line}{more}"));
-        self.said_ns = Some(now);
-        self.said = Some(line);
+        self.said = Some((now, line));
         self.suppressed = 0;
     }
 }
@@ -290,13 +280,19 @@ pub fn serve(
     cfg: &BeamConfig,
     params: &JointParams,
     opts: &ServeOptions,
+    say: impl FnMut(&str),
+) -> Result<Vec<SessionReport>, TwinError> {
+    serve_on(bind(opts)?, cfg, params, opts, say)
+}
+
+/// [`serve`] on a socket from [`bind`].
+pub fn serve_on(
+    sock: UdpSocket,
+    cfg: &BeamConfig,
+    params: &JointParams,
+    opts: &ServeOptions,
     mut say: impl FnMut(&str),
 ) -> Result<Vec<SessionReport>, TwinError> {
-    let addrs = listen_addrs(opts)?;
-    let sock = UdpSocket::bind(&addrs[..]).map_err(|e| TwinError::Argument {
-        name: "listen",
-        message: format!("cannot bind {}: {e}", opts.listen),
-    })?;
     say(&format!(
         "listening on {} (sample period {} ms, watchdog {} periods, {})",
         sock.local_addr()
@@ -313,21 +309,28 @@ pub fn serve(
     let mut refusals = Refusals::new();
     let mut reports = Vec::new();
     let mut buf = [0u8; 2048];
-    let mut next: Option<(HelloAccepted, SocketAddr, Vec<u8>)> = None;
+    let mut next: Option<NewHello> = None;
     loop {
         if opts.sessions.is_some_and(|n| reports.len() as u32 >= n) {
             return Ok(reports);
         }
-        let (hello, peer, hello_bytes) = match next.take() {
+        let NewHello {
+            accepted: hello,
+            from: peer,
+            bytes: hello_bytes,
+        } = match next.take() {
             Some(h) => h,
             None => {
-                sock.set_read_timeout(None).ok();
                 let (n, peer) = sock.recv_from(&mut buf).map_err(|e| TwinError::Io {
                     path: opts.listen.clone(),
                     source: e,
                 })?;
                 match handshake.accept_hello(&buf[..n]) {
-                    Ok(h) => (h, peer, buf[..n].to_vec()),
+                    Ok(accepted) => NewHello {
+                        accepted,
+                        from: peer,
+                        bytes: buf[..n].to_vec(),
+                    },
                     Err(HelloError::Refuse(reason)) => {
                         refusals.refuse(&sock, peer, &reason, &mut say);
                         continue;
@@ -373,7 +376,7 @@ pub fn serve(
             Some(replacement) => {
                 say(&format!(
                     "{peer}: session replaced before its first command by a new HELLO from {}",
-                    replacement.1
+                    replacement.from
                 ));
                 next = Some(replacement);
             }
@@ -383,6 +386,14 @@ pub fn serve(
             }
         }
     }
+}
+
+/// An accepted HELLO: what it asked, where from, and its bytes (a repeat of the same bytes is
+/// the client missing its CONFIG).
+struct NewHello {
+    accepted: HelloAccepted,
+    from: SocketAddr,
+    bytes: Vec<u8>,
 }
 
 /// One session's socket, peer, link and counters.
@@ -409,16 +420,24 @@ enum Incoming {
     /// An authentic, new STOP.
     Stop,
     /// A new authentic HELLO while the session is still pending.
-    Replace(HelloAccepted, SocketAddr, Vec<u8>),
+    Replace(NewHello),
     /// Nothing (dropped and counted, or a frame with nothing to do).
     Nothing,
 }
 
 impl Session<'_> {
-    fn send(&mut self, frame: &Frame) -> Vec<u8> {
+    fn send(&mut self, frame: &Frame) {
         let b = self.link.seal(frame);
         let _ = self.sock.send_to(&b, self.peer);
-        b
+    }
+
+    /// Apply a received D/A value (a non-finite one as 0 V) and count it.
+    fn apply(&mut self, twin: &mut TwinBackend, dac_v: f32) -> Result<(), TwinError> {
+        let (command, non_finite) = device_command(dac_v);
+        twin.write_command(&command)?;
+        self.report.commands += 1;
+        self.report.non_finite_commands += u64::from(non_finite);
+        Ok(())
     }
 
     /// Judge one datagram: HELLOs are refused (the session goes on) unless it is still
@@ -433,8 +452,12 @@ impl Session<'_> {
                 return Incoming::Nothing;
             }
             if self.pending && is_hello {
-                if let Ok(h) = self.handshake.accept_hello(bytes) {
-                    return Incoming::Replace(h, from, bytes.to_vec());
+                if let Ok(accepted) = self.handshake.accept_hello(bytes) {
+                    return Incoming::Replace(NewHello {
+                        accepted,
+                        from,
+                        bytes: bytes.to_vec(),
+                    });
                 }
             }
             self.report.refused_hellos += 1;
@@ -478,12 +501,12 @@ impl Session<'_> {
 
 /// How the start-up wait ended.
 enum FirstCommand {
-    /// Applied (whether it was non-finite, applied as 0 V).
-    Applied(bool),
+    /// Applied.
+    Applied,
     /// A timeout or a STOP.
     None,
     /// A new HELLO took the pending session's place.
-    Replaced(HelloAccepted, SocketAddr, Vec<u8>),
+    Replaced(NewHello),
 }
 
 /// Wait for the first COMMAND, repeating sample 0 every 100 ms.
@@ -501,13 +524,12 @@ fn wait_first_command(
         if let Ok(Some((n, from))) = recv_within(s.sock, &mut buf, Duration::from_millis(10)) {
             match s.incoming(&buf[..n], from, say) {
                 Incoming::Command { dac_v, .. } => {
-                    let (command, non_finite) = device_command(dac_v);
-                    twin.write_command(&command)?;
+                    s.apply(twin, dac_v)?;
                     s.pending = false;
-                    return Ok(FirstCommand::Applied(non_finite));
+                    return Ok(FirstCommand::Applied);
                 }
                 Incoming::Stop => return Ok(FirstCommand::None),
-                Incoming::Replace(h, from, b) => return Ok(FirstCommand::Replaced(h, from, b)),
+                Incoming::Replace(h) => return Ok(FirstCommand::Replaced(h)),
                 Incoming::Nothing => {}
             }
         }
@@ -526,7 +548,7 @@ fn run_session(
     s: &mut Session<'_>,
     excitation: Excitation,
     say: &mut dyn FnMut(&str),
-) -> Result<Option<(HelloAccepted, SocketAddr, Vec<u8>)>, TwinError> {
+) -> Result<Option<NewHello>, TwinError> {
     let peer = s.peer;
     let period_s = cfg.twin.tick_s;
     let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
@@ -594,15 +616,13 @@ fn run_session(
             // not queue while the client gets ready. Sample 0 is repeated every 100 ms meanwhile.
             let sample0 = first.unwrap_or_default();
             match wait_first_command(s, &mut twin, &sample0, opts, say)? {
-                FirstCommand::Applied(non_finite) => {
-                    s.report.commands += 1;
-                    s.report.non_finite_commands += u64::from(non_finite);
+                FirstCommand::Applied => {
                     last_cmd_k = Some(0);
                     pacer = Pacer::start(Duration::from_secs_f64(period_s));
                     twin.tick()?;
                     continue;
                 }
-                FirstCommand::Replaced(h, from, b) => return Ok(Some((h, from, b))),
+                FirstCommand::Replaced(h) => return Ok(Some(h)),
                 FirstCommand::None => {
                     say(&format!(
                         "{peer}: no first command within {:.1} s",
@@ -632,10 +652,7 @@ fn run_session(
                     if (seq as u64) < k {
                         s.report.late_commands += 1;
                     }
-                    let (command, non_finite) = device_command(dac_v);
-                    twin.write_command(&command)?;
-                    s.report.non_finite_commands += u64::from(non_finite);
-                    s.report.commands += 1;
+                    s.apply(&mut twin, dac_v)?;
                     last_cmd_k = Some(k);
                     zeroed = false;
                     if seq as u64 >= k {
@@ -677,6 +694,7 @@ fn run_session(
     }
     Ok(None)
 }
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,7 +12,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
-use hw::protocol::{kind, ClientHandshake, Frame, Key};
+use hw::protocol::{kind, parse, ClientHandshake, Frame, Key};
 use hw::realtime::RtStatus;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -23,7 +23,7 @@ use crate::error::TwinError;
 use crate::model::excitation::Excitation;
 use crate::model::params::JointParams;
 use crate::runs::rig::{run_rig, BackendUrl, RigRunReport, RigRunSpec};
-use crate::runs::serve::{serve, Inject, ServeOptions, SessionReport};
+use crate::runs::serve::{bind, serve_on, Inject, ServeOptions, SessionReport};
 
 /// What the soak does.
 #[derive(Debug, Clone)]
@@ -159,23 +159,13 @@ pub fn soak(
         key: opts.key.clone(),
         insecure: false,
     };
-    let (addr_tx, addr_rx) = mpsc::channel::<String>();
+    let ticks = (opts.duration_s / cfg.twin.tick_s).round() as u64;
+    let device_sock = bind(&serve_opts)?;
+    let device_addr = device_sock
+        .local_addr()
+        .map_err(|e| io_err("the emulator's socket", e))?;
     std::thread::scope(|scope| {
-        let device = scope.spawn(|| {
-            serve(cfg, params, &serve_opts, move |m| {
-                if let Some(a) = m.split("listening on ").nth(1) {
-                    let _ = addr_tx.send(a.split_whitespace().next().unwrap_or("").to_string());
-                }
-            })
-        });
-        let device_addr: SocketAddr = addr_rx
-            .recv_timeout(Duration::from_secs(30))
-            .ok()
-            .and_then(|a| a.parse().ok())
-            .ok_or_else(|| TwinError::Argument {
-                name: "soak",
-                message: "the emulator did not start".into(),
-            })?;
+        let device = scope.spawn(|| serve_on(device_sock, cfg, params, &serve_opts, |_: &str| {}));
         say(&format!("device on {device_addr}"));
         // The relay: client ⇄ relay_in … relay_out ⇄ device.
         let relay_in = UdpSocket::bind("127.0.0.1:0").map_err(|e| io_err("relay", e))?;
@@ -209,7 +199,6 @@ pub fn soak(
             let rate = opts.attacker_rate_hz;
             // It stops 1000 commands (2 s) before the run's last, so that all it sent lands in
             // the session however the run's clock and the device's drift apart.
-            let ticks = (opts.duration_s / cfg.twin.tick_s).round() as u64;
             let stop_at = ticks.saturating_sub(1000.min(ticks / 5));
             let seen = commands_seen.clone();
             move || attack(device_addr, &key, rate, (&seen, stop_at), &done, capture_rx)
@@ -247,8 +236,7 @@ pub fn soak(
             name: "soak",
             message: "the emulator reported no session".into(),
         })?;
-        let expected_ticks = (opts.duration_s / cfg.twin.tick_s).round() as u64;
-        Ok(account(run, device, relay, attacker, expected_ticks))
+        Ok(account(run, device, relay, attacker, ticks))
     })
 }
 
@@ -335,14 +323,15 @@ fn relay_commands(
         }
         let b = buf[..n].to_vec();
         c.seen += 1;
-        if b.get(5) == Some(&kind::COMMAND) {
+        let is_command = parse(&b).is_ok_and(|f| f.header.kind == kind::COMMAND);
+        if is_command {
             commands_seen.fetch_add(1, Ordering::SeqCst);
             let _ = capture.send(b.clone());
         }
         let send = |x: &[u8]| {
             let _ = to_device.send(x);
         };
-        if b.get(5) != Some(&kind::COMMAND) {
+        if !is_command {
             // HELLO, STOP: in order, after anything held (which is then not overtaken).
             if let Some(h) = held.take() {
                 send(&h);
@@ -428,7 +417,6 @@ fn attack(
     let _ = sock.set_nonblocking(true);
     let period = Duration::from_secs_f64(1.0 / rate_hz.max(0.1));
     let mut latest: Option<Vec<u8>> = None;
-    let mut rng = StdRng::seed_from_u64(7);
     let mut buf = [0u8; 2048];
     // Wait for the session to start (the first captured command), then attack until the client
     // has sent `stop_at` commands.
@@ -451,10 +439,7 @@ fn attack(
         if commands_seen.load(Ordering::SeqCst) >= stop_at {
             break;
         }
-        let session = captured
-            .get(8..12)
-            .and_then(|s| s.try_into().ok())
-            .map_or(0, u32::from_le_bytes);
+        let session = parse(&captured).map_or(0, |f| f.header.session);
         let sent = match step % 4 {
             0 => {
                 c.garbage += 1;
@@ -465,8 +450,7 @@ fn attack(
                 sock.send_to(&captured, device)
             }
             2 => {
-                let guess =
-                    Key::from_hex(&format!("{:064x}", rng.random::<u128>())).unwrap_or(Key::NONE);
+                let guess = Key::generate().unwrap_or(Key::NONE);
                 let f = hw::protocol::seal(&Frame::Stop { reason: 0 }, session, u64::MAX, &guess);
                 c.forged_stops += 1;
                 sock.send_to(&f, device)
