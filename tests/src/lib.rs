@@ -199,6 +199,24 @@ pub fn spawn_serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<
     }
 }
 
+/// `beamtwin run --duration 1 --backend BACKEND` with `extra` arguments, which must be refused:
+/// exit status 1 and no log written. Returns its stderr, for the reason.
+pub fn run_refused(backend: &str, extra: &[&str]) -> String {
+    let d = tmp_dir(&format!(
+        "run-refused-{}",
+        backend.replace(['/', ':', '.'], "_")
+    ));
+    let log = d.join("refused.mcap");
+    let l = log.to_str().expect("a UTF-8 temp path");
+    let args = [&["--backend", backend, "-o", l][..], extra].concat();
+    let o = beamtwin_line("run --duration 1", &args).expect("beamtwin runs");
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "run on {backend} {extra:?}: {e}");
+    assert!(!log.exists(), "run on {backend} {extra:?} wrote a log: {e}");
+    std::fs::remove_dir_all(d).ok();
+    e
+}
+
 /// A hand-driven protocol client: the library's handshake and link over a plain socket, for
 /// tests that send what `run` never would (NaN commands, replays, forgeries).
 pub struct RawClient {

@@ -290,21 +290,12 @@ fn serve_refuses_a_watchdog_that_never_trips_and_a_meaningless_idle_timeout() ->
 #[test]
 fn a_run_that_never_started_does_not_claim_a_finalised_log() -> Result<()> {
     // #16 item 9: a dead port said "(log X finalised)" although no log was made.
-    let d = tmp_dir("rig-dead-port");
-    let log = d.join("none.mcap");
-    let o = beamtwin_line(
-        "run --backend udp://127.0.0.1:9 --duration 1 -o",
-        &[log.to_str().unwrap()],
-    )?;
-    assert_eq!(o.status.code(), Some(1));
-    let e = stderr(&o);
+    let e = beamtwin_tests::run_refused("udp://127.0.0.1:9", &[]);
     assert!(
         e.contains("no log written") && !e.contains("finalised"),
         "{e}"
     );
     // It said "no CONFIG reply within 2.0 s" after 0.3 s; now it says what it saw, and when.
     assert!(e.contains("nothing listens there"), "{e}");
-    assert!(!log.exists());
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use anyhow::Result;
 use beamtwin_tests::{
-    beamtwin, beamtwin_json, beamtwin_line, spawn_serve, stderr, tmp_dir, RawClient,
+    beamtwin, beamtwin_json, beamtwin_line, run_refused, spawn_serve, stderr, tmp_dir, RawClient,
 };
 use hw::protocol::{ClientHandshake, Frame, Key};
 
@@ -55,17 +55,15 @@ fn with_a_key_the_loop_closes_and_a_wrong_or_missing_key_is_refused_with_its_rea
     let backend = format!("udp://{addr}");
     let log = d.join("run.mcap");
     let l = log.to_str().unwrap();
-    for (key, says) in [
-        (Some(&b), "is not this device's"),
-        (None, "has no key and this device requires one"),
+    for (extra, says) in [
+        (
+            &["--key-file", b.to_str().unwrap()][..],
+            "is not this device's",
+        ),
+        (&[][..], "has no key and this device requires one"),
     ] {
-        let mut args = vec!["--backend", &backend, "-o", l];
-        if let Some(k) = key {
-            args.extend(["--key-file", k.to_str().unwrap()]);
-        }
-        let o = beamtwin_line("run --duration 1", &args)?;
-        assert_eq!(o.status.code(), Some(1));
-        assert!(stderr(&o).contains(says), "{}", stderr(&o));
+        let e = run_refused(&backend, extra);
+        assert!(e.contains(says), "{e}");
     }
     let v = beamtwin_json(
         "run --controller apf --excite tap --duration 1 --json",
@@ -116,20 +114,9 @@ fn without_a_key_nothing_listens_or_connects_beyond_loopback_unless_insecure() -
         "{}",
         stderr(&o)
     );
-    let d = tmp_dir("link-nonloop");
-    let log = d.join("x.mcap");
     // 192.0.2.0/24 is TEST-NET-1: refused before a datagram is sent.
-    let o = beamtwin_line(
-        "run --backend udp://192.0.2.1:47800 --duration 1 -o",
-        &[log.to_str().unwrap()],
-    )?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(
-        stderr(&o).contains("not a loopback address"),
-        "{}",
-        stderr(&o)
-    );
-    std::fs::remove_dir_all(d).ok();
+    let e = run_refused("udp://192.0.2.1:47800", &[]);
+    assert!(e.contains("not a loopback address"), "{e}");
     Ok(())
 }
 
@@ -232,18 +219,8 @@ fn a_version_1_peer_is_named_on_both_sides() -> Result<()> {
             let _ = echo.send_to(&buf[..n], from);
         }
     });
-    let d = tmp_dir("link-v1");
-    let log = d.join("x.mcap");
-    let o = beamtwin_line(
-        &format!("run --backend udp://{addr} --duration 1 -o"),
-        &[log.to_str().unwrap()],
-    )?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(
-        stderr(&o).contains("speaks protocol version 1 only"),
-        "{}",
-        stderr(&o)
-    );
+    let e = run_refused(&format!("udp://{addr}"), &[]);
+    assert!(e.contains("speaks protocol version 1 only"), "{e}");
     // A version-1 client at a version-2 device: the device says so (and answers a REFUSE).
     let (mut child, addr, lines) = spawn_serve(&["--sessions", "1"]);
     let s = UdpSocket::bind("127.0.0.1:0")?;
@@ -264,7 +241,6 @@ fn a_version_1_peer_is_named_on_both_sides() -> Result<()> {
     assert!(said.contains("speaks protocol version 1"), "{said}");
     child.kill()?;
     child.wait()?;
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
