@@ -41,8 +41,8 @@ fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Resu
     assert_near!(f(&a, "frequency_hz") / f(&b, "frequency_hz"), 1.0, 0.001);
     assert_near!(f(&a, "phase_lag_deg"), f(&b, "phase_lag_deg"), 1.0);
     // #17: an import that does not say its excitation is looked at. A decay is identified as
-    // one and said to be; a random record without its drive is refused, saying what it looks
-    // like, never fitted as a free decay.
+    // one and said to be; a random record without its drive is identified output-only, never
+    // fitted as a free decay.
     let unlabelled = d.join("unlabelled.mcap");
     let unl_s = unlabelled.to_str().unwrap();
     let map = "time=t_ms,accel_v=ai0,pzt_v=ai1_counts";
@@ -61,18 +61,13 @@ fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Resu
     }
     std::fs::write(&csv_path, csv)?;
     beamtwin_ok("import", &args);
-    let o = beamtwin(&["identify", unl_s])?;
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
-    let e = stderr(&o);
-    assert!(
-        e.contains("looks broadband") && e.contains("not a free decay"),
-        "{e}"
-    );
+    // Without its drive and its label, the random record is seen as broadband and identified
+    // output-only (covariance SSI), never fitted as a free decay.
+    let v = beamtwin_json("identify --json", &[unl_s]);
+    assert_eq!(v["excitation_detected"], "broadband");
+    assert_eq!(v["modes"][0]["source"], "ssi-cov");
+    assert_near!(f(&v, "frequency_hz") / f(&a, "frequency_hz"), 1.0, 0.005);
+    assert!(v["modes"][0]["damping_ratio_ci"][1].as_f64().unwrap() > 0.0);
     // Bad CSV: the error names the line.
     std::fs::write(&csv_path, "t_ms,ai0,ai1_counts,ao0\n0,1,2,3\n2,x,2,3\n")?;
     let map = "time=t_ms,accel_v=ai0,pzt_v=ai1_counts";

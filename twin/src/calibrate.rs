@@ -263,10 +263,24 @@ pub fn calibrate(
     }
     let mut notes = Vec::new();
     // 1. The rig's modes.
+    // A log no method identifies (a 12 s chirp is too short for covariance SSI) still gives the
+    // gain through H1, so it is a note; when no log identifies, the first reason is the error.
     let mut per_log = Vec::new();
+    let mut first_error = None;
     for (name, log) in logs {
-        let id = identify_log(log, o.split_hz).map_err(|e| fail(format!("{name}: {e}")))?;
-        per_log.push(id);
+        match identify_log(log, o.split_hz) {
+            Ok(id) => per_log.push(id.modes),
+            Err(e) => {
+                notes.push(format!(
+                    "{name}: not identified ({e}); used for the gain only"
+                ));
+                first_error.get_or_insert_with(|| fail(format!("{name}: {e}")));
+                per_log.push(Vec::new());
+            }
+        }
+    }
+    if per_log.iter().all(Vec::is_empty) {
+        return Err(first_error.unwrap_or_else(|| fail("no log identified")));
     }
     let rig = combine(per_log.iter().flatten().cloned().collect());
     let mode = |i: usize| rig.modes.iter().find(|m| m.mode == i);
@@ -310,8 +324,14 @@ pub fn calibrate(
             ));
             continue;
         };
-        let twin_modes = identify_log(&r.log, o.split_hz)?;
-        for rm in rig_modes {
+        let twin_modes = if rig_modes.is_empty() {
+            Vec::new()
+        } else {
+            identify_log(&r.log, o.split_hz)?.modes
+        };
+        // Modes 1 and 2, whose lags the paper's phase-shift times are made of (the higher
+        // modes' phases depend on what the twin does not calibrate).
+        for rm in rig_modes.iter().filter(|m| m.mode <= 2) {
             if let Some(tm) = twin_modes
                 .iter()
                 .find(|t| t.mode == rm.mode && t.source == rm.source)

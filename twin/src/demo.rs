@@ -146,7 +146,7 @@ pub fn run_demo(
         )?;
         stopped(&r, &log_path)?;
         let log = hw::log::read_log(&log_path)?;
-        let ids = identify_log(&log, split)?;
+        let ids = identify_log(&log, split)?.modes;
         let tr = &r.trace;
         let spec_png = plots_dir.join(format!("{name}_spectrum.png"));
         let marks: Vec<f64> = ids.iter().map(|m| m.frequency_hz).collect();

@@ -1,6 +1,6 @@
 //! PNG plots of runs, in the paper's figure styles: time response and control voltage
 //! (Figs. 13–17), the accelerometer spectrum (Fig. 7b) and PZT-vs-accelerometer Lissajous
-//! figures (Figs. 10, 12). Drawn with `plotters` (bitmap backend); text with the embedded
+//! figures (Figs. 10, 12); and the stabilisation diagram of a subspace identification. Drawn with `plotters` (bitmap backend); text with the embedded
 //! DejaVu Sans through plotters' `ab_glyph` rasteriser, so no system fonts are needed.
 
 use std::path::Path;
@@ -202,6 +202,61 @@ pub fn spectrum(
             .draw()
             .map_err(|e| plot_err(path, e))?;
     }
+    root.present().map_err(|e| plot_err(path, e))
+}
+
+/// Stabilisation diagram: model order against pole frequency; poles in a mode's cluster red,
+/// other stable poles orange, unstable ones grey; the modes' frequencies as lines.
+pub fn stabilisation(
+    path: &Path,
+    title: &str,
+    diagram: &crate::ident::subspace::Diagram,
+    modes_hz: &[f64],
+) -> Result<(), TwinError> {
+    font();
+    let f_max = diagram.band_hz[1].max(1.0);
+    let o_max = diagram.orders.iter().copied().max().unwrap_or(2) as f64 + 2.0;
+    let root = BitMapBackend::new(path, (1200, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..f_max, 0.0..o_max)
+        .map_err(|e| plot_err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc("frequency (Hz)")
+        .y_desc("model order")
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    for m in modes_hz {
+        chart
+            .draw_series(LineSeries::new(
+                vec![(*m, 0.0), (*m, o_max)],
+                BLUE.mix(0.4).stroke_width(1),
+            ))
+            .map_err(|e| plot_err(path, e))?;
+    }
+    let at = |p: &crate::ident::subspace::Pole| (p.frequency_hz, p.order as f64);
+    let grey = diagram.poles.iter().filter(|p| !p.stable);
+    chart
+        .draw_series(grey.map(|p| Cross::new(at(p), 3, BLACK.mix(0.3))))
+        .map_err(|e| plot_err(path, e))?;
+    let loose = diagram
+        .poles
+        .iter()
+        .filter(|p| p.stable && p.mode.is_none());
+    chart
+        .draw_series(loose.map(|p| Circle::new(at(p), 3, RGBColor(230, 150, 0).filled())))
+        .map_err(|e| plot_err(path, e))?;
+    let kept = diagram.poles.iter().filter(|p| p.mode.is_some());
+    chart
+        .draw_series(kept.map(|p| Circle::new(at(p), 4, RED.filled())))
+        .map_err(|e| plot_err(path, e))?;
     root.present().map_err(|e| plot_err(path, e))
 }
 

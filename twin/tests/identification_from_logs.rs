@@ -52,7 +52,7 @@ fn without_the_fitted_lag_the_twin_does_not_show_the_papers_phase_lags() {
     )
     .unwrap();
     let log = hw::log::read_log(&path).unwrap();
-    let id = identify_log(&log, 6.4).unwrap();
+    let id = identify_log(&log, 6.4).unwrap().modes;
     let m1 = id.iter().find(|m| m.mode == 1).unwrap();
     assert!(m1.phase_lag_deg.abs() < 5.0 || (m1.phase_lag_deg + 360.0).abs() < 5.0);
     std::fs::remove_file(path).ok();
@@ -91,7 +91,7 @@ fn identify_paper_runs(cfg: &BeamConfig, tag: &str, tap_s: f64) -> Identificatio
             log.samples.len(),
             (duration_s / cfg.twin.tick_s).round() as usize
         );
-        all.extend(identify_log(&log, 6.4).unwrap());
+        all.extend(identify_log(&log, 6.4).unwrap().modes);
     }
     std::fs::remove_dir_all(dir).ok();
     combine(all)

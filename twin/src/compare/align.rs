@@ -149,7 +149,7 @@ pub(super) fn summary(
         controller_toml: String::new(),
     });
     let (modes, identification_error) = match identify_log(log, split_hz) {
-        Ok(m) => (combine(m).modes, None),
+        Ok(m) => (combine(m.modes).modes, None),
         Err(e) => (Vec::new(), Some(e.to_string())),
     };
     let s = summarise(
@@ -267,8 +267,13 @@ pub fn compare_logs(
         metrics.insert("accel_correlation_deficit".into(), 1.0 - r);
     }
     metrics.insert("offset_s".into(), offset_s);
-    for i in 1..=2 {
+    let modes = la.modes.len().max(lb.modes.len());
+    for i in 1..=modes {
         if let (Some(x), Some(y)) = (la.mode(i), lb.mode(i)) {
+            metrics.insert(
+                format!("mac{i}_deficit"),
+                1.0 - crate::ident::subspace::mac(&x.shape(), &y.shape()),
+            );
             metrics.insert(
                 format!("f{i}_diff_pct"),
                 100.0 * (y.frequency_hz - x.frequency_hz) / x.frequency_hz,

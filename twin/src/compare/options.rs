@@ -55,6 +55,15 @@ pub const METRICS: &[(&str, &str)] = &[
     ("zeta2_diff_pct", "ζ2 of B − A, % of A"),
     ("phi1_diff_deg", "φ1 of B − A"),
     ("phi2_diff_deg", "φ2 of B − A"),
+    ("f3_diff_pct", "f3 of B − A, % of A"),
+    ("zeta3_diff_pct", "ζ3 of B − A, % of A"),
+    ("phi3_diff_deg", "φ3 of B − A"),
+    (
+        "mac1_deficit",
+        "1 − MAC of mode 1's shapes (accelerometer, PZT) in A and B",
+    ),
+    ("mac2_deficit", "1 − MAC of mode 2's shapes"),
+    ("mac3_deficit", "1 − MAC of mode 3's shapes"),
     ("settling_diff_s", "settling time of B − A"),
     ("peak_drive_diff_v", "peak drive of B − A"),
 ];
