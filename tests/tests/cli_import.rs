@@ -68,6 +68,20 @@ fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Resu
     assert_eq!(v["modes"][0]["source"], "ssi-cov");
     assert_near!(f(&v, "frequency_hz") / f(&a, "frequency_hz"), 1.0, 0.005);
     assert!(v["modes"][0]["damping_ratio_ci"][1].as_f64().unwrap() > 0.0);
+    assert_eq!(v["stabilisation"][0]["method"], "SSI-cov");
+    // --out writes the stabilisation diagram, the JSON and the summary.
+    let out = d.join("ident");
+    beamtwin_ok("identify --out", &[out.to_str().unwrap(), unl_s]);
+    let png = std::fs::read(out.join("unlabelled_stabilisation.png"))?;
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let md = std::fs::read_to_string(out.join("summary.md"))?;
+    assert!(
+        md.contains("looks broadband") && md.contains("ssi-cov") && md.contains("jackknife"),
+        "{md}"
+    );
+    let back: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("identification.json"))?)?;
+    assert_eq!(back["modes"], v["modes"]);
     // Bad CSV: the error names the line.
     std::fs::write(&csv_path, "t_ms,ai0,ai1_counts,ao0\n0,1,2,3\n2,x,2,3\n")?;
     let map = "time=t_ms,accel_v=ai0,pzt_v=ai1_counts";

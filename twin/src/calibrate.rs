@@ -274,7 +274,12 @@ pub fn calibrate(
                 notes.push(format!(
                     "{name}: not identified ({e}); used for the gain only"
                 ));
-                first_error.get_or_insert_with(|| fail(format!("{name}: {e}")));
+                first_error.get_or_insert_with(|| {
+                    fail(format!(
+                        "{name}: {e}; give a tap or release log (free decay), or a longer \
+                         stationary record"
+                    ))
+                });
                 per_log.push(Vec::new());
             }
         }

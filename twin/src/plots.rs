@@ -214,7 +214,16 @@ pub fn stabilisation(
     modes_hz: &[f64],
 ) -> Result<(), TwinError> {
     font();
-    let f_max = diagram.band_hz[1].max(1.0);
+    // Up to half again the highest mode (the band's top when there is none).
+    let f_max = modes_hz
+        .iter()
+        .fold(0.0f64, |m, f| m.max(1.5 * f))
+        .min(diagram.band_hz[1])
+        .max(if modes_hz.is_empty() {
+            diagram.band_hz[1]
+        } else {
+            1.0
+        });
     let o_max = diagram.orders.iter().copied().max().unwrap_or(2) as f64 + 2.0;
     let root = BitMapBackend::new(path, (1200, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
@@ -229,6 +238,7 @@ pub fn stabilisation(
         .configure_mesh()
         .x_desc("frequency (Hz)")
         .y_desc("model order")
+        .y_label_formatter(&|y| format!("{y:.0}"))
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .draw()
@@ -242,20 +252,34 @@ pub fn stabilisation(
             .map_err(|e| plot_err(path, e))?;
     }
     let at = |p: &crate::ident::subspace::Pole| (p.frequency_hz, p.order as f64);
+    let orange = RGBColor(230, 150, 0);
     let grey = diagram.poles.iter().filter(|p| !p.stable);
     chart
         .draw_series(grey.map(|p| Cross::new(at(p), 3, BLACK.mix(0.3))))
-        .map_err(|e| plot_err(path, e))?;
+        .map_err(|e| plot_err(path, e))?
+        .label("unstable")
+        .legend(|(x, y)| Cross::new((x + 10, y), 3, BLACK.mix(0.3)));
     let loose = diagram
         .poles
         .iter()
         .filter(|p| p.stable && p.mode.is_none());
     chart
-        .draw_series(loose.map(|p| Circle::new(at(p), 3, RGBColor(230, 150, 0).filled())))
-        .map_err(|e| plot_err(path, e))?;
+        .draw_series(loose.map(|p| Circle::new(at(p), 3, orange.filled())))
+        .map_err(|e| plot_err(path, e))?
+        .label("stable, in no mode")
+        .legend(move |(x, y)| Circle::new((x + 10, y), 3, orange.filled()));
     let kept = diagram.poles.iter().filter(|p| p.mode.is_some());
     chart
         .draw_series(kept.map(|p| Circle::new(at(p), 4, RED.filled())))
+        .map_err(|e| plot_err(path, e))?
+        .label("stable, in a mode")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, RED.filled()));
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 16))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
         .map_err(|e| plot_err(path, e))?;
     root.present().map_err(|e| plot_err(path, e))
 }

@@ -34,8 +34,17 @@ pub fn table(runs: &[RunSummary]) -> String {
 /// The identification table.
 pub fn identification_table(id: &Identification) -> String {
     let mut s = format!(
-        "{:<5} {:>10} {:>9} {:>12} {:>11} {:>11} {:>11} {:>9} {:>8}\n",
-        "mode", "f_Hz", "zeta", "phi_deg", "dt_ms", "source", "sub_f_Hz", "sub_zeta", "sub_q"
+        "{:<5} {:>10} {:>9} {:>19} {:>12} {:>11} {:>11} {:>11} {:>9} {:>8}\n",
+        "mode",
+        "f_Hz",
+        "zeta",
+        "zeta_95%",
+        "phi_deg",
+        "dt_ms",
+        "source",
+        "sub_f_Hz",
+        "sub_zeta",
+        "sub_q"
     );
     for m in &id.modes {
         let (ef, ez, eq) = match &m.era {
@@ -46,11 +55,15 @@ pub fn identification_table(id: &Identification) -> String {
             ),
             None => ("-".into(), "-".into(), "-".into()),
         };
+        let zci = m
+            .damping_ratio_ci
+            .map_or_else(|| "-".to_string(), |[a, b]| format!("[{a:.5}, {b:.5}]"));
         s += &format!(
-            "{:<5} {:>10.4} {:>9} {:>12.2} {:>11.2} {:>11} {:>11} {:>9} {:>8}\n",
+            "{:<5} {:>10.4} {:>9} {:>19} {:>12.2} {:>11.2} {:>11} {:>11} {:>9} {:>8}\n",
             m.mode,
             m.frequency_hz,
             opt(m.damping_ratio, 5),
+            zci,
             m.phase_lag_deg,
             m.phase_time_ms,
             m.source,

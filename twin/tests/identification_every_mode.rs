@@ -240,9 +240,8 @@ fn the_twins_own_60_s_random_run_gives_its_modes_with_intervals() {
         .unwrap()
         .band
         .modes;
-    for k in 0..2 {
-        let m = &id.modes[k];
-        let t = truth[k].twin_hz;
+    for (k, (m, truth)) in id.modes.iter().zip(&truth).take(2).enumerate() {
+        let t = truth.twin_hz;
         assert!(
             (m.frequency_hz / t - 1.0).abs() < 3e-3,
             "mode {}: {} vs {t}",
@@ -256,7 +255,7 @@ fn the_twins_own_60_s_random_run_gives_its_modes_with_intervals() {
             k + 1,
             m.frequency_hz,
             m.damping_ratio.unwrap(),
-            truth[k].twin_damping_ratio
+            truth.twin_damping_ratio
         );
     }
 }

@@ -454,7 +454,7 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<LogIdentification, Tw
             });
         hi - lo
     };
-    if !(spread(&pzt) > 0.0) {
+    if spread(&pzt).is_nan() || spread(&pzt) <= 0.0 {
         return Err(numerical(
             "the PZT sensor channel is constant: identification needs both channels (the phase \
              lags of Eqs. 47–48 are between the accelerometer and the PZT sensor)",

@@ -204,7 +204,7 @@ fn standardise(
         }
         let mean = c.iter().sum::<f64>() / n.max(1) as f64;
         let rms = (c.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n.max(1) as f64).sqrt();
-        if !(rms > 0.0) {
+        if rms.is_nan() || rms <= 0.0 {
             continue;
         }
         out.push(c.iter().map(|v| (v - mean) / rms).collect());
@@ -237,7 +237,7 @@ fn realise(
     idx.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
     let sv: Vec<f64> = idx.iter().map(|&i| svd.singular_values[i]).collect();
     let s0 = sv.first().copied().unwrap_or(0.0);
-    if !(s0 > 0.0) {
+    if s0.is_nan() || s0 <= 0.0 {
         return Err(numerical(WHAT, "the data are all zero"));
     }
     let top = orders.iter().copied().max().unwrap_or(2).min(sv.len());
@@ -288,11 +288,11 @@ fn realise(
     Ok(out)
 }
 
+/// A cluster of stable poles, as (sweep index, pole index) pairs.
+type Cluster = Vec<(usize, usize)>;
+
 /// Stability flags per order (against the next lower order), then clusters of stable poles.
-fn stabilise(
-    sweep: &[Vec<RawPole>],
-    o: &SubspaceOptions,
-) -> (Vec<Vec<bool>>, Vec<Vec<(usize, usize)>>) {
+fn stabilise(sweep: &[Vec<RawPole>], o: &SubspaceOptions) -> (Vec<Vec<bool>>, Vec<Cluster>) {
     let stable: Vec<Vec<bool>> = sweep
         .iter()
         .enumerate()
