@@ -167,9 +167,10 @@ pub fn compare_bench(dir: &std::path::Path, hours: f64) -> Result<CompareBench, 
             controller_toml: String::new(),
         };
         let mut rec = Recorder::create(path, &meta)?;
-        // Two resonators (2.5 and 16.41 Hz) driven by the same pseudo-random sequence.
+        // Two resonators (2.5 and 16.41 Hz) driven by the same pseudo-random sequence, scaled to
+        // about 2.5 V and 1 V RMS: within the A/D's ±10 V (a clipped record is refused).
         let tau = 2.0 * std::f64::consts::PI;
-        let modes = [(2.5 * stiff, 0.0052, 0.8), (16.41 * stiff, 0.005, 0.3)];
+        let modes = [(2.5 * stiff, 0.0052, 0.004), (16.41 * stiff, 0.005, 0.03)];
         let coef: Vec<(f64, f64, f64)> = modes
             .iter()
             .map(|&(f, z, g)| {

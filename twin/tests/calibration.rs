@@ -211,3 +211,63 @@ fn calibrating_against_a_perturbed_rig_recovers_its_modes_lag_and_gain_and_cuts_
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn a_calibration_from_an_ambient_rig_record_finds_its_modes_and_says_how_sure_it_is() {
+    // #17: a stationary rig record whose log does not say how it was excited (the import says
+    // `unknown`), 90 s. Covariance SSI gives the modal targets with 95 % intervals; with no
+    // replayable excitation, no lag or gain is fitted (the notes say so).
+    let d = std::env::temp_dir().join(format!(
+        "beamtwin-calibration-ambient-{}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&d).unwrap();
+    let rig = rig_config();
+    rig_csv(&rig, "random:1.5", 90.0, &d.join("ambient.csv"));
+    let logs = vec![import(&d.join("ambient.csv"), "unknown")];
+    let (r, _) = calibrate(
+        &BeamConfig::qiu2009(),
+        &logs,
+        &CalibrationOptions::default(),
+    )
+    .unwrap();
+    eprintln!("{}", r.table());
+    let truth = rig.targets.as_ref().unwrap();
+    for i in 0..2 {
+        let m = r.rig.modes.iter().find(|m| m.mode == i + 1).unwrap();
+        assert_eq!(m.source, "ssi-cov");
+        // f to 1 % and inside its interval (90 s is 230 cycles of mode 1); ζ inside its
+        // interval, and the interval says it is not exact.
+        assert_near!(
+            r.after.frequencies_hz[i] / truth.frequencies_hz[i],
+            1.0,
+            0.01
+        );
+        let [flo, fhi] = m.frequency_hz_ci.unwrap();
+        let f = truth.frequencies_hz[i];
+        assert!(
+            flo <= f && f <= fhi,
+            "mode {}: f {f} outside [{flo}, {fhi}]",
+            i + 1
+        );
+        let [lo, hi] = m.damping_ratio_ci.unwrap();
+        let z = truth.damping_ratios[i];
+        assert!(
+            lo <= z && z <= hi,
+            "mode {}: ζ {z} outside [{lo}, {hi}]",
+            i + 1
+        );
+        assert!(
+            hi - lo > 0.05 * z,
+            "mode {}: [{lo}, {hi}] is too sure",
+            i + 1
+        );
+    }
+    assert!(r.table().contains("95 %"), "{}", r.table());
+    assert!(
+        r.notes.iter().any(|n| n.contains("cannot be replayed")),
+        "{:?}",
+        r.notes
+    );
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -33,7 +33,9 @@ use hw::log::RunLog;
 
 use crate::error::TwinError;
 use crate::ident::fit::spectral_peak;
-use crate::ident::subspace::{era_decay, ssi_cov, Diagram, SubspaceMode, SubspaceOptions};
+use crate::ident::subspace::{
+    era_decay, ssi_cov_bands, Diagram, SubspaceMode, SubspaceOptions, SubspaceResult,
+};
 use crate::ident::sysid::{h1, welch, Frf};
 
 /// One identified mode.
@@ -139,8 +141,8 @@ pub struct Identification {
 pub struct LogIdentification {
     /// Modes by ascending frequency.
     pub modes: Vec<ModeIdentification>,
-    /// The stabilisation diagram (ERA or SSI-cov).
-    pub diagram: Option<Diagram>,
+    /// The stabilisation diagrams (ERA; SSI-cov, one per band).
+    pub diagrams: Vec<Diagram>,
     /// The record's excitation as detected.
     pub detected: ExcitationDetected,
 }
@@ -471,10 +473,10 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<LogIdentification, Tw
         .and_then(|r| r.split(':').next())
         .and_then(|f| f.parse::<f64>().ok());
     let stationary = |detected: ExcitationDetected| {
-        let (modes, diagram) = identify_stationary(&acc, &pzt, dt)?;
+        let (modes, diagrams) = identify_stationary(&acc, &pzt, dt)?;
         Ok(LogIdentification {
             modes,
-            diagram: Some(diagram),
+            diagrams,
             detected,
         })
     };
@@ -501,14 +503,14 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<LogIdentification, Tw
         let modes = identify_sine(&t, &acc, &pzt, dt, fd, split_hz)?;
         return Ok(LogIdentification {
             modes,
-            diagram: None,
+            diagrams: Vec::new(),
             detected,
         });
     }
     let (modes, diagram) = identify_decay(&t, &acc, &pzt, dt, split_hz)?;
     Ok(LogIdentification {
         modes,
-        diagram,
+        diagrams: diagram.into_iter().collect(),
         detected,
     })
 }
@@ -780,10 +782,14 @@ fn identify_stationary(
     acc: &[f64],
     pzt: &[f64],
     dt: f64,
-) -> Result<(Vec<ModeIdentification>, Diagram), TwinError> {
+) -> Result<(Vec<ModeIdentification>, Vec<Diagram>), TwinError> {
     let record_s = acc.len() as f64 * dt;
     refuse_clipped(acc, pzt)?;
-    let r = ssi_cov(&[acc, pzt], dt, &SubspaceOptions::default())?;
+    let (found, diagrams) = ssi_cov_bands(&[acc, pzt], dt, &SubspaceOptions::default())?;
+    let r = SubspaceResult {
+        modes: found,
+        diagram: diagrams[0].clone(),
+    };
     if r.modes.is_empty() {
         return Err(numerical(format!(
             "no mode is stable in the stabilisation diagram of the {record_s:.0} s record \
@@ -824,7 +830,7 @@ fn identify_stationary(
             }
         })
         .collect();
-    Ok((modes, r.diagram))
+    Ok((modes, diagrams))
 }
 
 fn rank(source: &str) -> u8 {
@@ -1017,9 +1023,13 @@ mod tests {
         assert_eq!(d.kind, "broadband", "{}", d.describe());
         assert!(!d.drive_present);
         assert_eq!(detect_excitation(&record(10.0, |_| 0.001)).kind, "quiet");
-        // A broadband record goes to covariance SSI, which needs more than these 20 s.
+        // A broadband record goes to covariance SSI; forty steady tones are no structure's
+        // response, and nothing in them is a stable, decaying mode.
         let e = identify_log(&band, 6.4).unwrap_err().to_string();
-        assert!(e.contains("SSI-cov") && e.contains("needs at least"), "{e}");
+        assert!(
+            e.contains("SSI-cov") || e.contains("stabilisation diagram"),
+            "{e}"
+        );
         let e = identify_log(&record(10.0, |_| 0.001), 6.4)
             .unwrap_err()
             .to_string();
@@ -1054,7 +1064,7 @@ mod tests {
                     "{z}: {lo}..{hi}"
                 );
             }
-            assert_eq!(id.diagram.unwrap().method, "ERA");
+            assert_eq!(id.diagrams[0].method, "ERA");
         }
     }
 }

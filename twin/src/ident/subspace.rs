@@ -9,8 +9,9 @@
 //! - a pole is *stable* when the next lower order has one within 1 % in frequency, 5 % in
 //!   damping and MAC ≥ 0.95 of its shape; stable poles are clustered by frequency, and a cluster
 //!   present in at least half of the orders is a mode;
+//! - a cluster whose frequency interval is wider than ±5 % is noise, not a mode;
 //! - uncertainty (SSI-cov): a delete-one-segment jackknife of the output covariances. The record
-//!   is cut into contiguous segments (each at least two decay times of the lowest mode, 5–16 of
+//!   is cut into contiguous segments (each at least two decay times of the lowest mode, 5–10 of
 //!   them); each replicate drops one segment's covariance sums and identifies again at the
 //!   cluster's orders; the 95 % interval is the estimate ± t₀.₉₇₅,ₛ₋₁ times the jackknife
 //!   standard error. (Reynders, Pintelon & De Roeck 2008 propagate the same segment covariances
@@ -216,6 +217,67 @@ fn standardise(
     Ok((out, scales))
 }
 
+/// The leading `top` singular triplets of `h0`: (U, V, σ), largest first. With `gram`, from the
+/// symmetric eigenproblem of H0·H0ᵀ (σ² resolved to ~1e-16 of σ₀², ample for noisy
+/// covariances and several times faster); otherwise by SVD (exact low-rank data, ERA).
+fn leading_basis(h0: &DMatrix<f64>, top: usize, gram: bool) -> Result<Basis, TwinError> {
+    const WHAT: &str = "subspace realisation";
+    let (u, v, s): (DMatrix<f64>, Option<DMatrix<f64>>, Vec<f64>) = if gram {
+        let e = (h0 * h0.transpose()).symmetric_eigen();
+        let s = e.eigenvalues.iter().map(|l| l.max(0.0).sqrt()).collect();
+        (e.eigenvectors, None, s)
+    } else {
+        let svd = h0.clone().svd(true, true);
+        match (svd.u, svd.v_t) {
+            (Some(u), Some(vt)) => (
+                u,
+                Some(vt.transpose()),
+                svd.singular_values.iter().copied().collect(),
+            ),
+            _ => return Err(numerical(WHAT, "SVD did not converge")),
+        }
+    };
+    let mut idx: Vec<usize> = (0..s.len()).collect();
+    idx.sort_by(|&a, &b| s[b].total_cmp(&s[a]));
+    let s0 = idx.first().map_or(0.0, |&i| s[i]);
+    if s0.is_nan() || s0 <= 0.0 {
+        return Err(numerical(WHAT, "the data are all zero"));
+    }
+    let top = top.min(s.len());
+    let sv: Vec<f64> = idx[..top].iter().map(|&i| s[i]).collect();
+    let uk = DMatrix::from_fn(h0.nrows(), top, |r, c| u[(r, idx[c])]);
+    let vk = match v {
+        Some(v) => DMatrix::from_fn(h0.ncols(), top, |r, c| v[(r, idx[c])]),
+        // V = H0ᵀ U Σ⁻¹.
+        None => {
+            let mut vk = h0.transpose() * &uk;
+            for (c, s) in sv.iter().enumerate() {
+                let inv = if *s > 1e-12 * s0 { 1.0 / s } else { 0.0 };
+                vk.column_mut(c).scale_mut(inv);
+            }
+            vk
+        }
+    };
+    Ok(Basis { u: uk, v: vk, sv })
+}
+
+/// Leading singular vectors (columns) and values of a Hankel matrix.
+struct Basis {
+    u: DMatrix<f64>,
+    v: DMatrix<f64>,
+    sv: Vec<f64>,
+}
+
+/// Which orders [`realise`] works out, whether with shapes, and how the basis is found.
+#[derive(Clone, Copy)]
+enum Want<'a> {
+    /// Every order, poles with their shapes (the stabilisation diagram); `gram`: the basis
+    /// from H0·H0ᵀ (noisy covariances) rather than by SVD (ERA).
+    All { gram: bool },
+    /// Only the orders marked, poles without shapes, basis from H0·H0ᵀ (a jackknife replicate).
+    Poles(&'a [bool]),
+}
+
 /// Realise the Hankel pair (H0, H1 = H0 shifted by one step) at each order: poles in the band
 /// with 0 < ζ < 0.3, and their output shapes (the first `p` rows of the observability matrix
 /// times the eigenvector).
@@ -226,30 +288,28 @@ fn realise(
     dt: f64,
     orders: &[usize],
     band: (f64, f64),
+    want: Want,
 ) -> Result<Vec<Vec<RawPole>>, TwinError> {
-    const WHAT: &str = "subspace realisation";
-    let svd = h0.clone().svd(true, true);
-    let (u, vt) = match (svd.u, svd.v_t) {
-        (Some(u), Some(vt)) => (u, vt),
-        _ => return Err(numerical(WHAT, "SVD did not converge")),
-    };
-    let mut idx: Vec<usize> = (0..svd.singular_values.len()).collect();
-    idx.sort_by(|&a, &b| svd.singular_values[b].total_cmp(&svd.singular_values[a]));
-    let sv: Vec<f64> = idx.iter().map(|&i| svd.singular_values[i]).collect();
-    let s0 = sv.first().copied().unwrap_or(0.0);
-    if s0.is_nan() || s0 <= 0.0 {
-        return Err(numerical(WHAT, "the data are all zero"));
-    }
-    let top = orders.iter().copied().max().unwrap_or(2).min(sv.len());
-    let uk = DMatrix::from_fn(h0.nrows(), top, |r, c| u[(r, idx[c])]);
-    let vk = DMatrix::from_fn(h0.ncols(), top, |r, c| vt[(idx[c], r)]);
+    let gram = !matches!(want, Want::All { gram: false });
+    let top = orders.iter().copied().max().unwrap_or(2);
+    let Basis { u: uk, v: vk, sv } = leading_basis(h0, top, gram)?;
+    let top = sv.len();
+    let s0 = sv[0];
     let m = uk.transpose() * h1 * vk;
     // Singular values floored at 1e-12 of the largest: for exactly low-order (noise-free) data
     // the orders above its rank then only add decoupled spurious poles.
     let floor = 1e-12 * s0;
     let tau = 2.0 * std::f64::consts::PI;
     let mut out = Vec::new();
-    for &n in orders {
+    for (k, &n) in orders.iter().enumerate() {
+        let shapes = match want {
+            Want::All { .. } => true,
+            Want::Poles(need) if need.get(k).copied().unwrap_or(false) => false,
+            Want::Poles(_) => {
+                out.push(Vec::new());
+                continue;
+            }
+        };
         let n = n.min(top);
         let w: Vec<f64> = sv[..n].iter().map(|s| 1.0 / s.max(floor).sqrt()).collect();
         let a = DMatrix::from_fn(n, n, |i, j| w[i] * m[(i, j)] * w[j]);
@@ -261,6 +321,14 @@ fn realise(
             let s = Complex::new(l.norm().ln(), l.arg()) / dt;
             let (f, z) = (s.im / tau, -s.re / s.norm());
             if !(f >= band.0 && f <= band.1 && z > 0.0 && z < 0.3) {
+                continue;
+            }
+            if !shapes {
+                poles.push(RawPole {
+                    f,
+                    z,
+                    shape: Vec::new(),
+                });
                 continue;
             }
             // The eigenvector by inverse iteration at a slightly shifted eigenvalue.
@@ -511,13 +579,15 @@ pub fn era_decay(
     let h1 = DMatrix::from_fn(rows * p, cols, |r, c| chans[r % p][r / p + c + 1]);
     let orders = sweep_orders(o, rows * p)?;
     let band = band_of(o, dt_s);
-    let sweep = realise(&h0, &h1, p, dt_s, &orders, band)?;
+    let sweep = realise(&h0, &h1, p, dt_s, &orders, band, Want::All { gram: false })?;
     let (modes, _, diagram) = modes_of(&sweep, &orders, &scales, "ERA", rows, band, o);
     Ok(SubspaceResult { modes, diagram })
 }
 
-/// Per-segment sums of lagged products x_c[t+k]·x_d[t] for k in 0..=lags (t within the
-/// segment, t+k anywhere in the record), by FFT: `out[s][k][c*p+d]`.
+/// Per-segment sums of lagged products x_c[t+k]·x_d[t] for k in 0..=lags, t within the
+/// segment and t+k anywhere in the record (so the segments' sums add up to the whole
+/// record's), `out[s][k][c*p+d]`. By FFT, real sequences two to a complex transform both ways:
+/// for two channels, two forward and two inverse transforms per segment.
 fn segment_covariances(chans: &[Vec<f64>], lags: usize, segments: usize) -> Vec<Vec<Vec<f64>>> {
     let p = chans.len();
     let n = chans[0].len();
@@ -527,40 +597,113 @@ fn segment_covariances(chans: &[Vec<f64>], lags: usize, segments: usize) -> Vec<
     let mut planner = FftPlanner::new();
     let fwd = planner.plan_fft_forward(m);
     let inv = planner.plan_fft_inverse(m);
-    let spectrum = |c: &[f64], from: usize, to: usize| {
-        let mut buf = vec![Complex::new(0.0, 0.0); m];
-        for (b, v) in buf.iter_mut().zip(&c[from..to]) {
-            *b = Complex::new(*v, 0.0);
+    let zero = Complex::new(0.0, 0.0);
+    // Spectra of the channels over [from, to), two real channels per complex transform, split
+    // by Hermitian symmetry.
+    let spectra = |from: usize, to: usize| -> Vec<Vec<Complex<f64>>> {
+        let mut out = Vec::with_capacity(p);
+        for c in (0..p).step_by(2) {
+            let mut z = vec![zero; m];
+            for (i, zi) in z.iter_mut().enumerate().take(to - from) {
+                let im = if c + 1 < p {
+                    chans[c + 1][from + i]
+                } else {
+                    0.0
+                };
+                *zi = Complex::new(chans[c][from + i], im);
+            }
+            fwd.process(&mut z);
+            let rev = |k: usize| z[(m - k) % m].conj();
+            out.push((0..m).map(|k| (z[k] + rev(k)) * 0.5).collect());
+            if c + 1 < p {
+                out.push(
+                    (0..m)
+                        .map(|k| (z[k] - rev(k)) * Complex::new(0.0, -0.5))
+                        .collect(),
+                );
+            }
         }
-        fwd.process(&mut buf);
-        buf
+        out
     };
+    let pairs: Vec<(usize, usize)> = (0..p).flat_map(|c| (0..p).map(move |d| (c, d))).collect();
     (0..segments)
         .map(|s| {
             let a = s * len;
             let b = if s + 1 == segments { n } else { a + len };
-            let long: Vec<_> = chans
-                .iter()
-                .map(|c| spectrum(c, a, (b + lags).min(n)))
-                .collect();
-            let short: Vec<_> = chans.iter().map(|c| spectrum(c, a, b)).collect();
+            let long = spectra(a, (b + lags).min(n));
+            let short = spectra(a, b);
             let mut r = vec![vec![0.0; p * p]; lags + 1];
-            for c in 0..p {
-                for d in 0..p {
-                    let mut buf: Vec<Complex<f64>> = long[c]
-                        .iter()
-                        .zip(&short[d])
-                        .map(|(x, y)| x * y.conj())
-                        .collect();
-                    inv.process(&mut buf);
+            // Two cross spectra per inverse transform: real part one correlation, imaginary
+            // part the other.
+            for two in pairs.chunks(2) {
+                let mut buf: Vec<Complex<f64>> = (0..m)
+                    .map(|k| {
+                        let prod = |&(c, d): &(usize, usize)| long[c][k] * short[d][k].conj();
+                        prod(&two[0]) + Complex::new(0.0, 1.0) * two.get(1).map_or(zero, prod)
+                    })
+                    .collect();
+                inv.process(&mut buf);
+                for (q, &(c, d)) in two.iter().enumerate() {
                     for (rk, v) in r.iter_mut().zip(&buf) {
-                        rk[c * p + d] = v.re / m as f64;
+                        rk[c * p + d] = if q == 0 { v.re } else { v.im } / m as f64;
                     }
                 }
             }
             r
         })
         .collect()
+}
+
+/// Low-pass `x` (windowed sinc, Hamming window, 16·d + 1 taps, cut-off at 0.4 of the new
+/// rate) and keep every `d`-th sample: only the kept outputs are computed.
+pub fn decimate_fir(x: &[f64], d: usize) -> Vec<f64> {
+    if d <= 1 {
+        return x.to_vec();
+    }
+    let half = 8 * d;
+    let fc = 0.4 / d as f64; // cycles per input sample
+    let pi = std::f64::consts::PI;
+    let mut h: Vec<f64> = (0..=2 * half)
+        .map(|i| {
+            let k = i as f64 - half as f64;
+            let sinc = if k == 0.0 {
+                2.0 * fc
+            } else {
+                (2.0 * pi * fc * k).sin() / (pi * k)
+            };
+            sinc * (0.54 + 0.46 * (pi * k / half as f64).cos())
+        })
+        .collect();
+    let gain: f64 = h.iter().sum();
+    h.iter_mut().for_each(|v| *v /= gain);
+    (half..x.len().saturating_sub(half))
+        .step_by(d)
+        .map(|c| {
+            h.iter()
+                .zip(&x[c - half..=c + half])
+                .map(|(a, b)| a * b)
+                .sum()
+        })
+        .collect()
+}
+
+/// Covariance SSI at about 500 Hz: a record sampled faster is low-passed and decimated first
+/// ([`decimate_fir`]), so the lags span the same 0.25 s (a lightly damped first mode beside
+/// strong high ones is resolved the same way at any rate); the band then ends at 225 Hz.
+pub fn ssi_cov_bands(
+    channels: &[&[f64]],
+    dt_s: f64,
+    o: &SubspaceOptions,
+) -> Result<(Vec<SubspaceMode>, Vec<Diagram>), TwinError> {
+    let d = (1.0 / (500.0 * dt_s)).floor().max(1.0) as usize;
+    let r = if d >= 2 {
+        let low: Vec<Vec<f64>> = channels.iter().map(|c| decimate_fir(c, d)).collect();
+        let refs: Vec<&[f64]> = low.iter().map(|c| c.as_slice()).collect();
+        ssi_cov(&refs, dt_s * d as f64, o)?
+    } else {
+        ssi_cov(channels, dt_s, o)?
+    };
+    Ok((r.modes, vec![r.diagram]))
 }
 
 /// Critical value t₀.₉₇₅ of Student's t with `dof` degrees of freedom.
@@ -590,7 +733,7 @@ pub fn ssi_cov(
     let p = chans.len();
     let n = chans[0].len();
     let rows = ((o.lag_window_s / dt_s).ceil() as usize)
-        .max(o.max_order.div_ceil(p) + 4)
+        .clamp(o.max_order.div_ceil(p) + 4, 200)
         .max(8);
     let lags = 2 * rows + 1;
     // Sub-segments to merge into jackknife segments once the lowest mode's decay time is known.
@@ -606,7 +749,19 @@ pub fn ssi_cov(
             ),
         ));
     }
-    let sub = segment_covariances(&chans, lags, SUB);
+    // As many sub-segments as make each transform fit half the power of two the minimum would
+    // need (less zero padding, less work), never fewer than SUB.
+    let sub_count = {
+        let m0 = (n / SUB + SUB + lags + 1).next_power_of_two();
+        let room = (m0 / 2).saturating_sub(lags + 1 + 256);
+        if room >= 2 * lags {
+            n.div_ceil(room).max(SUB)
+        } else {
+            SUB
+        }
+    };
+    let sub = segment_covariances(&chans, lags, sub_count);
+    // Sums over the segments kept (the scale is immaterial to the poles).
     let total = |skip: &[bool]| -> Vec<Vec<f64>> {
         let mut r = vec![vec![0.0; p * p]; lags + 1];
         for (seg, _) in sub.iter().zip(skip).filter(|(_, skip)| !**skip) {
@@ -631,23 +786,30 @@ pub fn ssi_cov(
     };
     let orders = sweep_orders(o, rows * p)?;
     let band = band_of(o, dt_s);
-    let none = vec![false; SUB];
+    let none = vec![false; sub_count];
     let (h0, h1) = hankel(&total(&none));
-    let sweep = realise(&h0, &h1, p, dt_s, &orders, band)?;
+    let sweep = realise(&h0, &h1, p, dt_s, &orders, band, Want::All { gram: true })?;
     let (mut modes, members, mut diagram) = modes_of(&sweep, &orders, &scales, WHAT, rows, band, o);
+    // A replicate needs only the orders some mode has a pole in, and no shapes.
+    let mut need = vec![false; orders.len()];
+    for &k in members.iter().flatten() {
+        need[k] = true;
+    }
     // Jackknife segments: each at least two decay times 1/(ζω) of the slowest-decaying mode.
     let record_s = n as f64 * dt_s;
     let decay_s = modes
         .iter()
         .map(|m| 1.0 / (m.damping_ratio * 2.0 * std::f64::consts::PI * m.frequency_hz))
         .fold(0.0, f64::max);
-    let segments = ((record_s / (2.0 * decay_s.max(1e-3))).floor() as usize).clamp(5, 16);
+    let segments = ((record_s / (2.0 * decay_s.max(1e-3))).floor() as usize).clamp(5, 10);
     diagram.segments = segments;
     let stats: Vec<Vec<Option<(f64, f64)>>> = (0..segments)
         .map(|g| {
-            let skip: Vec<bool> = (0..SUB).map(|s| s * segments / SUB == g).collect();
+            let skip: Vec<bool> = (0..sub_count)
+                .map(|s| s * segments / sub_count == g)
+                .collect();
             let (h0, h1) = hankel(&total(&skip));
-            match realise(&h0, &h1, p, dt_s, &orders, band) {
+            match realise(&h0, &h1, p, dt_s, &orders, band, Want::Poles(&need)) {
                 Ok(sw) => modes
                     .iter()
                     .zip(&members)
@@ -678,6 +840,26 @@ pub fn ssi_cov(
         m.frequency_hz_ci = Some([f0 - t * sf, f0 + t * sf]);
         m.damping_ratio_ci = Some([(z0 - t * sz).max(0.0), z0 + t * sz]);
     }
+    // A mode is a pole the segments agree on: one whose frequency moves by more than 5 % from
+    // replicate to replicate (its interval) is a noise cluster, and is dropped.
+    let mut k = 0;
+    let mut keep = Vec::new();
+    for m in &modes {
+        let ok = m
+            .frequency_hz_ci
+            .is_none_or(|[lo, hi]| (hi - lo) / 2.0 <= 0.05 * m.frequency_hz);
+        keep.push(ok);
+    }
+    for p in &mut diagram.poles {
+        p.mode = p
+            .mode
+            .filter(|i| keep[*i])
+            .map(|i| keep[..i].iter().filter(|k| **k).count());
+    }
+    modes.retain(|_| {
+        k += 1;
+        keep[k - 1]
+    });
     Ok(SubspaceResult { modes, diagram })
 }
 
@@ -821,5 +1003,96 @@ mod tests {
         let (a, b) = ambient(5.0, 1, &[(2.5, 0.01)]);
         let e = ssi_cov(&[&a, &b], 0.002, &SubspaceOptions::default()).unwrap_err();
         assert!(e.to_string().contains("needs at least"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use std::time::Instant;
+
+    /// Where SSI-cov's time goes on an hour at 500 Hz (run with --release --ignored).
+    #[test]
+    #[ignore]
+    fn where_the_time_goes() {
+        let n = 1_800_000;
+        let mut state: u64 = 1;
+        let mut y = [[0.0f64; 2]; 2];
+        let tau = 2.0 * std::f64::consts::PI;
+        let coef: Vec<(f64, f64)> = [(2.5, 0.0052), (16.41, 0.005)]
+            .iter()
+            .map(|&(f, z)| {
+                let r = (-z * tau * f * 0.002f64).exp();
+                (2.0 * r * (tau * f * 0.002f64).cos(), -r * r)
+            })
+            .collect();
+        let (mut a, mut b) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for _ in 0..n {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            for (m, c) in coef.iter().enumerate() {
+                let v = c.0 * y[m][0] + c.1 * y[m][1] + u;
+                y[m] = [v, y[m][0]];
+            }
+            a.push(y[0][0] + y[1][0]);
+            b.push(y[0][0] - 0.5 * y[1][0]);
+        }
+        let (chans, _) = standardise(&[&a, &b], "t").unwrap();
+        let t0 = Instant::now();
+        let sub = segment_covariances(&chans, 251, 48);
+        let t1 = Instant::now();
+        // Against the direct sum at a few lags.
+        for k in [0usize, 1, 37, 251] {
+            for (c, d) in [(0usize, 0usize), (0, 1), (1, 0), (1, 1)] {
+                let (lo, hi) = (5 * 37_500, 6 * 37_500);
+                let direct: f64 = (lo..hi).map(|t| chans[c][t + k] * chans[d][t]).sum();
+                let fft = sub[5][k][c * 2 + d];
+                assert!(
+                    (fft - direct).abs() < 1e-8 * direct.abs().max(1.0),
+                    "{k} {c}{d}: {fft} vs {direct}"
+                );
+            }
+        }
+        let mut r = vec![vec![0.0; 4]; 252];
+        for seg in &sub {
+            for (rk, sk) in r.iter_mut().zip(seg) {
+                for (x, y) in rk.iter_mut().zip(sk) {
+                    *x += y;
+                }
+            }
+        }
+        let rows = 125;
+        let h0 = DMatrix::from_fn(rows * 2, rows * 2, |i, j| {
+            r[i / 2 + j / 2 + 1][(i % 2) * 2 + j % 2]
+        });
+        let h1 = DMatrix::from_fn(rows * 2, rows * 2, |i, j| {
+            r[i / 2 + j / 2 + 2][(i % 2) * 2 + j % 2]
+        });
+        let t2 = Instant::now();
+        let _ = h0.clone().svd(true, true);
+        let t3 = Instant::now();
+        let orders: Vec<usize> = (2..=60).step_by(2).collect();
+        let _ = realise(
+            &h0,
+            &h1,
+            2,
+            0.002,
+            &orders,
+            (0.3, 225.0),
+            Want::All { gram: true },
+        )
+        .unwrap();
+        let t4 = Instant::now();
+        let _ = ssi_cov(&[&a, &b], 0.002, &SubspaceOptions::default()).unwrap();
+        let t5 = Instant::now();
+        eprintln!(
+            "covariances {:?}, svd {:?}, realise {:?}, ssi_cov {:?}",
+            t1 - t0,
+            t3 - t2,
+            t4 - t3,
+            t5 - t4
+        );
     }
 }
