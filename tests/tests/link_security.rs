@@ -23,7 +23,17 @@ fn keygen(dir: &std::path::Path, name: &str) -> std::path::PathBuf {
 
 /// The session-end line `serve` printed.
 fn session_end(lines: &std::sync::mpsc::Receiver<String>) -> String {
-    session_end_in(&lines.try_iter().collect::<Vec<_>>())
+    // The child has exited, but its last lines may still be on their way through the reader
+    // thread: wait for them (the channel closes at the end of its stderr).
+    let mut said = Vec::new();
+    while let Ok(l) = lines.recv_timeout(Duration::from_secs(5)) {
+        let end = l.contains("session end");
+        said.push(l);
+        if end {
+            break;
+        }
+    }
+    session_end_in(&said)
 }
 
 /// The session-end line among `said`.

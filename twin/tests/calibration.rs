@@ -243,20 +243,18 @@ fn a_calibration_from_an_ambient_rig_record_finds_its_modes_and_says_how_sure_it
             1.0,
             0.01
         );
-        let [flo, fhi] = m.frequency_hz_ci.unwrap();
-        let f = truth.frequencies_hz[i];
-        assert!(
-            flo <= f && f <= fhi,
-            "mode {}: f {f} outside [{flo}, {fhi}]",
-            i + 1
-        );
-        let [lo, hi] = m.damping_ratio_ci.unwrap();
+        let holds = |what: &str, ci: Option<[f64; 2]>, v: f64| {
+            let [lo, hi] = ci.unwrap();
+            assert!(
+                lo <= v && v <= hi,
+                "mode {}: {what} {v} outside [{lo}, {hi}]",
+                i + 1
+            );
+            [lo, hi]
+        };
+        holds("f", m.frequency_hz_ci, truth.frequencies_hz[i]);
         let z = truth.damping_ratios[i];
-        assert!(
-            lo <= z && z <= hi,
-            "mode {}: ζ {z} outside [{lo}, {hi}]",
-            i + 1
-        );
+        let [lo, hi] = holds("ζ", m.damping_ratio_ci, z);
         assert!(
             hi - lo > 0.05 * z,
             "mode {}: [{lo}, {hi}] is too sure",

@@ -184,11 +184,16 @@ struct RawPole {
     shape: Vec<Complex<f64>>,
 }
 
-/// Channels with their means removed and scaled to unit RMS; returns the scales.
+/// Channels with their means removed and scaled to unit RMS (constant ones left out); returns
+/// the scales. Checks the sample period too.
 fn standardise(
     channels: &[&[f64]],
+    dt_s: f64,
     what: &'static str,
 ) -> Result<(Vec<Vec<f64>>, Vec<f64>), TwinError> {
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(numerical(what, format!("sample period {dt_s} s")));
+    }
     if channels.is_empty() {
         return Err(numerical(what, "no output channels"));
     }
@@ -557,10 +562,7 @@ pub fn era_decay(
     o: &SubspaceOptions,
 ) -> Result<SubspaceResult, TwinError> {
     const WHAT: &str = "ERA";
-    if !(dt_s.is_finite() && dt_s > 0.0) {
-        return Err(numerical(WHAT, format!("sample period {dt_s} s")));
-    }
-    let (chans, scales) = standardise(channels, WHAT)?;
+    let (chans, scales) = standardise(channels, dt_s, WHAT)?;
     let p = chans.len();
     let n = chans[0].len();
     // Twice as many block rows as the highest order needs; the columns give the time span.
@@ -726,10 +728,7 @@ pub fn ssi_cov(
     o: &SubspaceOptions,
 ) -> Result<SubspaceResult, TwinError> {
     const WHAT: &str = "SSI-cov";
-    if !(dt_s.is_finite() && dt_s > 0.0) {
-        return Err(numerical(WHAT, format!("sample period {dt_s} s")));
-    }
-    let (chans, scales) = standardise(channels, WHAT)?;
+    let (chans, scales) = standardise(channels, dt_s, WHAT)?;
     let p = chans.len();
     let n = chans[0].len();
     let rows = ((o.lag_window_s / dt_s).ceil() as usize)
@@ -864,7 +863,7 @@ pub fn ssi_cov(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
@@ -900,7 +899,9 @@ mod tests {
 
     const TAU: f64 = 2.0 * std::f64::consts::PI;
 
-    fn two_modes(dt: f64, n: usize, noise: f64) -> Vec<f64> {
+    /// 2.5 Hz ζ 0.0052 and 16.41 Hz ζ 0.0050 decaying together, with `noise` of uniform
+    /// pseudo-noise (no RNG needed).
+    pub(crate) fn two_modes(dt: f64, n: usize, noise: f64) -> Vec<f64> {
         let (f1, z1, f2, z2) = (2.5, 0.0052, 16.41, 0.0050);
         let s1 = z1 * TAU * f1 / (1.0 - z1 * z1).sqrt();
         let s2 = z2 * TAU * f2 / (1.0 - z2 * z2).sqrt();
@@ -1039,7 +1040,7 @@ mod timing {
             a.push(y[0][0] + y[1][0]);
             b.push(y[0][0] - 0.5 * y[1][0]);
         }
-        let (chans, _) = standardise(&[&a, &b], "t").unwrap();
+        let (chans, _) = standardise(&[&a, &b], 0.002, "t").unwrap();
         let t0 = Instant::now();
         let sub = segment_covariances(&chans, 251, 48);
         let t1 = Instant::now();

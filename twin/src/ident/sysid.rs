@@ -240,28 +240,7 @@ pub fn estimate_delay(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const TAU: f64 = 2.0 * std::f64::consts::PI;
-
-    fn two_modes(dt: f64, n: usize, noise: f64) -> Vec<f64> {
-        let (f1, z1, f2, z2) = (2.5, 0.0052, 16.41, 0.0050);
-        let s1 = z1 * TAU * f1 / (1.0 - z1 * z1).sqrt();
-        let s2 = z2 * TAU * f2 / (1.0 - z2 * z2).sqrt();
-        // A deterministic pseudo-noise (no RNG needed in a unit test).
-        let mut state: u64 = 12345;
-        (0..n)
-            .map(|k| {
-                let t = k as f64 * dt;
-                state = state
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-                8.0 * (-s1 * t).exp() * (TAU * f1 * t + 0.3).sin()
-                    + 3.0 * (-s2 * t).exp() * (TAU * f2 * t - 1.1).sin()
-                    + noise * u
-            })
-            .collect()
-    }
+    use crate::ident::subspace::tests::two_modes;
 
     #[test]
     fn h1_of_a_known_fir_filter_gives_its_gain_and_phase_with_unit_coherence() {
