@@ -40,7 +40,7 @@ use crate::model::params::JointParams;
 use crate::model::tuned_params;
 use crate::reference::PhysicalModel;
 use crate::runs::simulate::{simulate, RunSpec};
-use crate::text::opt;
+use crate::text::{interval, opt};
 
 fn fail(message: impl Into<String>) -> TwinError {
     TwinError::Numerical {
@@ -578,21 +578,15 @@ impl CalibrationReport {
             }
         }
         s += "\nrig's modes (95 % intervals)\n";
-        let ci = |c: Option<[f64; 2]>, prec: usize| {
-            c.map_or_else(
-                || "-".to_string(),
-                |[a, b]| format!("[{a:.prec$}, {b:.prec$}]"),
-            )
-        };
         for m in &self.rig.modes {
             s += &format!(
                 "mode {} {:<10} f {:.4} Hz {:<22} zeta {} {}\n",
                 m.mode,
                 m.source,
                 m.frequency_hz,
-                ci(m.frequency_hz_ci, 4),
+                interval(m.frequency_hz_ci, 4),
                 opt(m.best_damping_ratio(), 5),
-                ci(m.damping_ratio_ci, 5)
+                interval(m.damping_ratio_ci, 5)
             );
         }
         for n in &self.notes {

@@ -29,6 +29,20 @@ fn plot_err(path: &Path, e: impl std::fmt::Display) -> TwinError {
     }
 }
 
+/// The series' labels in a boxed legend (the single-chart figures' style).
+fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    path: &Path,
+) -> Result<(), TwinError> {
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 16))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| plot_err(path, e))
+}
+
 fn range(v: &[f64]) -> (f64, f64) {
     let (lo, hi) = v
         .iter()
@@ -194,13 +208,7 @@ pub fn spectrum(
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
     }
     if !marks_hz.is_empty() {
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 16))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| plot_err(path, e))?;
+        legend(&mut chart, path)?;
     }
     root.present().map_err(|e| plot_err(path, e))
 }
@@ -274,13 +282,7 @@ pub fn stabilisation(
         .map_err(|e| plot_err(path, e))?
         .label("stable, in a mode")
         .legend(|(x, y)| Circle::new((x + 10, y), 4, RED.filled()));
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 16))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| plot_err(path, e))?;
+    legend(&mut chart, path)?;
     root.present().map_err(|e| plot_err(path, e))
 }
 

@@ -9,6 +9,14 @@ pub fn opt(v: Option<f64>, prec: usize) -> String {
     v.map_or_else(|| "-".to_string(), |x| format!("{x:.prec$}"))
 }
 
+/// An interval `[low, high]` to `prec` decimals, or `-` when there is none.
+pub fn interval(v: Option<[f64; 2]>, prec: usize) -> String {
+    v.map_or_else(
+        || "-".to_string(),
+        |[a, b]| format!("[{a:.prec$}, {b:.prec$}]"),
+    )
+}
+
 /// The comparison table.
 pub fn table(runs: &[RunSummary]) -> String {
     let mut s = format!(
@@ -55,9 +63,7 @@ pub fn identification_table(id: &Identification) -> String {
             ),
             None => ("-".into(), "-".into(), "-".into()),
         };
-        let zci = m
-            .damping_ratio_ci
-            .map_or_else(|| "-".to_string(), |[a, b]| format!("[{a:.5}, {b:.5}]"));
+        let zci = interval(m.damping_ratio_ci, 5);
         s += &format!(
             "{:<5} {:>10.4} {:>9} {:>19} {:>12.2} {:>11.2} {:>11} {:>11} {:>9} {:>8}\n",
             m.mode,
@@ -88,12 +94,6 @@ pub fn identification_markdown(
     logs: &[std::path::PathBuf],
     pictures: &[std::path::PathBuf],
 ) -> String {
-    let ci = |c: Option<[f64; 2]>, prec: usize| {
-        c.map_or_else(
-            || "-".to_string(),
-            |[a, b]| format!("[{a:.prec$}, {b:.prec$}]"),
-        )
-    };
     let mut s = String::from("# Identification\n\n");
     for (i, l) in logs.iter().enumerate() {
         let kind = id.excitation_detected.split(", ").nth(i).unwrap_or("?");
@@ -106,9 +106,9 @@ pub fn identification_markdown(
             "| {} | {:.4} | {} | {} | {} | {:.2} | {:.2} | {} |\n",
             m.mode,
             m.frequency_hz,
-            ci(m.frequency_hz_ci, 4),
+            interval(m.frequency_hz_ci, 4),
             opt(m.damping_ratio, 5),
-            ci(m.damping_ratio_ci, 5),
+            interval(m.damping_ratio_ci, 5),
             m.phase_lag_deg,
             m.phase_time_ms,
             m.source

@@ -136,7 +136,7 @@ fn a_three_mode_free_decay_gives_all_three_modes() {
         let [lo, hi] = m.frequency_hz_ci.unwrap();
         assert!(lo < m.frequency_hz && m.frequency_hz < hi);
     }
-    assert_eq!(id.diagrams[0].method, "ERA");
+    assert_eq!(id.diagram.unwrap().method, "ERA");
 }
 
 #[test]

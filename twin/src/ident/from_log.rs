@@ -34,7 +34,7 @@ use hw::log::RunLog;
 use crate::error::TwinError;
 use crate::ident::fit::spectral_peak;
 use crate::ident::subspace::{
-    era_decay, ssi_cov_bands, Diagram, SubspaceMode, SubspaceOptions, SubspaceResult,
+    era_decay, ssi_cov_resampled, Diagram, SubspaceMode, SubspaceOptions,
 };
 use crate::ident::sysid::{h1, welch, Frf};
 
@@ -141,8 +141,8 @@ pub struct Identification {
 pub struct LogIdentification {
     /// Modes by ascending frequency.
     pub modes: Vec<ModeIdentification>,
-    /// The stabilisation diagrams (ERA; SSI-cov, one per band).
-    pub diagrams: Vec<Diagram>,
+    /// The stabilisation diagram (ERA or SSI-cov), when a subspace method ran.
+    pub diagram: Option<Diagram>,
     /// The record's excitation as detected.
     pub detected: ExcitationDetected,
 }
@@ -456,7 +456,8 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<LogIdentification, Tw
             });
         hi - lo
     };
-    if spread(&pzt).is_nan() || spread(&pzt) <= 0.0 {
+    let pzt_spread = spread(&pzt);
+    if pzt_spread.is_nan() || pzt_spread <= 0.0 {
         return Err(numerical(
             "the PZT sensor channel is constant: identification needs both channels (the phase \
              lags of Eqs. 47–48 are between the accelerometer and the PZT sensor)",
@@ -473,10 +474,10 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<LogIdentification, Tw
         .and_then(|r| r.split(':').next())
         .and_then(|f| f.parse::<f64>().ok());
     let stationary = |detected: ExcitationDetected| {
-        let (modes, diagrams) = identify_stationary(&acc, &pzt, dt)?;
+        let (modes, diagram) = identify_stationary(&acc, &pzt, dt)?;
         Ok(LogIdentification {
             modes,
-            diagrams,
+            diagram: Some(diagram),
             detected,
         })
     };
@@ -503,14 +504,14 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<LogIdentification, Tw
         let modes = identify_sine(&t, &acc, &pzt, dt, fd, split_hz)?;
         return Ok(LogIdentification {
             modes,
-            diagrams: Vec::new(),
+            diagram: None,
             detected,
         });
     }
     let (modes, diagram) = identify_decay(&t, &acc, &pzt, dt, split_hz)?;
     Ok(LogIdentification {
         modes,
-        diagrams: diagram.into_iter().collect(),
+        diagram,
         detected,
     })
 }
@@ -638,45 +639,47 @@ fn identify_decay(
     }
     let free = vec![true; comps.len()];
     let mut cov = refine(tw, aw, &mut comps, &free);
-    // A damping that ran to its bound is not a mode (#17: a "mode 2" at 100 Hz with ζ 0.196,
-    // the bound, was reported with exit 0): drop it and fit the rest again.
-    let at_bound = |&(f, s): &(f64, f64)| {
-        let wmax = 0.2 * tau * f;
-        s >= 0.99 * wmax || s <= -0.0199 * wmax
-    };
-    if comps.iter().any(at_bound) {
-        comps.retain(|c| !at_bound(c));
-        if comps.is_empty() {
-            return Err(numerical(
-                "no lightly damped mode in the decay: every fit ran to its damping bound",
-            ));
-        }
-        let free = vec![true; comps.len()];
-        cov = refine(tw, aw, &mut comps, &free);
-    }
-    // A mode ERA found must be one the fit finds too: the same frequency within 0.5 % and a
-    // damping within a factor of 2 (a noise cluster fits to something else).
-    if !found.is_empty() {
+    // Keep the components `keep` accepts and, when any went, fit the rest again.
+    let mut prune = |comps: &mut Vec<(f64, f64)>,
+                     keep: &dyn Fn(&(f64, f64)) -> bool,
+                     none_left: &str|
+     -> Result<(), TwinError> {
         let before = comps.len();
-        let seeds: Vec<(f64, f64)> = found
-            .iter()
-            .map(|m| (m.frequency_hz, m.damping_ratio))
-            .collect();
-        comps.retain(|&(f, s)| {
-            let z = s / s.hypot(tau * f);
-            seeds
-                .iter()
-                .any(|&(fe, ze)| (f / fe - 1.0).abs() < 5e-3 && z > 0.5 * ze && z < 2.0 * ze)
-        });
+        comps.retain(keep);
         if comps.is_empty() {
-            return Err(numerical(
-                "the decay fit agrees with none of the modes ERA found: not a free decay",
-            ));
+            return Err(numerical(none_left.to_string()));
         }
         if comps.len() < before {
             let free = vec![true; comps.len()];
-            cov = refine(tw, aw, &mut comps, &free);
+            cov = refine(tw, aw, comps, &free);
         }
+        Ok(())
+    };
+    // A damping that ran to its bound is not a mode (#17: a "mode 2" at 100 Hz with ζ 0.196,
+    // the bound, was reported with exit 0).
+    prune(
+        &mut comps,
+        &|&(f, s)| {
+            let wmax = 0.2 * tau * f;
+            s < 0.99 * wmax && s > -0.0199 * wmax
+        },
+        "no lightly damped mode in the decay: every fit ran to its damping bound",
+    )?;
+    // A mode ERA found must be one the fit finds too: the same frequency within 0.5 % and a
+    // damping within a factor of 2 (a noise cluster fits to something else).
+    if !found.is_empty() {
+        prune(
+            &mut comps,
+            &|&(f, s)| {
+                let z = s / s.hypot(tau * f);
+                found.iter().any(|m| {
+                    (f / m.frequency_hz - 1.0).abs() < 5e-3
+                        && z > 0.5 * m.damping_ratio
+                        && z < 2.0 * m.damping_ratio
+                })
+            },
+            "the decay fit agrees with none of the modes ERA found: not a free decay",
+        )?;
     }
     let mut order: Vec<usize> = (0..comps.len()).collect();
     order.sort_by(|&a, &b| comps[a].0.total_cmp(&comps[b].0));
@@ -782,14 +785,10 @@ fn identify_stationary(
     acc: &[f64],
     pzt: &[f64],
     dt: f64,
-) -> Result<(Vec<ModeIdentification>, Vec<Diagram>), TwinError> {
+) -> Result<(Vec<ModeIdentification>, Diagram), TwinError> {
     let record_s = acc.len() as f64 * dt;
     refuse_clipped(acc, pzt)?;
-    let (found, diagrams) = ssi_cov_bands(&[acc, pzt], dt, &SubspaceOptions::default())?;
-    let r = SubspaceResult {
-        modes: found,
-        diagram: diagrams[0].clone(),
-    };
+    let r = ssi_cov_resampled(&[acc, pzt], dt, &SubspaceOptions::default())?;
     if r.modes.is_empty() {
         return Err(numerical(format!(
             "no mode is stable in the stabilisation diagram of the {record_s:.0} s record \
@@ -830,7 +829,7 @@ fn identify_stationary(
             }
         })
         .collect();
-    Ok((modes, diagrams))
+    Ok((modes, r.diagram))
 }
 
 fn rank(source: &str) -> u8 {
@@ -1064,7 +1063,7 @@ mod tests {
                     "{z}: {lo}..{hi}"
                 );
             }
-            assert_eq!(id.diagrams[0].method, "ERA");
+            assert_eq!(id.diagram.unwrap().method, "ERA");
         }
     }
 }

@@ -382,7 +382,8 @@ fn stabilise(sweep: &[Vec<RawPole>], o: &SubspaceOptions) -> (Vec<Vec<bool>>, Ve
                 .collect()
         })
         .collect();
-    // Stable poles by frequency, grouped while each is within 1 % of the group's first.
+    // Stable poles by frequency, grouped while each is within twice the frequency tolerance
+    // (2 %) of the group's first.
     let mut all: Vec<(usize, usize)> = Vec::new();
     for (k, ps) in sweep.iter().enumerate() {
         for (j, _) in ps.iter().enumerate().filter(|(j, _)| stable[k][*j]) {
@@ -692,20 +693,18 @@ pub fn decimate_fir(x: &[f64], d: usize) -> Vec<f64> {
 /// Covariance SSI at about 500 Hz: a record sampled faster is low-passed and decimated first
 /// ([`decimate_fir`]), so the lags span the same 0.25 s (a lightly damped first mode beside
 /// strong high ones is resolved the same way at any rate); the band then ends at 225 Hz.
-pub fn ssi_cov_bands(
+pub fn ssi_cov_resampled(
     channels: &[&[f64]],
     dt_s: f64,
     o: &SubspaceOptions,
-) -> Result<(Vec<SubspaceMode>, Vec<Diagram>), TwinError> {
+) -> Result<SubspaceResult, TwinError> {
     let d = (1.0 / (500.0 * dt_s)).floor().max(1.0) as usize;
-    let r = if d >= 2 {
-        let low: Vec<Vec<f64>> = channels.iter().map(|c| decimate_fir(c, d)).collect();
-        let refs: Vec<&[f64]> = low.iter().map(|c| c.as_slice()).collect();
-        ssi_cov(&refs, dt_s * d as f64, o)?
-    } else {
-        ssi_cov(channels, dt_s, o)?
-    };
-    Ok((r.modes, vec![r.diagram]))
+    if d < 2 {
+        return ssi_cov(channels, dt_s, o);
+    }
+    let low: Vec<Vec<f64>> = channels.iter().map(|c| decimate_fir(c, d)).collect();
+    let refs: Vec<&[f64]> = low.iter().map(|c| c.as_slice()).collect();
+    ssi_cov(&refs, dt_s * d as f64, o)
 }
 
 /// Critical value t₀.₉₇₅ of Student's t with `dof` degrees of freedom.
@@ -841,24 +840,21 @@ pub fn ssi_cov(
     }
     // A mode is a pole the segments agree on: one whose frequency moves by more than 5 % from
     // replicate to replicate (its interval) is a noise cluster, and is dropped.
-    let mut k = 0;
-    let mut keep = Vec::new();
-    for m in &modes {
-        let ok = m
-            .frequency_hz_ci
-            .is_none_or(|[lo, hi]| (hi - lo) / 2.0 <= 0.05 * m.frequency_hz);
-        keep.push(ok);
-    }
+    let keep: Vec<bool> = modes
+        .iter()
+        .map(|m| {
+            m.frequency_hz_ci
+                .is_none_or(|[lo, hi]| (hi - lo) / 2.0 <= 0.05 * m.frequency_hz)
+        })
+        .collect();
     for p in &mut diagram.poles {
         p.mode = p
             .mode
             .filter(|i| keep[*i])
             .map(|i| keep[..i].iter().filter(|k| **k).count());
     }
-    modes.retain(|_| {
-        k += 1;
-        keep[k - 1]
-    });
+    let mut kept = keep.iter();
+    modes.retain(|_| kept.next().copied().unwrap_or(true));
     Ok(SubspaceResult { modes, diagram })
 }
 
@@ -881,7 +877,8 @@ pub(crate) mod tests {
             let mut yb = 0.0;
             for (i, &(f, z)) in modes.iter().enumerate() {
                 let w = tau * f / (1.0 - z * z).sqrt();
-                // Exact discretisation of q'' + 2ζω q' + ω² q = u (piecewise constant u).
+                // q'' + 2ζω q' + ω² q = u, semi-implicit Euler (the test's reference poles are
+                // this step map's).
                 let e: f64 = rng.random::<f64>() - 0.5;
                 let (x, v) = q[i];
                 let acc = e * 50.0 - 2.0 * z * w * v - w * w * x;

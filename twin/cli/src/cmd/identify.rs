@@ -34,25 +34,17 @@ pub fn run(a: Args) -> Result<()> {
     let mut detected = Vec::new();
     let mut diagrams = Vec::new();
     let mut pictures = Vec::new();
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     for p in &a.logs {
         let log = crate::args::read_log(p)?;
         let one = twin::ident::identify_log(&log, a.split_hz)
             .with_context(|| format!("identifying {}", p.display()))?;
-        for (i, d) in one.diagrams.iter().enumerate() {
-            let Some(dir) = &a.out else { break };
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        if let (Some(dir), Some(d)) = (&a.out, &one.diagram) {
             let stem = p.file_stem().map_or("log".into(), |s| s.to_string_lossy());
-            // One picture per band: the first (or only) one plain, the others numbered.
-            let png = match i {
-                0 => dir.join(format!("{stem}_stabilisation.png")),
-                _ => dir.join(format!("{stem}_stabilisation_{}.png", i + 1)),
-            };
-            let marks: Vec<f64> = one
-                .modes
-                .iter()
-                .map(|m| m.frequency_hz)
-                .filter(|f| *f >= d.band_hz[0] && *f <= d.band_hz[1])
-                .collect();
+            let png = dir.join(format!("{stem}_stabilisation.png"));
+            let marks: Vec<f64> = one.modes.iter().map(|m| m.frequency_hz).collect();
             let title = format!(
                 "{stem}: stabilisation diagram ({}, {:.1}-{:.0} Hz)",
                 d.method, d.band_hz[0], d.band_hz[1]
@@ -61,14 +53,13 @@ pub fn run(a: Args) -> Result<()> {
             pictures.push(png);
         }
         detected.push(one.detected.kind);
-        diagrams.extend(one.diagrams);
+        diagrams.extend(one.diagram);
         all.extend(one.modes);
     }
     let mut id = twin::ident::combine(all);
     id.excitation_detected = detected.join(", ");
     id.stabilisation = diagrams;
     if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let json = dir.join("identification.json");
         std::fs::write(&json, serde_json::to_string_pretty(&id)?)
             .with_context(|| format!("writing {}", json.display()))?;
