@@ -219,6 +219,7 @@ fn replay(
             duration_s,
             shape_rate_hz: 0.0,
             log_path: None,
+            model: Default::default(),
         },
     )?;
     Ok(Some(Replay {

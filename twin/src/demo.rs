@@ -141,6 +141,7 @@ pub fn run_demo(
                 duration_s: dur,
                 shape_rate_hz: 50.0,
                 log_path: Some(log_path.clone()),
+                model: Default::default(),
             },
             stop.clone(),
         )?;
@@ -199,6 +200,7 @@ pub fn run_demo(
                 duration_s: CONTROL_DURATION_S,
                 shape_rate_hz: 50.0,
                 log_path: Some(log_path.clone()),
+                model: Default::default(),
             },
             stop.clone(),
         )?;

@@ -52,6 +52,7 @@ fn rig_csv(cfg: &BeamConfig, excite: &str, duration_s: f64, path: &Path) {
             duration_s,
             shape_rate_hz: 0.0,
             log_path: None,
+            model: Default::default(),
         },
     )
     .unwrap();

@@ -230,6 +230,7 @@ fn the_twins_own_60_s_random_run_gives_its_modes_with_intervals() {
             duration_s: 60.0,
             shape_rate_hz: 0.0,
             log_path: Some(path.clone()),
+            model: Default::default(),
         },
     )
     .unwrap();

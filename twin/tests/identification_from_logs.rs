@@ -48,6 +48,7 @@ fn without_the_fitted_lag_the_twin_does_not_show_the_papers_phase_lags() {
             duration_s: 10.0,
             shape_rate_hz: 0.0,
             log_path: Some(path.clone()),
+            model: Default::default(),
         },
     )
     .unwrap();
@@ -84,6 +85,7 @@ fn identify_paper_runs(cfg: &BeamConfig, tag: &str, tap_s: f64) -> Identificatio
             duration_s,
             shape_rate_hz: 0.0,
             log_path: Some(path.clone()),
+            model: Default::default(),
         };
         simulate(cfg, &params, &spec).unwrap();
         let log = hw::log::read_log(&path).unwrap();

@@ -39,6 +39,7 @@ fn run(preset: Option<&str>) -> RunResult {
             duration_s: 10.0,
             shape_rate_hz: 0.0,
             log_path: None,
+            model: Default::default(),
         },
     )
     .unwrap()
@@ -264,6 +265,7 @@ fn linear_loop_analysis_predicts_the_simulated_closed_loop_decay() {
             duration_s: 12.0,
             shape_rate_hz: 0.0,
             log_path: None,
+            model: Default::default(),
         },
     )
     .unwrap();
@@ -370,6 +372,7 @@ fn spillover_shows_the_high_gain_apf_destabilises_mode_3_in_analysis_and_in_a_si
             duration_s: 16.0,
             shape_rate_hz: 0.0,
             log_path: None,
+            model: Default::default(),
         },
     )
     .unwrap();

@@ -458,6 +458,7 @@ pub fn bench_render(cfg: &BeamConfig, width: u32, height: u32, frames: u64) -> R
             duration_s: frames as f64 / fps * 0.25 + 0.1,
             shape_rate_hz: 125.0,
             log_path: Some(log_path.clone()),
+            model: Default::default(),
         },
     )?;
     let log = hw::log::read_log(&log_path)?;

@@ -6,13 +6,13 @@ use hw::log::Shape;
 use hw::{Backend, HwError, Probes};
 
 use crate::error::TwinError;
-use crate::model::chain::Beam;
+use crate::model::beam_model::BeamModel;
 use crate::model::excitation::{Excitation, ExcitationSource};
 use crate::model::signal_chain::{Drive, Sensed, SignalChain};
 
 /// The in-process twin as a backend.
 pub struct TwinBackend {
-    beam: Beam,
+    beam: Box<dyn BeamModel>,
     chain: SignalChain,
     excitation: ExcitationSource,
     sensed: Sensed,
@@ -24,12 +24,21 @@ pub struct TwinBackend {
 }
 
 impl TwinBackend {
-    /// Wrap a built beam; the chain comes from the beam's rig config.
-    pub fn new(mut beam: Beam, excitation: Excitation) -> Result<Self, TwinError> {
+    /// Wrap a built beam (the rapier chain or the linear twin); the chain comes from the beam's
+    /// rig config.
+    pub fn new(beam: impl BeamModel + 'static, excitation: Excitation) -> Result<Self, TwinError> {
+        Self::with_model(Box::new(beam), excitation)
+    }
+
+    /// [`TwinBackend::new`] for a boxed model ([`crate::model::TwinModel::build`]).
+    pub fn with_model(
+        mut beam: Box<dyn BeamModel>,
+        excitation: Excitation,
+    ) -> Result<Self, TwinError> {
         let cfg = beam.config().clone();
         let tick_s = cfg.twin.tick_s;
         let mut chain = SignalChain::new(&cfg.signal_chain, tick_s)?;
-        let excitation = ExcitationSource::start(excitation, &mut beam)?;
+        let excitation = ExcitationSource::start(excitation, beam.as_mut())?;
         let out = beam.outputs();
         let out = crate::model::chain::BeamOutputs {
             time_s: beam.time_s(),
@@ -63,8 +72,8 @@ impl TwinBackend {
     }
 
     /// The beam (for poses, true outputs).
-    pub fn beam(&self) -> &Beam {
-        &self.beam
+    pub fn beam(&self) -> &dyn BeamModel {
+        self.beam.as_ref()
     }
 
     /// What reached the actuator for the last command.

@@ -358,13 +358,16 @@ impl Beam {
         self.outputs
     }
 
-    /// Advance one physics substep only (used by the step-map linearisation).
-    pub fn substep(&mut self) {
+    /// Advance one physics substep only (the step-map linearisations); returns the outputs
+    /// measured after it, before the placement (as [`Beam::step`] reads them).
+    pub fn substep(&mut self) -> BeamOutputs {
         self.apply_loads();
         self.world.step();
-        self.record_substep();
+        let accel = self.record_substep();
         self.time_s += self.substep_s;
+        let out = self.measure(accel);
         self.place();
+        out
     }
 
     /// After a substep: the accelerometer point's acceleration now, d²w/dt² by the one-sided

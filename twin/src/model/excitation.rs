@@ -11,7 +11,8 @@ use rand_distr::{Distribution, Normal};
 
 use crate::config::ExcitationDefaults;
 use crate::error::TwinError;
-use crate::model::chain::{Beam, ChainState};
+use crate::model::beam_model::BeamModel;
+use crate::model::chain::ChainState;
 
 /// One excitation.
 #[derive(Debug, Clone, PartialEq)]
@@ -244,7 +245,7 @@ pub struct ExcitationSource {
 
 impl ExcitationSource {
     /// Prepare `kind`; a release sets the beam's initial state here.
-    pub fn start(kind: Excitation, beam: &mut Beam) -> Result<Self, TwinError> {
+    pub fn start(kind: Excitation, beam: &mut dyn BeamModel) -> Result<Self, TwinError> {
         kind.check_for_rig(beam.config().beam.length_m, beam.config().twin.tick_s)?;
         let rng = match &kind {
             Excitation::Random { rms_v, seed } if *rms_v > 0.0 => Some((
@@ -324,7 +325,7 @@ impl ExcitationSource {
 
 /// The chain's static shape under a tip load giving `tip_m` at the accelerometer: each joint
 /// turns by its bending moment over its spring, θ_j = F·(x_a − x_j)/k_j, scaled to the target.
-pub fn static_tip_load_state(beam: &Beam, tip_m: f64) -> ChainState {
+pub fn static_tip_load_state(beam: &dyn BeamModel, tip_m: f64) -> ChainState {
     let xa = beam.config().accelerometer.position_m;
     let lay = beam.layout();
     let k = &beam.joint_params().stiffness_nm_per_rad;

@@ -1,12 +1,15 @@
 //! The twin itself: the rapier3d multibody chain (layout, joint parameters, the beam), its
 //! linear model and step-map modal analysis, the placement of its band modes at the physical
-//! model's, the signal chain, the excitations and the twin behind `hw::Backend`.
+//! model's, the linear twin (the chain's substep map in modal form), the signal chain, the
+//! excitations and the twin behind `hw::Backend`.
 
 pub mod backend;
+pub mod beam_model;
 pub mod chain;
 pub mod excitation;
 pub mod layout;
 pub mod linear;
+pub mod linear_twin;
 pub mod modal;
 pub mod params;
 pub mod placement;
@@ -14,10 +17,12 @@ pub mod signal_chain;
 pub mod tuning;
 
 pub use backend::TwinBackend;
+pub use beam_model::{BeamModel, TwinModel};
 pub use chain::{Beam, BeamOutputs, ChainState};
 pub use excitation::Excitation;
 pub use layout::ChainLayout;
 pub use linear::LinearChain;
+pub use linear_twin::{LinearBeam, LinearModel, ModalPerturbation};
 pub use modal::{twin_modes, TwinMode};
 pub use params::{JointParams, PlacedMode, StepPlacement};
 pub use signal_chain::SignalChain;

@@ -12,8 +12,9 @@ use crate::config::BeamConfig;
 use crate::config::ControllerSpec;
 use crate::error::TwinError;
 use crate::model::backend::TwinBackend;
-use crate::model::chain::Beam;
+use crate::model::beam_model::{BeamModel, TwinModel};
 use crate::model::excitation::Excitation;
+use crate::model::linear_twin::LINEAR_RANGE_TIP_M;
 use crate::model::params::JointParams;
 use crate::runs::metrics::{summarise, RunSummary, SummaryInputs};
 
@@ -30,6 +31,8 @@ pub struct RunSpec {
     pub shape_rate_hz: f64,
     /// Where to write the MCAP log (`None`: no log).
     pub log_path: Option<PathBuf>,
+    /// The beam model: the rapier chain or the linear twin.
+    pub model: TwinModel,
 }
 
 /// A finished run.
@@ -43,6 +46,8 @@ pub struct RunResult {
     pub meta: RunMeta,
     /// Ended early by the stop flag (SIGINT/SIGTERM): the log holds the ticks run, finalised.
     pub stopped_by_signal: bool,
+    /// What the reader should know about the run's validity (the linear twin leaving its range).
+    pub warnings: Vec<String>,
 }
 
 /// Run `spec` on a beam built from `cfg` with joint parameters `params` (tune once, run many).
@@ -68,16 +73,46 @@ pub fn simulate_until(
             message: format!("must be > 0 s, got {}", spec.duration_s),
         });
     }
+    let beam = spec.model.build(cfg, params)?;
+    run_model(cfg, spec, beam, stop)
+}
+
+/// [`simulate`] on a beam model built beforehand (a sweep's perturbed linear twin, say);
+/// `spec.model` is not looked at.
+pub fn simulate_on(
+    cfg: &BeamConfig,
+    spec: &RunSpec,
+    beam: Box<dyn BeamModel>,
+) -> Result<RunResult, TwinError> {
+    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
+        return Err(TwinError::Argument {
+            name: "duration_s",
+            message: format!("must be > 0 s, got {}", spec.duration_s),
+        });
+    }
+    run_model(cfg, spec, beam, None)
+}
+
+fn run_model(
+    cfg: &BeamConfig,
+    spec: &RunSpec,
+    beam: Box<dyn BeamModel>,
+    stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+) -> Result<RunResult, TwinError> {
     let dt = cfg.twin.tick_s;
     let mut law: Box<dyn Controller + Send> = match &spec.controller {
         Some(c) => c.config.build(dt)?,
         None => Box::new(OpenLoop),
     };
-    let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
-    let mut backend = TwinBackend::new(beam, spec.excitation.clone())?;
+    let model_name = beam.model_name();
+    let mut backend = TwinBackend::with_model(beam, spec.excitation.clone())?;
+    let backend_name = match model_name {
+        "rapier" => "twin".to_string(),
+        m => format!("twin ({m})"),
+    };
     let meta = run_meta(
         cfg,
-        "twin",
+        &backend_name,
         law.name(),
         &spec.excitation,
         dt,
@@ -123,11 +158,28 @@ pub fn simulate_until(
     }
     finish?;
     let summary = summarise_trace(cfg, law.name(), &spec.excitation, &trace);
+    let mut warnings = Vec::new();
+    if model_name != "rapier" {
+        let peak = trace
+            .tip_deflection_m
+            .iter()
+            .fold(0.0_f64, |m, w| m.max(w.abs()));
+        if peak > LINEAR_RANGE_TIP_M {
+            warnings.push(format!(
+                "the deflection at the accelerometer reached {:.1} mm, beyond the linear twin's \
+                 range ({:.0} mm, where it departs from the chain by about 1 %): run it on \
+                 the rapier model (--model rapier)",
+                peak * 1e3,
+                LINEAR_RANGE_TIP_M * 1e3
+            ));
+        }
+    }
     Ok(RunResult {
         summary,
         trace,
         meta,
         stopped_by_signal: report.stopped,
+        warnings,
     })
 }
 

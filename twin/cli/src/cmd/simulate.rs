@@ -9,7 +9,7 @@ use crate::args::{non_negative, print_json_or, RigArg};
 /// One closed-loop run on the twin, logged to MCAP, with a summary.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Examples:\n  beamtwin simulate --controller assets/controllers/vsc_saturated.toml --excite tap --duration 10 -o run.mcap\n  beamtwin simulate --controller none --excite sine:16.41 --duration 8 -o sine.mcap --json\n\n--controller takes a file, `none`, or a shipped preset name (apf, apf_no_delay,\nvsc_switching, vsc_saturated, apf_vsc, ppf).\n--excite: tap[:N_S] | release[:M] | sine:HZ[:V] | chirp[:F0:F1[:V]] | random[:V_RMS] | none"
+    after_help = "Examples:\n  beamtwin simulate --controller assets/controllers/vsc_saturated.toml --excite tap --duration 10 -o run.mcap\n  beamtwin simulate --controller none --excite sine:16.41 --duration 8 -o sine.mcap --json\n  beamtwin simulate --model linear --controller apf --excite tap:0.004 --duration 10 -o lin.mcap\n\n--controller takes a file, `none`, or a shipped preset name (apf, apf_no_delay,\nvsc_switching, vsc_saturated, apf_vsc, ppf).\n--excite: tap[:N_S] | release[:M] | sine:HZ[:V] | chirp[:F0:F1[:V]] | random[:V_RMS] | none"
 )]
 pub struct Args {
     #[command(flatten)]
@@ -32,6 +32,10 @@ pub struct Args {
     /// Rate of the /twin/shape channel (Hz; 0 = none).
     #[arg(long, default_value_t = 50.0, value_parser = non_negative)]
     shape_rate_hz: f64,
+    /// Beam model: `rapier` (the multibody chain), `linear` (its substep map linearised at
+    /// rest: exact for small motion, ~100× faster) or `linear:K` (the K lowest modes only).
+    #[arg(long, default_value = "rapier")]
+    model: String,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -52,9 +56,13 @@ pub fn run(a: Args) -> Result<()> {
         duration_s: a.duration,
         shape_rate_hz: a.shape_rate_hz,
         log_path: Some(a.output.clone()),
+        model: twin::model::TwinModel::parse(&a.model)?,
     };
     let params = twin::model::tuned_params(&cfg)?;
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop))?;
+    for w in &r.warnings {
+        eprintln!("simulate: warning: {w}");
+    }
     if r.stopped_by_signal {
         eprintln!(
             "simulate: stopped by signal after {:.3} s: log {} finalised",
