@@ -164,9 +164,16 @@ fn tune_writes_the_calibrated_config_and_loading_it_calibrates_in_no_step() -> R
 fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
     let v = beamtwin_json("bench --json --sim-s 0.2 --segments 10,20", &[]);
     let runs = v["runs"].as_array().expect("runs");
-    assert_eq!(runs.len(), 2);
-    for (r, n) in runs.iter().zip([10, 20]) {
+    // Per N, the rapier chain and the linear twin.
+    assert_eq!(runs.len(), 4);
+    for (r, (n, model)) in runs.iter().zip([
+        (10, "rapier"),
+        (10, "linear"),
+        (20, "rapier"),
+        (20, "linear"),
+    ]) {
         assert_eq!(r["segments"].as_u64(), Some(n));
+        assert_eq!(r["model"].as_str(), Some(model));
         assert!(r["substep_s"].as_f64().unwrap() > 0.0);
         assert!(r["real_time_factor"].as_f64().unwrap() > 0.0);
         // The whole closed loop (twin backend, APF, safety, through hw::run_loop) is timed too.

@@ -1,5 +1,5 @@
-//! `beamtwin bench`: the twin's real-time factor (simulated seconds per wall-clock second),
-//! twice per segment count: the bare physics step (what the integrator costs, the number #13's
+//! `beamtwin bench`: the twin's real-time factor (simulated seconds per wall-clock second) for
+//! each model (the rapier chain and the linear twin), twice per segment count: the bare physics step (what the integrator costs, the number #13's
 //! speed target is stated in) and the whole closed loop as `simulate` runs it — the twin
 //! backend (signal chain, quantisers, amplifier), the APF law and the safety stage, driven by
 //! the one tick loop `hw::run_loop` (no log written).
@@ -11,13 +11,16 @@ use serde::Serialize;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::backend::TwinBackend;
-use crate::model::chain::Beam;
+use crate::model::beam_model::{BeamModel, TwinModel};
 use crate::model::excitation::Excitation;
+use crate::model::tuning::tuned_params;
 use crate::runs::simulate::loop_safety;
 
 /// One benchmark run.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRun {
+    /// The beam model: `rapier` (the multibody chain) or `linear` (its linearisation).
+    pub model: String,
     /// Segments N.
     pub segments: usize,
     /// Physics substep h.
@@ -69,26 +72,31 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
     for &n in segments {
         let mut c = cfg.clone();
         c.twin.segments = n;
-        let mut beam = Beam::new(&c)?;
+        let params = tuned_params(&c)?;
         let ticks = (sim_s / c.twin.tick_s).round().max(1.0) as usize;
-        beam.set_tip_force(0.01 / c.twin.tick_s);
-        beam.step();
-        beam.set_tip_force(0.0);
-        let t0 = Instant::now();
-        let mut sink = 0.0;
-        for _ in 0..ticks {
-            sink += beam.step().tip_accel_mps2;
+        for model in [TwinModel::Rapier, TwinModel::Linear { modes: None }] {
+            // Built (and, for the linear twin, linearised) before the clock starts.
+            let mut beam = model.build(&c, &params)?;
+            beam.set_tip_force(0.01 / c.twin.tick_s);
+            beam.step();
+            beam.set_tip_force(0.0);
+            let t0 = Instant::now();
+            let mut sink = 0.0;
+            for _ in 0..ticks {
+                sink += beam.step().tip_accel_mps2;
+            }
+            let wall = t0.elapsed().as_secs_f64();
+            std::hint::black_box(sink);
+            let loop_wall = closed_loop_wall_s(&c, model.build(&c, &params)?, ticks)?;
+            runs.push(BenchRun {
+                model: model.label(),
+                segments: n,
+                substep_s: c.substep_s(),
+                real_time_factor: ticks as f64 * c.twin.tick_s / wall,
+                tick_us: wall / ticks as f64 * 1e6,
+                loop_real_time_factor: ticks as f64 * c.twin.tick_s / loop_wall,
+            });
         }
-        let wall = t0.elapsed().as_secs_f64();
-        std::hint::black_box(sink);
-        let loop_wall = closed_loop_wall_s(&c, ticks)?;
-        runs.push(BenchRun {
-            segments: n,
-            substep_s: c.substep_s(),
-            real_time_factor: ticks as f64 * c.twin.tick_s / wall,
-            tick_us: wall / ticks as f64 * 1e6,
-            loop_real_time_factor: ticks as f64 * c.twin.tick_s / loop_wall,
-        });
     }
     Ok(BenchReport {
         runs,
@@ -102,7 +110,11 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
 }
 
 /// Wall seconds of `ticks` ticks of the tapped beam under APF through the one tick loop.
-fn closed_loop_wall_s(cfg: &BeamConfig, ticks: usize) -> Result<f64, TwinError> {
+fn closed_loop_wall_s(
+    cfg: &BeamConfig,
+    beam: Box<dyn BeamModel>,
+    ticks: usize,
+) -> Result<f64, TwinError> {
     // "apf" is a shipped preset: `resolve` gives `None` only for "none".
     let spec = crate::config::resolve("apf")?;
     let mut law: Box<dyn controller::Controller> = match &spec {
@@ -110,7 +122,7 @@ fn closed_loop_wall_s(cfg: &BeamConfig, ticks: usize) -> Result<f64, TwinError> 
         None => Box::new(controller::OpenLoop),
     };
     let excitation = Excitation::parse("tap", &cfg.excitation)?;
-    let mut backend = TwinBackend::new(Beam::new(cfg)?, excitation)?;
+    let mut backend = TwinBackend::with_model(beam, excitation)?;
     let opts = hw::LoopOptions {
         ticks: ticks as u64,
         safety: loop_safety(cfg, spec.as_ref(), f64::INFINITY),

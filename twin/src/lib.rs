@@ -48,6 +48,7 @@ pub mod model;
 pub mod plots;
 pub mod reference;
 pub mod runs;
+pub mod sweep;
 pub mod text;
 pub mod train;
 

@@ -457,3 +457,86 @@ pub fn panels(
     }
     root.present().map_err(|e| plot_err(path, e))
 }
+
+/// A map of `values[iy][ix]` over the grid `xs` × `ys` (cells coloured from white at `lo` to
+/// dark blue at `hi`, NaN grey), each cell labelled with its value: a sweep's settling time or
+/// stability fraction over two of its axes.
+#[allow(clippy::too_many_arguments)]
+pub fn heatmap(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    xs: &[f64],
+    y_label: &str,
+    ys: &[f64],
+    values: &[Vec<f64>],
+    (lo, hi): (f64, f64),
+) -> Result<(), TwinError> {
+    font();
+    let (nx, ny) = (xs.len().max(1), ys.len().max(1));
+    let root = BitMapBackend::new(path, (1100, 750)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 24))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64)
+        .map_err(|e| plot_err(path, e))?;
+    let fmt = |v: &[f64], t: f64| {
+        let i = t.floor() as usize;
+        v.get(i).map_or(String::new(), |x| format!("{x:.4}"))
+    };
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_labels(nx.min(12))
+        .y_labels(ny.min(12))
+        .x_label_formatter(&|t| fmt(xs, *t))
+        .y_label_formatter(&|t| fmt(ys, *t))
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 18))
+        .draw()
+        .map_err(|e| plot_err(path, e))?;
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    for (iy, row) in values.iter().enumerate() {
+        for (ix, v) in row.iter().enumerate() {
+            let colour = if v.is_finite() {
+                let f = ((v - lo) / span).clamp(0.0, 1.0);
+                let c = |a: f64, b: f64| (a + (b - a) * f).round() as u8;
+                RGBColor(c(250.0, 20.0), c(250.0, 60.0), c(255.0, 150.0))
+            } else {
+                RGBColor(200, 200, 200)
+            };
+            let (x0, y0) = (ix as f64, iy as f64);
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x0, y0), (x0 + 1.0, y0 + 1.0)],
+                    colour.filled(),
+                )))
+                .map_err(|e| plot_err(path, e))?;
+            let text = if v.is_finite() {
+                format!("{v:.2}")
+            } else {
+                "—".into()
+            };
+            let ink = if v.is_finite() && (v - lo) / span > 0.55 {
+                WHITE
+            } else {
+                BLACK
+            };
+            if nx * ny <= 400 {
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        text,
+                        (x0 + 0.3, y0 + 0.6),
+                        ("sans-serif", 13).into_font().color(&ink),
+                    )))
+                    .map_err(|e| plot_err(path, e))?;
+            }
+        }
+    }
+    root.present().map_err(|e| plot_err(path, e))
+}

@@ -1,6 +1,6 @@
-//! `beamtwin`: the command line of the beam twin. Parses, dispatches to one module per
-//! subcommand (`cmd/`), and maps the outcome to the exit status: 0, 1 (error or bad input),
-//! 2 (malformed command line), 3 (`compare` found a threshold exceeded).
+//! `beamtwin`: the command line. Parses, dispatches to one module per subcommand (`cmd/`), and
+//! maps the outcome to the exit status: 0, 1 (error or bad input), 2 (malformed command line),
+//! 3 (`compare` found a threshold exceeded).
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -37,6 +37,7 @@ enum Command {
     Train(cmd::train::Args),
     Bench(cmd::bench::Args),
     Soak(cmd::soak::Args),
+    Sweep(cmd::sweep::Args),
 }
 
 fn main() -> ExitCode {
@@ -67,11 +68,11 @@ fn main() -> ExitCode {
         Command::Train(a) => cmd::train::run(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Soak(a) => cmd::soak::run(a),
+        Command::Sweep(a) => cmd::sweep::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        // `let _ = writeln!`: a lost terminal or a closed stderr must not turn an error into a
-        // panic.
+        // `let _ = writeln!`: a lost terminal or closed stderr must not turn an error to a panic.
         Err(e) if e.is::<cmd::compare::ThresholdsExceeded>() => {
             let _ = writeln!(std::io::stderr(), "{e}");
             ExitCode::from(3)

@@ -50,13 +50,18 @@ pub fn run(a: Args) -> Result<()> {
     }
     print_json_or(a.json, &report, || {
         let mut s = format!(
-            "{:>8} {:>12} {:>12} {:>10} {:>12}\n",
-            "segments", "substep_s", "real_time_x", "tick_us", "loop_rt_x"
+            "{:>8} {:>8} {:>12} {:>12} {:>10} {:>12}\n",
+            "model", "segments", "substep_s", "real_time_x", "tick_us", "loop_rt_x"
         );
         for r in &report.runs {
             s += &format!(
-                "{:>8} {:>12} {:>12.2} {:>10.1} {:>12.2}\n",
-                r.segments, r.substep_s, r.real_time_factor, r.tick_us, r.loop_real_time_factor
+                "{:>8} {:>8} {:>12} {:>12.2} {:>10.2} {:>12.2}\n",
+                r.model,
+                r.segments,
+                r.substep_s,
+                r.real_time_factor,
+                r.tick_us,
+                r.loop_real_time_factor
             );
         }
         match (&report.render_adapter, &report.render_error) {

@@ -15,5 +15,6 @@ pub mod run;
 pub mod serve;
 pub mod simulate;
 pub mod soak;
+pub mod sweep;
 pub mod train;
 pub mod tune;

@@ -1,0 +1,269 @@
+//! Running a plan: the runs of one shard on a pool of threads (rayon), each a pure function of
+//! the plan and its index, appended to the journal as it finishes; a rerun on the same folder
+//! skips what the journal holds. A complete shard writes its table and report.
+
+use std::collections::HashSet;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+
+use crate::error::TwinError;
+use crate::model::beam_model::{BeamModel, TwinModel};
+use crate::model::excitation::Excitation;
+use crate::model::linear_twin::{LinearBeam, LinearModel, ModalPerturbation};
+use crate::model::params::JointParams;
+use crate::model::tuning::tuned_params;
+use crate::runs::simulate::{simulate_on, RunSpec};
+use crate::sweep::plan::{by_name, run_seed, Plan};
+use crate::sweep::report::{write_outputs, SweepInfo};
+use crate::sweep::table::{read_rows, Journal, Row};
+
+/// One slice of a sweep: runs whose index i has i mod `count` = `number` − 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// 1-based shard number.
+    pub number: usize,
+    /// Shards in all.
+    pub count: usize,
+}
+
+impl Shard {
+    /// The whole sweep.
+    pub const ALL: Shard = Shard {
+        number: 1,
+        count: 1,
+    };
+
+    /// Parse `K/N` (1 ≤ K ≤ N).
+    pub fn parse(s: &str) -> Result<Shard, TwinError> {
+        let bad = || TwinError::Argument {
+            name: "shard",
+            message: format!("`{s}`: expected K/N with 1 ≤ K ≤ N (e.g. 3/8)"),
+        };
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let (k, n): (usize, usize) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if k == 0 || k > n {
+            return Err(bad());
+        }
+        Ok(Shard {
+            number: k,
+            count: n,
+        })
+    }
+
+    /// Whether run `index` is in this shard.
+    pub fn holds(&self, index: usize) -> bool {
+        index % self.count == self.number - 1
+    }
+}
+
+/// How to run.
+pub struct SweepOptions<'a> {
+    /// Worker threads (0: one per core).
+    pub jobs: usize,
+    /// The slice to run.
+    pub shard: Shard,
+    /// Set to stop after the runs in flight (their rows are kept).
+    pub stop: Option<Arc<AtomicBool>>,
+    /// Called after each run with (runs of the shard finished, runs of the shard).
+    pub progress: Option<&'a (dyn Fn(usize, usize) + Sync)>,
+}
+
+/// What a call did.
+#[derive(Debug, Clone)]
+pub struct SweepOutcome {
+    /// The shard's rows so far, by index.
+    pub rows: Vec<Row>,
+    /// Runs done by this call.
+    pub ran: usize,
+    /// Runs found done in the journal.
+    pub resumed: usize,
+    /// Whether every run of the shard is done (then the table and report are written).
+    pub complete: bool,
+    /// Worker threads used.
+    pub jobs: usize,
+}
+
+/// Everything a run needs that is the same for every run.
+struct Shared<'a> {
+    plan: &'a Plan,
+    params: JointParams,
+    linear: Option<Arc<LinearModel>>,
+}
+
+fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
+    let plan = s.plan;
+    let values = plan.point(index);
+    let named = by_name(plan, &values);
+    let get = |k: &str| named.get(k).copied();
+    let mut cfg = plan.rig.clone();
+    let seed = run_seed(plan.seed, index as u64);
+    cfg.signal_chain.seed = seed;
+    if let Some(d) = get("lag_delta_s") {
+        // A draw below zero lag is no lag.
+        let a = &mut cfg.signal_chain.accelerometer;
+        a.lag_s = (a.lag_s + d).max(0.0);
+    }
+    if let Some(k) = get("noise_scale") {
+        cfg.signal_chain.accelerometer.noise_rms_v *= k.max(0.0);
+        cfg.signal_chain.pzt_sensor.noise_rms_v *= k.max(0.0);
+    }
+    let controls: Vec<(&str, f64)> = plan
+        .axes
+        .iter()
+        .zip(&values)
+        .filter(|(a, _)| a.controller)
+        .map(|(a, v)| (a.key.as_str(), *v))
+        .collect();
+    let controller = Some(plan.controller_with(&controls).map_err(|e| TwinError::Context {
+        context: format!("run {index}"),
+        source: Box::new(e),
+    })?);
+    let excitation = match plan.excitation.clone() {
+        Excitation::Random { rms_v, .. } => Excitation::Random {
+            rms_v,
+            seed: seed ^ 0x5eed,
+        },
+        e => e,
+    };
+    let beam: Box<dyn BeamModel> = match &s.linear {
+        Some(base) => {
+            let p = ModalPerturbation {
+                frequency_scale: ["f1_scale", "f2_scale", "f3_scale"]
+                    .iter()
+                    .map(|k| get(k).unwrap_or(1.0).max(1e-3))
+                    .collect(),
+                damping_scale: get("zeta_scale").unwrap_or(1.0).max(0.0),
+                actuator_gain_scale: get("actuator_gain_scale").unwrap_or(1.0),
+            };
+            if p.frequency_scale.iter().all(|f| *f == 1.0)
+                && p.damping_scale == 1.0
+                && p.actuator_gain_scale == 1.0
+            {
+                Box::new(LinearBeam::new(base.clone()))
+            } else {
+                Box::new(LinearBeam::new(Arc::new(base.perturbed(&p)?)))
+            }
+        }
+        None => TwinModel::Rapier.build(&cfg, &s.params)?,
+    };
+    let spec = RunSpec {
+        controller,
+        excitation,
+        duration_s: plan.duration_s,
+        shape_rate_hz: 0.0,
+        log_path: None,
+        model: plan.model,
+    };
+    let r = simulate_on(&cfg, &spec, beam)?;
+    Ok(Row {
+        index,
+        values,
+        metrics: Row::metrics_of(
+            &r.summary,
+            &r.trace.accel_v,
+            cfg.twin.tick_s,
+            &r.trace.tip_deflection_m,
+        ),
+    })
+}
+
+/// Run `plan`'s shard into `dir` (created): `journal.csv` as runs finish; when the shard is
+/// complete, `sweep.csv`, `summary.json`, the maps and `report.html`. A folder holding another
+/// plan's (or shard's) rows is refused.
+pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOutcome, TwinError> {
+    std::fs::create_dir_all(dir).map_err(|e| TwinError::Io {
+        path: dir.display().to_string(),
+        source: e,
+    })?;
+    let info = SweepInfo::of(plan, opts.shard)?;
+    info.claim(dir)?;
+    let columns = plan.columns();
+    let journal_path = dir.join("journal.csv");
+    let mut rows = read_rows(&journal_path, &columns)?;
+    let mine: Vec<usize> = (0..plan.runs()).filter(|&i| opts.shard.holds(i)).collect();
+    let done: HashSet<usize> = rows.iter().map(|r| r.index).collect();
+    if let Some(r) = rows.iter().find(|r| !opts.shard.holds(r.index)) {
+        return Err(TwinError::Argument {
+            name: "output",
+            message: format!("{}: run {} is not in this shard", journal_path.display(), r.index),
+        });
+    }
+    let todo: Vec<usize> = mine.iter().copied().filter(|i| !done.contains(i)).collect();
+    let resumed = mine.len() - todo.len();
+    let params = tuned_params(&plan.rig)?;
+    let linear = match plan.model {
+        TwinModel::Rapier => None,
+        TwinModel::Linear { modes } => {
+            let m = LinearModel::of(&plan.rig, &params)?;
+            Some(match modes {
+                Some(k) => Arc::new(m.truncated(k)?),
+                None => m,
+            })
+        }
+    };
+    let shared = Shared {
+        plan,
+        params,
+        linear,
+    };
+    let jobs = if opts.jobs == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        opts.jobs
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| TwinError::Argument {
+            name: "jobs",
+            message: e.to_string(),
+        })?;
+    let journal = Mutex::new(Journal::open(&journal_path, &columns)?);
+    let finished = AtomicUsize::new(resumed);
+    let fresh = Mutex::new(Vec::with_capacity(todo.len()));
+    let total = mine.len();
+    if let Some(p) = opts.progress {
+        p(resumed, total);
+    }
+    pool.install(|| {
+        todo.par_iter().try_for_each(|&i| -> Result<(), TwinError> {
+            if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+                return Ok(());
+            }
+            let row = run_one(&shared, i)?;
+            journal
+                .lock()
+                .map_err(|_| TwinError::Build("journal lock poisoned".into()))?
+                .append(&row)?;
+            if let Ok(mut f) = fresh.lock() {
+                f.push(row);
+            }
+            let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+            if let Some(p) = opts.progress {
+                p(n, total);
+            }
+            Ok(())
+        })
+    })?;
+    let fresh = fresh.into_inner().unwrap_or_default();
+    let ran = fresh.len();
+    rows.extend(fresh);
+    rows.sort_by_key(|r| r.index);
+    let complete = rows.len() == total;
+    if complete {
+        write_outputs(&info, dir, &rows)?;
+    }
+    Ok(SweepOutcome {
+        rows,
+        ran,
+        resumed,
+        complete,
+        jobs,
+    })
+}

@@ -1,0 +1,14 @@
+//! Sweeps: a plan (controller-parameter grids, rig perturbations as grids or Monte-Carlo draws)
+//! run on every core, deterministic per run index, resumable, shardable and mergeable, with a
+//! table (CSV), `summary.json`, PNG maps and an HTML report; and the Slurm job-array script.
+
+pub mod exec;
+pub mod plan;
+pub mod report;
+pub mod slurm;
+pub mod table;
+
+pub use exec::{run_sweep, Shard, SweepOptions, SweepOutcome};
+pub use plan::{Plan, PERTURBATIONS};
+pub use report::merge;
+pub use table::Row;

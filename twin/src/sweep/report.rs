@@ -1,0 +1,433 @@
+//! What a finished sweep writes: `sweep.csv` (the table), `summary.json`, PNG maps over two grid
+//! axes (median settling time, fraction stable, fraction settled in time) and a self-contained
+//! `report.html`; and `merge`, which joins the shards of one plan into the same outputs as an
+//! unsharded run (the same rows, byte for byte).
+
+use std::path::{Path, PathBuf};
+
+use base64::Engine as _;
+use serde::{Deserialize, Serialize};
+
+use crate::error::TwinError;
+use crate::sweep::exec::Shard;
+use crate::sweep::plan::{Axis, Plan};
+use crate::sweep::table::{read_rows, write_table, Row, METRICS};
+
+/// What a sweep folder holds (`sweep.json`): the plan's identity and what the report needs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepInfo {
+    /// The plan's name.
+    pub name: String,
+    /// Fingerprint of plan, controller and rig ([`Plan::fingerprint`]).
+    pub fingerprint: String,
+    /// Runs of the whole plan.
+    pub runs: usize,
+    /// This folder's shard: [K, N].
+    pub shard: [usize; 2],
+    /// The axis columns.
+    pub columns: Vec<String>,
+    /// Per axis: its grid values (empty for a Monte-Carlo axis).
+    pub grid: Vec<Vec<f64>>,
+    /// Columns of the map axes.
+    pub map: Option<[usize; 2]>,
+    /// The report's "settled in time" limit.
+    pub settle_within_s: f64,
+    /// The model, the controller, the excitation, run length, seed, draws per grid point.
+    pub model: String,
+    /// The controller as the plan names it.
+    pub controller: String,
+    /// The excitation.
+    pub excitation: String,
+    /// Run length (s).
+    pub duration_s: f64,
+    /// The plan's seed.
+    pub seed: u64,
+    /// Monte-Carlo draws per grid point.
+    pub draws: usize,
+    /// The plan's text.
+    pub plan_toml: String,
+}
+
+fn io(path: &Path, e: impl std::fmt::Display) -> TwinError {
+    TwinError::Io {
+        path: path.display().to_string(),
+        source: std::io::Error::other(e.to_string()),
+    }
+}
+
+fn output_err(message: String) -> TwinError {
+    TwinError::Argument {
+        name: "output",
+        message,
+    }
+}
+
+impl SweepInfo {
+    /// The info of `plan`'s `shard`.
+    pub fn of(plan: &Plan, shard: Shard) -> Result<SweepInfo, TwinError> {
+        Ok(SweepInfo {
+            name: plan.name.clone(),
+            fingerprint: plan.fingerprint()?,
+            runs: plan.runs(),
+            shard: [shard.number, shard.count],
+            columns: plan.columns(),
+            grid: plan
+                .axes
+                .iter()
+                .map(|a| match &a.axis {
+                    Axis::Values(v) => v.clone(),
+                    _ => Vec::new(),
+                })
+                .collect(),
+            map: plan.map_axes().map(|(x, y)| [x, y]),
+            settle_within_s: plan.settle_within_s,
+            model: plan.model.label(),
+            controller: plan.controller_name.clone(),
+            excitation: plan.excitation.label(),
+            duration_s: plan.duration_s,
+            seed: plan.seed,
+            draws: plan.draws,
+            plan_toml: plan.text.clone(),
+        })
+    }
+
+    /// Read a folder's `sweep.json`.
+    pub fn read(dir: &Path) -> Result<SweepInfo, TwinError> {
+        let p = dir.join("sweep.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| TwinError::Io {
+            path: p.display().to_string(),
+            source: e,
+        })?;
+        serde_json::from_str(&text).map_err(|e| io(&p, e))
+    }
+
+    /// Make `dir` this sweep's: write `sweep.json`, or check that the one there is ours.
+    pub fn claim(&self, dir: &Path) -> Result<(), TwinError> {
+        let p = dir.join("sweep.json");
+        if p.exists() {
+            let there = SweepInfo::read(dir)?;
+            if there.fingerprint != self.fingerprint || there.shard != self.shard {
+                return Err(output_err(format!(
+                    "{} holds the rows of another sweep (plan {} fingerprint {}, shard {}/{}; this is {} {}, shard {}/{}): give an empty folder",
+                    dir.display(),
+                    there.name,
+                    there.fingerprint,
+                    there.shard[0],
+                    there.shard[1],
+                    self.name,
+                    self.fingerprint,
+                    self.shard[0],
+                    self.shard[1]
+                )));
+            }
+            return Ok(());
+        }
+        let text = serde_json::to_string_pretty(self).map_err(|e| io(&p, e))?;
+        std::fs::write(&p, text).map_err(|e| io(&p, e))
+    }
+}
+
+/// Median, 5th and 95th percentile and mean of the finite values.
+#[derive(Debug, Clone, Serialize)]
+pub struct Stats {
+    /// Values that were finite.
+    pub count: usize,
+    /// Mean.
+    pub mean: Option<f64>,
+    /// Median.
+    pub median: Option<f64>,
+    /// 5th percentile.
+    pub p5: Option<f64>,
+    /// 95th percentile.
+    pub p95: Option<f64>,
+}
+
+fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let x = q * (sorted.len() - 1) as f64;
+    let (i, f) = (x.floor() as usize, x.fract());
+    Some(sorted[i] + f * (sorted[(i + 1).min(sorted.len() - 1)] - sorted[i]))
+}
+
+fn stats(v: impl Iterator<Item = f64>) -> Stats {
+    let mut s: Vec<f64> = v.filter(|x| x.is_finite()).collect();
+    s.sort_by(f64::total_cmp);
+    Stats {
+        count: s.len(),
+        mean: (!s.is_empty()).then(|| s.iter().sum::<f64>() / s.len() as f64),
+        median: quantile(&s, 0.5),
+        p5: quantile(&s, 0.05),
+        p95: quantile(&s, 0.95),
+    }
+}
+
+/// One cell of a map.
+#[derive(Debug, Clone, Serialize)]
+pub struct Cell {
+    /// The x axis value.
+    pub x: f64,
+    /// The y axis value.
+    pub y: f64,
+    /// Runs in the cell.
+    pub runs: usize,
+    /// Fraction stable.
+    pub stable_fraction: f64,
+    /// Fraction settled within the report's limit.
+    pub settled_fraction: f64,
+    /// Median settling time (never-settling runs count as infinitely slow; `None` when more
+    /// than half never settle).
+    pub median_settling_time_s: Option<f64>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// The sweep.
+    pub sweep: SweepInfo,
+    /// Rows in the table.
+    pub rows: usize,
+    /// Fraction of runs stable.
+    pub stable_fraction: f64,
+    /// Fraction settled within `settle_within_s`.
+    pub settled_fraction: f64,
+    /// Per metric, over every run.
+    pub metrics: Vec<(String, Stats)>,
+    /// The map's axes and cells, if the plan has two grid axes.
+    pub map: Option<MapSummary>,
+}
+
+/// The map over two grid axes.
+#[derive(Debug, Clone, Serialize)]
+pub struct MapSummary {
+    /// x axis column.
+    pub x: String,
+    /// y axis column.
+    pub y: String,
+    /// Cells, y outer, x inner.
+    pub cells: Vec<Cell>,
+}
+
+fn metric(name: &str) -> usize {
+    METRICS.iter().position(|(m, _)| *m == name).unwrap_or(0)
+}
+
+fn settled(r: &Row, limit: f64) -> bool {
+    let t = r.metrics[metric("settling_time_s")];
+    t.is_finite() && t <= limit && r.metrics[metric("stable")] == 1.0
+}
+
+fn summary(info: &SweepInfo, rows: &[Row]) -> Summary {
+    let n = rows.len().max(1) as f64;
+    let stable = rows.iter().filter(|r| r.metrics[metric("stable")] == 1.0).count() as f64 / n;
+    let set = rows.iter().filter(|r| settled(r, info.settle_within_s)).count() as f64 / n;
+    let metrics = METRICS
+        .iter()
+        .enumerate()
+        .map(|(k, (m, _))| (m.to_string(), stats(rows.iter().map(|r| r.metrics[k]))))
+        .collect();
+    let map = info.map.map(|[ix, iy]| {
+        let mut cells = Vec::new();
+        for &y in &info.grid[iy] {
+            for &x in &info.grid[ix] {
+                let inside: Vec<&Row> = rows
+                    .iter()
+                    .filter(|r| r.values[ix] == x && r.values[iy] == y)
+                    .collect();
+                let k = inside.len().max(1) as f64;
+                let mut t: Vec<f64> = inside
+                    .iter()
+                    .map(|r| {
+                        let v = r.metrics[metric("settling_time_s")];
+                        if v.is_finite() && r.metrics[metric("stable")] == 1.0 {
+                            v
+                        } else {
+                            f64::INFINITY
+                        }
+                    })
+                    .collect();
+                t.sort_by(f64::total_cmp);
+                cells.push(Cell {
+                    x,
+                    y,
+                    runs: inside.len(),
+                    stable_fraction: inside
+                        .iter()
+                        .filter(|r| r.metrics[metric("stable")] == 1.0)
+                        .count() as f64
+                        / k,
+                    settled_fraction: inside
+                        .iter()
+                        .filter(|r| settled(r, info.settle_within_s))
+                        .count() as f64
+                        / k,
+                    median_settling_time_s: quantile(&t, 0.5).filter(|v| v.is_finite()),
+                });
+            }
+        }
+        MapSummary {
+            x: info.columns[ix].clone(),
+            y: info.columns[iy].clone(),
+            cells,
+        }
+    });
+    Summary {
+        sweep: info.clone(),
+        rows: rows.len(),
+        stable_fraction: stable,
+        settled_fraction: set,
+        metrics,
+        map,
+    }
+}
+
+/// The map pictures: (file name, caption).
+fn maps(info: &SweepInfo, s: &Summary, dir: &Path) -> Result<Vec<(String, String)>, TwinError> {
+    let (Some(m), Some([ix, iy])) = (&s.map, info.map) else {
+        return Ok(Vec::new());
+    };
+    let (xs, ys) = (&info.grid[ix], &info.grid[iy]);
+    let grid = |f: &dyn Fn(&Cell) -> f64| -> Vec<Vec<f64>> {
+        m.cells.chunks(xs.len()).map(|row| row.iter().map(f).collect()).collect()
+    };
+    let t_max = s.sweep.duration_s;
+    let pictures: [(&str, String, Vec<Vec<f64>>, (f64, f64)); 3] = [
+        (
+            "map_settling_time.png",
+            format!("median settling time (s) — {}", info.name),
+            grid(&|c| c.median_settling_time_s.unwrap_or(f64::NAN)),
+            (0.0, t_max),
+        ),
+        (
+            "map_stable_fraction.png",
+            format!("fraction of runs stable — {}", info.name),
+            grid(&|c| c.stable_fraction),
+            (0.0, 1.0),
+        ),
+        (
+            "map_settled_fraction.png",
+            format!("fraction settled within {} s — {}", info.settle_within_s, info.name),
+            grid(&|c| c.settled_fraction),
+            (0.0, 1.0),
+        ),
+    ];
+    let mut out = Vec::new();
+    for (file, title, values, range) in pictures {
+        crate::plots::heatmap(&dir.join(file), &title, &m.x, xs, &m.y, ys, &values, range)?;
+        out.push((file.to_string(), title));
+    }
+    Ok(out)
+}
+
+fn html(s: &Summary, pictures: &[(String, String)], dir: &Path) -> Result<String, TwinError> {
+    let esc = |t: &str| t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
+    let mut h = format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>sweep {0}</title><style>body{{font-family:sans-serif;max-width:1150px;margin:2em auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}img{{max-width:100%}}pre{{background:#f4f4f4;padding:1em}}</style></head><body><h1>Sweep: {0}</h1>\n",
+        esc(&s.sweep.name)
+    );
+    h += &format!(
+        "<p>{} runs ({} model, controller <code>{}</code>, excitation <code>{}</code>, {} s each, seed {}, {} draw(s) per grid point). Stable: <b>{:.1} %</b>; settled within {} s: <b>{:.1} %</b>.</p>\n",
+        s.rows,
+        esc(&s.sweep.model),
+        esc(&s.sweep.controller),
+        esc(&s.sweep.excitation),
+        s.sweep.duration_s,
+        s.sweep.seed,
+        s.sweep.draws,
+        100.0 * s.stable_fraction,
+        s.sweep.settle_within_s,
+        100.0 * s.settled_fraction
+    );
+    h += "<table><tr><th>metric</th><th>runs</th><th>p5</th><th>median</th><th>p95</th><th>mean</th></tr>\n";
+    let f = |v: Option<f64>| v.map_or("—".into(), |x| format!("{x:.4}"));
+    for (m, st) in &s.metrics {
+        h += &format!(
+            "<tr><td style=\"text-align:left\">{m}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+            st.count,
+            f(st.p5),
+            f(st.median),
+            f(st.p95),
+            f(st.mean)
+        );
+    }
+    h += "</table>\n";
+    for (file, title) in pictures {
+        let p = dir.join(file);
+        let png = std::fs::read(&p).map_err(|e| io(&p, e))?;
+        h += &format!(
+            "<figure><img alt=\"{0}\" src=\"data:image/png;base64,{1}\"><figcaption>{0}</figcaption></figure>\n",
+            esc(title),
+            base64::engine::general_purpose::STANDARD.encode(png)
+        );
+    }
+    h += &format!(
+        "<h2>Plan</h2><pre>{}</pre><p>The table: <code>sweep.csv</code> (one row per run: the axes, then the metrics).</p></body></html>\n",
+        esc(&s.sweep.plan_toml)
+    );
+    Ok(h)
+}
+
+/// Write the table, `summary.json`, the maps and `report.html` of a complete set of rows.
+pub fn write_outputs(info: &SweepInfo, dir: &Path, rows: &[Row]) -> Result<Summary, TwinError> {
+    write_table(&dir.join("sweep.csv"), &info.columns, rows)?;
+    let s = summary(info, rows);
+    let p = dir.join("summary.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&s).map_err(|e| io(&p, e))?)
+        .map_err(|e| io(&p, e))?;
+    let pictures = maps(info, &s, dir)?;
+    let p = dir.join("report.html");
+    std::fs::write(&p, html(&s, &pictures, dir)?).map_err(|e| io(&p, e))?;
+    Ok(s)
+}
+
+/// Join the shard folders `dirs` of one plan into `out`: every shard of 1..N once, the same
+/// fingerprint, every run once; then the same outputs as an unsharded run.
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
+    let mut first: Option<SweepInfo> = None;
+    let mut seen_shards = std::collections::BTreeSet::new();
+    let mut rows: Vec<Row> = Vec::new();
+    for d in dirs {
+        let info = SweepInfo::read(d)?;
+        if let Some(f) = &first {
+            if f.fingerprint != info.fingerprint || f.shard[1] != info.shard[1] {
+                return Err(output_err(format!(
+                    "{} is from another sweep or sharding (fingerprint {}, {} shards; the first folder has {}, {})",
+                    d.display(),
+                    info.fingerprint,
+                    info.shard[1],
+                    f.fingerprint,
+                    f.shard[1]
+                )));
+            }
+        }
+        if !seen_shards.insert(info.shard[0]) {
+            return Err(output_err(format!("shard {} given twice ({})", info.shard[0], d.display())));
+        }
+        rows.extend(read_rows(&d.join("journal.csv"), &info.columns)?);
+        first.get_or_insert(info);
+    }
+    let Some(mut info) = first else {
+        return Err(output_err("no shard folders given".into()));
+    };
+    let missing: Vec<usize> = (1..=info.shard[1]).filter(|k| !seen_shards.contains(k)).collect();
+    if !missing.is_empty() {
+        return Err(output_err(format!("shards {missing:?} of {} are missing", info.shard[1])));
+    }
+    rows.sort_by_key(|r| r.index);
+    rows.dedup_by_key(|r| r.index);
+    if rows.len() != info.runs {
+        return Err(output_err(format!(
+            "{} of the plan's {} runs are in the shards: run the unfinished shards again (they resume)",
+            rows.len(),
+            info.runs
+        )));
+    }
+    std::fs::create_dir_all(out).map_err(|e| TwinError::Io {
+        path: out.display().to_string(),
+        source: e,
+    })?;
+    info.shard = [1, 1];
+    info.claim(out)?;
+    write_outputs(&info, out, &rows)
+}
