@@ -162,7 +162,14 @@ fn tune_writes_the_calibrated_config_and_loading_it_calibrates_in_no_step() -> R
 
 #[test]
 fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
-    let v = beamtwin_json("bench --json --sim-s 0.2 --segments 10,20", &[]);
+    let v = beamtwin_json(
+        "bench --json --sim-s 0.2 --segments 10,20 --sweep-runs 40",
+        &[],
+    );
+    // The sweep, side by side on 1 and 2 threads: the same rows.
+    assert_eq!(v["sweep"]["runs"].as_u64(), Some(40));
+    assert_eq!(v["sweep"]["same_rows"].as_bool(), Some(true));
+    assert!(v["sweep"]["speedup"].as_f64().unwrap() > 0.0);
     let runs = v["runs"].as_array().expect("runs");
     // Per N, the rapier chain and the linear twin.
     assert_eq!(runs.len(), 4);

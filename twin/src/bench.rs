@@ -51,6 +51,67 @@ pub struct BenchReport {
     pub render_error: Option<String>,
     /// `compare` of two long logs (`--compare-hours`).
     pub compare: Option<CompareBench>,
+    /// A Monte-Carlo sweep on one and on two threads (`--sweep-runs`).
+    pub sweep: Option<SweepBench>,
+}
+
+/// The shipped 10 000-rig Monte-Carlo plan (`assets/sweeps/mc_10000.toml`).
+const MC_PLAN: &str = include_str!("../../assets/sweeps/mc_10000.toml");
+
+/// A sweep's throughput, side by side on 1 and 2 threads.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepBench {
+    /// Runs per measurement (the shipped 10 000-rig plan, cut to this many draws).
+    pub runs: usize,
+    /// Seconds per run (simulated).
+    pub duration_s: f64,
+    /// Runs per second with `--jobs 1` (the runs only: tuning and linearising excluded).
+    pub jobs1_runs_per_s: f64,
+    /// Runs per second with `--jobs 2`.
+    pub jobs2_runs_per_s: f64,
+    /// jobs2 / jobs1.
+    pub speedup: f64,
+    /// Wall time of the whole sweep with `--jobs 2`, report included.
+    pub jobs2_total_s: f64,
+    /// Whether the two runs gave the same rows, as written (they must: runs are pure in their
+    /// index).
+    pub same_rows: bool,
+}
+
+/// Time the Monte-Carlo plan cut to `runs` draws on 1 and 2 threads into `dir` (two folders).
+pub fn sweep_bench(dir: &std::path::Path, runs: usize) -> Result<SweepBench, TwinError> {
+    let text = MC_PLAN.replace("draws = 10000", &format!("draws = {}", runs.max(1)));
+    let plan = crate::sweep::Plan::parse(&dir.join("mc.toml"), &text, None)?;
+    let mut rates = Vec::new();
+    let mut rows = Vec::new();
+    let mut total = 0.0;
+    for jobs in [1, 2] {
+        let out = dir.join(format!("jobs{jobs}"));
+        let _ = std::fs::remove_dir_all(&out);
+        let t0 = Instant::now();
+        let r = crate::sweep::run_sweep(
+            &plan,
+            &out,
+            &crate::sweep::SweepOptions {
+                jobs,
+                shard: crate::sweep::Shard::ALL,
+                stop: None,
+                progress: None,
+            },
+        )?;
+        total = t0.elapsed().as_secs_f64();
+        rates.push(r.ran as f64 / r.runs_wall_s.max(1e-9));
+        rows.push(r.rows.iter().map(|r| r.csv()).collect::<Vec<_>>());
+    }
+    Ok(SweepBench {
+        runs: plan.runs(),
+        duration_s: plan.duration_s,
+        jobs1_runs_per_s: rates[0],
+        jobs2_runs_per_s: rates[1],
+        speedup: rates[1] / rates[0],
+        jobs2_total_s: total,
+        same_rows: rows[0] == rows[1],
+    })
 }
 
 /// Time `sim_s` simulated seconds of a tapped, tuned beam for each N (tuning excluded).
@@ -106,6 +167,7 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
         render_adapter: None,
         render_error: None,
         compare: None,
+        sweep: None,
     })
 }
 

@@ -87,6 +87,8 @@ pub struct SweepOutcome {
     pub complete: bool,
     /// Worker threads used.
     pub jobs: usize,
+    /// Wall time of the runs themselves (after tuning and linearising once, before the report).
+    pub runs_wall_s: f64,
 }
 
 /// Everything a run needs that is the same for every run.
@@ -120,10 +122,13 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
         .filter(|(a, _)| a.controller)
         .map(|(a, v)| (a.key.as_str(), *v))
         .collect();
-    let controller = Some(plan.controller_with(&controls).map_err(|e| TwinError::Context {
-        context: format!("run {index}"),
-        source: Box::new(e),
-    })?);
+    let controller = Some(
+        plan.controller_with(&controls)
+            .map_err(|e| TwinError::Context {
+                context: format!("run {index}"),
+                source: Box::new(e),
+            })?,
+    );
     let excitation = match plan.excitation.clone() {
         Excitation::Random { rms_v, .. } => Excitation::Random {
             rms_v,
@@ -191,7 +196,11 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
     if let Some(r) = rows.iter().find(|r| !opts.shard.holds(r.index)) {
         return Err(TwinError::Argument {
             name: "output",
-            message: format!("{}: run {} is not in this shard", journal_path.display(), r.index),
+            message: format!(
+                "{}: run {} is not in this shard",
+                journal_path.display(),
+                r.index
+            ),
         });
     }
     let todo: Vec<usize> = mine.iter().copied().filter(|i| !done.contains(i)).collect();
@@ -231,9 +240,14 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
     if let Some(p) = opts.progress {
         p(resumed, total);
     }
+    let t0 = std::time::Instant::now();
     pool.install(|| {
         todo.par_iter().try_for_each(|&i| -> Result<(), TwinError> {
-            if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::Relaxed)) {
+            if opts
+                .stop
+                .as_ref()
+                .is_some_and(|s| s.load(Ordering::Relaxed))
+            {
                 return Ok(());
             }
             let row = run_one(&shared, i)?;
@@ -251,6 +265,7 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
             Ok(())
         })
     })?;
+    let runs_wall_s = t0.elapsed().as_secs_f64();
     let fresh = fresh.into_inner().unwrap_or_default();
     let ran = fresh.len();
     rows.extend(fresh);
@@ -265,5 +280,6 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
         resumed,
         complete,
         jobs,
+        runs_wall_s,
     })
 }

@@ -15,11 +15,26 @@ use crate::model::excitation::Excitation;
 
 /// The rig perturbations a plan can name under `[perturb]`, with what each does.
 pub const PERTURBATIONS: [(&str, &str); 7] = [
-    ("f1_scale", "mode 1's natural frequency × this (linear model)"),
-    ("f2_scale", "mode 2's natural frequency × this (linear model)"),
-    ("f3_scale", "mode 3's natural frequency × this (linear model)"),
-    ("zeta_scale", "every mode's damping ratio × this (linear model)"),
-    ("actuator_gain_scale", "the actuator's moment per volt × this"),
+    (
+        "f1_scale",
+        "mode 1's natural frequency × this (linear model)",
+    ),
+    (
+        "f2_scale",
+        "mode 2's natural frequency × this (linear model)",
+    ),
+    (
+        "f3_scale",
+        "mode 3's natural frequency × this (linear model)",
+    ),
+    (
+        "zeta_scale",
+        "every mode's damping ratio × this (linear model)",
+    ),
+    (
+        "actuator_gain_scale",
+        "the actuator's moment per volt × this",
+    ),
     ("lag_delta_s", "added to the accelerometer chain's lag (s)"),
     ("noise_scale", "both sensor channels' noise RMS × this"),
 ];
@@ -90,7 +105,10 @@ fn number(key: &str, v: &toml::Value) -> Result<f64, TwinError> {
     match v {
         toml::Value::Float(x) if x.is_finite() => Ok(*x),
         toml::Value::Integer(i) => Ok(*i as f64),
-        other => Err(key_err(key, format!("expected a finite number, got {other}"))),
+        other => Err(key_err(
+            key,
+            format!("expected a finite number, got {other}"),
+        )),
     }
 }
 
@@ -108,7 +126,10 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
                 if t.len() != 1 {
                     Err(key_err(
                         key,
-                        format!("`{name}` stands alone (found keys {:?})", t.keys().collect::<Vec<_>>()),
+                        format!(
+                            "`{name}` stands alone (found keys {:?})",
+                            t.keys().collect::<Vec<_>>()
+                        ),
                     ))
                 } else {
                     Ok(())
@@ -127,7 +148,10 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
                 only("normal")?;
                 let (m, s) = pair("normal")?;
                 if s < 0.0 {
-                    return Err(key_err(format!("{key}.normal"), "the standard deviation is < 0"));
+                    return Err(key_err(
+                        format!("{key}.normal"),
+                        "the standard deviation is < 0",
+                    ));
                 }
                 Ok(Axis::Normal(m, s))
             } else if t.contains_key("uniform") {
@@ -140,7 +164,10 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
             } else if t.contains_key("from") {
                 for k in t.keys() {
                     if !["from", "to", "steps"].contains(&k.as_str()) {
-                        return Err(key_err(format!("{key}.{k}"), "unknown key (from, to, steps)"));
+                        return Err(key_err(
+                            format!("{key}.{k}"),
+                            "unknown key (from, to, steps)",
+                        ));
                     }
                 }
                 let get = |n: &str| {
@@ -150,7 +177,10 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
                 };
                 let (a, b, s) = (get("from")?, get("to")?, get("steps")?);
                 if s.fract() != 0.0 || !(1.0..=10_000.0).contains(&s) {
-                    return Err(key_err(format!("{key}.steps"), "a whole number in 1..=10000"));
+                    return Err(key_err(
+                        format!("{key}.steps"),
+                        "a whole number in 1..=10000",
+                    ));
                 }
                 let s = s as usize;
                 Ok(Axis::Values(
@@ -171,7 +201,10 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
                 ))
             }
         }
-        other => Err(key_err(key, format!("expected a list or a table, got {other}"))),
+        other => Err(key_err(
+            key,
+            format!("expected a list or a table, got {other}"),
+        )),
     }
 }
 
@@ -215,10 +248,14 @@ impl Plan {
 
     /// Validate a plan's text (`path` locates relative files).
     pub fn parse(path: &Path, text: &str, rig: Option<BeamConfig>) -> Result<Plan, TwinError> {
-        let doc: toml::Table = toml::from_str(text).map_err(|e| crate::config::parse_error(text, e.span(), e.message().to_string()))?;
+        let doc: toml::Table = toml::from_str(text)
+            .map_err(|e| crate::config::parse_error(text, e.span(), e.message().to_string()))?;
         for k in doc.keys() {
             if !["sweep", "grid", "perturb", "report"].contains(&k.as_str()) {
-                return Err(key_err(k.clone(), "unknown section (sweep, grid, perturb, report)"));
+                return Err(key_err(
+                    k.clone(),
+                    "unknown section (sweep, grid, perturb, report)",
+                ));
             }
         }
         let table = |name: &str| -> Result<toml::Table, TwinError> {
@@ -229,30 +266,51 @@ impl Plan {
             }
         };
         let sweep = table("sweep")?;
-        let known = ["name", "controller", "excitation", "duration_s", "model", "seed", "draws", "beam"];
+        let known = [
+            "name",
+            "controller",
+            "excitation",
+            "duration_s",
+            "model",
+            "seed",
+            "draws",
+            "beam",
+        ];
         for k in sweep.keys() {
             if !known.contains(&k.as_str()) {
-                return Err(key_err(format!("sweep.{k}"), format!("unknown key ({})", known.join(", "))));
+                return Err(key_err(
+                    format!("sweep.{k}"),
+                    format!("unknown key ({})", known.join(", ")),
+                ));
             }
         }
         let string = |k: &str| -> Result<Option<String>, TwinError> {
             match sweep.get(k) {
                 None => Ok(None),
                 Some(toml::Value::String(s)) => Ok(Some(s.clone())),
-                Some(v) => Err(key_err(format!("sweep.{k}"), format!("expected a string, got {v}"))),
+                Some(v) => Err(key_err(
+                    format!("sweep.{k}"),
+                    format!("expected a string, got {v}"),
+                )),
             }
         };
         let dir = path.parent().unwrap_or(Path::new("."));
         let rig = match (rig, string("beam")?) {
             (Some(r), _) => r,
-            (None, Some(b)) => BeamConfig::from_file(&dir.join(&b)).map_err(|e| TwinError::Context {
-                context: format!("sweep.beam {b}"),
-                source: Box::new(e),
-            })?,
+            (None, Some(b)) => {
+                BeamConfig::from_file(&dir.join(&b)).map_err(|e| TwinError::Context {
+                    context: format!("sweep.beam {b}"),
+                    source: Box::new(e),
+                })?
+            }
             (None, None) => BeamConfig::qiu2009(),
         };
-        let controller_name = string("controller")?
-            .ok_or_else(|| key_err("sweep.controller", "missing (a preset name or a controller file)"))?;
+        let controller_name = string("controller")?.ok_or_else(|| {
+            key_err(
+                "sweep.controller",
+                "missing (a preset name or a controller file)",
+            )
+        })?;
         let controller_toml = match crate::config::preset(&controller_name) {
             Some(t) => t.to_string(),
             None => {
@@ -260,7 +318,10 @@ impl Plan {
                 std::fs::read_to_string(&p).map_err(|e| {
                     key_err(
                         "sweep.controller",
-                        format!("`{controller_name}` is neither a preset nor a readable file ({}: {e})", p.display()),
+                        format!(
+                            "`{controller_name}` is neither a preset nor a readable file ({}: {e})",
+                            p.display()
+                        ),
                     )
                 })?
             }
@@ -282,32 +343,46 @@ impl Plan {
             None => return Err(key_err("sweep.duration_s", "missing (seconds per run)")),
         };
         if !(duration_s > 0.0 && duration_s <= 3600.0) {
-            return Err(key_err("sweep.duration_s", format!("{duration_s} s: must be in (0, 3600]")));
+            return Err(key_err(
+                "sweep.duration_s",
+                format!("{duration_s} s: must be in (0, 3600]"),
+            ));
         }
-        let model = TwinModel::parse(string("model")?.as_deref().unwrap_or("linear")).map_err(|e| {
-            key_err("sweep.model", e.to_string())
-        })?;
+        let model = TwinModel::parse(string("model")?.as_deref().unwrap_or("linear"))
+            .map_err(|e| key_err("sweep.model", e.to_string()))?;
         let int = |k: &str, default: i64| -> Result<i64, TwinError> {
             match sweep.get(k) {
                 None => Ok(default),
                 Some(toml::Value::Integer(i)) if *i >= 0 => Ok(*i),
-                Some(v) => Err(key_err(format!("sweep.{k}"), format!("expected a whole number ≥ 0, got {v}"))),
+                Some(v) => Err(key_err(
+                    format!("sweep.{k}"),
+                    format!("expected a whole number ≥ 0, got {v}"),
+                )),
             }
         };
         let seed = int("seed", 1)? as u64;
         let draws = int("draws", 0)? as usize;
         let mut axes = Vec::new();
-        let base: toml::Table = toml::from_str(&controller_toml).map_err(|e| crate::config::parse_error(&controller_toml, e.span(), e.message().to_string()))?;
+        let base: toml::Table = toml::from_str(&controller_toml).map_err(|e| {
+            crate::config::parse_error(&controller_toml, e.span(), e.message().to_string())
+        })?;
         for (k, v) in table("grid")? {
             let a = axis(&format!("grid.{k}"), &v)?;
             let mut probe = base.clone();
             set_key(&mut probe, &k, 0.0)?;
-            axes.push(NamedAxis { key: k, axis: a, controller: true });
+            axes.push(NamedAxis {
+                key: k,
+                axis: a,
+                controller: true,
+            });
         }
         for (k, v) in table("perturb")? {
             if !PERTURBATIONS.iter().any(|(n, _)| *n == k) {
                 let names: Vec<&str> = PERTURBATIONS.iter().map(|(n, _)| *n).collect();
-                return Err(key_err(format!("perturb.{k}"), format!("unknown perturbation ({})", names.join(", "))));
+                return Err(key_err(
+                    format!("perturb.{k}"),
+                    format!("unknown perturbation ({})", names.join(", ")),
+                ));
             }
             if model == TwinModel::Rapier && (k.starts_with('f') || k == "zeta_scale") {
                 return Err(key_err(
@@ -316,19 +391,32 @@ impl Plan {
                 ));
             }
             let a = axis(&format!("perturb.{k}"), &v)?;
-            axes.push(NamedAxis { key: k, axis: a, controller: false });
+            axes.push(NamedAxis {
+                key: k,
+                axis: a,
+                controller: false,
+            });
         }
         let random = axes.iter().any(|a| !matches!(a.axis, Axis::Values(_)));
         if random && draws == 0 {
-            return Err(key_err("sweep.draws", "the plan has distributions: give the number of Monte-Carlo draws per grid point"));
+            return Err(key_err(
+                "sweep.draws",
+                "the plan has distributions: give the number of Monte-Carlo draws per grid point",
+            ));
         }
         if !random && draws > 1 {
-            return Err(key_err("sweep.draws", "the plan has no distribution to draw from"));
+            return Err(key_err(
+                "sweep.draws",
+                "the plan has no distribution to draw from",
+            ));
         }
         let report = table("report")?;
         for k in report.keys() {
             if !["map", "settle_within_s"].contains(&k.as_str()) {
-                return Err(key_err(format!("report.{k}"), "unknown key (map, settle_within_s)"));
+                return Err(key_err(
+                    format!("report.{k}"),
+                    "unknown key (map, settle_within_s)",
+                ));
             }
         }
         let map = match report.get("map") {
@@ -336,8 +424,17 @@ impl Plan {
             Some(toml::Value::Array(a)) if a.len() == 2 => {
                 let name = |v: &toml::Value| -> Result<String, TwinError> {
                     let s = v.as_str().unwrap_or_default().to_string();
-                    let grid = axes.iter().any(|x| x.key == s && matches!(x.axis, Axis::Values(_)));
-                    if grid { Ok(s) } else { Err(key_err("report.map", format!("`{v}` is not a grid axis of the plan"))) }
+                    let grid = axes
+                        .iter()
+                        .any(|x| x.key == s && matches!(x.axis, Axis::Values(_)));
+                    if grid {
+                        Ok(s)
+                    } else {
+                        Err(key_err(
+                            "report.map",
+                            format!("`{v}` is not a grid axis of the plan"),
+                        ))
+                    }
                 };
                 Some((name(&a[0])?, name(&a[1])?))
             }
@@ -348,7 +445,8 @@ impl Plan {
             None => 3.0,
         };
         let name = string("name")?.unwrap_or_else(|| {
-            path.file_stem().map_or("sweep".into(), |s| s.to_string_lossy().into_owned())
+            path.file_stem()
+                .map_or("sweep".into(), |s| s.to_string_lossy().into_owned())
         });
         let plan = Plan {
             name,
@@ -367,16 +465,21 @@ impl Plan {
             settle_within_s,
         };
         if plan.runs() > 10_000_000 {
-            return Err(key_err("grid", format!("{} runs: at most 10 000 000", plan.runs())));
+            return Err(key_err(
+                "grid",
+                format!("{} runs: at most 10 000 000", plan.runs()),
+            ));
         }
         // Every grid value must make a valid controller: check each axis's values now, not on
         // run 7345.
         for a in plan.axes.iter().filter(|a| a.controller) {
             if let Axis::Values(v) = &a.axis {
                 for x in v {
-                    plan.controller_with(&[(a.key.as_str(), *x)]).map_err(|e| TwinError::Context {
-                        context: format!("grid.{} = {x}", a.key),
-                        source: Box::new(e),
+                    plan.controller_with(&[(a.key.as_str(), *x)]).map_err(|e| {
+                        TwinError::Context {
+                            context: format!("grid.{} = {x}", a.key),
+                            source: Box::new(e),
+                        }
                     })?;
                 }
             }
@@ -435,8 +538,9 @@ impl Plan {
 
     /// The controller with `values` written into its keys.
     pub fn controller_with(&self, values: &[(&str, f64)]) -> Result<ControllerSpec, TwinError> {
-        let mut t: toml::Table = toml::from_str(&self.controller_toml)
-            .map_err(|e| crate::config::parse_error(&self.controller_toml, e.span(), e.message().to_string()))?;
+        let mut t: toml::Table = toml::from_str(&self.controller_toml).map_err(|e| {
+            crate::config::parse_error(&self.controller_toml, e.span(), e.message().to_string())
+        })?;
         for (k, v) in values {
             set_key(&mut t, k, *v)?;
         }

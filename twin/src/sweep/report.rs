@@ -220,8 +220,16 @@ fn settled(r: &Row, limit: f64) -> bool {
 
 fn summary(info: &SweepInfo, rows: &[Row]) -> Summary {
     let n = rows.len().max(1) as f64;
-    let stable = rows.iter().filter(|r| r.metrics[metric("stable")] == 1.0).count() as f64 / n;
-    let set = rows.iter().filter(|r| settled(r, info.settle_within_s)).count() as f64 / n;
+    let stable = rows
+        .iter()
+        .filter(|r| r.metrics[metric("stable")] == 1.0)
+        .count() as f64
+        / n;
+    let set = rows
+        .iter()
+        .filter(|r| settled(r, info.settle_within_s))
+        .count() as f64
+        / n;
     let metrics = METRICS
         .iter()
         .enumerate()
@@ -282,6 +290,9 @@ fn summary(info: &SweepInfo, rows: &[Row]) -> Summary {
     }
 }
 
+/// A map to draw: file name, title, cells (y outer), colour range.
+type Picture = (&'static str, String, Vec<Vec<f64>>, (f64, f64));
+
 /// The map pictures: (file name, caption).
 fn maps(info: &SweepInfo, s: &Summary, dir: &Path) -> Result<Vec<(String, String)>, TwinError> {
     let (Some(m), Some([ix, iy])) = (&s.map, info.map) else {
@@ -289,10 +300,13 @@ fn maps(info: &SweepInfo, s: &Summary, dir: &Path) -> Result<Vec<(String, String
     };
     let (xs, ys) = (&info.grid[ix], &info.grid[iy]);
     let grid = |f: &dyn Fn(&Cell) -> f64| -> Vec<Vec<f64>> {
-        m.cells.chunks(xs.len()).map(|row| row.iter().map(f).collect()).collect()
+        m.cells
+            .chunks(xs.len())
+            .map(|row| row.iter().map(f).collect())
+            .collect()
     };
     let t_max = s.sweep.duration_s;
-    let pictures: [(&str, String, Vec<Vec<f64>>, (f64, f64)); 3] = [
+    let pictures: [Picture; 3] = [
         (
             "map_settling_time.png",
             format!("median settling time (s) — {}", info.name),
@@ -307,7 +321,10 @@ fn maps(info: &SweepInfo, s: &Summary, dir: &Path) -> Result<Vec<(String, String
         ),
         (
             "map_settled_fraction.png",
-            format!("fraction settled within {} s — {}", info.settle_within_s, info.name),
+            format!(
+                "fraction settled within {} s — {}",
+                info.settle_within_s, info.name
+            ),
             grid(&|c| c.settled_fraction),
             (0.0, 1.0),
         ),
@@ -321,7 +338,11 @@ fn maps(info: &SweepInfo, s: &Summary, dir: &Path) -> Result<Vec<(String, String
 }
 
 fn html(s: &Summary, pictures: &[(String, String)], dir: &Path) -> Result<String, TwinError> {
-    let esc = |t: &str| t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
+    let esc = |t: &str| {
+        t.replace('&', "&amp;")
+            .replace('<', "&lt;")
+            .replace('>', "&gt;")
+    };
     let mut h = format!(
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>sweep {0}</title><style>body{{font-family:sans-serif;max-width:1150px;margin:2em auto}}table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}img{{max-width:100%}}pre{{background:#f4f4f4;padding:1em}}</style></head><body><h1>Sweep: {0}</h1>\n",
         esc(&s.sweep.name)
@@ -402,7 +423,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
             }
         }
         if !seen_shards.insert(info.shard[0]) {
-            return Err(output_err(format!("shard {} given twice ({})", info.shard[0], d.display())));
+            return Err(output_err(format!(
+                "shard {} given twice ({})",
+                info.shard[0],
+                d.display()
+            )));
         }
         rows.extend(read_rows(&d.join("journal.csv"), &info.columns)?);
         first.get_or_insert(info);
@@ -410,9 +435,14 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
     let Some(mut info) = first else {
         return Err(output_err("no shard folders given".into()));
     };
-    let missing: Vec<usize> = (1..=info.shard[1]).filter(|k| !seen_shards.contains(k)).collect();
+    let missing: Vec<usize> = (1..=info.shard[1])
+        .filter(|k| !seen_shards.contains(k))
+        .collect();
     if !missing.is_empty() {
-        return Err(output_err(format!("shards {missing:?} of {} are missing", info.shard[1])));
+        return Err(output_err(format!(
+            "shards {missing:?} of {} are missing",
+            info.shard[1]
+        )));
     }
     rows.sort_by_key(|r| r.index);
     rows.dedup_by_key(|r| r.index);

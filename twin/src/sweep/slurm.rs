@@ -116,7 +116,12 @@ pub fn submit(array_script: &Path, merge_script: &Path) -> Result<(String, Strin
         }
         // --parsable prints "jobid[;cluster]".
         let text = String::from_utf8_lossy(&out.stdout);
-        Ok(text.trim().split(';').next().unwrap_or_default().to_string())
+        Ok(text
+            .trim()
+            .split(';')
+            .next()
+            .unwrap_or_default()
+            .to_string())
     };
     let a = array_script.display().to_string();
     let m = merge_script.display().to_string();

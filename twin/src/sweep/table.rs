@@ -11,16 +11,28 @@ use crate::runs::metrics::RunSummary;
 
 /// The metric columns, in order, with what each is.
 pub const METRICS: [(&str, &str); 10] = [
-    ("settling_time_s", "time to 5 % of the initial amplitude (NaN: never)"),
+    (
+        "settling_time_s",
+        "time to 5 % of the initial amplitude (NaN: never)",
+    ),
     ("residual_v", "RMS accelerometer volts over the last second"),
     ("rms_accel_v", "RMS accelerometer volts over the run"),
     ("peak_dac_v", "peak D/A command"),
     ("rms_dac_v", "RMS D/A command"),
     ("peak_amp_v", "peak actuator volts"),
     ("rms_amp_v", "RMS actuator volts"),
-    ("chattering_index", "share of the D/A signal's power above 3× mode 2"),
-    ("stable", "1: the run decays (no growth, no limit cycle at the D/A limit), else 0"),
-    ("max_tip_deflection_m", "peak deflection at the accelerometer"),
+    (
+        "chattering_index",
+        "share of the D/A signal's power above 3× mode 2",
+    ),
+    (
+        "stable",
+        "1: the run decays (no growth, no limit cycle at the D/A limit), else 0",
+    ),
+    (
+        "max_tip_deflection_m",
+        "peak deflection at the accelerometer",
+    ),
 ];
 
 /// One run's row.

@@ -22,6 +22,9 @@ pub struct Args {
     /// Length of the two synthetic 500 Hz logs `compare` is timed on (hours; 0 skips it).
     #[arg(long, default_value_t = 1.0, value_parser = non_negative)]
     compare_hours: f64,
+    /// Runs of the Monte-Carlo sweep timed on 1 and on 2 threads (0 skips it).
+    #[arg(long, default_value_t = 2000)]
+    sweep_runs: usize,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -47,6 +50,12 @@ pub fn run(a: Args) -> Result<()> {
         let r = twin::bench::compare_bench(&dir, a.compare_hours);
         std::fs::remove_dir_all(&dir).ok();
         report.compare = Some(r?);
+    }
+    if a.sweep_runs > 0 {
+        let dir = std::env::temp_dir().join(format!("beamtwin-bench-sweep-{}", std::process::id()));
+        let r = twin::bench::sweep_bench(&dir, a.sweep_runs);
+        std::fs::remove_dir_all(&dir).ok();
+        report.sweep = Some(r?);
     }
     print_json_or(a.json, &report, || {
         let mut s = format!(
@@ -78,6 +87,12 @@ pub fn run(a: Args) -> Result<()> {
             s += &format!(
                 "compare of two {} h 500 Hz logs ({} samples each): {:.2} s (read {:.2} s, analyse {:.2} s, report {:.2} s)\n",
                 c.hours, c.samples, c.total_s, c.read_s, c.analyse_s, c.report_s
+            );
+        }
+        if let Some(w) = &report.sweep {
+            s += &format!(
+                "sweep of {} linear-twin runs ({} s each): {:.0} runs/s on 1 thread, {:.0} on 2 ({:.2}×); same rows: {}\n",
+                w.runs, w.duration_s, w.jobs1_runs_per_s, w.jobs2_runs_per_s, w.speedup, w.same_rows
             );
         }
         s

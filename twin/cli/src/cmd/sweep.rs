@@ -132,7 +132,11 @@ pub fn run(a: Args) -> Result<()> {
         }) => {
             let p = load_plan(&plan, &rig)?;
             if array == 0 || array > p.runs() {
-                anyhow::bail!("invalid --array: {array} tasks for {} runs (1..={})", p.runs(), p.runs());
+                anyhow::bail!(
+                    "invalid --array: {array} tasks for {} runs (1..={})",
+                    p.runs(),
+                    p.runs()
+                );
             }
             let abs = |x: &std::path::Path| -> Result<PathBuf> {
                 std::path::absolute(x).with_context(|| x.display().to_string())
@@ -203,7 +207,11 @@ fn run_plan(a: Args) -> Result<()> {
         );
     }
     let n = r.rows.len().max(1) as f64;
-    let col = |name: &str| twin::sweep::table::METRICS.iter().position(|(m, _)| *m == name);
+    let col = |name: &str| {
+        twin::sweep::table::METRICS
+            .iter()
+            .position(|(m, _)| *m == name)
+    };
     let frac = |k: Option<usize>, f: &dyn Fn(f64) -> bool| {
         k.map(|k| r.rows.iter().filter(|row| f(row.metrics[k])).count() as f64 / n)
     };

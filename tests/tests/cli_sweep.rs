@@ -1,0 +1,262 @@
+//! `beamtwin sweep` end to end: sharded + merged equals unsharded byte for byte, any core
+//! count gives the same rows, a killed sweep resumes, the outputs read outside Rust, bad plans
+//! are refused naming the key, and the Slurm scripts.
+
+use std::path::Path;
+
+use anyhow::Result;
+use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, stderr, tmp_dir};
+
+const PLAN: &str = "../assets/sweeps/ci_small.toml";
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn sharded_and_merged_rows_equal_the_unsharded_run_on_any_core_count() -> Result<()> {
+    let d = tmp_dir("sweep-shards");
+    let whole = d.join("whole");
+    let v = beamtwin_json(&format!("sweep {PLAN} --jobs 2 --json -o"), &[s(&whole)]);
+    assert_eq!(v["runs_in_shard"].as_u64(), Some(12));
+    assert_eq!(v["complete"].as_bool(), Some(true));
+    let table = read(&whole.join("sweep.csv"));
+    let lines: Vec<&str> = table.lines().collect();
+    assert_eq!(lines.len(), 13, "header + 12 rows");
+    assert!(lines[0].starts_with("run,apf.delay_s,apf.gain_v_per_v,f2_scale,settling_time_s"));
+    // One thread: the same bytes.
+    let one = d.join("one");
+    beamtwin_ok(&format!("sweep {PLAN} --jobs 1 --quiet -o"), &[s(&one)]);
+    assert_eq!(read(&one.join("sweep.csv")), table, "--jobs 1 vs --jobs 2");
+    // Four shards, merged: the same bytes, and the same summary.
+    let mut shards = Vec::new();
+    for k in 1..=4 {
+        let sd = d.join(format!("shard-{k}"));
+        let v = beamtwin_json(&format!("sweep {PLAN} --shard {k}/4 --json -o"), &[s(&sd)]);
+        assert_eq!(v["runs_in_shard"].as_u64(), Some(3), "shard {k}");
+        shards.push(sd);
+    }
+    let merged = d.join("merged");
+    let mut args = vec!["sweep", "merge"];
+    args.extend(shards.iter().map(|p| s(p)));
+    args.extend(["-o", s(&merged)]);
+    let o = beamtwin(&args)?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        read(&merged.join("sweep.csv")),
+        table,
+        "merged vs unsharded"
+    );
+    assert_eq!(
+        read(&merged.join("summary.json")),
+        read(&whole.join("summary.json"))
+    );
+    // A missing shard is refused.
+    let o = beamtwin(&[
+        "sweep",
+        "merge",
+        s(&shards[0]),
+        s(&shards[1]),
+        "-o",
+        s(&d.join("m2")),
+    ])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("missing"), "{}", stderr(&o));
+    // The outputs: the summary, the maps and a self-contained report.
+    let sum: serde_json::Value = serde_json::from_str(&read(&whole.join("summary.json")))?;
+    assert_eq!(sum["rows"].as_u64(), Some(12));
+    let cells = sum["map"]["cells"].as_array().expect("map cells");
+    assert_eq!(cells.len(), 6, "delay × gain (2 × 3)");
+    for png in [
+        "map_settling_time.png",
+        "map_stable_fraction.png",
+        "map_settled_fraction.png",
+    ] {
+        let b = std::fs::read(whole.join(png))?;
+        assert_eq!(&b[1..4], b"PNG", "{png}");
+    }
+    let html = read(&whole.join("report.html"));
+    assert_eq!(html.matches("data:image/png;base64,").count(), 3);
+    assert!(!html.contains("src=\"map_"), "no external pictures");
+    Ok(())
+}
+
+#[test]
+fn the_table_reads_in_python_with_the_plan_values_and_physical_metrics() -> Result<()> {
+    let d = tmp_dir("sweep-python");
+    beamtwin_ok(&format!("sweep {PLAN} --quiet -o"), &[s(&d)]);
+    let script = r#"
+import csv, math, sys
+rows = list(csv.DictReader(open(sys.argv[1])))
+assert len(rows) == 12, len(rows)
+gains = sorted({float(r["apf.gain_v_per_v"]) for r in rows})
+assert gains == [2.0, 6.0, 10.0], gains
+assert sorted({float(r["f2_scale"]) for r in rows}) == [0.95, 1.05]
+for r in rows:
+    assert 0 < float(r["peak_dac_v"]) <= 5.0, r
+    assert float(r["stable"]) in (0.0, 1.0)
+# APF without its delay (delay 0) destabilises mode 2 at K_a >= 6 (the paper's point);
+# with Δt = 28.8 ms it is stable.
+def stable(g, dt):
+    return [float(r["stable"]) for r in rows if float(r["apf.gain_v_per_v"]) == g and float(r["apf.delay_s"]) == dt]
+assert stable(6.0, 0.0) == [0.0, 0.0], stable(6.0, 0.0)
+assert stable(6.0, 0.0288) == [1.0, 1.0], stable(6.0, 0.0288)
+print("ok")
+"#;
+    let o = std::process::Command::new("python3")
+        .args(["-c", script, s(&d.join("sweep.csv"))])
+        .output()?;
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    Ok(())
+}
+
+#[test]
+fn a_killed_sweep_resumes_from_its_journal() -> Result<()> {
+    let d = tmp_dir("sweep-resume");
+    let full = d.join("full");
+    beamtwin_ok(&format!("sweep {PLAN} --quiet -o"), &[s(&full)]);
+    let table = read(&full.join("sweep.csv"));
+    // A sweep killed after 5 runs, in the middle of writing the sixth: its journal holds five
+    // rows (finished in any order) and a torn line.
+    let part = d.join("part");
+    std::fs::create_dir_all(&part)?;
+    std::fs::copy(full.join("sweep.json"), part.join("sweep.json"))?;
+    let mut lines: Vec<&str> = table.lines().collect();
+    let header = lines.remove(0);
+    let mut journal = format!("{header}\n");
+    for l in [lines[7], lines[2], lines[11], lines[0], lines[5]] {
+        journal += l;
+        journal.push('\n');
+    }
+    journal += &lines[3][..10];
+    std::fs::write(part.join("journal.csv"), journal)?;
+    let v = beamtwin_json(&format!("sweep {PLAN} --json -o"), &[s(&part)]);
+    assert_eq!(v["resumed"].as_u64(), Some(5));
+    assert_eq!(v["ran"].as_u64(), Some(7));
+    assert_eq!(read(&part.join("sweep.csv")), table);
+    // A folder that holds another plan's rows is refused.
+    let other = d.join("other.toml");
+    std::fs::write(
+        &other,
+        read(Path::new(PLAN)).replace("duration_s = 2.0", "duration_s = 1.0"),
+    )?;
+    let o = beamtwin(&["sweep", s(&other), "-o", s(&part)])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("another sweep"), "{}", stderr(&o));
+    Ok(())
+}
+
+#[test]
+fn bad_plans_are_refused_naming_the_key() -> Result<()> {
+    let d = tmp_dir("sweep-bad");
+    let base = read(Path::new(PLAN));
+    let cases: [(&str, String, &str); 8] = [
+        (
+            "unknown section",
+            format!("{base}\n[extra]\nx = 1\n"),
+            "`extra`",
+        ),
+        (
+            "typo in a grid key",
+            base.replace("apf.delay_s", "apf.delay"),
+            "grid.apf.delay",
+        ),
+        (
+            "unknown perturbation",
+            base.replace("f2_scale", "f9_scale"),
+            "perturb.f9_scale",
+        ),
+        (
+            "a distribution without draws",
+            base.replace(
+                "f2_scale = [0.95, 1.05]",
+                "f2_scale = { normal = [1.0, 0.02] }",
+            ),
+            "sweep.draws",
+        ),
+        (
+            "a grid value the controller refuses",
+            base.replace("[2.0, 6.0, 10.0]", "[2.0, -6.0]"),
+            "apf.gain_v_per_v",
+        ),
+        (
+            "a negative run length",
+            base.replace("duration_s = 2.0", "duration_s = -2.0"),
+            "sweep.duration_s",
+        ),
+        (
+            "a frequency perturbation on the rapier model",
+            base.replace("model = \"linear\"", "model = \"rapier\""),
+            "perturb.f2_scale",
+        ),
+        (
+            "a steps count that is not whole",
+            base.replace("[2.0, 6.0, 10.0]", "{ from = 1, to = 3, steps = 2.5 }"),
+            "steps",
+        ),
+    ];
+    for (what, text, key) in cases {
+        let p = d.join("plan.toml");
+        std::fs::write(&p, text)?;
+        let o = beamtwin(&["sweep", s(&p), "-o", s(&d.join("out"))])?;
+        assert_eq!(o.status.code(), Some(1), "{what}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(key),
+            "{what}: want `{key}` in: {}",
+            stderr(&o)
+        );
+        assert!(!stderr(&o).contains("panicked"), "{what}");
+    }
+    let o = beamtwin(&["sweep", PLAN, "--shard", "5/4", "-o", s(&d.join("out"))])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--shard"), "{}", stderr(&o));
+    Ok(())
+}
+
+#[test]
+fn slurm_writes_an_array_and_a_dependent_merge() -> Result<()> {
+    let d = tmp_dir("sweep-slurm");
+    let o = beamtwin(&[
+        "sweep",
+        "slurm",
+        PLAN,
+        "-o",
+        s(&d),
+        "--array",
+        "3",
+        "--cpus-per-task",
+        "2",
+    ])?;
+    assert!(o.status.success(), "{}", stderr(&o));
+    let a = read(&d.join("sweep.sbatch"));
+    assert!(a.contains("#SBATCH --array=1-3"), "{a}");
+    assert!(a.contains("#SBATCH --cpus-per-task=2"), "{a}");
+    assert!(
+        a.contains("--shard \"$SLURM_ARRAY_TASK_ID/3\" --jobs 2"),
+        "{a}"
+    );
+    let m = read(&d.join("merge.sbatch"));
+    for k in 1..=3 {
+        assert!(m.contains(&format!("shard-{k}")), "{m}");
+    }
+    assert!(m.contains("sweep merge"), "{m}");
+    // The scripts run as written: the array task's line, by hand, for shard 2 of 3.
+    let line = a.lines().last().unwrap_or_default();
+    let o = std::process::Command::new("bash")
+        .args(["-c", line])
+        .env("SLURM_ARRAY_TASK_ID", "2")
+        .output()?;
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        read(&d.join("shard-2").join("journal.csv")).lines().count(),
+        5,
+        "header + 4 runs"
+    );
+    let o = beamtwin(&["sweep", "slurm", PLAN, "-o", s(&d), "--array", "13"])?;
+    assert_eq!(o.status.code(), Some(1), "more tasks than runs");
+    Ok(())
+}
