@@ -62,6 +62,26 @@ fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<(
     );
     assert!(std::fs::metadata(&png)?.len() > 1000);
 
+    // The same session on the linear twin (#14): the same verdict, and its time to the
+    // objective within one 0.4 s window of the rapier twin's.
+    let lin = beamtwin_json(
+        "train --scenario stabilise_mode2 --headless --json --model linear --script",
+        &[
+            script.to_str().unwrap(),
+            "-o",
+            d.join("lin.mcap").to_str().unwrap(),
+        ],
+    );
+    assert_eq!(lin["score_card"]["objective_met"], true);
+    let t_lin = lin["score_card"]["time_to_objective_s"].as_f64().unwrap();
+    assert!(
+        (t_lin - late).abs() <= 0.4,
+        "linear {t_lin} s vs rapier {late} s"
+    );
+    let o = beamtwin(&["train", "--headless", "--model", "linear:0"])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--model"), "{}", stderr(&o));
+
     let o = beamtwin(&["train", "--list"])?;
     let text = String::from_utf8_lossy(&o.stdout);
     for n in [

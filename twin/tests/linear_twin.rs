@@ -246,3 +246,32 @@ fn perturbed_linear_twin_follows_a_retuned_rapier_twin() {
         assert!(e_n > 0.5, "{law:?}: the nominal twin is off by {e_n} only");
     }
 }
+
+#[test]
+fn the_linear_twins_tick_model_closes_the_loop_as_the_chains_linearisation_does() {
+    // Two routes to the same small-signal loop: `analyse`'s central differences of one rapier
+    // tick (plant_model) and the linear twin's tick built exactly from its modal form
+    // (linear_plant). APF and the saturated VSC, closed-loop ζ of modes 1 and 2 to 0.2 %.
+    use twin::analysis::loop_model::{closed_loop, linear_plant, plant_model, Channel};
+    let (cfg, params) = rig();
+    let mut beam = twin::model::Beam::with_params(cfg, cfg.twin.segments, params.clone()).unwrap();
+    let chain = plant_model(&mut beam, Channel::Accelerometer).unwrap();
+    let model = LinearModel::of(cfg, params).unwrap();
+    let lin = linear_plant(cfg, &model, Channel::Accelerometer).unwrap();
+    let f: Vec<f64> = model.blocks().iter().map(|b| b.frequency_hz).collect();
+    for preset in ["apf", "vsc_saturated"] {
+        let spec = ControllerSpec::from_toml(twin::config::preset(preset).unwrap()).unwrap();
+        let law = spec.config.build(cfg.twin.tick_s).unwrap();
+        let a = closed_loop(&chain, law.as_ref(), cfg.twin.tick_s).unwrap();
+        let b = closed_loop(&lin, law.as_ref(), cfg.twin.tick_s).unwrap();
+        assert_eq!(a.stable(), b.stable(), "{preset}");
+        for fk in &f[..2] {
+            let (za, zb) = (
+                a.nearest(*fk).unwrap().damping_ratio,
+                b.nearest(*fk).unwrap().damping_ratio,
+            );
+            println!("{preset} {fk:.3} Hz: ζ chain {za:.5}, linear {zb:.5}");
+            assert_near!(zb / za, 1.0, 0.002, "{preset} at {fk} Hz");
+        }
+    }
+}

@@ -18,7 +18,15 @@ fn every_shipped_scenario_is_solved_by_its_reference_and_failed_by_its_mistake()
     for (name, text) in SCENARIOS {
         let sc = Scenario::from_toml_str(text).unwrap();
         let play = |lines: &[String]| {
-            run_headless(&cfg, &params, &sc, Script::from_lines(lines).unwrap(), None).unwrap()
+            run_headless(
+                &cfg,
+                &params,
+                Default::default(),
+                &sc,
+                Script::from_lines(lines).unwrap(),
+                None,
+            )
+            .unwrap()
         };
         let good = play(&sc.reference);
         eprintln!("{name} reference:\n{}", good.text());
@@ -86,7 +94,15 @@ fn an_amplifier_fault_caps_the_voltage_and_an_estop_holds_zero_and_all_is_logged
     let dir = std::env::temp_dir().join(format!("beamtwin-train-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("session.mcap");
-    let mut s = Session::new(&cfg, &params, sc, Script::default(), Some(&log)).unwrap();
+    let mut s = Session::new(
+        &cfg,
+        &params,
+        Default::default(),
+        sc,
+        Script::default(),
+        Some(&log),
+    )
+    .unwrap();
     let mut peak_in_fault: f64 = 0.0;
     while s.time_s() < 6.0 {
         s.step().unwrap();

@@ -31,7 +31,15 @@ fn the_console_shows_charts_state_parameters_and_reacts_to_keys() {
     let cfg = BeamConfig::qiu2009();
     let params = tuned_params(&cfg).unwrap();
     let sc = Scenario::load("stabilise_mode2").unwrap();
-    let mut s = Session::new(&cfg, &params, sc, Script::default(), None).unwrap();
+    let mut s = Session::new(
+        &cfg,
+        &params,
+        Default::default(),
+        sc,
+        Script::default(),
+        None,
+    )
+    .unwrap();
     for _ in 0..1500 {
         s.step().unwrap(); // 3 s
     }

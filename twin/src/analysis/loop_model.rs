@@ -15,8 +15,10 @@ use controller::analysis::{
 use controller::{Controller, DelayLine, HighPass1};
 use nalgebra::{DMatrix, DVector, RowDVector};
 
+use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::chain::{Beam, ChainState};
+use crate::model::linear_twin::LinearModel;
 
 /// Which sensor channel the plant model outputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,11 +122,26 @@ pub fn beam_tick_model(beam: &mut Beam, channel: Channel) -> Result<Siso, TwinEr
 /// The plant the controller sees: D/A volts → A/D volts on `channel`, linear part only.
 pub fn plant_model(beam: &mut Beam, channel: Channel) -> Result<Plant, TwinError> {
     let cfg = beam.config().clone();
+    let beam_m = beam_tick_model(beam, channel)?;
+    plant_of(&cfg, beam_m, channel)
+}
+
+/// [`plant_model`] of the linear twin (a sweep's perturbed rig): its tick model, exactly.
+pub fn linear_plant(
+    cfg: &BeamConfig,
+    model: &std::sync::Arc<LinearModel>,
+    channel: Channel,
+) -> Result<Plant, TwinError> {
+    plant_of(cfg, model.tick_siso(channel == Channel::PztSensor), channel)
+}
+
+/// The signal chain's linear part around a beam tick model: amplifier gain in front, the
+/// sensor behind.
+fn plant_of(cfg: &BeamConfig, beam_m: Siso, channel: Channel) -> Result<Plant, TwinError> {
     let sc = &cfg.signal_chain;
     let dt = cfg.twin.tick_s;
     let map = |e: controller::ControllerError| numerical(e.to_string());
     let amp = Siso::gain(sc.amplifier.gain);
-    let beam_m = beam_tick_model(beam, channel)?;
     let sensor = match channel {
         Channel::Accelerometer => DelayLine::new(sc.accelerometer.lag_s, dt)
             .map_err(map)?

@@ -483,6 +483,55 @@ impl LinearModel {
     }
 }
 
+impl LinearModel {
+    /// One control tick as a state-space model, input the actuator volts held over the tick,
+    /// output the tip acceleration (m/s²) or, with `charge`, the PZT-sensor charge (C) at the
+    /// tick's end. State: the modal coordinates, the acceleration estimate's three-entry
+    /// deflection history, and the tick's output (so the output is read from the state, one
+    /// tick after the input, as the loop samples it). Built exactly, from the stepping code
+    /// itself applied to unit states (the model is linear).
+    pub fn tick_siso(self: &Arc<Self>, charge: bool) -> controller::analysis::Siso {
+        let m = self.order();
+        let n = m + 4;
+        let mut beam = LinearBeam::new(self.clone());
+        let mut a = DMatrix::<f64>::zeros(n, n);
+        let mut b = nalgebra::DVector::<f64>::zeros(n);
+        let column = |beam: &mut LinearBeam, k: Option<usize>| -> Vec<f64> {
+            beam.z.iter_mut().for_each(|x| *x = 0.0);
+            beam.w_hist_m = [0.0; 3];
+            beam.u = [0.0; INPUTS];
+            match k {
+                Some(k) if k < m => beam.z[k] = 1.0,
+                Some(k) if k < m + 3 => beam.w_hist_m[k - m] = 1.0,
+                Some(_) => {}
+                None => beam.u[0] = 1.0,
+            }
+            let out = beam.step();
+            let mut col = beam.z.clone();
+            col.extend(beam.w_hist_m);
+            col.push(if charge {
+                out.pzt_charge_c
+            } else {
+                out.tip_accel_mps2
+            });
+            col
+        };
+        for k in 0..m + 3 {
+            let col = column(&mut beam, Some(k));
+            for (r, v) in col.iter().enumerate() {
+                a[(r, k)] = *v;
+            }
+        }
+        let col = column(&mut beam, None);
+        for (r, v) in col.iter().enumerate() {
+            b[r] = *v;
+        }
+        let mut c = nalgebra::RowDVector::<f64>::zeros(n);
+        c[n - 1] = 1.0;
+        controller::analysis::Siso { a, b, c, d: 0.0 }
+    }
+}
+
 /// A beam stepped by its [`LinearModel`]: the same `BeamModel` as the rapier chain.
 #[derive(Debug, Clone)]
 pub struct LinearBeam {

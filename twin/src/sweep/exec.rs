@@ -9,6 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
+use crate::analysis::loop_model::{closed_loop, linear_plant, Channel};
 use crate::error::TwinError;
 use crate::model::beam_model::{BeamModel, TwinModel};
 use crate::model::excitation::Excitation;
@@ -16,51 +17,9 @@ use crate::model::linear_twin::{LinearBeam, LinearModel, ModalPerturbation};
 use crate::model::params::JointParams;
 use crate::model::tuning::tuned_params;
 use crate::runs::simulate::{simulate_on, RunSpec};
-use crate::sweep::plan::{by_name, run_seed, Plan};
+use crate::sweep::plan::{by_name, run_seed, Plan, Shard};
 use crate::sweep::report::{write_outputs, SweepInfo};
 use crate::sweep::table::{read_rows, Journal, Row};
-
-/// One slice of a sweep: runs whose index i has i mod `count` = `number` − 1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Shard {
-    /// 1-based shard number.
-    pub number: usize,
-    /// Shards in all.
-    pub count: usize,
-}
-
-impl Shard {
-    /// The whole sweep.
-    pub const ALL: Shard = Shard {
-        number: 1,
-        count: 1,
-    };
-
-    /// Parse `K/N` (1 ≤ K ≤ N).
-    pub fn parse(s: &str) -> Result<Shard, TwinError> {
-        let bad = || TwinError::Argument {
-            name: "shard",
-            message: format!("`{s}`: expected K/N with 1 ≤ K ≤ N (e.g. 3/8)"),
-        };
-        let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let (k, n): (usize, usize) = (
-            k.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
-        if k == 0 || k > n {
-            return Err(bad());
-        }
-        Ok(Shard {
-            number: k,
-            count: n,
-        })
-    }
-
-    /// Whether run `index` is in this shard.
-    pub fn holds(&self, index: usize) -> bool {
-        index % self.count == self.number - 1
-    }
-}
 
 /// How to run.
 pub struct SweepOptions<'a> {
@@ -136,6 +95,7 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
         },
         e => e,
     };
+    let mut cl_zeta = [f64::NAN; 2];
     let beam: Box<dyn BeamModel> = match &s.linear {
         Some(base) => {
             let p = ModalPerturbation {
@@ -146,14 +106,18 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
                 damping_scale: get("zeta_scale").unwrap_or(1.0).max(0.0),
                 actuator_gain_scale: get("actuator_gain_scale").unwrap_or(1.0),
             };
-            if p.frequency_scale.iter().all(|f| *f == 1.0)
+            let model = if p.frequency_scale.iter().all(|f| *f == 1.0)
                 && p.damping_scale == 1.0
                 && p.actuator_gain_scale == 1.0
             {
-                Box::new(LinearBeam::new(base.clone()))
+                base.clone()
             } else {
-                Box::new(LinearBeam::new(Arc::new(base.perturbed(&p)?)))
+                Arc::new(base.perturbed(&p)?)
+            };
+            if let Some(spec) = &controller {
+                cl_zeta = closed_loop_zeta(&cfg, &model, &spec.config)?;
             }
+            Box::new(LinearBeam::new(model))
         }
         None => TwinModel::Rapier.build(&cfg, &s.params)?,
     };
@@ -174,8 +138,40 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
             &r.trace.accel_v,
             cfg.twin.tick_s,
             &r.trace.tip_deflection_m,
+            cl_zeta,
         ),
     })
+}
+
+/// The small-signal closed-loop ζ of modes 1 and 2 of `law` on the (perturbed) linear twin,
+/// NaN for a law without a linear model (sgn).
+fn closed_loop_zeta(
+    cfg: &crate::config::BeamConfig,
+    model: &Arc<LinearModel>,
+    law: &controller::ControllerConfig,
+) -> Result<[f64; 2], TwinError> {
+    let built = law.build(cfg.twin.tick_s)?;
+    if built.linear_model().is_none() {
+        return Ok([f64::NAN; 2]);
+    }
+    let channel = if law.law == controller::Law::Ppf {
+        Channel::PztSensor
+    } else {
+        Channel::Accelerometer
+    };
+    let plant = linear_plant(cfg, model, channel)?;
+    let modes = closed_loop(&plant, built.as_ref(), cfg.twin.tick_s)?;
+    let f: Vec<f64> = model
+        .blocks()
+        .iter()
+        .filter(|b| b.dim == 2)
+        .map(|b| b.frequency_hz)
+        .collect();
+    Ok(std::array::from_fn(|k| {
+        f.get(k)
+            .and_then(|f| modes.nearest(*f))
+            .map_or(f64::NAN, |m| m.damping_ratio)
+    }))
 }
 
 /// Run `plan`'s shard into `dir` (created): `journal.csv` as runs finish; when the shard is

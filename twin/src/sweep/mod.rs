@@ -8,7 +8,7 @@ pub mod report;
 pub mod slurm;
 pub mod table;
 
-pub use exec::{run_sweep, Shard, SweepOptions, SweepOutcome};
-pub use plan::{Plan, PERTURBATIONS};
+pub use exec::{run_sweep, SweepOptions, SweepOutcome};
+pub use plan::{Plan, Shard, PERTURBATIONS};
 pub use report::merge;
 pub use table::Row;

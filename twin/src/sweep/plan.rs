@@ -582,6 +582,48 @@ impl Plan {
     }
 }
 
+/// One slice of a sweep: runs whose index i has i mod `count` = `number` − 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// 1-based shard number.
+    pub number: usize,
+    /// Shards in all.
+    pub count: usize,
+}
+
+impl Shard {
+    /// The whole sweep.
+    pub const ALL: Shard = Shard {
+        number: 1,
+        count: 1,
+    };
+
+    /// Parse `K/N` (1 ≤ K ≤ N).
+    pub fn parse(s: &str) -> Result<Shard, TwinError> {
+        let bad = || TwinError::Argument {
+            name: "shard",
+            message: format!("`{s}`: expected K/N with 1 ≤ K ≤ N (e.g. 3/8)"),
+        };
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let (k, n): (usize, usize) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if k == 0 || k > n {
+            return Err(bad());
+        }
+        Ok(Shard {
+            number: k,
+            count: n,
+        })
+    }
+
+    /// Whether run `index` is in this shard.
+    pub fn holds(&self, index: usize) -> bool {
+        index % self.count == self.number - 1
+    }
+}
+
 /// The seed of run `index` (SplitMix64 of the plan seed and the index).
 pub fn run_seed(seed: u64, index: u64) -> u64 {
     let mut z = seed

@@ -9,8 +9,7 @@ use base64::Engine as _;
 use serde::{Deserialize, Serialize};
 
 use crate::error::TwinError;
-use crate::sweep::exec::Shard;
-use crate::sweep::plan::{Axis, Plan};
+use crate::sweep::plan::{Axis, Plan, Shard};
 use crate::sweep::table::{read_rows, write_table, Row, METRICS};
 
 /// What a sweep folder holds (`sweep.json`): the plan's identity and what the report needs.
@@ -148,7 +147,13 @@ fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
     }
     let x = q * (sorted.len() - 1) as f64;
     let (i, f) = (x.floor() as usize, x.fract());
-    Some(sorted[i] + f * (sorted[(i + 1).min(sorted.len() - 1)] - sorted[i]))
+    let (a, b) = (sorted[i], sorted[(i + 1).min(sorted.len() - 1)]);
+    // Exact on a sample (no 0 × ∞ when the next value is a never-settling run's ∞).
+    Some(if f == 0.0 || a == b {
+        a
+    } else {
+        a + f * (b - a)
+    })
 }
 
 fn stats(v: impl Iterator<Item = f64>) -> Stats {

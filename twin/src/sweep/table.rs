@@ -10,7 +10,7 @@ use crate::error::TwinError;
 use crate::runs::metrics::RunSummary;
 
 /// The metric columns, in order, with what each is.
-pub const METRICS: [(&str, &str); 10] = [
+pub const METRICS: [(&str, &str); 12] = [
     (
         "settling_time_s",
         "time to 5 % of the initial amplitude (NaN: never)",
@@ -33,6 +33,11 @@ pub const METRICS: [(&str, &str); 10] = [
         "max_tip_deflection_m",
         "peak deflection at the accelerometer",
     ),
+    (
+        "cl_zeta1",
+        "closed-loop ζ of mode 1, small-signal (linear model; NaN for a law without one)",
+    ),
+    ("cl_zeta2", "closed-loop ζ of mode 2, small-signal"),
 ];
 
 /// One run's row.
@@ -54,8 +59,14 @@ fn io(path: &Path, e: std::io::Error) -> TwinError {
 }
 
 impl Row {
-    /// The metrics of a finished run.
-    pub fn metrics_of(s: &RunSummary, accel_v: &[f64], tick_s: f64, tip_m: &[f64]) -> Vec<f64> {
+    /// The metrics of a finished run; `cl_zeta`: the small-signal closed-loop ζ of modes 1, 2.
+    pub fn metrics_of(
+        s: &RunSummary,
+        accel_v: &[f64],
+        tick_s: f64,
+        tip_m: &[f64],
+        cl_zeta: [f64; 2],
+    ) -> Vec<f64> {
         let last = ((1.0 / tick_s).round() as usize).min(accel_v.len());
         let tail = &accel_v[accel_v.len() - last..];
         let residual = if tail.is_empty() {
@@ -74,6 +85,8 @@ impl Row {
             s.chattering_index,
             if s.stable { 1.0 } else { 0.0 },
             tip_m.iter().fold(0.0_f64, |m, w| m.max(w.abs())),
+            cl_zeta[0],
+            cl_zeta[1],
         ]
     }
 

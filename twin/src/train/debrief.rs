@@ -29,6 +29,7 @@ pub struct Debrief {
 pub fn debrief(
     cfg: &BeamConfig,
     params: &JointParams,
+    model: crate::model::TwinModel,
     scenario: &Scenario,
     session: ScoreCard,
 ) -> Result<Debrief, TwinError> {
@@ -38,7 +39,7 @@ pub fn debrief(
         .iter()
         .find(|(_, a, _)| !matches!(a, Action::Tap(_)))
         .map(|(t, a, _)| (*t, a.key()));
-    let reference = run_headless(cfg, params, scenario, script, None)?;
+    let reference = run_headless(cfg, params, model, scenario, script, None)?;
     let session_action_s = key.as_ref().and_then(|(_, k)| {
         session
             .actions

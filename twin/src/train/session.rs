@@ -20,7 +20,7 @@ use crate::error::TwinError;
 use crate::ident::fit::spectral_peak;
 use crate::model::backend::TwinBackend;
 use crate::model::excitation::{Excitation, MAX_TAP_N_S};
-use crate::model::{Beam, JointParams};
+use crate::model::{JointParams, TwinModel};
 use crate::runs::metrics::chattering_index;
 
 /// The law, or 0 V when the session has it off (disarmed or e-stopped): what the loop steps.
@@ -86,19 +86,21 @@ fn law_config(name: &str) -> Result<Option<ControllerConfig>, TwinError> {
 }
 
 impl Session {
-    /// Start `scenario` on a beam built from `cfg` with `params`; `script` feeds timed actions;
-    /// `log` is the MCAP file to write (None: no log).
+    /// Start `scenario` on a beam built from `cfg` with `params` as `model` (the rapier chain
+    /// or the linear twin); `script` feeds timed actions; `log` is the MCAP file to write (None:
+    /// no log).
     pub fn new(
         cfg: &BeamConfig,
         params: &JointParams,
+        model: TwinModel,
         scenario: Scenario,
         script: Script,
         log: Option<&Path>,
     ) -> Result<Self, TwinError> {
-        let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
+        let beam = model.build(cfg, params)?;
         let excitation = Excitation::parse(&scenario.initial.excitation, &cfg.excitation)?;
         let backend = FaultyDaq::new(
-            TwinBackend::new(beam, excitation.clone())?,
+            TwinBackend::with_model(beam, excitation.clone())?,
             cfg.signal_chain.seed ^ 0x5eed,
         );
         // The D/A's range bounds every command (the law clamps to its own limit first).
@@ -634,11 +636,12 @@ pub fn set_param(c: &mut ControllerConfig, p: &str, v: f64) -> Result<(), TwinEr
 pub fn run_headless(
     cfg: &BeamConfig,
     params: &JointParams,
+    model: TwinModel,
     scenario: &Scenario,
     script: Script,
     log: Option<&Path>,
 ) -> Result<ScoreCard, TwinError> {
-    let mut s = Session::new(cfg, params, scenario.clone(), script, log)?;
+    let mut s = Session::new(cfg, params, model, scenario.clone(), script, log)?;
     while !s.done() {
         s.step()?;
     }

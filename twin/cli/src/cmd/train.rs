@@ -41,6 +41,9 @@ pub struct Args {
     /// List the shipped scenarios and exit.
     #[arg(long)]
     list: bool,
+    /// Beam model: `rapier`, `linear` or `linear:K` (as `simulate --model`).
+    #[arg(long, default_value = "rapier")]
+    model: String,
 }
 
 fn speed(s: &str) -> std::result::Result<f64, String> {
@@ -71,6 +74,7 @@ pub fn run(a: Args) -> Result<()> {
     };
     let cfg = a.rig.load()?;
     let params = twin::model::tuned_params(&cfg)?;
+    let model = twin::model::TwinModel::parse(&a.model)?;
     let scenario_file = std::path::Path::new(&a.scenario);
     crate::args::refuse_overwrite(
         &a.output,
@@ -82,21 +86,21 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     create_parent(&a.output)?;
     let card = if a.headless {
-        run_headless(&cfg, &params, &sc, script, Some(&a.output))?
+        run_headless(&cfg, &params, model, &sc, script, Some(&a.output))?
     } else {
         if !std::io::stdout().is_terminal() {
             anyhow::bail!(
                 "the console needs a terminal: run with --headless (and --script) instead"
             );
         }
-        let session = Session::new(&cfg, &params, sc.clone(), script, Some(&a.output))?;
+        let session = Session::new(&cfg, &params, model, sc.clone(), script, Some(&a.output))?;
         // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
         crate::console::run(session, a.speed, &*stop_flag()?)?
     };
     let debrief = if a.no_debrief {
         None
     } else {
-        Some(debrief(&cfg, &params, &sc, card.clone())?)
+        Some(debrief(&cfg, &params, model, &sc, card.clone())?)
     };
     let doc = serde_json::json!({
         "score_card": card,
