@@ -86,7 +86,7 @@ fn sharded_and_merged_rows_equal_the_unsharded_run_on_any_core_count() -> Result
 }
 
 #[test]
-fn the_table_reads_in_python_with_the_plan_values_and_physical_metrics() -> Result<()> {
+fn the_tables_read_in_python_with_the_plan_values_and_physical_metrics() -> Result<()> {
     let d = tmp_dir("sweep-python");
     beamtwin_ok(&format!("sweep {PLAN} --quiet -o"), &[s(&d)]);
     let script = r#"
@@ -105,10 +105,25 @@ def stable(g, dt):
     return [float(r["stable"]) for r in rows if float(r["apf.gain_v_per_v"]) == g and float(r["apf.delay_s"]) == dt]
 assert stable(6.0, 0.0) == [0.0, 0.0], stable(6.0, 0.0)
 assert stable(6.0, 0.0288) == [1.0, 1.0], stable(6.0, 0.0288)
+# The Parquet table beside it (read by pyarrow, what pandas and polars use): the same columns
+# and the same numbers, NaN where the CSV has NaN.
+import pyarrow.parquet as pq
+t = pq.read_table(sys.argv[2])
+assert t.column_names == list(rows[0].keys()), (t.column_names, list(rows[0].keys()))
+assert t.column("run").to_pylist() == [int(r["run"]) for r in rows]
+for name in t.column_names[1:]:
+    for a, r in zip(t.column(name).to_pylist(), rows):
+        b = float(r[name])
+        assert (math.isnan(a) and math.isnan(b)) or a == b, (name, a, b)
 print("ok")
 "#;
     let o = std::process::Command::new("python3")
-        .args(["-c", script, s(&d.join("sweep.csv"))])
+        .args([
+            "-c",
+            script,
+            s(&d.join("sweep.csv")),
+            s(&d.join("sweep.parquet")),
+        ])
         .output()?;
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     Ok(())

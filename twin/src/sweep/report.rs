@@ -1,4 +1,4 @@
-//! What a finished sweep writes: `sweep.csv` (the table), `summary.json`, PNG maps over two grid
+//! What a finished sweep writes: `sweep.parquet` and `sweep.csv` (the table), `summary.json`, PNG maps over two grid
 //! axes (median settling time, fraction stable, fraction settled in time) and a self-contained
 //! `report.html`; and `merge`, which joins the shards of one plan into the same outputs as an
 //! unsharded run (the same rows, byte for byte).
@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::TwinError;
 use crate::sweep::plan::{Axis, Plan, Shard};
-use crate::sweep::table::{read_rows, write_table, Row, METRICS};
+use crate::sweep::table::{read_rows, write_parquet, write_table, Row, METRICS};
 
 /// What a sweep folder holds (`sweep.json`): the plan's identity and what the report needs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -388,7 +388,7 @@ fn html(s: &Summary, pictures: &[(String, String)], dir: &Path) -> Result<String
         );
     }
     h += &format!(
-        "<h2>Plan</h2><pre>{}</pre><p>The table: <code>sweep.csv</code> (one row per run: the axes, then the metrics).</p></body></html>\n",
+        "<h2>Plan</h2><pre>{}</pre><p>The table: <code>sweep.parquet</code> and <code>sweep.csv</code> (one row per run: the axes, then the metrics).</p></body></html>\n",
         esc(&s.sweep.plan_toml)
     );
     Ok(h)
@@ -397,6 +397,7 @@ fn html(s: &Summary, pictures: &[(String, String)], dir: &Path) -> Result<String
 /// Write the table, `summary.json`, the maps and `report.html` of a complete set of rows.
 pub fn write_outputs(info: &SweepInfo, dir: &Path, rows: &[Row]) -> Result<Summary, TwinError> {
     write_table(&dir.join("sweep.csv"), &info.columns, rows)?;
+    write_parquet(&dir.join("sweep.parquet"), &info.columns, rows)?;
     let s = summary(info, rows);
     let p = dir.join("summary.json");
     std::fs::write(&p, serde_json::to_string_pretty(&s).map_err(|e| io(&p, e))?)

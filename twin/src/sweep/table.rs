@@ -1,7 +1,7 @@
 //! A sweep's rows: one per run, the axis values then the metrics, written as CSV (f64 in
 //! Rust's shortest round-trip form, so a row read back and written again is the same bytes).
 //! The journal (`journal.csv`) is appended as runs finish, in any order; the table
-//! (`sweep.csv`) is the journal sorted by run index.
+//! (`sweep.csv`, and `sweep.parquet` beside it) is the journal sorted by run index.
 
 use std::io::Write;
 use std::path::Path;
@@ -219,4 +219,83 @@ impl Journal {
         writeln!(self.file, "{}", row.csv()).map_err(|e| io(&self.path, e))?;
         self.file.flush().map_err(|e| io(&self.path, e))
     }
+}
+
+/// Write `rows` sorted by index as Parquet (one row group, zstd; `run` as INT64, every other
+/// column DOUBLE, named as in the CSV): what pandas and polars read without a CSV parser.
+pub fn write_parquet(path: &Path, columns: &[String], rows: &[Row]) -> Result<(), TwinError> {
+    use parquet::basic::{Compression, Repetition, Type as Physical, ZstdLevel};
+    use parquet::data_type::{DoubleType, Int64Type};
+    use parquet::file::properties::WriterProperties;
+    use parquet::file::writer::SerializedFileWriter;
+    use parquet::schema::types::Type;
+    use std::sync::Arc;
+
+    let pq = |e: parquet::errors::ParquetError| io(path, std::io::Error::other(e.to_string()));
+    let mut sorted: Vec<&Row> = rows.iter().collect();
+    sorted.sort_by_key(|r| r.index);
+    let names: Vec<String> = columns
+        .iter()
+        .cloned()
+        .chain(METRICS.iter().map(|(m, _)| m.to_string()))
+        .collect();
+    let mut fields = vec![Arc::new(
+        Type::primitive_type_builder("run", Physical::INT64)
+            .with_repetition(Repetition::REQUIRED)
+            .build()
+            .map_err(pq)?,
+    )];
+    for n in &names {
+        fields.push(Arc::new(
+            Type::primitive_type_builder(n, Physical::DOUBLE)
+                .with_repetition(Repetition::REQUIRED)
+                .build()
+                .map_err(pq)?,
+        ));
+    }
+    let schema = Arc::new(
+        Type::group_type_builder("sweep")
+            .with_fields(fields)
+            .build()
+            .map_err(pq)?,
+    );
+    let props = Arc::new(
+        WriterProperties::builder()
+            .set_compression(Compression::ZSTD(ZstdLevel::default()))
+            .set_created_by(format!("beamtwin {}", env!("CARGO_PKG_VERSION")))
+            .build(),
+    );
+    let tmp = path.with_extension("parquet.part");
+    let file = std::fs::File::create(&tmp).map_err(|e| io(&tmp, e))?;
+    let mut w = SerializedFileWriter::new(file, schema, props).map_err(pq)?;
+    let mut rg = w.next_row_group().map_err(pq)?;
+    let runs: Vec<i64> = sorted.iter().map(|r| r.index as i64).collect();
+    let mut k = 0usize;
+    while let Some(mut col) = rg.next_column().map_err(pq)? {
+        if k == 0 {
+            col.typed::<Int64Type>()
+                .write_batch(&runs, None, None)
+                .map_err(pq)?;
+        } else {
+            let j = k - 1;
+            let v: Vec<f64> = sorted
+                .iter()
+                .map(|r| {
+                    if j < r.values.len() {
+                        r.values[j]
+                    } else {
+                        r.metrics[j - r.values.len()]
+                    }
+                })
+                .collect();
+            col.typed::<DoubleType>()
+                .write_batch(&v, None, None)
+                .map_err(pq)?;
+        }
+        col.close().map_err(pq)?;
+        k += 1;
+    }
+    rg.close().map_err(pq)?;
+    w.close().map_err(pq)?;
+    std::fs::rename(&tmp, path).map_err(|e| io(path, e))
 }
