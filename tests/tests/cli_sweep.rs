@@ -169,52 +169,60 @@ fn a_killed_sweep_resumes_from_its_journal() -> Result<()> {
 fn bad_plans_are_refused_naming_the_key() -> Result<()> {
     let d = tmp_dir("sweep-bad");
     let base = read(Path::new(PLAN));
-    let cases: [(&str, String, &str); 8] = [
+    // (what, text to replace, its replacement, the key the error must name)
+    let cases = [
         (
             "unknown section",
-            format!("{base}\n[extra]\nx = 1\n"),
+            "[perturb]",
+            "[extra]\nx = 1\n[perturb]",
             "`extra`",
         ),
         (
             "typo in a grid key",
-            base.replace("apf.delay_s", "apf.delay"),
+            "apf.delay_s",
+            "apf.delay",
             "grid.apf.delay",
         ),
         (
             "unknown perturbation",
-            base.replace("f2_scale", "f9_scale"),
+            "f2_scale",
+            "f9_scale",
             "perturb.f9_scale",
         ),
         (
             "a distribution without draws",
-            base.replace(
-                "f2_scale = [0.95, 1.05]",
-                "f2_scale = { normal = [1.0, 0.02] }",
-            ),
+            "[0.95, 1.05]",
+            "{ normal = [1.0, 0.02] }",
             "sweep.draws",
         ),
         (
             "a grid value the controller refuses",
-            base.replace("[2.0, 6.0, 10.0]", "[2.0, -6.0]"),
+            "[2.0, 6.0, 10.0]",
+            "[2.0, -6.0]",
             "apf.gain_v_per_v",
         ),
         (
             "a negative run length",
-            base.replace("duration_s = 2.0", "duration_s = -2.0"),
+            "duration_s = 2.0",
+            "duration_s = -2.0",
             "sweep.duration_s",
         ),
         (
-            "a frequency perturbation on the rapier model",
-            base.replace("model = \"linear\"", "model = \"rapier\""),
+            "a frequency perturbation on rapier",
+            "\"linear\"",
+            "\"rapier\"",
             "perturb.f2_scale",
         ),
         (
-            "a steps count that is not whole",
-            base.replace("[2.0, 6.0, 10.0]", "{ from = 1, to = 3, steps = 2.5 }"),
+            "steps not whole",
+            "[2.0, 6.0, 10.0]",
+            "{ from = 1, to = 3, steps = 2.5 }",
             "steps",
         ),
     ];
-    for (what, text, key) in cases {
+    for (what, from, to, key) in cases {
+        assert!(base.contains(from), "{what}: the plan has no `{from}`");
+        let text = base.replace(from, to);
         let p = d.join("plan.toml");
         std::fs::write(&p, text)?;
         let o = beamtwin(&["sweep", s(&p), "-o", s(&d.join("out"))])?;

@@ -7,21 +7,12 @@
 #[macro_use]
 mod common;
 
-use std::sync::OnceLock;
-
 use twin::config::{BeamConfig, ControllerSpec};
 use twin::model::excitation::Excitation;
 use twin::model::{tuned_params, JointParams, LinearModel, ModalPerturbation, TwinModel};
-use twin::runs::simulate::{simulate, RunResult, RunSpec};
+use twin::runs::simulate::{RunResult, RunSpec};
 
-fn rig() -> &'static (BeamConfig, JointParams) {
-    static RIG: OnceLock<(BeamConfig, JointParams)> = OnceLock::new();
-    RIG.get_or_init(|| {
-        let cfg = BeamConfig::qiu2009();
-        let p = tuned_params(&cfg).unwrap();
-        (cfg, p)
-    })
-}
+use common::rig;
 
 fn run(
     cfg: &BeamConfig,
@@ -30,21 +21,7 @@ fn run(
     excitation: Excitation,
     model: TwinModel,
 ) -> RunResult {
-    let controller =
-        preset.map(|p| ControllerSpec::from_toml(twin::config::preset(p).unwrap()).unwrap());
-    simulate(
-        cfg,
-        params,
-        &RunSpec {
-            controller,
-            excitation,
-            duration_s: 10.0,
-            shape_rate_hz: 0.0,
-            log_path: None,
-            model,
-        },
-    )
-    .unwrap()
+    common::run_law(cfg, params, preset, excitation, model, 10.0)
 }
 
 /// rms(a − b) / rms(a).

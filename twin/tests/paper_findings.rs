@@ -7,42 +7,18 @@
 #[macro_use]
 mod common;
 
-use std::sync::OnceLock;
-
 use twin::config::BeamConfig;
 use twin::config::ControllerSpec;
 use twin::model::excitation::Excitation;
-use twin::model::tuned_params;
-use twin::model::JointParams;
 use twin::runs::metrics::RunSummary;
 use twin::runs::simulate::{simulate, RunResult, RunSpec};
 
-fn rig() -> &'static (BeamConfig, JointParams) {
-    static RIG: OnceLock<(BeamConfig, JointParams)> = OnceLock::new();
-    RIG.get_or_init(|| {
-        let cfg = BeamConfig::qiu2009();
-        let p = tuned_params(&cfg).unwrap();
-        (cfg, p)
-    })
-}
+use common::rig;
 
 fn run(preset: Option<&str>) -> RunResult {
     let (cfg, params) = rig();
-    let controller =
-        preset.map(|p| ControllerSpec::from_toml(twin::config::preset(p).unwrap()).unwrap());
-    simulate(
-        cfg,
-        params,
-        &RunSpec {
-            controller,
-            excitation: Excitation::Tap { impulse_n_s: 0.01 },
-            duration_s: 10.0,
-            shape_rate_hz: 0.0,
-            log_path: None,
-            model: Default::default(),
-        },
-    )
-    .unwrap()
+    let tap = Excitation::Tap { impulse_n_s: 0.01 };
+    common::run_law(cfg, params, preset, tap, Default::default(), 10.0)
 }
 
 fn summary(preset: Option<&str>) -> RunSummary {

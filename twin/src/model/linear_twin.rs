@@ -24,7 +24,7 @@ use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::chain::{Beam, BeamOutputs, ChainState};
 use crate::model::layout::ChainLayout;
-use crate::model::modal::eigenvector;
+use crate::model::modal::{eigenvector, real_rotation};
 use crate::model::params::JointParams;
 
 /// Deflection at the accelerometer beyond which a linear-twin run warns that it leaves its range:
@@ -351,12 +351,7 @@ impl LinearModel {
         }
         for l in &reals {
             let e = eigenvector(&a, *l)?;
-            let big = e
-                .iter()
-                .copied()
-                .max_by(|p, q| p.norm().total_cmp(&q.norm()))
-                .unwrap_or(Complex::new(1.0, 0.0));
-            let rot = big.conj() / big.norm().max(1e-300);
+            let (rot, _) = real_rotation(e.as_slice());
             for r in 0..2 * n {
                 v[(r, col)] = (e[r] * rot).re;
             }

@@ -100,14 +100,8 @@ pub fn discrete_modes(
                     .sum()
             })
             .collect();
-        // Rotate the complex shape so its largest entry is real and positive.
-        let big = defl
-            .iter()
-            .copied()
-            .max_by(|p, q| p.norm().total_cmp(&q.norm()))
-            .unwrap_or(Complex::new(1.0, 0.0));
-        let rot = big.conj() / big.norm().max(1e-300);
-        let shape: Vec<f64> = defl.iter().map(|d| (d * rot).re / big.norm()).collect();
+        let (rot, big) = real_rotation(&defl);
+        let shape: Vec<f64> = defl.iter().map(|d| (d * rot).re / big).collect();
         out.push(TwinMode {
             frequency_hz: f,
             damping_ratio: z,
@@ -117,6 +111,17 @@ pub fn discrete_modes(
         });
     }
     Ok(out)
+}
+
+/// The unit phase that turns a complex shape's largest entry real and positive, and that
+/// entry's magnitude.
+pub(crate) fn real_rotation(v: &[Complex<f64>]) -> (Complex<f64>, f64) {
+    let big = v
+        .iter()
+        .copied()
+        .max_by(|p, q| p.norm().total_cmp(&q.norm()))
+        .unwrap_or(Complex::new(1.0, 0.0));
+    (big.conj() / big.norm().max(1e-300), big.norm())
 }
 
 /// Inverse iteration for the eigenvector of A at a (complex) eigenvalue.
