@@ -22,6 +22,7 @@ use nalgebra::{Complex, DMatrix};
 
 use crate::config::BeamConfig;
 use crate::error::TwinError;
+use crate::model::beam_model::BeamModel;
 use crate::model::chain::{Beam, BeamOutputs, ChainState};
 use crate::model::layout::ChainLayout;
 use crate::model::modal::{eigenvector, real_rotation};
@@ -527,7 +528,7 @@ impl LinearModel {
     }
 }
 
-/// A beam stepped by its [`LinearModel`]: the same `BeamModel` as the rapier chain.
+/// A beam stepped by its [`LinearModel`]: the same [`BeamModel`] as the rapier chain.
 #[derive(Debug, Clone)]
 pub struct LinearBeam {
     model: Arc<LinearModel>,
@@ -588,22 +589,17 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// The `BeamModel` operations (`model::beam_model` implements the trait with these).
-impl LinearBeam {
-    /// The config the model was built from.
-    pub fn config(&self) -> &BeamConfig {
+impl BeamModel for LinearBeam {
+    fn config(&self) -> &BeamConfig {
         &self.model.cfg
     }
-    /// The lumped layout.
-    pub fn layout(&self) -> &ChainLayout {
+    fn layout(&self) -> &ChainLayout {
         &self.model.layout
     }
-    /// The joint parameters.
-    pub fn joint_params(&self) -> &JointParams {
+    fn joint_params(&self) -> &JointParams {
         &self.model.params
     }
-    /// Overwrite the joint angles and rates (projected onto the kept modes).
-    pub fn set_state(&mut self, s: &ChainState) -> Result<(), TwinError> {
+    fn set_state(&mut self, s: &ChainState) -> Result<(), TwinError> {
         let n = self.model.layout.segments();
         if s.angle_rad.len() != n || s.rate_rad_s.len() != n {
             return Err(TwinError::Build(format!(
@@ -632,20 +628,16 @@ impl LinearBeam {
         };
         Ok(())
     }
-    /// Small-angle deflection at undeformed x.
-    pub fn deflection_at(&self, x_m: f64) -> f64 {
+    fn deflection_at(&self, x_m: f64) -> f64 {
         self.deflection(&self.angles(), x_m)
     }
-    /// Command the actuator voltage.
-    pub fn set_actuator_voltage(&mut self, volts: f64) {
+    fn set_actuator_voltage(&mut self, volts: f64) {
         self.u[0] = volts;
     }
-    /// Hold a z force at the accelerometer point.
-    pub fn set_tip_force(&mut self, newtons: f64) {
+    fn set_tip_force(&mut self, newtons: f64) {
         self.u[1] = newtons;
     }
-    /// Advance one control tick.
-    pub fn step(&mut self) -> BeamOutputs {
+    fn step(&mut self) -> BeamOutputs {
         let m = &*self.model;
         let h = m.substep_s;
         let u = self.u;
@@ -678,16 +670,13 @@ impl LinearBeam {
         }
         self.outputs
     }
-    /// Outputs at the end of the last tick.
-    pub fn outputs(&self) -> BeamOutputs {
+    fn outputs(&self) -> BeamOutputs {
         self.outputs
     }
-    /// Simulated time.
-    pub fn time_s(&self) -> f64 {
+    fn time_s(&self) -> f64 {
         self.time_s
     }
-    /// Segment poses (small-angle).
-    pub fn segment_poses(&self) -> Vec<Pose> {
+    fn segment_poses(&self) -> Vec<Pose> {
         let theta = self.angles();
         let lay = &self.model.layout;
         let mut angle = 0.0;
@@ -703,8 +692,7 @@ impl LinearBeam {
             })
             .collect()
     }
-    /// `linear`.
-    pub fn model_name(&self) -> &'static str {
+    fn model_name(&self) -> &'static str {
         "linear"
     }
 }

@@ -6,6 +6,7 @@
 pub mod backend;
 pub mod beam_model;
 pub mod chain;
+pub mod choice;
 pub mod excitation;
 pub mod layout;
 pub mod linear;
@@ -17,8 +18,9 @@ pub mod signal_chain;
 pub mod tuning;
 
 pub use backend::TwinBackend;
-pub use beam_model::{BeamModel, TwinModel};
+pub use beam_model::BeamModel;
 pub use chain::{Beam, BeamOutputs, ChainState};
+pub use choice::TwinModel;
 pub use excitation::Excitation;
 pub use layout::ChainLayout;
 pub use linear::LinearChain;

@@ -11,7 +11,8 @@ use rayon::prelude::*;
 
 use crate::analysis::loop_model::{closed_loop, linear_plant, Channel};
 use crate::error::TwinError;
-use crate::model::beam_model::{BeamModel, TwinModel};
+use crate::model::beam_model::BeamModel;
+use crate::model::choice::TwinModel;
 use crate::model::excitation::Excitation;
 use crate::model::linear_twin::{LinearBeam, LinearModel, ModalPerturbation};
 use crate::model::params::JointParams;

@@ -10,7 +10,7 @@ use rand_distr::{Distribution, Normal};
 
 use crate::config::{BeamConfig, ControllerSpec};
 use crate::error::TwinError;
-use crate::model::beam_model::TwinModel;
+use crate::model::choice::TwinModel;
 use crate::model::excitation::Excitation;
 
 /// The rig perturbations a plan can name under `[perturb]`, with what each does.
