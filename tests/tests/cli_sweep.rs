@@ -283,3 +283,45 @@ fn slurm_writes_an_array_and_a_dependent_merge() -> Result<()> {
     assert_eq!(o.status.code(), Some(1), "more tasks than runs");
     Ok(())
 }
+
+#[test]
+fn ctrl_c_stops_a_sweep_with_its_rows_kept_and_the_rerun_finishes_it() -> Result<()> {
+    let d = tmp_dir("sweep-sigint");
+    let plan = d.join("mc.toml");
+    std::fs::write(
+        &plan,
+        read(Path::new("../assets/sweeps/mc_10000.toml")).replace("draws = 10000", "draws = 400"),
+    )?;
+    let whole = d.join("whole");
+    beamtwin_ok("sweep --quiet", &[s(&plan), "-o", s(&whole)]);
+    let part = d.join("part");
+    let mut child = beamtwin_tests::beamtwin_command("sweep --quiet", &[s(&plan), "-o", s(&part)])?
+        .stderr(std::process::Stdio::piped())
+        .spawn()?;
+    let journal = part.join("journal.csv");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&journal).map_or(0, |t| t.lines().count()) < 20 {
+        assert!(t0.elapsed().as_secs() < 60, "the sweep wrote no rows");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let pid = child.id().to_string();
+    std::process::Command::new("kill")
+        .args(["-INT", &pid])
+        .status()?;
+    let out = child.wait_with_output()?;
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    assert!(
+        stderr(&out).contains("run the same command again"),
+        "{}",
+        stderr(&out)
+    );
+    let kept = read(&journal).lines().count() - 1;
+    assert!(kept >= 19 && kept < 400, "{kept} rows kept");
+    let v = beamtwin_json("sweep --json", &[s(&plan), "-o", s(&part)]);
+    assert_eq!(v["resumed"].as_u64(), Some(kept as u64));
+    assert_eq!(
+        read(&part.join("sweep.csv")),
+        read(&whole.join("sweep.csv"))
+    );
+    Ok(())
+}
