@@ -144,6 +144,7 @@ pub fn run_demo(
                 model: Default::default(),
             },
             stop.clone(),
+            None,
         )?;
         stopped(&r, &log_path)?;
         let log = hw::log::read_log(&log_path)?;
@@ -203,6 +204,7 @@ pub fn run_demo(
                 model: Default::default(),
             },
             stop.clone(),
+            None,
         )?;
         stopped(&r, &log_path)?;
         let png = plots_dir.join(format!("{name}.png"));

@@ -6,4 +6,5 @@
 pub mod args;
 pub mod cmd;
 pub mod console;
+pub mod live;
 pub mod video;

@@ -57,16 +57,27 @@ pub fn simulate(
     params: &JointParams,
     spec: &RunSpec,
 ) -> Result<RunResult, TwinError> {
-    simulate_until(cfg, params, spec, None)
+    simulate_until(cfg, params, spec, None, None)
+}
+
+/// A watcher of a run as it happens (a live view): paced in real time, shown every tick's
+/// messages (the same ones the log gets).
+pub struct Watch<'a> {
+    /// Pace the run in real time (a viewer sees the beam move as the rig would).
+    pub pace: bool,
+    /// Called after every tick with its messages.
+    pub on_tick: &'a mut dyn FnMut(&TickMessages),
 }
 
 /// [`simulate`], ending early (0 V, log finalised, the summary of what ran) once `stop` is set —
-/// the command line sets it on SIGINT/SIGTERM (#16: an interrupted run kept an unreadable log).
+/// the command line sets it on SIGINT/SIGTERM (#16: an interrupted run kept an unreadable log);
+/// `watch` paces it and sees every tick.
 pub fn simulate_until(
     cfg: &BeamConfig,
     params: &JointParams,
     spec: &RunSpec,
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    watch: Option<Watch>,
 ) -> Result<RunResult, TwinError> {
     if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
         return Err(TwinError::Argument {
@@ -75,7 +86,7 @@ pub fn simulate_until(
         });
     }
     let beam = spec.model.build(cfg, params)?;
-    run_model(cfg, spec, beam, stop)
+    run_model(cfg, spec, beam, stop, watch)
 }
 
 /// [`simulate`] on a beam model built beforehand (a sweep's perturbed linear twin, say);
@@ -91,7 +102,7 @@ pub fn simulate_on(
             message: format!("must be > 0 s, got {}", spec.duration_s),
         });
     }
-    run_model(cfg, spec, beam, None)
+    run_model(cfg, spec, beam, None, None)
 }
 
 fn run_model(
@@ -99,6 +110,7 @@ fn run_model(
     spec: &RunSpec,
     beam: Box<dyn BeamModel>,
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    mut watch: Option<Watch>,
 ) -> Result<RunResult, TwinError> {
     let dt = cfg.twin.tick_s;
     let mut law: Box<dyn Controller + Send> = match &spec.controller {
@@ -132,7 +144,7 @@ fn run_model(
         ticks: (spec.duration_s / dt).round() as u64,
         safety: loop_safety(cfg, spec.controller.as_ref(), f64::INFINITY),
         stop,
-        pace: false,
+        pace: watch.as_ref().is_some_and(|w| w.pace),
     };
     let amp_gain = cfg.signal_chain.amplifier.gain;
     let mut trace = Trace::default();
@@ -141,13 +153,19 @@ fn run_model(
     let result = hw::run_loop(&mut backend, law.as_mut(), &opts, |b, l, tick| {
         let probes = b.probes();
         trace.push(tick, &probes, amp_gain);
-        if let Some(rec) = recorder.as_mut().filter(|_| log_error.is_none()) {
+        let logging = recorder.is_some() && log_error.is_none();
+        if logging || watch.is_some() {
             let shape = (shape_every > 0 && k % shape_every == 0)
                 .then(|| b.shape())
                 .flatten();
             let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
-            if let Err(e) = rec.tick(&m) {
-                log_error = Some(e);
+            if let Some(rec) = recorder.as_mut().filter(|_| logging) {
+                if let Err(e) = rec.tick(&m) {
+                    log_error = Some(e);
+                }
+            }
+            if let Some(w) = watch.as_mut() {
+                (w.on_tick)(&m);
             }
         }
         k += 1;

@@ -36,6 +36,13 @@ pub struct Args {
     /// rest: exact for small motion, ~100× faster) or `linear:K` (the K lowest modes only).
     #[arg(long, default_value = "rapier")]
     model: String,
+    /// Stream the run live to Foxglove (WebSocket, Foxglove's SDK) on HOST:PORT (default
+    /// 127.0.0.1:8765; port 0 picks one); the run is then paced in real time.
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    live: Option<String>,
+    /// With --live: wait up to this long for a viewer to subscribe before starting (s).
+    #[arg(long, default_value_t = 0.0, value_parser = non_negative)]
+    live_wait_s: f64,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -59,7 +66,44 @@ pub fn run(a: Args) -> Result<()> {
         model: twin::model::TwinModel::parse(&a.model)?,
     };
     let params = twin::model::tuned_params(&cfg)?;
-    let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop))?;
+    let mut live = match &a.live {
+        Some(addr) => Some(crate::live::Live::start(
+            addr,
+            crate::live::SceneSpec {
+                actuator_x_m: [cfg.actuator.x1_m, cfg.actuator.x2_m],
+                accelerometer_x_m: cfg.accelerometer.position_m,
+                width_m: cfg.beam.width_m,
+                thickness_m: cfg.beam.thickness_m,
+                full_scale_v: cfg.signal_chain.dac.range_v * cfg.signal_chain.amplifier.gain,
+                magnification: 20.0,
+            },
+        )?),
+        None => None,
+    };
+    if let Some(l) = &live {
+        let host = a
+            .live
+            .as_deref()
+            .and_then(|x| x.rsplit_once(':'))
+            .map_or("127.0.0.1", |h| h.0);
+        eprintln!("live: ws://{host}:{} (Foxglove: Open connection)", l.port);
+        if a.live_wait_s > 0.0
+            && !l.wait_for_viewer(std::time::Duration::from_secs_f64(a.live_wait_s))
+        {
+            eprintln!("live: no viewer after {} s; running anyway", a.live_wait_s);
+        }
+    }
+    let mut on_tick = |m: &hw::log::TickMessages| {
+        if let Some(l) = live.as_mut() {
+            l.tick(m);
+        }
+    };
+    let watch = a.live.is_some().then(|| twin::runs::simulate::Watch {
+        pace: true,
+        on_tick: &mut on_tick,
+    });
+    let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
+    drop(live);
     for w in &r.warnings {
         eprintln!("simulate: warning: {w}");
     }

@@ -1,0 +1,61 @@
+"""A Foxglove WebSocket client (the `websockets` package, no Foxglove code): connect to a
+`beamtwin ... --live` server, check serverInfo and the channel advertisements, subscribe to
+/daq/sample and /twin/scene, decode every message until the server closes, print a JSON
+summary. Usage: live_client.py PORT [TIMEOUT_S]"""
+import asyncio
+import json
+import struct
+import sys
+
+import websockets
+
+
+async def main(port, timeout_s):
+    out = {"server_info": None, "channels": {}, "samples": [], "scene": 0, "scene_bytes": 0}
+    async with websockets.connect(
+        f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None
+    ) as ws:
+        subscribed = {}
+        async def reader():
+            async for msg in ws:
+                if isinstance(msg, str):
+                    m = json.loads(msg)
+                    if m["op"] == "serverInfo":
+                        out["server_info"] = m.get("name")
+                    elif m["op"] == "advertise":
+                        subs = []
+                        for c in m["channels"]:
+                            out["channels"][c["topic"]] = {
+                                "encoding": c["encoding"],
+                                "schemaName": c["schemaName"],
+                                "schemaEncoding": c.get("schemaEncoding"),
+                            }
+                            if c["topic"] in ("/daq/sample", "/twin/scene"):
+                                sid = len(subscribed) + 1
+                                subscribed[sid] = c["topic"]
+                                subs.append({"id": sid, "channelId": c["id"]})
+                        if subs:
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                else:
+                    if msg[0] != 1:
+                        continue
+                    sid, _ts = struct.unpack_from("<IQ", msg, 1)
+                    payload = msg[13:]
+                    if subscribed.get(sid) == "/daq/sample":
+                        out["samples"].append(json.loads(payload)["t_s"])
+                    elif subscribed.get(sid) == "/twin/scene":
+                        out["scene"] += 1
+                        out["scene_bytes"] = max(out["scene_bytes"], len(payload))
+        try:
+            await asyncio.wait_for(reader(), timeout_s)
+        except (asyncio.TimeoutError, websockets.ConnectionClosed):
+            pass
+    t = out.pop("samples")
+    out["sample_count"] = len(t)
+    out["in_order"] = all(b > a for a, b in zip(t, t[1:]))
+    out["first_t_s"] = t[0] if t else None
+    out["last_t_s"] = t[-1] if t else None
+    print(json.dumps(out))
+
+
+asyncio.run(main(int(sys.argv[1]), float(sys.argv[2]) if len(sys.argv) > 2 else 60.0))

@@ -1,0 +1,273 @@
+//! The live view (#15, first part): a Foxglove WebSocket server — Foxglove's own SDK, so the
+//! Foxglove app connects as it is — streaming a run's tick messages on the log's channels with
+//! the log's JSON schemas (`/daq/sample`, `/daq/command`, `/controller/state`, `/twin/shape`,
+//! `/loop/timing`), and the beam as a 3D scene (`/twin/scene`, `foxglove.SceneUpdate`: the
+//! segments with the deflection magnified, the actuator patches coloured by voltage, the
+//! accelerometer). A slow viewer never delays a tick: the SDK queues per client and drops.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result};
+use foxglove::messages::{
+    Color, CubePrimitive, Pose as FgPose, Quaternion, SceneEntity, SceneUpdate, Vector3,
+};
+use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
+use hw::log::{
+    schema_of, ControllerState, DaqCommand, DaqSample, LoopTiming, Message, TickMessages, TwinShape,
+};
+
+/// Where the actuator patches lie and how far the drive goes (the scene's colours).
+#[derive(Debug, Clone, Copy)]
+pub struct SceneSpec {
+    /// Actuator patch ends (m from the clamp).
+    pub actuator_x_m: [f64; 2],
+    /// Accelerometer position (m).
+    pub accelerometer_x_m: f64,
+    /// Beam width and thickness (m).
+    pub width_m: f64,
+    /// Beam thickness (m).
+    pub thickness_m: f64,
+    /// Actuator voltage at full colour (V).
+    pub full_scale_v: f64,
+    /// Deflection magnification in the scene.
+    pub magnification: f64,
+}
+
+/// A running live server.
+pub struct Live {
+    server: Option<foxglove::WebSocketServerHandle>,
+    ctx: Arc<Context>,
+    channels: HashMap<&'static str, Arc<RawChannel>>,
+    scene: foxglove::Channel<SceneUpdate>,
+    spec: SceneSpec,
+    /// The port it listens on.
+    pub port: u16,
+}
+
+fn nanos(t_s: f64) -> u64 {
+    (t_s.max(0.0) * 1e9).round() as u64
+}
+
+impl Live {
+    /// Listen on `addr` (`HOST:PORT`; port 0 picks one).
+    pub fn start(addr: &str, spec: SceneSpec) -> Result<Live> {
+        let (host, port) = addr
+            .rsplit_once(':')
+            .and_then(|(h, p)| Some((h.trim_matches(['[', ']']), p.parse::<u16>().ok()?)))
+            .with_context(|| format!("invalid --live: `{addr}`: expected HOST:PORT"))?;
+        let ctx = Context::new();
+        let server = WebSocketServer::new()
+            .name("beamtwin")
+            .bind(host, port)
+            .context(&ctx)
+            .start_blocking()
+            .with_context(|| format!("--live {addr}: cannot start the server"))?;
+        let port = server.port();
+        let scene = ChannelBuilder::new("/twin/scene")
+            .context(&ctx)
+            .build::<SceneUpdate>();
+        let mut live = Live {
+            server: Some(server),
+            ctx,
+            channels: HashMap::new(),
+            scene,
+            spec,
+            port,
+        };
+        // Advertised at once, so a viewer can subscribe before the first tick.
+        live.channel::<DaqSample>()?;
+        live.channel::<DaqCommand>()?;
+        live.channel::<ControllerState>()?;
+        live.channel::<TwinShape>()?;
+        live.channel::<LoopTiming>()?;
+        Ok(live)
+    }
+
+    fn channel<M: Message>(&mut self) -> Result<Arc<RawChannel>> {
+        if let Some(c) = self.channels.get(M::TOPIC) {
+            return Ok(c.clone());
+        }
+        let c = ChannelBuilder::new(M::TOPIC)
+            .message_encoding("json")
+            .schema(Schema::new(
+                M::SCHEMA,
+                "jsonschema",
+                schema_of::<M>().into_bytes(),
+            ))
+            .context(&self.ctx)
+            .build_raw()
+            .with_context(|| format!("live channel {}", M::TOPIC))?;
+        self.channels.insert(M::TOPIC, c.clone());
+        Ok(c)
+    }
+
+    fn publish<M: Message>(&mut self, m: &M) {
+        let Ok(c) = self.channel::<M>() else {
+            return;
+        };
+        if c.has_sinks() {
+            if let Ok(bytes) = serde_json::to_vec(m) {
+                c.log_with_meta(
+                    &bytes,
+                    PartialMetadata {
+                        log_time: Some(nanos(m.t_s())),
+                    },
+                );
+            }
+        }
+    }
+
+    /// Stream one tick's messages (and the scene when the tick carries a shape).
+    pub fn tick(&mut self, m: &TickMessages) {
+        self.publish(&m.sample);
+        self.publish(&m.command);
+        self.publish(&m.state);
+        if let Some(t) = &m.timing {
+            self.publish(t);
+        }
+        if let Some(s) = &m.shape {
+            self.publish(s);
+            if self.scene.has_sinks() {
+                self.scene.log_with_meta(
+                    &scene(s, &self.spec),
+                    PartialMetadata {
+                        log_time: Some(nanos(s.t_s)),
+                    },
+                );
+            }
+        }
+    }
+
+    /// Wait until a viewer subscribes to `/daq/sample`, at most `timeout`; whether one did.
+    pub fn wait_for_viewer(&self, timeout: Duration) -> bool {
+        let t0 = Instant::now();
+        let Some(c) = self.channels.get(DaqSample::TOPIC) else {
+            return false;
+        };
+        while t0.elapsed() < timeout {
+            if c.has_sinks() {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        false
+    }
+}
+
+impl Drop for Live {
+    fn drop(&mut self) {
+        if let Some(s) = self.server.take() {
+            s.stop().wait_blocking();
+        }
+    }
+}
+
+/// The beam as a scene: one box per segment (deflection × magnification), the actuator's
+/// segments red/blue by the sign of the voltage, the accelerometer a dark box.
+fn scene(s: &TwinShape, spec: &SceneSpec) -> SceneUpdate {
+    let k = spec.magnification;
+    let drive = (s.actuator_v / spec.full_scale_v.max(1e-9)).clamp(-1.0, 1.0);
+    let mut cubes: Vec<CubePrimitive> = s
+        .poses
+        .iter()
+        .map(|p| {
+            let on_patch = p.x_m >= spec.actuator_x_m[0] && p.x_m <= spec.actuator_x_m[1];
+            let color = if on_patch {
+                let a = drive.abs();
+                if drive >= 0.0 {
+                    Color {
+                        r: 0.6 + 0.4 * a,
+                        g: 0.6 - 0.5 * a,
+                        b: 0.6 - 0.5 * a,
+                        a: 1.0,
+                    }
+                } else {
+                    Color {
+                        r: 0.6 - 0.5 * a,
+                        g: 0.6 - 0.5 * a,
+                        b: 0.6 + 0.4 * a,
+                        a: 1.0,
+                    }
+                }
+            } else {
+                Color {
+                    r: 0.75,
+                    g: 0.75,
+                    b: 0.7,
+                    a: 1.0,
+                }
+            };
+            // Rotation about −y by the (magnified) segment angle, as in the twin's frame.
+            let half = -0.5 * (p.angle_rad * k).atan();
+            CubePrimitive {
+                pose: Some(FgPose {
+                    position: Some(Vector3 {
+                        x: p.x_m,
+                        y: 0.0,
+                        z: p.z_m * k,
+                    }),
+                    orientation: Some(Quaternion {
+                        x: 0.0,
+                        y: half.sin(),
+                        z: 0.0,
+                        w: half.cos(),
+                    }),
+                }),
+                size: Some(Vector3 {
+                    x: s.segment_length_m,
+                    y: spec.width_m,
+                    z: spec.thickness_m.max(0.002),
+                }),
+                color: Some(color),
+            }
+        })
+        .collect();
+    if let Some(p) = s.poses.iter().min_by(|a, b| {
+        (a.x_m - spec.accelerometer_x_m)
+            .abs()
+            .total_cmp(&(b.x_m - spec.accelerometer_x_m).abs())
+    }) {
+        cubes.push(CubePrimitive {
+            pose: Some(FgPose {
+                position: Some(Vector3 {
+                    x: spec.accelerometer_x_m,
+                    y: 0.0,
+                    z: p.z_m * k + 0.012,
+                }),
+                orientation: Some(Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                }),
+            }),
+            size: Some(Vector3 {
+                x: 0.02,
+                y: 0.02,
+                z: 0.02,
+            }),
+            color: Some(Color {
+                r: 0.15,
+                g: 0.15,
+                b: 0.15,
+                a: 1.0,
+            }),
+        });
+    }
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![SceneEntity {
+            frame_id: "beam".into(),
+            id: "beam".into(),
+            frame_locked: true,
+            cubes,
+            metadata: vec![foxglove::messages::KeyValuePair {
+                key: "magnification".into(),
+                value: format!("{k}"),
+            }],
+            ..Default::default()
+        }],
+    }
+}
