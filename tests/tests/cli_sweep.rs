@@ -295,7 +295,7 @@ fn ctrl_c_stops_a_sweep_with_its_rows_kept_and_the_rerun_finishes_it() -> Result
     let whole = d.join("whole");
     beamtwin_ok("sweep --quiet", &[s(&plan), "-o", s(&whole)]);
     let part = d.join("part");
-    let mut child = beamtwin_tests::beamtwin_command("sweep --quiet", &[s(&plan), "-o", s(&part)])?
+    let child = beamtwin_tests::beamtwin_command("sweep --quiet", &[s(&plan), "-o", s(&part)])?
         .stderr(std::process::Stdio::piped())
         .spawn()?;
     let journal = part.join("journal.csv");
@@ -316,7 +316,7 @@ fn ctrl_c_stops_a_sweep_with_its_rows_kept_and_the_rerun_finishes_it() -> Result
         stderr(&out)
     );
     let kept = read(&journal).lines().count() - 1;
-    assert!(kept >= 19 && kept < 400, "{kept} rows kept");
+    assert!((19..400).contains(&kept), "{kept} rows kept");
     let v = beamtwin_json("sweep --json", &[s(&plan), "-o", s(&part)]);
     assert_eq!(v["resumed"].as_u64(), Some(kept as u64));
     assert_eq!(
