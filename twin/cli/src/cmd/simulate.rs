@@ -98,7 +98,7 @@ pub fn run(a: Args) -> Result<()> {
             l.tick(m);
         }
     };
-    let watch = a.live.is_some().then(|| twin::runs::simulate::Watch {
+    let watch = a.live.is_some().then_some(twin::runs::simulate::Watch {
         pace: true,
         on_tick: &mut on_tick,
     });
