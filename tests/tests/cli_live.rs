@@ -4,43 +4,61 @@
 //! decodes the samples of a 5 s run in order, and the 3D scene.
 
 use std::io::{BufRead, BufReader};
-use std::process::Stdio;
+use std::process::{Child, Stdio};
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_command, stderr, tmp_dir};
+use beamtwin_tests::{beamtwin, beamtwin_command, spawn_serve, stderr, tmp_dir};
 use hw::log::Message;
 
-#[test]
-fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene() -> Result<()> {
-    let d = tmp_dir("live");
-    let log = d.join("live.mcap");
-    let mut child = beamtwin_command(
-        "simulate --controller apf --excite tap --duration 5 --live 127.0.0.1:0 --live-wait-s 60 -o",
-        &[log.to_str().expect("UTF-8")],
-    )?
-    .stdout(Stdio::null())
-    .stderr(Stdio::piped())
-    .spawn()?;
+/// Start `beamtwin LINE -o LOG` with a live view on a free port; the child and the port.
+fn start_live(line: &str, log: &std::path::Path) -> Result<(Child, u16)> {
+    let mut child = beamtwin_command(line, &["-o", log.to_str().expect("UTF-8")])?
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()?;
     let mut err = BufReader::new(child.stderr.take().expect("stderr"));
     let mut line = String::new();
-    err.read_line(&mut line)?;
-    let port: u16 = line
+    while !line.contains("live: ") {
+        line.clear();
+        if err.read_line(&mut line)? == 0 {
+            anyhow::bail!("no live address on stderr");
+        }
+    }
+    // Keep draining stderr so the child never blocks on it.
+    std::thread::spawn(move || for _ in err.lines() {});
+    let port = line
         .split("ws://127.0.0.1:")
         .nth(1)
         .and_then(|r| r.split_whitespace().next())
         .and_then(|p| p.parse().ok())
         .unwrap_or_else(|| panic!("no live address in `{line}`"));
-    let client = std::process::Command::new("python3")
+    Ok((child, port))
+}
+
+/// Run the Python client against `port`; its JSON summary.
+fn client(port: u16) -> Result<serde_json::Value> {
+    let out = std::process::Command::new("python3")
         .args(["python/live_client.py", &port.to_string(), "60"])
         .output()?;
+    assert!(
+        out.status.success(),
+        "client: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Ok(serde_json::from_slice(&out.stdout)?)
+}
+
+#[test]
+fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene() -> Result<()> {
+    let d = tmp_dir("live");
+    let log = d.join("live.mcap");
+    let (mut child, port) = start_live(
+        "simulate --controller apf --excite tap --duration 5 --live 127.0.0.1:0 --live-wait-s 60",
+        &log,
+    )?;
+    let v = client(port)?;
     let status = child.wait()?;
     assert!(status.success(), "simulate --live: {status}");
-    assert!(
-        client.status.success(),
-        "client: {}",
-        String::from_utf8_lossy(&client.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&client.stdout)?;
     assert_eq!(v["server_info"], "beamtwin");
     for (topic, schema) in [
         (hw::log::DaqSample::TOPIC, hw::log::DaqSample::SCHEMA),
@@ -84,5 +102,35 @@ fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene()
     ])?;
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--live"), "{}", stderr(&o));
+    Ok(())
+}
+
+#[test]
+fn a_foxglove_client_watches_a_rig_run_against_the_emulator() -> Result<()> {
+    // `run --backend udp://… --live`: the live view is fed from the log writer thread; the
+    // client still gets ≥ 95 % of the samples in order.
+    let d = tmp_dir("live-rig");
+    let (mut serve, addr, _lines) = spawn_serve(&[]);
+    let log = d.join("rig.mcap");
+    let (mut child, port) = start_live(
+        &format!(
+            "run --backend udp://{addr} --controller apf --excite tap --duration 5 --live 127.0.0.1:0 --live-wait-s 60"
+        ),
+        &log,
+    )?;
+    let v = client(port)?;
+    let status = child.wait()?;
+    let _ = serve.kill();
+    let _ = serve.wait();
+    assert!(status.success(), "run --live: {status}");
+    let n = v["sample_count"].as_u64().unwrap_or(0);
+    assert!(n >= 2375, "{n} of 2500 samples: {v}");
+    assert_eq!(v["in_order"], true, "{v}");
+    assert_eq!(
+        v["channels"]["/daq/sample"]["schemaName"],
+        "beamtwin.DaqSample"
+    );
+    // A network DAQ knows no shape (the beam's truth stays in the emulator): no scene.
+    assert_eq!(v["scene"].as_u64(), Some(0), "{v}");
     Ok(())
 }

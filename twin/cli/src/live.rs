@@ -140,6 +140,31 @@ impl Live {
         }
     }
 
+    /// The live view of a run on `cfg`'s rig at `addr`: the address printed, and a wait of up
+    /// to `wait_s` for a viewer (0: none) — what `simulate --live` and `run --live` share.
+    pub fn for_rig(addr: &str, cfg: &twin::config::BeamConfig, wait_s: f64) -> Result<Live> {
+        let live = Live::start(
+            addr,
+            SceneSpec {
+                actuator_x_m: [cfg.actuator.x1_m, cfg.actuator.x2_m],
+                accelerometer_x_m: cfg.accelerometer.position_m,
+                width_m: cfg.beam.width_m,
+                thickness_m: cfg.beam.thickness_m,
+                full_scale_v: cfg.signal_chain.dac.range_v * cfg.signal_chain.amplifier.gain,
+                magnification: 20.0,
+            },
+        )?;
+        let host = addr.rsplit_once(':').map_or("127.0.0.1", |h| h.0);
+        eprintln!(
+            "live: ws://{host}:{} (Foxglove: Open connection)",
+            live.port
+        );
+        if wait_s > 0.0 && !live.wait_for_viewer(Duration::from_secs_f64(wait_s)) {
+            eprintln!("live: no viewer after {wait_s} s; running anyway");
+        }
+        Ok(live)
+    }
+
     /// Wait until a viewer subscribes to `/daq/sample`, at most `timeout`; whether one did.
     pub fn wait_for_viewer(&self, timeout: Duration) -> bool {
         let t0 = Instant::now();

@@ -115,12 +115,27 @@ enum LogMsg {
     Finish(BTreeMap<String, String>),
 }
 
-/// The log writer thread: everything the loop queued, then the final metadata, then finish.
-fn write_log(mut rec: Recorder, rx: std::sync::mpsc::Receiver<LogMsg>) -> Result<(), hw::HwError> {
+/// A watcher of a rig run's ticks (a live view), fed from the log writer thread: it never
+/// runs on the real-time loop.
+pub type TickWatch = Box<dyn FnMut(&TickMessages) + Send>;
+
+/// The log writer thread: everything the loop queued, then the final metadata, then finish;
+/// `watch` sees each tick after it is recorded.
+fn write_log(
+    mut rec: Recorder,
+    rx: std::sync::mpsc::Receiver<LogMsg>,
+    mut watch: Option<TickWatch>,
+) -> Result<(), hw::HwError> {
     let mut first_err = None;
     for m in rx {
         let r = match m {
-            LogMsg::Tick(t) => rec.tick(&t),
+            LogMsg::Tick(t) => {
+                let r = rec.tick(&t);
+                if let Some(w) = watch.as_mut() {
+                    w(&t);
+                }
+                r
+            }
             LogMsg::Finish(md) => rec.metadata("beamtwin.backend", md),
         };
         if let (Err(e), None) = (r, &first_err) {
@@ -134,19 +149,21 @@ fn write_log(mut rec: Recorder, rx: std::sync::mpsc::Receiver<LogMsg>) -> Result
     }
 }
 
-/// Run `spec`; `stop` is set by the signal handler.
+/// Run `spec`; `stop` is set by the signal handler; `watch` (a live view) sees every tick's
+/// messages from the log writer thread.
 pub fn run_rig(
     cfg: &BeamConfig,
     params: &JointParams,
     spec: &RigRunSpec,
     stop: Arc<AtomicBool>,
     rt: RtStatus,
+    watch: Option<TickWatch>,
 ) -> Result<RigRunReport, TwinError> {
     match &spec.backend {
         BackendUrl::Twin => {
             let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
             let mut b = TwinBackend::new(beam, spec.excitation.clone())?;
-            drive(cfg, spec, &mut b, true, stop, rt, |_| None)
+            drive(cfg, spec, &mut b, true, stop, rt, watch, |_| None)
         }
         BackendUrl::Udp(addr) => {
             let mut opts = spec.udp.clone();
@@ -154,12 +171,14 @@ pub fn run_rig(
                 opts.device_options = format!("excite={}", spec.excitation.label());
             }
             let mut b = UdpDaq::connect(addr, opts)?;
-            drive(cfg, spec, &mut b, false, stop, rt, |b| Some(b.stats()))
+            drive(cfg, spec, &mut b, false, stop, rt, watch, |b| {
+                Some(b.stats())
+            })
         }
         #[cfg(feature = "comedi")]
         BackendUrl::Comedi(dev) => {
             let mut b = crate::runs::comedi::open(dev, cfg)?;
-            drive(cfg, spec, &mut b, true, stop, rt, |_| None)
+            drive(cfg, spec, &mut b, true, stop, rt, watch, |_| None)
         }
         #[cfg(not(feature = "comedi"))]
         BackendUrl::Comedi(dev) => match crate::runs::comedi::open(dev, cfg)? {},
@@ -174,6 +193,7 @@ fn drive<B: Backend>(
     pace: bool,
     stop: Arc<AtomicBool>,
     rt: RtStatus,
+    watch: Option<TickWatch>,
     link: impl Fn(&B) -> Option<LinkStats>,
 ) -> Result<RigRunReport, TwinError> {
     if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
@@ -199,7 +219,7 @@ fn drive<B: Backend>(
     // writes and chunk compression never delay a tick.
     let rec = Recorder::create(&spec.log_path, &meta)?;
     let (tx, rx) = std::sync::mpsc::channel::<LogMsg>();
-    let writer = std::thread::spawn(move || write_log(rec, rx));
+    let writer = std::thread::spawn(move || write_log(rec, rx, watch));
     let mut trace = Trace::default();
     let amp_gain = cfg.signal_chain.amplifier.gain;
     let shape_every = ((0.02 / dt).round() as u64).max(1);

@@ -220,7 +220,7 @@ pub fn soak(
             "run for {} s through the relay on {relay_addr}",
             opts.duration_s
         ));
-        let run = run_rig(cfg, params, &spec, stop, rt);
+        let run = run_rig(cfg, params, &spec, stop, rt, None);
         // Let the last datagrams land before the threads stop.
         std::thread::sleep(Duration::from_millis(300));
         done.store(true, Ordering::SeqCst);

@@ -67,32 +67,9 @@ pub fn run(a: Args) -> Result<()> {
     };
     let params = twin::model::tuned_params(&cfg)?;
     let mut live = match &a.live {
-        Some(addr) => Some(crate::live::Live::start(
-            addr,
-            crate::live::SceneSpec {
-                actuator_x_m: [cfg.actuator.x1_m, cfg.actuator.x2_m],
-                accelerometer_x_m: cfg.accelerometer.position_m,
-                width_m: cfg.beam.width_m,
-                thickness_m: cfg.beam.thickness_m,
-                full_scale_v: cfg.signal_chain.dac.range_v * cfg.signal_chain.amplifier.gain,
-                magnification: 20.0,
-            },
-        )?),
+        Some(addr) => Some(crate::live::Live::for_rig(addr, &cfg, a.live_wait_s)?),
         None => None,
     };
-    if let Some(l) = &live {
-        let host = a
-            .live
-            .as_deref()
-            .and_then(|x| x.rsplit_once(':'))
-            .map_or("127.0.0.1", |h| h.0);
-        eprintln!("live: ws://{host}:{} (Foxglove: Open connection)", l.port);
-        if a.live_wait_s > 0.0
-            && !l.wait_for_viewer(std::time::Duration::from_secs_f64(a.live_wait_s))
-        {
-            eprintln!("live: no viewer after {} s; running anyway", a.live_wait_s);
-        }
-    }
     let mut on_tick = |m: &hw::log::TickMessages| {
         if let Some(l) = live.as_mut() {
             l.tick(m);
