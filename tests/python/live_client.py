@@ -1,7 +1,9 @@
 """A Foxglove WebSocket client (the `websockets` package, no Foxglove code): connect to a
 `beamtwin ... --live` server, check serverInfo and the channel advertisements, subscribe to
 /daq/sample and /twin/scene, decode every message until the server closes, print a JSON
-summary. Usage: live_client.py PORT [TIMEOUT_S]"""
+summary. Optional T:NAME:VALUE arguments set a parameter once a sample at or after T s arrives
+(the Foxglove `setParameters` operation); the server's `parameterValues` answers are kept.
+Usage: live_client.py PORT [TIMEOUT_S [T:NAME:VALUE ...]]"""
 import asyncio
 import json
 import struct
@@ -10,8 +12,9 @@ import sys
 import websockets
 
 
-async def main(port, timeout_s):
-    out = {"server_info": None, "channels": {}, "samples": [], "scene": 0, "scene_bytes": 0}
+async def main(port, timeout_s, sets):
+    out = {"server_info": None, "channels": {}, "samples": [], "scene": 0, "scene_bytes": 0,
+           "capabilities": [], "parameter_values": [], "sent": []}
     async with websockets.connect(
         f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None
     ) as ws:
@@ -22,6 +25,9 @@ async def main(port, timeout_s):
                     m = json.loads(msg)
                     if m["op"] == "serverInfo":
                         out["server_info"] = m.get("name")
+                        out["capabilities"] = m.get("capabilities", [])
+                    elif m["op"] == "parameterValues":
+                        out["parameter_values"].append(m["parameters"])
                     elif m["op"] == "advertise":
                         subs = []
                         for c in m["channels"]:
@@ -42,7 +48,13 @@ async def main(port, timeout_s):
                     sid, _ts = struct.unpack_from("<IQ", msg, 1)
                     payload = msg[13:]
                     if subscribed.get(sid) == "/daq/sample":
-                        out["samples"].append(json.loads(payload)["t_s"])
+                        t = json.loads(payload)["t_s"]
+                        out["samples"].append(t)
+                        while sets and t >= sets[0][0]:
+                            at, name, value = sets.pop(0)
+                            await ws.send(json.dumps({"op": "setParameters", "id": name,
+                                "parameters": [{"name": name, "value": value}]}))
+                            out["sent"].append([t, name, value])
                     elif subscribed.get(sid) == "/twin/scene":
                         out["scene"] += 1
                         out["scene_bytes"] = max(out["scene_bytes"], len(payload))
@@ -58,4 +70,10 @@ async def main(port, timeout_s):
     print(json.dumps(out))
 
 
-asyncio.run(main(int(sys.argv[1]), float(sys.argv[2]) if len(sys.argv) > 2 else 60.0))
+def parse_set(a):
+    t, name, value = a.split(":")
+    return (float(t), name, float(value))
+
+
+asyncio.run(main(int(sys.argv[1]), float(sys.argv[2]) if len(sys.argv) > 2 else 60.0,
+                 [parse_set(a) for a in sys.argv[3:]]))

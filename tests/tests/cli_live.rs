@@ -35,11 +35,13 @@ fn start_live(line: &str, log: &std::path::Path) -> Result<(Child, u16)> {
     Ok((child, port))
 }
 
-/// Run the Python client against `port`; its JSON summary.
-fn client(port: u16) -> Result<serde_json::Value> {
-    let out = std::process::Command::new("python3")
-        .args(["python/live_client.py", &port.to_string(), "60"])
-        .output()?;
+/// Run the Python client against `port` (with its `T:NAME:VALUE` parameter sets); its JSON
+/// summary.
+fn client(port: u16, sets: &[&str]) -> Result<serde_json::Value> {
+    let port = port.to_string();
+    let mut args = vec!["python/live_client.py", port.as_str(), "60"];
+    args.extend(sets);
+    let out = std::process::Command::new("python3").args(&args).output()?;
     assert!(
         out.status.success(),
         "client: {}",
@@ -56,7 +58,7 @@ fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene()
         "simulate --controller apf --excite tap --duration 5 --live 127.0.0.1:0 --live-wait-s 60",
         &log,
     )?;
-    let v = client(port)?;
+    let v = client(port, &[])?;
     let status = child.wait()?;
     assert!(status.success(), "simulate --live: {status}");
     assert_eq!(v["server_info"], "beamtwin");
@@ -118,7 +120,7 @@ fn a_foxglove_client_watches_a_rig_run_against_the_emulator() -> Result<()> {
         ),
         &log,
     )?;
-    let v = client(port)?;
+    let v = client(port, &[])?;
     let status = child.wait()?;
     let _ = serve.kill();
     let _ = serve.wait();
@@ -132,5 +134,80 @@ fn a_foxglove_client_watches_a_rig_run_against_the_emulator() -> Result<()> {
     );
     // A network DAQ knows no shape (the beam's truth stays in the emulator): no scene.
     assert_eq!(v["scene"].as_u64(), Some(0), "{v}");
+    Ok(())
+}
+
+/// (t_s, dac_v) of every command of a log.
+type Commands = Vec<(f64, f64)>;
+
+/// The D/A commands and the operator actions of a log.
+fn commands_and_actions(
+    log: &std::path::Path,
+) -> Result<(Commands, Vec<twin::train::OperatorAction>)> {
+    let back = hw::log::read_log(log)?;
+    let cmds = back.commands.iter().map(|c| (c.t_s, c.dac_v)).collect();
+    Ok((cmds, back.messages::<twin::train::OperatorAction>()?))
+}
+
+#[test]
+fn live_parameters_change_the_law_at_a_tick_boundary_only_with_live_control() -> Result<()> {
+    // The same seeded run three times: without a viewer (the reference), with a viewer that
+    // sets the APF gain to 12 at 2 s and then −1 at 2.5 s under --live-control, and with the
+    // same viewer without it. Runs are deterministic, so the commands equal the reference's
+    // exactly until a change is applied.
+    let d = tmp_dir("live-control");
+    let line = "simulate --controller apf --excite tap --duration 4 --seed 5";
+    let reference = d.join("ref.mcap");
+    beamtwin_tests::beamtwin_ok(line, &["-o", reference.to_str().expect("UTF-8")]);
+    let (ref_cmds, _) = commands_and_actions(&reference)?;
+    let sets = ["2.0:gain:12", "2.5:gain:-1"];
+    for control in [true, false] {
+        let log = d.join(format!("live-{control}.mcap"));
+        let flags = if control { " --live-control" } else { "" };
+        let (mut child, port) = start_live(
+            &format!("{line} --live 127.0.0.1:0 --live-wait-s 60{flags}"),
+            &log,
+        )?;
+        let v = client(port, &sets)?;
+        assert!(child.wait()?.success());
+        assert!(
+            v["capabilities"]
+                .as_array()
+                .is_some_and(|c| c.iter().any(|x| x == "parameters")),
+            "{v}"
+        );
+        let (cmds, actions) = commands_and_actions(&log)?;
+        assert_eq!(cmds.len(), ref_cmds.len());
+        assert_eq!(actions.len(), 2, "{actions:?}");
+        assert!(actions.iter().all(|a| a.source == "live"), "{actions:?}");
+        let first_diff = cmds.iter().zip(&ref_cmds).position(|(a, b)| a.1 != b.1);
+        if control {
+            // The gain change: accepted, and the commands follow the reference exactly up to
+            // the tick it took effect, then differ.
+            assert!(actions[0].accepted, "{:?}", actions[0]);
+            assert_eq!(actions[0].action, "set gain 12");
+            let k = first_diff.expect("the gain change shows in the commands");
+            let (t_change, t_set) = (cmds[k].0, actions[0].t_s);
+            assert!(
+                t_change > t_set && t_change <= t_set + 0.0061,
+                "applied at {t_change} s for a set at {t_set} s"
+            );
+            // −1 V/V is outside the law's range: refused with the reason, not applied.
+            assert!(!actions[1].accepted, "{:?}", actions[1]);
+            assert!(
+                actions[1].detail.contains("gain_v_per_v"),
+                "{:?}",
+                actions[1]
+            );
+        } else {
+            assert!(actions.iter().all(|a| !a.accepted), "{actions:?}");
+            assert!(
+                actions[0].detail.contains("--live-control"),
+                "{:?}",
+                actions[0]
+            );
+            assert_eq!(first_diff, None, "nothing applied without --live-control");
+        }
+    }
     Ok(())
 }

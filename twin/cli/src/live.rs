@@ -6,17 +6,23 @@
 //! accelerometer). A slow viewer never delays a tick: the SDK queues per client and drops.
 
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
 use foxglove::messages::{
     Color, CubePrimitive, Pose as FgPose, Quaternion, SceneEntity, SceneUpdate, Vector3,
 };
+use foxglove::websocket::{
+    AnyClient, GetParametersResponder, Parameter, ParameterHandler, ParameterValue,
+    SetParametersResponder,
+};
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use hw::log::{
     schema_of, ControllerState, DaqCommand, DaqSample, LoopTiming, Message, TickMessages, TwinShape,
 };
+use twin::train::OperatorAction;
 
 /// Where the actuator patches lie and how far the drive goes (the scene's colours).
 #[derive(Debug, Clone, Copy)]
@@ -35,6 +41,143 @@ pub struct SceneSpec {
     pub magnification: f64,
 }
 
+/// The law's parameters as WebSocket parameters (`gain`, `dt_ms`, `q`, `k_r`, `sigma`, as
+/// the training console names them). A set is validated like a config edit — out of range is
+/// refused with the reason, never applied half — built into a new law here, and handed to the
+/// loop, which takes it at the next tick boundary; every set, accepted or refused, becomes an
+/// `/operator/action` (source `live`). Without `--live-control` every set is refused.
+pub struct Control {
+    enabled: bool,
+    config: Mutex<Option<controller::ControllerConfig>>,
+    slot: Arc<twin::runs::simulate::LawSlot>,
+    tick_s: f64,
+    now_s: AtomicU64,
+    actions: Mutex<Vec<OperatorAction>>,
+}
+
+/// The parameters a law has, with their values.
+fn law_parameters(c: &controller::ControllerConfig) -> Vec<Parameter> {
+    let mut v = Vec::new();
+    if let Some(a) = &c.apf {
+        v.push(Parameter::float64("gain", a.gain_v_per_v));
+        v.push(Parameter::float64("dt_ms", a.delay_s * 1e3));
+    }
+    if let Some(s) = &c.vsc {
+        if c.apf.is_none() {
+            v.push(Parameter::float64("dt_ms", s.delay_s * 1e3));
+        }
+        v.push(Parameter::float64("q", s.q_fraction_of_full));
+        v.push(Parameter::float64("k_r", s.k_r));
+        v.push(Parameter::float64("sigma", s.sigma.unwrap_or(0.0)));
+    }
+    v
+}
+
+impl Control {
+    /// Live parameters of `law` (`None`: open loop, nothing to set); `enabled`: `--live-control`.
+    pub fn new(
+        law: Option<controller::ControllerConfig>,
+        tick_s: f64,
+        enabled: bool,
+    ) -> Arc<Control> {
+        Arc::new(Control {
+            enabled,
+            config: Mutex::new(law),
+            slot: Arc::new(twin::runs::simulate::LawSlot::default()),
+            tick_s,
+            now_s: AtomicU64::new(0),
+            actions: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// Where the new laws go (the run's `Watch::law_slot`).
+    pub fn slot(&self) -> Arc<twin::runs::simulate::LawSlot> {
+        self.slot.clone()
+    }
+
+    /// The actions since the last call.
+    pub fn take_actions(&self) -> Vec<OperatorAction> {
+        self.actions
+            .lock()
+            .map(|mut a| std::mem::take(&mut *a))
+            .unwrap_or_default()
+    }
+
+    fn values(&self) -> Vec<Parameter> {
+        self.config
+            .lock()
+            .ok()
+            .and_then(|c| c.as_ref().map(law_parameters))
+            .unwrap_or_default()
+    }
+
+    /// Apply one set: Ok(what it did) or Err(why not).
+    fn apply(&self, name: &str, value: Option<&ParameterValue>) -> Result<String, String> {
+        if !self.enabled {
+            return Err("live control is off (start the run with --live-control)".into());
+        }
+        let v = match value {
+            Some(ParameterValue::Float64(v)) => *v,
+            Some(ParameterValue::Integer(i)) => *i as f64,
+            other => return Err(format!("`{name}` takes a number, got {other:?}")),
+        };
+        let mut guard = self
+            .config
+            .lock()
+            .map_err(|_| "internal: lock".to_string())?;
+        let Some(current) = guard.as_ref() else {
+            return Err("open loop: no law parameters".into());
+        };
+        // On a copy: a refused value leaves the running law as it was.
+        let mut next = current.clone();
+        twin::train::set_param(&mut next, name, v).map_err(|e| e.to_string())?;
+        let law = next.build(self.tick_s).map_err(|e| e.to_string())?;
+        self.slot.offer(law);
+        *guard = Some(next);
+        Ok(format!("{name} = {v}, from the next tick"))
+    }
+}
+
+impl ParameterHandler for Control {
+    fn get(
+        &self,
+        _client: AnyClient,
+        _names: Vec<String>,
+        _request_id: Option<String>,
+        responder: GetParametersResponder,
+    ) {
+        responder.respond(self.values());
+    }
+
+    fn set(
+        &self,
+        _client: AnyClient,
+        parameters: Vec<Parameter>,
+        _request_id: Option<String>,
+        responder: SetParametersResponder,
+    ) {
+        let t_s = f64::from_bits(self.now_s.load(Ordering::Relaxed));
+        for p in &parameters {
+            let r = self.apply(&p.name, p.value.as_ref());
+            let shown = match &p.value {
+                Some(ParameterValue::Float64(v)) => format!("{v}"),
+                Some(ParameterValue::Integer(v)) => format!("{v}"),
+                other => format!("{other:?}"),
+            };
+            if let Ok(mut a) = self.actions.lock() {
+                a.push(OperatorAction {
+                    t_s,
+                    action: format!("set {} {shown}", p.name),
+                    source: "live".into(),
+                    accepted: r.is_ok(),
+                    detail: r.unwrap_or_else(|e| e),
+                });
+            }
+        }
+        responder.respond(self.values());
+    }
+}
+
 /// A running live server.
 pub struct Live {
     server: Option<foxglove::WebSocketServerHandle>,
@@ -42,6 +185,7 @@ pub struct Live {
     channels: HashMap<&'static str, Arc<RawChannel>>,
     scene: foxglove::Channel<SceneUpdate>,
     spec: SceneSpec,
+    control: Option<Arc<Control>>,
     /// The port it listens on.
     pub port: u16,
 }
@@ -51,17 +195,22 @@ fn nanos(t_s: f64) -> u64 {
 }
 
 impl Live {
-    /// Listen on `addr` (`HOST:PORT`; port 0 picks one).
-    pub fn start(addr: &str, spec: SceneSpec) -> Result<Live> {
+    /// Listen on `addr` (`HOST:PORT`; port 0 picks one), with the law's parameters when
+    /// `control` is given.
+    pub fn start(addr: &str, spec: SceneSpec, control: Option<Arc<Control>>) -> Result<Live> {
         let (host, port) = addr
             .rsplit_once(':')
             .and_then(|(h, p)| Some((h.trim_matches(['[', ']']), p.parse::<u16>().ok()?)))
             .with_context(|| format!("invalid --live: `{addr}`: expected HOST:PORT"))?;
         let ctx = Context::new();
-        let server = WebSocketServer::new()
+        let mut server = WebSocketServer::new()
             .name("beamtwin")
             .bind(host, port)
-            .context(&ctx)
+            .context(&ctx);
+        if let Some(c) = &control {
+            server = server.parameter_handler(c.clone());
+        }
+        let server = server
             .start_blocking()
             .with_context(|| format!("--live {addr}: cannot start the server"))?;
         let port = server.port();
@@ -74,6 +223,7 @@ impl Live {
             channels: HashMap::new(),
             scene,
             spec,
+            control,
             port,
         };
         // Advertised at once, so a viewer can subscribe before the first tick.
@@ -82,6 +232,7 @@ impl Live {
         live.channel::<ControllerState>()?;
         live.channel::<TwinShape>()?;
         live.channel::<LoopTiming>()?;
+        live.channel::<OperatorAction>()?;
         Ok(live)
     }
 
@@ -119,8 +270,19 @@ impl Live {
         }
     }
 
-    /// Stream one tick's messages (and the scene when the tick carries a shape).
-    pub fn tick(&mut self, m: &TickMessages) {
+    /// Stream one tick's messages (and the scene when the tick carries a shape); the live
+    /// parameter changes since the last tick are returned, streamed and (by the caller) logged.
+    pub fn tick(&mut self, m: &TickMessages) -> Vec<OperatorAction> {
+        let actions = match &self.control {
+            Some(c) => {
+                c.now_s.store(m.sample.t_s.to_bits(), Ordering::Relaxed);
+                c.take_actions()
+            }
+            None => Vec::new(),
+        };
+        for a in &actions {
+            self.publish(a);
+        }
         self.publish(&m.sample);
         self.publish(&m.command);
         self.publish(&m.state);
@@ -138,11 +300,17 @@ impl Live {
                 );
             }
         }
+        actions
     }
 
     /// The live view of a run on `cfg`'s rig at `addr`: the address printed, and a wait of up
     /// to `wait_s` for a viewer (0: none) — what `simulate --live` and `run --live` share.
-    pub fn for_rig(addr: &str, cfg: &twin::config::BeamConfig, wait_s: f64) -> Result<Live> {
+    pub fn for_rig(
+        addr: &str,
+        cfg: &twin::config::BeamConfig,
+        wait_s: f64,
+        control: Option<Arc<Control>>,
+    ) -> Result<Live> {
         let live = Live::start(
             addr,
             SceneSpec {
@@ -153,6 +321,7 @@ impl Live {
                 full_scale_v: cfg.signal_chain.dac.range_v * cfg.signal_chain.amplifier.gain,
                 magnification: 20.0,
             },
+            control,
         )?;
         let host = addr.rsplit_once(':').map_or("127.0.0.1", |h| h.0);
         eprintln!(

@@ -61,12 +61,61 @@ pub fn simulate(
 }
 
 /// A watcher of a run as it happens (a live view): paced in real time, shown every tick's
-/// messages (the same ones the log gets).
+/// messages (the same ones the log gets), free to add its own messages to the log (an
+/// operator's action), and able to hand the loop a new law.
 pub struct Watch<'a> {
     /// Pace the run in real time (a viewer sees the beam move as the rig would).
     pub pace: bool,
-    /// Called after every tick with its messages.
-    pub on_tick: &'a mut dyn FnMut(&TickMessages),
+    /// Called after every tick with its messages and the run's recorder (when it logs).
+    pub on_tick: &'a mut dyn FnMut(&TickMessages, Option<&mut Recorder>),
+    /// Where a new law is handed in (taken at the next tick boundary).
+    pub law_slot: Option<std::sync::Arc<LawSlot>>,
+}
+
+/// A law waiting to replace the running one: filled from another thread (a live parameter
+/// change, validated and built there), taken by the loop at the start of the next tick, so a
+/// change is never applied half.
+#[derive(Default)]
+pub struct LawSlot(std::sync::Mutex<Option<Box<dyn Controller + Send>>>);
+
+impl LawSlot {
+    /// Offer `law` to the loop (replacing any not yet taken).
+    pub fn offer(&self, law: Box<dyn Controller + Send>) {
+        if let Ok(mut g) = self.0.lock() {
+            *g = Some(law);
+        }
+    }
+}
+
+/// The running law, swapped for one from the slot at a tick boundary.
+struct Swappable {
+    law: Box<dyn Controller + Send>,
+    slot: Option<std::sync::Arc<LawSlot>>,
+}
+
+impl Controller for Swappable {
+    fn name(&self) -> &str {
+        self.law.name()
+    }
+    fn step(&mut self, sample: &controller::Sample, dt_s: f64) -> controller::Command {
+        if let Some(new) = self
+            .slot
+            .as_ref()
+            .and_then(|s| s.0.try_lock().ok().and_then(|mut g| g.take()))
+        {
+            self.law = new;
+        }
+        self.law.step(sample, dt_s)
+    }
+    fn reset(&mut self) {
+        self.law.reset();
+    }
+    fn internals(&self) -> controller::Internals {
+        self.law.internals()
+    }
+    fn linear_model(&self) -> Option<controller::analysis::Siso> {
+        self.law.linear_model()
+    }
 }
 
 /// [`simulate`], ending early (0 V, log finalised, the summary of what ran) once `stop` is set —
@@ -113,9 +162,12 @@ fn run_model(
     mut watch: Option<Watch>,
 ) -> Result<RunResult, TwinError> {
     let dt = cfg.twin.tick_s;
-    let mut law: Box<dyn Controller + Send> = match &spec.controller {
-        Some(c) => c.config.build(dt)?,
-        None => Box::new(OpenLoop),
+    let mut law = Swappable {
+        law: match &spec.controller {
+            Some(c) => c.config.build(dt)?,
+            None => Box::new(OpenLoop),
+        },
+        slot: watch.as_ref().and_then(|w| w.law_slot.clone()),
     };
     let model_name = beam.model_name();
     let mut backend = TwinBackend::with_model(beam, spec.excitation.clone())?;
@@ -150,7 +202,7 @@ fn run_model(
     let mut trace = Trace::default();
     let mut log_error: Option<hw::HwError> = None;
     let mut k: u64 = 0;
-    let result = hw::run_loop(&mut backend, law.as_mut(), &opts, |b, l, tick| {
+    let result = hw::run_loop(&mut backend, &mut law, &opts, |b, l, tick| {
         let probes = b.probes();
         trace.push(tick, &probes, amp_gain);
         let logging = recorder.is_some() && log_error.is_none();
@@ -165,7 +217,7 @@ fn run_model(
                 }
             }
             if let Some(w) = watch.as_mut() {
-                (w.on_tick)(&m);
+                (w.on_tick)(&m, recorder.as_mut().filter(|_| logging));
             }
         }
         k += 1;

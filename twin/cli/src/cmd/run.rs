@@ -80,8 +80,10 @@ pub fn run(a: Args) -> Result<()> {
     let started = std::time::SystemTime::now();
     let watch: Option<twin::runs::rig::TickWatch> = match &a.live {
         Some(addr) => {
-            let mut live = crate::live::Live::for_rig(addr, &cfg, a.live_wait_s)?;
-            Some(Box::new(move |m: &hw::log::TickMessages| live.tick(m)))
+            let mut live = crate::live::Live::for_rig(addr, &cfg, a.live_wait_s, None)?;
+            Some(Box::new(move |m: &hw::log::TickMessages| {
+                live.tick(m);
+            }))
         }
         None => None,
     };
