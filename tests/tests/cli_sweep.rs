@@ -153,6 +153,16 @@ fn a_killed_sweep_resumes_from_its_journal() -> Result<()> {
     assert_eq!(v["resumed"].as_u64(), Some(5));
     assert_eq!(v["ran"].as_u64(), Some(7));
     assert_eq!(read(&part.join("sweep.csv")), table);
+    // An edited journal (a row whose axis values are not its run's) is refused on resume.
+    let edited = d.join("edited");
+    std::fs::create_dir_all(&edited)?;
+    std::fs::copy(full.join("sweep.json"), edited.join("sweep.json"))?;
+    let row = lines[5].replacen(",0.0,", ",0.5,", 1);
+    assert_ne!(row, lines[5]);
+    std::fs::write(edited.join("journal.csv"), format!("{header}\n{row}\n"))?;
+    let o = beamtwin(&["sweep", PLAN, "-o", s(&edited)])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("not the plan's"), "{}", stderr(&o));
     // A folder that holds another plan's rows is refused.
     let other = d.join("other.toml");
     std::fs::write(
@@ -237,6 +247,31 @@ fn bad_plans_are_refused_naming_the_key() -> Result<()> {
     let o = beamtwin(&["sweep", PLAN, "--shard", "5/4", "-o", s(&d.join("out"))])?;
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--shard"), "{}", stderr(&o));
+    let o = beamtwin(&["sweep", PLAN, "--jobs", "100000", "-o", s(&d.join("out"))])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--jobs"), "{}", stderr(&o));
+    // A folder holding the user's own files named like a sweep's outputs is not written over.
+    let mine = d.join("mine");
+    std::fs::create_dir_all(&mine)?;
+    std::fs::write(mine.join("report.html"), "precious")?;
+    let o = beamtwin(&["sweep", PLAN, "-o", s(&mine)])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("report.html"), "{}", stderr(&o));
+    assert_eq!(read(&mine.join("report.html")), "precious");
+    // A Slurm option with a newline would inject a line into the script.
+    let o = beamtwin(&[
+        "sweep",
+        "slurm",
+        PLAN,
+        "-o",
+        s(&d.join("sl")),
+        "--array",
+        "2",
+        "--partition",
+        "p\nrm -rf /",
+    ])?;
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--partition"), "{}", stderr(&o));
     Ok(())
 }
 
@@ -323,5 +358,50 @@ fn ctrl_c_stops_a_sweep_with_its_rows_kept_and_the_rerun_finishes_it() -> Result
         read(&part.join("sweep.csv")),
         read(&whole.join("sweep.csv"))
     );
+    Ok(())
+}
+
+#[test]
+fn lag_noise_and_seed_reach_the_linear_twins_runs() -> Result<()> {
+    // Found by a hostile pass: on the linear twin the signal chain came from the shared model,
+    // so lag, noise and the per-run noise seed did nothing. Four rigs: lag +0/+20 ms × noise
+    // ×0/×1, and two draws of the same grid point.
+    let d = tmp_dir("sweep-chain");
+    let plan = d.join("chain.toml");
+    std::fs::write(
+        &plan,
+        "[sweep]\ncontroller = \"apf\"\nexcitation = \"tap:0.004\"\nduration_s = 3.0\nmodel = \"linear\"\n\
+         [perturb]\nlag_delta_s = [0.0, 0.02]\nnoise_scale = [0.0, 1.0]\n",
+    )?;
+    beamtwin_ok("sweep --quiet", &[s(&plan), "-o", s(&d.join("out"))]);
+    let rows: Vec<Vec<f64>> = read(&d.join("out").join("sweep.csv"))
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().expect("number")).collect())
+        .collect();
+    // Columns: run, lag_delta_s, noise_scale, settling, residual_v, rms_accel_v, …
+    let rms = |lag: f64, noise: f64| {
+        rows.iter()
+            .find(|r| r[1] == lag && r[2] == noise)
+            .map(|r| r[5])
+            .expect("the row")
+    };
+    assert_ne!(rms(0.0, 0.0), rms(0.02, 0.0), "the lag changes the run");
+    assert_ne!(rms(0.0, 0.0), rms(0.0, 1.0), "the noise changes the run");
+    // Two draws of one grid point: each run has its own noise.
+    let plan2 = d.join("draws.toml");
+    std::fs::write(
+        &plan2,
+        "[sweep]\ncontroller = \"apf\"\nduration_s = 1.0\ndraws = 2\n[perturb]\nnoise_scale = { uniform = [1.0, 1.0] }\n",
+    )?;
+    beamtwin_ok("sweep --quiet", &[s(&plan2), "-o", s(&d.join("out2"))]);
+    let t = read(&d.join("out2").join("sweep.csv"));
+    let l: Vec<&str> = t.lines().collect();
+    let tail = |x: &str| {
+        x.split_once(',')
+            .map(|p| p.1.to_string())
+            .unwrap_or_default()
+    };
+    assert_ne!(tail(l[1]), tail(l[2]), "two draws, two noise sequences");
     Ok(())
 }

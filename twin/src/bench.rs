@@ -185,7 +185,7 @@ fn closed_loop_wall_s(
         None => Box::new(controller::OpenLoop),
     };
     let excitation = Excitation::parse("tap", &cfg.excitation)?;
-    let mut backend = TwinBackend::with_model(beam, excitation)?;
+    let mut backend = TwinBackend::with_model(beam, &cfg.signal_chain, excitation)?;
     let opts = hw::LoopOptions {
         ticks: ticks as u64,
         safety: loop_safety(cfg, spec.as_ref(), f64::INFINITY),

@@ -27,17 +27,20 @@ impl TwinBackend {
     /// Wrap a built beam (the rapier chain or the linear twin); the chain comes from the beam's
     /// rig config.
     pub fn new(beam: impl BeamModel + 'static, excitation: Excitation) -> Result<Self, TwinError> {
-        Self::with_model(Box::new(beam), excitation)
+        let chain = beam.config().signal_chain.clone();
+        Self::with_model(Box::new(beam), &chain, excitation)
     }
 
-    /// [`TwinBackend::new`] for a boxed model ([`crate::model::TwinModel::build`]).
+    /// [`TwinBackend::new`] for a boxed model ([`crate::model::TwinModel::build`]) behind the
+    /// signal chain `chain` — the run's, which may differ from the one the model was built with
+    /// (a sweep's lag and noise perturbations and per-run noise seed on a shared linear twin).
     pub fn with_model(
         mut beam: Box<dyn BeamModel>,
+        chain: &crate::config::SignalChainConfig,
         excitation: Excitation,
     ) -> Result<Self, TwinError> {
-        let cfg = beam.config().clone();
-        let tick_s = cfg.twin.tick_s;
-        let mut chain = SignalChain::new(&cfg.signal_chain, tick_s)?;
+        let tick_s = beam.config().twin.tick_s;
+        let mut chain = SignalChain::new(chain, tick_s)?;
         let excitation = ExcitationSource::start(excitation, beam.as_mut())?;
         let out = beam.outputs();
         let out = crate::model::chain::BeamOutputs {

@@ -170,7 +170,7 @@ fn run_model(
         slot: watch.as_ref().and_then(|w| w.law_slot.clone()),
     };
     let model_name = beam.model_name();
-    let mut backend = TwinBackend::with_model(beam, spec.excitation.clone())?;
+    let mut backend = TwinBackend::with_model(beam, &cfg.signal_chain, spec.excitation.clone())?;
     let backend_name = match model_name {
         "rapier" => "twin".to_string(),
         m => format!("twin ({m})"),

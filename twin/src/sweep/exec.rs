@@ -200,6 +200,26 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
             ),
         });
     }
+    // A resumed row must be the plan's own: its axis values those of its run index.
+    let same = |a: &[f64], b: &[f64]| {
+        a.len() == b.len()
+            && a.iter()
+                .zip(b)
+                .all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
+    };
+    if let Some(r) = rows
+        .iter()
+        .find(|r| r.index >= plan.runs() || !same(&r.values, &plan.point(r.index)))
+    {
+        return Err(TwinError::Argument {
+            name: "output",
+            message: format!(
+                "{}: run {}'s axis values are not the plan's: the journal was edited or is another plan's",
+                journal_path.display(),
+                r.index
+            ),
+        });
+    }
     let todo: Vec<usize> = mine.iter().copied().filter(|i| !done.contains(i)).collect();
     let resumed = mine.len() - todo.len();
     let params = tuned_params(&plan.rig)?;
@@ -220,6 +240,11 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
     };
     let jobs = if opts.jobs == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else if opts.jobs > 256 {
+        return Err(TwinError::Argument {
+            name: "jobs",
+            message: format!("{}: at most 256 threads", opts.jobs),
+        });
     } else {
         opts.jobs
     };

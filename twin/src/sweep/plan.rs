@@ -176,6 +176,9 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
                         .and_then(|v| number(&format!("{key}.{n}"), v))
                 };
                 let (a, b, s) = (get("from")?, get("to")?, get("steps")?);
+                if !(b - a).is_finite() {
+                    return Err(key_err(key, format!("from {a} to {b}: the span overflows")));
+                }
                 if s.fract() != 0.0 || !(1.0..=10_000.0).contains(&s) {
                     return Err(key_err(
                         format!("{key}.steps"),
@@ -205,6 +208,35 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
             key,
             format!("expected a list or a table, got {other}"),
         )),
+    }
+}
+
+/// A plan or controller file: a regular file of at most 1 MiB (a FIFO or a device would block
+/// or never end).
+fn read_small(path: &Path) -> Result<String, TwinError> {
+    let io = |e: std::io::Error| TwinError::Io {
+        path: path.display().to_string(),
+        source: e,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::other("not a regular file")));
+    }
+    if meta.len() > 1 << 20 {
+        return Err(io(std::io::Error::other("larger than 1 MiB: not a plan")));
+    }
+    std::fs::read_to_string(path).map_err(io)
+}
+
+/// The range each perturbation's values must lie in (a draw outside it is clamped to it).
+pub fn perturbation_range(key: &str) -> (f64, f64) {
+    match key {
+        "f1_scale" | "f2_scale" | "f3_scale" => (0.2, 5.0),
+        "zeta_scale" => (0.0, 50.0),
+        "actuator_gain_scale" => (0.0, 10.0),
+        "lag_delta_s" => (-0.5, 0.5),
+        "noise_scale" => (0.0, 1000.0),
+        _ => (f64::NEG_INFINITY, f64::INFINITY),
     }
 }
 
@@ -239,10 +271,7 @@ pub(crate) fn set_key(table: &mut toml::Table, key: &str, value: f64) -> Result<
 impl Plan {
     /// Read and validate `path`; `rig` is the base rig (`--beam`, or the plan's `sweep.beam`).
     pub fn load(path: &Path, rig: Option<BeamConfig>) -> Result<Plan, TwinError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TwinError::Io {
-            path: path.display().to_string(),
-            source: e,
-        })?;
+        let text = read_small(path)?;
         Self::parse(path, &text, rig)
     }
 
@@ -315,12 +344,11 @@ impl Plan {
             Some(t) => t.to_string(),
             None => {
                 let p = dir.join(&controller_name);
-                std::fs::read_to_string(&p).map_err(|e| {
+                read_small(&p).map_err(|e| {
                     key_err(
                         "sweep.controller",
                         format!(
-                            "`{controller_name}` is neither a preset nor a readable file ({}: {e})",
-                            p.display()
+                            "`{controller_name}` is neither a preset nor a readable file ({e})"
                         ),
                     )
                 })?
@@ -334,22 +362,33 @@ impl Plan {
             string("excitation")?.as_deref().unwrap_or("tap"),
             &rig.excitation,
         )
-        .map_err(|e| TwinError::Context {
-            context: "sweep.excitation".into(),
-            source: Box::new(e),
-        })?;
+        .and_then(|e| {
+            e.check_for_rig(rig.beam.length_m, rig.twin.tick_s)?;
+            Ok(e)
+        })
+        .map_err(|e| key_err("sweep.excitation", strip_argument(&e)))?;
         let duration_s = match sweep.get("duration_s") {
             Some(v) => number("sweep.duration_s", v)?,
             None => return Err(key_err("sweep.duration_s", "missing (seconds per run)")),
         };
-        if !(duration_s > 0.0 && duration_s <= 3600.0) {
+        // At least 50 ticks: a run too short to judge would "settle" at once.
+        let shortest = 50.0 * rig.twin.tick_s;
+        if !(duration_s >= shortest && duration_s <= 3600.0) {
             return Err(key_err(
                 "sweep.duration_s",
-                format!("{duration_s} s: must be in (0, 3600]"),
+                format!("{duration_s} s: must be in [{shortest}, 3600] (at least 50 ticks)"),
             ));
         }
         let model = TwinModel::parse(string("model")?.as_deref().unwrap_or("linear"))
-            .map_err(|e| key_err("sweep.model", e.to_string()))?;
+            .map_err(|e| key_err("sweep.model", strip_argument(&e)))?;
+        if let TwinModel::Linear { modes: Some(k) } = model {
+            if k > rig.twin.segments {
+                return Err(key_err(
+                    "sweep.model",
+                    format!("linear:{k}: the twin has {} modes", rig.twin.segments),
+                ));
+            }
+        }
         let int = |k: &str, default: i64| -> Result<i64, TwinError> {
             match sweep.get(k) {
                 None => Ok(default),
@@ -368,6 +407,12 @@ impl Plan {
         })?;
         for (k, v) in table("grid")? {
             let a = axis(&format!("grid.{k}"), &v)?;
+            if !matches!(a, Axis::Values(_)) {
+                return Err(key_err(
+                    format!("grid.{k}"),
+                    "a controller parameter takes a list or {from, to, steps}; distributions belong to [perturb]",
+                ));
+            }
             let mut probe = base.clone();
             set_key(&mut probe, &k, 0.0)?;
             axes.push(NamedAxis {
@@ -436,7 +481,11 @@ impl Plan {
                         ))
                     }
                 };
-                Some((name(&a[0])?, name(&a[1])?))
+                let (x, y) = (name(&a[0])?, name(&a[1])?);
+                if x == y {
+                    return Err(key_err("report.map", "the two map axes must differ"));
+                }
+                Some((x, y))
             }
             Some(_) => return Err(key_err("report.map", "expected two grid axis names")),
         };
@@ -444,6 +493,12 @@ impl Plan {
             Some(v) => number("report.settle_within_s", v)?,
             None => 3.0,
         };
+        if settle_within_s <= 0.0 {
+            return Err(key_err(
+                "report.settle_within_s",
+                format!("{settle_within_s} s: must be > 0"),
+            ));
+        }
         let name = string("name")?.unwrap_or_else(|| {
             path.file_stem()
                 .map_or("sweep".into(), |s| s.to_string_lossy().into_owned())
@@ -489,18 +544,24 @@ impl Plan {
 
     /// Grid points (the product of the value axes).
     pub fn grid_points(&self) -> usize {
+        self.checked_runs()
+            .map_or(usize::MAX, |r| r / self.draws.max(1))
+    }
+
+    /// Grid points × draws, `None` on overflow.
+    fn checked_runs(&self) -> Option<usize> {
         self.axes
             .iter()
             .map(|a| match &a.axis {
                 Axis::Values(v) => v.len(),
                 _ => 1,
             })
-            .product()
+            .try_fold(self.draws.max(1), |acc, n| acc.checked_mul(n))
     }
 
     /// Runs in all: grid points × draws.
     pub fn runs(&self) -> usize {
-        self.grid_points() * self.draws
+        self.checked_runs().unwrap_or(usize::MAX)
     }
 
     /// The column names of the axes, in row order.
@@ -523,7 +584,12 @@ impl Plan {
         for (i, a) in self.axes.iter().enumerate() {
             out[i] = match a.axis {
                 Axis::Values(_) => out[i],
-                Axis::Normal(m, s) => Normal::new(m, s).map_or(m, |d| d.sample(&mut rng)),
+                Axis::Normal(m, s) => {
+                    let (lo, hi) = perturbation_range(&a.key);
+                    Normal::new(m, s)
+                        .map_or(m, |d| d.sample(&mut rng))
+                        .clamp(lo, hi)
+                }
                 Axis::Uniform(lo, hi) => {
                     if hi > lo {
                         rng.random_range(lo..=hi)
@@ -621,6 +687,15 @@ impl Shard {
     /// Whether run `index` is in this shard.
     pub fn holds(&self, index: usize) -> bool {
         index % self.count == self.number - 1
+    }
+}
+
+/// An error's message without the library's argument prefix (`invalid excitation: …`): the
+/// plan names its own key.
+fn strip_argument(e: &TwinError) -> String {
+    match e {
+        TwinError::Argument { message, .. } => message.clone(),
+        other => other.to_string(),
     }
 }
 

@@ -47,6 +47,18 @@ pub struct SweepInfo {
     pub plan_toml: String,
 }
 
+/// The files a sweep folder holds besides `sweep.json`.
+const OUTPUTS: [&str; 8] = [
+    "journal.csv",
+    "sweep.csv",
+    "sweep.parquet",
+    "summary.json",
+    "report.html",
+    "map_settling_time.png",
+    "map_stable_fraction.png",
+    "map_settled_fraction.png",
+];
+
 fn io(path: &Path, e: impl std::fmt::Display) -> TwinError {
     TwinError::Io {
         path: path.display().to_string(),
@@ -103,9 +115,13 @@ impl SweepInfo {
     /// Make `dir` this sweep's: write `sweep.json`, or check that the one there is ours.
     pub fn claim(&self, dir: &Path) -> Result<(), TwinError> {
         let p = dir.join("sweep.json");
+        // A folder another sweep left without a single row (it failed before its first run)
+        // is free again.
+        let no_rows = std::fs::read_to_string(dir.join("journal.csv"))
+            .map_or(true, |t| t.lines().count() <= 1);
         if p.exists() {
             let there = SweepInfo::read(dir)?;
-            if there.fingerprint != self.fingerprint || there.shard != self.shard {
+            if (there.fingerprint != self.fingerprint || there.shard != self.shard) && !no_rows {
                 return Err(output_err(format!(
                     "{} holds the rows of another sweep (plan {} fingerprint {}, shard {}/{}; this is {} {}, shard {}/{}): give an empty folder",
                     dir.display(),
@@ -119,7 +135,19 @@ impl SweepInfo {
                     self.shard[1]
                 )));
             }
-            return Ok(());
+            if there == *self {
+                return Ok(());
+            }
+        } else if let Some(f) = OUTPUTS.iter().find(|f| dir.join(f).exists()) {
+            // Not a sweep's folder, yet it holds a file a sweep writes: the user's, not ours.
+            return Err(output_err(format!(
+                "{} holds a {f} that no sweep of this program wrote: give an empty folder or a new one",
+                dir.display()
+            )));
+        }
+        if p.exists() {
+            // Another sweep's empty leftovers: its header-only journal goes with it.
+            let _ = std::fs::remove_file(dir.join("journal.csv"));
         }
         let text = serde_json::to_string_pretty(self).map_err(|e| io(&p, e))?;
         std::fs::write(&p, text).map_err(|e| io(&p, e))
@@ -435,7 +463,22 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
                 d.display()
             )));
         }
-        rows.extend(read_rows(&d.join("journal.csv"), &info.columns)?);
+        let shard = Shard {
+            number: info.shard[0],
+            count: info.shard[1].max(1),
+        };
+        for r in read_rows(&d.join("journal.csv"), &info.columns)? {
+            if !shard.holds(r.index) || r.index >= info.runs {
+                return Err(output_err(format!(
+                    "{}: run {} is not in shard {}/{}",
+                    d.display(),
+                    r.index,
+                    shard.number,
+                    shard.count
+                )));
+            }
+            rows.push(r);
+        }
         first.get_or_insert(info);
     }
     let Some(mut info) = first else {
@@ -451,6 +494,15 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
         )));
     }
     rows.sort_by_key(|r| r.index);
+    if let Some(w) = rows
+        .windows(2)
+        .find(|w| w[0].index == w[1].index && w[0].csv() != w[1].csv())
+    {
+        return Err(output_err(format!(
+            "run {} appears twice with different values: the shards are not one plan's",
+            w[0].index
+        )));
+    }
     rows.dedup_by_key(|r| r.index);
     if rows.len() != info.runs {
         return Err(output_err(format!(

@@ -32,6 +32,46 @@ fn quote(p: &Path) -> String {
 }
 
 impl SlurmJob {
+    /// Refuse what would break the scripts: a partition or time limit that is not one Slurm
+    /// word (a newline would inject a line), an output path that `#SBATCH` cannot hold (a
+    /// double quote, `%`, a newline).
+    pub fn check(&self) -> Result<(), TwinError> {
+        let word = |name: &'static str, v: &Option<String>| -> Result<(), TwinError> {
+            match v {
+                Some(s)
+                    if s.is_empty()
+                        || !s
+                            .chars()
+                            .all(|c| c.is_ascii_alphanumeric() || "_-:.,+".contains(c)) =>
+                {
+                    Err(TwinError::Argument {
+                        name,
+                        message: format!("`{s}`: one Slurm word (letters, digits, _ - : . , +)"),
+                    })
+                }
+                _ => Ok(()),
+            }
+        };
+        word("partition", &self.partition)?;
+        word("time", &self.time_limit)?;
+        let out = self.out.display().to_string();
+        if out.contains(['"', '%', '\n', '\r']) {
+            return Err(TwinError::Argument {
+                name: "output",
+                message: format!(
+                    "{out}: an #SBATCH --output path cannot hold a double quote, % or a newline"
+                ),
+            });
+        }
+        if self.cpus_per_task == 0 {
+            return Err(TwinError::Argument {
+                name: "cpus_per_task",
+                message: "must be ≥ 1".into(),
+            });
+        }
+        Ok(())
+    }
+
     fn header(&self, name: &str) -> String {
         let mut s = format!("#!/bin/bash\n#SBATCH --job-name={name}\n");
         if let Some(p) = &self.partition {
@@ -50,7 +90,7 @@ impl SlurmJob {
             .as_ref()
             .map_or(String::new(), |b| format!(" --beam {}", quote(b)));
         format!(
-            "{}#SBATCH --array=1-{n}\n#SBATCH --cpus-per-task={c}\n#SBATCH --output={log}/shard-%a.log\nset -euo pipefail\nexec {exe} sweep {plan}{beam} --shard \"$SLURM_ARRAY_TASK_ID/{n}\" --jobs {c} --quiet -o {out}/shard-\"$SLURM_ARRAY_TASK_ID\"\n",
+            "{}#SBATCH --array=1-{n}\n#SBATCH --cpus-per-task={c}\n#SBATCH --output=\"{log}/shard-%a.log\"\nset -euo pipefail\nexec {exe} sweep {plan}{beam} --shard \"$SLURM_ARRAY_TASK_ID/{n}\" --jobs {c} --quiet -o {out}/shard-\"$SLURM_ARRAY_TASK_ID\"\n",
             self.header("beamtwin-sweep"),
             n = self.array,
             c = self.cpus_per_task,
@@ -67,7 +107,7 @@ impl SlurmJob {
             .map(|k| quote(&self.out.join(format!("shard-{k}"))))
             .collect();
         format!(
-            "{}#SBATCH --output={log}/merge.log\nset -euo pipefail\nexec {exe} sweep merge {} -o {out}\n",
+            "{}#SBATCH --output=\"{log}/merge.log\"\nset -euo pipefail\nexec {exe} sweep merge {} -o {out}\n",
             self.header("beamtwin-merge"),
             shards.join(" "),
             log = self.out.display(),
@@ -78,6 +118,7 @@ impl SlurmJob {
 
     /// Write `sweep.sbatch` and `merge.sbatch` into the output folder; their paths.
     pub fn write(&self) -> Result<(PathBuf, PathBuf), TwinError> {
+        self.check()?;
         std::fs::create_dir_all(&self.out).map_err(|e| TwinError::Io {
             path: self.out.display().to_string(),
             source: e,

@@ -105,11 +105,13 @@ impl Row {
         let mut it = line.split(',');
         let index = it.next()?.parse().ok()?;
         let nums: Vec<f64> = it.map(|x| x.parse().ok()).collect::<Option<_>>()?;
-        (nums.len() == n_values + METRICS.len()).then(|| Row {
-            index,
-            values: nums[..n_values].to_vec(),
-            metrics: nums[n_values..].to_vec(),
-        })
+        let stable = METRICS.iter().position(|(m, _)| *m == "stable")?;
+        (nums.len() == n_values + METRICS.len() && matches!(nums[n_values + stable], 0.0 | 1.0))
+            .then(|| Row {
+                index,
+                values: nums[..n_values].to_vec(),
+                metrics: nums[n_values..].to_vec(),
+            })
     }
 }
 
@@ -157,7 +159,12 @@ pub fn read_rows(path: &Path, columns: &[String]) -> Result<Vec<Row>, TwinError>
             _ if l.ends_with('\n') => {
                 return Err(TwinError::Argument {
                     name: "output",
-                    message: format!("{}: line {} is not a row", path.display(), k + 2),
+                    message: format!(
+                        "{}: line {} is not a row (the run index, {} numbers, `stable` 0 or 1)",
+                        path.display(),
+                        k + 2,
+                        columns.len() + METRICS.len()
+                    ),
                 })
             }
             _ => break,

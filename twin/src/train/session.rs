@@ -100,7 +100,7 @@ impl Session {
         let beam = model.build(cfg, params)?;
         let excitation = Excitation::parse(&scenario.initial.excitation, &cfg.excitation)?;
         let backend = FaultyDaq::new(
-            TwinBackend::with_model(beam, excitation.clone())?,
+            TwinBackend::with_model(beam, &cfg.signal_chain, excitation.clone())?,
             cfg.signal_chain.seed ^ 0x5eed,
         );
         // The D/A's range bounds every command (the law clamps to its own limit first).

@@ -148,7 +148,7 @@ pub fn run(a: Args) -> Result<()> {
                 beam: rig.beam.as_deref().map(abs).transpose()?,
                 out: abs(&output)?,
                 array,
-                cpus_per_task: cpus_per_task.max(1),
+                cpus_per_task,
                 partition,
                 time_limit: time,
             };
