@@ -199,6 +199,17 @@ pub fn spawn_serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<
     }
 }
 
+/// Every line a child printed, once it has exited: its last lines may still be on their way
+/// through the reader thread, so wait for the channel to close (the end of its stderr), at most
+/// 5 s per line.
+pub fn lines_after_exit(lines: &std::sync::mpsc::Receiver<String>) -> Vec<String> {
+    let mut said = Vec::new();
+    while let Ok(l) = lines.recv_timeout(Duration::from_secs(5)) {
+        said.push(l);
+    }
+    said
+}
+
 /// `beamtwin run --duration 1 --backend BACKEND` with `extra` arguments, which must be refused:
 /// exit status 1 and no log written. Returns its stderr, for the reason.
 pub fn run_refused(backend: &str, extra: &[&str]) -> String {

@@ -253,7 +253,7 @@ fn a_nan_command_is_applied_as_zero_volts_and_the_emulator_keeps_running() -> Re
     c.send(&Frame::Stop { reason: 0 })?;
     let status = child.wait()?;
     assert!(status.success(), "serve exited {status}");
-    let said: Vec<String> = lines.try_iter().collect();
+    let said = beamtwin_tests::lines_after_exit(&lines);
     let end = said
         .iter()
         .find(|l| l.contains("session end"))

@@ -89,7 +89,7 @@ fn with_a_key_the_loop_closes_and_a_wrong_or_missing_key_is_refused_with_its_rea
     assert_eq!(v["ticks"], 500);
     assert_eq!(v["link"]["bad_tags"], 0);
     child.wait()?;
-    let said: Vec<String> = lines.try_iter().collect();
+    let said = beamtwin_tests::lines_after_exit(&lines);
     assert_eq!(
         said.iter().filter(|l| l.contains("refused:")).count(),
         2,
@@ -322,7 +322,7 @@ fn a_lost_config_is_sent_again_and_a_pending_session_yields_to_a_new_hello() -> 
     }
     b.send(&Frame::Stop { reason: 0 })?;
     assert!(child.wait()?.success());
-    let said: Vec<String> = lines.try_iter().collect();
+    let said = beamtwin_tests::lines_after_exit(&lines);
     assert!(
         said.iter()
             .any(|l| l.contains("replaced before its first command")),
