@@ -128,12 +128,6 @@ pub fn simulate_until(
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     watch: Option<Watch>,
 ) -> Result<RunResult, TwinError> {
-    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
-        return Err(TwinError::Argument {
-            name: "duration_s",
-            message: format!("must be > 0 s, got {}", spec.duration_s),
-        });
-    }
     let beam = spec.model.build(cfg, params)?;
     run_model(cfg, spec, beam, stop, watch)
 }
@@ -145,12 +139,6 @@ pub fn simulate_on(
     spec: &RunSpec,
     beam: Box<dyn BeamModel>,
 ) -> Result<RunResult, TwinError> {
-    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
-        return Err(TwinError::Argument {
-            name: "duration_s",
-            message: format!("must be > 0 s, got {}", spec.duration_s),
-        });
-    }
     run_model(cfg, spec, beam, None, None)
 }
 
@@ -161,6 +149,12 @@ fn run_model(
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     mut watch: Option<Watch>,
 ) -> Result<RunResult, TwinError> {
+    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
+        return Err(TwinError::Argument {
+            name: "duration_s",
+            message: format!("must be > 0 s, got {}", spec.duration_s),
+        });
+    }
     let dt = cfg.twin.tick_s;
     let mut law = Swappable {
         law: match &spec.controller {

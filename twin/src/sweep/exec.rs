@@ -19,7 +19,7 @@ use crate::model::params::JointParams;
 use crate::model::tuning::tuned_params;
 use crate::runs::simulate::{simulate_on, RunSpec};
 use crate::sweep::plan::{by_name, run_seed, Plan, Shard};
-use crate::sweep::report::{write_outputs, SweepInfo};
+use crate::sweep::report::{write_outputs, Summary, SweepInfo};
 use crate::sweep::table::{read_rows, Journal, Row};
 
 /// How to run.
@@ -49,6 +49,10 @@ pub struct SweepOutcome {
     pub jobs: usize,
     /// Wall time of the runs themselves (after tuning and linearising once, before the report).
     pub runs_wall_s: f64,
+    /// Runs in the shard.
+    pub shard_runs: usize,
+    /// The summary written when the shard is complete.
+    pub summary: Option<Summary>,
 }
 
 /// Everything a run needs that is the same for every run.
@@ -72,8 +76,9 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
         a.lag_s = (a.lag_s + d).max(0.0);
     }
     if let Some(k) = get("noise_scale") {
-        cfg.signal_chain.accelerometer.noise_rms_v *= k.max(0.0);
-        cfg.signal_chain.pzt_sensor.noise_rms_v *= k.max(0.0);
+        // Plan values and draws lie in the perturbation ranges (`plan::perturbation_range`).
+        cfg.signal_chain.accelerometer.noise_rms_v *= k;
+        cfg.signal_chain.pzt_sensor.noise_rms_v *= k;
     }
     let controls: Vec<(&str, f64)> = plan
         .axes
@@ -82,13 +87,12 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
         .filter(|(a, _)| a.controller)
         .map(|(a, v)| (a.key.as_str(), *v))
         .collect();
-    let controller = Some(
-        plan.controller_with(&controls)
-            .map_err(|e| TwinError::Context {
-                context: format!("run {index}"),
-                source: Box::new(e),
-            })?,
-    );
+    let controller = plan
+        .controller_with(&controls)
+        .map_err(|e| TwinError::Context {
+            context: format!("run {index}"),
+            source: Box::new(e),
+        })?;
     let excitation = match plan.excitation.clone() {
         Excitation::Random { rms_v, .. } => Excitation::Random {
             rms_v,
@@ -102,9 +106,9 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
             let p = ModalPerturbation {
                 frequency_scale: ["f1_scale", "f2_scale", "f3_scale"]
                     .iter()
-                    .map(|k| get(k).unwrap_or(1.0).max(1e-3))
+                    .map(|k| get(k).unwrap_or(1.0))
                     .collect(),
-                damping_scale: get("zeta_scale").unwrap_or(1.0).max(0.0),
+                damping_scale: get("zeta_scale").unwrap_or(1.0),
                 actuator_gain_scale: get("actuator_gain_scale").unwrap_or(1.0),
             };
             let model = if p.frequency_scale.iter().all(|f| *f == 1.0)
@@ -115,15 +119,13 @@ fn run_one(s: &Shared, index: usize) -> Result<Row, TwinError> {
             } else {
                 Arc::new(base.perturbed(&p)?)
             };
-            if let Some(spec) = &controller {
-                cl_zeta = closed_loop_zeta(&cfg, &model, &spec.config)?;
-            }
+            cl_zeta = closed_loop_zeta(&cfg, &model, &controller.config)?;
             Box::new(LinearBeam::new(model))
         }
         None => TwinModel::Rapier.build(&cfg, &s.params)?,
     };
     let spec = RunSpec {
-        controller,
+        controller: Some(controller),
         excitation,
         duration_s: plan.duration_s,
         shape_rate_hz: 0.0,
@@ -293,9 +295,11 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
     rows.extend(fresh);
     rows.sort_by_key(|r| r.index);
     let complete = rows.len() == total;
-    if complete {
-        write_outputs(&info, dir, &rows)?;
-    }
+    let summary = if complete {
+        Some(write_outputs(&info, dir, &rows)?)
+    } else {
+        None
+    };
     Ok(SweepOutcome {
         rows,
         ran,
@@ -303,5 +307,7 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
         complete,
         jobs,
         runs_wall_s,
+        shard_runs: total,
+        summary,
     })
 }

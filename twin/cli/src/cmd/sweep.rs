@@ -93,8 +93,8 @@ struct Outcome {
     jobs: usize,
     wall_s: f64,
     runs_per_s: f64,
-    stable_fraction: Option<f64>,
-    settled_fraction: Option<f64>,
+    stable_fraction: f64,
+    settled_fraction: f64,
 }
 
 fn load_plan(path: &std::path::Path, rig: &RigArg) -> Result<Plan> {
@@ -199,21 +199,12 @@ fn run_plan(a: Args) -> Result<()> {
     )?;
     bar.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();
-    if !r.complete {
+    let Some(summary) = r.summary.as_ref().filter(|_| r.complete) else {
         anyhow::bail!(
             "stopped after {} of {} runs; run the same command again to continue",
             r.rows.len(),
-            r.rows.len().max(1).max(plan.runs() / shard.count)
+            r.shard_runs
         );
-    }
-    let n = r.rows.len().max(1) as f64;
-    let col = |name: &str| {
-        twin::sweep::table::METRICS
-            .iter()
-            .position(|(m, _)| *m == name)
-    };
-    let frac = |k: Option<usize>, f: &dyn Fn(f64) -> bool| {
-        k.map(|k| r.rows.iter().filter(|row| f(row.metrics[k])).count() as f64 / n)
     };
     let o = Outcome {
         plan: plan.name.clone(),
@@ -225,8 +216,8 @@ fn run_plan(a: Args) -> Result<()> {
         jobs: r.jobs,
         wall_s,
         runs_per_s: r.ran as f64 / wall_s.max(1e-9),
-        stable_fraction: frac(col("stable"), &|v| v == 1.0),
-        settled_fraction: frac(col("settling_time_s"), &|v| v <= plan.settle_within_s),
+        stable_fraction: summary.stable_fraction,
+        settled_fraction: summary.settled_fraction,
     };
     print_json_or(a.json, &o, || {
         format!(
@@ -238,9 +229,9 @@ fn run_plan(a: Args) -> Result<()> {
             o.jobs,
             o.wall_s,
             o.runs_per_s,
-            100.0 * o.stable_fraction.unwrap_or(0.0),
+            100.0 * o.stable_fraction,
             plan.settle_within_s,
-            100.0 * o.settled_fraction.unwrap_or(0.0),
+            100.0 * o.settled_fraction,
             o.output
         )
     })
