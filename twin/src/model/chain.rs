@@ -61,6 +61,20 @@ pub struct Beam {
     w_hist_m: [f64; 3],
 }
 
+/// The acceleration estimate's history restarted at deflection `w` moving at `v`, unaccelerated
+/// (newest first, one substep `h` apart): what a state set from outside starts from.
+pub(crate) fn restarted_history(w: f64, v: f64, h: f64) -> [f64; 3] {
+    [w - h * v, w - 2.0 * h * v, w - 3.0 * h * v]
+}
+
+/// Push the deflection `w` after a substep into the history and return d²w/dt² now, by the
+/// one-sided second difference (2w₀ − 5w₋₁ + 4w₋₂ − w₋₃)/h² (exact to O(h²) at this time).
+pub(crate) fn push_history(hist: &mut [f64; 3], w: f64, h: f64) -> f64 {
+    let [w1, w2, w3] = *hist;
+    *hist = [w, w1, w2];
+    (2.0 * w - 5.0 * w1 + 4.0 * w2 - w3) / (h * h)
+}
+
 /// Local axis the revolute joints turn about.
 fn joint_axis() -> Vector {
     Vector::new(0.0, -1.0, 0.0)
@@ -255,8 +269,7 @@ impl Beam {
         // restarts from it at its present velocity, unaccelerated.
         let xa = self.cfg.accelerometer.position_m;
         let (w, v) = (self.point_world(xa).z, self.point_velocity_z(xa));
-        let h = self.substep_s;
-        self.w_hist_m = [w - h * v, w - 2.0 * h * v, w - 3.0 * h * v];
+        self.w_hist_m = restarted_history(w, v, self.substep_s);
         self.outputs = self.measure(0.0);
         Ok(())
     }
@@ -377,9 +390,7 @@ impl Beam {
     /// back.)
     fn record_substep(&mut self) -> f64 {
         let w = self.point_world(self.cfg.accelerometer.position_m).z;
-        let [w1, w2, w3] = self.w_hist_m;
-        self.w_hist_m = [w, w1, w2];
-        (2.0 * w - 5.0 * w1 + 4.0 * w2 - w3) / (self.substep_s * self.substep_s)
+        push_history(&mut self.w_hist_m, w, self.substep_s)
     }
 
     fn apply_loads(&mut self) {
@@ -424,13 +435,7 @@ impl Beam {
     }
 
     fn measure(&self, accel: f64) -> BeamOutputs {
-        let s = self.state();
-        let slope_diff: f64 = s
-            .angle_rad
-            .iter()
-            .zip(&self.layout.sensor_weights)
-            .map(|(a, w)| a * w)
-            .sum();
+        let slope_diff = self.layout.sensor_rotation(&self.state().angle_rad);
         BeamOutputs {
             time_s: self.time_s,
             tip_accel_mps2: accel,

@@ -336,11 +336,7 @@ pub fn static_tip_load_state(beam: &dyn BeamModel, tip_m: f64) -> ChainState {
         .map(|(x, k)| (xa - x).max(0.0) / k)
         .collect();
     // Small-angle tip deflection of the unit-load shape: Σ θ_j (x_a − x_j).
-    let w: f64 = theta
-        .iter()
-        .zip(&lay.joint_x_m)
-        .map(|(t, x)| t * (xa - x).max(0.0))
-        .sum();
+    let w = lay.small_angle_deflection(&theta, xa);
     let scale = if w > 0.0 { tip_m / w } else { 0.0 };
     ChainState {
         angle_rad: theta.iter().map(|t| t * scale).collect(),

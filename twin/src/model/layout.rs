@@ -154,4 +154,23 @@ impl ChainLayout {
     pub fn segments(&self) -> usize {
         self.joint_x_m.len()
     }
+
+    /// Small-angle deflection at undeformed x of joint angles θ: Σ_{x_j < x} θ_j (x − x_j).
+    pub fn small_angle_deflection(&self, theta: &[f64], x_m: f64) -> f64 {
+        theta
+            .iter()
+            .zip(&self.joint_x_m)
+            .filter(|(_, xj)| **xj < x_m)
+            .map(|(t, xj)| t * (x_m - xj))
+            .sum()
+    }
+
+    /// The rotation under the sensor patch, Σ w_j θ_j (the PZT-sensor charge over its factor).
+    pub fn sensor_rotation(&self, theta: &[f64]) -> f64 {
+        theta
+            .iter()
+            .zip(&self.sensor_weights)
+            .map(|(a, w)| a * w)
+            .sum()
+    }
 }

@@ -23,7 +23,7 @@ use nalgebra::{Complex, DMatrix};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::beam_model::BeamModel;
-use crate::model::chain::{Beam, BeamOutputs, ChainState};
+use crate::model::chain::{push_history, restarted_history, Beam, BeamOutputs, ChainState};
 use crate::model::layout::ChainLayout;
 use crate::model::modal::{eigenvector, real_rotation};
 use crate::model::params::JointParams;
@@ -567,21 +567,7 @@ impl LinearBeam {
 
     /// Small-angle deflection at x of joint angles θ.
     fn deflection(&self, theta: &[f64], x_m: f64) -> f64 {
-        theta
-            .iter()
-            .zip(&self.model.layout.joint_x_m)
-            .filter(|(_, xj)| **xj < x_m)
-            .map(|(t, xj)| t * (x_m - xj))
-            .sum()
-    }
-
-    fn charge(&self, theta: &[f64]) -> f64 {
-        self.model.cfg.sensor_factor_c_per_rad()
-            * theta
-                .iter()
-                .zip(&self.model.layout.sensor_weights)
-                .map(|(a, w)| a * w)
-                .sum::<f64>()
+        self.model.layout.small_angle_deflection(theta, x_m)
     }
 }
 
@@ -618,13 +604,13 @@ impl BeamModel for LinearBeam {
             self.deflection(&s.angle_rad, xa),
             self.deflection(&s.rate_rad_s, xa),
         );
-        let h = self.model.substep_s;
-        self.w_hist_m = [w - h * v, w - 2.0 * h * v, w - 3.0 * h * v];
+        self.w_hist_m = restarted_history(w, v, self.model.substep_s);
         self.outputs = BeamOutputs {
             time_s: self.time_s,
             tip_accel_mps2: 0.0,
             tip_deflection_m: w,
-            pzt_charge_c: self.charge(&s.angle_rad),
+            pzt_charge_c: self.model.cfg.sensor_factor_c_per_rad()
+                * self.model.layout.sensor_rotation(&s.angle_rad),
         };
         Ok(())
     }
@@ -656,13 +642,12 @@ impl BeamModel for LinearBeam {
                     self.z[o] = blk.a[0] * self.z[o] + bu(0);
                 }
             }
-            let [w1, w2, w3] = self.w_hist_m;
-            self.w_hist_m = [w, w1, w2];
+            let accel = push_history(&mut self.w_hist_m, w, h);
             if i + 1 == m.substeps {
                 self.time_s += h * m.substeps as f64;
                 self.outputs = BeamOutputs {
                     time_s: self.time_s,
-                    tip_accel_mps2: (2.0 * w - 5.0 * w1 + 4.0 * w2 - w3) / (h * h),
+                    tip_accel_mps2: accel,
                     tip_deflection_m: w,
                     pzt_charge_c: q,
                 };
