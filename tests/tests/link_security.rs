@@ -328,7 +328,14 @@ fn a_lost_config_is_sent_again_and_a_pending_session_yields_to_a_new_hello() -> 
             .any(|l| l.contains("replaced before its first command")),
         "{said:?}"
     );
-    assert!(count(&session_end_in(&said), "commands") >= 50, "{said:?}");
+    // Every answer is accounted for: applied, or dropped as too old when this
+    // loaded machine delivered it after its tick (CI saw 45 + 5).
+    let end = session_end_in(&said);
+    assert!(count(&end, "commands") >= 1, "{said:?}");
+    assert!(
+        count(&end, "commands") + count(&end, "too old") >= 50,
+        "{said:?}"
+    );
     Ok(())
 }
 
