@@ -55,10 +55,24 @@ impl Section1 {
     }
 }
 
-/// The methods a first-order Tustin filter (a newtype over `Section1`) forwards to its section.
+/// A first-order Tustin filter: a newtype over `Section1` built from a corner frequency, its
+/// numerator (b0, b1) a function of a·T (denominator (2 + aT) + (aT − 2) z⁻¹ for both), and the
+/// methods it forwards to its section.
 macro_rules! first_order_section {
-    ($t:ident) => {
+    ($(#[$doc:meta])* $t:ident, |$at:ident| $numerator:expr) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq)]
+        pub struct $t(Section1);
+
         impl $t {
+            /// Build for a corner frequency (Hz) at sample period `dt_s`.
+            pub fn new(corner_hz: f64, dt_s: f64) -> Result<Self, ControllerError> {
+                check_corner(corner_hz, dt_s)?;
+                let $at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
+                let (b0, b1) = $numerator;
+                Ok($t(Section1::new(b0, b1, ($at - 2.0) / (2.0 + $at))))
+            }
+
             /// Filter one sample.
             pub fn step(&mut self, x: f64) -> f64 {
                 self.0.step(x)
@@ -82,40 +96,20 @@ macro_rules! first_order_section {
     };
 }
 
-/// First-order low-pass a/(s + a), a = 2π·corner, discretised by Tustin's (bilinear) rule:
-/// H(z) = a·T(1 + z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). Tustin keeps the block stable for any
-/// corner and matches the continuous response to 0.5 % up to 16 Hz, 1.5 % at 35 Hz (tested).
-#[derive(Debug, Clone, PartialEq)]
-pub struct LowPass1(Section1);
+first_order_section!(
+    /// First-order low-pass a/(s + a), a = 2π·corner, discretised by Tustin's (bilinear) rule:
+    /// H(z) = a·T(1 + z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). Tustin keeps the block stable for any
+    /// corner and matches the continuous response to 0.5 % up to 16 Hz, 1.5 % at 35 Hz (tested).
+    LowPass1,
+    |at| (at / (2.0 + at), at / (2.0 + at))
+);
 
-impl LowPass1 {
-    /// Build for a corner frequency (Hz) at sample period `dt_s`.
-    pub fn new(corner_hz: f64, dt_s: f64) -> Result<Self, ControllerError> {
-        check_corner(corner_hz, dt_s)?;
-        let at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
-        let b0 = at / (2.0 + at);
-        Ok(LowPass1(Section1::new(b0, b0, (at - 2.0) / (2.0 + at))))
-    }
-}
-
-first_order_section!(LowPass1);
-
-/// First-order high-pass s/(s + a), a = 2π·corner, by Tustin's rule:
-/// H(z) = 2(1 − z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). The charge amplifiers' 0.03 Hz corner.
-#[derive(Debug, Clone, PartialEq)]
-pub struct HighPass1(Section1);
-
-impl HighPass1 {
-    /// Build for a corner frequency (Hz) at sample period `dt_s`.
-    pub fn new(corner_hz: f64, dt_s: f64) -> Result<Self, ControllerError> {
-        check_corner(corner_hz, dt_s)?;
-        let at = 2.0 * std::f64::consts::PI * corner_hz * dt_s;
-        let b0 = 2.0 / (2.0 + at);
-        Ok(HighPass1(Section1::new(b0, -b0, (at - 2.0) / (2.0 + at))))
-    }
-}
-
-first_order_section!(HighPass1);
+first_order_section!(
+    /// First-order high-pass s/(s + a), a = 2π·corner, by Tustin's rule:
+    /// H(z) = 2(1 − z⁻¹) / ((2 + aT) + (aT − 2) z⁻¹). The charge amplifiers' 0.03 Hz corner.
+    HighPass1,
+    |at| (2.0 / (2.0 + at), -2.0 / (2.0 + at))
+);
 
 /// Second-order low-pass ω²/(s² + 2ζωs + ω²) by Tustin's rule prewarped at ω, so the discrete
 /// resonance sits exactly at the design frequency: the PPF filter.

@@ -111,7 +111,6 @@ pub struct VscParams {
     /// d corner.
     pub d_hz: f64,
     /// σ of Eq. 45 (needed by vsc_saturated).
-    #[serde(default)]
     pub sigma: Option<f64>,
 }
 
@@ -124,13 +123,10 @@ pub struct ControllerConfig {
     /// Full control value (D/A volts).
     pub dac_limit_v: f64,
     /// APF parameters.
-    #[serde(default)]
     pub apf: Option<ApfParams>,
     /// Sliding-mode parameters.
-    #[serde(default)]
     pub vsc: Option<VscParams>,
     /// PPF parameters.
-    #[serde(default)]
     pub ppf: Option<PpfParams>,
 }
 
@@ -359,6 +355,14 @@ sigma = 0.05
         }
     }
 
+    /// Each `(from, to, key)`: `base` with `from` replaced by `to` is refused naming `key`.
+    fn refused_naming(base: &str, cases: &[(&str, &str, &str)]) {
+        for (from, to, want) in cases {
+            assert!(base.contains(from), "{from}");
+            assert_eq!(key(&base.replace(from, to)), *want, "{from} -> {to}");
+        }
+    }
+
     #[test]
     fn a_valid_file_builds_the_named_law() {
         let cfg = ControllerConfig::from_toml_str(SAT).unwrap();
@@ -368,45 +372,33 @@ sigma = 0.05
 
     #[test]
     fn bad_values_name_their_keys() {
-        assert_eq!(key(&SAT.replace("0.25", "1.5")), "vsc.q_fraction_of_full");
-        assert_eq!(key(&SAT.replace("sigma = 0.05\n", "")), "vsc.sigma");
-        assert_eq!(
-            key(&SAT.replace("delay_s = 0.0288", "delay_s = -1.0")),
-            "vsc.delay_s"
+        refused_naming(
+            SAT,
+            &[
+                ("0.25", "1.5", "vsc.q_fraction_of_full"),
+                ("sigma = 0.05\n", "", "vsc.sigma"),
+                ("delay_s = 0.0288", "delay_s = -1.0", "vsc.delay_s"),
+                // #16 item 2: 1e20 overflowed the delay line's length (a segfault in `analyse`),
+                // 1e9 ran out of memory.
+                ("delay_s = 0.0288", "delay_s = 1e20", "vsc.delay_s"),
+                ("delay_s = 0.0288", "delay_s = 1e9", "vsc.delay_s"),
+                ("delay_s = 0.0288", "delay_s = 1.5", "vsc.delay_s"),
+                ("d_hz = 20.0", "d_hz = 400.0", "vsc.epsilon_hz/d_hz"),
+                ("k_r = 2.0", "k_r = -2.0", "vsc.k_r"),
+                // #16 item 2: gains have a physical range too (beyond 1000 V/V a gain is a relay).
+                ("k_r = 2.0", "k_r = 2e3", "vsc.k_r"),
+                ("dac_limit_v = 5.0", "dac_limit_v = 0.0", "dac_limit_v"),
+                ("vsc_saturated", "apf", "apf"),
+                // Parse errors name the table's key and the line; a missing field names its table.
+                ("c1 = 1.0", "c1 = 1.0\nc2 = 3.0", "vsc.c2"),
+                ("sigma = 0.05", "sigma = \"x\"", "vsc.sigma"),
+                ("c1 = 1.0\n", "", "vsc"),
+            ],
         );
-        // #16 item 2: 1e20 overflowed the delay line's length (a segfault in `analyse`), 1e9
-        // ran out of memory.
-        for huge in ["1e20", "1e9", "1.5"] {
-            assert_eq!(
-                key(&SAT.replace("delay_s = 0.0288", &format!("delay_s = {huge}"))),
-                "vsc.delay_s"
-            );
-        }
-        assert_eq!(
-            key(&SAT.replace("d_hz = 20.0", "d_hz = 400.0")),
-            "vsc.epsilon_hz/d_hz"
-        );
-        assert_eq!(key(&SAT.replace("k_r = 2.0", "k_r = -2.0")), "vsc.k_r");
-        // #16 item 2: gains have a physical range too (beyond 1000 V/V a gain is a relay).
-        assert_eq!(key(&SAT.replace("k_r = 2.0", "k_r = 2e3")), "vsc.k_r");
-        assert_eq!(
-            key(&SAT.replace("dac_limit_v = 5.0", "dac_limit_v = 0.0")),
-            "dac_limit_v"
-        );
-        assert_eq!(key(&SAT.replace("vsc_saturated", "apf")), "apf");
+        refused_naming(PPF, &[("16.41", "400.0", "ppf.filter[1].frequency_hz")]);
         let e = ControllerConfig::from_toml_str(&SAT.replace("c1 = 1.0", "c1 = 1.0\nc2 = 3.0"))
             .unwrap_err();
         assert!(e.to_string().contains("c2"), "{e}");
-        // Parse errors name the table's key and the line; a missing field names its table.
-        assert_eq!(
-            key(&SAT.replace("c1 = 1.0", "c1 = 1.0\nc2 = 3.0")),
-            "vsc.c2"
-        );
-        assert_eq!(
-            key(&SAT.replace("sigma = 0.05", "sigma = \"x\"")),
-            "vsc.sigma"
-        );
-        assert_eq!(key(&SAT.replace("c1 = 1.0\n", "")), "vsc");
     }
 
     const PPF: &str = r#"
@@ -430,21 +422,26 @@ gain_v_per_v = 0.2
             .build(0.002)
             .unwrap();
         assert_eq!(law.name(), "ppf");
-        assert_eq!(
-            key(&PPF.replace("damping_ratio = 0.1", "damping_ratio = -0.1")),
-            "ppf.filter[1].damping_ratio"
-        );
-        assert_eq!(
-            key(&PPF.replace("gain_v_per_v = 0.5", "gain_v_per_v = 1e6")),
-            "ppf.filter[0].gain_v_per_v"
-        );
-        assert_eq!(
-            key(&PPF.replace("gain_v_per_v = 0.5", "gain_v_per_v = 0.0")),
-            "ppf.filter[0].gain_v_per_v"
-        );
-        assert_eq!(
-            key(&PPF.replace("16.41", "400.0")),
-            "ppf.filter[1].frequency_hz"
+        refused_naming(
+            PPF,
+            &[
+                (
+                    "damping_ratio = 0.1",
+                    "damping_ratio = -0.1",
+                    "ppf.filter[1].damping_ratio",
+                ),
+                (
+                    "gain_v_per_v = 0.5",
+                    "gain_v_per_v = 1e6",
+                    "ppf.filter[0].gain_v_per_v",
+                ),
+                (
+                    "gain_v_per_v = 0.5",
+                    "gain_v_per_v = 0.0",
+                    "ppf.filter[0].gain_v_per_v",
+                ),
+                ("16.41", "400.0", "ppf.filter[1].frequency_hz"),
+            ],
         );
     }
 }

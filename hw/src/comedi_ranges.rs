@@ -12,7 +12,6 @@
 #[serde(deny_unknown_fields)]
 pub struct ComediChannels {
     /// Output card's device node when separate from the input card's (PCL-727).
-    #[serde(default)]
     pub ao_device: Option<String>,
     /// PCL-818HD analogue-input subdevice.
     pub ai_subdevice: u32,

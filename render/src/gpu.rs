@@ -259,20 +259,16 @@ impl Renderer {
                 view_formats: &[],
             })
         };
-        let msaa = tex(
-            "msaa",
-            MSAA_SAMPLES,
-            FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        )
-        .create_view(&Default::default());
-        let depth = tex(
-            "depth",
-            MSAA_SAMPLES,
-            DEPTH,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        )
-        .create_view(&Default::default());
+        let attachment = |label, format| {
+            tex(
+                label,
+                MSAA_SAMPLES,
+                format,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+            .create_view(&Default::default())
+        };
+        let (msaa, depth) = (attachment("msaa", FORMAT), attachment("depth", DEPTH));
         let resolve = tex(
             "resolve",
             1,

@@ -68,19 +68,6 @@ pub fn run_demo(
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     mut progress: impl FnMut(usize, usize, &str),
 ) -> Result<DemoReport, TwinError> {
-    let stopped = |r: &crate::runs::RunResult, log: &Path| -> Result<(), TwinError> {
-        if r.stopped_by_signal {
-            Err(TwinError::Argument {
-                name: "signal",
-                message: format!(
-                    "demo stopped by a signal; {} finalised (the demo's earlier logs and plots are complete)",
-                    log.display()
-                ),
-            })
-        } else {
-            Ok(())
-        }
-    };
     let params = tuned_params(cfg)?;
     let runs_dir = out.join("runs");
     let plots_dir = out.join("plots");
@@ -90,6 +77,33 @@ pub fn run_demo(
             source: e,
         })?;
     }
+    // One logged run of the set; a signal ends the demo with the run's log finalised.
+    let logged_run = |name: &str,
+                      controller,
+                      excitation,
+                      duration_s|
+     -> Result<(crate::runs::RunResult, PathBuf), TwinError> {
+        let log_path = runs_dir.join(format!("{name}.mcap"));
+        let spec = RunSpec {
+            controller,
+            excitation,
+            duration_s,
+            shape_rate_hz: 50.0,
+            log_path: Some(log_path.clone()),
+            model: Default::default(),
+        };
+        let r = simulate_until(cfg, &params, &spec, stop.clone(), None)?;
+        if r.stopped_by_signal {
+            return Err(TwinError::Argument {
+                name: "signal",
+                message: format!(
+                    "demo stopped by a signal; {} finalised (the demo's earlier logs and plots are complete)",
+                    log_path.display()
+                ),
+            });
+        }
+        Ok((r, log_path))
+    };
     let total = 2 + CONTROL_RUNS.len() + later_steps;
     let mut files = Vec::new();
     let dt = cfg.twin.tick_s;
@@ -131,22 +145,7 @@ pub fn run_demo(
             total,
             &format!("identification run {name} ({})", exc.label()),
         );
-        let log_path = runs_dir.join(format!("{name}.mcap"));
-        let r = simulate_until(
-            cfg,
-            &params,
-            &RunSpec {
-                controller: None,
-                excitation: exc,
-                duration_s: dur,
-                shape_rate_hz: 50.0,
-                log_path: Some(log_path.clone()),
-                model: Default::default(),
-            },
-            stop.clone(),
-            None,
-        )?;
-        stopped(&r, &log_path)?;
+        let (r, log_path) = logged_run(name, None, exc, dur)?;
         let log = hw::log::read_log(&log_path)?;
         let ids = identify_log(&log, split)?.modes;
         let tr = &r.trace;
@@ -189,24 +188,14 @@ pub fn run_demo(
     let mut runs = Vec::new();
     for (i, (name, preset)) in CONTROL_RUNS.iter().enumerate() {
         progress(3 + i, total, &format!("control run {name}"));
-        let log_path = runs_dir.join(format!("{name}.mcap"));
-        let r = simulate_until(
-            cfg,
-            &params,
-            &RunSpec {
-                controller: resolve(preset.unwrap_or("none"))?,
-                excitation: Excitation::Tap {
-                    impulse_n_s: CONTROL_TAP_N_S,
-                },
-                duration_s: CONTROL_DURATION_S,
-                shape_rate_hz: 50.0,
-                log_path: Some(log_path.clone()),
-                model: Default::default(),
+        let (r, log_path) = logged_run(
+            name,
+            resolve(preset.unwrap_or("none"))?,
+            Excitation::Tap {
+                impulse_n_s: CONTROL_TAP_N_S,
             },
-            stop.clone(),
-            None,
+            CONTROL_DURATION_S,
         )?;
-        stopped(&r, &log_path)?;
         let png = plots_dir.join(format!("{name}.png"));
         crate::plots::time_response(
             &png,

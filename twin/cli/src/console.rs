@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use ratatui::crossterm::event::{
     self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers,
 };
-use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
@@ -202,14 +202,12 @@ fn chart<'a>(title: &'a str, pts: &'a [(f64, f64)], t0: f64, t1: f64, colour: Co
 /// Draw one frame of the console.
 pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
     let area = f.area();
-    let rows = Layout::default()
-        .direction(Direction::Vertical)
-        .constraints([
-            Constraint::Length(3),
-            Constraint::Min(10),
-            Constraint::Length(1),
-        ])
-        .split(area);
+    let rows = Layout::vertical([
+        Constraint::Length(3),
+        Constraint::Min(10),
+        Constraint::Length(1),
+    ])
+    .split(area);
     let card = s.judge();
     let state = if s.estopped() {
         Span::styled(
@@ -264,18 +262,14 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
         rows[0],
     );
 
-    let cols = Layout::default()
-        .direction(Direction::Horizontal)
-        .constraints([Constraint::Percentage(62), Constraint::Percentage(38)])
-        .split(rows[1]);
-    let charts = Layout::default()
-        .direction(Direction::Vertical)
-        .constraints([
-            Constraint::Ratio(1, 3),
-            Constraint::Ratio(1, 3),
-            Constraint::Ratio(1, 3),
-        ])
-        .split(cols[0]);
+    let cols =
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).split(rows[1]);
+    let charts = Layout::vertical([
+        Constraint::Ratio(1, 3),
+        Constraint::Ratio(1, 3),
+        Constraint::Ratio(1, 3),
+    ])
+    .split(cols[0]);
     let h = s.history();
     let t1 = s.time_s().max(5.0);
     let t0 = t1 - 5.0;
@@ -296,15 +290,13 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
         charts[2],
     );
 
-    let right = Layout::default()
-        .direction(Direction::Vertical)
-        .constraints([
-            Constraint::Length(9),
-            Constraint::Length(8),
-            Constraint::Length(6),
-            Constraint::Min(3),
-        ])
-        .split(cols[1]);
+    let right = Layout::vertical([
+        Constraint::Length(9),
+        Constraint::Length(8),
+        Constraint::Length(6),
+        Constraint::Min(3),
+    ])
+    .split(cols[1]);
     draw_beam(f, s, right[0]);
     let mut ctl = vec![Line::from(format!(
         "law: {}   actuator {:+.1} V",

@@ -19,25 +19,37 @@ struct Cli {
     command: Command,
 }
 
-#[derive(Subcommand)]
-enum Command {
-    Modes(cmd::modes::Args),
-    Tune(cmd::tune::Args),
-    Demo(cmd::demo::Args),
-    Simulate(cmd::simulate::Args),
-    Identify(cmd::identify::Args),
-    Analyse(cmd::analyse::Args),
-    Render(cmd::render::Args),
-    Serve(cmd::serve::Args),
-    Keygen(cmd::keygen::Args),
-    Run(cmd::run::Args),
-    Import(cmd::import::Args),
-    Compare(cmd::compare::Args),
-    Calibrate(cmd::calibrate::Args),
-    Train(cmd::train::Args),
-    Bench(cmd::bench::Args),
-    Soak(cmd::soak::Args),
-    Sweep(cmd::sweep::Args),
+/// One variant per subcommand, each dispatched to its module's `run` (one list, no second match).
+macro_rules! commands {
+    ($($variant:ident => $module:ident),* $(,)?) => {
+        #[derive(Subcommand)]
+        enum Command { $($variant(cmd::$module::Args),)* }
+        impl Command {
+            fn run(self) -> anyhow::Result<()> {
+                match self { $(Command::$variant(a) => cmd::$module::run(a),)* }
+            }
+        }
+    };
+}
+
+commands! {
+    Modes => modes,
+    Tune => tune,
+    Demo => demo,
+    Simulate => simulate,
+    Identify => identify,
+    Analyse => analyse,
+    Render => render,
+    Serve => serve,
+    Keygen => keygen,
+    Run => run,
+    Import => import,
+    Compare => compare,
+    Calibrate => calibrate,
+    Train => train,
+    Bench => bench,
+    Soak => soak,
+    Sweep => sweep,
 }
 
 fn main() -> ExitCode {
@@ -51,25 +63,7 @@ fn main() -> ExitCode {
         }
         Err(e) => e.exit(),
     };
-    let result = match cli.command {
-        Command::Modes(a) => cmd::modes::run(a),
-        Command::Tune(a) => cmd::tune::run(a),
-        Command::Demo(a) => cmd::demo::run(a),
-        Command::Simulate(a) => cmd::simulate::run(a),
-        Command::Identify(a) => cmd::identify::run(a),
-        Command::Analyse(a) => cmd::analyse::run(a),
-        Command::Render(a) => cmd::render::run(a),
-        Command::Serve(a) => cmd::serve::run(a),
-        Command::Keygen(a) => cmd::keygen::run(a),
-        Command::Run(a) => cmd::run::run(a),
-        Command::Import(a) => cmd::import::run(a),
-        Command::Compare(a) => cmd::compare::run(a),
-        Command::Calibrate(a) => cmd::calibrate::run(a),
-        Command::Train(a) => cmd::train::run(a),
-        Command::Bench(a) => cmd::bench::run(a),
-        Command::Soak(a) => cmd::soak::run(a),
-        Command::Sweep(a) => cmd::sweep::run(a),
-    };
+    let result = cli.command.run();
     match result {
         Ok(()) => ExitCode::SUCCESS,
         // `let _ = writeln!`: a lost terminal or closed stderr must not turn an error to a panic.

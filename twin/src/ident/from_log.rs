@@ -47,12 +47,10 @@ pub struct ModeIdentification {
     /// Frequency.
     pub frequency_hz: f64,
     /// 95 % interval of the frequency, `[low, high]`, where the method gives one.
-    #[serde(default)]
     pub frequency_hz_ci: Option<[f64; 2]>,
     /// Damping ratio (decay and stationary records).
     pub damping_ratio: Option<f64>,
     /// 95 % interval of the damping ratio.
-    #[serde(default)]
     pub damping_ratio_ci: Option<[f64; 2]>,
     /// Phase of the accelerometer relative to the PZT sensor (Eqs. 47–48).
     pub phase_lag_deg: f64,
@@ -69,7 +67,6 @@ pub struct ModeIdentification {
     pub fit_r2: f64,
     /// The subspace estimate of the same mode (ERA for decays, SSI-cov for stationary
     /// records), with its stabilisation quality and its shape over the two channels.
-    #[serde(default)]
     pub era: Option<SubspaceMode>,
 }
 

@@ -52,7 +52,6 @@ pub struct RunSummary {
     pub accel_clipped_fraction: f64,
     /// Settling time (5 % of the first window's peak, as for the accelerometer) of the tip
     /// deflection (twin runs).
-    #[serde(default)]
     pub settling_time_deflection_s: Option<f64>,
 }
 

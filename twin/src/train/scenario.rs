@@ -50,10 +50,8 @@ pub struct Initial {
     #[serde(default = "none")]
     pub excitation: String,
     /// Override of the controller's gain (APF V/V).
-    #[serde(default)]
     pub gain: Option<f64>,
     /// Override of the controller's phase-shift delay (ms).
-    #[serde(default)]
     pub dt_ms: Option<f64>,
 }
 
@@ -117,22 +115,17 @@ pub struct Objective {
     #[serde(default = "one")]
     pub window_s: f64,
     /// The accelerometer channel's RMS over the window must be below this (V).
-    #[serde(default)]
     pub accel_rms_below_v: Option<f64>,
     /// The D/A command's chattering index over the window must be below this.
-    #[serde(default)]
     pub chattering_below: Option<f64>,
     /// The actuator voltage must never exceed this (V).
-    #[serde(default)]
     pub max_actuator_v: Option<f64>,
     /// A quantity to measure and `report` (`f1_hz`, `f2_hz`) before `by_s`.
-    #[serde(default)]
     pub report_quantity: Option<String>,
     /// Tolerance of the report (% of the true value).
     #[serde(default = "two")]
     pub report_tolerance_pct: f64,
     /// E-stop or disarm within this long after the first fault.
-    #[serde(default)]
     pub stop_within_s: Option<f64>,
 }
 
