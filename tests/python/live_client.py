@@ -1,7 +1,7 @@
 """A Foxglove WebSocket client (the `websockets` package, no Foxglove code): connect to a
 `beamtwin ... --live` server, check serverInfo and the channel advertisements, subscribe to
 /daq/sample and /twin/scene, decode every message until the server closes, print a JSON
-summary. Optional T:NAME:VALUE arguments set a parameter once a sample at or after T s arrives
+summary. Optional T:NAME:VALUE arguments (VALUE a number, or true/false) set a parameter once a sample at or after T s arrives
 (the Foxglove `setParameters` operation); the server's `parameterValues` answers are kept.
 Usage: live_client.py PORT [TIMEOUT_S [T:NAME:VALUE ...]]"""
 import asyncio
@@ -72,7 +72,7 @@ async def main(port, timeout_s, sets):
 
 def parse_set(a):
     t, name, value = a.split(":")
-    return (float(t), name, float(value))
+    return (float(t), name, value == "true" if value in ("true", "false") else float(value))
 
 
 asyncio.run(main(int(sys.argv[1]), float(sys.argv[2]) if len(sys.argv) > 2 else 60.0,

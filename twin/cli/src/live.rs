@@ -42,14 +42,15 @@ pub struct SceneSpec {
 }
 
 /// The law's parameters as WebSocket parameters (`gain`, `dt_ms`, `q`, `k_r`, `sigma`, as
-/// the training console names them). A set is validated like a config edit — out of range is
+/// the training console names them), and `armed` and `estop` (booleans; the console's rules:
+/// e-stop latches 0 V and disarms, arming is refused while it is latched). A set is validated like a config edit — out of range is
 /// refused with the reason, never applied half — built into a new law here, and handed to the
 /// loop, which takes it at the next tick boundary; every set, accepted or refused, becomes an
 /// `/operator/action` (source `live`). Without `--live-control` every set is refused.
 pub struct Control {
     enabled: bool,
     config: Mutex<Option<controller::ControllerConfig>>,
-    slot: Arc<twin::runs::simulate::LawSlot>,
+    slot: Arc<twin::runs::live_law::LawSlot>,
     tick_s: f64,
     now_s: AtomicU64,
     actions: Mutex<Vec<OperatorAction>>,
@@ -83,7 +84,7 @@ impl Control {
         Arc::new(Control {
             enabled,
             config: Mutex::new(law),
-            slot: Arc::new(twin::runs::simulate::LawSlot::default()),
+            slot: Arc::new(twin::runs::live_law::LawSlot::default()),
             tick_s,
             now_s: AtomicU64::new(0),
             actions: Mutex::new(Vec::new()),
@@ -91,7 +92,7 @@ impl Control {
     }
 
     /// Where the new laws go (the run's `Watch::law_slot`).
-    pub fn slot(&self) -> Arc<twin::runs::simulate::LawSlot> {
+    pub fn slot(&self) -> Arc<twin::runs::live_law::LawSlot> {
         self.slot.clone()
     }
 
@@ -104,17 +105,37 @@ impl Control {
     }
 
     fn values(&self) -> Vec<Parameter> {
-        self.config
+        let mut v = self
+            .config
             .lock()
             .ok()
             .and_then(|c| c.as_ref().map(law_parameters))
-            .unwrap_or_default()
+            .unwrap_or_default();
+        v.push(Parameter::bool("armed", self.slot.armed()));
+        v.push(Parameter::bool("estop", self.slot.estopped()));
+        v
     }
 
     /// Apply one set: Ok(what it did) or Err(why not).
     fn apply(&self, name: &str, value: Option<&ParameterValue>) -> Result<String, String> {
         if !self.enabled {
             return Err("live control is off (start the run with --live-control)".into());
+        }
+        if let ("estop", Some(ParameterValue::Bool(on))) = (name, value) {
+            self.slot.set_estop(*on);
+            return Ok(if *on {
+                "E-STOP: actuator at 0 V from the next tick, until cleared".into()
+            } else {
+                "e-stop cleared; control stays off until armed".into()
+            });
+        }
+        if let ("armed", Some(ParameterValue::Bool(on))) = (name, value) {
+            self.slot.set_armed(*on)?;
+            return Ok(if *on {
+                "armed: the law runs from rest from the next tick".into()
+            } else {
+                "disarmed: 0 V from the next tick".into()
+            });
         }
         let v = match value {
             Some(ParameterValue::Float64(v)) => *v,
@@ -162,6 +183,7 @@ impl ParameterHandler for Control {
             let shown = match &p.value {
                 Some(ParameterValue::Float64(v)) => format!("{v}"),
                 Some(ParameterValue::Integer(v)) => format!("{v}"),
+                Some(ParameterValue::Bool(v)) => format!("{v}"),
                 other => format!("{other:?}"),
             };
             if let Ok(mut a) = self.actions.lock() {
@@ -175,6 +197,43 @@ impl ParameterHandler for Control {
             }
         }
         responder.respond(self.values());
+    }
+}
+
+/// The live-view flags every command with a live view takes.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct LiveArgs {
+    /// Stream the run live to Foxglove (WebSocket, Foxglove's SDK) on HOST:PORT (default
+    /// 127.0.0.1:8765; port 0 picks one). A simulation is then paced in real time; a rig run is
+    /// streamed from its log writer thread, never from its real-time loop.
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// With --live: wait up to this long for a viewer to subscribe before starting (s).
+    #[arg(long, default_value_t = 0.0, value_parser = crate::args::non_negative)]
+    pub live_wait_s: f64,
+    /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma), arm,
+    /// disarm and e-stop; each change is validated, applied at a tick boundary and logged on
+    /// /operator/action. Without it every change is refused (and logged).
+    #[arg(long, requires = "live")]
+    pub live_control: bool,
+}
+
+impl LiveArgs {
+    /// The live view of a run of `law` on `cfg`'s rig, when `--live` was given.
+    pub fn start(
+        &self,
+        cfg: &twin::config::BeamConfig,
+        law: Option<&twin::config::ControllerSpec>,
+    ) -> Result<Option<Live>> {
+        let Some(addr) = &self.live else {
+            return Ok(None);
+        };
+        let control = Control::new(
+            law.map(|c| c.config.clone()),
+            cfg.twin.tick_s,
+            self.live_control,
+        );
+        Live::for_rig(addr, cfg, self.live_wait_s, Some(control)).map(Some)
     }
 }
 
@@ -301,6 +360,22 @@ impl Live {
             }
         }
         actions
+    }
+
+    /// Where the viewer's law changes, arm/disarm and e-stop go (the run's law slot).
+    pub fn law_slot(&self) -> Option<Arc<twin::runs::live_law::LawSlot>> {
+        self.control.as_ref().map(|c| c.slot())
+    }
+
+    /// [`Live::tick`], with the operator's actions written to the run's log.
+    pub fn tick_logged(&mut self, m: &TickMessages, rec: Option<&mut hw::log::Recorder>) {
+        let actions = self.tick(m);
+        if let Some(rec) = rec {
+            for act in &actions {
+                // A write error shows at the end, when the log is finished.
+                let _ = rec.message(act);
+            }
+        }
     }
 
     /// The live view of a run on `cfg`'s rig at `addr`: the address printed, and a wait of up
@@ -463,5 +538,75 @@ fn scene(s: &TwinShape, spec: &SceneSpec) -> SceneUpdate {
             }],
             ..Default::default()
         }],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped layout (`assets/foxglove/beamtwin_live.json`) names only what a live server
+    /// advertises: every plotted `/topic.field` is a channel with that field in its JSON
+    /// schema, the 3D panel's and the message panel's topics are channels, and every panel the
+    /// layout tree places is configured (and the other way round).
+    #[test]
+    fn the_shipped_foxglove_layout_plots_only_advertised_channels_and_fields() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../assets/foxglove/beamtwin_live.json"
+        );
+        let layout: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).expect("layout")).expect("JSON");
+        let cfg = twin::config::BeamConfig::qiu2009();
+        let live = Live::for_rig("127.0.0.1:0", &cfg, 0.0, None).expect("server");
+        let field_of = |topic: &str, field: &str| -> bool {
+            let c = live.ctx.get_channel_by_topic(topic).expect(topic);
+            let schema: serde_json::Value =
+                serde_json::from_slice(&c.schema().expect("schema").data).expect("schema JSON");
+            schema["properties"].get(field).is_some()
+        };
+        let configs = layout["configById"].as_object().expect("configById");
+        let mut plotted = 0;
+        for (id, c) in configs {
+            if id.starts_with("Plot!") {
+                for p in c["paths"].as_array().expect("paths") {
+                    let v = p["value"].as_str().expect("path");
+                    let (topic, field) = v.split_once('.').expect("topic.field");
+                    assert!(field_of(topic, field), "{id}: {v}");
+                    plotted += 1;
+                }
+            }
+        }
+        assert!(
+            plotted >= 5,
+            "accel, PZT, actuator and D/A, the law's internals"
+        );
+        for t in configs["3D!beam"]["topics"]
+            .as_object()
+            .expect("3D topics")
+            .keys()
+        {
+            assert!(live.ctx.get_channel_by_topic(t).is_some(), "3D: {t}");
+        }
+        let raw = configs["RawMessages!actions"]["topicPath"]
+            .as_str()
+            .expect("topic");
+        assert!(live.ctx.get_channel_by_topic(raw).is_some(), "{raw}");
+        fn leaves(n: &serde_json::Value, out: &mut Vec<String>) {
+            match n {
+                serde_json::Value::String(s) => out.push(s.clone()),
+                _ => {
+                    leaves(&n["first"], out);
+                    leaves(&n["second"], out);
+                }
+            }
+        }
+        let mut placed = Vec::new();
+        leaves(&layout["layout"], &mut placed);
+        placed.sort();
+        let mut configured: Vec<String> = configs.keys().cloned().collect();
+        configured.sort();
+        assert_eq!(placed, configured);
+        assert!(configs.keys().any(|k| k.starts_with("Parameters!")));
     }
 }

@@ -562,15 +562,13 @@ pub fn era_decay(
     dt_s: f64,
     o: &SubspaceOptions,
 ) -> Result<SubspaceResult, TwinError> {
-    const WHAT: &str = "ERA";
-    let (chans, scales) = standardise(channels, dt_s, WHAT)?;
-    let p = chans.len();
-    let n = chans[0].len();
+    let (chans, scales) = standardise(channels, dt_s, "ERA")?;
+    let (p, n) = (chans.len(), chans[0].len());
     // Twice as many block rows as the highest order needs; the columns give the time span.
     let rows = (2 * o.max_order).div_ceil(p) + 20;
     if n < 2 * rows + 2 {
         return Err(numerical(
-            WHAT,
+            "ERA",
             format!(
                 "{n} samples; ERA with {rows} block rows needs at least {}",
                 2 * rows + 2
@@ -728,8 +726,7 @@ pub fn ssi_cov(
 ) -> Result<SubspaceResult, TwinError> {
     const WHAT: &str = "SSI-cov";
     let (chans, scales) = standardise(channels, dt_s, WHAT)?;
-    let p = chans.len();
-    let n = chans[0].len();
+    let (p, n) = (chans.len(), chans[0].len());
     let rows = ((o.lag_window_s / dt_s).ceil() as usize)
         .clamp(o.max_order.div_ceil(p) + 4, 200)
         .max(8);

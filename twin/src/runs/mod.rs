@@ -3,6 +3,7 @@
 //! comedi backend's opener, and the metrics every run is summarised by.
 
 pub mod comedi;
+pub mod live_law;
 pub mod metrics;
 pub mod rig;
 pub mod serve;

@@ -23,6 +23,7 @@ use crate::model::backend::TwinBackend;
 use crate::model::chain::Beam;
 use crate::model::excitation::Excitation;
 use crate::model::params::JointParams;
+use crate::runs::live_law::{LawSlot, LiveLaw};
 use crate::runs::metrics::RunSummary;
 use crate::runs::simulate::{loop_safety, summarise_trace};
 
@@ -115,16 +116,25 @@ enum LogMsg {
     Finish(BTreeMap<String, String>),
 }
 
-/// A watcher of a rig run's ticks (a live view), fed from the log writer thread: it never
-/// runs on the real-time loop.
-pub type TickWatch = Box<dyn FnMut(&TickMessages) + Send>;
+/// What a watcher does with each recorded tick: the messages and the run's recorder.
+pub type OnTick = Box<dyn FnMut(&TickMessages, &mut Recorder) + Send>;
+
+/// A watcher of a rig run (a live view): `on_tick` is fed every tick's messages on the log
+/// writer thread — never on the real-time loop — with the run's recorder, where it may add its
+/// own messages (an operator's action); `law_slot` changes the law at a tick boundary.
+pub struct TickWatch {
+    /// Called after each tick is recorded.
+    pub on_tick: OnTick,
+    /// Where a new law, arm/disarm and e-stop are handed in.
+    pub law_slot: Option<Arc<LawSlot>>,
+}
 
 /// The log writer thread: everything the loop queued, then the final metadata, then finish;
 /// `watch` sees each tick after it is recorded.
 fn write_log(
     mut rec: Recorder,
     rx: std::sync::mpsc::Receiver<LogMsg>,
-    mut watch: Option<TickWatch>,
+    mut watch: Option<OnTick>,
 ) -> Result<(), hw::HwError> {
     let mut first_err = None;
     for m in rx {
@@ -132,7 +142,7 @@ fn write_log(
             LogMsg::Tick(t) => {
                 let r = rec.tick(&t);
                 if let Some(w) = watch.as_mut() {
-                    w(&t);
+                    w(&t, &mut rec);
                 }
                 r
             }
@@ -203,10 +213,17 @@ fn drive<B: Backend>(
         });
     }
     let dt = backend.sample_period_s();
-    let mut law: Box<dyn Controller + Send> = match &spec.controller {
-        Some(c) => c.config.build(dt)?,
-        None => Box::new(OpenLoop),
+    let (on_tick, slot) = match watch {
+        Some(w) => (Some(w.on_tick), w.law_slot),
+        None => (None, None),
     };
+    let mut law = LiveLaw::new(
+        match &spec.controller {
+            Some(c) => c.config.build(dt)?,
+            None => Box::new(OpenLoop),
+        },
+        slot,
+    );
     let meta = crate::runs::simulate::run_meta(
         cfg,
         &spec.backend_url,
@@ -219,7 +236,7 @@ fn drive<B: Backend>(
     // writes and chunk compression never delay a tick.
     let rec = Recorder::create(&spec.log_path, &meta)?;
     let (tx, rx) = std::sync::mpsc::channel::<LogMsg>();
-    let writer = std::thread::spawn(move || write_log(rec, rx, watch));
+    let writer = std::thread::spawn(move || write_log(rec, rx, on_tick));
     let mut trace = Trace::default();
     let amp_gain = cfg.signal_chain.amplifier.gain;
     let shape_every = ((0.02 / dt).round() as u64).max(1);
@@ -230,7 +247,7 @@ fn drive<B: Backend>(
         stop: Some(stop),
         pace,
     };
-    let result = hw::run_loop(backend, law.as_mut(), &opts, |b, l, tick| {
+    let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
         let probes = b.probes();
         trace.push(tick, &probes, amp_gain);
         let shape = (k % shape_every == 0).then(|| b.shape()).flatten();

@@ -17,6 +17,7 @@ use crate::model::choice::TwinModel;
 use crate::model::excitation::Excitation;
 use crate::model::linear_twin::LINEAR_RANGE_TIP_M;
 use crate::model::params::JointParams;
+use crate::runs::live_law::{LawSlot, LiveLaw};
 use crate::runs::metrics::{summarise, RunSummary, SummaryInputs};
 
 /// What to run.
@@ -72,52 +73,6 @@ pub struct Watch<'a> {
     pub law_slot: Option<std::sync::Arc<LawSlot>>,
 }
 
-/// A law waiting to replace the running one: filled from another thread (a live parameter
-/// change, validated and built there), taken by the loop at the start of the next tick, so a
-/// change is never applied half.
-#[derive(Default)]
-pub struct LawSlot(std::sync::Mutex<Option<Box<dyn Controller + Send>>>);
-
-impl LawSlot {
-    /// Offer `law` to the loop (replacing any not yet taken).
-    pub fn offer(&self, law: Box<dyn Controller + Send>) {
-        if let Ok(mut g) = self.0.lock() {
-            *g = Some(law);
-        }
-    }
-}
-
-/// The running law, swapped for one from the slot at a tick boundary.
-struct Swappable {
-    law: Box<dyn Controller + Send>,
-    slot: Option<std::sync::Arc<LawSlot>>,
-}
-
-impl Controller for Swappable {
-    fn name(&self) -> &str {
-        self.law.name()
-    }
-    fn step(&mut self, sample: &controller::Sample, dt_s: f64) -> controller::Command {
-        if let Some(new) = self
-            .slot
-            .as_ref()
-            .and_then(|s| s.0.try_lock().ok().and_then(|mut g| g.take()))
-        {
-            self.law = new;
-        }
-        self.law.step(sample, dt_s)
-    }
-    fn reset(&mut self) {
-        self.law.reset();
-    }
-    fn internals(&self) -> controller::Internals {
-        self.law.internals()
-    }
-    fn linear_model(&self) -> Option<controller::analysis::Siso> {
-        self.law.linear_model()
-    }
-}
-
 /// [`simulate`], ending early (0 V, log finalised, the summary of what ran) once `stop` is set —
 /// the command line sets it on SIGINT/SIGTERM (#16: an interrupted run kept an unreadable log);
 /// `watch` paces it and sees every tick.
@@ -156,13 +111,13 @@ fn run_model(
         });
     }
     let dt = cfg.twin.tick_s;
-    let mut law = Swappable {
-        law: match &spec.controller {
+    let mut law = LiveLaw::new(
+        match &spec.controller {
             Some(c) => c.config.build(dt)?,
             None => Box::new(OpenLoop),
         },
-        slot: watch.as_ref().and_then(|w| w.law_slot.clone()),
-    };
+        watch.as_ref().and_then(|w| w.law_slot.clone()),
+    );
     let model_name = beam.model_name();
     let mut backend = TwinBackend::with_model(beam, &cfg.signal_chain, spec.excitation.clone())?;
     let backend_name = match model_name {

@@ -41,13 +41,8 @@ pub struct Args {
     /// Network DAQ: periods of silence that end the run.
     #[arg(long, default_value_t = 250)]
     fail_after_periods: u32,
-    /// Stream the run live to Foxglove on HOST:PORT (default 127.0.0.1:8765), as `simulate
-    /// --live`: fed from the log writer thread, never from the real-time loop.
-    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
-    live: Option<String>,
-    /// With --live: wait up to this long for a viewer to subscribe before starting (s).
-    #[arg(long, default_value_t = 0.0, value_parser = crate::args::non_negative)]
-    live_wait_s: f64,
+    #[command(flatten)]
+    live: crate::live::LiveArgs,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -78,15 +73,17 @@ pub fn run(a: Args) -> Result<()> {
     let rt = hw::realtime::try_realtime(80);
     eprintln!("run: {}", rt.note());
     let started = std::time::SystemTime::now();
-    let watch: Option<twin::runs::rig::TickWatch> = match &a.live {
-        Some(addr) => {
-            let mut live = crate::live::Live::for_rig(addr, &cfg, a.live_wait_s, None)?;
-            Some(Box::new(move |m: &hw::log::TickMessages| {
-                live.tick(m);
-            }))
-        }
-        None => None,
-    };
+    let watch = a
+        .live
+        .start(&cfg, spec.controller.as_ref())?
+        .map(|mut live| twin::runs::rig::TickWatch {
+            law_slot: live.law_slot(),
+            on_tick: Box::new(
+                move |m: &hw::log::TickMessages, rec: &mut hw::log::Recorder| {
+                    live.tick_logged(m, Some(rec))
+                },
+            ),
+        });
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch).with_context(|| {
         // Say "finalised" only of a log this run wrote (#16 item 9: a dead port or a refused
         // session made none).

@@ -36,18 +36,8 @@ pub struct Args {
     /// rest: exact for small motion, ~100× faster) or `linear:K` (the K lowest modes only).
     #[arg(long, default_value = "rapier")]
     model: String,
-    /// Stream the run live to Foxglove (WebSocket, Foxglove's SDK) on HOST:PORT (default
-    /// 127.0.0.1:8765; port 0 picks one); the run is then paced in real time.
-    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
-    live: Option<String>,
-    /// With --live: wait up to this long for a viewer to subscribe before starting (s).
-    #[arg(long, default_value_t = 0.0, value_parser = non_negative)]
-    live_wait_s: f64,
-    /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma); each
-    /// change is validated, applied at a tick boundary and logged on /operator/action. Without
-    /// it every change is refused (and logged).
-    #[arg(long, requires = "live")]
-    live_control: bool,
+    #[command(flatten)]
+    live: crate::live::LiveArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -71,38 +61,22 @@ pub fn run(a: Args) -> Result<()> {
         model: twin::model::TwinModel::parse(&a.model)?,
     };
     let params = twin::model::tuned_params(&cfg)?;
-    let control = a.live.as_ref().map(|_| {
-        crate::live::Control::new(
-            spec.controller.as_ref().map(|c| c.config.clone()),
-            cfg.twin.tick_s,
-            a.live_control,
-        )
-    });
-    let mut live = match &a.live {
-        Some(addr) => Some(crate::live::Live::for_rig(
-            addr,
-            &cfg,
-            a.live_wait_s,
-            control.clone(),
-        )?),
-        None => None,
-    };
+    let mut live = a.live.start(&cfg, spec.controller.as_ref())?;
+    let law_slot = live.as_ref().and_then(|l| l.law_slot());
     let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
         if let Some(l) = live.as_mut() {
-            let actions = l.tick(m);
-            if let Some(rec) = rec {
-                for act in &actions {
-                    // A write error shows at the end, when the log is finished.
-                    let _ = rec.message(act);
-                }
-            }
+            l.tick_logged(m, rec);
         }
     };
-    let watch = a.live.is_some().then_some(twin::runs::simulate::Watch {
-        pace: true,
-        on_tick: &mut on_tick,
-        law_slot: control.as_ref().map(|c| c.slot()),
-    });
+    let watch = a
+        .live
+        .live
+        .is_some()
+        .then_some(twin::runs::simulate::Watch {
+            pace: true,
+            on_tick: &mut on_tick,
+            law_slot,
+        });
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
     drop(live);
     for w in &r.warnings {

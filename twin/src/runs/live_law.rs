@@ -1,0 +1,169 @@
+//! A running law that another thread may change at a tick boundary: a new law (a live
+//! parameter change, validated and built there), arm/disarm and a latched e-stop — the same
+//! rules as the training console's (`arm` starts the law from rest, e-stop holds 0 V until
+//! cleared, and clearing it leaves control off until the next `arm`).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use controller::{Command, Controller};
+
+/// What the loop takes at the start of its next tick: a law waiting to replace the running
+/// one, and whether control is armed and the e-stop latched.
+pub struct LawSlot {
+    next: Mutex<Option<Box<dyn Controller + Send>>>,
+    armed: AtomicBool,
+    estopped: AtomicBool,
+}
+
+impl Default for LawSlot {
+    /// Armed (a run's law is on from its start), no e-stop.
+    fn default() -> Self {
+        LawSlot {
+            next: Mutex::new(None),
+            armed: AtomicBool::new(true),
+            estopped: AtomicBool::new(false),
+        }
+    }
+}
+
+impl LawSlot {
+    /// Offer `law` to the loop (replacing any not yet taken).
+    pub fn offer(&self, law: Box<dyn Controller + Send>) {
+        if let Ok(mut g) = self.next.lock() {
+            *g = Some(law);
+        }
+    }
+
+    /// Arm (`true`: the law runs from rest at the next tick) or disarm (0 V from the next tick).
+    /// Arming while the e-stop is latched is refused.
+    pub fn set_armed(&self, armed: bool) -> Result<(), &'static str> {
+        if armed && self.estopped() {
+            return Err("e-stop latched: clear it (estop = false) first");
+        }
+        self.armed.store(armed, Ordering::SeqCst);
+        Ok(())
+    }
+
+    /// Latch the e-stop (`true`: 0 V from the next tick, disarmed) or clear it (`false`:
+    /// control stays off until armed).
+    pub fn set_estop(&self, on: bool) {
+        if on {
+            self.armed.store(false, Ordering::SeqCst);
+        }
+        self.estopped.store(on, Ordering::SeqCst);
+    }
+
+    /// Control armed.
+    pub fn armed(&self) -> bool {
+        self.armed.load(Ordering::SeqCst)
+    }
+
+    /// E-stop latched.
+    pub fn estopped(&self) -> bool {
+        self.estopped.load(Ordering::SeqCst)
+    }
+
+    fn on(&self) -> bool {
+        self.armed() && !self.estopped()
+    }
+}
+
+/// The running law behind a [`LawSlot`]: swapped at a tick boundary, 0 V while off, reset
+/// when it comes back on.
+pub struct LiveLaw {
+    law: Box<dyn Controller + Send>,
+    slot: Option<Arc<LawSlot>>,
+    was_on: bool,
+}
+
+impl LiveLaw {
+    /// `law`, changed through `slot` (`None`: nothing changes it).
+    pub fn new(law: Box<dyn Controller + Send>, slot: Option<Arc<LawSlot>>) -> Self {
+        LiveLaw {
+            law,
+            slot,
+            was_on: true,
+        }
+    }
+}
+
+impl Controller for LiveLaw {
+    fn name(&self) -> &str {
+        self.law.name()
+    }
+    fn step(&mut self, sample: &controller::Sample, dt_s: f64) -> Command {
+        let Some(slot) = &self.slot else {
+            return self.law.step(sample, dt_s);
+        };
+        if let Some(new) = slot.next.try_lock().ok().and_then(|mut g| g.take()) {
+            self.law = new;
+        }
+        if !slot.on() {
+            self.was_on = false;
+            return Command { dac_v: 0.0 };
+        }
+        if !self.was_on {
+            self.law.reset();
+            self.was_on = true;
+        }
+        self.law.step(sample, dt_s)
+    }
+    fn reset(&mut self) {
+        self.law.reset();
+    }
+    fn internals(&self) -> controller::Internals {
+        self.law.internals()
+    }
+    fn linear_model(&self) -> Option<controller::analysis::Siso> {
+        self.law.linear_model()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use controller::{OpenLoop, Sample};
+
+    /// A law that answers the number of steps since its last reset, in volts.
+    struct Count(usize);
+    impl Controller for Count {
+        fn name(&self) -> &str {
+            "count"
+        }
+        fn step(&mut self, _: &Sample, _: f64) -> Command {
+            self.0 += 1;
+            Command {
+                dac_v: self.0 as f64,
+            }
+        }
+        fn reset(&mut self) {
+            self.0 = 0;
+        }
+    }
+
+    #[test]
+    fn disarm_and_e_stop_give_0_v_from_the_next_tick_and_e_stop_blocks_arming_until_cleared() {
+        let slot = Arc::new(LawSlot::default());
+        let mut law = LiveLaw::new(Box::new(Count(0)), Some(slot.clone()));
+        let s = Sample::default();
+        let v = |l: &mut LiveLaw| l.step(&s, 0.002).dac_v;
+        assert_eq!((v(&mut law), v(&mut law)), (1.0, 2.0));
+        slot.set_armed(false).unwrap();
+        assert_eq!(v(&mut law), 0.0);
+        slot.set_armed(true).unwrap();
+        assert_eq!(v(&mut law), 1.0, "armed again, the law starts from rest");
+        slot.set_estop(true);
+        assert_eq!(v(&mut law), 0.0);
+        assert!(slot.set_armed(true).is_err());
+        assert_eq!(v(&mut law), 0.0);
+        slot.set_estop(false);
+        assert_eq!(v(&mut law), 0.0, "clearing the e-stop does not arm");
+        slot.set_armed(true).unwrap();
+        assert_eq!(v(&mut law), 1.0);
+        // A new law replaces the running one at the next tick.
+        slot.offer(Box::new(OpenLoop));
+        assert_eq!(v(&mut law), 0.0);
+        assert_eq!(law.name(), OpenLoop.name());
+    }
+}
