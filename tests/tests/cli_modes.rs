@@ -163,8 +163,28 @@ fn tune_writes_the_calibrated_config_and_loading_it_calibrates_in_no_step() -> R
 #[test]
 fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
     let v = beamtwin_json(
-        "bench --json --sim-s 0.2 --segments 10,20 --sweep-runs 40",
+        "bench --json --sim-s 0.2 --segments 10,20 --sweep-runs 40 --live-stall-s 1",
         &[],
+    );
+    // The live run with a stalled viewer, beside the same run without one: 3 s paced (the
+    // stall and 2 s), both timed; the viewer subscribed to every channel, and the server
+    // published to it what the run made (4 channels a tick and the shape with its scene at
+    // 50 Hz); the viewer got no more than that. (How the timings compare is the benchmark's
+    // report, not a test.)
+    let live = &v["live"];
+    assert_eq!(live["ticks"].as_u64(), Some(1500), "{live}");
+    for run in ["without_viewer", "with_stalled_viewer"] {
+        assert!(live[run]["jitter"]["p99_us"].as_f64().is_some(), "{live}");
+        assert!(live[run]["missed_ticks"].as_u64().is_some(), "{live}");
+    }
+    assert_eq!(
+        live["published_messages"].as_u64(),
+        Some(1500 * 4 + 150 * 2),
+        "{live}"
+    );
+    assert!(
+        live["stalled_viewer_messages"].as_u64() <= live["published_messages"].as_u64(),
+        "{live}"
     );
     // The sweep, side by side on 1 and 2 threads: the same rows.
     assert_eq!(v["sweep"]["runs"].as_u64(), Some(40));

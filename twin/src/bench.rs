@@ -54,6 +54,28 @@ pub struct BenchReport {
     pub compare: Option<CompareBench>,
     /// A Monte-Carlo sweep on one and on two threads (`--sweep-runs`).
     pub sweep: Option<SweepBench>,
+    /// A paced live run's tick timing with no viewer and with a stalled one (`--live-stall-s`).
+    pub live: Option<LiveBench>,
+}
+
+/// The same paced, live-streamed APF run twice, side by side: no viewer, and a viewer that
+/// subscribes to every channel and then reads nothing for `stall_s`.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveBench {
+    /// How long the viewer read nothing (s); the runs last 2 s longer.
+    pub stall_s: f64,
+    /// Ticks per run.
+    pub ticks: u64,
+    /// The run with the live server up and no viewer.
+    pub without_viewer: crate::runs::simulate::PacedTiming,
+    /// The run with the stalled viewer.
+    pub with_stalled_viewer: crate::runs::simulate::PacedTiming,
+    /// p99 jitter with the stalled viewer over p99 jitter without.
+    pub p99_jitter_ratio: f64,
+    /// Messages the stalled viewer had once it read again (the server dropped the rest).
+    pub stalled_viewer_messages: u64,
+    /// Messages the server published to it (every channel, every tick).
+    pub published_messages: u64,
 }
 
 /// The shipped 10 000-rig Monte-Carlo plan (`assets/sweeps/mc_10000.toml`).
@@ -169,6 +191,7 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
         render_error: None,
         compare: None,
         sweep: None,
+        live: None,
     })
 }
 

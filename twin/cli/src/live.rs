@@ -245,6 +245,7 @@ pub struct Live {
     scene: foxglove::Channel<SceneUpdate>,
     spec: SceneSpec,
     control: Option<Arc<Control>>,
+    published: u64,
     /// The port it listens on.
     pub port: u16,
 }
@@ -283,6 +284,7 @@ impl Live {
             scene,
             spec,
             control,
+            published: 0,
             port,
         };
         // Advertised at once, so a viewer can subscribe before the first tick.
@@ -318,6 +320,7 @@ impl Live {
             return;
         };
         if c.has_sinks() {
+            self.published += 1;
             if let Ok(bytes) = serde_json::to_vec(m) {
                 c.log_with_meta(
                     &bytes,
@@ -351,6 +354,7 @@ impl Live {
         if let Some(s) = &m.shape {
             self.publish(s);
             if self.scene.has_sinks() {
+                self.published += 1;
                 self.scene.log_with_meta(
                     &scene(s, &self.spec),
                     PartialMetadata {
@@ -360,6 +364,11 @@ impl Live {
             }
         }
         actions
+    }
+
+    /// Messages published while some viewer was subscribed to their channel.
+    pub fn published(&self) -> u64 {
+        self.published
     }
 
     /// Where the viewer's law changes, arm/disarm and e-stop go (the run's law slot).

@@ -50,6 +50,20 @@ pub struct RunResult {
     pub stopped_by_signal: bool,
     /// What the reader should know about the run's validity (the linear twin leaving its range).
     pub warnings: Vec<String>,
+    /// The loop's timing when the run was paced in real time (a live view), as `/loop/timing`
+    /// logged it tick by tick.
+    pub paced: Option<PacedTiming>,
+}
+
+/// A paced run's timing: how late the ticks started, how long they took, how many were missed.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PacedTiming {
+    /// Tick start lateness against its deadline (µs).
+    pub jitter: hw::realtime::Percentiles,
+    /// Tick duration, read to write (µs).
+    pub latency: hw::realtime::Percentiles,
+    /// Ticks whose deadline had passed.
+    pub missed_ticks: u64,
 }
 
 /// Run `spec` on a beam built from `cfg` with joint parameters `params` (tune once, run many).
@@ -159,7 +173,7 @@ fn run_model(
             let shape = (shape_every > 0 && k % shape_every == 0)
                 .then(|| b.shape())
                 .flatten();
-            let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
+            let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), opts.pace, shape);
             if let Some(rec) = recorder.as_mut().filter(|_| logging) {
                 if let Err(e) = rec.tick(&m) {
                     log_error = Some(e);
@@ -200,6 +214,11 @@ fn run_model(
         meta,
         stopped_by_signal: report.stopped,
         warnings,
+        paced: opts.pace.then(|| PacedTiming {
+            jitter: report.timing.jitter(),
+            latency: report.timing.latency(),
+            missed_ticks: report.timing.missed,
+        }),
     })
 }
 

@@ -25,6 +25,10 @@ pub struct Args {
     /// Runs of the Monte-Carlo sweep timed on 1 and on 2 threads (0 skips it).
     #[arg(long, default_value_t = 2000)]
     sweep_runs: usize,
+    /// A paced, live-streamed run with no viewer and with a viewer that reads nothing for
+    /// this long (s), side by side: the loop's tick jitter and missed ticks (0 skips it).
+    #[arg(long, default_value_t = 0.0, value_parser = non_negative)]
+    live_stall_s: f64,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -56,6 +60,9 @@ pub fn run(a: Args) -> Result<()> {
         let r = twin::bench::sweep_bench(&dir, a.sweep_runs);
         std::fs::remove_dir_all(&dir).ok();
         report.sweep = Some(r?);
+    }
+    if a.live_stall_s > 0.0 {
+        report.live = Some(crate::live_bench::bench(&cfg, a.live_stall_s)?);
     }
     print_json_or(a.json, &report, || {
         let mut s = format!(
@@ -94,6 +101,20 @@ pub fn run(a: Args) -> Result<()> {
                 "sweep of {} linear-twin runs ({} s each): {:.0} runs/s on 1 thread, {:.0} on 2 ({:.2}×); same rows: {}\n",
                 w.runs, w.duration_s, w.jobs1_runs_per_s, w.jobs2_runs_per_s, w.speedup, w.same_rows
             );
+        }
+        if let Some(l) = &report.live {
+            let row = |what: &str, t: &twin::runs::simulate::PacedTiming| {
+                format!(
+                    "  {what:<22} jitter p50/p99/max {:.0}/{:.0}/{:.0} us, latency p99 {:.0} us, missed {}\n",
+                    t.jitter.p50_us, t.jitter.p99_us, t.jitter.max_us, t.latency.p99_us, t.missed_ticks
+                )
+            };
+            s += &format!(
+                "live run, {} ticks paced, viewer stalled {} s: p99 jitter ratio {:.2}; the stalled viewer got {} of {} messages\n",
+                l.ticks, l.stall_s, l.p99_jitter_ratio, l.stalled_viewer_messages, l.published_messages
+            );
+            s += &row("no viewer", &l.without_viewer);
+            s += &row("stalled viewer", &l.with_stalled_viewer);
         }
         s
     })

@@ -1,0 +1,121 @@
+//! `bench --live-stall-s S` (#15): does a stalled viewer delay the loop? The same paced APF
+//! run on the twin, streamed live, twice side by side — with no viewer, and with a viewer
+//! that subscribes to every channel and then reads nothing for S seconds — and the loop's
+//! tick timing of both.
+
+use std::net::TcpStream;
+use std::time::Duration;
+
+use anyhow::{Context as _, Result};
+use tungstenite::client::IntoClientRequest;
+use tungstenite::stream::MaybeTlsStream;
+use tungstenite::{Message, WebSocket};
+
+use crate::live::LiveArgs;
+use twin::bench::LiveBench;
+
+/// Connect to the live server on `port` as a Foxglove viewer and subscribe to every channel.
+fn subscribe_all(port: u16) -> Result<WebSocket<MaybeTlsStream<TcpStream>>> {
+    let mut req = format!("ws://127.0.0.1:{port}").into_client_request()?;
+    req.headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse()?);
+    let (mut ws, _) = tungstenite::connect(req).context("stalled viewer: connect")?;
+    if let MaybeTlsStream::Plain(s) = ws.get_ref() {
+        s.set_read_timeout(Some(Duration::from_secs(5)))?;
+    }
+    // The server advertises its channels (all made before it listened) right after its info.
+    let channels = loop {
+        if let Message::Text(t) = ws.read().context("stalled viewer: advertise")? {
+            let v: serde_json::Value = serde_json::from_str(&t)?;
+            if v["op"] == "advertise" {
+                break v["channels"].as_array().cloned().unwrap_or_default();
+            }
+        }
+    };
+    let subs: Vec<serde_json::Value> = channels
+        .iter()
+        .enumerate()
+        .map(|(i, c)| serde_json::json!({"id": i + 1, "channelId": c["id"]}))
+        .collect();
+    let sub = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+    ws.send(Message::text(sub.to_string()))?;
+    Ok(ws)
+}
+
+/// Read nothing for `stall`, then drain until the server closes; the data messages it got.
+fn stall_then_drain(mut ws: WebSocket<MaybeTlsStream<TcpStream>>, stall: Duration) -> u64 {
+    std::thread::sleep(stall);
+    let mut got = 0;
+    while let Ok(m) = ws.read() {
+        if m.is_binary() {
+            got += 1;
+        }
+    }
+    got
+}
+
+/// Run the two paced runs on `cfg`'s rig, the viewer stalled for `stall_s`.
+pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> {
+    let params = twin::model::tuned_params(cfg)?;
+    let dir = std::env::temp_dir().join(format!("beamtwin-bench-live-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let mut spec = twin::runs::RunSpec {
+        controller: twin::config::resolve("apf")?,
+        excitation: twin::model::Excitation::parse("tap", &cfg.excitation)?,
+        duration_s: stall_s + 2.0,
+        shape_rate_hz: 50.0,
+        log_path: None,
+        model: Default::default(),
+    };
+    let args = LiveArgs {
+        live: Some("127.0.0.1:0".into()),
+        ..Default::default()
+    };
+    let mut timings = Vec::new();
+    let (mut received, mut published, mut ticks) = (0, 0, 0);
+    for with_viewer in [false, true] {
+        spec.log_path = Some(dir.join(format!("live-{with_viewer}.mcap")));
+        let mut live = args
+            .start(cfg, spec.controller.as_ref())?
+            .context("live server")?;
+        let viewer = match with_viewer {
+            true => {
+                let ws = subscribe_all(live.port)?;
+                if !live.wait_for_viewer(Duration::from_secs(5)) {
+                    anyhow::bail!("the stalled viewer did not subscribe");
+                }
+                let stall = Duration::from_secs_f64(stall_s);
+                Some(std::thread::spawn(move || stall_then_drain(ws, stall)))
+            }
+            false => None,
+        };
+        let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
+            live.tick_logged(m, rec)
+        };
+        let watch = twin::runs::simulate::Watch {
+            pace: true,
+            on_tick: &mut on_tick,
+            law_slot: None,
+        };
+        let r = twin::runs::simulate::simulate_until(cfg, &params, &spec, None, Some(watch))?;
+        if with_viewer {
+            published = live.published();
+        }
+        drop(live);
+        if let Some(v) = viewer {
+            received = v.join().unwrap_or(0);
+        }
+        ticks = r.trace.t_s.len() as u64;
+        timings.push(r.paced.context("a paced run has its timing")?);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    Ok(LiveBench {
+        stall_s,
+        ticks,
+        without_viewer: timings[0],
+        with_stalled_viewer: timings[1],
+        p99_jitter_ratio: timings[1].jitter.p99_us / timings[0].jitter.p99_us.max(1e-9),
+        stalled_viewer_messages: received,
+        published_messages: published,
+    })
+}
