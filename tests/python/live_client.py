@@ -1,6 +1,6 @@
 """A Foxglove WebSocket client (the `websockets` package, no Foxglove code): connect to a
 `beamtwin ... --live` server, check serverInfo and the channel advertisements, subscribe to
-/daq/sample and /twin/scene, decode every message until the server closes, print a JSON
+/daq/sample, /daq/command and /twin/scene, decode every message until the server closes, print a JSON
 summary. Optional T:NAME:VALUE arguments (VALUE a number, or true/false) set a parameter once a sample at or after T s arrives
 (the Foxglove `setParameters` operation); the server's `parameterValues` answers are kept.
 Usage: live_client.py PORT [TIMEOUT_S [T:NAME:VALUE ...]]"""
@@ -14,7 +14,7 @@ import websockets
 
 async def main(port, timeout_s, sets):
     out = {"server_info": None, "channels": {}, "samples": [], "scene": 0, "scene_bytes": 0,
-           "capabilities": [], "parameter_values": [], "sent": []}
+           "capabilities": [], "parameter_values": [], "sent": [], "commands": []}
     async with websockets.connect(
         f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None
     ) as ws:
@@ -36,7 +36,7 @@ async def main(port, timeout_s, sets):
                                 "schemaName": c["schemaName"],
                                 "schemaEncoding": c.get("schemaEncoding"),
                             }
-                            if c["topic"] in ("/daq/sample", "/twin/scene"):
+                            if c["topic"] in ("/daq/sample", "/twin/scene", "/daq/command"):
                                 sid = len(subscribed) + 1
                                 subscribed[sid] = c["topic"]
                                 subs.append({"id": sid, "channelId": c["id"]})
@@ -55,6 +55,9 @@ async def main(port, timeout_s, sets):
                             await ws.send(json.dumps({"op": "setParameters", "id": name,
                                 "parameters": [{"name": name, "value": value}]}))
                             out["sent"].append([t, name, value])
+                    elif subscribed.get(sid) == "/daq/command":
+                        c = json.loads(payload)
+                        out["commands"].append([c["t_s"], c.get("amp_v")])
                     elif subscribed.get(sid) == "/twin/scene":
                         out["scene"] += 1
                         out["scene_bytes"] = max(out["scene_bytes"], len(payload))

@@ -9,7 +9,9 @@
 //! [`beamtwin_ok`], [`beamtwin_json`] and [`simulate_log`] expect the command to succeed and
 //! panic with its command line, exit status and stderr when it does not; [`beamtwin`],
 //! [`beamtwin_line`] and [`beamtwin_command`] leave the exit status to the test, for commands
-//! that are meant to fail.
+//! that are meant to fail; [`assert_exit_1`], [`assert_failed`] and [`assert_contains_all`] check
+//! what such a command said. [`tmp_dir`] gives a test its scratch directory, removed when the
+//! test is done.
 //!
 //! ```no_run
 //! let out = beamtwin_tests::beamtwin(&["modes", "--segments", "1"]).unwrap();
@@ -30,6 +32,8 @@ use std::time::{Duration, Instant};
 use hw::protocol::{ClientHandshake, Frame, Key, Link};
 
 use serde_json::Value;
+
+mod assert_near;
 
 /// Path of the `beamtwin` binary of the current build profile.
 pub fn beamtwin_path() -> std::io::Result<PathBuf> {
@@ -132,15 +136,43 @@ pub fn simulate_log(dir: &Path, name: &str, line: &str) -> PathBuf {
 }
 
 /// A fresh scratch directory for one test (`name` keeps tests apart; the process id keeps runs
-/// apart).
-pub fn tmp_dir(name: &str) -> PathBuf {
+/// apart), removed when the returned guard goes out of scope.
+pub fn tmp_dir(name: &str) -> TmpDir {
     let d = std::env::temp_dir().join(format!("beamtwin-{}-{name}", std::process::id()));
     // A leftover from an aborted run is replaced.
     let _ = std::fs::remove_dir_all(&d);
     if let Err(e) = std::fs::create_dir_all(&d) {
         panic!("cannot create {}: {e}", d.display());
     }
-    d
+    TmpDir(d)
+}
+
+/// A scratch directory made by [`tmp_dir`]; it derefs to its path. Dropping it removes the
+/// directory, except while a panic unwinds: a test that fails an assertion leaves its files for
+/// a look.
+#[derive(Debug)]
+pub struct TmpDir(PathBuf);
+
+impl std::ops::Deref for TmpDir {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TmpDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TmpDir {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// A finished command's stderr as text.
@@ -148,28 +180,60 @@ pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-/// Assert that `got` is within `tol` of `want` (|got − want| < tol); the failure names the
-/// expression, both values and the tolerance, then any extra format arguments.
-#[macro_export]
-macro_rules! assert_near {
-    ($got:expr, $want:expr, $tol:expr $(,)?) => {
-        $crate::assert_near!($got, $want, $tol, "")
-    };
-    ($got:expr, $want:expr, $tol:expr, $($fmt:tt)+) => {{
-        let (got, want, tol): (f64, f64, f64) = ($got, $want, $tol);
-        assert!(
-            (got - want).abs() < tol,
-            "{} = {got}, want {want} ± {tol} {}",
-            stringify!($got),
-            format_args!($($fmt)+)
-        );
-    }};
+/// Write `contents` to the file `dir/name` (panics, naming it, when that fails); returns its path.
+pub fn write_file(dir: &Path, name: &str, contents: impl AsRef<[u8]>) -> PathBuf {
+    let p = dir.join(name);
+    if let Err(e) = std::fs::write(&p, contents) {
+        panic!("cannot write {}: {e}", p.display());
+    }
+    p
+}
+
+/// Assert that a finished command failed (any exit status but success) and said `needle` on
+/// stderr; the failure shows its stderr.
+#[track_caller]
+pub fn assert_failed(o: &Output, needle: &str) {
+    let e = stderr(o);
+    assert!(!o.status.success(), "it succeeded:\n{e}");
+    assert!(e.contains(needle), "want `{needle}` in:\n{e}");
+}
+
+/// Assert that a finished command ended with exit status 1 (an error it reports, not a usage
+/// error or a panic) and said `needle` on stderr; the failure shows its stderr.
+#[track_caller]
+pub fn assert_exit_1(o: &Output, needle: &str) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains(needle), "want `{needle}` in:\n{e}");
+}
+
+/// Assert that `text` holds each of `needles`; the failure names the one missing and shows the
+/// text.
+#[track_caller]
+pub fn assert_contains_all(text: &str, needles: &[&str]) {
+    for n in needles {
+        assert!(text.contains(n), "missing `{n}` in:\n{text}");
+    }
 }
 
 /// Start `beamtwin serve --listen 127.0.0.1:0` with `extra` arguments; returns the child, its address and its stderr lines.
 /// (The caller waits for or kills the child.)
-#[allow(clippy::zombie_processes)]
 pub fn spawn_serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
+    let (child, addr, _, rx) = spawn_serve_live(extra);
+    (child, addr, rx)
+}
+
+/// [`spawn_serve`], also returning the port of its live view when `extra` asks for one
+/// (`--live 127.0.0.1:0`).
+#[allow(clippy::zombie_processes)]
+pub fn spawn_serve_live(
+    extra: &[&str],
+) -> (
+    Child,
+    String,
+    Option<u16>,
+    std::sync::mpsc::Receiver<String>,
+) {
     let mut child = beamtwin_command("serve --listen 127.0.0.1:0", extra)
         .expect("serve starts")
         .stderr(Stdio::piped())
@@ -184,18 +248,90 @@ pub fn spawn_serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<
         }
     });
     let deadline = Instant::now() + Duration::from_secs(30);
+    let mut live_port = None;
     loop {
         let line = rx
             .recv_timeout(deadline - Instant::now())
             .expect("serve starts");
+        if let Some(rest) = line.split("live: ws://127.0.0.1:").nth(1) {
+            live_port = rest.split_whitespace().next().and_then(|p| p.parse().ok());
+        }
         if let Some(rest) = line.split("listening on ").nth(1) {
             let addr = rest
                 .split_whitespace()
                 .next()
                 .expect("serve starts")
                 .to_string();
-            return (child, addr, rx);
+            return (child, addr, live_port, rx);
         }
+    }
+}
+
+/// A tmux server of its own (socket named after `tag` and this process) running `shell` in a
+/// 132×44 window: a real terminal for the consoles. Killed when dropped.
+pub struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    /// Start `shell` in window `bt`.
+    pub fn start(tag: &str, shell: &str) -> Tmux {
+        let tmux = Tmux {
+            socket: format!("beamtwin-{tag}-{}", std::process::id()),
+        };
+        tmux.cmd(&[
+            "new-session",
+            "-d",
+            "-s",
+            "bt",
+            "-x",
+            "132",
+            "-y",
+            "44",
+            shell,
+        ]);
+        tmux
+    }
+
+    /// Run a tmux command on this server; its stdout.
+    pub fn cmd(&self, args: &[&str]) -> String {
+        let o = Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("tmux is installed (.ci/run installs it)");
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    }
+
+    /// Type `keys` into the window.
+    pub fn keys(&self, keys: &str) {
+        self.cmd(&["send-keys", "-t", "bt", keys]);
+    }
+
+    /// The window's text.
+    pub fn screen(&self) -> String {
+        self.cmd(&["capture-pane", "-p", "-t", "bt"])
+    }
+
+    /// The screen once it shows `what`, or as it is after `timeout`.
+    pub fn wait_for(&self, what: &str, timeout: Duration) -> String {
+        let t0 = Instant::now();
+        loop {
+            let s = self.screen();
+            if s.contains(what) || t0.elapsed() > timeout {
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .output();
     }
 }
 
@@ -224,7 +360,6 @@ pub fn run_refused(backend: &str, extra: &[&str]) -> String {
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "run on {backend} {extra:?}: {e}");
     assert!(!log.exists(), "run on {backend} {extra:?} wrote a log: {e}");
-    std::fs::remove_dir_all(d).ok();
     e
 }
 

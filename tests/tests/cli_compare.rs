@@ -5,10 +5,10 @@
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
 use anyhow::Result;
+use beamtwin_tests::{assert_exit_1, stderr, tmp_dir};
 use beamtwin_tests::{
     assert_near, beamtwin, beamtwin_json, beamtwin_line, beamtwin_ok, simulate_log,
 };
-use beamtwin_tests::{stderr, tmp_dir};
 use serde_json::Value;
 
 #[test]
@@ -79,9 +79,7 @@ fn compare_writes_a_self_contained_report_and_exits_3_when_a_threshold_is_exceed
     // Nothing readable: a clear error.
     std::fs::write(&cut, &bytes[..100])?;
     let o = beamtwin(&["compare", a_s, cut.to_str().unwrap()])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("cut.mcap"), "{}", stderr(&o));
-    std::fs::remove_dir_all(&d).ok();
+    assert_exit_1(&o, "cut.mcap");
     Ok(())
 }
 
@@ -123,8 +121,6 @@ fn calibrating_the_twin_against_its_own_logs_leaves_it_as_it_was() -> Result<()>
         "-o",
         d.join("x.toml").to_str().unwrap(),
     ])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("tap or release log"), "{}", stderr(&o));
-    std::fs::remove_dir_all(&d).ok();
+    assert_exit_1(&o, "tap or release log");
     Ok(())
 }

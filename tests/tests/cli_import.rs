@@ -88,6 +88,5 @@ fn a_csv_export_of_a_twin_run_imports_and_identifies_like_the_original() -> Resu
     let o = beamtwin(&["import", csv_s, "-o", imported_s, "--map", map])?;
     assert!(!o.status.success());
     assert!(stderr(&o).contains("line 3"), "{}", stderr(&o));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }

@@ -7,7 +7,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Stdio};
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_command, spawn_serve, stderr, tmp_dir};
+use beamtwin_tests::{assert_exit_1, beamtwin_command, beamtwin_line, spawn_serve, tmp_dir};
 use hw::log::Message;
 
 /// Start `beamtwin LINE -o LOG` with a live view on a free port; the child and the port.
@@ -93,17 +93,12 @@ fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene()
     let back = hw::log::read_log(&log)?;
     assert_eq!(back.samples.len(), 2500);
     // A bad address names the flag.
-    let o = beamtwin(&[
-        "simulate",
-        "--duration",
-        "1",
-        "--live",
-        "nonsense",
-        "-o",
-        d.join("x.mcap").to_str().expect("UTF-8"),
-    ])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("--live"), "{}", stderr(&o));
+    let x = d.join("x.mcap");
+    let o = beamtwin_line(
+        "simulate --duration 1 --live nonsense -o",
+        &[x.to_str().expect("UTF-8")],
+    )?;
+    assert_exit_1(&o, "--live");
     Ok(())
 }
 
@@ -209,5 +204,50 @@ fn live_parameters_change_the_law_at_a_tick_boundary_only_with_live_control() ->
             assert_eq!(first_diff, None, "nothing applied without --live-control");
         }
     }
+    Ok(())
+}
+
+#[test]
+fn on_a_rig_run_a_live_e_stop_holds_0_v_from_the_next_tick_and_arming_is_refused_while_latched(
+) -> Result<()> {
+    // `run --backend udp://… --live --live-control` against the emulator: the APF law drives
+    // the tapped beam; the viewer e-stops at 1 s and tries to arm at 1.5 s.
+    let d = tmp_dir("live-estop");
+    let (mut serve, addr, _lines) = spawn_serve(&[]);
+    let log = d.join("rig.mcap");
+    let (mut child, port) = start_live(
+        &format!(
+            "run --backend udp://{addr} --controller apf --excite tap --duration 3 --live 127.0.0.1:0 --live-wait-s 60 --live-control"
+        ),
+        &log,
+    )?;
+    let v = client(port, &["1.0:estop:true", "1.5:armed:true"])?;
+    let status = child.wait()?;
+    let _ = serve.kill();
+    let _ = serve.wait();
+    assert!(status.success(), "run --live: {status}");
+    let values = v["parameter_values"].to_string();
+    assert!(values.contains("estop") && values.contains("armed"), "{v}");
+    let (cmds, actions) = commands_and_actions(&log)?;
+    assert_eq!(actions.len(), 2, "{actions:?}");
+    assert!(actions[0].accepted, "{:?}", actions[0]);
+    assert_eq!(actions[0].action, "set estop true");
+    assert!(!actions[1].accepted, "{:?}", actions[1]);
+    assert!(
+        actions[1].detail.contains("e-stop latched"),
+        "{:?}",
+        actions[1]
+    );
+    // Before the e-stop the law drove the beam; from the tick that took it on, every command
+    // is exactly 0 V. The set's time is the writer thread's latest tick, which trails the loop
+    // by a tick or so (more on a loaded machine): allow 50 ms.
+    let t_stop = actions[0].t_s;
+    assert!(cmds.iter().any(|(t, v)| *t < t_stop && v.abs() > 1e-3));
+    let last_driven = cmds.iter().rposition(|(_, v)| *v != 0.0).expect("driven");
+    let t_off = cmds.get(last_driven + 1).expect("0 V after the e-stop").0;
+    assert!(
+        t_off >= t_stop && t_off <= t_stop + 0.05,
+        "0 V from {t_off} s for an e-stop at {t_stop} s"
+    );
     Ok(())
 }

@@ -63,7 +63,6 @@ fn mode_stills_follow_the_twins_own_mode_shapes_in_pixels() -> Result<()> {
         assert!(n > 300, "mode {}: {n} columns", k + 1);
         assert!(worst < 1.5, "mode {}: worst {worst:.2} px", k + 1);
     }
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -106,7 +105,6 @@ fn a_run_log_renders_to_an_mp4_and_a_still_and_bad_requests_fail_clearly() -> Re
         .output()?;
     assert!(!o.status.success());
     assert!(stderr(&o).contains("mesa-vulkan-drivers"), "{}", stderr(&o));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -130,7 +128,6 @@ fn demo_on_a_machine_without_an_adapter_writes_everything_else_and_says_why_vide
         .as_str()
         .unwrap()
         .contains("no graphics adapter"));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -151,6 +148,5 @@ fn a_still_outside_the_video_or_the_log_is_refused() -> Result<()> {
         }
     }
     assert!(!png.exists());
-    std::fs::remove_dir_all(dir).ok();
     Ok(())
 }

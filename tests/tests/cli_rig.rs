@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use beamtwin_tests::{
-    beamtwin, beamtwin_command, beamtwin_json, beamtwin_line, spawn_serve as serve, stderr, tmp_dir,
+    beamtwin, beamtwin_command, beamtwin_json, beamtwin_line, spawn_serve as serve, stderr,
+    tmp_dir, TmpDir,
 };
 use serde_json::Value;
 
@@ -23,14 +24,23 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// `run` of the `vsc_saturated` law on a 4 s tap against the emulator at `addr`, logging to
-/// `log`; it must succeed. Returns its JSON summary.
-fn run_vsc_tap_over_udp(addr: &str, log: &Path) -> Value {
+/// A rig test's setup: its turn ([`serial`]) and a fresh scratch directory named `name`.
+fn rig_test(name: &str) -> (std::sync::MutexGuard<'static, ()>, TmpDir) {
+    (serial(), tmp_dir(name))
+}
+
+/// `run` of the `vsc_saturated` law on a 4 s tap against a fresh one-session emulator (`serve
+/// --sessions 1` with `extra` arguments), logging to `log`; the run must succeed and the
+/// emulator then exit. Returns the run's JSON summary and the emulator's address.
+fn run_vsc_tap_over_udp(extra: &[&str], log: &Path) -> Result<(Value, String)> {
+    let (mut child, addr, _lines) = serve(&[&["--sessions", "1"][..], extra].concat());
     let backend = format!("udp://{addr}");
-    beamtwin_json(
+    let v = beamtwin_json(
         "run --controller vsc_saturated --excite tap --duration 4 --json",
         &["--backend", &backend, "-o", log.to_str().unwrap()],
-    )
+    );
+    child.wait()?;
+    Ok((v, addr))
 }
 
 /// `run` of the `apf` law on a 30 s tap on `backend`, logging to `log`, not yet started: the
@@ -49,11 +59,9 @@ fn settling(v: &Value) -> f64 {
 
 #[test]
 fn udp_loop_against_the_emulator_damps_a_tap_like_the_in_process_twin() -> Result<()> {
-    let _one = serial();
-    let d = tmp_dir("rig-udp");
-    let (mut child, addr, _lines) = serve(&["--sessions", "1"]);
+    let (_one, d) = rig_test("rig-udp");
     let log = d.join("rig.mcap");
-    let rig = run_vsc_tap_over_udp(&addr, &log);
+    let (rig, addr) = run_vsc_tap_over_udp(&[], &log)?;
     let sim_log = d.join("sim.mcap");
     let o = beamtwin_line(
         "simulate --controller vsc_saturated --excite tap --duration 4 --json -o",
@@ -75,23 +83,15 @@ fn udp_loop_against_the_emulator_damps_a_tap_like_the_in_process_twin() -> Resul
     );
     assert_eq!(run.meta.as_ref().unwrap().backend, format!("udp://{addr}"));
     assert!(run.metadata["beamtwin.backend"].contains_key("received"));
-    child.wait()?;
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
 #[test]
 fn injected_loss_reordering_duplicates_and_corruption_are_counted_and_the_loop_keeps_its_tick(
 ) -> Result<()> {
-    let _one = serial();
-    let d = tmp_dir("rig-inject");
-    let (mut child, addr, _lines) = serve(&[
-        "--sessions",
-        "1",
-        "--inject",
-        "loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,seed=11",
-    ]);
-    let v = run_vsc_tap_over_udp(&addr, &d.join("rig.mcap"));
+    let (_one, d) = rig_test("rig-inject");
+    let inject = "loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,seed=11";
+    let (v, _) = run_vsc_tap_over_udp(&["--inject", inject], &d.join("rig.mcap"))?;
     let l = &v["link"];
     for key in [
         "lost",
@@ -109,16 +109,13 @@ fn injected_loss_reordering_duplicates_and_corruption_are_counted_and_the_loop_k
     assert_eq!(v["ticks"], 2000, "every tick ran");
     assert_eq!(l["stale_zeros"], 0, "no gap outlasted the hold");
     assert!(v["summary"]["stable"].as_bool().unwrap());
-    child.wait()?;
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
 #[test]
 fn killing_the_emulator_ends_the_run_within_a_second_with_a_clear_error_and_a_readable_log(
 ) -> Result<()> {
-    let _one = serial();
-    let d = tmp_dir("rig-kill");
+    let (_one, d) = rig_test("rig-kill");
     let (mut child, addr, _lines) = serve(&["--sessions", "1"]);
     let log = d.join("rig.mcap");
     let run = apf_tap_run_30s(&format!("udp://{addr}"), &log)
@@ -138,14 +135,12 @@ fn killing_the_emulator_ends_the_run_within_a_second_with_a_clear_error_and_a_re
     let r = hw::log::read_log(&log)?;
     assert!(r.samples.len() > 500, "{} samples", r.samples.len());
     assert!(r.metadata["beamtwin.backend"]["error"].contains("silent"));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
 #[test]
 fn a_controller_that_stops_answering_trips_the_emulators_watchdog() -> Result<()> {
-    let _one = serial();
-    let d = tmp_dir("rig-watchdog");
+    let (_one, d) = rig_test("rig-watchdog");
     let (mut child, addr, lines) = serve(&["--sessions", "1", "--watchdog-periods", "25"]);
     let log = d.join("rig.mcap");
     let mut run = apf_tap_run_30s(&format!("udp://{addr}"), &log)
@@ -172,14 +167,12 @@ fn a_controller_that_stops_answering_trips_the_emulators_watchdog() -> Result<()
     );
     child.kill().ok();
     child.wait()?;
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
 #[test]
 fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
-    let _one = serial();
-    let d = tmp_dir("rig-sigterm");
+    let (_one, d) = rig_test("rig-sigterm");
     let log = d.join("rig.mcap");
     let run = apf_tap_run_30s("twin", &log)
         .arg("--json")
@@ -202,7 +195,6 @@ fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
     let r = hw::log::read_log(&log)?;
     assert_eq!(r.samples.len() as u64, ticks);
     assert!(r.commands.iter().all(|c| c.dac_v.abs() <= 5.0));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -221,7 +213,6 @@ fn the_comedi_backend_without_its_feature_or_card_fails_with_a_message_saying_wh
     );
     let o = beamtwin_line("run --backend comedi:/dev/x -o", &[l])?;
     assert!(stderr(&o).contains("--backend"), "{}", stderr(&o));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 

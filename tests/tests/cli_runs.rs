@@ -4,7 +4,8 @@
 
 use anyhow::Result;
 use beamtwin_tests::{
-    assert_near, beamtwin, beamtwin_json, beamtwin_ok, simulate_log, stderr, tmp_dir,
+    assert_contains_all, assert_exit_1, assert_failed, assert_near, beamtwin, beamtwin_json,
+    beamtwin_ok, simulate_log, stderr, tmp_dir, write_file,
 };
 use serde_json::Value;
 
@@ -44,7 +45,6 @@ fn simulate_writes_a_self_describing_log_that_reads_back_sample_for_sample() -> 
         .any(|c| c.sliding_v.unwrap_or(0.0) != 0.0));
     // The actuator never exceeds the amplifier's limit.
     assert!(run.commands.iter().all(|c| c.amp_v.unwrap().abs() <= 260.0));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -79,9 +79,7 @@ fn identify_reads_the_papers_lags_from_simulated_identification_runs() -> Result
     // Too little left to read: still a clear error.
     std::fs::write(&cut, &bytes[..bytes.len() / 50])?;
     let o = beamtwin(&["identify", cut.to_str().unwrap()])?;
-    assert!(!o.status.success());
-    assert!(stderr(&o).contains("truncated"), "{}", stderr(&o));
-    std::fs::remove_dir_all(d).ok();
+    assert_failed(&o, "truncated");
     Ok(())
 }
 
@@ -91,28 +89,20 @@ fn bad_input_is_a_clear_error_naming_the_offending_key_and_a_failing_exit() -> R
     let log = d.join("x.mcap");
     let l = log.to_str().unwrap();
     let o = beamtwin(&["simulate", "--excite", "wobble", "-o", l])?;
-    assert!(!o.status.success());
-    assert!(stderr(&o).contains("--excite"), "{}", stderr(&o));
+    assert_failed(&o, "--excite");
+    // An unknown preset: the error lists the presets.
     let o = beamtwin(&["simulate", "--controller", "nosuch", "-o", l])?;
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("vsc_saturated"),
-        "lists the presets: {}",
-        stderr(&o)
-    );
-    let bad = d.join("bad.toml");
+    assert_failed(&o, "vsc_saturated");
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../assets/controllers/vsc_saturated.toml"
     ))?
     .replace("k_r = 16.0", "k_r = -16.0");
-    std::fs::write(&bad, text)?;
+    let bad = write_file(&d, "bad.toml", text);
     let o = beamtwin(&["simulate", "--controller", bad.to_str().unwrap(), "-o", l])?;
-    assert!(!o.status.success());
-    assert!(stderr(&o).contains("vsc.k_r"), "{}", stderr(&o));
+    assert_failed(&o, "vsc.k_r");
     let o = beamtwin(&["simulate", "--duration=0", "-o", l])?;
-    assert!(!o.status.success());
-    assert!(stderr(&o).contains("--duration"), "{}", stderr(&o));
+    assert_failed(&o, "--duration");
     // #16 item 9: a missing file's cause was said twice ("…(os error 2): …(os error 2)").
     for args in [
         &[
@@ -130,7 +120,6 @@ fn bad_input_is_a_clear_error_naming_the_offending_key_and_a_failing_exit() -> R
         let e = stderr(&o);
         assert_eq!(e.matches("os error 2").count(), 1, "{args:?}: {e}");
     }
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -160,15 +149,16 @@ fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<
     let d = beamtwin_tests::tmp_dir("cli-demo");
     let o = beamtwin_ok("demo --no-video --out", &[d.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&o.stdout);
-    for needle in [
-        "settle_5%_s",
-        "vsc_saturated",
-        "apf_no_delay",
-        "Eq. 51",
-        "NO",
-    ] {
-        assert!(stdout.contains(needle), "missing {needle} in\n{stdout}");
-    }
+    assert_contains_all(
+        &stdout,
+        &[
+            "settle_5%_s",
+            "vsc_saturated",
+            "apf_no_delay",
+            "Eq. 51",
+            "NO",
+        ],
+    );
     assert!(stderr(&o).contains("[9/9]"), "progress is shown");
     let summary: Value = serde_json::from_slice(&std::fs::read(d.join("summary.json"))?)?;
     assert_eq!(summary["runs"].as_array().unwrap().len(), 7);
@@ -193,7 +183,6 @@ fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<
         assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n", "{f} is a PNG");
         assert!(b.len() > 10_000, "{f} has content");
     }
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -265,7 +254,6 @@ fn excitations_outside_one_set_of_physical_bounds_are_refused() -> Result<()> {
         ])?;
         assert!(o.status.success(), "{good}: {}", stderr(&o));
     }
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -273,8 +261,7 @@ fn excitations_outside_one_set_of_physical_bounds_are_refused() -> Result<()> {
 fn a_command_refuses_to_write_its_log_or_config_over_its_own_input() -> Result<()> {
     // #16 item 6: `import -o` onto its CSV and `simulate --beam X -o X` destroyed their input.
     let d = beamtwin_tests::tmp_dir("cli-overwrite");
-    let rig = d.join("rig.toml");
-    std::fs::write(&rig, twin::config::QIU2009_TOML)?;
+    let rig = write_file(&d, "rig.toml", twin::config::QIU2009_TOML);
     let r = rig.to_str().unwrap();
     for args in [
         vec!["simulate", "--beam", r, "-o", r],
@@ -290,18 +277,11 @@ fn a_command_refuses_to_write_its_log_or_config_over_its_own_input() -> Result<(
         );
     }
     assert_eq!(std::fs::read_to_string(&rig)?, twin::config::QIU2009_TOML);
-    let csv = d.join("rig.csv");
-    std::fs::write(&csv, "t_s,accel_v\n0,0\n0.002,0.1\n")?;
+    let csv = write_file(&d, "rig.csv", "t_s,accel_v\n0,0\n0.002,0.1\n");
     let c = csv.to_str().unwrap();
     let o = beamtwin(&["import", c, "--map", "t=t_s,accel=accel_v", "-o", c])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(
-        stderr(&o).contains("refusing to overwrite"),
-        "{}",
-        stderr(&o)
-    );
+    assert_exit_1(&o, "refusing to overwrite");
     assert!(std::fs::read_to_string(&csv)?.starts_with("t_s,accel_v"));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -335,7 +315,6 @@ fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
         );
         assert!(run.samples.len() < 1_500_000, "it stopped early");
     }
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -356,12 +335,7 @@ fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()>
         nix::sys::signal::Signal::SIGTERM,
     )?;
     let out = child.wait_with_output()?;
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("stopped by a signal"),
-        "{}",
-        stderr(&out)
-    );
+    assert_exit_1(&out, "stopped by a signal");
     assert!(!out_dir.join("summary.json").exists());
     // Every log it began reads back whole (finalised, not a truncated prefix).
     let logs: Vec<_> = std::fs::read_dir(out_dir.join("runs"))?
@@ -371,7 +345,6 @@ fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()>
     for l in &logs {
         hw::log::read_log(l).map_err(|e| anyhow::anyhow!("{}: {e}", l.display()))?;
     }
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -381,10 +354,8 @@ fn calibrate_refuses_a_directory_as_its_output_before_any_work() -> Result<()> {
     let d = beamtwin_tests::tmp_dir("cli-cal-dir");
     let t0 = std::time::Instant::now();
     let o = beamtwin(&["calibrate", "missing.mcap", "-o", d.to_str().unwrap()])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("is a directory"), "{}", stderr(&o));
+    assert_exit_1(&o, "is a directory");
     assert!(t0.elapsed().as_secs_f64() < 10.0, "it did work first");
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -393,11 +364,8 @@ fn a_controller_limit_beyond_the_d_a_is_clamped_to_the_d_a_as_on_the_rig() -> Re
     // #16 item 9: `simulate` logged dac_v = ±1000 when a controller's dac_limit_v exceeded the
     // D/A range, while `run` clamped to ±5 V. One rule for both: the D/A's range.
     let d = tmp_dir("cli-daclimit");
-    let law = d.join("wide.toml");
-    std::fs::write(
-        &law,
-        "law = \"apf\"\ndac_limit_v = 1000.0\n[apf]\ngain_v_per_v = 60.0\ndelay_s = 0.0288\ncorner_a_hz = 35.0\ncorner_b_hz = 20.0\n",
-    )?;
+    let wide = "law = \"apf\"\ndac_limit_v = 1000.0\n[apf]\ngain_v_per_v = 60.0\ndelay_s = 0.0288\ncorner_a_hz = 35.0\ncorner_b_hz = 20.0\n";
+    let law = write_file(&d, "wide.toml", wide);
     let log = d.join("wide.mcap");
     let v = beamtwin_json(
         "simulate --excite release --duration 1 --json",
@@ -411,6 +379,5 @@ fn a_controller_limit_beyond_the_d_a_is_clamped_to_the_d_a_as_on_the_rig() -> Re
     assert_eq!(v["peak_dac_v"].as_f64().unwrap(), 5.0, "{v}");
     let run = hw::log::read_log(&log)?;
     assert!(run.commands.iter().all(|c| c.dac_v.abs() <= 5.0));
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }

@@ -5,7 +5,9 @@
 use std::path::Path;
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, stderr, tmp_dir};
+use beamtwin_tests::{
+    assert_exit_1, beamtwin, beamtwin_json, beamtwin_ok, stderr, tmp_dir, write_file,
+};
 
 const PLAN: &str = "../assets/sweeps/ci_small.toml";
 
@@ -64,8 +66,7 @@ fn sharded_and_merged_rows_equal_the_unsharded_run_on_any_core_count() -> Result
         "-o",
         s(&d.join("m2")),
     ])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("missing"), "{}", stderr(&o));
+    assert_exit_1(&o, "missing");
     // The outputs: the summary, the maps and a self-contained report.
     let sum: serde_json::Value = serde_json::from_str(&read(&whole.join("summary.json")))?;
     assert_eq!(sum["rows"].as_u64(), Some(12));
@@ -161,17 +162,15 @@ fn a_killed_sweep_resumes_from_its_journal() -> Result<()> {
     assert_ne!(row, lines[5]);
     std::fs::write(edited.join("journal.csv"), format!("{header}\n{row}\n"))?;
     let o = beamtwin(&["sweep", PLAN, "-o", s(&edited)])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("not the plan's"), "{}", stderr(&o));
+    assert_exit_1(&o, "not the plan's");
     // A folder that holds another plan's rows is refused.
-    let other = d.join("other.toml");
-    std::fs::write(
-        &other,
+    let other = write_file(
+        &d,
+        "other.toml",
         read(Path::new(PLAN)).replace("duration_s = 2.0", "duration_s = 1.0"),
-    )?;
+    );
     let o = beamtwin(&["sweep", s(&other), "-o", s(&part)])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("another sweep"), "{}", stderr(&o));
+    assert_exit_1(&o, "another sweep");
     Ok(())
 }
 
@@ -232,9 +231,7 @@ fn bad_plans_are_refused_naming_the_key() -> Result<()> {
     ];
     for (what, from, to, key) in cases {
         assert!(base.contains(from), "{what}: the plan has no `{from}`");
-        let text = base.replace(from, to);
-        let p = d.join("plan.toml");
-        std::fs::write(&p, text)?;
+        let p = write_file(&d, "plan.toml", base.replace(from, to));
         let o = beamtwin(&["sweep", s(&p), "-o", s(&d.join("out"))])?;
         assert_eq!(o.status.code(), Some(1), "{what}: {}", stderr(&o));
         assert!(
@@ -245,18 +242,15 @@ fn bad_plans_are_refused_naming_the_key() -> Result<()> {
         assert!(!stderr(&o).contains("panicked"), "{what}");
     }
     let o = beamtwin(&["sweep", PLAN, "--shard", "5/4", "-o", s(&d.join("out"))])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("--shard"), "{}", stderr(&o));
+    assert_exit_1(&o, "--shard");
     let o = beamtwin(&["sweep", PLAN, "--jobs", "100000", "-o", s(&d.join("out"))])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("--jobs"), "{}", stderr(&o));
+    assert_exit_1(&o, "--jobs");
     // A folder holding the user's own files named like a sweep's outputs is not written over.
     let mine = d.join("mine");
     std::fs::create_dir_all(&mine)?;
     std::fs::write(mine.join("report.html"), "precious")?;
     let o = beamtwin(&["sweep", PLAN, "-o", s(&mine)])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("report.html"), "{}", stderr(&o));
+    assert_exit_1(&o, "report.html");
     assert_eq!(read(&mine.join("report.html")), "precious");
     // A Slurm option with a newline would inject a line into the script.
     let o = beamtwin(&[
@@ -270,8 +264,7 @@ fn bad_plans_are_refused_naming_the_key() -> Result<()> {
         "--partition",
         "p\nrm -rf /",
     ])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("--partition"), "{}", stderr(&o));
+    assert_exit_1(&o, "--partition");
     Ok(())
 }
 
@@ -322,11 +315,8 @@ fn slurm_writes_an_array_and_a_dependent_merge() -> Result<()> {
 #[test]
 fn ctrl_c_stops_a_sweep_with_its_rows_kept_and_the_rerun_finishes_it() -> Result<()> {
     let d = tmp_dir("sweep-sigint");
-    let plan = d.join("mc.toml");
-    std::fs::write(
-        &plan,
-        read(Path::new("../assets/sweeps/mc_10000.toml")).replace("draws = 10000", "draws = 400"),
-    )?;
+    let mc = read(Path::new("../assets/sweeps/mc_10000.toml"));
+    let plan = write_file(&d, "mc.toml", mc.replace("draws = 10000", "draws = 400"));
     let whole = d.join("whole");
     beamtwin_ok("sweep --quiet", &[s(&plan), "-o", s(&whole)]);
     let part = d.join("part");
@@ -344,12 +334,7 @@ fn ctrl_c_stops_a_sweep_with_its_rows_kept_and_the_rerun_finishes_it() -> Result
         .args(["-INT", &pid])
         .status()?;
     let out = child.wait_with_output()?;
-    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
-    assert!(
-        stderr(&out).contains("run the same command again"),
-        "{}",
-        stderr(&out)
-    );
+    assert_exit_1(&out, "run the same command again");
     let kept = read(&journal).lines().count() - 1;
     assert!((19..400).contains(&kept), "{kept} rows kept");
     let v = beamtwin_json("sweep --json", &[s(&plan), "-o", s(&part)]);
@@ -367,12 +352,12 @@ fn lag_noise_and_seed_reach_the_linear_twins_runs() -> Result<()> {
     // so lag, noise and the per-run noise seed did nothing. Four rigs: lag +0/+20 ms × noise
     // ×0/×1, and two draws of the same grid point.
     let d = tmp_dir("sweep-chain");
-    let plan = d.join("chain.toml");
-    std::fs::write(
-        &plan,
+    let plan = write_file(
+        &d,
+        "chain.toml",
         "[sweep]\ncontroller = \"apf\"\nexcitation = \"tap:0.004\"\nduration_s = 3.0\nmodel = \"linear\"\n\
          [perturb]\nlag_delta_s = [0.0, 0.02]\nnoise_scale = [0.0, 1.0]\n",
-    )?;
+    );
     beamtwin_ok("sweep --quiet", &[s(&plan), "-o", s(&d.join("out"))]);
     let rows: Vec<Vec<f64>> = read(&d.join("out").join("sweep.csv"))
         .lines()
@@ -389,11 +374,11 @@ fn lag_noise_and_seed_reach_the_linear_twins_runs() -> Result<()> {
     assert_ne!(rms(0.0, 0.0), rms(0.02, 0.0), "the lag changes the run");
     assert_ne!(rms(0.0, 0.0), rms(0.0, 1.0), "the noise changes the run");
     // Two draws of one grid point: each run has its own noise.
-    let plan2 = d.join("draws.toml");
-    std::fs::write(
-        &plan2,
+    let plan2 = write_file(
+        &d,
+        "draws.toml",
         "[sweep]\ncontroller = \"apf\"\nduration_s = 1.0\ndraws = 2\n[perturb]\nnoise_scale = { uniform = [1.0, 1.0] }\n",
-    )?;
+    );
     beamtwin_ok("sweep --quiet", &[s(&plan2), "-o", s(&d.join("out2"))]);
     let t = read(&d.join("out2").join("sweep.csv"));
     let l: Vec<&str> = t.lines().collect();

@@ -4,11 +4,13 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin, beamtwin_json, beamtwin_ok, beamtwin_path, stderr, tmp_dir};
+use beamtwin_tests::{
+    assert_contains_all, assert_exit_1, beamtwin, beamtwin_json, beamtwin_ok, beamtwin_path,
+    tmp_dir, write_file, Tmux,
+};
 use twin::train::{OperatorAction, ScenarioEvent};
 
 #[test]
@@ -79,107 +81,53 @@ fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<(
         "linear {t_lin} s vs rapier {late} s"
     );
     let o = beamtwin(&["train", "--headless", "--model", "linear:0"])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("--model"), "{}", stderr(&o));
+    assert_exit_1(&o, "--model");
 
     let o = beamtwin(&["train", "--list"])?;
     let text = String::from_utf8_lossy(&o.stdout);
-    for n in [
-        "identify_mode1",
-        "tune_apf",
-        "stabilise_mode2",
-        "cure_chattering",
-        "sensor_fault",
-    ] {
-        assert!(text.contains(n), "{text}");
-    }
-    let bad = d.join("bad.toml");
-    std::fs::write(
-        &bad,
+    assert_contains_all(
+        &text,
+        &[
+            "identify_mode1",
+            "tune_apf",
+            "stabilise_mode2",
+            "cure_chattering",
+            "sensor_fault",
+        ],
+    );
+    let bad = write_file(
+        &d,
+        "bad.toml",
         twin::train::preset_scenario("tune_apf")
             .unwrap()
             .replace("by_s = 10.0", "by_s = -1.0"),
-    )?;
+    );
     let o = beamtwin(&["train", "--scenario", bad.to_str().unwrap(), "--headless"])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("objective.by_s"), "{}", stderr(&o));
+    assert_exit_1(&o, "objective.by_s");
     // Without a terminal the console refuses, saying what to do instead.
     let o = beamtwin(&["train", "-o", d.join("x.mcap").to_str().unwrap()])?;
-    assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("--headless"), "{}", stderr(&o));
-    std::fs::remove_dir_all(&d).ok();
+    assert_exit_1(&o, "--headless");
     Ok(())
 }
 
-struct Tmux {
-    socket: String,
-}
-
-impl Tmux {
-    /// A tmux server (socket named after `tag`) running `beamtwin train --scenario tune_apf`
-    /// logging to `log` in a 132×44 window, followed by `then` in its shell; returns it with
-    /// the screen once the opening help shows.
-    fn console(tag: &str, log: &std::path::Path, then: &str) -> Result<(Tmux, String)> {
-        let tmux = Tmux {
-            socket: format!("beamtwin-{tag}-{}", std::process::id()),
-        };
-        let shell = format!(
-            "{} train --scenario tune_apf --no-debrief -o {}{then}",
-            beamtwin_path()?.display(),
-            log.display()
-        );
-        tmux.cmd(&[
-            "new-session",
-            "-d",
-            "-s",
-            "bt",
-            "-x",
-            "132",
-            "-y",
-            "44",
-            &shell,
-        ]);
-        let help = tmux.wait_for("Help (h to close)", Duration::from_secs(30));
-        Ok((tmux, help))
-    }
-
-    fn cmd(&self, args: &[&str]) -> String {
-        let o = Command::new("tmux")
-            .arg("-L")
-            .arg(&self.socket)
-            .args(args)
-            .output()
-            .expect("tmux is installed (.ci/run installs it)");
-        String::from_utf8_lossy(&o.stdout).into_owned()
-    }
-    fn screen(&self) -> String {
-        self.cmd(&["capture-pane", "-p", "-t", "bt"])
-    }
-    fn wait_for(&self, what: &str, timeout: Duration) -> String {
-        let t0 = Instant::now();
-        loop {
-            let s = self.screen();
-            if s.contains(what) || t0.elapsed() > timeout {
-                return s;
-            }
-            std::thread::sleep(Duration::from_millis(200));
-        }
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        let _ = Command::new("tmux")
-            .args(["-L", &self.socket, "kill-server"])
-            .output();
-    }
+/// A tmux server running `beamtwin train --scenario tune_apf` logging to `log`, followed by
+/// `then` in its shell; with the screen once the opening help shows.
+fn train_console(tag: &str, log: &std::path::Path, then: &str) -> Result<(Tmux, String)> {
+    let shell = format!(
+        "{} train --scenario tune_apf --no-debrief -o {}{then}",
+        beamtwin_path()?.display(),
+        log.display()
+    );
+    let tmux = Tmux::start(tag, &shell);
+    let help = tmux.wait_for("Help (h to close)", Duration::from_secs(30));
+    Ok((tmux, help))
 }
 
 #[test]
 fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()> {
     let d = tmp_dir("train-tmux");
     let log = d.join("session.mcap");
-    let (tmux, help) = Tmux::console("test", &log, "; echo BEAMTWIN-EXIT=$?; sleep 60")?;
+    let (tmux, help) = train_console("test", &log, "; echo BEAMTWIN-EXIT=$?; sleep 60")?;
     assert!(
         help.contains("Tune APF") && help.contains("Briefing"),
         "{help}"
@@ -219,7 +167,6 @@ fn the_console_runs_in_a_real_terminal_takes_keys_and_restores_it() -> Result<()
     assert!(a.accepted);
     assert!(back.samples.len() > 100);
     drop(tmux);
-    std::fs::remove_dir_all(&d).ok();
     Ok(())
 }
 
@@ -229,7 +176,7 @@ fn a_lost_terminal_ends_the_session_like_q_with_the_log_finalised() -> Result<()
     // ignored SIGTERM, and left an unreadable log. Killing the tmux server hangs up the pane.
     let d = tmp_dir("train-hangup");
     let log = d.join("session.mcap");
-    let (tmux, _) = Tmux::console("hup", &log, "")?;
+    let (tmux, _) = train_console("hup", &log, "")?;
     tmux.cmd(&["send-keys", "-t", "bt", "x"]);
     let s = tmux.wait_for("law: apf", Duration::from_secs(10));
     assert!(s.contains("ARMED"), "{s}");
@@ -251,6 +198,5 @@ fn a_lost_terminal_ends_the_session_like_q_with_the_log_finalised() -> Result<()
     let events = back.messages::<ScenarioEvent>()?;
     assert!(events.iter().any(|e| e.kind == "end"), "{events:?}");
     drop(tmux);
-    std::fs::remove_dir_all(&d).ok();
     Ok(())
 }

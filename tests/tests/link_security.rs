@@ -10,7 +10,8 @@ use std::time::Duration;
 
 use anyhow::Result;
 use beamtwin_tests::{
-    beamtwin, beamtwin_json, beamtwin_line, run_refused, spawn_serve, stderr, tmp_dir, RawClient,
+    assert_exit_1, beamtwin, beamtwin_json, beamtwin_line, run_refused, spawn_serve, stderr,
+    tmp_dir, RawClient,
 };
 use hw::protocol::{ClientHandshake, Frame, Key};
 
@@ -58,8 +59,7 @@ fn with_a_key_the_loop_closes_and_a_wrong_or_missing_key_is_refused_with_its_rea
     let b = keygen(&d, "b.key");
     // Never over an existing key.
     let again = beamtwin_line("keygen -o", &[a.to_str().unwrap()])?;
-    assert_eq!(again.status.code(), Some(1));
-    assert!(stderr(&again).contains("a.key"), "{}", stderr(&again));
+    assert_exit_1(&again, "a.key");
     let (mut child, addr, lines) =
         spawn_serve(&["--sessions", "1", "--key-file", a.to_str().unwrap()]);
     let backend = format!("udp://{addr}");
@@ -95,7 +95,6 @@ fn with_a_key_the_loop_closes_and_a_wrong_or_missing_key_is_refused_with_its_rea
         2,
         "the two bad sessions were refused: {said:?}"
     );
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 
@@ -214,7 +213,6 @@ fn a_second_sender_and_replayed_or_forged_frames_change_nothing_and_are_counted(
         400,
         "{end}"
     );
-    std::fs::remove_dir_all(d).ok();
     Ok(())
 }
 

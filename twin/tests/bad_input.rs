@@ -2,20 +2,13 @@
 //! an error that names the line (property test over CSV-like text).
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use proptest::prelude::*;
-use twin::import::{parse_csv, ColumnMap, ImportSpec, Scale};
+use twin::import::{parse_csv, ImportSpec};
 
 fn spec() -> ImportSpec {
-    ImportSpec {
-        map: ColumnMap::parse("time=t,accel_v=a,pzt_v=p,dac_v=d").unwrap(),
-        time_unit_s: 1e-3,
-        scales: [
-            Scale::Factor(1.0),
-            Scale::parse("pzt_v", "counts:12:10").unwrap(),
-            Scale::Factor(0.5),
-        ],
-        excitation: "tap".into(),
-    }
+    common::daq_import_spec("time=t,accel_v=a,pzt_v=p,dac_v=d", 0.5, "tap")
 }
 
 /// Text from the characters a CSV file is made of, often behind a valid header.

@@ -13,10 +13,9 @@ use std::path::{Path, PathBuf};
 
 use twin::calibrate::{calibrate, calibrated_toml, CalibrationOptions};
 use twin::config::{BeamConfig, QIU2009_TOML};
-use twin::import::{import_csv, ColumnMap, ImportSpec, Scale};
+use twin::import::import_csv;
 use twin::model::excitation::Excitation;
 use twin::model::tuned_params;
-use twin::runs::simulate::{simulate, RunSpec};
 
 const OFFSET_S: f64 = 0.037;
 const STIFFNESS: f64 = 1.03;
@@ -43,19 +42,15 @@ fn rig_config() -> BeamConfig {
 /// Run the rig and write what its logger would: 37 ms of quiet before the run starts.
 fn rig_csv(cfg: &BeamConfig, excite: &str, duration_s: f64, path: &Path) {
     let params = tuned_params(cfg).unwrap();
-    let r = simulate(
+    let excitation = Excitation::parse(excite, &cfg.excitation).unwrap();
+    let r = common::run_law(
         cfg,
         &params,
-        &RunSpec {
-            controller: None,
-            excitation: Excitation::parse(excite, &cfg.excitation).unwrap(),
-            duration_s,
-            shape_rate_hz: 0.0,
-            log_path: None,
-            model: Default::default(),
-        },
-    )
-    .unwrap();
+        None,
+        excitation,
+        Default::default(),
+        duration_s,
+    );
     let tr = &r.trace;
     let code = |v: f64| ((v + 10.0) / 20.0 * 4095.0).round().clamp(0.0, 4095.0);
     let mut s = String::from("# synthetic rig, 1 kHz\nt_ms,ai0,ai1,ao0\n");
@@ -84,16 +79,8 @@ fn rig_csv(cfg: &BeamConfig, excite: &str, duration_s: f64, path: &Path) {
 
 fn import(csv: &Path, excitation: &str) -> (String, hw::log::RunLog) {
     let out = csv.with_extension("mcap");
-    let spec = ImportSpec {
-        map: ColumnMap::parse("time=t_ms,accel_v=ai0,pzt_v=ai1,dac_v=ao0").unwrap(),
-        time_unit_s: 1e-3,
-        scales: [
-            Scale::Factor(1.0),
-            Scale::parse("pzt_v", "counts:12:10").unwrap(),
-            Scale::Factor(1.0),
-        ],
-        excitation: excitation.into(),
-    };
+    let spec =
+        common::daq_import_spec("time=t_ms,accel_v=ai0,pzt_v=ai1,dac_v=ao0", 1.0, excitation);
     let rep = import_csv(csv, &out, &spec).unwrap();
     assert_near!(rep.sample_period_s, 1e-3, 1e-9);
     (out.display().to_string(), hw::log::read_log(&out).unwrap())

@@ -42,89 +42,56 @@ fn the_embedded_rig_is_valid_and_carries_the_papers_numbers() {
     assert_eq!(t.damping_ratios[0], 0.0052);
 }
 
+/// `rejects!(section.field = bad, …)`: each bad value, set alone on the paper rig, is rejected
+/// with an error naming the key `section.field`.
+macro_rules! rejects {
+    ($section:ident . $field:ident = $($bad:expr),+ $(,)?) => {
+        $(rejects(
+            |c| c.$section.$field = $bad,
+            concat!(stringify!($section), ".", stringify!($field)),
+        );)+
+    };
+}
+
 #[test]
 fn beam_rules_name_their_keys() {
-    rejects(|c| c.beam.length_m = 0.0, "beam.length_m");
-    rejects(|c| c.beam.length_m = f64::NAN, "beam.length_m");
-    rejects(|c| c.beam.width_m = -0.1, "beam.width_m");
-    rejects(|c| c.beam.thickness_m = f64::INFINITY, "beam.thickness_m");
-    rejects(|c| c.beam.thickness_m = 0.2, "beam.thickness_m");
-    rejects(|c| c.beam.youngs_modulus_pa = 0.0, "beam.youngs_modulus_pa");
-    rejects(|c| c.beam.poisson_ratio = 0.7, "beam.poisson_ratio");
-    rejects(|c| c.beam.density_kg_m3 = -1.0, "beam.density_kg_m3");
+    rejects!(beam.length_m = 0.0, f64::NAN);
+    rejects!(beam.width_m = -0.1);
+    rejects!(beam.thickness_m = f64::INFINITY, 0.2);
+    rejects!(beam.youngs_modulus_pa = 0.0);
+    rejects!(beam.poisson_ratio = 0.7);
+    rejects!(beam.density_kg_m3 = -1.0);
 }
 
 #[test]
 fn accelerometer_rules_name_their_keys() {
-    rejects(|c| c.accelerometer.mass_kg = -0.01, "accelerometer.mass_kg");
-    rejects(
-        |c| c.accelerometer.mass_kg = f64::NAN,
-        "accelerometer.mass_kg",
-    );
-    rejects(
-        |c| c.accelerometer.position_m = 0.0,
-        "accelerometer.position_m",
-    );
-    rejects(
-        |c| c.accelerometer.position_m = 0.7,
-        "accelerometer.position_m",
-    );
+    rejects!(accelerometer.mass_kg = -0.01, f64::NAN);
+    rejects!(accelerometer.position_m = 0.0, 0.7);
 }
 
 #[test]
 fn actuator_rules_name_their_keys() {
-    rejects(|c| c.actuator.x1_m = -0.01, "actuator.x1_m");
-    rejects(|c| c.actuator.x1_m = f64::NAN, "actuator.x1_m");
-    rejects(|c| c.actuator.x2_m = 0.01, "actuator.x2_m");
-    rejects(|c| c.actuator.x2_m = 0.0, "actuator.x2_m");
-    rejects(|c| c.actuator.x2_m = 0.9, "actuator.x2_m");
-    rejects(|c| c.actuator.patch_width_m = 0.0, "actuator.patch_width_m");
-    rejects(|c| c.actuator.patch_width_m = 0.1, "actuator.patch_width_m");
-    rejects(|c| c.actuator.thickness_m = 0.0, "actuator.thickness_m");
-    rejects(
-        |c| c.actuator.patches_per_side = 0,
-        "actuator.patches_per_side",
-    );
-    rejects(
-        |c| c.actuator.youngs_modulus_pa = -1.0,
-        "actuator.youngs_modulus_pa",
-    );
-    rejects(
-        |c| c.actuator.poisson_ratio = -2.0,
-        "actuator.poisson_ratio",
-    );
-    rejects(|c| c.actuator.density_kg_m3 = 0.0, "actuator.density_kg_m3");
-    rejects(|c| c.actuator.d31_m_per_v = 0.0, "actuator.d31_m_per_v");
-    rejects(
-        |c| c.actuator.d31_m_per_v = f64::NAN,
-        "actuator.d31_m_per_v",
-    );
-    rejects(
-        |c| c.actuator.moment_scale = f64::INFINITY,
-        "actuator.moment_scale",
-    );
+    rejects!(actuator.x1_m = -0.01, f64::NAN);
+    rejects!(actuator.x2_m = 0.01, 0.0, 0.9);
+    rejects!(actuator.patch_width_m = 0.0, 0.1);
+    rejects!(actuator.thickness_m = 0.0);
+    rejects!(actuator.patches_per_side = 0);
+    rejects!(actuator.youngs_modulus_pa = -1.0);
+    rejects!(actuator.poisson_ratio = -2.0);
+    rejects!(actuator.density_kg_m3 = 0.0);
+    rejects!(actuator.d31_m_per_v = 0.0, f64::NAN);
+    rejects!(actuator.moment_scale = f64::INFINITY);
 }
 
 #[test]
 fn sensor_rules_name_their_keys() {
-    rejects(|c| c.sensor.x3_m = -1.0, "sensor.x3_m");
-    rejects(|c| c.sensor.x3_m = f64::NAN, "sensor.x3_m");
-    rejects(|c| c.sensor.x4_m = 0.04, "sensor.x4_m");
-    rejects(|c| c.sensor.x4_m = 0.0, "sensor.x4_m");
-    rejects(|c| c.sensor.x4_m = 1.0, "sensor.x4_m");
-    rejects(|c| c.sensor.width_m = 0.0, "sensor.width_m");
-    rejects(|c| c.sensor.width_m = 0.2, "sensor.width_m");
-    rejects(|c| c.sensor.thickness_m = -1e-3, "sensor.thickness_m");
-    rejects(
-        |c| c.sensor.youngs_modulus_pa = 0.0,
-        "sensor.youngs_modulus_pa",
-    );
-    rejects(|c| c.sensor.density_kg_m3 = 0.0, "sensor.density_kg_m3");
-    rejects(|c| c.sensor.d31_m_per_v = 0.0, "sensor.d31_m_per_v");
-    rejects(
-        |c| c.sensor.d31_m_per_v = f64::INFINITY,
-        "sensor.d31_m_per_v",
-    );
+    rejects!(sensor.x3_m = -1.0, f64::NAN);
+    rejects!(sensor.x4_m = 0.04, 0.0, 1.0);
+    rejects!(sensor.width_m = 0.0, 0.2);
+    rejects!(sensor.thickness_m = -1e-3);
+    rejects!(sensor.youngs_modulus_pa = 0.0);
+    rejects!(sensor.density_kg_m3 = 0.0);
+    rejects!(sensor.d31_m_per_v = 0.0, f64::INFINITY);
 }
 
 #[test]
@@ -153,14 +120,11 @@ fn target_rules_name_their_keys() {
 
 #[test]
 fn twin_rules_name_their_keys() {
-    rejects(|c| c.twin.segments = 1, "twin.segments");
-    rejects(|c| c.twin.segments = 10_000, "twin.segments");
-    rejects(|c| c.twin.tick_s = 0.0, "twin.tick_s");
-    rejects(|c| c.twin.tick_s = 0.5, "twin.tick_s");
-    // #16 item 8: a nanosecond tick made a 0.01 s run take ten million ticks.
-    rejects(|c| c.twin.tick_s = 1e-9, "twin.tick_s");
-    rejects(|c| c.twin.tick_s = 0.05, "twin.tick_s"); // Nyquist 10 Hz < f2
-    rejects(|c| c.twin.substeps = 0, "twin.substeps");
+    rejects!(twin.segments = 1, 10_000);
+    // #16 item 8: a nanosecond tick made a 0.01 s run take ten million ticks. At 0.05 s the
+    // Nyquist frequency (10 Hz) is below f2.
+    rejects!(twin.tick_s = 0.0, 0.5, 1e-9, 0.05);
+    rejects!(twin.substeps = 0);
     rejects(
         |c| c.twin.gravity_mps2[2] = f64::NAN,
         "twin.gravity_mps2[2]",
@@ -169,20 +133,11 @@ fn twin_rules_name_their_keys() {
 
 #[test]
 fn model_rules_name_their_keys() {
-    rejects(
-        |c| c.beam.clamp_rotational_stiffness_nm_per_rad = Some(0.0),
-        "beam.clamp_rotational_stiffness_nm_per_rad",
-    );
-    rejects(
-        |c| c.accelerometer.rotary_inertia_kgm2 = -1e-6,
-        "accelerometer.rotary_inertia_kgm2",
-    );
-    rejects(
-        |c| c.model.patch_stiffness_factor = 1.5,
-        "model.patch_stiffness_factor",
-    );
-    rejects(|c| c.model.damping_ratio = Some(0.0), "model.damping_ratio");
-    rejects(|c| c.model.fe_elements = 2, "model.fe_elements");
+    rejects!(beam.clamp_rotational_stiffness_nm_per_rad = Some(0.0));
+    rejects!(accelerometer.rotary_inertia_kgm2 = -1e-6);
+    rejects!(model.patch_stiffness_factor = 1.5);
+    rejects!(model.damping_ratio = Some(0.0));
+    rejects!(model.fe_elements = 2);
     rejects(
         |c| {
             c.targets = None;

@@ -6,6 +6,8 @@
 
 #![allow(clippy::unwrap_used)] // test helpers: a failed unwrap is a failed test
 
+mod common;
+
 use hw::log::{DaqCommand, DaqSample, RunLog, RunMeta};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -213,29 +215,13 @@ fn the_twins_own_60_s_random_run_gives_its_modes_with_intervals() {
     // Acceptance: f1, f2 within 0.3 % of the twin's step-map modes, ζ with an interval.
     use twin::config::BeamConfig;
     use twin::model::excitation::Excitation;
-    use twin::runs::simulate::{simulate, RunSpec};
     let cfg = BeamConfig::qiu2009();
     let params = twin::model::tuned_params(&cfg).unwrap();
-    let path =
-        std::env::temp_dir().join(format!("beamtwin-ssi-random-{}.mcap", std::process::id()));
-    simulate(
-        &cfg,
-        &params,
-        &RunSpec {
-            controller: None,
-            excitation: Excitation::Random {
-                rms_v: 1.0,
-                seed: 5,
-            },
-            duration_s: 60.0,
-            shape_rate_hz: 0.0,
-            log_path: Some(path.clone()),
-            model: Default::default(),
-        },
-    )
-    .unwrap();
-    let log = hw::log::read_log(&path).unwrap();
-    std::fs::remove_file(&path).ok();
+    let random = Excitation::Random {
+        rms_v: 1.0,
+        seed: 5,
+    };
+    let log = common::open_loop_log(&cfg, &params, random, 60.0, "ssi-random");
     let id = identify_log(&log, 6.4).unwrap();
     let truth = twin::analysis::modes::ModesReport::compute(&cfg)
         .unwrap()

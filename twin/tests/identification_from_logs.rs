@@ -10,7 +10,6 @@ use twin::config::BeamConfig;
 use twin::ident::from_log::{combine, identify_log, Identification};
 use twin::model::excitation::Excitation;
 use twin::model::tuned_params;
-use twin::runs::simulate::{simulate, RunSpec};
 
 #[test]
 fn twin_logs_of_the_papers_identification_runs_give_its_frequencies_damping_and_phase_lags() {
@@ -38,25 +37,11 @@ fn without_the_fitted_lag_the_twin_does_not_show_the_papers_phase_lags() {
     let mut cfg = BeamConfig::qiu2009();
     cfg.signal_chain.accelerometer.lag_s = 0.0;
     let params = tuned_params(&cfg).unwrap();
-    let path = std::env::temp_dir().join(format!("beamtwin-nolag-{}.mcap", std::process::id()));
-    simulate(
-        &cfg,
-        &params,
-        &RunSpec {
-            controller: None,
-            excitation: Excitation::Tap { impulse_n_s: 0.004 },
-            duration_s: 10.0,
-            shape_rate_hz: 0.0,
-            log_path: Some(path.clone()),
-            model: Default::default(),
-        },
-    )
-    .unwrap();
-    let log = hw::log::read_log(&path).unwrap();
+    let tap = Excitation::Tap { impulse_n_s: 0.004 };
+    let log = common::open_loop_log(&cfg, &params, tap, 10.0, "nolag");
     let id = identify_log(&log, 6.4).unwrap().modes;
     let m1 = id.iter().find(|m| m.mode == 1).unwrap();
     assert!(m1.phase_lag_deg.abs() < 5.0 || (m1.phase_lag_deg + 360.0).abs() < 5.0);
-    std::fs::remove_file(path).ok();
 }
 
 /// The paper's two identification runs on the twin of `cfg` — a 0.004 N·s tap for `tap_s`
@@ -64,7 +49,6 @@ fn without_the_fitted_lag_the_twin_does_not_show_the_papers_phase_lags() {
 /// identified together.
 fn identify_paper_runs(cfg: &BeamConfig, tag: &str, tap_s: f64) -> Identification {
     let params = tuned_params(cfg).unwrap();
-    let dir = std::env::temp_dir().join(format!("beamtwin-{tag}-{}", std::process::id()));
     let mut all = Vec::new();
     for (name, excitation, duration_s) in [
         ("tap", Excitation::Tap { impulse_n_s: 0.004 }, tap_s),
@@ -78,24 +62,19 @@ fn identify_paper_runs(cfg: &BeamConfig, tag: &str, tap_s: f64) -> Identificatio
             8.0,
         ),
     ] {
-        let path = dir.join(format!("{name}.mcap"));
-        let spec = RunSpec {
-            controller: None,
+        let log = common::open_loop_log(
+            cfg,
+            &params,
             excitation,
             duration_s,
-            shape_rate_hz: 0.0,
-            log_path: Some(path.clone()),
-            model: Default::default(),
-        };
-        simulate(cfg, &params, &spec).unwrap();
-        let log = hw::log::read_log(&path).unwrap();
+            &format!("{tag}-{name}"),
+        );
         assert_eq!(
             log.samples.len(),
             (duration_s / cfg.twin.tick_s).round() as usize
         );
         all.extend(identify_log(&log, 6.4).unwrap().modes);
     }
-    std::fs::remove_dir_all(dir).ok();
     combine(all)
 }
 

@@ -3,24 +3,22 @@
 //! and faults act where they should.
 #![allow(clippy::unwrap_used)]
 
-use twin::config::BeamConfig;
-use twin::model::tuned_params;
+mod common;
+
 use twin::train::{
-    run_headless, OperatorAction, Scenario, ScenarioEvent, ScoreState, Script, Session, Source,
-    SCENARIOS,
+    run_headless, OperatorAction, Scenario, ScenarioEvent, ScoreState, Script, Source, SCENARIOS,
 };
 
 #[test]
 fn every_shipped_scenario_is_solved_by_its_reference_and_failed_by_its_mistake() {
-    let cfg = BeamConfig::qiu2009();
-    let params = tuned_params(&cfg).unwrap();
+    let (cfg, params) = common::rig();
     assert!(SCENARIOS.len() >= 5);
     for (name, text) in SCENARIOS {
         let sc = Scenario::from_toml_str(text).unwrap();
         let play = |lines: &[String]| {
             run_headless(
-                &cfg,
-                &params,
+                cfg,
+                params,
                 Default::default(),
                 &sc,
                 Script::from_lines(lines).unwrap(),
@@ -84,8 +82,6 @@ fn bad_scenario_files_name_the_offending_key() {
 
 #[test]
 fn an_amplifier_fault_caps_the_voltage_and_an_estop_holds_zero_and_all_is_logged() {
-    let cfg = BeamConfig::qiu2009();
-    let params = tuned_params(&cfg).unwrap();
     let text = twin::train::preset_scenario("stabilise_mode2")
         .unwrap()
         .to_string()
@@ -94,15 +90,7 @@ fn an_amplifier_fault_caps_the_voltage_and_an_estop_holds_zero_and_all_is_logged
     let dir = std::env::temp_dir().join(format!("beamtwin-train-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("session.mcap");
-    let mut s = Session::new(
-        &cfg,
-        &params,
-        Default::default(),
-        sc,
-        Script::default(),
-        Some(&log),
-    )
-    .unwrap();
+    let mut s = common::training_session(sc, Some(&log));
     let mut peak_in_fault: f64 = 0.0;
     while s.time_s() < 6.0 {
         s.step().unwrap();

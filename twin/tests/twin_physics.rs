@@ -120,33 +120,22 @@ fn tuned_twin_hits_the_targets_in_a_simulated_free_decay() {
     let out = tap_free_decay(&mut beam, 0.02, 21.0);
     let accel: Vec<f64> = out.iter().map(|o| o.tip_accel_mps2).collect();
     let id = identify_free_decay(&accel, cfg.twin.tick_s, 1.0, 8.0).unwrap();
+    let t = cfg.targets.as_ref().unwrap();
     for i in 0..2 {
-        let m = id.pencil[i];
+        let (m, mode) = (id.pencil[i], i + 1);
         assert!(
-            rel(
-                m.frequency_hz,
-                cfg.targets.as_ref().unwrap().frequencies_hz[i]
-            ) < 0.002,
-            "mode {}: {m:?}",
-            i + 1
+            rel(m.frequency_hz, t.frequencies_hz[i]) < 0.002,
+            "mode {mode}: {m:?}"
         );
         assert!(
-            rel(
-                m.damping_ratio,
-                cfg.targets.as_ref().unwrap().damping_ratios[i]
-            ) < 0.05,
-            "mode {}: {m:?}",
-            i + 1
+            rel(m.damping_ratio, t.damping_ratios[i]) < 0.05,
+            "mode {mode}: {m:?}"
         );
         // The spectral peak cross-checks the frequency independently of the pencil.
         let s = id.spectral[i];
         assert!(
-            rel(
-                s.frequency_hz,
-                cfg.targets.as_ref().unwrap().frequencies_hz[i]
-            ) < 0.005,
-            "mode {}: {s:?}",
-            i + 1
+            rel(s.frequency_hz, t.frequencies_hz[i]) < 0.005,
+            "mode {mode}: {s:?}"
         );
     }
 }

@@ -1,4 +1,4 @@
-//! The live view (#15, first part): a Foxglove WebSocket server — Foxglove's own SDK, so the
+//! The live view (#15): a Foxglove WebSocket server — Foxglove's own SDK, so the
 //! Foxglove app connects as it is — streaming a run's tick messages on the log's channels with
 //! the log's JSON schemas (`/daq/sample`, `/daq/command`, `/controller/state`, `/twin/shape`,
 //! `/loop/timing`), and the beam as a 3D scene (`/twin/scene`, `foxglove.SceneUpdate`: the
@@ -6,8 +6,7 @@
 //! accelerometer). A slow viewer never delays a tick: the SDK queues per client and drops.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
@@ -23,6 +22,8 @@ use hw::log::{
     schema_of, ControllerState, DaqCommand, DaqSample, LoopTiming, Message, TickMessages, TwinShape,
 };
 use twin::train::OperatorAction;
+
+use crate::control::{Control, Source, Value};
 
 /// Where the actuator patches lie and how far the drive goes (the scene's colours).
 #[derive(Debug, Clone, Copy)]
@@ -41,124 +42,7 @@ pub struct SceneSpec {
     pub magnification: f64,
 }
 
-/// The law's parameters as WebSocket parameters (`gain`, `dt_ms`, `q`, `k_r`, `sigma`, as
-/// the training console names them), and `armed` and `estop` (booleans; the console's rules:
-/// e-stop latches 0 V and disarms, arming is refused while it is latched). A set is validated like a config edit — out of range is
-/// refused with the reason, never applied half — built into a new law here, and handed to the
-/// loop, which takes it at the next tick boundary; every set, accepted or refused, becomes an
-/// `/operator/action` (source `live`). Without `--live-control` every set is refused.
-pub struct Control {
-    enabled: bool,
-    config: Mutex<Option<controller::ControllerConfig>>,
-    slot: Arc<twin::runs::live_law::LawSlot>,
-    tick_s: f64,
-    now_s: AtomicU64,
-    actions: Mutex<Vec<OperatorAction>>,
-}
-
-/// The parameters a law has, with their values.
-fn law_parameters(c: &controller::ControllerConfig) -> Vec<Parameter> {
-    let mut v = Vec::new();
-    if let Some(a) = &c.apf {
-        v.push(Parameter::float64("gain", a.gain_v_per_v));
-        v.push(Parameter::float64("dt_ms", a.delay_s * 1e3));
-    }
-    if let Some(s) = &c.vsc {
-        if c.apf.is_none() {
-            v.push(Parameter::float64("dt_ms", s.delay_s * 1e3));
-        }
-        v.push(Parameter::float64("q", s.q_fraction_of_full));
-        v.push(Parameter::float64("k_r", s.k_r));
-        v.push(Parameter::float64("sigma", s.sigma.unwrap_or(0.0)));
-    }
-    v
-}
-
-impl Control {
-    /// Live parameters of `law` (`None`: open loop, nothing to set); `enabled`: `--live-control`.
-    pub fn new(
-        law: Option<controller::ControllerConfig>,
-        tick_s: f64,
-        enabled: bool,
-    ) -> Arc<Control> {
-        Arc::new(Control {
-            enabled,
-            config: Mutex::new(law),
-            slot: Arc::new(twin::runs::live_law::LawSlot::default()),
-            tick_s,
-            now_s: AtomicU64::new(0),
-            actions: Mutex::new(Vec::new()),
-        })
-    }
-
-    /// Where the new laws go (the run's `Watch::law_slot`).
-    pub fn slot(&self) -> Arc<twin::runs::live_law::LawSlot> {
-        self.slot.clone()
-    }
-
-    /// The actions since the last call.
-    pub fn take_actions(&self) -> Vec<OperatorAction> {
-        self.actions
-            .lock()
-            .map(|mut a| std::mem::take(&mut *a))
-            .unwrap_or_default()
-    }
-
-    fn values(&self) -> Vec<Parameter> {
-        let mut v = self
-            .config
-            .lock()
-            .ok()
-            .and_then(|c| c.as_ref().map(law_parameters))
-            .unwrap_or_default();
-        v.push(Parameter::bool("armed", self.slot.armed()));
-        v.push(Parameter::bool("estop", self.slot.estopped()));
-        v
-    }
-
-    /// Apply one set: Ok(what it did) or Err(why not).
-    fn apply(&self, name: &str, value: Option<&ParameterValue>) -> Result<String, String> {
-        if !self.enabled {
-            return Err("live control is off (start the run with --live-control)".into());
-        }
-        if let ("estop", Some(ParameterValue::Bool(on))) = (name, value) {
-            self.slot.set_estop(*on);
-            return Ok(if *on {
-                "E-STOP: actuator at 0 V from the next tick, until cleared".into()
-            } else {
-                "e-stop cleared; control stays off until armed".into()
-            });
-        }
-        if let ("armed", Some(ParameterValue::Bool(on))) = (name, value) {
-            self.slot.set_armed(*on)?;
-            return Ok(if *on {
-                "armed: the law runs from rest from the next tick".into()
-            } else {
-                "disarmed: 0 V from the next tick".into()
-            });
-        }
-        let v = match value {
-            Some(ParameterValue::Float64(v)) => *v,
-            Some(ParameterValue::Integer(i)) => *i as f64,
-            other => return Err(format!("`{name}` takes a number, got {other:?}")),
-        };
-        let mut guard = self
-            .config
-            .lock()
-            .map_err(|_| "internal: lock".to_string())?;
-        let Some(current) = guard.as_ref() else {
-            return Err("open loop: no law parameters".into());
-        };
-        // On a copy: a refused value leaves the running law as it was.
-        let mut next = current.clone();
-        twin::train::set_param(&mut next, name, v).map_err(|e| e.to_string())?;
-        let law = next.build(self.tick_s).map_err(|e| e.to_string())?;
-        self.slot.offer(law);
-        *guard = Some(next);
-        Ok(format!("{name} = {v}, from the next tick"))
-    }
-}
-
+/// The operator's [`Control`] as WebSocket parameters (source `live`).
 impl ParameterHandler for Control {
     fn get(
         &self,
@@ -167,74 +51,39 @@ impl ParameterHandler for Control {
         _request_id: Option<String>,
         responder: GetParametersResponder,
     ) {
-        responder.respond(self.values());
+        responder.respond(parameters(self));
     }
 
     fn set(
         &self,
         _client: AnyClient,
-        parameters: Vec<Parameter>,
+        params: Vec<Parameter>,
         _request_id: Option<String>,
         responder: SetParametersResponder,
     ) {
-        let t_s = f64::from_bits(self.now_s.load(Ordering::Relaxed));
-        for p in &parameters {
-            let r = self.apply(&p.name, p.value.as_ref());
-            let shown = match &p.value {
-                Some(ParameterValue::Float64(v)) => format!("{v}"),
-                Some(ParameterValue::Integer(v)) => format!("{v}"),
-                Some(ParameterValue::Bool(v)) => format!("{v}"),
-                other => format!("{other:?}"),
+        for p in &params {
+            let value = match &p.value {
+                Some(ParameterValue::Float64(v)) => Value::Number(*v),
+                Some(ParameterValue::Integer(i)) => Value::Number(*i as f64),
+                Some(ParameterValue::Bool(b)) => Value::Bool(*b),
+                other => Value::Other(format!("{other:?}")),
             };
-            if let Ok(mut a) = self.actions.lock() {
-                a.push(OperatorAction {
-                    t_s,
-                    action: format!("set {} {shown}", p.name),
-                    source: "live".into(),
-                    accepted: r.is_ok(),
-                    detail: r.unwrap_or_else(|e| e),
-                });
-            }
+            // Accepted or refused, the change is on record (`Control::set`).
+            let _ = self.set(&p.name, value, Source::Live);
         }
-        responder.respond(self.values());
+        responder.respond(parameters(self));
     }
 }
 
-/// The live-view flags every command with a live view takes.
-#[derive(clap::Args, Debug, Clone, Default)]
-pub struct LiveArgs {
-    /// Stream the run live to Foxglove (WebSocket, Foxglove's SDK) on HOST:PORT (default
-    /// 127.0.0.1:8765; port 0 picks one). A simulation is then paced in real time; a rig run is
-    /// streamed from its log writer thread, never from its real-time loop.
-    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
-    pub live: Option<String>,
-    /// With --live: wait up to this long for a viewer to subscribe before starting (s).
-    #[arg(long, default_value_t = 0.0, value_parser = crate::args::non_negative)]
-    pub live_wait_s: f64,
-    /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma), arm,
-    /// disarm and e-stop; each change is validated, applied at a tick boundary and logged on
-    /// /operator/action. Without it every change is refused (and logged).
-    #[arg(long, requires = "live")]
-    pub live_control: bool,
-}
-
-impl LiveArgs {
-    /// The live view of a run of `law` on `cfg`'s rig, when `--live` was given.
-    pub fn start(
-        &self,
-        cfg: &twin::config::BeamConfig,
-        law: Option<&twin::config::ControllerSpec>,
-    ) -> Result<Option<Live>> {
-        let Some(addr) = &self.live else {
-            return Ok(None);
-        };
-        let control = Control::new(
-            law.map(|c| c.config.clone()),
-            cfg.twin.tick_s,
-            self.live_control,
-        );
-        Live::for_rig(addr, cfg, self.live_wait_s, Some(control)).map(Some)
-    }
+fn parameters(c: &Control) -> Vec<Parameter> {
+    c.values()
+        .into_iter()
+        .map(|(n, v)| match v {
+            Value::Number(x) => Parameter::float64(n, x),
+            Value::Bool(b) => Parameter::bool(n, b),
+            Value::Other(s) => Parameter::string(n, s),
+        })
+        .collect()
 }
 
 /// A running live server.
@@ -244,7 +93,6 @@ pub struct Live {
     channels: HashMap<&'static str, Arc<RawChannel>>,
     scene: foxglove::Channel<SceneUpdate>,
     spec: SceneSpec,
-    control: Option<Arc<Control>>,
     published: u64,
     /// The port it listens on.
     pub port: u16,
@@ -283,7 +131,6 @@ impl Live {
             channels: HashMap::new(),
             scene,
             spec,
-            control,
             published: 0,
             port,
         };
@@ -332,17 +179,10 @@ impl Live {
         }
     }
 
-    /// Stream one tick's messages (and the scene when the tick carries a shape); the live
-    /// parameter changes since the last tick are returned, streamed and (by the caller) logged.
-    pub fn tick(&mut self, m: &TickMessages) -> Vec<OperatorAction> {
-        let actions = match &self.control {
-            Some(c) => {
-                c.now_s.store(m.sample.t_s.to_bits(), Ordering::Relaxed);
-                c.take_actions()
-            }
-            None => Vec::new(),
-        };
-        for a in &actions {
+    /// Stream one tick's messages, the operator's `actions` since the last tick, and the
+    /// scene when the tick carries a shape.
+    pub fn tick(&mut self, m: &TickMessages, actions: &[OperatorAction]) {
+        for a in actions {
             self.publish(a);
         }
         self.publish(&m.sample);
@@ -363,28 +203,11 @@ impl Live {
                 );
             }
         }
-        actions
     }
 
     /// Messages published while some viewer was subscribed to their channel.
     pub fn published(&self) -> u64 {
         self.published
-    }
-
-    /// Where the viewer's law changes, arm/disarm and e-stop go (the run's law slot).
-    pub fn law_slot(&self) -> Option<Arc<twin::runs::live_law::LawSlot>> {
-        self.control.as_ref().map(|c| c.slot())
-    }
-
-    /// [`Live::tick`], with the operator's actions written to the run's log.
-    pub fn tick_logged(&mut self, m: &TickMessages, rec: Option<&mut hw::log::Recorder>) {
-        let actions = self.tick(m);
-        if let Some(rec) = rec {
-            for act in &actions {
-                // A write error shows at the end, when the log is finished.
-                let _ = rec.message(act);
-            }
-        }
     }
 
     /// The live view of a run on `cfg`'s rig at `addr`: the address printed, and a wait of up

@@ -11,7 +11,7 @@ use tungstenite::client::IntoClientRequest;
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
 
-use crate::live::LiveArgs;
+use crate::watch::{WatchArgs, Watched};
 use twin::bench::LiveBench;
 
 /// Connect to the live server on `port` as a Foxglove viewer and subscribe to every channel.
@@ -67,7 +67,7 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         log_path: None,
         model: Default::default(),
     };
-    let args = LiveArgs {
+    let args = WatchArgs {
         live: Some("127.0.0.1:0".into()),
         ..Default::default()
     };
@@ -75,9 +75,16 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
     let (mut received, mut published, mut ticks) = (0, 0, 0);
     for with_viewer in [false, true] {
         spec.log_path = Some(dir.join(format!("live-{with_viewer}.mcap")));
-        let mut live = args
-            .start(cfg, spec.controller.as_ref())?
+        let (mut watchers, _) = args
+            .start(Watched {
+                cfg,
+                law: spec.controller.as_ref(),
+                title: String::new(),
+                duration_s: spec.duration_s,
+                stop: Default::default(),
+            })?
             .context("live server")?;
+        let live = watchers.live().context("live server")?;
         let viewer = match with_viewer {
             true => {
                 let ws = subscribe_all(live.port)?;
@@ -89,9 +96,8 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
             }
             false => None,
         };
-        let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
-            live.tick_logged(m, rec)
-        };
+        let mut on_tick =
+            |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| watchers.tick(m, rec);
         let watch = twin::runs::simulate::Watch {
             pace: true,
             on_tick: &mut on_tick,
@@ -99,9 +105,9 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         };
         let r = twin::runs::simulate::simulate_until(cfg, &params, &spec, None, Some(watch))?;
         if with_viewer {
-            published = live.published();
+            published = watchers.live().map_or(0, |l| l.published());
         }
-        drop(live);
+        drop(watchers);
         if let Some(v) = viewer {
             received = v.join().unwrap_or(0);
         }

@@ -2,13 +2,15 @@
 //! labels, the scenario, the live values, and the effect of keys.
 #![allow(clippy::unwrap_used)]
 
+// The twin's test helpers: the paper rig, tuned once, and a training session on it.
+#[path = "../../tests/common/mod.rs"]
+mod common;
+
 use beamtwin::console::{draw, handle_key, Ui};
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::Terminal;
-use twin::config::BeamConfig;
-use twin::model::tuned_params;
-use twin::train::{Scenario, Script, Session};
+use twin::train::Scenario;
 
 fn screen(t: &Terminal<TestBackend>) -> String {
     let b = t.backend().buffer();
@@ -28,18 +30,8 @@ fn key(c: char) -> KeyEvent {
 
 #[test]
 fn the_console_shows_charts_state_parameters_and_reacts_to_keys() {
-    let cfg = BeamConfig::qiu2009();
-    let params = tuned_params(&cfg).unwrap();
     let sc = Scenario::load("stabilise_mode2").unwrap();
-    let mut s = Session::new(
-        &cfg,
-        &params,
-        Default::default(),
-        sc,
-        Script::default(),
-        None,
-    )
-    .unwrap();
+    let mut s = common::training_session(sc, None);
     for _ in 0..1500 {
         s.step().unwrap(); // 3 s
     }

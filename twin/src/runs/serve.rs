@@ -93,7 +93,7 @@ pub fn fault_spec<T: serde::de::DeserializeOwned>(
 }
 
 /// Emulator settings.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ServeOptions {
     /// Address to listen on.
     pub listen: String,
@@ -109,6 +109,10 @@ pub struct ServeOptions {
     pub key: Key,
     /// Allow a non-loopback address without a key.
     pub insecure: bool,
+    /// Where the emulator's truth goes tick by tick (a live view): the sensors and the tip
+    /// as the twin has them, the command it applied, the actuator voltage, the shape at 50 Hz.
+    /// Sent without waiting: when the receiver lags, ticks are dropped, never delayed.
+    pub truth: Option<std::sync::mpsc::SyncSender<hw::log::TickMessages>>,
 }
 
 /// What one session did.
@@ -690,9 +694,57 @@ fn run_session(
             ));
             return Ok(None);
         }
+        if let Some(tx) = &opts.truth {
+            let _ = tx.try_send(truth(&twin, k, period_s, &smp));
+        }
         twin.tick()?;
     }
     Ok(None)
+}
+
+/// The emulator's truth at tick `k`: what it sampled, the tip, the command it holds and the
+/// actuator voltage it applies, and the shape every 10th tick.
+fn truth(
+    twin: &TwinBackend,
+    k: u64,
+    period_s: f64,
+    smp: &controller::Sample,
+) -> hw::log::TickMessages {
+    let t_s = k as f64 * period_s;
+    let out = twin.beam().outputs();
+    let drive = twin.drive();
+    hw::log::TickMessages {
+        sample: hw::log::DaqSample {
+            t_s,
+            accel_v: smp.accel_v,
+            pzt_sensor_v: smp.pzt_sensor_v,
+            tip_accel_mps2: Some(out.tip_accel_mps2),
+            tip_deflection_m: Some(out.tip_deflection_m),
+        },
+        command: hw::log::DaqCommand {
+            t_s,
+            dac_v: drive.dac_out_v,
+            amp_v: Some(drive.amp_v),
+            generator_v: None,
+        },
+        state: hw::log::ControllerState {
+            t_s,
+            law: "emulator (the client's law)".into(),
+            filtered_v: None,
+            sliding_v: None,
+            ppf_v: None,
+        },
+        timing: None,
+        shape: (k % 10 == 0)
+            .then(|| twin.shape())
+            .flatten()
+            .map(|sh| hw::log::TwinShape {
+                t_s,
+                segment_length_m: sh.segment_length_m,
+                actuator_v: drive.amp_v,
+                poses: sh.poses,
+            }),
+    }
 }
 
 #[cfg(test)]

@@ -158,6 +158,7 @@ pub fn soak(
         inject: opts.sample_faults,
         key: opts.key.clone(),
         insecure: false,
+        truth: None,
     };
     let ticks = (opts.duration_s / cfg.twin.tick_s).round() as u64;
     let device_sock = bind(&serve_opts)?;

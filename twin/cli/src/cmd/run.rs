@@ -42,7 +42,7 @@ pub struct Args {
     #[arg(long, default_value_t = 250)]
     fail_after_periods: u32,
     #[command(flatten)]
-    live: crate::live::LiveArgs,
+    watch: crate::watch::WatchArgs,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -73,17 +73,20 @@ pub fn run(a: Args) -> Result<()> {
     let rt = hw::realtime::try_realtime(80);
     eprintln!("run: {}", rt.note());
     let started = std::time::SystemTime::now();
-    let watch = a
-        .live
-        .start(&cfg, spec.controller.as_ref())?
-        .map(|mut live| twin::runs::rig::TickWatch {
-            law_slot: live.law_slot(),
-            on_tick: Box::new(
-                move |m: &hw::log::TickMessages, rec: &mut hw::log::Recorder| {
-                    live.tick_logged(m, Some(rec))
-                },
-            ),
-        });
+    let watched = a.watch.start(crate::watch::Watched {
+        cfg: &cfg,
+        law: spec.controller.as_ref(),
+        title: format!("run on {}", a.backend),
+        duration_s: a.duration,
+        stop: stop.clone(),
+    })?;
+    let (watchers, console) = watched.unzip();
+    let watch = watchers.map(|mut w| twin::runs::rig::TickWatch {
+        law_slot: Some(w.law_slot()),
+        on_tick: Box::new(
+            move |m: &hw::log::TickMessages, rec: &mut hw::log::Recorder| w.tick(m, Some(rec)),
+        ),
+    });
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch).with_context(|| {
         // Say "finalised" only of a log this run wrote (#16 item 9: a dead port or a refused
         // session made none).
@@ -99,7 +102,12 @@ pub fn run(a: Args) -> Result<()> {
         } else {
             format!("run on {} (no log written)", a.backend)
         }
-    })?;
+    });
+    // The run is over (or failed): the console gives the terminal back before anything prints.
+    if let Some(e) = console.flatten().and_then(|c| c.close()) {
+        eprintln!("run: the console's terminal went away ({e}); the run ended, log finalised");
+    }
+    let r = r?;
     print_json_or(a.json, &r, || {
         let mut s = twin::text::table(std::slice::from_ref(&r.summary));
         s += &format!(
@@ -111,7 +119,7 @@ pub fn run(a: Args) -> Result<()> {
             s += &format!("link: {}\n", serde_json::to_string(l).unwrap_or_default());
         }
         if r.stopped_by_signal {
-            s += "stopped by signal: actuator 0 V, log finalised\n";
+            s += "stopped early (a signal, or q on the console): actuator 0 V, log finalised\n";
         }
         s + &format!("log: {}\n", a.output.display())
     })

@@ -7,7 +7,7 @@ use crate::args::{positive, LinkKeyArg, RigArg};
 /// Rig emulator: the twin behind the network-DAQ protocol (hw/PROTOCOL.md), in real time.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin keygen -o rig.key && beamtwin serve --listen 0.0.0.0:47800 --key-file rig.key\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01"
+    after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin keygen -o rig.key && beamtwin serve --listen 0.0.0.0:47800 --key-file rig.key\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01\n  beamtwin serve --live    (the emulator's truth for Foxglove on ws://127.0.0.1:8766)"
 )]
 pub struct Args {
     /// Address to listen on.
@@ -29,6 +29,12 @@ pub struct Args {
     /// Fault injection on the sample stream: loss=P,reorder=P,duplicate=P,corrupt=P,garbage=P,seed=N.
     #[arg(long, default_value = "")]
     inject: String,
+    /// Stream the emulator's truth live to Foxglove on HOST:PORT (default 127.0.0.1:8766, beside
+    /// a client's `--live` on 8765): the sensors and the tip as the twin has them, the command
+    /// it applied, the actuator voltage and the beam — what the client cannot see. Fed from its
+    /// own thread; a lagging viewer never delays the emulator.
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8766")]
+    live: Option<String>,
 }
 
 /// Run it.
@@ -38,6 +44,19 @@ pub fn run(a: Args) -> Result<()> {
     let params = twin::model::tuned_params(&cfg)?;
     let rt = hw::realtime::try_realtime(80);
     eprintln!("serve: {}", rt.note());
+    let truth = match &a.live {
+        Some(addr) => {
+            let mut live = crate::live::Live::for_rig(addr, &cfg, 0.0, None)?;
+            let (tx, rx) = std::sync::mpsc::sync_channel::<hw::log::TickMessages>(4096);
+            std::thread::spawn(move || {
+                for m in rx {
+                    live.tick(&m, &[]);
+                }
+            });
+            Some(tx)
+        }
+        None => None,
+    };
     let opts = twin::runs::serve::ServeOptions {
         listen: a.listen,
         watchdog_periods: a.watchdog_periods,
@@ -46,6 +65,7 @@ pub fn run(a: Args) -> Result<()> {
         inject: twin::runs::serve::Inject::parse(&a.inject)?,
         key,
         insecure: a.key.insecure,
+        truth,
     };
     twin::runs::serve::serve(&cfg, &params, &opts, |m| eprintln!("serve: {m}"))?;
     Ok(())

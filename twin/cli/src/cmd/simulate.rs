@@ -37,7 +37,7 @@ pub struct Args {
     #[arg(long, default_value = "rapier")]
     model: String,
     #[command(flatten)]
-    live: crate::live::LiveArgs,
+    watch: crate::watch::WatchArgs,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -61,30 +61,37 @@ pub fn run(a: Args) -> Result<()> {
         model: twin::model::TwinModel::parse(&a.model)?,
     };
     let params = twin::model::tuned_params(&cfg)?;
-    let mut live = a.live.start(&cfg, spec.controller.as_ref())?;
-    let law_slot = live.as_ref().and_then(|l| l.law_slot());
+    let watched = a.watch.start(crate::watch::Watched {
+        cfg: &cfg,
+        law: spec.controller.as_ref(),
+        title: format!("simulate on the twin ({})", a.model),
+        duration_s: a.duration,
+        stop: stop.clone(),
+    })?;
+    let (mut watchers, console) = watched.unzip();
+    let law_slot = watchers.as_ref().map(|w| w.law_slot());
     let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
-        if let Some(l) = live.as_mut() {
-            l.tick_logged(m, rec);
+        if let Some(w) = watchers.as_mut() {
+            w.tick(m, rec);
         }
     };
-    let watch = a
-        .live
-        .live
-        .is_some()
-        .then_some(twin::runs::simulate::Watch {
-            pace: true,
-            on_tick: &mut on_tick,
-            law_slot,
-        });
+    let watch = a.watch.any().then_some(twin::runs::simulate::Watch {
+        pace: true,
+        on_tick: &mut on_tick,
+        law_slot,
+    });
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
-    drop(live);
+    let lost = console.flatten().and_then(|c| c.close());
+    drop(watchers);
+    if let Some(e) = lost {
+        eprintln!("simulate: the console's terminal went away ({e}); the run ended, log finalised");
+    }
     for w in &r.warnings {
         eprintln!("simulate: warning: {w}");
     }
     if r.stopped_by_signal {
         eprintln!(
-            "simulate: stopped by signal after {:.3} s: log {} finalised",
+            "simulate: stopped early (a signal, or q on the console) after {:.3} s: log {} finalised",
             r.summary.duration_s,
             a.output.display()
         );

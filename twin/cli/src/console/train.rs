@@ -12,16 +12,18 @@ use std::time::{Duration, Instant};
 use ratatui::crossterm::event::{
     self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers,
 };
-use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::layout::{Constraint, Layout};
 use ratatui::style::{Color, Modifier, Style};
-use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
-use ratatui::widgets::canvas::{Canvas, Line as CLine};
-use ratatui::widgets::{Axis, Block, Borders, Chart, Clear, Dataset, GraphType, Paragraph, Wrap};
+use ratatui::widgets::{Block, Borders, Clear, Paragraph, Wrap};
 use ratatui::Frame;
 
 use twin::error::TwinError;
 use twin::train::{ScoreCard, Session, Source};
+
+use super::widgets::{
+    centred, chart, draw_beam, state_badge, terminal_hung_up, trace, Restore, MAX_EVENTS_PER_FRAME,
+};
 
 /// Console state beside the session.
 #[derive(Debug, Clone, Default)]
@@ -166,39 +168,6 @@ pub fn handle_key(s: &mut Session, ui: &mut Ui, key: KeyEvent) -> Option<String>
     action
 }
 
-/// The last `window_s` of one history channel as chart points, at most `max_points`.
-fn trace(t: &[f64], y: &[f64], window_s: f64, max_points: usize) -> Vec<(f64, f64)> {
-    let n = t.len().min(y.len());
-    if n == 0 {
-        return Vec::new();
-    }
-    let t_end = t[n - 1];
-    let start = t.partition_point(|x| *x < t_end - window_s);
-    let step = ((n - start) / max_points.max(1)).max(1);
-    (start..n).step_by(step).map(|k| (t[k], y[k])).collect()
-}
-
-fn chart<'a>(title: &'a str, pts: &'a [(f64, f64)], t0: f64, t1: f64, colour: Color) -> Chart<'a> {
-    let m = pts.iter().fold(0.0f64, |m, p| m.max(p.1.abs())).max(1e-3) * 1.1;
-    let ds = Dataset::default()
-        .marker(Marker::Braille)
-        .graph_type(GraphType::Line)
-        .style(Style::default().fg(colour))
-        .data(pts);
-    Chart::new(vec![ds])
-        .block(Block::default().borders(Borders::ALL).title(title))
-        .x_axis(
-            Axis::default()
-                .bounds([t0, t1])
-                .labels([format!("{t0:.1} s"), format!("{t1:.1} s")]),
-        )
-        .y_axis(Axis::default().bounds([-m, m]).labels([
-            format!("{:.3}", -m),
-            "0".to_string(),
-            format!("{m:.3}"),
-        ]))
-}
-
 /// Draw one frame of the console.
 pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
     let area = f.area();
@@ -209,25 +178,7 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
     ])
     .split(area);
     let card = s.judge();
-    let state = if s.estopped() {
-        Span::styled(
-            " E-STOP ",
-            Style::default()
-                .fg(Color::White)
-                .bg(Color::Red)
-                .add_modifier(Modifier::BOLD),
-        )
-    } else if s.armed() {
-        Span::styled(
-            " ARMED ",
-            Style::default().fg(Color::Black).bg(Color::Green),
-        )
-    } else {
-        Span::styled(
-            " DISARMED ",
-            Style::default().fg(Color::Black).bg(Color::Yellow),
-        )
-    };
+    let state = state_badge(s.armed(), s.estopped());
     let title = Line::from(vec![
         Span::styled(
             format!(" {} ", s.scenario().name),
@@ -297,7 +248,7 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
         Constraint::Min(3),
     ])
     .split(cols[1]);
-    draw_beam(f, s, right[0]);
+    draw_beam(f, &s.poses(), s.segment_length_m(), right[0]);
     let mut ctl = vec![Line::from(format!(
         "law: {}   actuator {:+.1} V",
         s.law_name(),
@@ -371,74 +322,6 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
     }
 }
 
-fn centred(area: Rect, pct_x: u16, pct_y: u16) -> Rect {
-    let w = area.width * pct_x / 100;
-    let h = area.height * pct_y / 100;
-    Rect::new(
-        area.x + (area.width - w) / 2,
-        area.y + (area.height - h) / 2,
-        w,
-        h,
-    )
-}
-
-/// The beam seen from above the bending plane, deflection magnified to fill the box.
-fn draw_beam(f: &mut Frame<'_>, s: &Session, area: Rect) {
-    let poses = s.poses();
-    let max = poses.iter().fold(1e-4f64, |m, p| m.max(p.z_m.abs()));
-    let mag = (0.04 / max).clamp(1.0, 2000.0);
-    let seg: Vec<(f64, f64, f64, f64)> = poses
-        .iter()
-        .map(|p| {
-            let half = 0.5 * s.segment_length_m();
-            let (dx, dz) = (half * p.angle_rad.cos(), half * p.angle_rad.sin());
-            (
-                p.x_m - dx,
-                (p.z_m - dz) * mag,
-                p.x_m + dx,
-                (p.z_m + dz) * mag,
-            )
-        })
-        .collect();
-    let canvas = Canvas::default()
-        .block(
-            Block::default()
-                .borders(Borders::ALL)
-                .title(format!("Beam (deflection ×{mag:.0})")),
-        )
-        .marker(Marker::Braille)
-        .x_bounds([-0.02, 0.64])
-        .y_bounds([-0.05, 0.05])
-        .paint(move |ctx| {
-            ctx.draw(&CLine {
-                x1: 0.0,
-                y1: -0.05,
-                x2: 0.0,
-                y2: 0.05,
-                color: Color::Gray,
-            });
-            for &(x1, y1, x2, y2) in &seg {
-                ctx.draw(&CLine {
-                    x1,
-                    y1,
-                    x2,
-                    y2,
-                    color: Color::Yellow,
-                });
-            }
-        });
-    f.render_widget(canvas, area);
-}
-
-/// Restores the terminal when dropped (errors and early returns; panics go through the hook).
-struct Restore;
-
-impl Drop for Restore {
-    fn drop(&mut self) {
-        ratatui::restore();
-    }
-}
-
 /// Run the session in the terminal, paced at `speed` × real time (0.25 = slow motion), until it
 /// ends, the trainee quits, `stop` is raised (SIGTERM/SIGINT/SIGHUP from outside), or the
 /// terminal goes away (EOF/EIO: an ssh drop, a killed pane) — each ends the session like `q`:
@@ -495,24 +378,6 @@ pub fn run(
         }
     }
 }
-
-/// Whether the terminal on stdin has hung up (its pty's other end closed: an ssh drop, a killed
-/// pane). crossterm's poll reads the resulting EOF for ever without reporting it.
-fn terminal_hung_up() -> bool {
-    use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
-    use std::os::fd::AsFd;
-    let stdin = std::io::stdin();
-    let mut fds = [PollFd::new(stdin.as_fd(), PollFlags::POLLIN)];
-    match poll(&mut fds, PollTimeout::ZERO) {
-        Ok(_) => fds[0].revents().is_some_and(|r| {
-            r.intersects(PollFlags::POLLHUP | PollFlags::POLLERR | PollFlags::POLLNVAL)
-        }),
-        Err(_) => false,
-    }
-}
-
-/// Terminal events handled per frame at most.
-const MAX_EVENTS_PER_FRAME: usize = 64;
 
 /// The wall-clock pacing state of the console loop.
 struct Pace {

@@ -1,0 +1,400 @@
+//! The run console (#15): the training console's scopes, beam sketch, law and parameters, keys
+//! and e-stop on any run — `simulate --console`, `run --backend … --console` — without a
+//! scenario. State apart from drawing: [`DeskState`] is fed each tick's messages (from the
+//! loop's hook, or a rig run's log writer thread, never its real-time loop); [`draw`] renders a
+//! snapshot of it (testable on ratatui's `TestBackend`); [`handle_key`] turns a key into a
+//! change through the operator's [`Control`] (the live view's parameters go through the same
+//! one, so console and viewer see the same changes); [`Console::open`] runs it on its own thread
+//! and ends the run like Ctrl-C on `q` or when the terminal goes away.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use ratatui::crossterm::event::KeyModifiers;
+use ratatui::crossterm::event::{self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind};
+use ratatui::layout::{Constraint, Layout};
+use ratatui::style::{Modifier, Style};
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Borders, Clear, Paragraph, Wrap};
+use ratatui::Frame;
+
+use hw::log::{TickMessages, TwinShape};
+use twin::train::OperatorAction;
+
+use super::widgets::{
+    centred, chart, draw_beam, state_badge, terminal_hung_up, trace, Restore, MAX_EVENTS_PER_FRAME,
+};
+use crate::control::{Control, Source, Value};
+
+/// Seconds of signal the scopes keep.
+const WINDOW_S: f64 = 5.0;
+
+/// The one-line key reminder at the bottom.
+pub const KEYS: &str =
+    "a arm/disarm · e E-STOP · r reset · +/- gain · [ ] Δt · s/S σ · h help · q end the run";
+
+/// The keys in full, for the help overlay.
+pub const HELP: [&str; 9] = [
+    "a / d    arm / disarm the law (disarmed: 0 V; armed again, it starts from rest)",
+    "e        E-STOP: 0 V from the next tick, latched until r",
+    "r        clear the e-stop (control stays off until a)",
+    "+ / -    APF gain ×1.25 / ÷1.25",
+    "] / [    phase-shift delay Δt +1 / −1 ms   (} / { : ±5 ms)",
+    "s / S    VSC boundary layer σ ×1.5 / ÷1.5 (from 0: 0.05 V)",
+    "h        this help",
+    "q / Esc  end the run: 0 V, the log finalised (as Ctrl-C)",
+    "Every change is validated, applied at a tick boundary and logged on /operator/action.",
+];
+
+/// What the console shows of a run, fed tick by tick.
+#[derive(Debug, Clone, Default)]
+pub struct DeskState {
+    /// What runs where (`simulate on the twin`, `run on udp://…`).
+    pub title: String,
+    /// The run's planned length (s).
+    pub duration_s: f64,
+    /// The law's name.
+    pub law: String,
+    /// Amplifier gain, for the actuator voltage of a backend that does not report it.
+    pub amp_gain: f64,
+    /// (t, accelerometer, PZT sensor, actuator voltage) over the last few seconds.
+    pub recent: VecDeque<[f64; 4]>,
+    /// The latest beam shape (twin backends only).
+    pub shape: Option<TwinShape>,
+    /// Ticks the loop reported missed (`/loop/timing`).
+    pub missed_ticks: u64,
+    /// The operator's changes, newest last, as shown.
+    pub events: Vec<String>,
+    /// The live server's address, when one runs beside the console.
+    pub live: Option<String>,
+}
+
+impl DeskState {
+    /// Take one tick's messages and the operator's actions since the last.
+    pub fn push(&mut self, m: &TickMessages, actions: &[OperatorAction]) {
+        let amp = m.command.amp_v.unwrap_or(m.command.dac_v * self.amp_gain);
+        self.recent
+            .push_back([m.sample.t_s, m.sample.accel_v, m.sample.pzt_sensor_v, amp]);
+        while self
+            .recent
+            .front()
+            .is_some_and(|f| f[0] < m.sample.t_s - WINDOW_S - 0.5)
+        {
+            self.recent.pop_front();
+        }
+        self.law.clone_from(&m.state.law);
+        if let Some(s) = &m.shape {
+            self.shape = Some(s.clone());
+        }
+        if let Some(t) = &m.timing {
+            self.missed_ticks += u64::from(t.missed);
+        }
+        for a in actions {
+            self.events.push(format!(
+                "{:.2} s {} > {}: {}{}",
+                a.t_s,
+                a.source,
+                a.action,
+                if a.accepted { "" } else { "REFUSED: " },
+                a.detail
+            ));
+        }
+    }
+
+    fn time_s(&self) -> f64 {
+        self.recent.back().map_or(0.0, |r| r[0])
+    }
+}
+
+/// Console state beside the run: the help overlay, and whether the operator asked to end.
+#[derive(Debug, Clone, Default)]
+pub struct Ui {
+    /// The help overlay is shown.
+    pub help: bool,
+    /// End of the run asked for.
+    pub quit: bool,
+}
+
+/// Turn a key into a change through `control` (source `console`); the change tried, if any.
+pub fn handle_key(control: &Control, ui: &mut Ui, key: KeyEvent) -> Option<String> {
+    if key.kind == KeyEventKind::Release {
+        return None;
+    }
+    // In raw mode Ctrl-C arrives as a key, not as SIGINT: it ends the run.
+    if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
+        ui.quit = true;
+        return None;
+    }
+    let armed = control.slot().armed();
+    let change: Option<(&str, Value)> = match key.code {
+        KeyCode::Char('a') => Some(("armed", Value::Bool(!armed))),
+        KeyCode::Char('d') => Some(("armed", Value::Bool(false))),
+        KeyCode::Char('e') => Some(("estop", Value::Bool(true))),
+        KeyCode::Char('r') => Some(("estop", Value::Bool(false))),
+        KeyCode::Char('+') | KeyCode::Char('=') => control
+            .number("gain")
+            .map(|g| ("gain", Value::Number(round4(g * 1.25)))),
+        KeyCode::Char('-') => control
+            .number("gain")
+            .map(|g| ("gain", Value::Number(round4(g / 1.25)))),
+        KeyCode::Char(c @ ('[' | ']' | '{' | '}')) => control.number("dt_ms").map(|d| {
+            let step = match c {
+                '[' => -1.0,
+                ']' => 1.0,
+                '{' => -5.0,
+                _ => 5.0,
+            };
+            ("dt_ms", Value::Number(round4((d + step).max(0.0))))
+        }),
+        KeyCode::Char(c @ ('s' | 'S')) => control.number("sigma").map(|now| {
+            let next = match (c, now > 0.0) {
+                ('s', true) => now * 1.5,
+                ('s', false) => 0.05,
+                _ => now / 1.5,
+            };
+            ("sigma", Value::Number(round4(next)))
+        }),
+        KeyCode::Char('h') => {
+            ui.help = !ui.help;
+            None
+        }
+        KeyCode::Char('q') | KeyCode::Esc => {
+            ui.quit = true;
+            None
+        }
+        _ => None,
+    };
+    let (name, value) = change?;
+    let shown = format!("set {name} {value}");
+    // A refused change shows in the event list; nothing else to do here.
+    let _ = control.set(name, value, Source::Console);
+    Some(shown)
+}
+
+/// Keys step by ratios; four decimals keep the numbers readable.
+fn round4(v: f64) -> f64 {
+    (v * 1e4).round() / 1e4
+}
+
+/// Draw one frame of the run console from a snapshot of its state.
+pub fn draw(f: &mut Frame<'_>, s: &DeskState, control: &Control, ui: &Ui) {
+    let area = f.area();
+    let rows = Layout::vertical([
+        Constraint::Length(3),
+        Constraint::Min(10),
+        Constraint::Length(1),
+    ])
+    .split(area);
+    let slot = control.slot();
+    let t = s.time_s();
+    let title = Line::from(vec![
+        Span::styled(
+            format!(" {} ", s.title),
+            Style::default().add_modifier(Modifier::BOLD),
+        ),
+        Span::raw(format!(
+            "  t = {t:.2} s / {:.1} s   missed ticks {}  ",
+            s.duration_s, s.missed_ticks
+        )),
+        state_badge(slot.armed(), slot.estopped()),
+    ]);
+    let second = Line::from(match &s.live {
+        Some(addr) => format!(" live view: {addr} (the same changes as these keys)"),
+        None => " no live view (add --live to stream this run to Foxglove)".to_string(),
+    });
+    f.render_widget(
+        Paragraph::new(vec![title, second]).block(Block::default().borders(Borders::BOTTOM)),
+        rows[0],
+    );
+
+    let cols =
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).split(rows[1]);
+    let charts = Layout::vertical([
+        Constraint::Ratio(1, 3),
+        Constraint::Ratio(1, 3),
+        Constraint::Ratio(1, 3),
+    ])
+    .split(cols[0]);
+    let column = |k: usize| -> Vec<f64> { s.recent.iter().map(|r| r[k]).collect() };
+    let ts = column(0);
+    let t1 = t.max(WINDOW_S);
+    let t0 = t1 - WINDOW_S;
+    let w = (cols[0].width as usize * 2).max(50);
+    let scopes = [
+        ("Tip acceleration (V)", 1, ratatui::style::Color::Cyan),
+        ("PZT sensor (V)", 2, ratatui::style::Color::Magenta),
+        ("Actuator voltage (V)", 3, ratatui::style::Color::Red),
+    ];
+    for ((name, k, colour), area) in scopes.into_iter().zip(charts.iter()) {
+        let pts = trace(&ts, &column(k), WINDOW_S, w);
+        f.render_widget(chart(name, &pts, t0, t1, colour), *area);
+    }
+
+    let right = Layout::vertical([
+        Constraint::Length(9),
+        Constraint::Length(10),
+        Constraint::Min(3),
+    ])
+    .split(cols[1]);
+    match &s.shape {
+        Some(shape) => draw_beam(f, &shape.poses, shape.segment_length_m, right[0]),
+        None => f.render_widget(
+            Paragraph::new(
+                "no beam shape from this backend: a DAQ sends only its channels (the twin's \
+                 shape stays in the emulator)",
+            )
+            .wrap(Wrap { trim: true })
+            .block(Block::default().borders(Borders::ALL).title("Beam")),
+            right[0],
+        ),
+    }
+    let actuator = s.recent.back().map_or(0.0, |r| r[3]);
+    let mut ctl = vec![Line::from(format!(
+        "law: {}   actuator {actuator:+.1} V",
+        s.law
+    ))];
+    for (n, v) in control.values() {
+        let shown = match v {
+            Value::Number(x) => format!("{x:.4}"),
+            other => other.to_string(),
+        };
+        ctl.push(Line::from(format!("  {n:<6} {shown}")));
+    }
+    f.render_widget(
+        Paragraph::new(ctl).block(Block::default().borders(Borders::ALL).title("Controller")),
+        right[1],
+    );
+    let room = right[2].height.saturating_sub(2) as usize;
+    let shown: Vec<Line> = s.events[s.events.len().saturating_sub(room)..]
+        .iter()
+        .map(|l| Line::from(l.clone()))
+        .collect();
+    f.render_widget(
+        Paragraph::new(shown)
+            .wrap(Wrap { trim: true })
+            .block(Block::default().borders(Borders::ALL).title("Changes")),
+        right[2],
+    );
+    f.render_widget(Paragraph::new(format!(" {KEYS}")), rows[2]);
+
+    if ui.help {
+        let r = centred(area, 80, 60);
+        f.render_widget(Clear, r);
+        let text: Vec<Line> = HELP.iter().map(|k| Line::from(format!("  {k}"))).collect();
+        f.render_widget(
+            Paragraph::new(text).wrap(Wrap { trim: false }).block(
+                Block::default()
+                    .borders(Borders::ALL)
+                    .title("Keys (h to close)"),
+            ),
+            r,
+        );
+    }
+}
+
+/// The run console on its own thread, drawing the shared state until the run is over.
+pub struct Console {
+    state: Arc<Mutex<DeskState>>,
+    done: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<Result<(), std::io::Error>>>,
+}
+
+impl Console {
+    /// Take the terminal and start drawing `state`; keys change the law through `control`;
+    /// `q`, Ctrl-C or a lost terminal set `stop` (the run then ends as on a signal).
+    pub fn open(
+        state: DeskState,
+        control: Arc<Control>,
+        stop: Arc<AtomicBool>,
+    ) -> Result<Console, std::io::Error> {
+        let state = Arc::new(Mutex::new(state));
+        let done = Arc::new(AtomicBool::new(false));
+        let mut terminal = ratatui::try_init()?;
+        let (st, dn) = (state.clone(), done.clone());
+        let thread = std::thread::spawn(move || {
+            let restore = Restore;
+            let r = console_loop(&mut terminal, &st, &control, &stop, &dn);
+            match &r {
+                // Nothing to restore on a terminal that is gone (and writing to it could fail).
+                Err(_) => std::mem::forget(restore),
+                Ok(()) => drop(restore),
+            }
+            r
+        });
+        Ok(Console {
+            state,
+            done,
+            thread: Some(thread),
+        })
+    }
+
+    /// Where the run's ticks go.
+    pub fn state(&self) -> Arc<Mutex<DeskState>> {
+        self.state.clone()
+    }
+
+    /// The run is over: close the console and give the terminal back; whether it went away.
+    pub fn close(mut self) -> Option<std::io::Error> {
+        self.join()
+    }
+
+    fn join(&mut self) -> Option<std::io::Error> {
+        self.done.store(true, Ordering::SeqCst);
+        self.thread.take().and_then(|t| match t.join() {
+            Ok(Ok(())) => None,
+            Ok(Err(e)) => Some(e),
+            Err(_) => Some(std::io::Error::other("the console thread panicked")),
+        })
+    }
+}
+
+impl Drop for Console {
+    fn drop(&mut self) {
+        self.join();
+    }
+}
+
+/// Draw at about 30 frames a second until the run is over (`done`) or the operator ends it.
+fn console_loop(
+    terminal: &mut ratatui::DefaultTerminal,
+    state: &Mutex<DeskState>,
+    control: &Control,
+    stop: &AtomicBool,
+    done: &AtomicBool,
+) -> Result<(), std::io::Error> {
+    let mut ui = Ui::default();
+    let frame = Duration::from_millis(33);
+    while !done.load(Ordering::SeqCst) {
+        if terminal_hung_up() {
+            stop.store(true, Ordering::SeqCst);
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::BrokenPipe,
+                "hang-up on the terminal",
+            ));
+        }
+        let mut events = 0;
+        while events < MAX_EVENTS_PER_FRAME && event::poll(Duration::ZERO)? {
+            events += 1;
+            match event::read()? {
+                TermEvent::Key(k) => {
+                    handle_key(control, &mut ui, k);
+                }
+                TermEvent::Resize(_, _) => terminal.autoresize()?,
+                _ => {}
+            }
+        }
+        if ui.quit {
+            stop.store(true, Ordering::SeqCst);
+        }
+        // A snapshot, so the loop's hook never waits on a draw.
+        let snap = state.lock().map(|s| s.clone()).unwrap_or_default();
+        if let Err(e) = terminal.draw(|f| draw(f, &snap, control, &ui)) {
+            stop.store(true, Ordering::SeqCst);
+            return Err(e);
+        }
+        std::thread::sleep(frame);
+    }
+    Ok(())
+}

@@ -1,0 +1,235 @@
+//! The operator's hand on a running law (#15), shared by the live view's WebSocket parameters
+//! and the run console's keys, so both see and make the same changes: the law's gains (`gain`,
+//! `dt_ms`, `q`, `k_r`, `sigma`, as the training console names them), `armed` and `estop` (the
+//! console's rules: e-stop latches 0 V and disarms; arming is refused while it is latched).
+//! A change is validated like a config edit — out of range is refused with the reason, never
+//! applied half — built into a new law here and handed to the loop, which takes it at the next
+//! tick boundary; every change, accepted or refused, becomes an `/operator/action` with its
+//! source. Changes from the network are refused unless `--live-control` was given.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+use twin::runs::live_law::LawSlot;
+use twin::train::OperatorAction;
+
+/// Where a change came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    /// A WebSocket viewer (Foxglove's parameter panel).
+    Live,
+    /// The run console's keys.
+    Console,
+}
+
+impl Source {
+    fn name(self) -> &'static str {
+        match self {
+            Source::Live => "live",
+            Source::Console => "console",
+        }
+    }
+}
+
+/// A parameter's value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    /// A gain, a delay (ms), a fraction.
+    Number(f64),
+    /// `armed`, `estop`.
+    Bool(bool),
+    /// Anything else a viewer sent (refused), as it was shown.
+    Other(String),
+}
+
+impl std::fmt::Display for Value {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Value::Number(v) => write!(f, "{v}"),
+            Value::Bool(b) => write!(f, "{b}"),
+            Value::Other(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+/// The running law's parameters, arm state and the changes made to them.
+pub struct Control {
+    live_enabled: bool,
+    config: Mutex<Option<controller::ControllerConfig>>,
+    slot: Arc<LawSlot>,
+    tick_s: f64,
+    now_s: AtomicU64,
+    actions: Mutex<Vec<OperatorAction>>,
+}
+
+/// The parameters a law has, with their values.
+fn law_parameters(c: &controller::ControllerConfig) -> Vec<(&'static str, f64)> {
+    let mut v = Vec::new();
+    if let Some(a) = &c.apf {
+        v.push(("gain", a.gain_v_per_v));
+        v.push(("dt_ms", a.delay_s * 1e3));
+    }
+    if let Some(s) = &c.vsc {
+        if c.apf.is_none() {
+            v.push(("dt_ms", s.delay_s * 1e3));
+        }
+        v.push(("q", s.q_fraction_of_full));
+        v.push(("k_r", s.k_r));
+        v.push(("sigma", s.sigma.unwrap_or(0.0)));
+    }
+    v
+}
+
+impl Control {
+    /// The parameters of `law` (`None`: open loop, only arm and e-stop) at tick `tick_s`;
+    /// `live_enabled`: `--live-control` (changes from the network allowed).
+    pub fn new(
+        law: Option<controller::ControllerConfig>,
+        tick_s: f64,
+        live_enabled: bool,
+    ) -> Arc<Control> {
+        Arc::new(Control {
+            live_enabled,
+            config: Mutex::new(law),
+            slot: Arc::new(LawSlot::default()),
+            tick_s,
+            now_s: AtomicU64::new(0),
+            actions: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// Where the new laws, arm/disarm and e-stop go (the run's law slot).
+    pub fn slot(&self) -> Arc<LawSlot> {
+        self.slot.clone()
+    }
+
+    /// The run's time, for the actions' time stamps (the latest tick seen).
+    pub fn set_time(&self, t_s: f64) {
+        self.now_s.store(t_s.to_bits(), Ordering::Relaxed);
+    }
+
+    /// The actions since the last call.
+    pub fn take_actions(&self) -> Vec<OperatorAction> {
+        self.actions
+            .lock()
+            .map(|mut a| std::mem::take(&mut *a))
+            .unwrap_or_default()
+    }
+
+    /// Every parameter with its value: the law's, then `armed` and `estop`.
+    pub fn values(&self) -> Vec<(&'static str, Value)> {
+        let mut v: Vec<(&'static str, Value)> = self
+            .config
+            .lock()
+            .ok()
+            .and_then(|c| c.as_ref().map(law_parameters))
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(n, x)| (n, Value::Number(x)))
+            .collect();
+        v.push(("armed", Value::Bool(self.slot.armed())));
+        v.push(("estop", Value::Bool(self.slot.estopped())));
+        v
+    }
+
+    /// The current value of a number parameter.
+    pub fn number(&self, name: &str) -> Option<f64> {
+        self.values().into_iter().find_map(|(n, v)| match v {
+            Value::Number(x) if n == name => Some(x),
+            _ => None,
+        })
+    }
+
+    /// Set `name` to `value` from `source`: what it did, or why not; on record either way.
+    pub fn set(&self, name: &str, value: Value, source: Source) -> Result<String, String> {
+        let shown = value.to_string();
+        let r = self.apply(name, value, source);
+        if let Ok(mut a) = self.actions.lock() {
+            a.push(OperatorAction {
+                t_s: f64::from_bits(self.now_s.load(Ordering::Relaxed)),
+                action: format!("set {name} {shown}"),
+                source: source.name().into(),
+                accepted: r.is_ok(),
+                detail: r.clone().unwrap_or_else(|e| e),
+            });
+        }
+        r
+    }
+
+    fn apply(&self, name: &str, value: Value, source: Source) -> Result<String, String> {
+        if source == Source::Live && !self.live_enabled {
+            return Err("live control is off (start the run with --live-control)".into());
+        }
+        match (name, &value) {
+            ("estop", &Value::Bool(on)) => {
+                self.slot.set_estop(on);
+                return Ok(if on {
+                    "E-STOP: actuator at 0 V from the next tick, until cleared".into()
+                } else {
+                    "e-stop cleared; control stays off until armed".into()
+                });
+            }
+            ("armed", &Value::Bool(on)) => {
+                self.slot.set_armed(on)?;
+                return Ok(if on {
+                    "armed: the law runs from rest from the next tick".into()
+                } else {
+                    "disarmed: 0 V from the next tick".into()
+                });
+            }
+            ("armed" | "estop", _) => return Err(format!("`{name}` takes true or false")),
+            _ => {}
+        }
+        let Value::Number(v) = value else {
+            return Err(format!("`{name}` takes a number"));
+        };
+        let mut guard = self
+            .config
+            .lock()
+            .map_err(|_| "internal: lock".to_string())?;
+        let Some(current) = guard.as_ref() else {
+            return Err("open loop: no law parameters".into());
+        };
+        // On a copy: a refused value leaves the running law as it was.
+        let mut next = current.clone();
+        twin::train::set_param(&mut next, name, v).map_err(|e| e.to_string())?;
+        let law = next.build(self.tick_s).map_err(|e| e.to_string())?;
+        self.slot.offer(law);
+        *guard = Some(next);
+        Ok(format!("{name} = {v}, from the next tick"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn changes_are_validated_recorded_with_their_source_and_gated_for_the_network_only() {
+        let apf = twin::config::resolve("apf").unwrap().unwrap().config;
+        let c = Control::new(Some(apf), 0.002, false);
+        c.set_time(1.5);
+        assert!(c.set("gain", Value::Number(8.0), Source::Live).is_err());
+        assert_eq!(c.number("gain"), Some(6.0), "refused from the network");
+        assert!(c.set("gain", Value::Number(8.0), Source::Console).is_ok());
+        assert_eq!(c.number("gain"), Some(8.0));
+        let e = c
+            .set("gain", Value::Number(-1.0), Source::Console)
+            .unwrap_err();
+        assert!(e.contains("gain_v_per_v"), "{e}");
+        assert_eq!(c.number("gain"), Some(8.0), "never applied half");
+        assert!(c.set("estop", Value::Bool(true), Source::Console).is_ok());
+        assert!(c.set("armed", Value::Bool(true), Source::Console).is_err());
+        let a = c.take_actions();
+        assert_eq!(a.len(), 5);
+        assert_eq!(
+            a.iter().map(|a| a.accepted).collect::<Vec<_>>(),
+            [false, true, false, true, false]
+        );
+        assert_eq!(a[0].source, "live");
+        assert_eq!(a[1].source, "console");
+        assert_eq!(a[1].action, "set gain 8");
+        assert!(a.iter().all(|a| a.t_s == 1.5));
+        assert!(c.take_actions().is_empty());
+    }
+}

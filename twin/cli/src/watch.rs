@@ -1,0 +1,146 @@
+//! Everything that watches a run as it happens — the Foxglove live view (`--live`) and the run
+//! console (`--console`) — and the operator's [`Control`] they share: one set of flags for
+//! `simulate` and `run`, one per-tick hook that stamps and drains the operator's changes,
+//! streams them with the tick, shows them on the console and writes them to the run's log.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+use anyhow::{Context as _, Result};
+use hw::log::{Recorder, TickMessages};
+use twin::runs::live_law::LawSlot;
+
+use crate::console::desk::{Console, DeskState};
+use crate::control::Control;
+use crate::live::Live;
+
+/// The flags of a watched run.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct WatchArgs {
+    /// Stream the run live to Foxglove (WebSocket, Foxglove's SDK) on HOST:PORT (default
+    /// 127.0.0.1:8765; port 0 picks one). A simulation is then paced in real time; a rig run is
+    /// streamed from its log writer thread, never from its real-time loop.
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
+    /// With --live: wait up to this long for a viewer to subscribe before starting (s).
+    #[arg(long, default_value_t = 0.0, value_parser = crate::args::non_negative)]
+    pub live_wait_s: f64,
+    /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma), arm,
+    /// disarm and e-stop; each change is validated, applied at a tick boundary and logged on
+    /// /operator/action. Without it every change from the network is refused (and logged).
+    #[arg(long, requires = "live")]
+    pub live_control: bool,
+    /// Open the operator console in this terminal (scopes, beam, law and parameters, keys,
+    /// e-stop; `h` lists the keys, `q` ends the run with the log finalised). A simulation is
+    /// then paced in real time.
+    #[arg(long)]
+    pub console: bool,
+}
+
+/// What a watched run is, for the console's title and the live scene.
+pub struct Watched<'a> {
+    /// The rig.
+    pub cfg: &'a twin::config::BeamConfig,
+    /// The law (`None`: open loop).
+    pub law: Option<&'a twin::config::ControllerSpec>,
+    /// `simulate on the twin`, `run on udp://…`.
+    pub title: String,
+    /// Planned length (s).
+    pub duration_s: f64,
+    /// The run's stop flag: the console's `q` sets it.
+    pub stop: Arc<AtomicBool>,
+}
+
+impl WatchArgs {
+    /// Anything watches.
+    pub fn any(&self) -> bool {
+        self.live.is_some() || self.console
+    }
+
+    /// Start what the flags ask for (`None`: nothing watches).
+    pub fn start(&self, run: Watched<'_>) -> Result<Option<(Watchers, Option<Console>)>> {
+        if !self.any() {
+            return Ok(None);
+        }
+        let control = Control::new(
+            run.law.map(|c| c.config.clone()),
+            run.cfg.twin.tick_s,
+            self.live_control,
+        );
+        let live = match &self.live {
+            Some(addr) => Some(Live::for_rig(
+                addr,
+                run.cfg,
+                self.live_wait_s,
+                Some(control.clone()),
+            )?),
+            None => None,
+        };
+        let console = match self.console {
+            true => Some(
+                Console::open(
+                    DeskState {
+                        title: run.title,
+                        duration_s: run.duration_s,
+                        amp_gain: run.cfg.signal_chain.amplifier.gain,
+                        live: live.as_ref().zip(self.live.as_deref()).map(|(l, addr)| {
+                            let host = addr.rsplit_once(':').map_or("127.0.0.1", |h| h.0);
+                            format!("ws://{host}:{}", l.port)
+                        }),
+                        ..Default::default()
+                    },
+                    control.clone(),
+                    run.stop,
+                )
+                .context("--console: cannot open the terminal")?,
+            ),
+            false => None,
+        };
+        let watchers = Watchers {
+            desk: console.as_ref().map(|c| c.state()),
+            control,
+            live,
+        };
+        Ok(Some((watchers, console)))
+    }
+}
+
+/// The per-tick side of the watchers (moved onto a rig run's log writer thread).
+pub struct Watchers {
+    control: Arc<Control>,
+    live: Option<Live>,
+    desk: Option<Arc<Mutex<DeskState>>>,
+}
+
+impl Watchers {
+    /// Where the operator's changes reach the loop.
+    pub fn law_slot(&self) -> Arc<LawSlot> {
+        self.control.slot()
+    }
+
+    /// The live server, when one runs.
+    pub fn live(&self) -> Option<&Live> {
+        self.live.as_ref()
+    }
+
+    /// One tick: its messages and the operator's changes since the last tick, streamed, shown
+    /// and (when the run logs) written to its log.
+    pub fn tick(&mut self, m: &TickMessages, rec: Option<&mut Recorder>) {
+        self.control.set_time(m.sample.t_s);
+        let actions = self.control.take_actions();
+        if let Some(l) = self.live.as_mut() {
+            l.tick(m, &actions);
+        }
+        if let Some(d) = &self.desk {
+            if let Ok(mut d) = d.lock() {
+                d.push(m, &actions);
+            }
+        }
+        if let Some(rec) = rec {
+            for a in &actions {
+                // A write error shows at the end, when the log is finished.
+                let _ = rec.message(a);
+            }
+        }
+    }
+}

@@ -1,0 +1,163 @@
+//! The run console (#15) renders a real run fed tick by tick — asserted on ratatui's test
+//! backend — and its keys change the running law through the operator's control: the gain
+//! takes effect from the next tick, e-stop holds 0 V, and every change is on record.
+#![allow(clippy::unwrap_used)]
+
+#[path = "../../tests/common/mod.rs"]
+mod common;
+
+use std::sync::{Arc, Mutex};
+
+use beamtwin::console::desk::{draw, handle_key, DeskState, Ui};
+use beamtwin::control::Control;
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use ratatui::Terminal;
+
+fn screen(t: &Terminal<TestBackend>) -> String {
+    let b = t.backend().buffer();
+    let mut s = String::new();
+    for y in 0..b.area.height {
+        for x in 0..b.area.width {
+            s.push_str(b[(x, y)].symbol());
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn key(c: char) -> KeyEvent {
+    KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE)
+}
+
+#[test]
+fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick() {
+    let (cfg, params) = common::rig();
+    let spec = twin::runs::RunSpec {
+        controller: twin::config::resolve("apf").unwrap(),
+        excitation: twin::model::Excitation::Tap { impulse_n_s: 0.004 },
+        duration_s: 3.0,
+        shape_rate_hz: 50.0,
+        log_path: None,
+        model: Default::default(),
+    };
+    let control = Control::new(
+        spec.controller.as_ref().map(|c| c.config.clone()),
+        0.002,
+        false,
+    );
+    let desk = Arc::new(Mutex::new(DeskState {
+        title: "simulate on the twin".into(),
+        duration_s: 3.0,
+        amp_gain: cfg.signal_chain.amplifier.gain,
+        ..Default::default()
+    }));
+    let mut ui = Ui::default();
+    let mut term = Terminal::new(TestBackend::new(140, 44)).unwrap();
+    // Keys pressed while the run goes: + at 1 s (gain 6 → 7.5), e at 2 s.
+    let mut dac = Vec::new();
+    let (c, d) = (control.clone(), desk.clone());
+    let mut on_tick = |m: &hw::log::TickMessages, _: Option<&mut hw::log::Recorder>| {
+        c.set_time(m.sample.t_s);
+        d.lock().unwrap().push(m, &c.take_actions());
+        dac.push((m.sample.t_s, m.command.dac_v));
+        let k = (m.sample.t_s / 0.002).round() as u64;
+        if k == 500 {
+            assert_eq!(
+                handle_key(&c, &mut ui, key('+')).as_deref(),
+                Some("set gain 7.5")
+            );
+        }
+        if k == 1000 {
+            term.draw(|f| draw(f, &d.lock().unwrap(), &c, &ui)).unwrap();
+            handle_key(&c, &mut ui, key('e'));
+        }
+    };
+    let watch = twin::runs::simulate::Watch {
+        pace: false,
+        on_tick: &mut on_tick,
+        law_slot: Some(control.slot()),
+    };
+    twin::runs::simulate::simulate_until(cfg, params, &spec, None, Some(watch)).unwrap();
+    let text = screen(&term);
+    for want in [
+        "simulate on the twin",
+        "t = 2.00 s / 3.0 s",
+        "ARMED",
+        "Tip acceleration (V)",
+        "PZT sensor (V)",
+        "Actuator voltage (V)",
+        "Beam (deflection",
+        "law: apf",
+        "gain   7.5000",
+        "dt_ms  28.8000",
+        "armed  true",
+        "1.00 s console > set gain 7.5: gain = 7.5",
+        "e E-STOP",
+        "q end the run",
+    ] {
+        assert!(text.contains(want), "missing `{want}` in:\n{text}");
+    }
+    // The e-stop: 0 V from the tick after the key, to the end; before it, the law drove.
+    let after: Vec<f64> = dac
+        .iter()
+        .filter(|(t, _)| *t > 2.001)
+        .map(|x| x.1)
+        .collect();
+    assert_eq!(after.len(), 499);
+    assert!(after.iter().all(|v| *v == 0.0));
+    assert!(dac.iter().any(|(t, v)| *t < 2.0 && v.abs() > 1e-3));
+    term.draw(|f| draw(f, &desk.lock().unwrap(), &control, &ui))
+        .unwrap();
+    let text = screen(&term);
+    assert!(
+        text.contains("E-STOP") && text.contains("estop  true"),
+        "{text}"
+    );
+    // Arming is refused while the e-stop is latched, and the refusal is shown.
+    handle_key(&control, &mut ui, key('a'));
+    desk.lock().unwrap().push(
+        &hw::log::TickMessages {
+            timing: None,
+            shape: None,
+            ..fake_tick()
+        },
+        &control.take_actions(),
+    );
+    term.draw(|f| draw(f, &desk.lock().unwrap(), &control, &ui))
+        .unwrap();
+    let text = screen(&term);
+    assert!(text.contains("set armed true: REFUSED: e-stop"), "{text}");
+    // q asks to end the run; h opens the keys.
+    handle_key(&control, &mut ui, key('h'));
+    handle_key(&control, &mut ui, key('q'));
+    assert!(ui.help && ui.quit);
+}
+
+/// A tick's messages with nothing in them but the law's name.
+fn fake_tick() -> hw::log::TickMessages {
+    hw::log::TickMessages {
+        sample: hw::log::DaqSample {
+            t_s: 3.0,
+            accel_v: 0.0,
+            pzt_sensor_v: 0.0,
+            tip_accel_mps2: None,
+            tip_deflection_m: None,
+        },
+        command: hw::log::DaqCommand {
+            t_s: 3.0,
+            dac_v: 0.0,
+            amp_v: None,
+            generator_v: None,
+        },
+        state: hw::log::ControllerState {
+            t_s: 3.0,
+            law: "apf".into(),
+            filtered_v: None,
+            sliding_v: None,
+            ppf_v: None,
+        },
+        timing: None,
+        shape: None,
+    }
+}
