@@ -193,14 +193,14 @@ pub struct Shape {
 pub struct TickMessages {
     /// `/daq/sample`.
     pub sample: DaqSample,
-    /// `/daq/command`.
-    pub command: DaqCommand,
-    /// `/controller/state`.
-    pub state: ControllerState,
     /// `/loop/timing` (paced and rig runs).
     pub timing: Option<LoopTiming>,
+    /// `/daq/command`.
+    pub command: DaqCommand,
     /// `/twin/shape` (at its own rate).
     pub shape: Option<TwinShape>,
+    /// `/controller/state`.
+    pub state: ControllerState,
 }
 
 impl TickMessages {

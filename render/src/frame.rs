@@ -16,14 +16,14 @@ pub struct SegmentPose {
 pub struct Frame {
     /// Time shown in the caption.
     pub time_s: f64,
-    /// Voltage on the PZT actuator (colours the patches).
-    pub actuator_v: f64,
-    /// Length of every segment.
-    pub segment_length_m: f64,
-    /// Segment poses from clamp to tip.
-    pub segments: Vec<SegmentPose>,
     /// Caption lines.
     pub labels: Vec<String>,
+    /// Voltage on the PZT actuator (colours the patches).
+    pub actuator_v: f64,
+    /// Segment poses from clamp to tip.
+    pub segments: Vec<SegmentPose>,
+    /// Length of every segment.
+    pub segment_length_m: f64,
 }
 
 impl Frame {

@@ -62,8 +62,8 @@ pub fn open_writer(
         ));
     }
     match path.extension().and_then(|e| e.to_str()) {
-        Some("mp4") => Ok(Box::new(Mp4Writer::create(path, width, height, opt)?)),
-        Some("gif") => Ok(Box::new(GifWriter::create(path, width, height, opt)?)),
+        Some("mp4") => Ok(Box::new(Mp4Writer::create(path, [width, height], opt)?)),
+        Some("gif") => Ok(Box::new(GifWriter::create(path, [width, height], opt)?)),
         Some(other) => Err(input(
             "output",
             format!("`.{other}`: write .mp4, .gif or a directory for PNG frames"),
@@ -121,12 +121,8 @@ pub struct Mp4Writer {
 
 impl Mp4Writer {
     /// Create `path` for `width` × `height` (both even) at `opt`.
-    pub fn create(
-        path: &Path,
-        width: u32,
-        height: u32,
-        opt: VideoOptions,
-    ) -> Result<Self, RenderError> {
+    pub fn create(path: &Path, size: [u32; 2], opt: VideoOptions) -> Result<Self, RenderError> {
+        let [width, height] = size;
         if width % 2 != 0 || height % 2 != 0 || width < 16 || height < 16 {
             return Err(input(
                 "size",
@@ -230,12 +226,8 @@ pub struct GifWriter {
 
 impl GifWriter {
     /// Create `path`.
-    pub fn create(
-        path: &Path,
-        width: u32,
-        height: u32,
-        opt: VideoOptions,
-    ) -> Result<Self, RenderError> {
+    pub fn create(path: &Path, size: [u32; 2], opt: VideoOptions) -> Result<Self, RenderError> {
+        let [width, height] = size;
         if width > u16::MAX as u32 || height > u16::MAX as u32 {
             return Err(input("size", "GIF sides must be below 65536 px"));
         }

@@ -102,24 +102,40 @@ fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene()
     Ok(())
 }
 
-#[test]
-fn a_foxglove_client_watches_a_rig_run_against_the_emulator() -> Result<()> {
-    // `run --backend udp://… --live`: the live view is fed from the log writer thread; the
-    // client still gets ≥ 95 % of the samples in order.
-    let d = tmp_dir("live-rig");
+/// `run --backend udp://… --controller apf --excite tap FLAGS --live` against the emulator,
+/// watched by the client (with its parameter `sets`) to the end; the client's summary and the
+/// run's log (in a folder named after `tag`, kept until the test ends).
+fn rig_run_watched(
+    tag: &str,
+    flags: &str,
+    sets: &[&str],
+) -> Result<(
+    serde_json::Value,
+    beamtwin_tests::TmpDir,
+    std::path::PathBuf,
+)> {
+    let d = tmp_dir(tag);
     let (mut serve, addr, _lines) = spawn_serve(&[]);
     let log = d.join("rig.mcap");
     let (mut child, port) = start_live(
         &format!(
-            "run --backend udp://{addr} --controller apf --excite tap --duration 5 --live 127.0.0.1:0 --live-wait-s 60"
+            "run --backend udp://{addr} --controller apf --excite tap {flags} --live 127.0.0.1:0 --live-wait-s 60"
         ),
         &log,
     )?;
-    let v = client(port, &[])?;
+    let v = client(port, sets)?;
     let status = child.wait()?;
     let _ = serve.kill();
     let _ = serve.wait();
     assert!(status.success(), "run --live: {status}");
+    Ok((v, d, log))
+}
+
+#[test]
+fn a_foxglove_client_watches_a_rig_run_against_the_emulator() -> Result<()> {
+    // `run --backend udp://… --live`: the live view is fed from the log writer thread; the
+    // client still gets ≥ 95 % of the samples in order.
+    let (v, _dir, _log) = rig_run_watched("live-rig", "--duration 5", &[])?;
     let n = v["sample_count"].as_u64().unwrap_or(0);
     assert!(n >= 2375, "{n} of 2500 samples: {v}");
     assert_eq!(v["in_order"], true, "{v}");
@@ -212,20 +228,11 @@ fn on_a_rig_run_a_live_e_stop_holds_0_v_from_the_next_tick_and_arming_is_refused
 ) -> Result<()> {
     // `run --backend udp://… --live --live-control` against the emulator: the APF law drives
     // the tapped beam; the viewer e-stops at 1 s and tries to arm at 1.5 s.
-    let d = tmp_dir("live-estop");
-    let (mut serve, addr, _lines) = spawn_serve(&[]);
-    let log = d.join("rig.mcap");
-    let (mut child, port) = start_live(
-        &format!(
-            "run --backend udp://{addr} --controller apf --excite tap --duration 3 --live 127.0.0.1:0 --live-wait-s 60 --live-control"
-        ),
-        &log,
+    let (v, _dir, log) = rig_run_watched(
+        "live-estop",
+        "--duration 3 --live-control",
+        &["1.0:estop:true", "1.5:armed:true"],
     )?;
-    let v = client(port, &["1.0:estop:true", "1.5:armed:true"])?;
-    let status = child.wait()?;
-    let _ = serve.kill();
-    let _ = serve.wait();
-    assert!(status.success(), "run --live: {status}");
     let values = v["parameter_values"].to_string();
     assert!(values.contains("estop") && values.contains("armed"), "{v}");
     let (cmds, actions) = commands_and_actions(&log)?;

@@ -172,8 +172,8 @@ fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
     // 50 Hz); the viewer got no more than that. (How the timings compare is the benchmark's
     // report, not a test.)
     let live = &v["live"];
-    assert_eq!(live["ticks"].as_u64(), Some(1500), "{live}");
     for run in ["without_viewer", "with_stalled_viewer"] {
+        assert_eq!(live[run]["ticks"].as_u64(), Some(1500), "{live}");
         assert!(live[run]["jitter"]["p99_us"].as_f64().is_some(), "{live}");
         assert!(live[run]["missed_ticks"].as_u64().is_some(), "{live}");
     }

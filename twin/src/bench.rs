@@ -40,6 +40,20 @@ pub struct BenchRun {
 pub struct BenchReport {
     /// One entry per N.
     pub runs: Vec<BenchRun>,
+    /// Render and encode rates (`--render-frames`), in the document's top level.
+    #[serde(flatten)]
+    pub render: RenderNumbers,
+    /// `compare` of two long logs (`--compare-hours`).
+    pub compare: Option<CompareBench>,
+    /// A Monte-Carlo sweep on one and on two threads (`--sweep-runs`).
+    pub sweep: Option<SweepBench>,
+    /// A paced live run's tick timing with no viewer and with a stalled one (`--live-stall-s`).
+    pub live: Option<LiveBench>,
+}
+
+/// Render and encode rates at 1280×720, measured by the command line (the renderer is its).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RenderNumbers {
     /// Frames rendered per second at 1280×720 (`None` without an adapter; see `render_error`).
     pub render_fps: Option<f64>,
     /// Frames encoded (H.264/MP4) per second at 1280×720.
@@ -50,12 +64,6 @@ pub struct BenchReport {
     pub render_adapter: Option<String>,
     /// Why the render numbers are missing, if they are.
     pub render_error: Option<String>,
-    /// `compare` of two long logs (`--compare-hours`).
-    pub compare: Option<CompareBench>,
-    /// A Monte-Carlo sweep on one and on two threads (`--sweep-runs`).
-    pub sweep: Option<SweepBench>,
-    /// A paced live run's tick timing with no viewer and with a stalled one (`--live-stall-s`).
-    pub live: Option<LiveBench>,
 }
 
 /// The same paced, live-streamed APF run twice, side by side: no viewer, and a viewer that
@@ -64,18 +72,23 @@ pub struct BenchReport {
 pub struct LiveBench {
     /// How long the viewer read nothing (s); the runs last 2 s longer.
     pub stall_s: f64,
-    /// Ticks per run.
-    pub ticks: u64,
     /// The run with the live server up and no viewer.
     pub without_viewer: crate::runs::simulate::PacedTiming,
     /// The run with the stalled viewer.
     pub with_stalled_viewer: crate::runs::simulate::PacedTiming,
     /// p99 jitter with the stalled viewer over p99 jitter without.
     pub p99_jitter_ratio: f64,
-    /// Messages the stalled viewer had once it read again (the server dropped the rest).
-    pub stalled_viewer_messages: u64,
-    /// Messages the server published to it (every channel, every tick).
-    pub published_messages: u64,
+    /// What the stalled viewer was sent and what it had once it read again.
+    pub stalled_viewer: ViewerMessages,
+}
+
+/// Messages to one viewer.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ViewerMessages {
+    /// Published while it was subscribed (every channel, every tick).
+    pub published: u64,
+    /// Received (the server dropped the rest).
+    pub received: u64,
 }
 
 /// The shipped 10 000-rig Monte-Carlo plan (`assets/sweeps/mc_10000.toml`).
@@ -184,11 +197,7 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
     }
     Ok(BenchReport {
         runs,
-        render_fps: None,
-        encode_fps: None,
-        render_encode_fps: None,
-        render_adapter: None,
-        render_error: None,
+        render: RenderNumbers::default(),
         compare: None,
         sweep: None,
         live: None,

@@ -11,8 +11,8 @@ use tungstenite::client::IntoClientRequest;
 use tungstenite::stream::MaybeTlsStream;
 use tungstenite::{Message, WebSocket};
 
-use crate::watch::{WatchArgs, Watched};
-use twin::bench::LiveBench;
+use crate::watch::WatchArgs;
+use twin::bench::{LiveBench, ViewerMessages};
 
 /// Connect to the live server on `port` as a Foxglove viewer and subscribe to every channel.
 fn subscribe_all(port: u16) -> Result<WebSocket<MaybeTlsStream<TcpStream>>> {
@@ -72,18 +72,12 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         ..Default::default()
     };
     let mut timings = Vec::new();
-    let (mut received, mut published, mut ticks) = (0, 0, 0);
+    let (mut received, mut published) = (0, 0);
     for with_viewer in [false, true] {
         spec.log_path = Some(dir.join(format!("live-{with_viewer}.mcap")));
-        let (mut watchers, _) = args
-            .start(Watched {
-                cfg,
-                law: spec.controller.as_ref(),
-                title: String::new(),
-                duration_s: spec.duration_s,
-                stop: Default::default(),
-            })?
-            .context("live server")?;
+        let (watchers, _) =
+            args.start(cfg, spec.controller.as_ref(), "", 0.0, Default::default())?;
+        let mut watchers = watchers.context("live server")?;
         let live = watchers.live().context("live server")?;
         let viewer = match with_viewer {
             true => {
@@ -111,17 +105,17 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         if let Some(v) = viewer {
             received = v.join().unwrap_or(0);
         }
-        ticks = r.trace.t_s.len() as u64;
         timings.push(r.paced.context("a paced run has its timing")?);
     }
     std::fs::remove_dir_all(&dir).ok();
     Ok(LiveBench {
         stall_s,
-        ticks,
         without_viewer: timings[0],
         with_stalled_viewer: timings[1],
         p99_jitter_ratio: timings[1].jitter.p99_us / timings[0].jitter.p99_us.max(1e-9),
-        stalled_viewer_messages: received,
-        published_messages: published,
+        stalled_viewer: ViewerMessages {
+            published,
+            received,
+        },
     })
 }

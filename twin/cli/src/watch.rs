@@ -37,40 +37,35 @@ pub struct WatchArgs {
     pub console: bool,
 }
 
-/// What a watched run is, for the console's title and the live scene.
-pub struct Watched<'a> {
-    /// The rig.
-    pub cfg: &'a twin::config::BeamConfig,
-    /// The law (`None`: open loop).
-    pub law: Option<&'a twin::config::ControllerSpec>,
-    /// `simulate on the twin`, `run on udp://…`.
-    pub title: String,
-    /// Planned length (s).
-    pub duration_s: f64,
-    /// The run's stop flag: the console's `q` sets it.
-    pub stop: Arc<AtomicBool>,
-}
-
 impl WatchArgs {
     /// Anything watches.
     pub fn any(&self) -> bool {
         self.live.is_some() || self.console
     }
 
-    /// Start what the flags ask for (`None`: nothing watches).
-    pub fn start(&self, run: Watched<'_>) -> Result<Option<(Watchers, Option<Console>)>> {
+    /// Start what the flags ask for, for a run of `law` (`None`: open loop) on `cfg`'s rig,
+    /// called `title` on the console, planned for `duration_s`, whose stop flag the console's
+    /// `q` sets; nothing when nothing watches.
+    pub fn start(
+        &self,
+        cfg: &twin::config::BeamConfig,
+        law: Option<&twin::config::ControllerSpec>,
+        title: &str,
+        duration_s: f64,
+        stop: Arc<AtomicBool>,
+    ) -> Result<(Option<Watchers>, Option<Console>)> {
         if !self.any() {
-            return Ok(None);
+            return Ok((None, None));
         }
         let control = Control::new(
-            run.law.map(|c| c.config.clone()),
-            run.cfg.twin.tick_s,
+            law.map(|c| c.config.clone()),
+            cfg.twin.tick_s,
             self.live_control,
         );
         let live = match &self.live {
             Some(addr) => Some(Live::for_rig(
                 addr,
-                run.cfg,
+                cfg,
                 self.live_wait_s,
                 Some(control.clone()),
             )?),
@@ -80,9 +75,9 @@ impl WatchArgs {
             true => Some(
                 Console::open(
                     DeskState {
-                        title: run.title,
-                        duration_s: run.duration_s,
-                        amp_gain: run.cfg.signal_chain.amplifier.gain,
+                        title: title.to_string(),
+                        duration_s,
+                        amp_gain: cfg.signal_chain.amplifier.gain,
                         live: live.as_ref().zip(self.live.as_deref()).map(|(l, addr)| {
                             let host = addr.rsplit_once(':').map_or("127.0.0.1", |h| h.0);
                             format!("ws://{host}:{}", l.port)
@@ -90,7 +85,7 @@ impl WatchArgs {
                         ..Default::default()
                     },
                     control.clone(),
-                    run.stop,
+                    stop,
                 )
                 .context("--console: cannot open the terminal")?,
             ),
@@ -101,7 +96,7 @@ impl WatchArgs {
             control,
             live,
         };
-        Ok(Some((watchers, console)))
+        Ok((Some(watchers), console))
     }
 }
 

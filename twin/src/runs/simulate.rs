@@ -42,17 +42,17 @@ pub struct RunSpec {
 pub struct RunResult {
     /// Metrics.
     pub summary: RunSummary,
-    /// The time series.
-    pub trace: Trace,
-    /// The `/run/meta` record the run had (also when no log was written).
-    pub meta: RunMeta,
-    /// Ended early by the stop flag (SIGINT/SIGTERM): the log holds the ticks run, finalised.
-    pub stopped_by_signal: bool,
     /// What the reader should know about the run's validity (the linear twin leaving its range).
     pub warnings: Vec<String>,
+    /// The time series.
+    pub trace: Trace,
+    /// Ended early by the stop flag (SIGINT/SIGTERM): the log holds the ticks run, finalised.
+    pub stopped_by_signal: bool,
     /// The loop's timing when the run was paced in real time (a live view), as `/loop/timing`
     /// logged it tick by tick.
     pub paced: Option<PacedTiming>,
+    /// The `/run/meta` record the run had (also when no log was written).
+    pub meta: RunMeta,
 }
 
 /// A paced run's timing: how late the ticks started, how long they took, how many were missed.
@@ -62,6 +62,8 @@ pub struct PacedTiming {
     pub jitter: hw::realtime::Percentiles,
     /// Tick duration, read to write (µs).
     pub latency: hw::realtime::Percentiles,
+    /// Ticks run.
+    pub ticks: u64,
     /// Ticks whose deadline had passed.
     pub missed_ticks: u64,
 }
@@ -217,6 +219,7 @@ fn run_model(
         paced: opts.pace.then(|| PacedTiming {
             jitter: report.timing.jitter(),
             latency: report.timing.latency(),
+            ticks: report.ticks,
             missed_ticks: report.timing.missed,
         }),
     })

@@ -41,12 +41,12 @@ pub fn run(a: Args) -> Result<()> {
     if a.render_frames > 0 {
         match crate::video::bench_render(&cfg, 1280, 720, a.render_frames) {
             Ok(b) => {
-                report.render_fps = Some(b.render_fps);
-                report.encode_fps = Some(b.encode_fps);
-                report.render_encode_fps = Some(b.render_encode_fps);
-                report.render_adapter = Some(b.adapter);
+                report.render.render_fps = Some(b.render_fps);
+                report.render.encode_fps = Some(b.encode_fps);
+                report.render.render_encode_fps = Some(b.render_encode_fps);
+                report.render.render_adapter = Some(b.adapter);
             }
-            Err(e) => report.render_error = Some(e.to_string()),
+            Err(e) => report.render.render_error = Some(e.to_string()),
         }
     }
     if a.compare_hours > 0.0 {
@@ -80,12 +80,12 @@ pub fn run(a: Args) -> Result<()> {
                 r.loop_real_time_factor
             );
         }
-        match (&report.render_adapter, &report.render_error) {
+        match (&report.render.render_adapter, &report.render.render_error) {
             (Some(ad), _) => s += &format!(
                 "render 1280x720 on {ad}: render {:.1} fps, encode {:.1} fps, render+encode {:.1} fps\n",
-                report.render_fps.unwrap_or(0.0),
-                report.encode_fps.unwrap_or(0.0),
-                report.render_encode_fps.unwrap_or(0.0)
+                report.render.render_fps.unwrap_or(0.0),
+                report.render.encode_fps.unwrap_or(0.0),
+                report.render.render_encode_fps.unwrap_or(0.0)
             ),
             (None, Some(e)) => s += &format!("render: not measured: {e}\n"),
             _ => {}
@@ -111,7 +111,7 @@ pub fn run(a: Args) -> Result<()> {
             };
             s += &format!(
                 "live run, {} ticks paced, viewer stalled {} s: p99 jitter ratio {:.2}; the stalled viewer got {} of {} messages\n",
-                l.ticks, l.stall_s, l.p99_jitter_ratio, l.stalled_viewer_messages, l.published_messages
+                l.without_viewer.ticks, l.stall_s, l.p99_jitter_ratio, l.stalled_viewer.received, l.stalled_viewer.published
             );
             s += &row("no viewer", &l.without_viewer);
             s += &row("stalled viewer", &l.with_stalled_viewer);

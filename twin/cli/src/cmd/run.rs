@@ -73,14 +73,8 @@ pub fn run(a: Args) -> Result<()> {
     let rt = hw::realtime::try_realtime(80);
     eprintln!("run: {}", rt.note());
     let started = std::time::SystemTime::now();
-    let watched = a.watch.start(crate::watch::Watched {
-        cfg: &cfg,
-        law: spec.controller.as_ref(),
-        title: format!("run on {}", a.backend),
-        duration_s: a.duration,
-        stop: stop.clone(),
-    })?;
-    let (watchers, console) = watched.unzip();
+    let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
+    let (watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
     let watch = watchers.map(|mut w| twin::runs::rig::TickWatch {
         law_slot: Some(w.law_slot()),
         on_tick: Box::new(
@@ -104,7 +98,7 @@ pub fn run(a: Args) -> Result<()> {
         }
     });
     // The run is over (or failed): the console gives the terminal back before anything prints.
-    if let Some(e) = console.flatten().and_then(|c| c.close()) {
+    if let Some(e) = console.and_then(|c| c.close()) {
         eprintln!("run: the console's terminal went away ({e}); the run ended, log finalised");
     }
     let r = r?;

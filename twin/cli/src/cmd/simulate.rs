@@ -61,14 +61,9 @@ pub fn run(a: Args) -> Result<()> {
         model: twin::model::TwinModel::parse(&a.model)?,
     };
     let params = twin::model::tuned_params(&cfg)?;
-    let watched = a.watch.start(crate::watch::Watched {
-        cfg: &cfg,
-        law: spec.controller.as_ref(),
-        title: format!("simulate on the twin ({})", a.model),
-        duration_s: a.duration,
-        stop: stop.clone(),
-    })?;
-    let (mut watchers, console) = watched.unzip();
+    let title = format!("simulate on the twin ({})", a.model);
+    let law = spec.controller.as_ref();
+    let (mut watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
     let law_slot = watchers.as_ref().map(|w| w.law_slot());
     let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
         if let Some(w) = watchers.as_mut() {
@@ -81,7 +76,7 @@ pub fn run(a: Args) -> Result<()> {
         law_slot,
     });
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
-    let lost = console.flatten().and_then(|c| c.close());
+    let lost = console.and_then(|c| c.close());
     drop(watchers);
     if let Some(e) = lost {
         eprintln!("simulate: the console's terminal went away ({e}); the run ended, log finalised");

@@ -24,7 +24,8 @@ use hw::log::{TickMessages, TwinShape};
 use twin::train::OperatorAction;
 
 use super::widgets::{
-    centred, chart, draw_beam, state_badge, terminal_hung_up, trace, Restore, MAX_EVENTS_PER_FRAME,
+    centred, draw_beam, header, layout, scopes, state_badge, step_parameter, terminal_hung_up,
+    Restore, MAX_EVENTS_PER_FRAME, STEP_KEYS,
 };
 use crate::control::{Control, Source, Value};
 
@@ -35,14 +36,11 @@ const WINDOW_S: f64 = 5.0;
 pub const KEYS: &str =
     "a arm/disarm · e E-STOP · r reset · +/- gain · [ ] Δt · s/S σ · h help · q end the run";
 
-/// The keys in full, for the help overlay.
-pub const HELP: [&str; 9] = [
+/// The keys in full, for the help overlay (with [`STEP_KEYS`]).
+pub const HELP: [&str; 6] = [
     "a / d    arm / disarm the law (disarmed: 0 V; armed again, it starts from rest)",
     "e        E-STOP: 0 V from the next tick, latched until r",
     "r        clear the e-stop (control stays off until a)",
-    "+ / -    APF gain ×1.25 / ÷1.25",
-    "] / [    phase-shift delay Δt +1 / −1 ms   (} / { : ±5 ms)",
-    "s / S    VSC boundary layer σ ×1.5 / ÷1.5 (from 0: 0.05 V)",
     "h        this help",
     "q / Esc  end the run: 0 V, the log finalised (as Ctrl-C)",
     "Every change is validated, applied at a tick boundary and logged on /operator/action.",
@@ -133,29 +131,6 @@ pub fn handle_key(control: &Control, ui: &mut Ui, key: KeyEvent) -> Option<Strin
         KeyCode::Char('d') => Some(("armed", Value::Bool(false))),
         KeyCode::Char('e') => Some(("estop", Value::Bool(true))),
         KeyCode::Char('r') => Some(("estop", Value::Bool(false))),
-        KeyCode::Char('+') | KeyCode::Char('=') => control
-            .number("gain")
-            .map(|g| ("gain", Value::Number(round4(g * 1.25)))),
-        KeyCode::Char('-') => control
-            .number("gain")
-            .map(|g| ("gain", Value::Number(round4(g / 1.25)))),
-        KeyCode::Char(c @ ('[' | ']' | '{' | '}')) => control.number("dt_ms").map(|d| {
-            let step = match c {
-                '[' => -1.0,
-                ']' => 1.0,
-                '{' => -5.0,
-                _ => 5.0,
-            };
-            ("dt_ms", Value::Number(round4((d + step).max(0.0))))
-        }),
-        KeyCode::Char(c @ ('s' | 'S')) => control.number("sigma").map(|now| {
-            let next = match (c, now > 0.0) {
-                ('s', true) => now * 1.5,
-                ('s', false) => 0.05,
-                _ => now / 1.5,
-            };
-            ("sigma", Value::Number(round4(next)))
-        }),
         KeyCode::Char('h') => {
             ui.help = !ui.help;
             None
@@ -164,7 +139,9 @@ pub fn handle_key(control: &Control, ui: &mut Ui, key: KeyEvent) -> Option<Strin
             ui.quit = true;
             None
         }
-        _ => None,
+        code => {
+            step_parameter(code, |n| control.number(n)).map(|(n, v)| (n, Value::Number(round4(v))))
+        }
     };
     let (name, value) = change?;
     let shown = format!("set {name} {value}");
@@ -181,12 +158,7 @@ fn round4(v: f64) -> f64 {
 /// Draw one frame of the run console from a snapshot of its state.
 pub fn draw(f: &mut Frame<'_>, s: &DeskState, control: &Control, ui: &Ui) {
     let area = f.area();
-    let rows = Layout::vertical([
-        Constraint::Length(3),
-        Constraint::Min(10),
-        Constraint::Length(1),
-    ])
-    .split(area);
+    let [top, left, side, bottom] = layout(area);
     let slot = control.slot();
     let t = s.time_s();
     let title = Line::from(vec![
@@ -204,40 +176,18 @@ pub fn draw(f: &mut Frame<'_>, s: &DeskState, control: &Control, ui: &Ui) {
         Some(addr) => format!(" live view: {addr} (the same changes as these keys)"),
         None => " no live view (add --live to stream this run to Foxglove)".to_string(),
     });
-    f.render_widget(
-        Paragraph::new(vec![title, second]).block(Block::default().borders(Borders::BOTTOM)),
-        rows[0],
-    );
+    header(f, top, vec![title, second]);
 
-    let cols =
-        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).split(rows[1]);
-    let charts = Layout::vertical([
-        Constraint::Ratio(1, 3),
-        Constraint::Ratio(1, 3),
-        Constraint::Ratio(1, 3),
-    ])
-    .split(cols[0]);
     let column = |k: usize| -> Vec<f64> { s.recent.iter().map(|r| r[k]).collect() };
-    let ts = column(0);
-    let t1 = t.max(WINDOW_S);
-    let t0 = t1 - WINDOW_S;
-    let w = (cols[0].width as usize * 2).max(50);
-    let scopes = [
-        ("Tip acceleration (V)", 1, ratatui::style::Color::Cyan),
-        ("PZT sensor (V)", 2, ratatui::style::Color::Magenta),
-        ("Actuator voltage (V)", 3, ratatui::style::Color::Red),
-    ];
-    for ((name, k, colour), area) in scopes.into_iter().zip(charts.iter()) {
-        let pts = trace(&ts, &column(k), WINDOW_S, w);
-        f.render_widget(chart(name, &pts, t0, t1, colour), *area);
-    }
+    let (ts, acc, pzt, amp) = (column(0), column(1), column(2), column(3));
+    scopes(f, left, &ts, [&acc, &pzt, &amp], t, WINDOW_S);
 
     let right = Layout::vertical([
         Constraint::Length(9),
         Constraint::Length(10),
         Constraint::Min(3),
     ])
-    .split(cols[1]);
+    .split(side);
     match &s.shape {
         Some(shape) => draw_beam(f, &shape.poses, shape.segment_length_m, right[0]),
         None => f.render_widget(
@@ -277,12 +227,16 @@ pub fn draw(f: &mut Frame<'_>, s: &DeskState, control: &Control, ui: &Ui) {
             .block(Block::default().borders(Borders::ALL).title("Changes")),
         right[2],
     );
-    f.render_widget(Paragraph::new(format!(" {KEYS}")), rows[2]);
+    f.render_widget(Paragraph::new(format!(" {KEYS}")), bottom);
 
     if ui.help {
         let r = centred(area, 80, 60);
         f.render_widget(Clear, r);
-        let text: Vec<Line> = HELP.iter().map(|k| Line::from(format!("  {k}"))).collect();
+        let text: Vec<Line> = HELP
+            .iter()
+            .chain(&STEP_KEYS)
+            .map(|k| Line::from(format!("  {k}")))
+            .collect();
         f.render_widget(
             Paragraph::new(text).wrap(Wrap { trim: false }).block(
                 Block::default()

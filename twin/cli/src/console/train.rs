@@ -13,7 +13,7 @@ use ratatui::crossterm::event::{
     self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers,
 };
 use ratatui::layout::{Constraint, Layout};
-use ratatui::style::{Color, Modifier, Style};
+use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Clear, Paragraph, Wrap};
 use ratatui::Frame;
@@ -22,7 +22,8 @@ use twin::error::TwinError;
 use twin::train::{ScoreCard, Session, Source};
 
 use super::widgets::{
-    centred, chart, draw_beam, state_badge, terminal_hung_up, trace, Restore, MAX_EVENTS_PER_FRAME,
+    centred, draw_beam, header, layout, scopes, state_badge, step_parameter, terminal_hung_up,
+    Restore, MAX_EVENTS_PER_FRAME, STEP_KEYS,
 };
 
 /// Console state beside the session.
@@ -51,16 +52,13 @@ pub fn cycle() -> Vec<&'static str> {
 pub const KEYS: &str =
     "t tap · a arm · e E-STOP · r reset · c law · +/- gain · [ ] Δt · s/S σ · f report · ? hint · h help · q quit";
 
-/// The keys in full, for the help overlay.
-pub const HELP: [&str; 13] = [
+/// The keys in full, for the help overlay (with [`STEP_KEYS`]).
+pub const HELP: [&str; 10] = [
     "t        tap the tip (0.01 N·s)",
     "a / d    arm / disarm the controller (disarmed: 0 V)",
     "e        E-STOP: 0 V, latched until r",
     "r        reset the e-stop (control stays off until a)",
     "c        next controller: none, then each shipped one (apf, apf_no_delay, …)",
-    "+ / -    APF gain ×1.25 / ÷1.25",
-    "] / [    phase-shift delay Δt +1 / −1 ms   (} / { : ±5 ms)",
-    "s / S    VSC boundary layer σ ×1.5 / ÷1.5 (from 0: 0.05 V)",
     "f / F    report f1 / f2: type the number, Enter",
     "?        the next hint now (costs points)",
     "space    pause / resume",
@@ -101,66 +99,46 @@ pub fn handle_key(s: &mut Session, ui: &mut Ui, key: KeyEvent) -> Option<String>
             .find(|(n, _)| *n == name)
             .and_then(|(_, v)| v.split_whitespace().next()?.parse().ok())
     };
-    let action = match key.code {
-        KeyCode::Char('t') => Some("tap 0.01".to_string()),
-        KeyCode::Char('a') => Some(if s.armed() { "disarm" } else { "arm" }.to_string()),
-        KeyCode::Char('d') => Some("disarm".into()),
-        KeyCode::Char('e') => Some("estop".into()),
-        KeyCode::Char('r') => Some("reset".into()),
-        KeyCode::Char('?') => Some("hint".into()),
-        KeyCode::Char('c') => {
-            let laws = cycle();
-            let i = laws.iter().position(|n| *n == s.law_name()).unwrap_or(0);
-            Some(format!("controller {}", laws[(i + 1) % laws.len()]))
-        }
-        KeyCode::Char('+') | KeyCode::Char('=') => {
-            current("gain").map(|g| format!("set gain {:.4}", g * 1.25))
-        }
-        KeyCode::Char('-') => current("gain").map(|g| format!("set gain {:.4}", g / 1.25)),
-        KeyCode::Char(c @ ('[' | ']' | '{' | '}')) => current("dt").map(|d| {
-            let step = match c {
-                '[' => -1.0,
-                ']' => 1.0,
-                '{' => -5.0,
-                _ => 5.0,
-            };
-            format!("set dt_ms {:.1}", (d + step).max(0.0))
-        }),
-        KeyCode::Char(c @ ('s' | 'S')) => {
-            let now = current("sigma").unwrap_or(0.0);
-            let next = if c == 's' {
-                if now > 0.0 {
-                    now * 1.5
-                } else {
-                    0.05
-                }
-            } else {
-                now / 1.5
-            };
-            Some(format!("set sigma {next:.4}"))
-        }
-        KeyCode::Char('f') => {
-            ui.input = Some(("f1_hz".into(), String::new()));
-            None
-        }
-        KeyCode::Char('F') => {
-            ui.input = Some(("f2_hz".into(), String::new()));
-            None
-        }
-        KeyCode::Char(' ') => {
-            ui.paused = !ui.paused;
-            None
-        }
-        KeyCode::Char('h') => {
-            ui.help = !ui.help;
-            None
-        }
-        KeyCode::Char('q') | KeyCode::Esc => {
-            ui.quit = true;
-            None
-        }
-        _ => None,
-    };
+    let action =
+        match key.code {
+            KeyCode::Char('t') => Some("tap 0.01".to_string()),
+            KeyCode::Char('a') => Some(if s.armed() { "disarm" } else { "arm" }.to_string()),
+            KeyCode::Char('d') => Some("disarm".into()),
+            KeyCode::Char('e') => Some("estop".into()),
+            KeyCode::Char('r') => Some("reset".into()),
+            KeyCode::Char('?') => Some("hint".into()),
+            KeyCode::Char('c') => {
+                let laws = cycle();
+                let i = laws.iter().position(|n| *n == s.law_name()).unwrap_or(0);
+                Some(format!("controller {}", laws[(i + 1) % laws.len()]))
+            }
+            KeyCode::Char('f') => {
+                ui.input = Some(("f1_hz".into(), String::new()));
+                None
+            }
+            KeyCode::Char('F') => {
+                ui.input = Some(("f2_hz".into(), String::new()));
+                None
+            }
+            KeyCode::Char(' ') => {
+                ui.paused = !ui.paused;
+                None
+            }
+            KeyCode::Char('h') => {
+                ui.help = !ui.help;
+                None
+            }
+            KeyCode::Char('q') | KeyCode::Esc => {
+                ui.quit = true;
+                None
+            }
+            code => step_parameter(code, |n| current(if n == "dt_ms" { "dt" } else { n })).map(
+                |(n, v)| match n {
+                    "dt_ms" => format!("set dt_ms {v:.1}"),
+                    _ => format!("set {n} {v:.4}"),
+                },
+            ),
+        };
     if let Some(a) = &action {
         // A rejected action is shown in the event log; nothing else to do here.
         let _ = s.act(a, Source::Operator);
@@ -171,12 +149,7 @@ pub fn handle_key(s: &mut Session, ui: &mut Ui, key: KeyEvent) -> Option<String>
 /// Draw one frame of the console.
 pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
     let area = f.area();
-    let rows = Layout::vertical([
-        Constraint::Length(3),
-        Constraint::Min(10),
-        Constraint::Length(1),
-    ])
-    .split(area);
+    let [top, left, side, bottom] = layout(area);
     let card = s.judge();
     let state = state_badge(s.armed(), s.estopped());
     let title = Line::from(vec![
@@ -208,38 +181,11 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
             "not yet"
         }
     ));
-    f.render_widget(
-        Paragraph::new(vec![title, objective]).block(Block::default().borders(Borders::BOTTOM)),
-        rows[0],
-    );
+    header(f, top, vec![title, objective]);
 
-    let cols =
-        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).split(rows[1]);
-    let charts = Layout::vertical([
-        Constraint::Ratio(1, 3),
-        Constraint::Ratio(1, 3),
-        Constraint::Ratio(1, 3),
-    ])
-    .split(cols[0]);
     let h = s.history();
-    let t1 = s.time_s().max(5.0);
-    let t0 = t1 - 5.0;
-    let w = (cols[0].width as usize * 2).max(50);
-    let acc = trace(&h.t_s, &h.accel_v, 5.0, w);
-    let pzt = trace(&h.t_s, &h.pzt_sensor_v, 5.0, w);
-    let amp = trace(&h.t_s, &h.amp_v, 5.0, w);
-    f.render_widget(
-        chart("Tip acceleration (V)", &acc, t0, t1, Color::Cyan),
-        charts[0],
-    );
-    f.render_widget(
-        chart("PZT sensor (V)", &pzt, t0, t1, Color::Magenta),
-        charts[1],
-    );
-    f.render_widget(
-        chart("Actuator voltage (V)", &amp, t0, t1, Color::Red),
-        charts[2],
-    );
+    let (acc, pzt, amp) = (&h.accel_v, &h.pzt_sensor_v, &h.amp_v);
+    scopes(f, left, &h.t_s, [acc, pzt, amp], s.time_s(), 5.0);
 
     let right = Layout::vertical([
         Constraint::Length(9),
@@ -247,7 +193,7 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
         Constraint::Length(6),
         Constraint::Min(3),
     ])
-    .split(cols[1]);
+    .split(side);
     draw_beam(f, &s.poses(), s.segment_length_m(), right[0]);
     let mut ctl = vec![Line::from(format!(
         "law: {}   actuator {:+.1} V",
@@ -288,7 +234,7 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
         Some((q, text)) => format!(" report {q}: {text}_   (Enter to send, Esc to cancel)"),
         None => format!(" {KEYS}"),
     };
-    f.render_widget(Paragraph::new(footer), rows[2]);
+    f.render_widget(Paragraph::new(footer), bottom);
 
     if ui.help {
         let r = centred(area, 80, 80);
@@ -308,7 +254,7 @@ pub fn draw(f: &mut Frame<'_>, s: &Session, ui: &Ui) {
             "Keys",
             Style::default().add_modifier(Modifier::BOLD),
         )));
-        for k in HELP {
+        for k in HELP.iter().chain(&STEP_KEYS) {
             text.push(Line::from(format!("  {k}")));
         }
         f.render_widget(

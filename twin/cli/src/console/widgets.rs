@@ -1,13 +1,101 @@
 //! What the training console and the run console both draw and need: strip charts, the
 //! arm-state badge, the beam sketch, the terminal's restore guard and hang-up check.
 
-use ratatui::layout::Rect;
+use ratatui::crossterm::event::KeyCode;
+use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols::Marker;
-use ratatui::text::Span;
+use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Line as CLine};
-use ratatui::widgets::{Axis, Block, Borders, Chart, Dataset, GraphType};
+use ratatui::widgets::{Axis, Block, Borders, Chart, Dataset, GraphType, Paragraph};
 use ratatui::Frame;
+
+/// The consoles' layout: a two-line header, the scopes (62 %) beside the side panels, and the
+/// key line; `[header, scopes, side, footer]`.
+pub fn layout(area: Rect) -> [Rect; 4] {
+    let rows = Layout::vertical([
+        Constraint::Length(3),
+        Constraint::Min(10),
+        Constraint::Length(1),
+    ])
+    .split(area);
+    let cols =
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).split(rows[1]);
+    [rows[0], cols[0], cols[1], rows[2]]
+}
+
+/// The header's lines above a rule.
+pub fn header(f: &mut Frame<'_>, area: Rect, lines: Vec<Line<'_>>) {
+    f.render_widget(
+        Paragraph::new(lines).block(Block::default().borders(Borders::BOTTOM)),
+        area,
+    );
+}
+
+/// The three scopes — tip acceleration, PZT sensor, actuator voltage — over the last
+/// `window_s` up to `t_end` (at least `window_s`).
+pub fn scopes(
+    f: &mut Frame<'_>,
+    area: Rect,
+    t_s: &[f64],
+    channels: [&[f64]; 3],
+    t_end: f64,
+    window_s: f64,
+) {
+    let rows = Layout::vertical([Constraint::Ratio(1, 3); 3]).split(area);
+    let t1 = t_end.max(window_s);
+    let w = (area.width as usize * 2).max(50);
+    let names = [
+        ("Tip acceleration (V)", Color::Cyan),
+        ("PZT sensor (V)", Color::Magenta),
+        ("Actuator voltage (V)", Color::Red),
+    ];
+    for (((name, colour), y), r) in names.into_iter().zip(channels).zip(rows.iter()) {
+        let pts = trace(t_s, y, window_s, w);
+        f.render_widget(chart(name, &pts, t1 - window_s, t1, colour), *r);
+    }
+}
+
+/// The parameter a key steps and its new value, from `current` (a parameter's value by name:
+/// `gain`, `dt_ms`, `sigma`): `+`/`-` the APF gain ×/÷ 1.25, `]`/`[` the delay ±1 ms (`}`/`{`
+/// ±5 ms), `s`/`S` the VSC boundary layer σ ×/÷ 1.5 (from 0: 0.05 V). Both consoles' keys.
+pub fn step_parameter(
+    key: KeyCode,
+    current: impl Fn(&str) -> Option<f64>,
+) -> Option<(&'static str, f64)> {
+    match key {
+        KeyCode::Char('+' | '=') => current("gain").map(|g| ("gain", g * 1.25)),
+        KeyCode::Char('-') => current("gain").map(|g| ("gain", g / 1.25)),
+        KeyCode::Char(c @ ('[' | ']' | '{' | '}')) => {
+            let step = match c {
+                '[' => -1.0,
+                ']' => 1.0,
+                '{' => -5.0,
+                _ => 5.0,
+            };
+            current("dt_ms").map(|d| ("dt_ms", (d + step).max(0.0)))
+        }
+        KeyCode::Char(c @ ('s' | 'S')) => {
+            let now = current("sigma").unwrap_or(0.0);
+            Some((
+                "sigma",
+                match (c, now > 0.0) {
+                    ('s', true) => now * 1.5,
+                    ('s', false) => 0.05,
+                    _ => now / 1.5,
+                },
+            ))
+        }
+        _ => None,
+    }
+}
+
+/// The help lines of [`step_parameter`]'s keys.
+pub const STEP_KEYS: [&str; 3] = [
+    "+ / -    APF gain ×1.25 / ÷1.25",
+    "] / [    phase-shift delay Δt +1 / −1 ms   (} / { : ±5 ms)",
+    "s / S    VSC boundary layer σ ×1.5 / ÷1.5 (from 0: 0.05 V)",
+];
 
 /// Terminal events handled per frame at most.
 pub const MAX_EVENTS_PER_FRAME: usize = 64;

@@ -1,18 +1,22 @@
-//! The run console (#15) renders a real run fed tick by tick — asserted on ratatui's test
-//! backend — and its keys change the running law through the operator's control: the gain
-//! takes effect from the next tick, e-stop holds 0 V, and every change is on record.
+//! The consoles render what an operator needs — asserted on ratatui's test backend. The
+//! training console: labels, the scenario, the live values, and the effect of keys. The run
+//! console (#15): a real run fed tick by tick, its keys changing the running law through the
+//! operator's control — the gain from the next tick, e-stop holding 0 V, every change on record.
 #![allow(clippy::unwrap_used)]
 
+// The twin's test helpers: the paper rig, tuned once, and a training session on it.
 #[path = "../../tests/common/mod.rs"]
 mod common;
 
 use std::sync::{Arc, Mutex};
 
-use beamtwin::console::desk::{draw, handle_key, DeskState, Ui};
+use beamtwin::console::desk::{self, DeskState};
+use beamtwin::console::{draw, handle_key, Ui};
 use beamtwin::control::Control;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::Terminal;
+use twin::train::Scenario;
 
 fn screen(t: &Terminal<TestBackend>) -> String {
     let b = t.backend().buffer();
@@ -28,6 +32,84 @@ fn screen(t: &Terminal<TestBackend>) -> String {
 
 fn key(c: char) -> KeyEvent {
     KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE)
+}
+
+#[test]
+fn the_console_shows_charts_state_parameters_and_reacts_to_keys() {
+    let sc = Scenario::load("stabilise_mode2").unwrap();
+    let mut s = common::training_session(sc, None);
+    for _ in 0..1500 {
+        s.step().unwrap(); // 3 s
+    }
+    let mut ui = Ui {
+        speed: 1.0,
+        ..Ui::default()
+    };
+    let mut term = Terminal::new(TestBackend::new(140, 44)).unwrap();
+    term.draw(|f| draw(f, &s, &ui)).unwrap();
+    let text = screen(&term);
+    for want in [
+        "Stabilise mode 2: find the phase-shift delay",
+        "t = 3.00 s / 20.0 s",
+        "left 17.00 s",
+        "ARMED",
+        "Tip acceleration (V)",
+        "PZT sensor (V)",
+        "Actuator voltage (V)",
+        "Beam (deflection",
+        "law: apf_no_delay",
+        "gain   6.000 V/V",
+        "dt     0.0 ms",
+        "Objective status",
+        "Events",
+        "start: Stabilise mode 2",
+        "t tap",
+        "q quit",
+    ] {
+        assert!(text.contains(want), "missing `{want}` in:\n{text}");
+    }
+    // ] five times and } twice: Δt = 5 + 10 = 15 ms; + raises the gain by 25 %.
+    for c in [']', ']', ']', ']', ']', '}', '}', '+'] {
+        handle_key(&mut s, &mut ui, key(c));
+    }
+    s.step().unwrap();
+    term.draw(|f| draw(f, &s, &ui)).unwrap();
+    let text = screen(&term);
+    assert!(text.contains("dt     15.0 ms"), "{text}");
+    assert!(text.contains("gain   7.500 V/V"), "{text}");
+    assert!(text.contains("> set dt_ms 15.0"), "{text}");
+    // E-stop shows and holds 0 V; the help overlay opens with the keys.
+    handle_key(&mut s, &mut ui, key('e'));
+    s.step().unwrap();
+    term.draw(|f| draw(f, &s, &ui)).unwrap();
+    let text = screen(&term);
+    assert!(text.contains("E-STOP"), "{text}");
+    assert!(text.contains("actuator +0.0 V"), "{text}");
+    handle_key(&mut s, &mut ui, key('h'));
+    term.draw(|f| draw(f, &s, &ui)).unwrap();
+    let text = screen(&term);
+    assert!(
+        text.contains("Help (h to close)") && text.contains("Briefing"),
+        "{text}"
+    );
+    // A report typed in: f, digits, Enter.
+    handle_key(&mut s, &mut ui, key('h'));
+    handle_key(&mut s, &mut ui, key('f'));
+    for c in ['2', '.', '5'] {
+        handle_key(&mut s, &mut ui, key(c));
+    }
+    term.draw(|f| draw(f, &s, &ui)).unwrap();
+    assert!(screen(&term).contains("report f1_hz: 2.5_"));
+    handle_key(
+        &mut s,
+        &mut ui,
+        KeyEvent::new(KeyCode::Enter, KeyModifiers::NONE),
+    );
+    assert!(s.log_lines().any(|l| l.contains("reported f1_hz = 2.5")));
+    // A small terminal still draws (resizing must not panic).
+    let mut small = Terminal::new(TestBackend::new(60, 20)).unwrap();
+    small.draw(|f| draw(f, &s, &ui)).unwrap();
+    assert!(screen(&small).contains("Stabilise"));
 }
 
 #[test]
@@ -52,7 +134,7 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
         amp_gain: cfg.signal_chain.amplifier.gain,
         ..Default::default()
     }));
-    let mut ui = Ui::default();
+    let mut ui = desk::Ui::default();
     let mut term = Terminal::new(TestBackend::new(140, 44)).unwrap();
     // Keys pressed while the run goes: + at 1 s (gain 6 → 7.5), e at 2 s.
     let mut dac = Vec::new();
@@ -64,13 +146,14 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
         let k = (m.sample.t_s / 0.002).round() as u64;
         if k == 500 {
             assert_eq!(
-                handle_key(&c, &mut ui, key('+')).as_deref(),
+                desk::handle_key(&c, &mut ui, key('+')).as_deref(),
                 Some("set gain 7.5")
             );
         }
         if k == 1000 {
-            term.draw(|f| draw(f, &d.lock().unwrap(), &c, &ui)).unwrap();
-            handle_key(&c, &mut ui, key('e'));
+            term.draw(|f| desk::draw(f, &d.lock().unwrap(), &c, &ui))
+                .unwrap();
+            desk::handle_key(&c, &mut ui, key('e'));
         }
     };
     let watch = twin::runs::simulate::Watch {
@@ -107,7 +190,7 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
     assert_eq!(after.len(), 499);
     assert!(after.iter().all(|v| *v == 0.0));
     assert!(dac.iter().any(|(t, v)| *t < 2.0 && v.abs() > 1e-3));
-    term.draw(|f| draw(f, &desk.lock().unwrap(), &control, &ui))
+    term.draw(|f| desk::draw(f, &desk.lock().unwrap(), &control, &ui))
         .unwrap();
     let text = screen(&term);
     assert!(
@@ -115,7 +198,7 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
         "{text}"
     );
     // Arming is refused while the e-stop is latched, and the refusal is shown.
-    handle_key(&control, &mut ui, key('a'));
+    desk::handle_key(&control, &mut ui, key('a'));
     desk.lock().unwrap().push(
         &hw::log::TickMessages {
             timing: None,
@@ -124,13 +207,13 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
         },
         &control.take_actions(),
     );
-    term.draw(|f| draw(f, &desk.lock().unwrap(), &control, &ui))
+    term.draw(|f| desk::draw(f, &desk.lock().unwrap(), &control, &ui))
         .unwrap();
     let text = screen(&term);
     assert!(text.contains("set armed true: REFUSED: e-stop"), "{text}");
     // q asks to end the run; h opens the keys.
-    handle_key(&control, &mut ui, key('h'));
-    handle_key(&control, &mut ui, key('q'));
+    desk::handle_key(&control, &mut ui, key('h'));
+    desk::handle_key(&control, &mut ui, key('q'));
     assert!(ui.help && ui.quit);
 }
 
