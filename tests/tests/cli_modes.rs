@@ -177,13 +177,14 @@ fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
         assert!(live[run]["jitter"]["p99_us"].as_f64().is_some(), "{live}");
         assert!(live[run]["missed_ticks"].as_u64().is_some(), "{live}");
     }
+    let viewer = &live["stalled_viewer"];
     assert_eq!(
-        live["published_messages"].as_u64(),
+        viewer["published"].as_u64(),
         Some(1500 * 4 + 150 * 2),
         "{live}"
     );
     assert!(
-        live["stalled_viewer_messages"].as_u64() <= live["published_messages"].as_u64(),
+        viewer["received"].as_u64() <= viewer["published"].as_u64(),
         "{live}"
     );
     // The sweep, side by side on 1 and 2 threads: the same rows.
