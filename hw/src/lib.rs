@@ -25,7 +25,7 @@
 //!
 //! let mut b = Counter { t: 0.0, last: 1.0 };
 //! let safety = SafetyLimits { dac_limit_v: 5.0, slew_v_per_s: f64::INFINITY };
-//! let opts = LoopOptions { ticks: 10, safety, stop: None, pace: false };
+//! let opts = LoopOptions { ticks: 10, safety, stop: None, pace: None };
 //! let report = run_loop(&mut b, &mut OpenLoop, &opts, |_, _, _| {}).unwrap();
 //! assert_eq!(report.ticks, 10);
 //! assert_eq!(b.last, 0.0);
@@ -143,9 +143,10 @@ pub struct LoopOptions {
     pub safety: safety::SafetyLimits,
     /// Set from a signal handler to stop at the next tick (0 V, log finalised).
     pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
-    /// Sleep to absolute deadlines each tick (real time); off for device-paced backends and for
-    /// simulation faster than real time.
-    pub pace: bool,
+    /// Sleep to absolute deadlines each tick at this many times real time (`Some(1.0)`: real
+    /// time; `Some(0.25)`: slow motion); `None` for device-paced backends and for simulation as
+    /// fast as it goes.
+    pub pace: Option<f64>,
 }
 
 /// One tick's timing, as `on_tick` sees it.
@@ -196,13 +197,19 @@ pub struct Ticker {
 }
 
 impl Ticker {
-    /// Start a loop on `backend` with `safety` limits; `pace` sleeps to absolute deadlines.
-    pub fn new<B: Backend + ?Sized>(backend: &B, safety: safety::SafetyLimits, pace: bool) -> Self {
+    /// Start a loop on `backend` with `safety` limits; `pace` sleeps to absolute deadlines at
+    /// that many times real time.
+    pub fn new<B: Backend + ?Sized>(
+        backend: &B,
+        safety: safety::SafetyLimits,
+        pace: Option<f64>,
+    ) -> Self {
         let dt_s = backend.sample_period_s();
+        let period = |speed: f64| std::time::Duration::from_secs_f64(dt_s / speed);
         Ticker {
             dt_s,
             guard: safety::Safety::new(safety),
-            pacer: pace.then(|| realtime::Pacer::start(std::time::Duration::from_secs_f64(dt_s))),
+            pacer: pace.map(|speed| realtime::Pacer::start(period(speed))),
             report: LoopReport::default(),
         }
     }
@@ -368,7 +375,7 @@ mod tests {
                 slew_v_per_s: f64::INFINITY,
             },
             stop: None,
-            pace: false,
+            pace: None,
         };
         run_loop(p, c, &opts, on_tick)
     }

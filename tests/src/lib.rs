@@ -267,6 +267,25 @@ pub fn spawn_serve_live(
     }
 }
 
+/// The Foxglove client (`python/live_client.py`, no Foxglove code) against a live server on
+/// `port` until it closes (at most `timeout_s`), with its `T:NAME:VALUE` parameter sets; its
+/// JSON summary (panics, with the client's stderr, when the client fails).
+pub fn live_client(port: u16, timeout_s: u32, sets: &[&str]) -> Value {
+    let (port, timeout) = (port.to_string(), timeout_s.to_string());
+    let mut args = vec!["python/live_client.py", port.as_str(), timeout.as_str()];
+    args.extend(sets);
+    let out = Command::new("python3")
+        .args(&args)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        out.status.success(),
+        "client: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("the client's JSON summary")
+}
+
 /// A tmux server of its own (socket named after `tag` and this process) running `shell` in a
 /// 132×44 window: a real terminal for the consoles. Killed when dropped.
 pub struct Tmux {

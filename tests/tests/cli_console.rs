@@ -1,7 +1,8 @@
 //! `run --backend udp://… --console` in a real terminal (tmux) against the emulator (#15):
 //! the run console draws, `+` raises the gain, `e` e-stops — the emulator, watched through
 //! its own live view (`serve --live`, the truth the client cannot see), confirms 0 V at the
-//! actuator — and `q` ends the run with a readable log and the terminal given back.
+//! actuator — and `q` ends the run with a readable log and the terminal given back. And
+//! `train --live`: an instructor's Foxglove client watches the trainee's session.
 
 use std::time::Duration;
 
@@ -17,11 +18,7 @@ fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readabl
         spawn_serve_live(&["--sessions", "1", "--live", "127.0.0.1:0"]);
     let live_port = live_port.expect("serve --live prints its address");
     // The emulator's truth, read by a Foxglove client (no Foxglove code) until serve exits.
-    let viewer = std::thread::spawn(move || {
-        std::process::Command::new("python3")
-            .args(["python/live_client.py", &live_port.to_string(), "120"])
-            .output()
-    });
+    let viewer = std::thread::spawn(move || beamtwin_tests::live_client(live_port, 120, &[]));
     let shell = format!(
         "{} run --backend udp://{addr} --controller apf --excite tap --duration 60 --console -o {}; echo BEAMTWIN-EXIT=$?; sleep 60",
         beamtwin_path()?.display(),
@@ -81,13 +78,7 @@ fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readabl
     );
     // The emulator confirms: its actuator voltage is exactly 0 from the e-stop to the end (the
     // second and more between `e` and `q`), and was not before.
-    let out = viewer.join().expect("viewer thread")?;
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let v = viewer.join().expect("the viewer");
     let amp: Vec<(f64, f64)> = v["commands"]
         .as_array()
         .expect("commands")
@@ -111,5 +102,47 @@ fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readabl
         held.len()
     );
     assert!(held.iter().all(|a| *a == 0.0), "{held:?}");
+    Ok(())
+}
+
+#[test]
+fn a_training_session_streams_live_to_an_instructor_while_the_trainee_uses_the_console(
+) -> Result<()> {
+    let d = tmp_dir("train-live");
+    let (log, err) = (d.join("session.mcap"), d.join("stderr.txt"));
+    let shell = format!(
+        "{} train --scenario tune_apf --no-debrief -o {} --live 127.0.0.1:0 2> {}; echo BEAMTWIN-EXIT=$?; sleep 60",
+        beamtwin_path()?.display(),
+        log.display(),
+        err.display()
+    );
+    let tmux = Tmux::start("train-live", &shell);
+    let help = tmux.wait_for("Help (h to close)", Duration::from_secs(30));
+    assert!(help.contains("Tune APF"), "{help}");
+    let said = std::fs::read_to_string(&err)?;
+    let port: u16 = said
+        .split("live: ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no live address in {said}"));
+    let viewer = std::thread::spawn(move || beamtwin_tests::live_client(port, 120, &[]));
+    tmux.keys("x"); // closes the opening help; the clock starts
+    let s = tmux.wait_for("law: apf", Duration::from_secs(10));
+    assert!(s.contains("ARMED"), "{s}");
+    std::thread::sleep(Duration::from_secs(3));
+    tmux.keys("q");
+    let s = tmux.wait_for("BEAMTWIN-EXIT=", Duration::from_secs(20));
+    assert!(s.contains("BEAMTWIN-EXIT=0"), "{s}");
+    let v = viewer.join().expect("the viewer");
+    // The session's samples, in order, as the log has them; the beam as a scene.
+    let back = hw::log::read_log(&log)?;
+    let n = v["sample_count"].as_u64().unwrap_or(0);
+    assert!(n >= 1000, "{n} samples streamed: {v}");
+    assert!(
+        n <= back.samples.len() as u64 && v["in_order"] == true,
+        "{v}"
+    );
+    assert!(v["scene"].as_u64().unwrap_or(0) >= 100, "{v}");
     Ok(())
 }

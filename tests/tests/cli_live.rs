@@ -35,21 +35,6 @@ fn start_live(line: &str, log: &std::path::Path) -> Result<(Child, u16)> {
     Ok((child, port))
 }
 
-/// Run the Python client against `port` (with its `T:NAME:VALUE` parameter sets); its JSON
-/// summary.
-fn client(port: u16, sets: &[&str]) -> Result<serde_json::Value> {
-    let port = port.to_string();
-    let mut args = vec!["python/live_client.py", port.as_str(), "60"];
-    args.extend(sets);
-    let out = std::process::Command::new("python3").args(&args).output()?;
-    assert!(
-        out.status.success(),
-        "client: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Ok(serde_json::from_slice(&out.stdout)?)
-}
-
 #[test]
 fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene() -> Result<()> {
     let d = tmp_dir("live");
@@ -58,7 +43,7 @@ fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene()
         "simulate --controller apf --excite tap --duration 5 --live 127.0.0.1:0 --live-wait-s 60",
         &log,
     )?;
-    let v = client(port, &[])?;
+    let v = beamtwin_tests::live_client(port, 60, &[]);
     let status = child.wait()?;
     assert!(status.success(), "simulate --live: {status}");
     assert_eq!(v["server_info"], "beamtwin");
@@ -92,6 +77,20 @@ fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene()
     // The log is written as without a viewer.
     let back = hw::log::read_log(&log)?;
     assert_eq!(back.samples.len(), 2500);
+    // Paced, the loop's timing is on record tick by tick (/loop/timing), as on a rig run.
+    assert_eq!(back.timing.len(), 2500);
+    // --speed paces a watched run only, and only forward.
+    for (flags, says) in [
+        ("--speed 2", "--live or --console"),
+        ("--speed 0 --live 127.0.0.1:0", "--speed"),
+        ("--speed=-1 --live 127.0.0.1:0", "--speed"),
+    ] {
+        let o = beamtwin_line(
+            &format!("simulate --duration 1 {flags} -o"),
+            &[d.join("s.mcap").to_str().expect("UTF-8")],
+        )?;
+        assert_exit_1(&o, says);
+    }
     // A bad address names the flag.
     let x = d.join("x.mcap");
     let o = beamtwin_line(
@@ -123,7 +122,7 @@ fn rig_run_watched(
         ),
         &log,
     )?;
-    let v = client(port, sets)?;
+    let v = beamtwin_tests::live_client(port, 60, sets);
     let status = child.wait()?;
     let _ = serve.kill();
     let _ = serve.wait();
@@ -179,7 +178,7 @@ fn live_parameters_change_the_law_at_a_tick_boundary_only_with_live_control() ->
             &format!("{line} --live 127.0.0.1:0 --live-wait-s 60{flags}"),
             &log,
         )?;
-        let v = client(port, &sets)?;
+        let v = beamtwin_tests::live_client(port, 60, &sets);
         assert!(child.wait()?.success());
         assert!(
             v["capabilities"]

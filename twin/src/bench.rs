@@ -222,7 +222,7 @@ fn closed_loop_wall_s(
         ticks: ticks as u64,
         safety: loop_safety(cfg, spec.as_ref(), f64::INFINITY),
         stop: None,
-        pace: false,
+        pace: None,
     };
     let t0 = Instant::now();
     let mut sink = 0.0;

@@ -93,7 +93,7 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         let mut on_tick =
             |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| watchers.tick(m, rec);
         let watch = twin::runs::simulate::Watch {
-            pace: true,
+            pace: Some(1.0),
             on_tick: &mut on_tick,
             law_slot: None,
         };

@@ -157,7 +157,7 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
         }
     };
     let watch = twin::runs::simulate::Watch {
-        pace: false,
+        pace: None,
         on_tick: &mut on_tick,
         law_slot: Some(control.slot()),
     };

@@ -245,7 +245,7 @@ fn drive<B: Backend>(
         ticks: (spec.duration_s / dt).round() as u64,
         safety: loop_safety(cfg, spec.controller.as_ref(), spec.slew_v_per_s),
         stop: Some(stop),
-        pace,
+        pace: pace.then_some(1.0),
     };
     let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
         let probes = b.probes();

@@ -81,8 +81,9 @@ pub fn simulate(
 /// messages (the same ones the log gets), free to add its own messages to the log (an
 /// operator's action), and able to hand the loop a new law.
 pub struct Watch<'a> {
-    /// Pace the run in real time (a viewer sees the beam move as the rig would).
-    pub pace: bool,
+    /// Pace the run at this many times real time (`Some(1.0)`: a viewer sees the beam move as
+    /// the rig would); `None`: as fast as it goes.
+    pub pace: Option<f64>,
     /// Called after every tick with its messages and the run's recorder (when it logs).
     pub on_tick: &'a mut dyn FnMut(&TickMessages, Option<&mut Recorder>),
     /// Where a new law is handed in (taken at the next tick boundary).
@@ -161,7 +162,7 @@ fn run_model(
         ticks: (spec.duration_s / dt).round() as u64,
         safety: loop_safety(cfg, spec.controller.as_ref(), f64::INFINITY),
         stop,
-        pace: watch.as_ref().is_some_and(|w| w.pace),
+        pace: watch.as_ref().and_then(|w| w.pace),
     };
     let amp_gain = cfg.signal_chain.amplifier.gain;
     let mut trace = Trace::default();
@@ -175,7 +176,8 @@ fn run_model(
             let shape = (shape_every > 0 && k % shape_every == 0)
                 .then(|| b.shape())
                 .flatten();
-            let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), opts.pace, shape);
+            let paced = opts.pace.is_some();
+            let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), paced, shape);
             if let Some(rec) = recorder.as_mut().filter(|_| logging) {
                 if let Err(e) = rec.tick(&m) {
                     log_error = Some(e);
@@ -216,7 +218,7 @@ fn run_model(
         meta,
         stopped_by_signal: report.stopped,
         warnings,
-        paced: opts.pace.then(|| PacedTiming {
+        paced: opts.pace.map(|_| PacedTiming {
             jitter: report.timing.jitter(),
             latency: report.timing.latency(),
             ticks: report.ticks,

@@ -77,7 +77,12 @@ pub struct Session {
     pub(super) segment_length_m: f64,
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
+    /// Sees every tick's messages (a live view).
+    watch: Option<TickWatch>,
 }
+
+/// A watcher of a session's ticks (the live view): the messages the log gets.
+pub type TickWatch = Box<dyn FnMut(&TickMessages) + Send>;
 
 /// The law a name selects (`none`, a shipped controller or a controller file), through the one
 /// resolver, as the configuration a session edits.
@@ -110,7 +115,7 @@ impl Session {
                 dac_limit_v: cfg.signal_chain.dac.range_v,
                 slew_v_per_s: f64::INFINITY,
             },
-            false,
+            None,
         );
         let tick_s = cfg.twin.tick_s;
         let mut law_cfg = law_config(&scenario.initial.controller)?;
@@ -193,10 +198,16 @@ impl Session {
             }),
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
+            watch: None,
         };
         let brief = format!("{}: {}", s.scenario.name, s.scenario.objective.text);
         s.event("start", &brief)?;
         Ok(s)
+    }
+
+    /// Show every tick's messages to `watch` from now on (a live view of the session).
+    pub fn set_watch(&mut self, watch: TickWatch) {
+        self.watch = Some(watch);
     }
 
     /// The scenario.
@@ -527,7 +538,7 @@ impl Session {
             .ticker
             .as_mut()
             .ok_or_else(|| bad("session", "already finished"))?;
-        let (trace, recorder) = (&mut self.history, &mut self.recorder);
+        let (trace, recorder, watch) = (&mut self.history, &mut self.recorder, &mut self.watch);
         let shape_every = ((0.02 / self.tick_s).round() as u64).max(1);
         let k = self.ticks;
         // The twin reports its actuator volts; the gain is only the trace's fallback.
@@ -536,11 +547,17 @@ impl Session {
         ticker.tick(&mut self.backend, &mut gate, |b, l, tick| {
             let probes = b.probes();
             trace.push(tick, &probes, amp_gain);
-            if let Some(r) = recorder.as_mut().filter(|_| log_error.is_none()) {
+            let logging = recorder.is_some() && log_error.is_none();
+            if logging || watch.is_some() {
                 let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
                 let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
-                if let Err(e) = r.tick(&m) {
-                    log_error = Some(e);
+                if let Some(r) = recorder.as_mut().filter(|_| logging) {
+                    if let Err(e) = r.tick(&m) {
+                        log_error = Some(e);
+                    }
+                }
+                if let Some(w) = watch.as_mut() {
+                    w(&m);
                 }
             }
         })?;

@@ -38,6 +38,10 @@ pub struct Args {
     model: String,
     #[command(flatten)]
     watch: crate::watch::WatchArgs,
+    /// With --live or --console: pace the run at this many times real time (0.25: slow motion,
+    /// 4: fast forward; default 1).
+    #[arg(long, value_parser = crate::args::positive)]
+    speed: Option<f64>,
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
@@ -48,6 +52,9 @@ pub fn run(a: Args) -> Result<()> {
     // First, so a signal at any point ends the run cleanly (and its log finalised).
     let stop = crate::args::stop_flag()?;
     crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref())?;
+    if a.speed.is_some() && !a.watch.any() {
+        anyhow::bail!("--speed paces a watched run: give --live or --console with it");
+    }
     let mut cfg = a.rig.load()?;
     if let Some(s) = a.seed {
         cfg.signal_chain.seed = s;
@@ -71,7 +78,7 @@ pub fn run(a: Args) -> Result<()> {
         }
     };
     let watch = a.watch.any().then_some(twin::runs::simulate::Watch {
-        pace: true,
+        pace: Some(a.speed.unwrap_or(1.0)),
         on_tick: &mut on_tick,
         law_slot,
     });

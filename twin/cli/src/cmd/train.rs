@@ -44,6 +44,10 @@ pub struct Args {
     /// Beam model: `rapier`, `linear` or `linear:K` (as `simulate --model`).
     #[arg(long, default_value = "rapier")]
     model: String,
+    /// Stream the session live to Foxglove on HOST:PORT (default 127.0.0.1:8765), for an
+    /// instructor watching the trainee (the trainee's changes are made on the console).
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", conflicts_with = "headless")]
+    live: Option<String>,
 }
 
 fn speed(s: &str) -> std::result::Result<f64, String> {
@@ -93,7 +97,11 @@ pub fn run(a: Args) -> Result<()> {
                 "the console needs a terminal: run with --headless (and --script) instead"
             );
         }
-        let session = Session::new(&cfg, &params, model, sc.clone(), script, Some(&a.output))?;
+        let mut session = Session::new(&cfg, &params, model, sc.clone(), script, Some(&a.output))?;
+        if let Some(addr) = &a.live {
+            let mut live = crate::live::Live::for_rig(addr, &cfg, 0.0, None)?;
+            session.set_watch(Box::new(move |m| live.tick(m, &[])));
+        }
         // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
         crate::console::run(session, a.speed, &*stop_flag()?)?
     };
