@@ -90,6 +90,7 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
             }
             false => None,
         };
+        // As `simulate --live` runs: paced on this thread, at ordinary priority.
         let mut on_tick =
             |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| watchers.tick(m, rec);
         let watch = twin::runs::simulate::Watch {

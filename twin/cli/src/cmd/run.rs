@@ -70,11 +70,14 @@ pub fn run(a: Args) -> Result<()> {
     };
     let params = twin::model::tuned_params(&cfg)?;
     let stop = stop_flag()?;
-    let rt = hw::realtime::try_realtime(80);
-    eprintln!("run: {}", rt.note());
     let started = std::time::SystemTime::now();
     let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
     let (watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
+    // After the watchers' threads started, so only the loop (and its log writer) run real-time.
+    let rt = hw::realtime::try_realtime(80);
+    if console.is_none() {
+        eprintln!("run: {}", rt.note());
+    }
     let watch = watchers.map(|mut w| twin::runs::rig::TickWatch {
         law_slot: Some(w.law_slot()),
         on_tick: Box::new(
