@@ -122,6 +122,17 @@ impl RtStatus {
 /// Ask for SCHED_FIFO on the current thread and lock memory, when permitted
 /// (`BEAMTWIN_NO_RT=1` skips both, to measure the loop as an unprivileged user would).
 pub fn try_realtime(priority: u8) -> RtStatus {
+    realtime(priority, true)
+}
+
+/// [`try_realtime`] without locking memory: for a loop that allocates as it goes (a paced
+/// simulation writing its log on the loop thread). With mlockall such a loop stalled 12–18 ms
+/// at p99 on the development VM; with SCHED_FIFO alone, 0.1–0.2 ms.
+pub fn try_realtime_priority(priority: u8) -> RtStatus {
+    realtime(priority, false)
+}
+
+fn realtime(priority: u8, lock: bool) -> RtStatus {
     if std::env::var_os("BEAMTWIN_NO_RT").is_some() {
         let off = Err("disabled by BEAMTWIN_NO_RT".to_string());
         return RtStatus {
@@ -142,10 +153,14 @@ pub fn try_realtime(priority: u8) -> RtStatus {
         ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
     )
     .map_err(|e| format!("{e:?}"));
-    let mlock = nix::sys::mman::mlockall(
-        nix::sys::mman::MlockAllFlags::MCL_CURRENT | nix::sys::mman::MlockAllFlags::MCL_FUTURE,
-    )
-    .map_err(|e| e.to_string());
+    let mlock = if lock {
+        nix::sys::mman::mlockall(
+            nix::sys::mman::MlockAllFlags::MCL_CURRENT | nix::sys::mman::MlockAllFlags::MCL_FUTURE,
+        )
+        .map_err(|e| e.to_string())
+    } else {
+        Err("not asked for".to_string())
+    };
     RtStatus { fifo, mlock }
 }
 

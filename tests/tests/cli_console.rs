@@ -1,7 +1,8 @@
-//! `run --backend udp://… --console` in a real terminal (tmux) against the emulator (#15):
-//! the run console draws, `+` raises the gain, `e` e-stops — the emulator, watched through
-//! its own live view (`serve --live`, the truth the client cannot see), confirms 0 V at the
-//! actuator — and `q` ends the run with a readable log and the terminal given back. And
+//! `run --backend udp://… --console --live --live-control` in a real terminal (tmux) against
+//! the emulator (#15): the run console draws, shows a viewer's gain change and `+` goes on from
+//! it (one control for both), `e` e-stops — the emulator, watched through its own live view
+//! (`serve --live`, the truth the client cannot see), confirms 0 V at the actuator — and `q`
+//! ends the run with a readable log and the terminal given back. And
 //! `train --live`: an instructor's Foxglove client watches the trainee's session.
 
 use std::time::Duration;
@@ -19,26 +20,33 @@ fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readabl
     let live_port = live_port.expect("serve --live prints its address");
     // The emulator's truth, read by a Foxglove client (no Foxglove code) until serve exits.
     let viewer = std::thread::spawn(move || beamtwin_tests::live_client(live_port, 120, &[]));
-    let shell = format!(
-        "{} run --backend udp://{addr} --controller apf --excite tap --duration 60 --console -o {}; echo BEAMTWIN-EXIT=$?; sleep 60",
-        beamtwin_path()?.display(),
-        log.display()
-    );
-    let tmux = Tmux::start("run-console", &shell);
-    let s = tmux.wait_for("law: apf", Duration::from_secs(30));
+    // The run has its own live view beside the console, with live control: a viewer sets the
+    // gain to 9 at 0.5 s; the console shows it, and its `+` goes on from there.
+    let err = d.join("run-stderr.txt");
+    let tmux = in_tmux(
+        "run-console",
+        &format!("run --backend udp://{addr} --controller apf --excite tap --duration 60 --console --live 127.0.0.1:0 --live-control --live-wait-s 60"),
+        &log,
+        &err,
+    )?;
+    let run_port = live_port_in(&err);
+    let tuner =
+        std::thread::spawn(move || beamtwin_tests::live_client(run_port, 120, &["0.5:gain:9"]));
+    let s = tmux.wait_for("live > set gain 9", Duration::from_secs(30));
     for want in [
         "run on udp://",
         "ARMED",
         "Tip acceleration (V)",
-        "gain   6.0000",
+        "gain   9.0000",
+        "live view: ws://127.0.0.1:",
     ] {
         assert!(s.contains(want), "missing `{want}`:\n{s}");
     }
     // A network DAQ sends no shape: the console says so instead of drawing a beam.
     assert!(s.contains("no beam shape from this backend"), "{s}");
     tmux.keys("+");
-    let s = tmux.wait_for("console > set gain 7.5", Duration::from_secs(10));
-    assert!(s.contains("gain   7.5000"), "{s}");
+    let s = tmux.wait_for("console > set gain 11.25", Duration::from_secs(10));
+    assert!(s.contains("gain   11.2500"), "{s}");
     tmux.keys("e");
     let s = tmux.wait_for("console > set estop true", Duration::from_secs(10));
     assert!(s.contains("E-STOP") && s.contains("estop  true"), "{s}");
@@ -63,11 +71,15 @@ fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readabl
     assert_eq!(
         said,
         [
-            ("set gain 7.5", "console", true),
+            ("set gain 9", "live", true),
+            ("set gain 11.25", "console", true),
             ("set estop true", "console", true)
         ]
     );
-    let t_stop = actions[1].t_s;
+    // The viewer that tuned the gain watched the run to its end.
+    let tuned = tuner.join().expect("the tuner");
+    assert!(tuned["sample_count"].as_u64().unwrap_or(0) > 500, "{tuned}");
+    let t_stop = actions[2].t_s;
     let cmds: Vec<(f64, f64)> = back.commands.iter().map(|c| (c.t_s, c.dac_v)).collect();
     assert!(cmds.iter().any(|(t, v)| *t < t_stop && v.abs() > 1e-3));
     let last_driven = cmds.iter().rposition(|(_, v)| *v != 0.0).expect("driven");
@@ -105,27 +117,53 @@ fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readabl
     Ok(())
 }
 
+/// `beamtwin ARGS -o LOG 2> ERR` in a tmux window, its exit status printed after it
+/// (`BEAMTWIN-EXIT=N`).
+fn in_tmux(tag: &str, args: &str, log: &std::path::Path, err: &std::path::Path) -> Result<Tmux> {
+    let shell = format!(
+        "{} {args} -o {} 2> {}; echo BEAMTWIN-EXIT=$?; sleep 60",
+        beamtwin_path()?.display(),
+        log.display(),
+        err.display()
+    );
+    Ok(Tmux::start(tag, &shell))
+}
+
+/// The port a `--live 127.0.0.1:0` child wrote to its stderr file, once it has.
+fn live_port_in(err: &std::path::Path) -> u16 {
+    let t0 = std::time::Instant::now();
+    loop {
+        let said = std::fs::read_to_string(err).unwrap_or_default();
+        if let Some(p) = said
+            .split("live: ws://127.0.0.1:")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|p| p.parse().ok())
+        {
+            return p;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "no live address in {said}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 #[test]
 fn a_training_session_streams_live_to_an_instructor_while_the_trainee_uses_the_console(
 ) -> Result<()> {
     let d = tmp_dir("train-live");
     let (log, err) = (d.join("session.mcap"), d.join("stderr.txt"));
-    let shell = format!(
-        "{} train --scenario tune_apf --no-debrief -o {} --live 127.0.0.1:0 2> {}; echo BEAMTWIN-EXIT=$?; sleep 60",
-        beamtwin_path()?.display(),
-        log.display(),
-        err.display()
-    );
-    let tmux = Tmux::start("train-live", &shell);
+    let tmux = in_tmux(
+        "train-live",
+        "train --scenario tune_apf --no-debrief --live 127.0.0.1:0",
+        &log,
+        &err,
+    )?;
     let help = tmux.wait_for("Help (h to close)", Duration::from_secs(30));
     assert!(help.contains("Tune APF"), "{help}");
-    let said = std::fs::read_to_string(&err)?;
-    let port: u16 = said
-        .split("live: ws://127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no live address in {said}"));
+    let port = live_port_in(&err);
     let viewer = std::thread::spawn(move || beamtwin_tests::live_client(port, 120, &[]));
     tmux.keys("x"); // closes the opening help; the clock starts
     let s = tmux.wait_for("law: apf", Duration::from_secs(10));

@@ -1,6 +1,7 @@
 //! The operator's hand on a running law (#15), shared by the live view's WebSocket parameters
 //! and the run console's keys, so both see and make the same changes: the law's gains (`gain`,
-//! `dt_ms`, `q`, `k_r`, `sigma`, as the training console names them), `armed` and `estop` (the
+//! `dt_ms`, `q`, `k_r`, `sigma`, as the training console names them; `ppf_gain_1`, `ppf_gain_2`
+//! for PPF's filters), `armed` and `estop` (the
 //! console's rules: e-stop latches 0 V and disarms; arming is refused while it is latched).
 //! A change is validated like a config edit — out of range is refused with the reason, never
 //! applied half — built into a new law here and handed to the loop, which takes it at the next
@@ -76,6 +77,11 @@ fn law_parameters(c: &controller::ControllerConfig) -> Vec<(&'static str, f64)> 
         v.push(("q", s.q_fraction_of_full));
         v.push(("k_r", s.k_r));
         v.push(("sigma", s.sigma.unwrap_or(0.0)));
+    }
+    if let Some(p) = &c.ppf {
+        for (name, f) in ["ppf_gain_1", "ppf_gain_2"].into_iter().zip(&p.filter) {
+            v.push((name, f.gain_v_per_v));
+        }
     }
     v
 }
@@ -231,5 +237,30 @@ mod tests {
         assert_eq!(a[1].action, "set gain 8");
         assert!(a.iter().all(|a| a.t_s == 1.5));
         assert!(c.take_actions().is_empty());
+    }
+
+    #[test]
+    fn ppf_filter_gains_are_parameters_validated_by_the_law() {
+        let ppf = twin::config::resolve("ppf").unwrap().unwrap().config;
+        let g = [0, 1].map(|i| ppf.ppf.as_ref().unwrap().filter[i].gain_v_per_v);
+        let c = Control::new(Some(ppf), 0.002, true);
+        assert_eq!(c.number("ppf_gain_1"), Some(g[0]));
+        assert_eq!(c.number("ppf_gain_2"), Some(g[1]));
+        assert!(c
+            .set("ppf_gain_2", Value::Number(0.3), Source::Live)
+            .is_ok());
+        assert_eq!(c.number("ppf_gain_2"), Some(0.3));
+        let e = c
+            .set("ppf_gain_1", Value::Number(1e6), Source::Live)
+            .unwrap_err();
+        assert!(e.contains("ppf.filter[0].gain_v_per_v"), "{e}");
+        assert!(c
+            .set("ppf_gain_3", Value::Number(0.3), Source::Live)
+            .is_err());
+        assert!(
+            c.set("gain", Value::Number(2.0), Source::Live).is_err(),
+            "no APF gain on PPF"
+        );
+        assert_eq!(c.number("ppf_gain_1"), Some(g[0]));
     }
 }

@@ -90,15 +90,24 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
             }
             false => None,
         };
-        // As `simulate --live` runs: paced on this thread, at ordinary priority.
-        let mut on_tick =
-            |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| watchers.tick(m, rec);
-        let watch = twin::runs::simulate::Watch {
-            pace: Some(1.0),
-            on_tick: &mut on_tick,
-            law_slot: None,
-        };
-        let r = twin::runs::simulate::simulate_until(cfg, &params, &spec, None, Some(watch))?;
+        // As `simulate --live` runs it: the loop at real-time priority (on a thread of its own
+        // here, so the next run's server threads start ordinary).
+        let (w, params, spec) = (&mut watchers, &params, &spec);
+        let r = std::thread::scope(|s| {
+            s.spawn(move || {
+                hw::realtime::try_realtime_priority(80);
+                let mut on_tick =
+                    |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| w.tick(m, rec);
+                let watch = twin::runs::simulate::Watch {
+                    pace: Some(1.0),
+                    on_tick: &mut on_tick,
+                    law_slot: None,
+                };
+                twin::runs::simulate::simulate_until(cfg, params, spec, None, Some(watch))
+            })
+            .join()
+        })
+        .map_err(|_| anyhow::anyhow!("the paced run panicked"))??;
         if with_viewer {
             published = watchers.live().map_or(0, |l| l.published());
         }

@@ -25,9 +25,10 @@ pub struct WatchArgs {
     /// With --live: wait up to this long for a viewer to subscribe before starting (s).
     #[arg(long, default_value_t = 0.0, value_parser = crate::args::non_negative)]
     pub live_wait_s: f64,
-    /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma), arm,
-    /// disarm and e-stop; each change is validated, applied at a tick boundary and logged on
-    /// /operator/action. Without it every change from the network is refused (and logged).
+    /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma,
+    /// ppf_gain_1, ppf_gain_2), arm, disarm and e-stop; each change is validated, applied at a
+    /// tick boundary and logged on /operator/action. Without it every change from the network is
+    /// refused (and logged).
     #[arg(long, requires = "live")]
     pub live_control: bool,
     /// Open the operator console in this terminal (scopes, beam, law and parameters, keys,

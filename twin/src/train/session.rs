@@ -641,6 +641,17 @@ pub fn set_param(c: &mut ControllerConfig, p: &str, v: f64) -> Result<(), TwinEr
         "q" => c.vsc.as_mut().ok_or_else(none)?.q_fraction_of_full = v,
         "k_r" => c.vsc.as_mut().ok_or_else(none)?.k_r = v,
         "sigma" => c.vsc.as_mut().ok_or_else(none)?.sigma = (v > 0.0).then_some(v),
+        // PPF: filter k's gain (`ppf_gain_1`, `ppf_gain_2`: V/V at DC).
+        p if p.starts_with("ppf_gain_") => {
+            let filters = &mut c.ppf.as_mut().ok_or_else(none)?.filter;
+            let f = p["ppf_gain_".len()..]
+                .parse::<usize>()
+                .ok()
+                .and_then(|k| k.checked_sub(1))
+                .and_then(|i| filters.get_mut(i))
+                .ok_or_else(none)?;
+            f.gain_v_per_v = v;
+        }
         other => return Err(bad("set", format!("unknown parameter `{other}`"))),
     }
     // Validate through the law's own rules (they name the key).

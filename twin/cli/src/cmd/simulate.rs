@@ -71,6 +71,14 @@ pub fn run(a: Args) -> Result<()> {
     let title = format!("simulate on the twin ({})", a.model);
     let law = spec.controller.as_ref();
     let (mut watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
+    if a.watch.any() {
+        // Paced: the loop asks for real-time priority (after the watchers' threads started, so
+        // they stay ordinary), without locking memory: its recorder allocates on this thread.
+        let rt = hw::realtime::try_realtime_priority(80);
+        if console.is_none() {
+            eprintln!("simulate: {}", rt.note());
+        }
+    }
     let law_slot = watchers.as_ref().map(|w| w.law_slot());
     let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
         if let Some(w) = watchers.as_mut() {
