@@ -216,6 +216,14 @@ pub fn assert_contains_all(text: &str, needles: &[&str]) {
     }
 }
 
+/// The port in what a `--live 127.0.0.1:0` child printed (`live: ws://127.0.0.1:PORT …`).
+pub fn live_port_of(said: &str) -> Option<u16> {
+    said.split("live: ws://127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|p| p.parse().ok())
+}
+
 /// Start `beamtwin serve --listen 127.0.0.1:0` with `extra` arguments; returns the child, its address and its stderr lines.
 /// (The caller waits for or kills the child.)
 pub fn spawn_serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
@@ -253,9 +261,7 @@ pub fn spawn_serve_live(
         let line = rx
             .recv_timeout(deadline - Instant::now())
             .expect("serve starts");
-        if let Some(rest) = line.split("live: ws://127.0.0.1:").nth(1) {
-            live_port = rest.split_whitespace().next().and_then(|p| p.parse().ok());
-        }
+        live_port = live_port.or(live_port_of(&line));
         if let Some(rest) = line.split("listening on ").nth(1) {
             let addr = rest
                 .split_whitespace()

@@ -134,12 +134,7 @@ fn live_port_in(err: &std::path::Path) -> u16 {
     let t0 = std::time::Instant::now();
     loop {
         let said = std::fs::read_to_string(err).unwrap_or_default();
-        if let Some(p) = said
-            .split("live: ws://127.0.0.1:")
-            .nth(1)
-            .and_then(|r| r.split_whitespace().next())
-            .and_then(|p| p.parse().ok())
-        {
+        if let Some(p) = beamtwin_tests::live_port_of(&said) {
             return p;
         }
         assert!(

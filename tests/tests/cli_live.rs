@@ -26,11 +26,7 @@ fn start_live(line: &str, log: &std::path::Path) -> Result<(Child, u16)> {
     }
     // Keep draining stderr so the child never blocks on it.
     std::thread::spawn(move || for _ in err.lines() {});
-    let port = line
-        .split("ws://127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
+    let port = beamtwin_tests::live_port_of(&line)
         .unwrap_or_else(|| panic!("no live address in `{line}`"));
     Ok((child, port))
 }

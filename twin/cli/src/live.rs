@@ -94,6 +94,7 @@ pub struct Live {
     scene: foxglove::Channel<SceneUpdate>,
     spec: SceneSpec,
     published: u64,
+    host: String,
     /// The port it listens on.
     pub port: u16,
 }
@@ -106,10 +107,11 @@ impl Live {
     /// Listen on `addr` (`HOST:PORT`; port 0 picks one), with the law's parameters when
     /// `control` is given.
     pub fn start(addr: &str, spec: SceneSpec, control: Option<Arc<Control>>) -> Result<Live> {
-        let (host, port) = addr
+        let (shown_host, port) = addr
             .rsplit_once(':')
-            .and_then(|(h, p)| Some((h.trim_matches(['[', ']']), p.parse::<u16>().ok()?)))
+            .and_then(|(h, p)| Some((h, p.parse::<u16>().ok()?)))
             .with_context(|| format!("invalid --live: `{addr}`: expected HOST:PORT"))?;
+        let host = shown_host.trim_matches(['[', ']']);
         let ctx = Context::new();
         let mut server = WebSocketServer::new()
             .name("beamtwin")
@@ -132,6 +134,7 @@ impl Live {
             scene,
             spec,
             published: 0,
+            host: shown_host.to_string(),
             port,
         };
         // Advertised at once, so a viewer can subscribe before the first tick.
@@ -230,15 +233,16 @@ impl Live {
             },
             control,
         )?;
-        let host = addr.rsplit_once(':').map_or("127.0.0.1", |h| h.0);
-        eprintln!(
-            "live: ws://{host}:{} (Foxglove: Open connection)",
-            live.port
-        );
+        eprintln!("live: {} (Foxglove: Open connection)", live.url());
         if wait_s > 0.0 && !live.wait_for_viewer(Duration::from_secs_f64(wait_s)) {
             eprintln!("live: no viewer after {wait_s} s; running anyway");
         }
         Ok(live)
+    }
+
+    /// Where a viewer connects (`ws://HOST:PORT`, the port it got).
+    pub fn url(&self) -> String {
+        format!("ws://{}:{}", self.host, self.port)
     }
 
     /// Wait until a viewer subscribes to `/daq/sample`, at most `timeout`; whether one did.

@@ -79,10 +79,7 @@ impl WatchArgs {
                         title: title.to_string(),
                         duration_s,
                         amp_gain: cfg.signal_chain.amplifier.gain,
-                        live: live.as_ref().zip(self.live.as_deref()).map(|(l, addr)| {
-                            let host = addr.rsplit_once(':').map_or("127.0.0.1", |h| h.0);
-                            format!("ws://{host}:{}", l.port)
-                        }),
+                        live: live.as_ref().map(Live::url),
                         ..Default::default()
                     },
                     control.clone(),

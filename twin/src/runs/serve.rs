@@ -22,6 +22,7 @@ use rand::{Rng, SeedableRng};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::backend::TwinBackend;
+use crate::model::chain::BeamOutputs;
 use crate::model::excitation::Excitation;
 use crate::model::{Beam, JointParams};
 
@@ -695,23 +696,24 @@ fn run_session(
             return Ok(None);
         }
         if let Some(tx) = &opts.truth {
-            let _ = tx.try_send(truth(&twin, k, period_s, &smp));
+            let _ = tx.try_send(truth(&twin, k, period_s, &smp, &out));
         }
         twin.tick()?;
     }
     Ok(None)
 }
 
-/// The emulator's truth at tick `k`: what it sampled, the tip, the command it holds and the
+/// The emulator's truth at tick `k`: what it sampled, the tip (`out`, read with the sample: the
+/// beam has not moved since), the command it holds and the
 /// actuator voltage it applies, and the shape every 10th tick.
 fn truth(
     twin: &TwinBackend,
     k: u64,
     period_s: f64,
     smp: &controller::Sample,
+    out: &BeamOutputs,
 ) -> hw::log::TickMessages {
     let t_s = k as f64 * period_s;
-    let out = twin.beam().outputs();
     let drive = twin.drive();
     hw::log::TickMessages {
         sample: hw::log::DaqSample {

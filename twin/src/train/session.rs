@@ -78,11 +78,11 @@ pub struct Session {
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
     /// Sees every tick's messages (a live view).
-    watch: Option<TickWatch>,
+    watch: Option<SessionWatch>,
 }
 
 /// A watcher of a session's ticks (the live view): the messages the log gets.
-pub type TickWatch = Box<dyn FnMut(&TickMessages) + Send>;
+pub type SessionWatch = Box<dyn FnMut(&TickMessages) + Send>;
 
 /// The law a name selects (`none`, a shipped controller or a controller file), through the one
 /// resolver, as the configuration a session edits.
@@ -206,7 +206,7 @@ impl Session {
     }
 
     /// Show every tick's messages to `watch` from now on (a live view of the session).
-    pub fn set_watch(&mut self, watch: TickWatch) {
+    pub fn set_watch(&mut self, watch: SessionWatch) {
         self.watch = Some(watch);
     }
 
