@@ -5,7 +5,8 @@
 //! share (read a sample, let the [`controller::Controller`] compute, the safety layer, write the
 //! command, advance); [`run_loop`] drives it to the end.
 //! Nothing here knows about rapier. On every exit path the loop commands 0 V. [`log`] writes and
-//! reads the MCAP run logs every backend shares (one schema for twin and rig).
+//! reads the MCAP run logs every backend shares (one schema for twin and rig); [`writer`] records
+//! them on a thread of its own, so a tick never waits for a file.
 //!
 //! ```
 //! use controller::{Command, OpenLoop, Sample};
@@ -39,6 +40,7 @@ pub mod protocol;
 pub mod realtime;
 pub mod safety;
 pub mod udp;
+pub mod writer;
 
 use controller::{Command, Controller, Sample};
 

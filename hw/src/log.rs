@@ -497,6 +497,11 @@ impl Recorder {
         .map_err(|e| log_err(&self.path, e))
     }
 
+    /// The file it writes.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Write the summary and close the file.
     pub fn finish(mut self) -> Result<(), HwError> {
         self.finish_inner()

@@ -132,6 +132,23 @@ pub fn try_realtime_priority(priority: u8) -> RtStatus {
     realtime(priority, false)
 }
 
+/// Put the current thread back on ordinary scheduling (SCHED_OTHER), as a helper thread of a
+/// real-time loop does (it inherited SCHED_FIFO from the thread that spawned it); does nothing
+/// when the thread is already ordinary or may not change.
+pub fn ordinary_priority() {
+    use thread_priority::unix::{
+        set_thread_priority_and_policy, thread_native_id, NormalThreadSchedulePolicy,
+        ThreadSchedulePolicy,
+    };
+    let _ = set_thread_priority_and_policy(
+        thread_native_id(),
+        thread_priority::ThreadPriority::from_posix(thread_priority::ScheduleParams {
+            sched_priority: 0,
+        }),
+        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
+    );
+}
+
 fn realtime(priority: u8, lock: bool) -> RtStatus {
     if std::env::var_os("BEAMTWIN_NO_RT").is_some() {
         let off = Err("disabled by BEAMTWIN_NO_RT".to_string());

@@ -113,7 +113,7 @@ fn the_console_shows_charts_state_parameters_and_reacts_to_keys() {
 }
 
 #[test]
-fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick() {
+fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary() {
     let (cfg, params) = common::rig();
     let spec = twin::runs::RunSpec {
         controller: twin::config::resolve("apf").unwrap(),
@@ -156,8 +156,9 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
             desk::handle_key(&c, &mut ui, key('e'));
         }
     };
+    // Paced (at 4× real time) as a watched run is, so the loop waits between ticks as it would.
     let watch = twin::runs::simulate::Watch {
-        pace: None,
+        pace: Some(4.0),
         on_tick: &mut on_tick,
         law_slot: Some(control.slot()),
     };
@@ -181,14 +182,18 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_from_the_next_tick
     ] {
         assert!(text.contains(want), "missing `{want}` in:\n{text}");
     }
-    // The e-stop: 0 V from the tick after the key, to the end; before it, the law drove.
-    let after: Vec<f64> = dac
+    // The e-stop: 0 V from the tick the loop took it at to the end. The keys are handled on the
+    // log writer thread (as in a real run), so that tick is the first boundary after the key at
+    // 2 s the loop reached, not a fixed one; before it, the law drove.
+    let first_zero = dac
         .iter()
-        .filter(|(t, _)| *t > 2.001)
-        .map(|x| x.1)
-        .collect();
-    assert_eq!(after.len(), 499);
-    assert!(after.iter().all(|v| *v == 0.0));
+        .rposition(|(_, v)| *v != 0.0)
+        .map_or(0, |i| i + 1);
+    let t_stop = dac.get(first_zero).map(|x| x.0);
+    assert!(
+        t_stop.is_some_and(|t| t > 2.0 && t < 2.5),
+        "the e-stop at 2 s took effect at {t_stop:?}"
+    );
     assert!(dac.iter().any(|(t, v)| *t < 2.0 && v.abs() > 1e-3));
     term.draw(|f| desk::draw(f, &desk.lock().unwrap(), &control, &ui))
         .unwrap();

@@ -13,6 +13,7 @@ use controller::{Controller, OpenLoop};
 use hw::log::{Recorder, TickMessages, Trace};
 use hw::realtime::{Percentiles, RtStatus};
 use hw::udp::{LinkStats, UdpDaq, UdpOptions};
+use hw::writer::{record_aside, TickHook};
 use hw::{Backend, LoopOptions};
 use serde::Serialize;
 
@@ -111,52 +112,15 @@ pub struct RigRunReport {
     pub stopped_by_signal: bool,
 }
 
-enum LogMsg {
-    Tick(Box<TickMessages>),
-    Finish(BTreeMap<String, String>),
-}
-
-/// What a watcher does with each recorded tick: the messages and the run's recorder.
-pub type OnTick = Box<dyn FnMut(&TickMessages, &mut Recorder) + Send>;
-
 /// A watcher of a rig run (a live view): `on_tick` is fed every tick's messages on the log
-/// writer thread — never on the real-time loop — with the run's recorder, where it may add its
-/// own messages (an operator's action); `law_slot` changes the law at a tick boundary.
-pub struct TickWatch {
+/// writer thread ([`hw::writer`]) — never on the real-time loop — with the run's recorder,
+/// where it may add its own messages (an operator's action); `law_slot` changes the law at a
+/// tick boundary.
+pub struct TickWatch<'a> {
     /// Called after each tick is recorded.
-    pub on_tick: OnTick,
+    pub on_tick: TickHook<'a>,
     /// Where a new law, arm/disarm and e-stop are handed in.
     pub law_slot: Option<Arc<LawSlot>>,
-}
-
-/// The log writer thread: everything the loop queued, then the final metadata, then finish;
-/// `watch` sees each tick after it is recorded.
-fn write_log(
-    mut rec: Recorder,
-    rx: std::sync::mpsc::Receiver<LogMsg>,
-    mut watch: Option<OnTick>,
-) -> Result<(), hw::HwError> {
-    let mut first_err = None;
-    for m in rx {
-        let r = match m {
-            LogMsg::Tick(t) => {
-                let r = rec.tick(&t);
-                if let Some(w) = watch.as_mut() {
-                    w(&t, &mut rec);
-                }
-                r
-            }
-            LogMsg::Finish(md) => rec.metadata("beamtwin.backend", md),
-        };
-        if let (Err(e), None) = (r, &first_err) {
-            first_err = Some(e);
-        }
-    }
-    let fin = rec.finish();
-    match first_err {
-        Some(e) => Err(e),
-        None => fin,
-    }
 }
 
 /// Run `spec`; `stop` is set by the signal handler; `watch` (a live view) sees every tick's
@@ -167,7 +131,7 @@ pub fn run_rig(
     spec: &RigRunSpec,
     stop: Arc<AtomicBool>,
     rt: RtStatus,
-    watch: Option<TickWatch>,
+    watch: Option<TickWatch<'_>>,
 ) -> Result<RigRunReport, TwinError> {
     match &spec.backend {
         BackendUrl::Twin => {
@@ -203,7 +167,7 @@ fn drive<B: Backend>(
     pace: bool,
     stop: Arc<AtomicBool>,
     rt: RtStatus,
-    watch: Option<TickWatch>,
+    watch: Option<TickWatch<'_>>,
     link: impl Fn(&B) -> Option<LinkStats>,
 ) -> Result<RigRunReport, TwinError> {
     if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
@@ -235,8 +199,6 @@ fn drive<B: Backend>(
     // The recorder runs on its own thread: the real-time loop only queues messages, so file
     // writes and chunk compression never delay a tick.
     let rec = Recorder::create(&spec.log_path, &meta)?;
-    let (tx, rx) = std::sync::mpsc::channel::<LogMsg>();
-    let writer = std::thread::spawn(move || write_log(rec, rx, on_tick));
     let mut trace = Trace::default();
     let amp_gain = cfg.signal_chain.amplifier.gain;
     let shape_every = ((0.02 / dt).round() as u64).max(1);
@@ -247,36 +209,39 @@ fn drive<B: Backend>(
         stop: Some(stop),
         pace: pace.then_some(1.0),
     };
-    let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
-        let probes = b.probes();
-        trace.push(tick, &probes, amp_gain);
-        let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
-        let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), true, shape);
-        let _ = tx.send(LogMsg::Tick(Box::new(m)));
-        k += 1;
-    });
-    // Whatever happened, the log is finalised with the backend's statistics.
-    let stats = link(backend);
-    let mut md = BTreeMap::new();
-    md.insert("backend".to_string(), spec.backend_url.clone());
-    md.insert("realtime".to_string(), rt.note());
-    if let Some(s) = &stats {
-        if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(s) {
-            for (k, v) in m {
-                md.insert(k, v.to_string());
+    let mut stats = None;
+    let (result, finish) = record_aside(Some(rec), on_tick, true, |queue| {
+        let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
+            let probes = b.probes();
+            trace.push(tick, &probes, amp_gain);
+            let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
+            queue.tick(TickMessages::new(
+                tick,
+                &probes,
+                l.name(),
+                &l.internals(),
+                true,
+                shape,
+            ));
+            k += 1;
+        });
+        // Whatever happened, the log is finalised with the backend's statistics.
+        stats = link(backend);
+        let mut md = BTreeMap::new();
+        md.insert("backend".to_string(), spec.backend_url.clone());
+        md.insert("realtime".to_string(), rt.note());
+        if let Some(s) = &stats {
+            if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(s) {
+                for (k, v) in m {
+                    md.insert(k, v.to_string());
+                }
             }
         }
-    }
-    if let Err(e) = &result {
-        md.insert("error".to_string(), e.to_string());
-    }
-    let _ = tx.send(LogMsg::Finish(md));
-    drop(tx);
-    let finish = writer.join().unwrap_or_else(|_| {
-        Err(hw::HwError::Log {
-            path: spec.log_path.display().to_string(),
-            message: "the log writer thread panicked".into(),
-        })
+        if let Err(e) = &result {
+            md.insert("error".to_string(), e.to_string());
+        }
+        queue.metadata("beamtwin.backend", md);
+        result
     });
     let report = result?;
     finish?;

@@ -1,11 +1,12 @@
 //! One closed-loop run on the twin: build the backend, run the shared loop
-//! ([`hw::run_loop`]), record the MCAP log, summarise.
+//! ([`hw::run_loop`]), record the MCAP log on the writer thread ([`hw::writer`]), summarise.
 
 use std::path::PathBuf;
 
 use controller::{Controller, OpenLoop};
 use hw::log::{Recorder, RunMeta, TickMessages, Trace};
 use hw::safety::SafetyLimits;
+use hw::writer::{record_aside, TickHook};
 use hw::{Backend, LoopOptions};
 
 use crate::config::BeamConfig;
@@ -78,14 +79,15 @@ pub fn simulate(
 }
 
 /// A watcher of a run as it happens (a live view): paced in real time, shown every tick's
-/// messages (the same ones the log gets), free to add its own messages to the log (an
-/// operator's action), and able to hand the loop a new law.
+/// messages (the same ones the log gets) on the log writer thread, free to add its own messages
+/// to the log (an operator's action), and able to hand the loop a new law.
 pub struct Watch<'a> {
     /// Pace the run at this many times real time (`Some(1.0)`: a viewer sees the beam move as
     /// the rig would); `None`: as fast as it goes.
     pub pace: Option<f64>,
-    /// Called after every tick with its messages and the run's recorder (when it logs).
-    pub on_tick: &'a mut dyn FnMut(&TickMessages, Option<&mut Recorder>),
+    /// Called after every tick is recorded, with its messages and the run's recorder (when it
+    /// logs), on the writer thread.
+    pub on_tick: TickHook<'a>,
     /// Where a new law is handed in (taken at the next tick boundary).
     pub law_slot: Option<std::sync::Arc<LawSlot>>,
 }
@@ -119,8 +121,12 @@ fn run_model(
     spec: &RunSpec,
     beam: Box<dyn BeamModel>,
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
-    mut watch: Option<Watch>,
+    watch: Option<Watch>,
 ) -> Result<RunResult, TwinError> {
+    let (pace, hook, law_slot) = match watch {
+        Some(w) => (w.pace, Some(w.on_tick), w.law_slot),
+        None => (None, None, None),
+    };
     if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
         return Err(TwinError::Argument {
             name: "duration_s",
@@ -133,7 +139,7 @@ fn run_model(
             Some(c) => c.config.build(dt)?,
             None => Box::new(OpenLoop),
         },
-        watch.as_ref().and_then(|w| w.law_slot.clone()),
+        law_slot,
     );
     let model_name = beam.model_name();
     let mut backend = TwinBackend::with_model(beam, &cfg.signal_chain, spec.excitation.clone())?;
@@ -149,7 +155,7 @@ fn run_model(
         dt,
         spec.controller.as_ref(),
     )?;
-    let mut recorder = match &spec.log_path {
+    let recorder = match &spec.log_path {
         Some(p) => Some(Recorder::create(p, &meta)?),
         None => None,
     };
@@ -162,39 +168,34 @@ fn run_model(
         ticks: (spec.duration_s / dt).round() as u64,
         safety: loop_safety(cfg, spec.controller.as_ref(), f64::INFINITY),
         stop,
-        pace: watch.as_ref().and_then(|w| w.pace),
+        pace,
     };
     let amp_gain = cfg.signal_chain.amplifier.gain;
     let mut trace = Trace::default();
-    let mut log_error: Option<hw::HwError> = None;
-    let mut k: u64 = 0;
-    let result = hw::run_loop(&mut backend, &mut law, &opts, |b, l, tick| {
-        let probes = b.probes();
-        trace.push(tick, &probes, amp_gain);
-        let logging = recorder.is_some() && log_error.is_none();
-        if logging || watch.is_some() {
-            let shape = (shape_every > 0 && k % shape_every == 0)
-                .then(|| b.shape())
-                .flatten();
-            let paced = opts.pace.is_some();
-            let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), paced, shape);
-            if let Some(rec) = recorder.as_mut().filter(|_| logging) {
-                if let Err(e) = rec.tick(&m) {
-                    log_error = Some(e);
-                }
-            }
-            if let Some(w) = watch.as_mut() {
-                (w.on_tick)(&m, recorder.as_mut().filter(|_| logging));
-            }
-        }
-        k += 1;
-    });
-    let finish = recorder.map(|r| r.finish()).unwrap_or(Ok(()));
-    let report = result?;
-    if let Some(e) = log_error {
-        return Err(e.into());
-    }
-    finish?;
+    let paced = opts.pace.is_some();
+    let result = if recorder.is_none() && hook.is_none() {
+        // Nothing records or watches (a sweep's run): no messages at all.
+        hw::run_loop(&mut backend, &mut law, &opts, |b, _, tick| {
+            trace.push(tick, &b.probes(), amp_gain)
+        })?
+    } else {
+        let mut k: u64 = 0;
+        let (result, log) = record_aside(recorder, hook, paced, |queue| {
+            hw::run_loop(&mut backend, &mut law, &opts, |b, l, tick| {
+                let probes = b.probes();
+                trace.push(tick, &probes, amp_gain);
+                let shape = (shape_every > 0 && k % shape_every == 0)
+                    .then(|| b.shape())
+                    .flatten();
+                let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), paced, shape);
+                queue.tick(m);
+                k += 1;
+            })
+        });
+        let result = result?;
+        log?;
+        result
+    };
     let summary = summarise_trace(cfg, law.name(), &spec.excitation, &trace);
     let mut warnings = Vec::new();
     if model_name != "rapier" {
@@ -216,13 +217,13 @@ fn run_model(
         summary,
         trace,
         meta,
-        stopped_by_signal: report.stopped,
+        stopped_by_signal: result.stopped,
         warnings,
         paced: opts.pace.map(|_| PacedTiming {
-            jitter: report.timing.jitter(),
-            latency: report.timing.latency(),
-            ticks: report.ticks,
-            missed_ticks: report.timing.missed,
+            jitter: result.timing.jitter(),
+            latency: result.timing.latency(),
+            ticks: result.ticks,
+            missed_ticks: result.timing.missed,
         }),
     })
 }

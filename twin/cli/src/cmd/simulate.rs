@@ -73,7 +73,8 @@ pub fn run(a: Args) -> Result<()> {
     let (mut watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
     if a.watch.any() {
         // Paced: the loop asks for real-time priority (after the watchers' threads started, so
-        // they stay ordinary), without locking memory: its recorder allocates on this thread.
+        // they stay ordinary; its log writer goes back to ordinary), without locking memory:
+        // the loop allocates as it goes (its trace, each tick's messages).
         let rt = hw::realtime::try_realtime_priority(80);
         if console.is_none() {
             eprintln!("simulate: {}", rt.note());
