@@ -122,34 +122,6 @@ impl RtStatus {
 /// Ask for SCHED_FIFO on the current thread and lock memory, when permitted
 /// (`BEAMTWIN_NO_RT=1` skips both, to measure the loop as an unprivileged user would).
 pub fn try_realtime(priority: u8) -> RtStatus {
-    realtime(priority, true)
-}
-
-/// [`try_realtime`] without locking memory: for a loop that allocates as it goes (a paced
-/// simulation writing its log on the loop thread). With mlockall such a loop stalled 12–18 ms
-/// at p99 on the development VM; with SCHED_FIFO alone, 0.1–0.2 ms.
-pub fn try_realtime_priority(priority: u8) -> RtStatus {
-    realtime(priority, false)
-}
-
-/// Put the current thread back on ordinary scheduling (SCHED_OTHER), as a helper thread of a
-/// real-time loop does (it inherited SCHED_FIFO from the thread that spawned it); does nothing
-/// when the thread is already ordinary or may not change.
-pub fn ordinary_priority() {
-    use thread_priority::unix::{
-        set_thread_priority_and_policy, thread_native_id, NormalThreadSchedulePolicy,
-        ThreadSchedulePolicy,
-    };
-    let _ = set_thread_priority_and_policy(
-        thread_native_id(),
-        thread_priority::ThreadPriority::from_posix(thread_priority::ScheduleParams {
-            sched_priority: 0,
-        }),
-        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
-    );
-}
-
-fn realtime(priority: u8, lock: bool) -> RtStatus {
     if std::env::var_os("BEAMTWIN_NO_RT").is_some() {
         let off = Err("disabled by BEAMTWIN_NO_RT".to_string());
         return RtStatus {
@@ -170,15 +142,51 @@ fn realtime(priority: u8, lock: bool) -> RtStatus {
         ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
     )
     .map_err(|e| format!("{e:?}"));
-    let mlock = if lock {
-        nix::sys::mman::mlockall(
-            nix::sys::mman::MlockAllFlags::MCL_CURRENT | nix::sys::mman::MlockAllFlags::MCL_FUTURE,
-        )
-        .map_err(|e| e.to_string())
-    } else {
-        Err("not asked for".to_string())
-    };
+    let mlock = nix::sys::mman::mlockall(
+        nix::sys::mman::MlockAllFlags::MCL_CURRENT | nix::sys::mman::MlockAllFlags::MCL_FUTURE,
+    )
+    .map_err(|e| e.to_string());
     RtStatus { fifo, mlock }
+}
+
+/// Put the calling thread — a helper the real-time loop started (its log writer), which
+/// inherited the loop's SCHED_FIFO — one step below the loop's priority: the loop preempts it
+/// whenever they meet on a CPU, and nothing at ordinary priority preempts it while it holds a
+/// lock the loop needs (the allocator's: it frees what the loop allocated). At ordinary
+/// priority such a writer made the loop miss ticks. Nothing when the thread is not real-time.
+pub fn below_loop_priority() {
+    use thread_priority::unix::{
+        set_thread_priority_and_policy, thread_native_id, thread_schedule_policy_param,
+        RealtimeThreadSchedulePolicy, ThreadSchedulePolicy,
+    };
+    let me = thread_native_id();
+    let Ok((policy @ ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo), p)) =
+        thread_schedule_policy_param(me)
+    else {
+        return;
+    };
+    let below = thread_priority::ScheduleParams {
+        sched_priority: (p.sched_priority - 1).max(1),
+    };
+    let _ = set_thread_priority_and_policy(
+        me,
+        thread_priority::ThreadPriority::from_posix(below),
+        policy,
+    );
+}
+
+/// This machine's floor: `ticks` deadlines `period` apart slept to with nothing done in them
+/// (cyclictest in miniature), at the calling thread's priority. A loop that misses ticks the
+/// empty loop misses too is held up by the machine (a hypervisor that deschedules the virtual
+/// CPU), not by its own work.
+pub fn idle_loop(period: Duration, ticks: u64) -> TimingStats {
+    let mut stats = TimingStats::default();
+    let mut pacer = Pacer::start(period);
+    for _ in 0..ticks {
+        let (late_ns, missed) = pacer.wait();
+        stats.record(late_ns, 0, missed);
+    }
+    stats
 }
 
 /// Per-tick timing and its summary.

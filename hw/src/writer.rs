@@ -1,8 +1,8 @@
 //! The log writer thread: the one way a run records its ticks. The loop (on the caller's
 //! thread) only queues each tick's [`TickMessages`]; a thread of its own writes them to the
 //! MCAP [`Recorder`] (file writes, chunk compression) and hands them to the run's watcher (a
-//! live view, a console), so neither ever delays a tick. The writer runs at ordinary priority
-//! even when the loop asked for SCHED_FIFO: only the loop is real-time.
+//! live view, a console), so neither ever delays a tick. When the loop runs at SCHED_FIFO the
+//! writer runs one step below it ([`crate::realtime::below_loop_priority`]).
 
 use std::collections::BTreeMap;
 use std::sync::mpsc;
@@ -78,7 +78,7 @@ pub fn record_aside<R>(
     let path = rec.as_ref().map(|r| r.path().display().to_string());
     std::thread::scope(|s| {
         let writer = s.spawn(move || {
-            crate::realtime::ordinary_priority();
+            crate::realtime::below_loop_priority();
             write(rec, rx, hook)
         });
         let queue = LogQueue { tx };

@@ -72,6 +72,9 @@ pub struct RenderNumbers {
 pub struct LiveBench {
     /// How long the viewer read nothing (s); the runs last 2 s longer.
     pub stall_s: f64,
+    /// The machine's floor, measured first: as many ticks paced at the same priority with
+    /// nothing in them ([`hw::realtime::idle_loop`]); its missed ticks are the machine's.
+    pub idle_loop: crate::runs::simulate::PacedTiming,
     /// The run with the live server up and no viewer.
     pub without_viewer: crate::runs::simulate::PacedTiming,
     /// The run with the stalled viewer.

@@ -8,7 +8,6 @@
 //! tick boundary; every change, accepted or refused, becomes an `/operator/action` with its
 //! source. Changes from the network are refused unless `--live-control` was given.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use twin::runs::live_law::LawSlot;
@@ -59,7 +58,6 @@ pub struct Control {
     config: Mutex<Option<controller::ControllerConfig>>,
     slot: Arc<LawSlot>,
     tick_s: f64,
-    now_s: AtomicU64,
     actions: Mutex<Vec<OperatorAction>>,
 }
 
@@ -99,7 +97,6 @@ impl Control {
             config: Mutex::new(law),
             slot: Arc::new(LawSlot::default()),
             tick_s,
-            now_s: AtomicU64::new(0),
             actions: Mutex::new(Vec::new()),
         })
     }
@@ -107,11 +104,6 @@ impl Control {
     /// Where the new laws, arm/disarm and e-stop go (the run's law slot).
     pub fn slot(&self) -> Arc<LawSlot> {
         self.slot.clone()
-    }
-
-    /// The run's time, for the actions' time stamps (the latest tick seen).
-    pub fn set_time(&self, t_s: f64) {
-        self.now_s.store(t_s.to_bits(), Ordering::Relaxed);
     }
 
     /// The actions since the last call.
@@ -152,7 +144,7 @@ impl Control {
         let r = self.apply(name, value, source);
         if let Ok(mut a) = self.actions.lock() {
             a.push(OperatorAction {
-                t_s: f64::from_bits(self.now_s.load(Ordering::Relaxed)),
+                t_s: self.slot.now_s(),
                 action: format!("set {name} {shown}"),
                 source: source.name().into(),
                 accepted: r.is_ok(),
@@ -214,7 +206,17 @@ mod tests {
     fn changes_are_validated_recorded_with_their_source_and_gated_for_the_network_only() {
         let apf = twin::config::resolve("apf").unwrap().unwrap().config;
         let c = Control::new(Some(apf), 0.002, false);
-        c.set_time(1.5);
+        // The loop runs its tick at 1.5 s: the changes made now are stamped with it.
+        let mut law =
+            twin::runs::live_law::LiveLaw::new(Box::new(controller::OpenLoop), Some(c.slot()));
+        controller::Controller::step(
+            &mut law,
+            &controller::Sample {
+                time_s: 1.5,
+                ..Default::default()
+            },
+            0.002,
+        );
         assert!(c.set("gain", Value::Number(8.0), Source::Live).is_err());
         assert_eq!(c.number("gain"), Some(6.0), "refused from the network");
         assert!(c.set("gain", Value::Number(8.0), Source::Console).is_ok());

@@ -1,7 +1,7 @@
 //! `bench --live-stall-s S` (#15): does a stalled viewer delay the loop? The same paced APF
 //! run on the twin, streamed live, twice side by side — with no viewer, and with a viewer
 //! that subscribes to every channel and then reads nothing for S seconds — and the loop's
-//! tick timing of both.
+//! tick timing of both, beside the machine's floor (an empty loop paced the same way).
 
 use std::net::TcpStream;
 use std::time::Duration;
@@ -71,6 +71,17 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         live: Some("127.0.0.1:0".into()),
         ..Default::default()
     };
+    // The floor first: the same ticks and priority, nothing in them.
+    let ticks = (spec.duration_s / cfg.twin.tick_s).round() as u64;
+    let period = Duration::from_secs_f64(cfg.twin.tick_s);
+    let idle = std::thread::scope(|s| {
+        s.spawn(|| {
+            hw::realtime::try_realtime(80);
+            hw::realtime::idle_loop(period, ticks)
+        })
+        .join()
+    })
+    .map_err(|_| anyhow::anyhow!("the idle loop panicked"))?;
     let mut timings = Vec::new();
     let (mut received, mut published) = (0, 0);
     for with_viewer in [false, true] {
@@ -95,7 +106,7 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         let (w, params, spec) = (&mut watchers, &params, &spec);
         let r = std::thread::scope(|s| {
             s.spawn(move || {
-                hw::realtime::try_realtime_priority(80);
+                hw::realtime::try_realtime(80);
                 let mut on_tick =
                     |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| w.tick(m, rec);
                 let watch = twin::runs::simulate::Watch {
@@ -120,6 +131,12 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
     std::fs::remove_dir_all(&dir).ok();
     Ok(LiveBench {
         stall_s,
+        idle_loop: twin::runs::simulate::PacedTiming {
+            jitter: idle.jitter(),
+            latency: idle.latency(),
+            ticks,
+            missed_ticks: idle.missed,
+        },
         without_viewer: timings[0],
         with_stalled_viewer: timings[1],
         p99_jitter_ratio: timings[1].jitter.p99_us / timings[0].jitter.p99_us.max(1e-9),

@@ -119,7 +119,6 @@ impl Watchers {
     /// One tick: its messages and the operator's changes since the last tick, streamed, shown
     /// and (when the run logs) written to its log.
     pub fn tick(&mut self, m: &TickMessages, rec: Option<&mut Recorder>) {
-        self.control.set_time(m.sample.t_s);
         let actions = self.control.take_actions();
         if let Some(l) = self.live.as_mut() {
             l.tick(m, &actions);

@@ -140,7 +140,6 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary
     let mut dac = Vec::new();
     let (c, d) = (control.clone(), desk.clone());
     let mut on_tick = |m: &hw::log::TickMessages, _: Option<&mut hw::log::Recorder>| {
-        c.set_time(m.sample.t_s);
         d.lock().unwrap().push(m, &c.take_actions());
         dac.push((m.sample.t_s, m.command.dac_v));
         let k = (m.sample.t_s / 0.002).round() as u64;
@@ -176,12 +175,25 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary
         "gain   7.5000",
         "dt_ms  28.8000",
         "armed  true",
-        "1.00 s console > set gain 7.5: gain = 7.5",
+        "s console > set gain 7.5: gain = 7.5",
         "e E-STOP",
         "q end the run",
     ] {
         assert!(text.contains(want), "missing `{want}` in:\n{text}");
     }
+    // The change is stamped with the loop's time when the key was pressed (at 1 s on the writer
+    // thread, which may trail the loop by a few ticks).
+    let stamp: f64 = text
+        .lines()
+        .find_map(|l| l.split_once(" s console > set gain 7.5").map(|x| x.0))
+        .and_then(|l| {
+            l.rsplit(|c: char| !(c.is_ascii_digit() || c == '.'))
+                .next()?
+                .parse()
+                .ok()
+        })
+        .unwrap_or_else(|| panic!("no time stamp in:\n{text}"));
+    assert!((1.0..1.1).contains(&stamp), "stamped {stamp} s");
     // The e-stop: 0 V from the tick the loop took it at to the end. The keys are handled on the
     // log writer thread (as in a real run), so that tick is the first boundary after the key at
     // 2 s the loop reached, not a fixed one; before it, the law drove.

@@ -3,17 +3,20 @@
 //! rules as the training console's (`arm` starts the law from rest, e-stop holds 0 V until
 //! cleared, and clearing it leaves control off until the next `arm`).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use controller::{Command, Controller};
 
 /// What the loop takes at the start of its next tick: a law waiting to replace the running
-/// one, and whether control is armed and the e-stop latched.
+/// one, and whether control is armed and the e-stop latched; and what the loop leaves there,
+/// the time of the tick it ran last (an operator's change is stamped with it).
 pub struct LawSlot {
     next: Mutex<Option<Box<dyn Controller + Send>>>,
     armed: AtomicBool,
     estopped: AtomicBool,
+    /// `f64` bits of the latest tick's sample time (s).
+    now_s: AtomicU64,
 }
 
 impl Default for LawSlot {
@@ -23,6 +26,7 @@ impl Default for LawSlot {
             next: Mutex::new(None),
             armed: AtomicBool::new(true),
             estopped: AtomicBool::new(false),
+            now_s: AtomicU64::new(0),
         }
     }
 }
@@ -64,6 +68,12 @@ impl LawSlot {
         self.estopped.load(Ordering::SeqCst)
     }
 
+    /// The sample time of the latest tick the loop ran (s; 0 before the first): a change made
+    /// now takes effect at the tick after it.
+    pub fn now_s(&self) -> f64 {
+        f64::from_bits(self.now_s.load(Ordering::Relaxed))
+    }
+
     fn on(&self) -> bool {
         self.armed() && !self.estopped()
     }
@@ -96,6 +106,7 @@ impl Controller for LiveLaw {
         let Some(slot) = &self.slot else {
             return self.law.step(sample, dt_s);
         };
+        slot.now_s.store(sample.time_s.to_bits(), Ordering::Relaxed);
         if let Some(new) = slot.next.try_lock().ok().and_then(|mut g| g.take()) {
             self.law = new;
         }

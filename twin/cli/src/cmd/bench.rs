@@ -113,6 +113,7 @@ pub fn run(a: Args) -> Result<()> {
                 "live run, {} ticks paced, viewer stalled {} s: p99 jitter ratio {:.2}; the stalled viewer got {} of {} messages\n",
                 l.without_viewer.ticks, l.stall_s, l.p99_jitter_ratio, l.stalled_viewer.received, l.stalled_viewer.published
             );
+            s += &row("idle loop (the floor)", &l.idle_loop);
             s += &row("no viewer", &l.without_viewer);
             s += &row("stalled viewer", &l.with_stalled_viewer);
         }

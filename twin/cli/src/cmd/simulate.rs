@@ -72,10 +72,10 @@ pub fn run(a: Args) -> Result<()> {
     let law = spec.controller.as_ref();
     let (mut watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
     if a.watch.any() {
-        // Paced: the loop asks for real-time priority (after the watchers' threads started, so
-        // they stay ordinary; its log writer goes back to ordinary), without locking memory:
-        // the loop allocates as it goes (its trace, each tick's messages).
-        let rt = hw::realtime::try_realtime_priority(80);
+        // Paced: the loop asks for real-time priority and locked memory, as `run` does (after
+        // the watchers' threads started, so they stay ordinary; its log writer runs just
+        // below it).
+        let rt = hw::realtime::try_realtime(80);
         if console.is_none() {
             eprintln!("simulate: {}", rt.note());
         }
@@ -108,10 +108,13 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     print_json_or(a.json, &r.summary, || {
-        format!(
-            "{}log: {}\n",
-            twin::text::table(std::slice::from_ref(&r.summary)),
-            a.output.display()
-        )
+        let mut s = twin::text::table(std::slice::from_ref(&r.summary));
+        if let Some(p) = &r.paced {
+            s += &format!(
+                "paced: ticks {}  jitter p50/p99/max {:.0}/{:.0}/{:.0} us  missed {}\n",
+                p.ticks, p.jitter.p50_us, p.jitter.p99_us, p.jitter.max_us, p.missed_ticks
+            );
+        }
+        s + &format!("log: {}\n", a.output.display())
     })
 }
