@@ -361,6 +361,30 @@ fn nanos(t_s: f64) -> u64 {
     (t_s.max(0.0) * 1e9).round() as u64
 }
 
+/// A message of any [`Message`] type, serialised and ready for [`Recorder::encoded`]: what the
+/// log writer thread is handed for the channels it does not know the type of.
+#[derive(Debug, Clone)]
+pub struct Encoded {
+    topic: &'static str,
+    schema_name: &'static str,
+    schema: fn() -> String,
+    t_s: f64,
+    data: Vec<u8>,
+}
+
+impl Encoded {
+    /// Serialise `msg` (its schema is generated only if its channel is new).
+    pub fn of<M: Message>(msg: &M) -> Result<Self, serde_json::Error> {
+        Ok(Encoded {
+            topic: M::TOPIC,
+            schema_name: M::SCHEMA,
+            schema: schema_of::<M>,
+            t_s: msg.t_s(),
+            data: serde_json::to_vec(msg)?,
+        })
+    }
+}
+
 /// Writes one run's MCAP log. Dropping an unfinished recorder finishes it, so a log is
 /// finalised on every exit path.
 pub struct Recorder {
@@ -414,28 +438,33 @@ impl Recorder {
 
     /// Log one message on its own channel (registered, with its schema, by its first message).
     pub fn message<M: Message>(&mut self, msg: &M) -> Result<(), HwError> {
-        let data = serde_json::to_vec(msg).map_err(|e| log_err(&self.path, e))?;
+        let e = Encoded::of(msg).map_err(|e| log_err(&self.path, e))?;
+        self.encoded(&e)
+    }
+
+    /// Log a message encoded beforehand ([`Encoded::of`]: on another thread, say).
+    pub fn encoded(&mut self, e: &Encoded) -> Result<(), HwError> {
         let w = self
             .writer
             .as_mut()
             .ok_or_else(|| log_err(&self.path, "recorder already finished"))?;
         // A channel is registered with its first message, so a log lists only the channels
         // it has data on.
-        let channel_id = match self.channels.get(M::TOPIC) {
+        let channel_id = match self.channels.get(e.topic) {
             Some(id) => *id,
             None => {
                 let sid = w
-                    .add_schema(M::SCHEMA, "jsonschema", schema_of::<M>().as_bytes())
+                    .add_schema(e.schema_name, "jsonschema", (e.schema)().as_bytes())
                     .map_err(|e| log_err(&self.path, e))?;
                 let cid = w
-                    .add_channel(sid, M::TOPIC, "json", &BTreeMap::new())
+                    .add_channel(sid, e.topic, "json", &BTreeMap::new())
                     .map_err(|e| log_err(&self.path, e))?;
-                self.channels.insert(M::TOPIC, cid);
+                self.channels.insert(e.topic, cid);
                 cid
             }
         };
         self.sequence = self.sequence.wrapping_add(1);
-        let t = nanos(msg.t_s());
+        let t = nanos(e.t_s);
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
                 channel_id,
@@ -443,7 +472,7 @@ impl Recorder {
                 log_time: t,
                 publish_time: t,
             },
-            &data,
+            &e.data,
         )
         .map_err(|e| log_err(&self.path, e))
     }

@@ -1,23 +1,26 @@
-//! The log writer thread: the one way a run records its ticks. The loop (on the caller's
-//! thread) only queues each tick's [`TickMessages`]; a thread of its own writes them to the
-//! MCAP [`Recorder`] (file writes, chunk compression) and hands them to the run's watcher (a
-//! live view, a console), so neither ever delays a tick. When the loop runs at SCHED_FIFO the
-//! writer runs one step below it ([`crate::realtime::below_loop_priority`]).
+//! The log writer thread: the one way a run records its ticks. The loop only queues each
+//! tick's [`TickMessages`] (and any message of its own, already serialised); a thread of its
+//! own writes them to the MCAP [`Recorder`] (file writes, chunk compression) and hands each tick
+//! to the run's watcher (a live view, a console), so neither ever delays a tick. When the loop
+//! runs at SCHED_FIFO the writer runs one step below it
+//! ([`crate::realtime::below_loop_priority`]).
 
 use std::collections::BTreeMap;
 use std::sync::mpsc;
 
-use crate::log::{Recorder, TickMessages};
+use crate::log::{Encoded, Message, Recorder, TickMessages};
 use crate::HwError;
 
 /// What a watcher does with each tick, on the writer thread: its messages, and the run's
 /// recorder (when the run logs and its log is still writable), where it may add messages of its
 /// own (an operator's action).
-pub type TickHook<'a> = &'a mut (dyn FnMut(&TickMessages, Option<&mut Recorder>) + Send);
+pub type TickHook = Box<dyn FnMut(&TickMessages, Option<&mut Recorder>) + Send>;
 
 enum Entry {
     Tick(Box<TickMessages>),
+    Message(Encoded),
     Metadata(String, BTreeMap<String, String>),
+    Watch(TickHook),
 }
 
 /// Ticks queued for a run the loop drives as fast as it goes: a writer slower than the loop
@@ -31,17 +34,51 @@ enum Sender {
     Unpaced(mpsc::SyncSender<Entry>),
 }
 
-/// The loop's end of the writer thread.
-pub struct LogQueue {
-    tx: Sender,
+/// A run's log writer thread, started with [`LogWriter::start`] and ended with
+/// [`LogWriter::finish`] (or when dropped: the log is finished on every path, a panicking loop
+/// included).
+pub struct LogWriter {
+    tx: Option<Sender>,
+    thread: Option<std::thread::JoinHandle<Result<(), HwError>>>,
+    path: String,
 }
 
-impl LogQueue {
+impl LogWriter {
+    /// Start the thread: it records to `rec` (when the run logs) and shows each tick to `hook`
+    /// (when something watches); `paced` says the loop keeps real-time deadlines (its queue is
+    /// then unbounded, so it never waits).
+    pub fn start(rec: Option<Recorder>, hook: Option<TickHook>, paced: bool) -> Self {
+        let (tx, rx) = if paced {
+            let (tx, rx) = mpsc::channel();
+            (Sender::Paced(tx), rx)
+        } else {
+            let (tx, rx) = mpsc::sync_channel(UNPACED_QUEUE);
+            (Sender::Unpaced(tx), rx)
+        };
+        let path = rec
+            .as_ref()
+            .map(|r| r.path().display().to_string())
+            .unwrap_or_default();
+        let thread = std::thread::Builder::new()
+            .name("log writer".into())
+            .spawn(move || {
+                crate::realtime::below_loop_priority();
+                write(rec, rx, hook)
+            });
+        LogWriter {
+            tx: Some(tx),
+            // Without a thread (none could be made) every entry is refused, and finish says so.
+            thread: thread.ok(),
+            path,
+        }
+    }
+
     fn send(&self, e: Entry) {
-        // The writer ends only when this queue is dropped (or it panicked: the join says so).
+        // The writer ends only when this handle finishes (or it panicked: finish says so).
         let _ = match &self.tx {
-            Sender::Paced(tx) => tx.send(e).map_err(|_| ()),
-            Sender::Unpaced(tx) => tx.send(e).map_err(|_| ()),
+            Some(Sender::Paced(tx)) => tx.send(e).map_err(|_| ()),
+            Some(Sender::Unpaced(tx)) => tx.send(e).map_err(|_| ()),
+            None => Err(()),
         };
     }
 
@@ -50,54 +87,62 @@ impl LogQueue {
         self.send(Entry::Tick(Box::new(m)));
     }
 
+    /// Queue a message of the run's own (a training session's event, say), serialised here.
+    pub fn message<M: Message>(&self, m: &M) -> Result<(), HwError> {
+        let e = Encoded::of(m).map_err(|e| HwError::Log {
+            path: self.path.clone(),
+            message: e.to_string(),
+        })?;
+        self.send(Entry::Message(e));
+        Ok(())
+    }
+
     /// Queue a metadata record (a rig run's link statistics at its end), written in order with
     /// the ticks.
     pub fn metadata(&self, name: &str, values: BTreeMap<String, String>) {
         self.send(Entry::Metadata(name.to_string(), values));
     }
+
+    /// Show every tick queued from now on to `hook` too (a watcher that came after the start).
+    pub fn watch(&self, hook: TickHook) {
+        self.send(Entry::Watch(hook));
+    }
+
+    /// Write what is queued, finish the log and end the thread: the log's first write error,
+    /// else how finishing it went.
+    pub fn finish(mut self) -> Result<(), HwError> {
+        self.end()
+    }
+
+    fn end(&mut self) -> Result<(), HwError> {
+        drop(self.tx.take());
+        let Some(t) = self.thread.take() else {
+            return match self.path.is_empty() {
+                true => Ok(()),
+                false => Err(self.panicked("could not be started")),
+            };
+        };
+        t.join().unwrap_or_else(|_| Err(self.panicked("panicked")))
+    }
+
+    fn panicked(&self, what: &str) -> HwError {
+        HwError::Log {
+            path: self.path.clone(),
+            message: format!("the log writer thread {what}"),
+        }
+    }
 }
 
-/// Run `body` (the loop) on this thread while a writer thread records what it queues to `rec`
-/// (when the run logs) and shows it to `hook` (when something watches); `paced` says the loop
-/// keeps real-time deadlines (its queue is then unbounded, so it never waits). Returns what
-/// `body` returned and the log's outcome: its first write error, else how finishing it went.
-/// The log is finished on every path, a panicking `body` included.
-pub fn record_aside<R>(
-    rec: Option<Recorder>,
-    hook: Option<TickHook<'_>>,
-    paced: bool,
-    body: impl FnOnce(&LogQueue) -> R,
-) -> (R, Result<(), HwError>) {
-    let (tx, rx) = if paced {
-        let (tx, rx) = mpsc::channel();
-        (Sender::Paced(tx), rx)
-    } else {
-        let (tx, rx) = mpsc::sync_channel(UNPACED_QUEUE);
-        (Sender::Unpaced(tx), rx)
-    };
-    let path = rec.as_ref().map(|r| r.path().display().to_string());
-    std::thread::scope(|s| {
-        let writer = s.spawn(move || {
-            crate::realtime::below_loop_priority();
-            write(rec, rx, hook)
-        });
-        let queue = LogQueue { tx };
-        let out = body(&queue);
-        drop(queue);
-        let log = writer.join().unwrap_or_else(|_| {
-            Err(HwError::Log {
-                path: path.unwrap_or_default(),
-                message: "the log writer thread panicked".into(),
-            })
-        });
-        (out, log)
-    })
+impl Drop for LogWriter {
+    fn drop(&mut self) {
+        let _ = self.end();
+    }
 }
 
 fn write(
     mut rec: Option<Recorder>,
     rx: mpsc::Receiver<Entry>,
-    mut hook: Option<TickHook<'_>>,
+    mut hook: Option<TickHook>,
 ) -> Result<(), HwError> {
     let mut first_err = None;
     for e in rx {
@@ -109,7 +154,12 @@ fn write(
                 }
                 written
             }
+            Entry::Message(m) => rec.as_mut().map_or(Ok(()), |r| r.encoded(&m)),
             Entry::Metadata(name, md) => rec.as_mut().map_or(Ok(()), |r| r.metadata(&name, md)),
+            Entry::Watch(h) => {
+                hook = Some(h);
+                Ok(())
+            }
         };
         if let Err(e) = r {
             // The first error is the one reported; the log stops there (the run goes on, and
@@ -162,41 +212,81 @@ mod tests {
         )
     }
 
+    #[derive(Debug, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+    struct Note {
+        t_s: f64,
+        text: String,
+    }
+    impl Message for Note {
+        const TOPIC: &'static str = "/test/note";
+        const SCHEMA: &'static str = "test.Note";
+        fn t_s(&self) -> f64 {
+            self.t_s
+        }
+    }
+
     #[test]
     fn every_queued_tick_is_written_in_order_and_watched_on_the_writer_thread() {
         let dir = std::env::temp_dir().join(format!("hw-writer-{}", std::process::id()));
         let path = dir.join("run.mcap");
         let loop_thread = std::thread::current().id();
-        let mut other_thread = true;
         for paced in [true, false] {
-            let mut seen = Vec::new();
-            let mut hook = |m: &TickMessages, rec: Option<&mut Recorder>| {
-                seen.push(m.sample.t_s);
-                other_thread &= std::thread::current().id() != loop_thread;
+            let seen = std::sync::Arc::new(std::sync::Mutex::new((0usize, true)));
+            let s = seen.clone();
+            let hook: TickHook = Box::new(move |_, rec| {
+                let mut s = s.lock().unwrap();
+                s.0 += 1;
+                s.1 &= std::thread::current().id() != loop_thread;
                 assert!(
                     rec.is_some(),
                     "a logging run hands the watcher its recorder"
                 );
-            };
-            let rec = Recorder::create(&path, &meta()).unwrap();
-            let (n, log) = record_aside(Some(rec), Some(&mut hook), paced, |q| {
-                // More than the unpaced queue holds: the loop waits, nothing is dropped.
-                for k in 0..(UNPACED_QUEUE as u64 + 500) {
-                    q.tick(tick(k));
-                }
-                q.metadata("end", BTreeMap::from([("k".to_string(), "v".to_string())]));
-                7
             });
-            assert_eq!(n, 7);
-            log.unwrap();
+            let rec = Recorder::create(&path, &meta()).unwrap();
+            let w = LogWriter::start(Some(rec), Some(hook), paced);
+            // More than the unpaced queue holds: the loop waits, nothing is dropped.
+            let n = UNPACED_QUEUE as u64 + 500;
+            for k in 0..n {
+                w.tick(tick(k));
+            }
+            let note = Note {
+                t_s: 1.0,
+                text: "typed elsewhere".into(),
+            };
+            w.message(&note).unwrap();
+            w.metadata("end", BTreeMap::from([("k".to_string(), "v".to_string())]));
+            w.finish().unwrap();
             let log = read_log(&path).unwrap();
-            assert_eq!(log.samples.len(), UNPACED_QUEUE + 500, "paced = {paced}");
+            assert_eq!(log.samples.len(), n as usize, "paced = {paced}");
             assert!(log.samples.windows(2).all(|w| w[1].t_s > w[0].t_s));
-            assert_eq!(seen.len(), UNPACED_QUEUE + 500);
             assert!(log.metadata.contains_key("end"), "paced = {paced}");
+            let notes: Vec<Note> = log.messages().unwrap();
+            assert_eq!(notes.len(), 1);
+            assert_eq!(notes[0].text, "typed elsewhere");
+            let s = seen.lock().unwrap();
+            assert_eq!(s.0, n as usize);
+            assert!(s.1, "the watcher ran on the loop's thread");
         }
-        assert!(other_thread, "the watcher ran on the loop's thread");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_watcher_added_later_sees_the_ticks_queued_after_it() {
+        let seen = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let w = LogWriter::start(None, None, true);
+        for k in 0..10 {
+            w.tick(tick(k));
+        }
+        let s = seen.clone();
+        w.watch(Box::new(move |_, rec| {
+            assert!(rec.is_none(), "no log, no recorder");
+            s.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }));
+        for k in 10..25 {
+            w.tick(tick(k));
+        }
+        w.finish().unwrap();
+        assert_eq!(seen.load(std::sync::atomic::Ordering::SeqCst), 15);
     }
 
     #[test]
@@ -205,12 +295,11 @@ mod tests {
         let path = dir.join("run.mcap");
         let rec = Recorder::create(&path, &meta()).unwrap();
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            record_aside(Some(rec), None, true, |q| {
-                for k in 0..100 {
-                    q.tick(tick(k));
-                }
-                panic!("the loop failed");
-            })
+            let w = LogWriter::start(Some(rec), None, true);
+            for k in 0..100 {
+                w.tick(tick(k));
+            }
+            panic!("the loop failed");
         }));
         assert!(r.is_err());
         let log = read_log(&path).unwrap();

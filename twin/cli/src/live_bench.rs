@@ -4,6 +4,8 @@
 //! tick timing of both, beside the machine's floor (an empty loop paced the same way).
 
 use std::net::TcpStream;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context as _, Result};
@@ -101,28 +103,33 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
             }
             false => None,
         };
+        // The watchers go to the run's log writer thread, as on `simulate --live`; what they
+        // published is read back from there.
+        let sent = Arc::new(AtomicU64::new(0));
+        let counted = sent.clone();
+        let watch = twin::runs::simulate::Watch {
+            pace: Some(1.0),
+            law_slot: None,
+            on_tick: Box::new(move |m, rec| {
+                watchers.tick(m, rec);
+                let n = watchers.live().map_or(0, |l| l.published());
+                counted.store(n, Ordering::Relaxed);
+            }),
+        };
         // As `simulate --live` runs it: the loop at real-time priority (on a thread of its own
         // here, so the next run's server threads start ordinary).
-        let (w, params, spec) = (&mut watchers, &params, &spec);
+        let (params, spec) = (&params, &spec);
         let r = std::thread::scope(|s| {
             s.spawn(move || {
                 hw::realtime::try_realtime(80);
-                let mut on_tick =
-                    |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| w.tick(m, rec);
-                let watch = twin::runs::simulate::Watch {
-                    pace: Some(1.0),
-                    on_tick: &mut on_tick,
-                    law_slot: None,
-                };
                 twin::runs::simulate::simulate_until(cfg, params, spec, None, Some(watch))
             })
             .join()
         })
         .map_err(|_| anyhow::anyhow!("the paced run panicked"))??;
         if with_viewer {
-            published = watchers.live().map_or(0, |l| l.published());
+            published = sent.load(Ordering::Relaxed);
         }
-        drop(watchers);
         if let Some(v) = viewer {
             received = v.join().unwrap_or(0);
         }

@@ -134,34 +134,44 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary
         amp_gain: cfg.signal_chain.amplifier.gain,
         ..Default::default()
     }));
-    let mut ui = desk::Ui::default();
-    let mut term = Terminal::new(TestBackend::new(140, 44)).unwrap();
-    // Keys pressed while the run goes: + at 1 s (gain 6 → 7.5), e at 2 s.
-    let mut dac = Vec::new();
-    let (c, d) = (control.clone(), desk.clone());
-    let mut on_tick = |m: &hw::log::TickMessages, _: Option<&mut hw::log::Recorder>| {
+    // Keys pressed while the run goes: + at 1 s (gain 6 → 7.5), e at 2 s — on the run's log
+    // writer thread, as the console's keys reach a real run from a thread of their own.
+    let seen = Arc::new(Mutex::new((
+        desk::Ui::default(),
+        Terminal::new(TestBackend::new(140, 44)).unwrap(),
+        Vec::new(),
+    )));
+    let (c, d, s) = (control.clone(), desk.clone(), seen.clone());
+    let on_tick = move |m: &hw::log::TickMessages, _: Option<&mut hw::log::Recorder>| {
+        let mut g = s.lock().unwrap();
+        let (ui, term, dac) = &mut *g;
         d.lock().unwrap().push(m, &c.take_actions());
         dac.push((m.sample.t_s, m.command.dac_v));
         let k = (m.sample.t_s / 0.002).round() as u64;
         if k == 500 {
             assert_eq!(
-                desk::handle_key(&c, &mut ui, key('+')).as_deref(),
+                desk::handle_key(&c, ui, key('+')).as_deref(),
                 Some("set gain 7.5")
             );
         }
         if k == 1000 {
-            term.draw(|f| desk::draw(f, &d.lock().unwrap(), &c, &ui))
+            term.draw(|f| desk::draw(f, &d.lock().unwrap(), &c, ui))
                 .unwrap();
-            desk::handle_key(&c, &mut ui, key('e'));
+            desk::handle_key(&c, ui, key('e'));
         }
     };
     // Paced (at 4× real time) as a watched run is, so the loop waits between ticks as it would.
     let watch = twin::runs::simulate::Watch {
         pace: Some(4.0),
-        on_tick: &mut on_tick,
+        on_tick: Box::new(on_tick),
         law_slot: Some(control.slot()),
     };
     twin::runs::simulate::simulate_until(cfg, params, &spec, None, Some(watch)).unwrap();
+    // The hook ended with the run's writer thread: what it saw is ours again.
+    let (mut ui, mut term, dac) = Arc::try_unwrap(seen)
+        .unwrap_or_else(|_| panic!("the watcher outlived the run"))
+        .into_inner()
+        .unwrap();
     let text = screen(&term);
     for want in [
         "simulate on the twin",

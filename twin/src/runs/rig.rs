@@ -13,7 +13,7 @@ use controller::{Controller, OpenLoop};
 use hw::log::{Recorder, TickMessages, Trace};
 use hw::realtime::{Percentiles, RtStatus};
 use hw::udp::{LinkStats, UdpDaq, UdpOptions};
-use hw::writer::{record_aside, TickHook};
+use hw::writer::{LogWriter, TickHook};
 use hw::{Backend, LoopOptions};
 use serde::Serialize;
 
@@ -116,9 +116,9 @@ pub struct RigRunReport {
 /// writer thread ([`hw::writer`]) — never on the real-time loop — with the run's recorder,
 /// where it may add its own messages (an operator's action); `law_slot` changes the law at a
 /// tick boundary.
-pub struct TickWatch<'a> {
+pub struct TickWatch {
     /// Called after each tick is recorded.
-    pub on_tick: TickHook<'a>,
+    pub on_tick: TickHook,
     /// Where a new law, arm/disarm and e-stop are handed in.
     pub law_slot: Option<Arc<LawSlot>>,
 }
@@ -131,7 +131,7 @@ pub fn run_rig(
     spec: &RigRunSpec,
     stop: Arc<AtomicBool>,
     rt: RtStatus,
-    watch: Option<TickWatch<'_>>,
+    watch: Option<TickWatch>,
 ) -> Result<RigRunReport, TwinError> {
     match &spec.backend {
         BackendUrl::Twin => {
@@ -167,7 +167,7 @@ fn drive<B: Backend>(
     pace: bool,
     stop: Arc<AtomicBool>,
     rt: RtStatus,
-    watch: Option<TickWatch<'_>>,
+    watch: Option<TickWatch>,
     link: impl Fn(&B) -> Option<LinkStats>,
 ) -> Result<RigRunReport, TwinError> {
     if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
@@ -209,40 +209,38 @@ fn drive<B: Backend>(
         stop: Some(stop),
         pace: pace.then_some(1.0),
     };
-    let mut stats = None;
-    let (result, finish) = record_aside(Some(rec), on_tick, true, |queue| {
-        let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
-            let probes = b.probes();
-            trace.push(tick, &probes, amp_gain);
-            let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
-            queue.tick(TickMessages::new(
-                tick,
-                &probes,
-                l.name(),
-                &l.internals(),
-                true,
-                shape,
-            ));
-            k += 1;
-        });
-        // Whatever happened, the log is finalised with the backend's statistics.
-        stats = link(backend);
-        let mut md = BTreeMap::new();
-        md.insert("backend".to_string(), spec.backend_url.clone());
-        md.insert("realtime".to_string(), rt.note());
-        if let Some(s) = &stats {
-            if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(s) {
-                for (k, v) in m {
-                    md.insert(k, v.to_string());
-                }
+    let writer = LogWriter::start(Some(rec), on_tick, true);
+    let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
+        let probes = b.probes();
+        trace.push(tick, &probes, amp_gain);
+        let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
+        writer.tick(TickMessages::new(
+            tick,
+            &probes,
+            l.name(),
+            &l.internals(),
+            true,
+            shape,
+        ));
+        k += 1;
+    });
+    // Whatever happened, the log is finalised with the backend's statistics.
+    let stats = link(backend);
+    let mut md = BTreeMap::new();
+    md.insert("backend".to_string(), spec.backend_url.clone());
+    md.insert("realtime".to_string(), rt.note());
+    if let Some(s) = &stats {
+        if let Ok(serde_json::Value::Object(m)) = serde_json::to_value(s) {
+            for (k, v) in m {
+                md.insert(k, v.to_string());
             }
         }
-        if let Err(e) = &result {
-            md.insert("error".to_string(), e.to_string());
-        }
-        queue.metadata("beamtwin.backend", md);
-        result
-    });
+    }
+    if let Err(e) = &result {
+        md.insert("error".to_string(), e.to_string());
+    }
+    writer.metadata("beamtwin.backend", md);
+    let finish = writer.finish();
     let report = result?;
     finish?;
     let summary = summarise_trace(cfg, law.name(), &spec.excitation, &trace);

@@ -1,12 +1,12 @@
 //! One closed-loop run on the twin: build the backend, run the shared loop
-//! ([`hw::run_loop`]), record the MCAP log on the writer thread ([`hw::writer`]), summarise.
+//! ([`hw::run_loop`]), record the MCAP log on its writer thread ([`hw::writer`]), summarise.
 
 use std::path::PathBuf;
 
 use controller::{Controller, OpenLoop};
 use hw::log::{Recorder, RunMeta, TickMessages, Trace};
 use hw::safety::SafetyLimits;
-use hw::writer::{record_aside, TickHook};
+use hw::writer::{LogWriter, TickHook};
 use hw::{Backend, LoopOptions};
 
 use crate::config::BeamConfig;
@@ -81,13 +81,13 @@ pub fn simulate(
 /// A watcher of a run as it happens (a live view): paced in real time, shown every tick's
 /// messages (the same ones the log gets) on the log writer thread, free to add its own messages
 /// to the log (an operator's action), and able to hand the loop a new law.
-pub struct Watch<'a> {
+pub struct Watch {
     /// Pace the run at this many times real time (`Some(1.0)`: a viewer sees the beam move as
     /// the rig would); `None`: as fast as it goes.
     pub pace: Option<f64>,
     /// Called after every tick is recorded, with its messages and the run's recorder (when it
     /// logs), on the writer thread.
-    pub on_tick: TickHook<'a>,
+    pub on_tick: TickHook,
     /// Where a new law is handed in (taken at the next tick boundary).
     pub law_slot: Option<std::sync::Arc<LawSlot>>,
 }
@@ -180,18 +180,24 @@ fn run_model(
         })?
     } else {
         let mut k: u64 = 0;
-        let (result, log) = record_aside(recorder, hook, paced, |queue| {
-            hw::run_loop(&mut backend, &mut law, &opts, |b, l, tick| {
-                let probes = b.probes();
-                trace.push(tick, &probes, amp_gain);
-                let shape = (shape_every > 0 && k % shape_every == 0)
-                    .then(|| b.shape())
-                    .flatten();
-                let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), paced, shape);
-                queue.tick(m);
-                k += 1;
-            })
+        let writer = LogWriter::start(recorder, hook, paced);
+        let result = hw::run_loop(&mut backend, &mut law, &opts, |b, l, tick| {
+            let probes = b.probes();
+            trace.push(tick, &probes, amp_gain);
+            let shape = (shape_every > 0 && k % shape_every == 0)
+                .then(|| b.shape())
+                .flatten();
+            writer.tick(TickMessages::new(
+                tick,
+                &probes,
+                l.name(),
+                &l.internals(),
+                paced,
+                shape,
+            ));
+            k += 1;
         });
+        let log = writer.finish();
         let result = result?;
         log?;
         result

@@ -8,6 +8,7 @@ use controller::{Command, Controller, ControllerConfig, OpenLoop};
 use hw::log::{Recorder, RunMeta};
 use hw::log::{TickMessages, Trace};
 use hw::safety::SafetyLimits;
+use hw::writer::LogWriter;
 use hw::{Backend, Ticker};
 
 use super::faults::FaultyDaq;
@@ -64,7 +65,8 @@ pub struct Session {
     pub(super) next_hint: usize,
     pub(super) history: Trace,
     pub(super) log: VecDeque<String>,
-    pub(super) recorder: Option<Recorder>,
+    /// The log's writer thread (also when only a watcher sees the ticks).
+    pub(super) writer: Option<LogWriter>,
     pub(super) reports: Vec<(f64, String, f64)>,
     pub(super) first_fault_s: Option<f64>,
     pub(super) stop_s: Option<f64>,
@@ -77,8 +79,6 @@ pub struct Session {
     pub(super) segment_length_m: f64,
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
-    /// Sees every tick's messages (a live view).
-    watch: Option<SessionWatch>,
 }
 
 /// A watcher of a session's ticks (the live view): the messages the log gets.
@@ -131,7 +131,7 @@ impl Session {
             Some(c) => c.build(tick_s)?,
             None => Box::new(OpenLoop),
         };
-        let recorder = match log {
+        let writer = match log {
             Some(p) => {
                 let meta = RunMeta {
                     beamtwin_version: env!("CARGO_PKG_VERSION").into(),
@@ -162,7 +162,9 @@ impl Session {
                         .join("\n"),
                 );
                 r.metadata("beamtwin.training", md)?;
-                Some(r)
+                // Written on its own thread, as every run's log: the paced session's loop
+                // only queues.
+                Some(LogWriter::start(Some(r), None, true))
             }
             None => None,
         };
@@ -182,7 +184,7 @@ impl Session {
             next_hint: 0,
             history: Trace::default(),
             log: VecDeque::new(),
-            recorder,
+            writer,
             reports: Vec::new(),
             first_fault_s: None,
             stop_s: None,
@@ -198,7 +200,6 @@ impl Session {
             }),
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
-            watch: None,
         };
         let brief = format!("{}: {}", s.scenario.name, s.scenario.objective.text);
         s.event("start", &brief)?;
@@ -206,8 +207,12 @@ impl Session {
     }
 
     /// Show every tick's messages to `watch` from now on (a live view of the session).
-    pub fn set_watch(&mut self, watch: SessionWatch) {
-        self.watch = Some(watch);
+    pub fn set_watch(&mut self, mut watch: SessionWatch) {
+        let hook: hw::writer::TickHook = Box::new(move |m, _| watch(m));
+        match &self.writer {
+            Some(w) => w.watch(hook),
+            None => self.writer = Some(LogWriter::start(None, Some(hook), true)),
+        }
     }
 
     /// The scenario.
@@ -299,8 +304,8 @@ impl Session {
     fn event(&mut self, kind: &str, detail: &str) -> Result<(), TwinError> {
         let t = self.time_s();
         self.note(format!("{t:6.2} s  {kind}: {detail}"));
-        if let Some(r) = self.recorder.as_mut() {
-            r.message(&ScenarioEvent {
+        if let Some(w) = &self.writer {
+            w.message(&ScenarioEvent {
                 t_s: t,
                 kind: kind.into(),
                 detail: detail.into(),
@@ -334,8 +339,8 @@ impl Session {
         if accepted {
             self.actions.push((t, text.to_string()));
         }
-        if let Some(r) = self.recorder.as_mut() {
-            r.message(&OperatorAction {
+        if let Some(w) = &self.writer {
+            w.message(&OperatorAction {
                 t_s: t,
                 action: text.into(),
                 source: source.label().into(),
@@ -538,32 +543,26 @@ impl Session {
             .ticker
             .as_mut()
             .ok_or_else(|| bad("session", "already finished"))?;
-        let (trace, recorder, watch) = (&mut self.history, &mut self.recorder, &mut self.watch);
+        let (trace, writer) = (&mut self.history, &self.writer);
         let shape_every = ((0.02 / self.tick_s).round() as u64).max(1);
         let k = self.ticks;
         // The twin reports its actuator volts; the gain is only the trace's fallback.
         let amp_gain = self.backend.inner().chain().config().amplifier.gain;
-        let mut log_error = None;
         ticker.tick(&mut self.backend, &mut gate, |b, l, tick| {
             let probes = b.probes();
             trace.push(tick, &probes, amp_gain);
-            let logging = recorder.is_some() && log_error.is_none();
-            if logging || watch.is_some() {
+            if let Some(w) = writer {
                 let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
-                let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
-                if let Some(r) = recorder.as_mut().filter(|_| logging) {
-                    if let Err(e) = r.tick(&m) {
-                        log_error = Some(e);
-                    }
-                }
-                if let Some(w) = watch.as_mut() {
-                    w(&m);
-                }
+                w.tick(TickMessages::new(
+                    tick,
+                    &probes,
+                    l.name(),
+                    &l.internals(),
+                    false,
+                    shape,
+                ));
             }
         })?;
-        if let Some(e) = log_error {
-            return Err(e.into());
-        }
         self.ticks += 1;
         // The running score, 10 times a second.
         if self.ticks % ((0.1 / self.tick_s).round().max(1.0) as u64) == 0 {
@@ -586,8 +585,8 @@ impl Session {
         );
         self.event("end", &detail)?;
         self.log_score(&card)?;
-        if let Some(r) = self.recorder.take() {
-            r.finish()?;
+        if let Some(w) = self.writer.take() {
+            w.finish()?;
         }
         Ok(card)
     }
@@ -600,8 +599,8 @@ impl Session {
     /// The score as it stands, on `/score`.
     fn log_score(&mut self, card: &ScoreCard) -> Result<(), TwinError> {
         let t_s = self.time_s();
-        if let Some(r) = self.recorder.as_mut() {
-            r.message(&ScoreState {
+        if let Some(w) = &self.writer {
+            w.message(&ScoreState {
                 t_s,
                 score: card.score,
                 objective_met: card.objective_met,
@@ -614,7 +613,7 @@ impl Session {
 
 impl Drop for Session {
     fn drop(&mut self) {
-        // Every exit path leaves the actuator at 0 V (the recorder finalises itself on drop).
+        // Every exit path leaves the actuator at 0 V (the log writer finishes the log on drop).
         let _ = self.backend.write_command(&Command { dac_v: 0.0 });
     }
 }

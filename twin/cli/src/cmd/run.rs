@@ -72,22 +72,17 @@ pub fn run(a: Args) -> Result<()> {
     let stop = stop_flag()?;
     let started = std::time::SystemTime::now();
     let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
-    let (mut watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
-    let law_slot = watchers.as_ref().map(|w| w.law_slot());
+    let (watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
     // After the watchers' threads started, so only the loop runs real-time (its log writer
     // goes back to ordinary priority).
     let rt = hw::realtime::try_realtime(80);
     if console.is_none() {
         eprintln!("run: {}", rt.note());
     }
-    let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
-        if let Some(w) = watchers.as_mut() {
-            w.tick(m, rec);
-        }
-    };
-    let watch = law_slot.map(|slot| twin::runs::rig::TickWatch {
-        law_slot: Some(slot),
-        on_tick: &mut on_tick,
+    // The watchers go to the run's log writer thread, and end with it.
+    let watch = watchers.map(|mut w| twin::runs::rig::TickWatch {
+        law_slot: Some(w.law_slot()),
+        on_tick: Box::new(move |m, rec| w.tick(m, rec)),
     });
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch).with_context(|| {
         // Say "finalised" only of a log this run wrote (#16 item 9: a dead port or a refused

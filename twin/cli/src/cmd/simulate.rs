@@ -70,7 +70,7 @@ pub fn run(a: Args) -> Result<()> {
     let params = twin::model::tuned_params(&cfg)?;
     let title = format!("simulate on the twin ({})", a.model);
     let law = spec.controller.as_ref();
-    let (mut watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
+    let (watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
     if a.watch.any() {
         // Paced: the loop asks for real-time priority and locked memory, as `run` does (after
         // the watchers' threads started, so they stay ordinary; its log writer runs just
@@ -80,20 +80,14 @@ pub fn run(a: Args) -> Result<()> {
             eprintln!("simulate: {}", rt.note());
         }
     }
-    let law_slot = watchers.as_ref().map(|w| w.law_slot());
-    let mut on_tick = |m: &hw::log::TickMessages, rec: Option<&mut hw::log::Recorder>| {
-        if let Some(w) = watchers.as_mut() {
-            w.tick(m, rec);
-        }
-    };
-    let watch = a.watch.any().then_some(twin::runs::simulate::Watch {
+    // The watchers go to the run's log writer thread, and end with it.
+    let watch = watchers.map(|mut w| twin::runs::simulate::Watch {
         pace: Some(a.speed.unwrap_or(1.0)),
-        on_tick: &mut on_tick,
-        law_slot,
+        law_slot: Some(w.law_slot()),
+        on_tick: Box::new(move |m, rec| w.tick(m, rec)),
     });
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
     let lost = console.and_then(|c| c.close());
-    drop(watchers);
     if let Some(e) = lost {
         eprintln!("simulate: the console's terminal went away ({e}); the run ended, log finalised");
     }
