@@ -18,8 +18,8 @@ use crate::live::Live;
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct WatchArgs {
     /// Stream the run live to Foxglove (WebSocket, Foxglove's SDK) on HOST:PORT (default
-    /// 127.0.0.1:8765; port 0 picks one). A simulation is then paced in real time; a rig run is
-    /// streamed from its log writer thread, never from its real-time loop.
+    /// 127.0.0.1:8765; port 0 picks one). A simulation is then paced in real time; every run is
+    /// streamed from its log writer thread, never from its loop.
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<String>,
     /// With --live: wait up to this long for a viewer to subscribe before starting (s).
@@ -98,7 +98,7 @@ impl WatchArgs {
     }
 }
 
-/// The per-tick side of the watchers (moved onto a rig run's log writer thread).
+/// The per-tick side of the watchers (moved onto the run's log writer thread, never its loop).
 pub struct Watchers {
     control: Arc<Control>,
     live: Option<Live>,
