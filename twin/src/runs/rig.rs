@@ -214,14 +214,8 @@ fn drive<B: Backend>(
         let probes = b.probes();
         trace.push(tick, &probes, amp_gain);
         let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
-        writer.tick(TickMessages::new(
-            tick,
-            &probes,
-            l.name(),
-            &l.internals(),
-            true,
-            shape,
-        ));
+        let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), true, shape);
+        writer.tick(m);
         k += 1;
     });
     // Whatever happened, the log is finalised with the backend's statistics.

@@ -187,14 +187,8 @@ fn run_model(
             let shape = (shape_every > 0 && k % shape_every == 0)
                 .then(|| b.shape())
                 .flatten();
-            writer.tick(TickMessages::new(
-                tick,
-                &probes,
-                l.name(),
-                &l.internals(),
-                paced,
-                shape,
-            ));
+            let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), paced, shape);
+            writer.tick(m);
             k += 1;
         });
         let log = writer.finish();

@@ -553,14 +553,8 @@ impl Session {
             trace.push(tick, &probes, amp_gain);
             if let Some(w) = writer {
                 let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
-                w.tick(TickMessages::new(
-                    tick,
-                    &probes,
-                    l.name(),
-                    &l.internals(),
-                    false,
-                    shape,
-                ));
+                let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
+                w.tick(m);
             }
         })?;
         self.ticks += 1;
