@@ -12,8 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use ratatui::crossterm::event::KeyModifiers;
-use ratatui::crossterm::event::{self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::{Constraint, Layout};
 use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
@@ -24,8 +23,8 @@ use hw::log::{TickMessages, TwinShape};
 use twin::train::OperatorAction;
 
 use super::widgets::{
-    centred, draw_beam, header, layout, scopes, state_badge, step_parameter, terminal_hung_up,
-    Restore, MAX_EVENTS_PER_FRAME, STEP_KEYS,
+    centred, console_key, draw_beam, frame_keys, header, layout, scopes, state_badge,
+    step_parameter, Restore, STEP_KEYS,
 };
 use crate::control::{Control, Source, Value};
 
@@ -117,14 +116,7 @@ pub struct Ui {
 
 /// Turn a key into a change through `control` (source `console`); the change tried, if any.
 pub fn handle_key(control: &Control, ui: &mut Ui, key: KeyEvent) -> Option<String> {
-    if key.kind == KeyEventKind::Release {
-        return None;
-    }
-    // In raw mode Ctrl-C arrives as a key, not as SIGINT: it ends the run.
-    if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
-        ui.quit = true;
-        return None;
-    }
+    let key = console_key(key, &mut ui.quit)?;
     let armed = control.slot().armed();
     let change: Option<(&str, Value)> = match key.code {
         KeyCode::Char('a') => Some(("armed", Value::Bool(!armed))),
@@ -321,23 +313,9 @@ fn console_loop(
     let mut ui = Ui::default();
     let frame = Duration::from_millis(33);
     while !done.load(Ordering::SeqCst) {
-        if terminal_hung_up() {
-            stop.store(true, Ordering::SeqCst);
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::BrokenPipe,
-                "hang-up on the terminal",
-            ));
-        }
-        let mut events = 0;
-        while events < MAX_EVENTS_PER_FRAME && event::poll(Duration::ZERO)? {
-            events += 1;
-            match event::read()? {
-                TermEvent::Key(k) => {
-                    handle_key(control, &mut ui, k);
-                }
-                TermEvent::Resize(_, _) => terminal.autoresize()?,
-                _ => {}
-            }
+        let keys = frame_keys(terminal).inspect_err(|_| stop.store(true, Ordering::SeqCst))?;
+        for k in keys {
+            handle_key(control, &mut ui, k);
         }
         if ui.quit {
             stop.store(true, Ordering::SeqCst);

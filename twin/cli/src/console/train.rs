@@ -9,9 +9,7 @@
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-use ratatui::crossterm::event::{
-    self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers,
-};
+use ratatui::crossterm::event::{KeyCode, KeyEvent};
 use ratatui::layout::{Constraint, Layout};
 use ratatui::style::{Modifier, Style};
 use ratatui::text::{Line, Span};
@@ -22,8 +20,8 @@ use twin::error::TwinError;
 use twin::train::{ScoreCard, Session, Source};
 
 use super::widgets::{
-    centred, draw_beam, header, layout, scopes, state_badge, step_parameter, terminal_hung_up,
-    Restore, MAX_EVENTS_PER_FRAME, STEP_KEYS,
+    centred, console_key, draw_beam, frame_keys, header, layout, scopes, state_badge,
+    step_parameter, Restore, STEP_KEYS,
 };
 
 /// Console state beside the session.
@@ -68,14 +66,7 @@ pub const HELP: [&str; 10] = [
 
 /// Turn a key into an action on the session. Returns the action carried out (or tried).
 pub fn handle_key(s: &mut Session, ui: &mut Ui, key: KeyEvent) -> Option<String> {
-    if key.kind == KeyEventKind::Release {
-        return None;
-    }
-    // In raw mode Ctrl-C arrives as a key, not as SIGINT: it ends the session.
-    if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
-        ui.quit = true;
-        return None;
-    }
+    let key = console_key(key, &mut ui.quit)?;
     if let Some((q, text)) = ui.input.as_mut() {
         match key.code {
             KeyCode::Enter => {
@@ -346,32 +337,13 @@ fn frame(
     stop: &std::sync::atomic::AtomicBool,
 ) -> Result<bool, FrameError> {
     let frame = Duration::from_millis(33);
-    // At most a frame's worth of events per frame: a terminal that went away can report input
-    // ready for ever, and the loop must still reach the stop flag and the next draw (which then
-    // fails with EIO and ends the session).
-    if terminal_hung_up() {
-        return Err(FrameError::Terminal(std::io::Error::new(
-            std::io::ErrorKind::BrokenPipe,
-            "hang-up on the terminal",
-        )));
-    }
-    let mut events = 0;
-    while events < MAX_EVENTS_PER_FRAME
-        && event::poll(Duration::ZERO).map_err(FrameError::Terminal)?
-    {
-        events += 1;
-        match event::read().map_err(FrameError::Terminal)? {
-            TermEvent::Key(k) => {
-                // Any key closes the opening help, then keys act.
-                if ui.help && !matches!(k.code, KeyCode::Char('h')) && s.time_s() == 0.0 {
-                    ui.help = false;
-                    continue;
-                }
-                handle_key(s, ui, k);
-            }
-            TermEvent::Resize(_, _) => terminal.autoresize().map_err(FrameError::Terminal)?,
-            _ => {}
+    for k in frame_keys(terminal).map_err(FrameError::Terminal)? {
+        // Any key closes the opening help, then keys act.
+        if ui.help && !matches!(k.code, KeyCode::Char('h')) && s.time_s() == 0.0 {
+            ui.help = false;
+            continue;
         }
+        handle_key(s, ui, k);
     }
     if ui.quit || s.done() || stop.load(std::sync::atomic::Ordering::Relaxed) {
         return Ok(true);

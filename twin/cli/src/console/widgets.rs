@@ -1,7 +1,10 @@
 //! What the training console and the run console both draw and need: strip charts, the
-//! arm-state badge, the beam sketch, the terminal's restore guard and hang-up check.
+//! arm-state badge, the beam sketch, the terminal's restore guard, its keys each frame (with
+//! the hang-up check) and what every key means first (a release, Ctrl-C).
 
-use ratatui::crossterm::event::KeyCode;
+use ratatui::crossterm::event::{
+    self, Event as TermEvent, KeyCode, KeyEvent, KeyEventKind, KeyModifiers,
+};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols::Marker;
@@ -98,7 +101,45 @@ pub const STEP_KEYS: [&str; 3] = [
 ];
 
 /// Terminal events handled per frame at most.
-pub const MAX_EVENTS_PER_FRAME: usize = 64;
+const MAX_EVENTS_PER_FRAME: usize = 64;
+
+/// The keys pressed since the last frame, a resize applied on the way; an error when the
+/// terminal went away (hang-up) or failed. At most a frame's worth of events: a terminal that
+/// went away can report input ready for ever, and a console must still reach its stop flag and
+/// its next draw.
+pub fn frame_keys(terminal: &mut ratatui::DefaultTerminal) -> std::io::Result<Vec<KeyEvent>> {
+    if terminal_hung_up() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::BrokenPipe,
+            "hang-up on the terminal",
+        ));
+    }
+    let mut keys = Vec::new();
+    let mut events = 0;
+    while events < MAX_EVENTS_PER_FRAME && event::poll(std::time::Duration::ZERO)? {
+        events += 1;
+        match event::read()? {
+            TermEvent::Key(k) => keys.push(k),
+            TermEvent::Resize(_, _) => terminal.autoresize()?,
+            _ => {}
+        }
+    }
+    Ok(keys)
+}
+
+/// What a key means before a console's own keys: `None` for a key release (nothing) and for
+/// Ctrl-C (which, in raw mode, arrives as a key rather than as SIGINT: it sets `quit`); else the
+/// key, for the console.
+pub fn console_key(key: KeyEvent, quit: &mut bool) -> Option<KeyEvent> {
+    if key.kind == KeyEventKind::Release {
+        return None;
+    }
+    if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
+        *quit = true;
+        return None;
+    }
+    Some(key)
+}
 
 /// The last `window_s` of one history channel as chart points, at most `max_points`.
 pub fn trace(t: &[f64], y: &[f64], window_s: f64, max_points: usize) -> Vec<(f64, f64)> {
@@ -233,7 +274,7 @@ impl Drop for Restore {
 
 /// Whether the terminal on stdin has hung up (its pty's other end closed: an ssh drop, a killed
 /// pane). crossterm's poll reads the resulting EOF for ever without reporting it.
-pub fn terminal_hung_up() -> bool {
+fn terminal_hung_up() -> bool {
     use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
     use std::os::fd::AsFd;
     let stdin = std::io::stdin();
