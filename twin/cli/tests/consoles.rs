@@ -140,12 +140,15 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary
         desk::Ui::default(),
         Terminal::new(TestBackend::new(140, 44)).unwrap(),
         Vec::new(),
+        Vec::new(),
     )));
     let (c, d, s) = (control.clone(), desk.clone(), seen.clone());
     let on_tick = move |m: &hw::log::TickMessages, _: Option<&mut hw::log::Recorder>| {
         let mut g = s.lock().unwrap();
-        let (ui, term, dac) = &mut *g;
-        d.lock().unwrap().push(m, &c.take_actions());
+        let (ui, term, dac, taken) = &mut *g;
+        let actions = c.take_actions();
+        d.lock().unwrap().push(m, &actions);
+        taken.extend(actions);
         dac.push((m.sample.t_s, m.command.dac_v));
         let k = (m.sample.t_s / 0.002).round() as u64;
         if k == 500 {
@@ -168,7 +171,7 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary
     };
     twin::runs::simulate::simulate_until(cfg, params, &spec, None, Some(watch)).unwrap();
     // The hook ended with the run's writer thread: what it saw is ours again.
-    let (mut ui, mut term, dac) = Arc::try_unwrap(seen)
+    let (mut ui, mut term, dac, taken) = Arc::try_unwrap(seen)
         .unwrap_or_else(|_| panic!("the watcher outlived the run"))
         .into_inner()
         .unwrap();
@@ -191,30 +194,33 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary
     ] {
         assert!(text.contains(want), "missing `{want}` in:\n{text}");
     }
-    // The change is stamped with the loop's time when the key was pressed (at 1 s on the writer
-    // thread, which may trail the loop by a few ticks).
-    let stamp: f64 = text
-        .lines()
-        .find_map(|l| l.split_once(" s console > set gain 7.5").map(|x| x.0))
-        .and_then(|l| {
-            l.rsplit(|c: char| !(c.is_ascii_digit() || c == '.'))
-                .next()?
-                .parse()
-                .ok()
-        })
-        .unwrap_or_else(|| panic!("no time stamp in:\n{text}"));
-    assert!((1.0..1.1).contains(&stamp), "stamped {stamp} s");
-    // The e-stop: 0 V from the tick the loop took it at to the end. The keys are handled on the
-    // log writer thread (as in a real run), so that tick is the first boundary after the key at
-    // 2 s the loop reached, not a fixed one; before it, the law drove.
+    // Each change is stamped with the loop's time when its key was pressed (the keys come at
+    // 1 s and 2 s of the writer thread, which may trail the loop by a few ticks), and the
+    // console shows that stamp.
+    let stamp = |action: &str| {
+        let a = taken
+            .iter()
+            .find(|a| a.action == action)
+            .unwrap_or_else(|| panic!("no `{action}` in {taken:?}"));
+        assert!(a.accepted && a.source == "console", "{a:?}");
+        a.t_s
+    };
+    let (t_gain, t_estop) = (stamp("set gain 7.5"), stamp("set estop true"));
+    assert!((1.0..1.1).contains(&t_gain), "gain stamped {t_gain} s");
+    assert!((2.0..2.1).contains(&t_estop), "e-stop stamped {t_estop} s");
+    let shown = format!("{t_gain:.2} s console > set gain 7.5: gain = 7.5");
+    assert!(text.contains(&shown), "missing `{shown}` in:\n{text}");
+    // The e-stop: 0 V from the tick after its stamp (or the one after that, when the key landed
+    // while a tick was being computed) to the end; before it, the law drove.
     let first_zero = dac
         .iter()
         .rposition(|(_, v)| *v != 0.0)
         .map_or(0, |i| i + 1);
-    let t_stop = dac.get(first_zero).map(|x| x.0);
+    let t_stop = dac.get(first_zero).map_or(f64::NAN, |x| x.0);
+    let after_ticks = ((t_stop - t_estop) / 0.002).round();
     assert!(
-        t_stop.is_some_and(|t| t > 2.0 && t < 2.5),
-        "the e-stop at 2 s took effect at {t_stop:?}"
+        (1.0..=2.0).contains(&after_ticks),
+        "the e-stop stamped {t_estop} s took effect at {t_stop} s"
     );
     assert!(dac.iter().any(|(t, v)| *t < 2.0 && v.abs() > 1e-3));
     term.draw(|f| desk::draw(f, &desk.lock().unwrap(), &control, &ui))

@@ -68,8 +68,9 @@ impl LawSlot {
         self.estopped.load(Ordering::SeqCst)
     }
 
-    /// The sample time of the latest tick the loop ran (s; 0 before the first): a change made
-    /// now takes effect at the tick after it.
+    /// The sample time of the latest tick the loop has run (s; 0 before the first). A change
+    /// made now takes effect at the tick after it — or the one after that, when it lands while
+    /// a tick is being computed (that tick had already read the slot).
     pub fn now_s(&self) -> f64 {
         f64::from_bits(self.now_s.load(Ordering::Relaxed))
     }
@@ -106,19 +107,23 @@ impl Controller for LiveLaw {
         let Some(slot) = &self.slot else {
             return self.law.step(sample, dt_s);
         };
-        slot.now_s.store(sample.time_s.to_bits(), Ordering::Relaxed);
         if let Some(new) = slot.next.try_lock().ok().and_then(|mut g| g.take()) {
             self.law = new;
         }
-        if !slot.on() {
+        let command = if !slot.on() {
             self.was_on = false;
-            return Command { dac_v: 0.0 };
-        }
-        if !self.was_on {
-            self.law.reset();
-            self.was_on = true;
-        }
-        self.law.step(sample, dt_s)
+            Command { dac_v: 0.0 }
+        } else {
+            if !self.was_on {
+                self.law.reset();
+                self.was_on = true;
+            }
+            self.law.step(sample, dt_s)
+        };
+        // Left once the tick has read the slot: a change stamped with this time is taken at a
+        // later tick, never at this one.
+        slot.now_s.store(sample.time_s.to_bits(), Ordering::Relaxed);
+        command
     }
     fn reset(&mut self) {
         self.law.reset();

@@ -73,8 +73,8 @@ pub fn run(a: Args) -> Result<()> {
     let started = std::time::SystemTime::now();
     let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
     let (watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
-    // After the watchers' threads started, so only the loop runs real-time (its log writer
-    // goes back to ordinary priority).
+    // After the watchers' threads started, so they stay ordinary; the log writer the loop
+    // starts runs one step below it.
     let rt = hw::realtime::try_realtime(80);
     if console.is_none() {
         eprintln!("run: {}", rt.note());
