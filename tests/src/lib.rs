@@ -273,6 +273,35 @@ pub fn spawn_serve_live(
     }
 }
 
+/// The tests' own Python (a venv under `target/test-python` with the pinned
+/// `tests/python/requirements.txt`: the official MCAP reader, pyarrow, websockets, NumPy, SciPy,
+/// python-control), made on first use by `tests/python/venv.sh` — once, even when several test
+/// binaries ask at the same time. A command for it, run in the `tests` folder.
+pub fn python3() -> Command {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    let python = PYTHON.get_or_init(|| {
+        let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+        let target = beamtwin_path()
+            .ok()
+            .and_then(|b| b.parent().and_then(|d| d.parent()).map(Path::to_path_buf))
+            .unwrap_or_else(|| here.join("../target"));
+        let out = Command::new("bash")
+            .arg(here.join("python/venv.sh"))
+            .arg(target.join("test-python"))
+            .stderr(Stdio::inherit())
+            .output()
+            .expect("bash runs tests/python/venv.sh");
+        assert!(
+            out.status.success(),
+            "the tests' Python environment could not be made (tests/python/venv.sh)"
+        );
+        PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+    });
+    let mut c = Command::new(python);
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
 /// The Foxglove client (`python/live_client.py`, no Foxglove code) against a live server on
 /// `port` until it closes (at most `timeout_s`), with its `T:NAME:VALUE` parameter sets; its
 /// JSON summary (panics, with the client's stderr, when the client fails).
@@ -280,7 +309,7 @@ pub fn live_client(port: u16, timeout_s: u32, sets: &[&str]) -> Value {
     let (port, timeout) = (port.to_string(), timeout_s.to_string());
     let mut args = vec!["python/live_client.py", port.as_str(), timeout.as_str()];
     args.extend(sets);
-    let out = Command::new("python3")
+    let out = python3()
         .args(&args)
         .output()
         .expect("python3 runs");

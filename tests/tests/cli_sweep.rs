@@ -118,7 +118,7 @@ for name in t.column_names[1:]:
         assert (math.isnan(a) and math.isnan(b)) or a == b, (name, a, b)
 print("ok")
 "#;
-    let o = std::process::Command::new("python3")
+    let o = beamtwin_tests::python3()
         .args([
             "-c",
             script,
