@@ -39,6 +39,7 @@ pub mod log;
 pub mod protocol;
 pub mod realtime;
 pub mod safety;
+pub mod text;
 pub mod udp;
 pub mod writer;
 
@@ -207,7 +208,11 @@ impl Ticker {
         pace: Option<f64>,
     ) -> Self {
         let dt_s = backend.sample_period_s();
-        let period = |speed: f64| std::time::Duration::from_secs_f64(dt_s / speed);
+        // Never a panic on any speed: an unrepresentable period is an hour per tick.
+        let period = |speed: f64| {
+            std::time::Duration::try_from_secs_f64(dt_s / speed)
+                .unwrap_or(std::time::Duration::from_secs(3600))
+        };
         Ticker {
             dt_s,
             guard: safety::Safety::new(safety),

@@ -112,6 +112,9 @@ pub struct UdpDaq {
     missed_flag: bool,
     min_offset: Option<i128>,
     last_arrival_ns: Option<u64>,
+    /// When the session was established (its CONFIG arrived): silence before the first
+    /// sample is counted from here.
+    connected_ns: u64,
     jitter_ns: u64,
     stats: LinkStats,
 }
@@ -171,6 +174,7 @@ impl UdpDaq {
             missed_flag: false,
             min_offset: None,
             last_arrival_ns: None,
+            connected_ns: monotonic_ns(),
             jitter_ns: 0,
             stats: LinkStats::default(),
         })
@@ -290,16 +294,21 @@ impl Backend for UdpDaq {
                 Err(_) => std::thread::sleep(Duration::from_micros(200)),
             }
         }
-        // No sample this period: hold, then zero, then give up — judged by wall-clock silence,
-        // so the bound holds however long each empty wait took.
+        // No sample this period: hold, then zero, then give up — judged by wall-clock silence
+        // since the last sample (or since the session began, before the first), so the bound
+        // holds however long each empty wait took (#24 item 3: a device dead after CONFIG cost
+        // 1 s per tick, 251 s in all, and was called "silent for 0.50 s").
         self.missing_run += 1;
         self.missed_flag = true;
-        let silent_s = self
-            .last_arrival_ns
-            .map_or(self.missing_run as f64 * self.period_s, |t| {
-                (monotonic_ns() - t) as f64 * 1e-9
-            });
-        if silent_s > self.opts.fail_after_periods as f64 * self.period_s {
+        let since = self.last_arrival_ns.unwrap_or(self.connected_ns);
+        let silent_s = monotonic_ns().saturating_sub(since) as f64 * 1e-9;
+        let allowed_s = self.opts.fail_after_periods as f64 * self.period_s;
+        // The first sample may take the first wait (1 s) to come.
+        let allowed_s = match self.last_arrival_ns {
+            Some(_) => allowed_s,
+            None => allowed_s.max(1.0),
+        };
+        if silent_s >= allowed_s {
             return Err(backend_err(
                 &self.addr,
                 format!(

@@ -1,7 +1,8 @@
 """A Foxglove WebSocket client (the `websockets` package, no Foxglove code): connect to a
 `beamtwin ... --live` server, check serverInfo and the channel advertisements, subscribe to
 /daq/sample, /daq/command and /twin/scene, decode every message until the server closes, print a JSON
-summary. Optional T:NAME:VALUE arguments (VALUE a number, or true/false) set a parameter once a sample at or after T s arrives
+summary. Optional T:NAME:VALUE arguments (VALUE a number, true/false, or s=TEXT for a string;
+NAME `FLOOD` sends VALUE hostile sets at once) set a parameter once a sample at or after T s arrives
 (the Foxglove `setParameters` operation); the server's `parameterValues` answers are kept.
 Usage: live_client.py PORT [TIMEOUT_S [T:NAME:VALUE ...]]"""
 import asyncio
@@ -52,8 +53,16 @@ async def main(port, timeout_s, sets):
                         out["samples"].append(t)
                         while sets and t >= sets[0][0]:
                             at, name, value = sets.pop(0)
-                            await ws.send(json.dumps({"op": "setParameters", "id": name,
-                                "parameters": [{"name": name, "value": value}]}))
+                            if name == "FLOOD":
+                                # A hostile viewer: VALUE sets of 30 kB names with control
+                                # characters in them, as fast as it can send them.
+                                for i in range(int(value)):
+                                    bad = f"\x1b[2J{i}" + "n" * 30000
+                                    await ws.send(json.dumps({"op": "setParameters",
+                                        "parameters": [{"name": bad, "value": 1.0}]}))
+                            else:
+                                await ws.send(json.dumps({"op": "setParameters", "id": name,
+                                    "parameters": [{"name": name, "value": value}]}))
                             out["sent"].append([t, name, value])
                     elif subscribed.get(sid) == "/daq/command":
                         c = json.loads(payload)
@@ -74,7 +83,9 @@ async def main(port, timeout_s, sets):
 
 
 def parse_set(a):
-    t, name, value = a.split(":")
+    t, name, value = a.split(":", 2)
+    if value.startswith("s="):
+        return (float(t), name, value[2:])
     return (float(t), name, value == "true" if value in ("true", "false") else float(value))
 
 

@@ -218,36 +218,87 @@ pub fn assert_contains_all(text: &str, needles: &[&str]) {
 
 /// The port in what a `--live 127.0.0.1:0` child printed (`live: ws://127.0.0.1:PORT …`).
 pub fn live_port_of(said: &str) -> Option<u16> {
-    said.split("live: ws://127.0.0.1:")
+    said.split("live: ws://")
         .nth(1)
         .and_then(|r| r.split_whitespace().next())
-        .and_then(|p| p.parse().ok())
+        .and_then(|a| a.rsplit_once(':'))
+        .and_then(|(_, p)| p.parse().ok())
 }
 
-/// Start `beamtwin serve --listen 127.0.0.1:0` with `extra` arguments; returns the child, its address and its stderr lines.
-/// (The caller waits for or kills the child.)
-pub fn spawn_serve(extra: &[&str]) -> (Child, String, std::sync::mpsc::Receiver<String>) {
+/// A child process that is killed (and reaped) when dropped, pass or fail (#24 item 15: a
+/// failed test left its `serve` children running). Derefs to the [`Child`].
+pub struct KillOnDrop(Option<Child>);
+
+impl KillOnDrop {
+    /// Guard `child`.
+    pub fn new(child: Child) -> KillOnDrop {
+        KillOnDrop(Some(child))
+    }
+
+    /// Wait for it to exit and collect its output (as [`Child::wait_with_output`]).
+    pub fn wait_with_output(mut self) -> std::io::Result<Output> {
+        self.0
+            .take()
+            .ok_or_else(|| std::io::Error::other("already waited for"))?
+            .wait_with_output()
+    }
+}
+
+impl std::ops::Deref for KillOnDrop {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        self.0.as_ref().expect("a guarded child until waited for")
+    }
+}
+
+impl std::ops::DerefMut for KillOnDrop {
+    fn deref_mut(&mut self) -> &mut Child {
+        self.0.as_mut().expect("a guarded child until waited for")
+    }
+}
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Spawn `cmd` as a [`KillOnDrop`] child.
+pub fn spawn_guarded(cmd: &mut Command) -> std::io::Result<KillOnDrop> {
+    cmd.spawn().map(KillOnDrop::new)
+}
+
+/// Start `beamtwin serve --listen 127.0.0.1:0` with `extra` arguments; returns the child (killed
+/// when dropped), its address and its stderr lines.
+pub fn spawn_serve(extra: &[&str]) -> (KillOnDrop, String, std::sync::mpsc::Receiver<String>) {
     let (child, addr, _, rx) = spawn_serve_live(extra);
     (child, addr, rx)
 }
 
 /// [`spawn_serve`], also returning the port of its live view when `extra` asks for one
 /// (`--live 127.0.0.1:0`).
-#[allow(clippy::zombie_processes)]
 pub fn spawn_serve_live(
     extra: &[&str],
 ) -> (
-    Child,
+    KillOnDrop,
     String,
     Option<u16>,
     std::sync::mpsc::Receiver<String>,
 ) {
-    let mut child = beamtwin_command("serve --listen 127.0.0.1:0", extra)
-        .expect("serve starts")
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("serve starts");
+    // A live client's Python first (made on first use, a minute): not while serve runs.
+    if extra.contains(&"--live") {
+        drop(python3());
+    }
+    let mut child = spawn_guarded(
+        beamtwin_command("serve --listen 127.0.0.1:0", extra)
+            .expect("serve starts")
+            .stderr(Stdio::piped())
+            .stdout(Stdio::null()),
+    )
+    .expect("serve starts");
     let err = child.stderr.take().expect("serve starts");
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
@@ -309,10 +360,7 @@ pub fn live_client(port: u16, timeout_s: u32, sets: &[&str]) -> Value {
     let (port, timeout) = (port.to_string(), timeout_s.to_string());
     let mut args = vec!["python/live_client.py", port.as_str(), timeout.as_str()];
     args.extend(sets);
-    let out = python3()
-        .args(&args)
-        .output()
-        .expect("python3 runs");
+    let out = python3().args(&args).output().expect("python3 runs");
     assert!(
         out.status.success(),
         "client: {}",

@@ -124,3 +124,25 @@ fn calibrating_the_twin_against_its_own_logs_leaves_it_as_it_was() -> Result<()>
     assert_exit_1(&o, "tap or release log");
     Ok(())
 }
+
+/// #24 item 8: no number a user can type reaches a conversion that panics — a skip past any
+/// overlap (1e300 s wrapped an index), and the other huge or tiny values a flag takes.
+#[test]
+fn huge_and_tiny_numbers_are_refused_naming_the_flag_never_a_panic() -> Result<()> {
+    let d = tmp_dir("cli-huge-numbers");
+    let a = simulate_log(&d, "a.mcap", "--excite tap --duration 1 --controller none");
+    let a = a.to_str().expect("UTF-8");
+    for (line, needle) in [
+        (format!("compare {a} {a} --skip-s 1e300"), "skip"),
+        (format!("compare {a} {a} --skip-s 1e18"), "skip"),
+        ("bench --live-stall-s 1e300".to_string(), "--live-stall-s"),
+        ("train --headless --speed 1e-22".to_string(), "--speed"),
+    ] {
+        let o = beamtwin_line(&line, &[])?;
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{line}: {e}");
+        assert!(!e.contains("panicked"), "{line}: {e}");
+        assert!(e.contains(needle), "{line}: {e}");
+    }
+    Ok(())
+}

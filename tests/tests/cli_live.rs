@@ -4,31 +4,49 @@
 //! decodes the samples of a 5 s run in order, and the 3D scene.
 
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Stdio};
+use std::process::Stdio;
 
 use anyhow::Result;
-use beamtwin_tests::{assert_exit_1, beamtwin_command, beamtwin_line, spawn_serve, tmp_dir};
+use beamtwin_tests::{
+    assert_exit_1, beamtwin_command, beamtwin_line, spawn_serve, tmp_dir, KillOnDrop,
+};
 use hw::log::Message;
 
 /// Start `beamtwin LINE -o LOG` with a live view on a free port; the child and the port.
-fn start_live(line: &str, log: &std::path::Path) -> Result<(Child, u16)> {
-    let mut child = beamtwin_command(line, &["-o", log.to_str().expect("UTF-8")])?
+fn start_live(line: &str, log: &std::path::Path) -> Result<(KillOnDrop, u16)> {
+    start_live_said(line, log, &[]).map(|(c, p, _)| (c, p))
+}
+
+/// [`start_live`] with `extra` arguments, also returning what it said before its address.
+fn start_live_said(
+    line: &str,
+    log: &std::path::Path,
+    extra: &[&str],
+) -> Result<(KillOnDrop, u16, String)> {
+    // The client's Python first (made on first use): the run waits for its viewer only so long.
+    drop(beamtwin_tests::python3());
+    let mut args = vec!["-o", log.to_str().expect("UTF-8")];
+    args.extend(extra);
+    let mut child = beamtwin_command(line, &args)?
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
-        .spawn()?;
+        .spawn()
+        .map(beamtwin_tests::KillOnDrop::new)?;
     let mut err = BufReader::new(child.stderr.take().expect("stderr"));
     let mut line = String::new();
-    while !line.contains("live: ") {
+    let mut said = String::new();
+    while !line.contains("live: ws://") {
         line.clear();
         if err.read_line(&mut line)? == 0 {
-            anyhow::bail!("no live address on stderr");
+            anyhow::bail!("no live address on stderr: {said}");
         }
+        said += &line;
     }
     // Keep draining stderr so the child never blocks on it.
     std::thread::spawn(move || for _ in err.lines() {});
     let port = beamtwin_tests::live_port_of(&line)
         .unwrap_or_else(|| panic!("no live address in `{line}`"));
-    Ok((child, port))
+    Ok((child, port, said))
 }
 
 #[test]
@@ -251,5 +269,141 @@ fn on_a_rig_run_a_live_e_stop_holds_0_v_from_the_next_tick_and_arming_is_refused
         t_off >= t_stop && t_off <= t_stop + 0.05,
         "0 V from {t_off} s for an e-stop at {t_stop} s"
     );
+    Ok(())
+}
+
+/// #24 item 1: the live port follows the UDP link's rule. Off loopback it listens only with
+/// --live-remote, and steering from there needs a key; the cases that are refused, each with
+/// the flag to give.
+#[test]
+fn the_live_port_off_loopback_needs_an_opt_in_and_control_there_needs_a_key() -> Result<()> {
+    let d = tmp_dir("live-reach");
+    let log = d.join("x.mcap");
+    let log = log.to_str().expect("UTF-8");
+    let sim = format!("simulate --controller apf --excite tap --duration 1 -o {log}");
+    for (line, needle) in [
+        (format!("{sim} --live 0.0.0.0:0"), "--live-remote"),
+        (
+            format!("{sim} --live 0.0.0.0:0 --live-control"),
+            "--live-remote",
+        ),
+        (
+            format!("{sim} --live 0.0.0.0:0 --live-remote --live-control"),
+            "--live-key-file",
+        ),
+        (
+            "serve --listen 127.0.0.1:0 --sessions 1 --live 0.0.0.0:0".into(),
+            "--live-remote",
+        ),
+        (
+            format!("{sim} --live-wait-s 1e300 --live 127.0.0.1:0"),
+            "--live-wait-s",
+        ),
+        (format!("{sim} --speed 1e-22 --live 127.0.0.1:0"), "--speed"),
+    ] {
+        let o = beamtwin_line(&line, &[])?;
+        assert!(
+            !o.status.success() && !beamtwin_tests::stderr(&o).contains("panicked"),
+            "{line}: {}",
+            beamtwin_tests::stderr(&o)
+        );
+        assert!(
+            beamtwin_tests::stderr(&o).contains(needle),
+            "{line}: {}",
+            beamtwin_tests::stderr(&o)
+        );
+    }
+    Ok(())
+}
+
+/// #24 item 1: a viewer off loopback steers only after it presents the key's live token; what it
+/// tried before is refused and on record, a wrong token is refused, the token itself is never
+/// logged, and the terminal says the port is reachable from the network.
+#[test]
+fn off_loopback_only_a_viewer_with_the_live_token_steers() -> Result<()> {
+    let d = tmp_dir("live-token");
+    let key = d.join("rig.key");
+    beamtwin_tests::beamtwin_ok("keygen -o", &[key.to_str().expect("UTF-8")]);
+    let token = String::from_utf8(
+        beamtwin_tests::beamtwin_ok("keygen --live-token", &[key.to_str().expect("UTF-8")]).stdout,
+    )?
+    .trim()
+    .to_string();
+    assert_eq!(token.len(), 32, "{token}");
+    let log = d.join("remote.mcap");
+    let (mut child, port, said) = start_live_said(
+        "simulate --controller apf --excite tap --duration 4 --seed 5 --live 0.0.0.0:0 --live-remote --live-control --live-wait-s 60",
+        &log,
+        &["--live-key-file", key.to_str().expect("UTF-8")],
+    )?;
+    assert!(said.contains("reachable from the network"), "{said}");
+    let wrong = format!("1.2:token:s={}", "0".repeat(32));
+    let right = format!("1.4:token:s={token}");
+    let sets = [
+        "1.0:gain:12",
+        "1.1:estop:true",
+        wrong.as_str(),
+        right.as_str(),
+        "2.0:gain:9",
+    ];
+    let v = beamtwin_tests::live_client(port, 60, &sets);
+    assert!(child.wait()?.success(), "{v}");
+    let (_, actions) = commands_and_actions(&log)?;
+    let shown: Vec<(String, bool)> = actions
+        .iter()
+        .map(|a| (a.action.clone(), a.accepted))
+        .collect();
+    assert_eq!(
+        shown,
+        [
+            ("set gain 12".to_string(), false),
+            ("set estop true".to_string(), false),
+            ("present token".to_string(), false),
+            ("present token".to_string(), true),
+            ("set gain 9".to_string(), true),
+        ],
+        "{actions:?}"
+    );
+    assert!(actions[0].detail.contains("live token"), "{:?}", actions[0]);
+    let text = std::fs::read(&log)?;
+    assert!(
+        !text.windows(token.len()).any(|w| w == token.as_bytes()),
+        "the token is in the log"
+    );
+    Ok(())
+}
+
+/// #24 item 1: a viewer flooding refused sets with 30 kB names full of control characters does
+/// not grow the log with them: at most ten refusals a second go on record, the rest as one
+/// count, each bounded and with its control characters escaped.
+#[test]
+fn a_flood_of_refused_sets_is_bounded_on_record() -> Result<()> {
+    let d = tmp_dir("live-flood");
+    let log = d.join("flood.mcap");
+    let (mut child, port) = start_live(
+        "simulate --controller apf --excite tap --duration 3 --live 127.0.0.1:0 --live-control --live-wait-s 60",
+        &log,
+    )?;
+    let v = beamtwin_tests::live_client(port, 60, &["1.0:FLOOD:300"]);
+    assert!(child.wait()?.success(), "{v}");
+    let (_, actions) = commands_and_actions(&log)?;
+    assert!(!actions.is_empty());
+    assert!(actions.len() <= 12, "{} actions on record", actions.len());
+    for a in &actions {
+        assert!(!a.accepted);
+        assert!(a.action.chars().count() <= 300, "{}", a.action.len());
+        assert!(a.detail.chars().count() <= 300, "{}", a.detail.len());
+        assert!(!a.action.chars().any(char::is_control), "{:?}", a.action);
+    }
+    let counted: u64 = actions
+        .iter()
+        .filter_map(|a| a.detail.split(" more changes").next()?.parse::<u64>().ok())
+        .sum();
+    let one_by_one = actions
+        .iter()
+        .filter(|a| a.action.starts_with("set "))
+        .count() as u64;
+    assert_eq!(one_by_one + counted, 300, "{actions:?}");
+    assert!(std::fs::metadata(&log)?.len() < 4_000_000);
     Ok(())
 }

@@ -121,7 +121,8 @@ fn killing_the_emulator_ends_the_run_within_a_second_with_a_clear_error_and_a_re
     let run = apf_tap_run_30s(&format!("udp://{addr}"), &log)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()?;
+        .spawn()
+        .map(beamtwin_tests::KillOnDrop::new)?;
     std::thread::sleep(Duration::from_secs(2));
     child.kill()?;
     let killed = Instant::now();
@@ -146,7 +147,8 @@ fn a_controller_that_stops_answering_trips_the_emulators_watchdog() -> Result<()
     let mut run = apf_tap_run_30s(&format!("udp://{addr}"), &log)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
-        .spawn()?;
+        .spawn()
+        .map(beamtwin_tests::KillOnDrop::new)?;
     std::thread::sleep(Duration::from_secs(2));
     run.kill()?; // SIGKILL: no STOP frame, no goodbye
     run.wait()?;
@@ -178,7 +180,8 @@ fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
         .arg("--json")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()?;
+        .spawn()
+        .map(beamtwin_tests::KillOnDrop::new)?;
     std::thread::sleep(Duration::from_millis(1500));
     let pid = nix::unistd::Pid::from_raw(run.id() as i32);
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM)?;

@@ -301,7 +301,8 @@ fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
         )?
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
-        .spawn()?;
+        .spawn()
+        .map(beamtwin_tests::KillOnDrop::new)?;
         std::thread::sleep(std::time::Duration::from_millis(2500));
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), signal)?;
         let out = child.wait_with_output()?;
@@ -327,7 +328,8 @@ fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()>
         beamtwin_tests::beamtwin_command("demo --no-video --out", &[out_dir.to_str().unwrap()])?
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
-            .spawn()?;
+            .spawn()
+            .map(beamtwin_tests::KillOnDrop::new)?;
     // Past the modes table, into the first identification run.
     std::thread::sleep(std::time::Duration::from_millis(4000));
     nix::sys::signal::kill(

@@ -363,3 +363,106 @@ fn a_short_soak_accounts_for_every_injected_fault_and_every_second_sender_datagr
     }
     Ok(())
 }
+
+/// #24 item 2: a HELLO whose options the emulator cannot run (a chirp past the Nyquist
+/// frequency, a sine at 300 Hz, text with control characters) is refused to that client with the
+/// reason; the emulator goes on and serves the next client, and prints no client text raw.
+#[test]
+fn a_hello_with_bad_options_is_refused_to_that_client_and_the_emulator_goes_on() -> Result<()> {
+    let (mut child, addr, lines) = spawn_serve(&["--sessions", "1"]);
+    for options in [
+        "excite=chirp:1:400",
+        "excite=sine:300",
+        "excite=\u{1b}[2Jtap:\u{7}",
+    ] {
+        let s = UdpSocket::bind("127.0.0.1:0")?;
+        s.connect(&addr)?;
+        s.set_read_timeout(Some(Duration::from_secs(5)))?;
+        let (_, hello) = ClientHandshake::start(&Key::NONE, 7, 0, options)?;
+        s.send(&hello)?;
+        let mut buf = [0u8; 2048];
+        let n = s.recv(&mut buf)?;
+        let reason =
+            ClientHandshake::refusal(&buf[..n]).unwrap_or_else(|| panic!("{options}: no REFUSE"));
+        assert!(!reason.chars().any(char::is_control), "{reason:?}");
+        assert!(!reason.is_empty());
+    }
+    let d = tmp_dir("serve-bad-options");
+    let log = d.join("after.mcap");
+    let o = beamtwin_line(
+        &format!("run --backend udp://{addr} --excite tap --duration 1 -o"),
+        &[log.to_str().unwrap()],
+    )?;
+    assert!(o.status.success(), "the emulator went on: {}", stderr(&o));
+    assert!(child.wait()?.success());
+    let said = beamtwin_tests::lines_after_exit(&lines);
+    assert!(said.iter().any(|l| l.contains("refused")), "{said:?}");
+    assert!(
+        said.iter().all(|l| !l.chars().any(char::is_control)),
+        "{said:?}"
+    );
+    Ok(())
+}
+
+/// #24 item 3: a device that answers the HELLO and then falls silent ends the run on wall-clock
+/// silence (its first-sample allowance, 1 s), not after one second per tick (251 s), and the
+/// silence it names is the real one.
+#[test]
+fn a_device_silent_after_config_ends_the_run_on_wall_clock_silence() -> Result<()> {
+    let dev = UdpSocket::bind("127.0.0.1:0")?;
+    let addr = dev.local_addr()?.to_string();
+    let device = std::thread::spawn(move || -> Result<()> {
+        let mut hs = hw::protocol::DeviceHandshake::new(Key::NONE);
+        let mut buf = [0u8; 2048];
+        let (n, peer) = dev.recv_from(&mut buf)?;
+        let hello = hs
+            .accept_hello(&buf[..n])
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let (_link, config) = hs.start_session(
+            &hello,
+            2_000_000,
+            &["accel_v", "pzt_sensor_v"],
+            "dead device",
+        )?;
+        dev.send_to(&config, peer)?;
+        // Then nothing: keep the socket (no ECONNREFUSED) until the client gives up.
+        dev.set_read_timeout(Some(Duration::from_secs(60)))?;
+        while dev.recv_from(&mut buf).is_ok_and(|(n, _)| n > 0) {
+            if buf[5] == hw::protocol::kind::STOP {
+                break;
+            }
+        }
+        Ok(())
+    });
+    let e = run_refused_long(&format!("udp://{addr}"));
+    let silent_s: f64 = e
+        .split("silent for ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no silence named: {e}"));
+    assert!((0.9..5.0).contains(&silent_s), "{e}");
+    assert!(e.contains("after sample none"), "{e}");
+    let _ = device.join();
+    Ok(())
+}
+
+/// `run --duration 30` on `backend`, which must end with exit status 1; its stderr.
+fn run_refused_long(backend: &str) -> String {
+    let d = tmp_dir("run-dead-device");
+    let log = d.join("dead.mcap");
+    let child = beamtwin_tests::spawn_guarded(
+        beamtwin_tests::beamtwin_command(
+            &format!("run --backend {backend} --duration 30 -o"),
+            &[log.to_str().unwrap()],
+        )
+        .unwrap()
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped()),
+    )
+    .unwrap();
+    let o = child.wait_with_output().unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    e
+}

@@ -195,6 +195,30 @@ impl Key {
         id
     }
 
+    /// The live-control token (#24): what a Foxglove viewer off loopback presents (the string
+    /// parameter `token`) before a run started with `--live-control` takes its changes. 128 bits
+    /// of HMAC-SHA-256 under this key over a fixed label, as 32 hex digits: whoever holds the
+    /// key file can compute it (`beamtwin keygen --live-token rig.key`), nobody else can, and it
+    /// reveals nothing usable about the key itself.
+    pub fn live_token(&self) -> String {
+        hex(&self.prf(&[b"beamtwin live-control token v1"])[..16])
+    }
+
+    /// Whether `given` is [`Key::live_token`], compared in time that does not depend on where
+    /// they differ. Never true for [`Key::NONE`].
+    pub fn is_live_token(&self, given: &str) -> bool {
+        let want = self.live_token();
+        let given = given.trim().as_bytes();
+        !self.is_none()
+            && given.len() == want.len()
+            && want
+                .as_bytes()
+                .iter()
+                .zip(given)
+                .fold(0u8, |acc, (a, b)| acc | (a ^ b.to_ascii_lowercase()))
+                == 0
+    }
+
     /// The fingerprint as hex.
     pub fn id_hex(&self) -> String {
         hex(&self.id())
@@ -231,6 +255,26 @@ mod tests {
         let d = std::env::temp_dir().join(format!("hw-key-{}-{name}", std::process::id()));
         let _ = std::fs::remove_file(&d);
         d
+    }
+
+    #[test]
+    fn the_live_token_is_the_keys_own_and_checked_whole() {
+        let a = Key::from_hex(&"ab".repeat(32)).unwrap();
+        let b = Key::from_hex(&"cd".repeat(32)).unwrap();
+        let t = a.live_token();
+        assert_eq!(t.len(), 32);
+        assert!(t.bytes().all(|c| c.is_ascii_hexdigit()));
+        assert_ne!(t, b.live_token());
+        assert!(a.is_live_token(&t));
+        assert!(a.is_live_token(&format!(" {} ", t.to_uppercase())));
+        assert!(!b.is_live_token(&t));
+        assert!(!a.is_live_token(&t[..31]));
+        assert!(!a.is_live_token(&format!("{t}0")));
+        assert!(!a.is_live_token(""));
+        assert!(!Key::NONE.is_live_token(&Key::NONE.live_token()));
+        // Not the key's own digits, nor its public id.
+        assert!(!a.is_live_token(&"ab".repeat(16)));
+        assert!(!t.contains(&a.id_hex()));
     }
 
     #[test]

@@ -114,6 +114,30 @@ pub fn non_negative(s: &str) -> std::result::Result<f64, String> {
     }
 }
 
+/// A value parser for a finite number in `[lo, hi]`, the bounds in its error (#24 item 8: no
+/// number a user can type reaches a conversion that panics, e.g. a `Duration` from seconds).
+pub fn ranged(
+    lo: f64,
+    hi: f64,
+) -> impl Fn(&str) -> std::result::Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        let v = number(s)?;
+        if (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("must be in [{lo}, {hi}], got {v}"))
+        }
+    }
+}
+
+/// A pacing speed (times real time) for a watched run or a training session: 0.01–100.
+pub fn speed(s: &str) -> std::result::Result<f64, String> {
+    ranged(0.01, 100.0)(s)
+}
+
+/// The longest wait a flag may ask for (s): an hour.
+pub const MAX_WAIT_S: f64 = 3600.0;
+
 /// A number > 0, infinity allowed (no limit).
 pub fn positive_or_infinite(s: &str) -> std::result::Result<f64, String> {
     let v: f64 = s.parse().map_err(|_| format!("`{s}` is not a number"))?;

@@ -59,6 +59,40 @@ pub struct Control {
     slot: Arc<LawSlot>,
     tick_s: f64,
     actions: Mutex<Vec<OperatorAction>>,
+    refusals: Mutex<Refusals>,
+}
+
+/// At most this many refused changes from the network go on record per second; the rest are
+/// counted and recorded as one line when the next second starts (#24: a viewer's flood of bad
+/// sets grew a log by 47 MB in a second).
+pub const REFUSALS_RECORDED_PER_S: u32 = 10;
+
+/// The longest name or value text of a change put on record (characters; longer is cut, with
+/// the length said).
+pub const RECORDED_TEXT_CHARS: usize = 64;
+
+/// The network's refused changes in the current second.
+#[derive(Default)]
+struct Refusals {
+    window_start_s: f64,
+    recorded: u32,
+    suppressed: u64,
+}
+
+/// Text a viewer sent, made safe to record and print: control characters escaped, at most
+/// [`RECORDED_TEXT_CHARS`] characters kept.
+pub fn bounded_text(s: &str) -> String {
+    bounded(s, RECORDED_TEXT_CHARS)
+}
+
+/// A law's own message about a change, bounded like a viewer's text but longer (it may quote
+/// the viewer's value).
+fn bounded_detail(s: &str) -> String {
+    bounded(s, 4 * RECORDED_TEXT_CHARS)
+}
+
+fn bounded(s: &str, max_chars: usize) -> String {
+    hw::text::printable(s, max_chars)
 }
 
 /// The parameters a law has, with their values.
@@ -98,7 +132,13 @@ impl Control {
             slot: Arc::new(LawSlot::default()),
             tick_s,
             actions: Mutex::new(Vec::new()),
+            refusals: Mutex::new(Refusals::default()),
         })
+    }
+
+    /// Whether changes from the network are allowed (`--live-control`).
+    pub fn live_enabled(&self) -> bool {
+        self.live_enabled
     }
 
     /// Where the new laws, arm/disarm and e-stop go (the run's law slot).
@@ -108,6 +148,16 @@ impl Control {
 
     /// The actions since the last call.
     pub fn take_actions(&self) -> Vec<OperatorAction> {
+        // A second after a flood of refusals, their count goes on record even if nothing
+        // else happens.
+        let t_s = self.slot.now_s();
+        let flush = self
+            .refusals
+            .lock()
+            .is_ok_and(|f| f.suppressed > 0 && !(t_s - f.window_start_s < 1.0));
+        if flush {
+            self.note_suppressed(t_s);
+        }
         self.actions
             .lock()
             .map(|mut a| std::mem::take(&mut *a))
@@ -140,18 +190,80 @@ impl Control {
 
     /// Set `name` to `value` from `source`: what it did, or why not; on record either way.
     pub fn set(&self, name: &str, value: Value, source: Source) -> Result<String, String> {
-        let shown = value.to_string();
+        let shown = format!(
+            "set {} {}",
+            bounded_text(name),
+            bounded_text(&value.to_string())
+        );
         let r = self.apply(name, value, source);
+        self.note(&shown, source, r.clone());
+        r
+    }
+
+    /// Start a new second of refusals at `t_s`, putting the last one's uncounted refusals on
+    /// record as one line.
+    fn note_suppressed(&self, t_s: f64) {
+        let n = match self.refusals.lock() {
+            Ok(mut f) => {
+                std::mem::replace(
+                    &mut *f,
+                    Refusals {
+                        window_start_s: t_s,
+                        ..Refusals::default()
+                    },
+                )
+                .suppressed
+            }
+            Err(_) => return,
+        };
+        if n == 0 {
+            return;
+        }
         if let Ok(mut a) = self.actions.lock() {
             a.push(OperatorAction {
-                t_s: self.slot.now_s(),
-                action: format!("set {name} {shown}"),
-                source: source.name().into(),
-                accepted: r.is_ok(),
-                detail: r.clone().unwrap_or_else(|e| e),
+                t_s,
+                action: "refused changes not recorded one by one".into(),
+                source: Source::Live.name().into(),
+                accepted: false,
+                detail: format!(
+                    "{n} more changes from the network were refused in the last second (at most {REFUSALS_RECORDED_PER_S} a second are recorded)"
+                ),
             });
         }
-        r
+    }
+
+    /// Put `action` from `source` on record with its outcome (what it did, or why not); the
+    /// network's refusals at most [`REFUSALS_RECORDED_PER_S`] a second, the rest counted.
+    pub fn note(&self, action: &str, source: Source, outcome: Result<String, String>) {
+        let t_s = self.slot.now_s();
+        if source == Source::Live {
+            let new_second = self
+                .refusals
+                .lock()
+                .is_ok_and(|f| !(t_s - f.window_start_s < 1.0));
+            if new_second {
+                self.note_suppressed(t_s);
+            }
+            let Ok(mut f) = self.refusals.lock() else {
+                return;
+            };
+            if outcome.is_err() {
+                if f.recorded >= REFUSALS_RECORDED_PER_S {
+                    f.suppressed += 1;
+                    return;
+                }
+                f.recorded += 1;
+            }
+        }
+        if let Ok(mut a) = self.actions.lock() {
+            a.push(OperatorAction {
+                t_s,
+                action: bounded_detail(action),
+                source: source.name().into(),
+                accepted: outcome.is_ok(),
+                detail: bounded_detail(&outcome.unwrap_or_else(|e| e)),
+            });
+        }
     }
 
     fn apply(&self, name: &str, value: Value, source: Source) -> Result<String, String> {

@@ -5,8 +5,9 @@
 //! segments with the deflection magnified, the actuator patches coloured by voltage, the
 //! accelerometer). A slow viewer never delays a tick: the SDK queues per client and drops.
 
-use std::collections::HashMap;
-use std::sync::Arc;
+use std::collections::{HashMap, HashSet};
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
@@ -42,48 +43,145 @@ pub struct SceneSpec {
     pub magnification: f64,
 }
 
-/// The operator's [`Control`] as WebSocket parameters (source `live`).
-impl ParameterHandler for Control {
+/// Who may reach the live port and who may steer through it (#24) — the rule the UDP link has
+/// (`hw::udp::resolve_link_addr`): on loopback anything goes; off loopback the server listens
+/// only with the explicit `--live-remote`, streams to anyone who can reach it (said on the
+/// terminal), and takes a change only from a viewer that first presented the live token of a
+/// rig key (the string parameter `token`, [`hw::protocol::Key::live_token`]).
+#[derive(Clone, Debug, Default)]
+pub struct Access {
+    /// `--live-remote`: listening on an address other than loopback is allowed.
+    pub remote: bool,
+    /// The key whose live token a viewer off loopback must present before it may steer
+    /// (`--live-key-file`, or `run`'s `--key-file`).
+    pub key: Option<hw::protocol::Key>,
+}
+
+/// The name of the parameter a viewer off loopback sets to the live token.
+pub const TOKEN_PARAMETER: &str = "token";
+
+/// The operator's [`Control`] as WebSocket parameters (source `live`), behind the token gate
+/// when the server listens off loopback.
+struct Steering {
+    control: Arc<Control>,
+    /// Off loopback: the key whose token a viewer presents, and the viewers that did.
+    gate: Option<(hw::protocol::Key, Mutex<HashSet<u32>>)>,
+}
+
+impl ParameterHandler for Steering {
     fn get(
         &self,
         _client: AnyClient,
-        _names: Vec<String>,
+        names: Vec<String>,
         _request_id: Option<String>,
         responder: GetParametersResponder,
     ) {
-        responder.respond(parameters(self));
+        responder.respond(self.parameters(&names));
     }
 
     fn set(
         &self,
-        _client: AnyClient,
+        client: AnyClient,
         params: Vec<Parameter>,
         _request_id: Option<String>,
         responder: SetParametersResponder,
     ) {
+        let names: Vec<String> = params.iter().map(|p| p.name.clone()).collect();
         for p in &params {
             let value = match &p.value {
                 Some(ParameterValue::Float64(v)) => Value::Number(*v),
                 Some(ParameterValue::Integer(i)) => Value::Number(*i as f64),
                 Some(ParameterValue::Bool(b)) => Value::Bool(*b),
+                Some(ParameterValue::String(s)) => Value::Other(s.clone()),
                 other => Value::Other(format!("{other:?}")),
             };
+            let id: u32 = client.id().into();
+            if let Some((key, allowed)) = &self.gate {
+                if p.name == TOKEN_PARAMETER {
+                    let ok = matches!(&value, Value::Other(t) if key.is_live_token(t));
+                    if ok {
+                        if let Ok(mut a) = allowed.lock() {
+                            a.insert(id);
+                        }
+                    }
+                    // The token itself is never on record.
+                    self.control.note(
+                        &format!("present {TOKEN_PARAMETER}"),
+                        Source::Live,
+                        if ok {
+                            Ok(format!("viewer {id} may steer"))
+                        } else {
+                            Err(format!("viewer {id}: wrong token"))
+                        },
+                    );
+                    continue;
+                }
+                if !allowed.lock().is_ok_and(|a| a.contains(&id)) {
+                    self.control.note(
+                        &format!("set {} {value}", p.name),
+                        Source::Live,
+                        Err(format!(
+                            "viewer {id} has not presented the live token (set the string parameter `{TOKEN_PARAMETER}` first)"
+                        )),
+                    );
+                    continue;
+                }
+            }
             // Accepted or refused, the change is on record (`Control::set`).
-            let _ = self.set(&p.name, value, Source::Live);
+            let _ = self.control.set(&p.name, value, Source::Live);
         }
-        responder.respond(parameters(self));
+        responder.respond(self.parameters(&names));
     }
 }
 
-fn parameters(c: &Control) -> Vec<Parameter> {
-    c.values()
-        .into_iter()
-        .map(|(n, v)| match v {
-            Value::Number(x) => Parameter::float64(n, x),
-            Value::Bool(b) => Parameter::bool(n, b),
-            Value::Other(s) => Parameter::string(n, s),
-        })
-        .collect()
+impl Steering {
+    /// The parameters asked for (all when `names` is empty); the token is never shown.
+    fn parameters(&self, names: &[String]) -> Vec<Parameter> {
+        let mut all: Vec<Parameter> = self
+            .control
+            .values()
+            .into_iter()
+            .map(|(n, v)| match v {
+                Value::Number(x) => Parameter::float64(n, x),
+                Value::Bool(b) => Parameter::bool(n, b),
+                Value::Other(s) => Parameter::string(n, s),
+            })
+            .collect();
+        if self.gate.is_some() {
+            all.push(Parameter::string(TOKEN_PARAMETER, ""));
+        }
+        if !names.is_empty() {
+            all.retain(|p| names.contains(&p.name));
+        }
+        all
+    }
+}
+
+/// Where the live server may listen: `addr` resolved once (the server binds exactly this),
+/// refused off loopback without `--live-remote`, and off loopback with control without a key.
+fn resolve_live_addr(addr: &str, access: &Access, steering: bool) -> Result<(SocketAddr, bool)> {
+    let addrs: Vec<SocketAddr> = addr
+        .to_socket_addrs()
+        .with_context(|| format!("invalid --live `{addr}`: expected HOST:PORT"))?
+        .collect();
+    let Some(first) = addrs.first().copied() else {
+        anyhow::bail!("invalid --live `{addr}`: the host resolves to no address");
+    };
+    let loopback = addrs.iter().all(|a| a.ip().is_loopback());
+    if !loopback && !access.remote {
+        anyhow::bail!(
+            "--live {addr} is not a loopback address: anyone who can reach it could watch the run{}. \
+             Pass --live-remote to listen there, or keep 127.0.0.1 and reach it over `ssh -L 8765:127.0.0.1:8765 HOST`",
+            if steering { " and, with --live-control, steer the amplifier" } else { "" }
+        );
+    }
+    if !loopback && steering && access.key.is_none() {
+        anyhow::bail!(
+            "--live-control on {addr} (not loopback) needs a key whose live token viewers present: \
+             --live-key-file rig.key (on `run` the link's --key-file serves); `beamtwin keygen --live-token rig.key` prints the token"
+        );
+    }
+    Ok((first, loopback))
 }
 
 /// A running live server.
@@ -104,25 +202,46 @@ fn nanos(t_s: f64) -> u64 {
 }
 
 impl Live {
-    /// Listen on `addr` (`HOST:PORT`; port 0 picks one), with the law's parameters when
-    /// `control` is given.
-    pub fn start(addr: &str, spec: SceneSpec, control: Option<Arc<Control>>) -> Result<Live> {
-        let (shown_host, port) = addr
+    /// Listen on `addr` (`HOST:PORT`; port 0 picks one) as `access` allows, with the law's
+    /// parameters when `control` is given.
+    pub fn start(
+        addr: &str,
+        spec: SceneSpec,
+        control: Option<Arc<Control>>,
+        access: &Access,
+    ) -> Result<Live> {
+        let (shown_host, _) = addr
             .rsplit_once(':')
-            .and_then(|(h, p)| Some((h, p.parse::<u16>().ok()?)))
-            .with_context(|| format!("invalid --live: `{addr}`: expected HOST:PORT"))?;
-        let host = shown_host.trim_matches(['[', ']']);
+            .with_context(|| format!("invalid --live `{addr}`: expected HOST:PORT"))?;
+        let steering = control.as_ref().is_some_and(|c| c.live_enabled());
+        let (bind, loopback) = resolve_live_addr(addr, access, steering)?;
         let ctx = Context::new();
         let mut server = WebSocketServer::new()
             .name("beamtwin")
-            .bind(host, port)
+            .bind(bind.ip().to_string(), bind.port())
             .context(&ctx);
         if let Some(c) = &control {
-            server = server.parameter_handler(c.clone());
+            let gate = match (loopback, &access.key) {
+                (false, Some(k)) => Some((k.clone(), Mutex::new(HashSet::new()))),
+                _ => None,
+            };
+            server = server.parameter_handler(Arc::new(Steering {
+                control: c.clone(),
+                gate,
+            }));
         }
         let server = server
             .start_blocking()
             .with_context(|| format!("--live {addr}: cannot start the server"))?;
+        if !loopback {
+            eprintln!(
+                "live: {addr} is reachable from the network: anyone who can reach it can watch this run; {}",
+                match (steering, &access.key) {
+                    (true, Some(_)) => "only viewers that present the key's live token (parameter `token`) can steer it",
+                    _ => "nobody can steer it from there",
+                }
+            );
+        }
         let port = server.port();
         let scene = ChannelBuilder::new("/twin/scene")
             .context(&ctx)
@@ -220,6 +339,7 @@ impl Live {
         cfg: &twin::config::BeamConfig,
         wait_s: f64,
         control: Option<Arc<Control>>,
+        access: &Access,
     ) -> Result<Live> {
         let live = Live::start(
             addr,
@@ -232,6 +352,7 @@ impl Live {
                 magnification: 20.0,
             },
             control,
+            access,
         )?;
         eprintln!("live: {} (Foxglove: Open connection)", live.url());
         if wait_s > 0.0 && !live.wait_for_viewer(Duration::from_secs_f64(wait_s)) {
@@ -394,7 +515,8 @@ mod tests {
         let layout: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(path).expect("layout")).expect("JSON");
         let cfg = twin::config::BeamConfig::qiu2009();
-        let live = Live::for_rig("127.0.0.1:0", &cfg, 0.0, None).expect("server");
+        let live =
+            Live::for_rig("127.0.0.1:0", &cfg, 0.0, None, &Access::default()).expect("server");
         let field_of = |topic: &str, field: &str| -> bool {
             let c = live.ctx.get_channel_by_topic(topic).expect(topic);
             let schema: serde_json::Value =

@@ -88,8 +88,14 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
     let (mut received, mut published) = (0, 0);
     for with_viewer in [false, true] {
         spec.log_path = Some(dir.join(format!("live-{with_viewer}.mcap")));
-        let (watchers, _) =
-            args.start(cfg, spec.controller.as_ref(), "", 0.0, Default::default())?;
+        let (watchers, _) = args.start(
+            cfg,
+            spec.controller.as_ref(),
+            "",
+            0.0,
+            Default::default(),
+            None,
+        )?;
         let mut watchers = watchers.context("live server")?;
         let live = watchers.live().context("live server")?;
         let viewer = match with_viewer {

@@ -23,7 +23,7 @@ pub struct WatchArgs {
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<String>,
     /// With --live: wait up to this long for a viewer to subscribe before starting (s).
-    #[arg(long, default_value_t = 0.0, value_parser = crate::args::non_negative)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::args::ranged(0.0, crate::args::MAX_WAIT_S))]
     pub live_wait_s: f64,
     /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma,
     /// ppf_gain_1, ppf_gain_2), arm, disarm and e-stop; each change is validated, applied at a
@@ -31,6 +31,10 @@ pub struct WatchArgs {
     /// refused (and logged).
     #[arg(long, requires = "live")]
     pub live_control: bool,
+    /// The live port's reach (off loopback only with --live-remote) and the key whose token a
+    /// viewer off loopback presents to steer.
+    #[command(flatten)]
+    pub reach: LiveReachArgs,
     /// Open the operator console in this terminal (scopes, beam, law and parameters, keys,
     /// e-stop; `h` lists the keys, `q` ends the run with the log finalised). A simulation is
     /// then paced in real time.
@@ -54,6 +58,7 @@ impl WatchArgs {
         title: &str,
         duration_s: f64,
         stop: Arc<AtomicBool>,
+        link_key: Option<&hw::protocol::Key>,
     ) -> Result<(Option<Watchers>, Option<Console>)> {
         if !self.any() {
             return Ok((None, None));
@@ -69,6 +74,7 @@ impl WatchArgs {
                 cfg,
                 self.live_wait_s,
                 Some(control.clone()),
+                &self.reach.access(link_key)?,
             )?),
             None => None,
         };
@@ -95,6 +101,36 @@ impl WatchArgs {
             live,
         };
         Ok((Some(watchers), console))
+    }
+}
+
+/// Who may reach a live server and steer through it (#24), the flags every `--live` takes.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct LiveReachArgs {
+    /// With --live: allow an address other than loopback (e.g. 0.0.0.0:8765). Anyone who can
+    /// reach it can then watch the run (said on the terminal); with --live-control only a viewer
+    /// that presents the key's live token (the string parameter `token`) can steer.
+    #[arg(long)]
+    pub live_remote: bool,
+    /// With --live-remote and --live-control: the rig key (`beamtwin keygen`) whose live token
+    /// a viewer must present (`beamtwin keygen --live-token FILE` prints it); on `run` the
+    /// link's --key-file serves when this is not given.
+    #[arg(long)]
+    pub live_key_file: Option<std::path::PathBuf>,
+}
+
+impl LiveReachArgs {
+    /// The access rule these flags give; `fallback` is the key the command already holds
+    /// (`run --key-file`), used when --live-key-file is not given.
+    pub fn access(&self, fallback: Option<&hw::protocol::Key>) -> Result<crate::live::Access> {
+        let key = match &self.live_key_file {
+            Some(p) => Some(hw::protocol::Key::load(p).context("--live-key-file")?),
+            None => fallback.filter(|k| !k.is_none()).cloned(),
+        };
+        Ok(crate::live::Access {
+            remote: self.live_remote,
+            key,
+        })
     }
 }
 

@@ -230,8 +230,9 @@ pub fn compare_logs(
     let t: Vec<f64> = (0..n).map(|k| t0 + k as f64 * dt).collect();
     let ga: [Vec<f64>; 3] = std::array::from_fn(|c| sa.grid(c, t0, dt, n));
     let gb: [Vec<f64>; 3] = std::array::from_fn(|c| sb.grid(c, t0 + offset_s, dt, n));
-    let ks = (o.skip_s.max(0.0) / dt).round() as usize;
-    if ks + 10 >= n {
+    // Compared in floating point: a huge skip must not wrap an index (#24 item 8).
+    let ks_f = (o.skip_s.max(0.0) / dt).round();
+    if !(ks_f + 10.0 < n as f64) {
         return Err(TwinError::Argument {
             name: "skip_s",
             message: format!(
@@ -241,6 +242,7 @@ pub fn compare_logs(
             ),
         });
     }
+    let ks = ks_f as usize;
     let channels: Vec<ChannelMetrics> = ["accel", "pzt", "drive"]
         .iter()
         .enumerate()

@@ -256,7 +256,8 @@ impl Refusals {
         self.last_ns = now;
         if self.tokens >= 1.0 {
             self.tokens -= 1.0;
-            let _ = sock.send_to(&DeviceHandshake::refuse(reason), to);
+            let reason = hw::text::printable(reason, 200);
+            let _ = sock.send_to(&DeviceHandshake::refuse(&reason), to);
         }
         // Said when it differs from the last line said and a second has passed since: a
         // client repeating its HELLO, or a flood from many ports, does not flood the log.
@@ -296,8 +297,10 @@ pub fn serve_on(
     cfg: &BeamConfig,
     params: &JointParams,
     opts: &ServeOptions,
-    mut say: impl FnMut(&str),
+    mut say_raw: impl FnMut(&str),
 ) -> Result<Vec<SessionReport>, TwinError> {
+    // What a client sent (its options, in an error) is printed only cleaned (#24 item 2).
+    let mut say = |m: &str| say_raw(&hw::text::printable(m, 400));
     say(&format!(
         "listening on {} (sample period {} ms, watchdog {} periods, {})",
         sock.local_addr()
@@ -344,8 +347,13 @@ pub fn serve_on(
                 }
             }
         };
-        let excitation = match excitation_from(&hello.options, cfg) {
-            Ok(e) => e,
+        // Everything the client's options decide is built before the session starts: a bad
+        // option is refused to that client, and the emulator goes on (#24 item 2).
+        let twin = match excitation_from(&hello.options, cfg).and_then(|excitation| {
+            let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
+            TwinBackend::new(beam, excitation)
+        }) {
+            Ok(t) => t,
             Err(e) => {
                 refusals.refuse(&sock, peer, &e.to_string(), &mut say);
                 continue;
@@ -353,7 +361,7 @@ pub fn serve_on(
         };
         say(&format!(
             "{peer}: session start, excitation {}",
-            excitation.label()
+            twin.excitation().label()
         ));
         let (link, config) = handshake.start_session(
             &hello,
@@ -377,7 +385,7 @@ pub fn serve_on(
             handshake: &mut handshake,
             refusals: &mut refusals,
         };
-        match run_session(cfg, params, opts, &mut s, excitation, &mut say)? {
+        match run_session(cfg, opts, &mut s, twin, &mut say)? {
             Some(replacement) => {
                 say(&format!(
                     "{peer}: session replaced before its first command by a new HELLO from {}",
@@ -548,16 +556,13 @@ fn wait_first_command(
 
 fn run_session(
     cfg: &BeamConfig,
-    params: &JointParams,
     opts: &ServeOptions,
     s: &mut Session<'_>,
-    excitation: Excitation,
+    mut twin: TwinBackend,
     say: &mut dyn FnMut(&str),
 ) -> Result<Option<NewHello>, TwinError> {
     let peer = s.peer;
     let period_s = cfg.twin.tick_s;
-    let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
-    let mut twin = TwinBackend::new(beam, excitation)?;
     let mut rng = StdRng::seed_from_u64(opts.inject.seed);
     let mut held: Option<Vec<u8>> = None;
     let mut pacer = Pacer::start(Duration::from_secs_f64(period_s));

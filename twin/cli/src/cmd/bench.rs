@@ -27,7 +27,7 @@ pub struct Args {
     sweep_runs: usize,
     /// A paced, live-streamed run with no viewer and with a viewer that reads nothing for
     /// this long (s), side by side: the loop's tick jitter and missed ticks (0 skips it).
-    #[arg(long, default_value_t = 0.0, value_parser = non_negative)]
+    #[arg(long, default_value_t = 0.0, value_parser = crate::args::ranged(0.0, crate::args::MAX_WAIT_S))]
     live_stall_s: f64,
     /// Print JSON.
     #[arg(long)]

@@ -72,7 +72,14 @@ pub fn run(a: Args) -> Result<()> {
     let stop = stop_flag()?;
     let started = std::time::SystemTime::now();
     let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
-    let (watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
+    let (watchers, console) = a.watch.start(
+        &cfg,
+        law,
+        &title,
+        a.duration,
+        stop.clone(),
+        Some(&spec.udp.key),
+    )?;
     // After the watchers' threads started, so they stay ordinary; the log writer the loop
     // starts runs one step below it.
     let rt = hw::realtime::try_realtime(80);

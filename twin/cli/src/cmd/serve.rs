@@ -35,6 +35,9 @@ pub struct Args {
     /// own thread; a lagging viewer never delays the emulator.
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8766")]
     live: Option<String>,
+    /// Who may reach the live server (off loopback only with --live-remote; viewing only).
+    #[command(flatten)]
+    live_reach: crate::watch::LiveReachArgs,
 }
 
 /// Run it.
@@ -46,7 +49,8 @@ pub fn run(a: Args) -> Result<()> {
     eprintln!("serve: {}", rt.note());
     let truth = match &a.live {
         Some(addr) => {
-            let mut live = crate::live::Live::for_rig(addr, &cfg, 0.0, None)?;
+            let mut live =
+                crate::live::Live::for_rig(addr, &cfg, 0.0, None, &a.live_reach.access(None)?)?;
             let (tx, rx) = std::sync::mpsc::sync_channel::<hw::log::TickMessages>(4096);
             std::thread::spawn(move || {
                 for m in rx {

@@ -39,8 +39,8 @@ pub struct Args {
     #[command(flatten)]
     watch: crate::watch::WatchArgs,
     /// With --live or --console: pace the run at this many times real time (0.25: slow motion,
-    /// 4: fast forward; default 1).
-    #[arg(long, value_parser = crate::args::positive)]
+    /// 4: fast forward; default 1; 0.01–100).
+    #[arg(long, value_parser = crate::args::speed)]
     speed: Option<f64>,
     /// Print the summary as JSON.
     #[arg(long)]
@@ -70,7 +70,9 @@ pub fn run(a: Args) -> Result<()> {
     let params = twin::model::tuned_params(&cfg)?;
     let title = format!("simulate on the twin ({})", a.model);
     let law = spec.controller.as_ref();
-    let (watchers, console) = a.watch.start(&cfg, law, &title, a.duration, stop.clone())?;
+    let (watchers, console) = a
+        .watch
+        .start(&cfg, law, &title, a.duration, stop.clone(), None)?;
     if a.watch.any() {
         // Paced: the loop asks for real-time priority and locked memory, as `run` does (after
         // the watchers' threads started, so they stay ordinary; its log writer runs just

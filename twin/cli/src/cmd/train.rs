@@ -24,8 +24,8 @@ pub struct Args {
     /// No console: run as fast as the machine allows, same scoring.
     #[arg(long)]
     headless: bool,
-    /// Console pace: simulated seconds per wall second (0.25 = slow motion), in (0, 10].
-    #[arg(long, default_value_t = 1.0, value_parser = speed)]
+    /// Console pace: simulated seconds per wall second (0.25 = slow motion), 0.01–100.
+    #[arg(long, default_value_t = 1.0, value_parser = crate::args::speed)]
     speed: f64,
     /// The session's MCAP log.
     #[arg(short, long, default_value = "out/train/session.mcap")]
@@ -48,15 +48,9 @@ pub struct Args {
     /// instructor watching the trainee (the trainee's changes are made on the console).
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", conflicts_with = "headless")]
     live: Option<String>,
-}
-
-fn speed(s: &str) -> std::result::Result<f64, String> {
-    let v = crate::args::positive(s)?;
-    if v <= 10.0 {
-        Ok(v)
-    } else {
-        Err(format!("must be in (0, 10], got {v}"))
-    }
+    /// Who may reach the live server (off loopback only with --live-remote; viewing only).
+    #[command(flatten)]
+    live_reach: crate::watch::LiveReachArgs,
 }
 
 /// Run it.
@@ -99,7 +93,8 @@ pub fn run(a: Args) -> Result<()> {
         }
         let mut session = Session::new(&cfg, &params, model, sc.clone(), script, Some(&a.output))?;
         if let Some(addr) = &a.live {
-            let mut live = crate::live::Live::for_rig(addr, &cfg, 0.0, None)?;
+            let mut live =
+                crate::live::Live::for_rig(addr, &cfg, 0.0, None, &a.live_reach.access(None)?)?;
             session.set_watch(Box::new(move |m| live.tick(m, &[])));
         }
         // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
