@@ -50,6 +50,9 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    // First, so a signal at any point ends the run cleanly (a SIGTERM while the rig loads
+    // killed it with no log and the default action).
+    let stop = stop_flag()?;
     crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref())?;
     let cfg = a.rig.load()?;
     let spec = twin::runs::rig::RigRunSpec {
@@ -69,7 +72,6 @@ pub fn run(a: Args) -> Result<()> {
         },
     };
     let params = twin::model::tuned_params(&cfg)?;
-    let stop = stop_flag()?;
     let started = std::time::SystemTime::now();
     let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
     let (watchers, console) = a.watch.start(
