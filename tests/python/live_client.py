@@ -2,7 +2,8 @@
 `beamtwin ... --live` server, check serverInfo and the channel advertisements, subscribe to
 /daq/sample, /daq/command and /twin/scene, decode every message until the server closes, print a JSON
 summary. Optional T:NAME:VALUE arguments (VALUE a number, true/false, or s=TEXT for a string;
-NAME `FLOOD` sends VALUE hostile sets at once) set a parameter once a sample at or after T s arrives
+NAME `FLOOD` sends VALUE hostile sets at once, `SUBSCRIBE`/`GET` with s=A,B subscribe to or get
+those parameters) set a parameter once a sample at or after T s arrives
 (the Foxglove `setParameters` operation); the server's `parameterValues` answers are kept.
 Usage: live_client.py PORT [TIMEOUT_S [T:NAME:VALUE ...]]"""
 import asyncio
@@ -15,7 +16,8 @@ import websockets
 
 async def main(port, timeout_s, sets):
     out = {"server_info": None, "channels": {}, "samples": [], "scene": 0, "scene_bytes": 0,
-           "capabilities": [], "parameter_values": [], "sent": [], "commands": []}
+           "capabilities": [], "parameter_values": [], "pushed": [], "sent": [],
+           "commands": []}
     async with websockets.connect(
         f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None
     ) as ws:
@@ -28,7 +30,10 @@ async def main(port, timeout_s, sets):
                         out["server_info"] = m.get("name")
                         out["capabilities"] = m.get("capabilities", [])
                     elif m["op"] == "parameterValues":
-                        out["parameter_values"].append(m["parameters"])
+                        if "id" in m:
+                            out["parameter_values"].append(m["parameters"])
+                        else:
+                            out["pushed"].append(m["parameters"])
                     elif m["op"] == "advertise":
                         subs = []
                         for c in m["channels"]:
@@ -53,7 +58,13 @@ async def main(port, timeout_s, sets):
                         out["samples"].append(t)
                         while sets and t >= sets[0][0]:
                             at, name, value = sets.pop(0)
-                            if name == "FLOOD":
+                            if name == "SUBSCRIBE":
+                                await ws.send(json.dumps({"op": "subscribeParameterUpdates",
+                                    "parameterNames": value.split(",")}))
+                            elif name == "GET":
+                                await ws.send(json.dumps({"op": "getParameters", "id": "get",
+                                    "parameterNames": value.split(",")}))
+                            elif name == "FLOOD":
                                 # A hostile viewer: VALUE sets of 30 kB names with control
                                 # characters in them, as fast as it can send them.
                                 for i in range(int(value)):

@@ -407,3 +407,43 @@ fn a_flood_of_refused_sets_is_bounded_on_record() -> Result<()> {
     assert!(std::fs::metadata(&log)?.len() < 4_000_000);
     Ok(())
 }
+
+/// #26: parameters stay in step — a viewer subscribed to `gain` hears the change another viewer
+/// makes, pushed (not only in the answer to the one who set it), and getParameters of one name
+/// returns that one.
+#[test]
+fn a_change_by_one_viewer_is_pushed_to_another_and_get_returns_what_was_asked() -> Result<()> {
+    let d = tmp_dir("live-push");
+    let log = d.join("push.mcap");
+    let (mut child, port) = start_live(
+        "simulate --controller apf --excite tap --duration 3 --live 127.0.0.1:0 --live-control --live-wait-s 60",
+        &log,
+    )?;
+    let watcher = std::thread::spawn(move || {
+        beamtwin_tests::live_client(port, 60, &["0:SUBSCRIBE:s=gain,estop", "0.5:GET:s=gain"])
+    });
+    let setter = beamtwin_tests::live_client(port, 60, &["1.5:gain:9"]);
+    let watcher = watcher.join().expect("the watcher");
+    assert!(child.wait()?.success(), "{setter}");
+    let asked = &watcher["parameter_values"];
+    assert_eq!(asked.as_array().map(Vec::len), Some(1), "{watcher}");
+    let got: Vec<&str> = asked[0]
+        .as_array()
+        .expect("parameters")
+        .iter()
+        .filter_map(|p| p["name"].as_str())
+        .collect();
+    assert_eq!(got, ["gain"], "{watcher}");
+    let pushed = watcher["pushed"].to_string();
+    let (_, actions) = commands_and_actions(&log)?;
+    assert!(
+        pushed.contains("\"gain\"") && pushed.contains("9"),
+        "pushed {pushed}; actions {actions:?}; the setter's answers {}",
+        setter["parameter_values"]
+    );
+    assert!(
+        !pushed.contains("\"q\""),
+        "only what it subscribed to: {pushed}"
+    );
+    Ok(())
+}

@@ -190,6 +190,8 @@ pub struct Live {
     ctx: Arc<Context>,
     channels: HashMap<&'static str, Arc<RawChannel>>,
     scene: foxglove::Channel<SceneUpdate>,
+    /// The law's parameters, when the run has them: pushed to subscribed viewers on a change.
+    steering: Option<Arc<Steering>>,
     spec: SceneSpec,
     published: u64,
     host: String,
@@ -213,22 +215,25 @@ impl Live {
         let (shown_host, _) = addr
             .rsplit_once(':')
             .with_context(|| format!("invalid --live `{addr}`: expected HOST:PORT"))?;
-        let steering = control.as_ref().is_some_and(|c| c.live_enabled());
-        let (bind, loopback) = resolve_live_addr(addr, access, steering)?;
+        let steers = control.as_ref().is_some_and(|c| c.live_enabled());
+        let (bind, loopback) = resolve_live_addr(addr, access, steers)?;
         let ctx = Context::new();
         let mut server = WebSocketServer::new()
             .name("beamtwin")
             .bind(bind.ip().to_string(), bind.port())
             .context(&ctx);
-        if let Some(c) = &control {
+        let steering = control.as_ref().map(|c| {
             let gate = match (loopback, &access.key) {
                 (false, Some(k)) => Some((k.clone(), Mutex::new(HashSet::new()))),
                 _ => None,
             };
-            server = server.parameter_handler(Arc::new(Steering {
+            Arc::new(Steering {
                 control: c.clone(),
                 gate,
-            }));
+            })
+        });
+        if let Some(st) = &steering {
+            server = server.parameter_handler(st.clone());
         }
         let server = server
             .start_blocking()
@@ -236,7 +241,7 @@ impl Live {
         if !loopback {
             eprintln!(
                 "live: {addr} is reachable from the network: anyone who can reach it can watch this run; {}",
-                match (steering, &access.key) {
+                match (steers, &access.key) {
                     (true, Some(_)) => "only viewers that present the key's live token (parameter `token`) can steer it",
                     _ => "nobody can steer it from there",
                 }
@@ -251,6 +256,7 @@ impl Live {
             ctx,
             channels: HashMap::new(),
             scene,
+            steering,
             spec,
             published: 0,
             host: shown_host.to_string(),
@@ -306,6 +312,13 @@ impl Live {
     pub fn tick(&mut self, m: &TickMessages, actions: &[OperatorAction]) {
         for a in actions {
             self.publish(a);
+        }
+        // Every viewer subscribed to a parameter hears its new value, whoever changed it (a
+        // viewer, another viewer, the console).
+        if actions.iter().any(|a| a.accepted) {
+            if let (Some(server), Some(st)) = (&self.server, &self.steering) {
+                server.publish_parameter_values(st.parameters(&[]));
+            }
         }
         self.publish(&m.sample);
         self.publish(&m.command);
