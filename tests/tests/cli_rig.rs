@@ -182,7 +182,15 @@ fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
         .stderr(Stdio::piped())
         .spawn()
         .map(beamtwin_tests::KillOnDrop::new)?;
-    std::thread::sleep(Duration::from_millis(1500));
+    // A second into the loop (its log exists once the loop's writer starts): on a loaded
+    // machine loading the rig alone can take longer than a fixed wait.
+    for _ in 0..600 {
+        if log.exists() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1000));
     let pid = nix::unistd::Pid::from_raw(run.id() as i32);
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM)?;
     let out = run.wait_with_output()?;
