@@ -390,3 +390,261 @@ fn lag_noise_and_seed_reach_the_linear_twins_runs() -> Result<()> {
     assert_ne!(tail(l[1]), tail(l[2]), "two draws, two noise sequences");
     Ok(())
 }
+
+/// A plan whose grid holds a value that JSON reads back one ulp off (0.9333333333333333 through
+/// serde_json is 0.9333333333333332): the plan read back from `sweep.json` is not bit-equal to
+/// the plan (#24 item 4).
+fn lossy_plan(d: &Path) -> std::path::PathBuf {
+    let text = read(Path::new(PLAN)).replace("[0.95, 1.05]", "[0.9333333333333333, 1.05]");
+    write_file(d, "lossy.toml", text)
+}
+
+/// Whole rows of a journal or table (lines after the header that end in a newline).
+fn whole_rows(text: &str) -> Vec<&str> {
+    text.split_inclusive('\n')
+        .skip(1)
+        .filter(|l| l.ends_with('\n'))
+        .collect()
+}
+
+#[test]
+fn a_rerun_resumes_and_another_plan_is_refused_with_every_row_kept() -> Result<()> {
+    // #24 item 4: a rerun of a finished sweep reran every run and deleted the journal, because
+    // the plan read back from sweep.json compared unequal to the plan.
+    let d = tmp_dir("sweep-rerun");
+    let plan = lossy_plan(&d);
+    let out = d.join("out");
+    let v = beamtwin_json("sweep --json", &[s(&plan), "-o", s(&out)]);
+    assert_eq!(v["ran"].as_u64(), Some(12));
+    let journal = read(&out.join("journal.csv"));
+    let table = read(&out.join("sweep.csv"));
+    assert_eq!(whole_rows(&journal).len(), 12);
+    let v = beamtwin_json("sweep --json", &[s(&plan), "-o", s(&out)]);
+    assert_eq!(v["ran"].as_u64(), Some(0), "nothing rerun: {v}");
+    assert_eq!(v["resumed"].as_u64(), Some(12));
+    assert_eq!(read(&out.join("journal.csv")), journal, "the journal kept");
+    assert_eq!(read(&out.join("sweep.csv")), table);
+    // A plan that really differs: refused naming the folder and what differs; every file as it
+    // was.
+    let files = ["journal.csv", "sweep.csv", "sweep.json", "summary.json"];
+    let before: Vec<String> = files.iter().map(|f| read(&out.join(f))).collect();
+    let other = write_file(
+        &d,
+        "other.toml",
+        read(&plan).replace("duration_s = 2.0", "duration_s = 1.0"),
+    );
+    let o = beamtwin(&["sweep", s(&other), "-o", s(&out)])?;
+    assert_exit_1(&o, "another sweep");
+    let e = stderr(&o);
+    assert!(e.contains(s(&out)), "names the folder: {e}");
+    assert!(
+        e.contains("`duration_s = 1.0` here, `duration_s = 2.0` there"),
+        "says what differs: {e}"
+    );
+    // Another shard of the same plan is another sweep too.
+    let o = beamtwin(&["sweep", s(&plan), "--shard", "1/2", "-o", s(&out)])?;
+    assert_exit_1(&o, "shard 1/2 here, 1/1 there");
+    let after: Vec<String> = files.iter().map(|f| read(&out.join(f))).collect();
+    assert_eq!(after, before, "nothing changed in the refused folder");
+    // The journal of a folder whose table is gone still resumes (nothing rerun).
+    std::fs::remove_file(out.join("sweep.csv"))?;
+    let v = beamtwin_json("sweep --json", &[s(&plan), "-o", s(&out)]);
+    assert_eq!(v["ran"].as_u64(), Some(0));
+    assert_eq!(read(&out.join("sweep.csv")), table);
+    // Merged shards of the lossy plan, merged again into the same folder: the same sweep.
+    let (s1, s2, m) = (d.join("s1"), d.join("s2"), d.join("m"));
+    beamtwin_ok("sweep --quiet --shard 1/2", &[s(&plan), "-o", s(&s1)]);
+    beamtwin_ok("sweep --quiet --shard 2/2", &[s(&plan), "-o", s(&s2)]);
+    for _ in 0..2 {
+        beamtwin_ok("sweep merge", &[s(&s1), s(&s2), "-o", s(&m)]);
+        assert_eq!(read(&m.join("sweep.csv")), table);
+    }
+    // A merged folder's rows (its table; it has no journal) are not taken over by another plan.
+    let o = beamtwin(&["sweep", s(&other), "-o", s(&m)])?;
+    assert_exit_1(&o, "sweep.csv");
+    assert_eq!(read(&m.join("sweep.csv")), table);
+    Ok(())
+}
+
+#[test]
+fn an_empty_shard_says_it_holds_no_runs() -> Result<()> {
+    // #24 item 14: an empty shard said "stable 0.0 %".
+    let d = tmp_dir("sweep-empty-shard");
+    let out = d.join("s13");
+    let o = beamtwin_ok(&format!("sweep {PLAN} --shard 13/13 -o"), &[s(&out)]);
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(text.contains("shard 13/13 holds no runs"), "{text}");
+    assert!(!text.contains('%'), "no fraction over no runs: {text}");
+    let v = beamtwin_json(&format!("sweep {PLAN} --shard 13/13 --json -o"), &[s(&out)]);
+    assert_eq!(v["runs_in_shard"].as_u64(), Some(0));
+    assert!(v["stable_fraction"].is_null(), "{v}");
+    assert!(v["settled_fraction"].is_null(), "{v}");
+    let sum: serde_json::Value = serde_json::from_str(&read(&out.join("summary.json")))?;
+    assert!(sum["stable_fraction"].is_null(), "{sum}");
+    assert!(sum["settled_fraction"].is_null(), "{sum}");
+    for c in sum["map"]["cells"].as_array().expect("map cells") {
+        assert_eq!(c["runs"].as_u64(), Some(0));
+        assert!(c["stable_fraction"].is_null(), "{c}");
+    }
+    let html = read(&out.join("report.html"));
+    assert!(!html.contains("0.0 %"), "the report says no runs");
+    assert!(html.contains("no runs"));
+    // A shard with runs still gives its fractions.
+    let v = beamtwin_json(&format!("sweep {PLAN} --shard 1/13 --json -o"), &[s(&d.join("s1"))]);
+    assert_eq!(v["runs_in_shard"].as_u64(), Some(1));
+    assert!(v["stable_fraction"].as_f64().is_some(), "{v}");
+    Ok(())
+}
+
+/// A child killed (and reaped) when the test is done with it, pass or fail.
+struct Reaped(std::process::Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn signal(child: &std::process::Child, sig: &str) -> Result<()> {
+    let st = std::process::Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()?;
+    anyhow::ensure!(st.success(), "kill {sig} failed");
+    Ok(())
+}
+
+#[test]
+fn a_sigkilled_sweep_keeps_its_rows_and_a_held_folder_is_refused_to_a_second_sweep() -> Result<()> {
+    // #24 items 4 and 5: after a SIGKILL part-way, the rerun threw every row away (the plan read
+    // back from sweep.json compared unequal); two sweeps into one folder at once both ran every
+    // run and wedged the folder.
+    let d = tmp_dir("sweep-sigkill");
+    let mc = read(Path::new("../assets/sweeps/mc_10000.toml"))
+        .replace("draws = 10000", "draws = 300")
+        // A grid value JSON does not read back bit for bit.
+        .replace(
+            "actuator_gain_scale = { uniform = [0.8, 1.2] }",
+            "actuator_gain_scale = [0.9333333333333333]",
+        );
+    assert!(mc.contains("[0.9333333333333333]"));
+    let plan = write_file(&d, "mc.toml", mc);
+    let whole = d.join("whole");
+    beamtwin_ok("sweep --quiet", &[s(&plan), "-o", s(&whole)]);
+    let table = read(&whole.join("sweep.csv"));
+    let part = d.join("part");
+    let mut child = Reaped(
+        beamtwin_tests::beamtwin_command("sweep --quiet", &[s(&plan), "-o", s(&part)])?
+            .stderr(std::process::Stdio::null())
+            .spawn()?,
+    );
+    let journal = part.join("journal.csv");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&journal).map_or(0, |t| whole_rows(&t).len()) < 20 {
+        assert!(t0.elapsed().as_secs() < 120, "the sweep wrote no rows");
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    // Stopped, it holds the folder for certain while the others try.
+    signal(&child.0, "-STOP")?;
+    assert!(
+        child.0.try_wait()?.is_none(),
+        "the sweep finished before it could be stopped: give it more runs"
+    );
+    let o = beamtwin(&["sweep", s(&plan), "--quiet", "-o", s(&part)])?;
+    assert_exit_1(&o, "another sweep");
+    assert!(stderr(&o).contains(s(&part)), "{}", stderr(&o));
+    // A merge does not read a folder a sweep is writing.
+    let o = beamtwin(&["sweep", "merge", s(&part), "-o", s(&d.join("merged"))])?;
+    assert_exit_1(&o, "still writing");
+    signal(&child.0, "-KILL")?;
+    let _ = child.0.wait()?;
+    // What the kill left, and a torn line as a kill in the middle of a write leaves.
+    let left = read(&journal);
+    let kept = whole_rows(&left).len();
+    assert!((20..300).contains(&kept), "{kept} rows kept");
+    let left = if left.ends_with('\n') {
+        left
+    } else {
+        left[..left.rfind('\n').map_or(0, |k| k + 1)].to_string()
+    };
+    let done: std::collections::HashSet<&str> = whole_rows(&left)
+        .iter()
+        .filter_map(|l| l.split(',').next())
+        .collect();
+    let undone = whole_rows(&table)
+        .into_iter()
+        .find(|l| !done.contains(l.split(',').next().unwrap_or_default()))
+        .expect("a run not done");
+    std::fs::write(&journal, format!("{left}{}", &undone[..undone.len() / 2]))?;
+    let v = beamtwin_json("sweep --json", &[s(&plan), "-o", s(&part)]);
+    assert_eq!(v["resumed"].as_u64(), Some(kept as u64), "{v}");
+    assert_eq!(v["ran"].as_u64(), Some(300 - kept as u64), "{v}");
+    let after = read(&journal);
+    assert!(after.starts_with(&left), "the kept rows are kept as they were");
+    assert_eq!(whole_rows(&after).len(), 300, "every run once");
+    assert_eq!(read(&part.join("sweep.csv")), table, "as an uninterrupted run");
+    // Unlocked again (the OS dropped the killed sweep's lock): a merge of the folder works.
+    beamtwin_ok("sweep merge", &[s(&part), "-o", s(&d.join("merged"))]);
+    assert_eq!(read(&d.join("merged").join("sweep.csv")), table);
+    Ok(())
+}
+
+#[test]
+fn every_perturbation_is_checked_against_its_range_at_load_naming_the_plans_key() -> Result<()> {
+    // #24 item 12: uniform ranges were not checked, and an out-of-range list failed at run time
+    // naming `delay_s` for `perturb.lag_delta_s`.
+    let d = tmp_dir("sweep-ranges");
+    let base = read(Path::new(PLAN));
+    let f2 = "f2_scale = [0.95, 1.05]";
+    assert!(base.contains(f2));
+    // (the [perturb] line, the key the error must name)
+    let cases = [
+        ("lag_delta_s = [0.0, 0.8]", "perturb.lag_delta_s"),
+        ("f2_scale = [0.95, 6.0]", "perturb.f2_scale"),
+        ("noise_scale = [-1.0]", "perturb.noise_scale"),
+        (
+            "zeta_scale = { from = 1.0, to = 60.0, steps = 3 }",
+            "perturb.zeta_scale",
+        ),
+        (
+            "f2_scale = { uniform = [0.5, 6.0] }",
+            "perturb.f2_scale.uniform",
+        ),
+        (
+            "actuator_gain_scale = { uniform = [-0.5, 1.0] }",
+            "perturb.actuator_gain_scale.uniform",
+        ),
+        (
+            "lag_delta_s = { normal = [0.9, 0.01] }",
+            "perturb.lag_delta_s.normal",
+        ),
+    ];
+    for (line, key) in cases {
+        let p = write_file(
+            &d,
+            "plan.toml",
+            base.replace(f2, line)
+                .replace("[sweep]", "[sweep]\ndraws = 4"),
+        );
+        let o = beamtwin(&["sweep", s(&p), "-o", s(&d.join("out"))])?;
+        assert_exit_1(&o, key);
+        let e = stderr(&o);
+        assert!(e.contains("outside"), "{line}: {e}");
+        assert!(!e.contains("delay_s"), "{line}: names the plan's key: {e}");
+        assert!(!d.join("out").exists(), "{line}: refused before any run");
+    }
+    // The rig's own limit: its accelerometer lag plus lag_delta_s is at most a delay line's 1 s.
+    let rig = write_file(
+        &d,
+        "slow.toml",
+        read(Path::new("../assets/beams/qiu2009.toml"))
+            .replace("lag_s = 0.05907", "lag_s = 0.7"),
+    );
+    let p = write_file(&d, "lag.toml", base.replace(f2, "lag_delta_s = [0.0, 0.4]"));
+    let o = beamtwin(&["sweep", s(&p), "--beam", s(&rig), "-o", s(&d.join("out"))])?;
+    assert_exit_1(&o, "perturb.lag_delta_s");
+    // In range on that rig: runs.
+    let p = write_file(&d, "lag.toml", base.replace(f2, "lag_delta_s = [0.0, 0.2]"));
+    beamtwin_ok("sweep --quiet --beam", &[s(&rig), s(&p), "-o", s(&d.join("ok"))]);
+    Ok(())
+}

@@ -19,7 +19,7 @@ use crate::model::params::JointParams;
 use crate::model::tuning::tuned_params;
 use crate::runs::simulate::{simulate_on, RunSpec};
 use crate::sweep::plan::{by_name, run_seed, Plan, Shard};
-use crate::sweep::report::{write_outputs, Summary, SweepInfo};
+use crate::sweep::report::{unique_rows, write_outputs, Summary, SweepInfo};
 use crate::sweep::table::{read_rows, Journal, Row};
 
 /// How to run.
@@ -178,18 +178,20 @@ fn closed_loop_zeta(
 }
 
 /// Run `plan`'s shard into `dir` (created): `journal.csv` as runs finish; when the shard is
-/// complete, `sweep.csv`, `summary.json`, the maps and `report.html`. A folder holding another
-/// plan's (or shard's) rows is refused.
+/// complete, `sweep.csv`, `summary.json`, the maps and `report.html`. The folder is locked for
+/// the whole call (a second sweep into it is refused); a folder holding another plan's (or
+/// shard's) rows is refused and left as it is.
 pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOutcome, TwinError> {
     std::fs::create_dir_all(dir).map_err(|e| TwinError::Io {
         path: dir.display().to_string(),
         source: e,
     })?;
     let info = SweepInfo::of(plan, opts.shard)?;
-    info.claim(dir)?;
+    // Held until this call returns (the OS drops it if the process is killed).
+    let _lock = info.claim(dir)?;
     let columns = plan.columns();
     let journal_path = dir.join("journal.csv");
-    let mut rows = read_rows(&journal_path, &columns)?;
+    let mut rows = unique_rows(read_rows(&journal_path, &columns)?)?;
     let mine: Vec<usize> = (0..plan.runs()).filter(|&i| opts.shard.holds(i)).collect();
     let done: HashSet<usize> = rows.iter().map(|r| r.index).collect();
     if let Some(r) = rows.iter().find(|r| !opts.shard.holds(r.index)) {
@@ -293,7 +295,7 @@ pub fn run_sweep(plan: &Plan, dir: &Path, opts: &SweepOptions) -> Result<SweepOu
     let fresh = fresh.into_inner().unwrap_or_default();
     let ran = fresh.len();
     rows.extend(fresh);
-    rows.sort_by_key(|r| r.index);
+    let rows = unique_rows(rows)?;
     let complete = rows.len() == total;
     let summary = if complete {
         Some(write_outputs(&info, dir, &rows)?)

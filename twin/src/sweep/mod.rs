@@ -1,8 +1,10 @@
 //! Sweeps: a plan (controller-parameter grids, rig perturbations as grids or Monte-Carlo draws)
 //! run on every core, deterministic per run index, resumable, shardable and mergeable, with a
-//! table (CSV), `summary.json`, PNG maps and an HTML report; and the Slurm job-array script.
+//! table (CSV), `summary.json`, PNG maps and an HTML report; a folder is locked while a sweep
+//! writes it; and the Slurm job-array script.
 
 pub mod exec;
+pub mod lock;
 pub mod plan;
 pub mod report;
 pub mod slurm;

@@ -59,6 +59,9 @@ pub struct NamedAxis {
     pub axis: Axis,
     /// A controller parameter (true) or a rig perturbation.
     pub controller: bool,
+    /// The range its values lie in (checked at load; normal draws are clamped to it):
+    /// unbounded for a controller parameter (the controller checks its own).
+    pub range: (f64, f64),
 }
 
 /// A validated plan.
@@ -228,7 +231,9 @@ fn read_small(path: &Path) -> Result<String, TwinError> {
     std::fs::read_to_string(path).map_err(io)
 }
 
-/// The range each perturbation's values must lie in (a draw outside it is clamped to it).
+/// The range each perturbation's values must lie in on any rig (a plan's lists and uniform
+/// ranges are checked against it at load, normal draws clamped to it; see [`rig_range`] for the
+/// rig's own limits).
 pub fn perturbation_range(key: &str) -> (f64, f64) {
     match key {
         "f1_scale" | "f2_scale" | "f3_scale" => (0.2, 5.0),
@@ -237,6 +242,50 @@ pub fn perturbation_range(key: &str) -> (f64, f64) {
         "lag_delta_s" => (-0.5, 0.5),
         "noise_scale" => (0.0, 1000.0),
         _ => (f64::NEG_INFINITY, f64::INFINITY),
+    }
+}
+
+/// The range of perturbation `key` on `rig`: [`perturbation_range`], narrowed where the rig
+/// itself has a limit (the accelerometer's lag plus `lag_delta_s` is a delay line's, at most
+/// [`controller::MAX_DELAY_S`]; below zero it is no lag).
+pub fn rig_range(key: &str, rig: &BeamConfig) -> (f64, f64) {
+    let (lo, hi) = perturbation_range(key);
+    if key == "lag_delta_s" {
+        let room = controller::MAX_DELAY_S - rig.signal_chain.accelerometer.lag_s;
+        (lo, hi.min(room))
+    } else {
+        (lo, hi)
+    }
+}
+
+/// Check a perturbation's values against its range at load, naming the plan's key: every value
+/// of a list (or `from`/`to`/`steps`) and both ends of a uniform range must lie in it (a run
+/// outside it would fail, or mean nothing, on run 7345), and a normal's mean (its draws are
+/// clamped to the range).
+fn check_range(key: &str, name: &str, a: &Axis, (lo, hi): (f64, f64)) -> Result<(), TwinError> {
+    let what = PERTURBATIONS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map_or("", |(_, w)| *w);
+    let inside = |x: f64| (lo..=hi).contains(&x);
+    let range = format!("[{lo}, {hi}], the range of `{name}` ({what}) on this rig");
+    match a {
+        Axis::Values(v) => match v.iter().position(|x| !inside(*x)) {
+            Some(i) => Err(key_err(
+                key,
+                format!("value {} (number {} of {}) is outside {range}", v[i], i + 1, v.len()),
+            )),
+            None => Ok(()),
+        },
+        Axis::Uniform(a, b) if !(inside(*a) && inside(*b)) => Err(key_err(
+            format!("{key}.uniform"),
+            format!("[{a}, {b}] reaches outside {range}"),
+        )),
+        Axis::Normal(m, _) if !inside(*m) => Err(key_err(
+            format!("{key}.normal"),
+            format!("the mean {m} is outside {range} (draws are clamped to the range)"),
+        )),
+        _ => Ok(()),
     }
 }
 
@@ -419,6 +468,7 @@ impl Plan {
                 key: k,
                 axis: a,
                 controller: true,
+                range: (f64::NEG_INFINITY, f64::INFINITY),
             });
         }
         for (k, v) in table("perturb")? {
@@ -436,10 +486,13 @@ impl Plan {
                 ));
             }
             let a = axis(&format!("perturb.{k}"), &v)?;
+            let range = rig_range(&k, &rig);
+            check_range(&format!("perturb.{k}"), &k, &a, range)?;
             axes.push(NamedAxis {
                 key: k,
                 axis: a,
                 controller: false,
+                range,
             });
         }
         let random = axes.iter().any(|a| !matches!(a.axis, Axis::Values(_)));
@@ -585,7 +638,7 @@ impl Plan {
             out[i] = match a.axis {
                 Axis::Values(_) => out[i],
                 Axis::Normal(m, s) => {
-                    let (lo, hi) = perturbation_range(&a.key);
+                    let (lo, hi) = a.range;
                     Normal::new(m, s)
                         .map_or(m, |d| d.sample(&mut rng))
                         .clamp(lo, hi)

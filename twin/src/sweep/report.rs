@@ -9,6 +9,7 @@ use base64::Engine as _;
 use serde::{Deserialize, Serialize};
 
 use crate::error::TwinError;
+use crate::sweep::lock::FolderLock;
 use crate::sweep::plan::{Axis, Plan, Shard};
 use crate::sweep::table::{read_rows, write_parquet, write_table, Row, METRICS};
 
@@ -112,18 +113,69 @@ impl SweepInfo {
         serde_json::from_str(&text).map_err(|e| io(&p, e))
     }
 
-    /// Make `dir` this sweep's: write `sweep.json`, or check that the one there is ours.
-    pub fn claim(&self, dir: &Path) -> Result<(), TwinError> {
+    /// Whether `there` (a folder's `sweep.json`) is another sweep than this one, and if so how
+    /// it differs. The one comparison of sweeps (resume, shards, merge): by the fingerprint
+    /// (a hash of the plan's text, the controller file, the rig and the version: everything
+    /// the rows depend on) and the shard, which a JSON round trip keeps exactly (the grid's
+    /// floats it need not).
+    pub fn differs_from(&self, there: &SweepInfo) -> Option<String> {
+        if self.fingerprint == there.fingerprint && self.shard == there.shard {
+            return None;
+        }
+        let mut what = Vec::new();
+        if self.plan_toml != there.plan_toml {
+            let (a, b): (Vec<&str>, Vec<&str>) =
+                (self.plan_toml.lines().collect(), there.plan_toml.lines().collect());
+            let k = (0..a.len().max(b.len()))
+                .find(|&k| a.get(k) != b.get(k))
+                .unwrap_or(0);
+            let line = |l: Option<&&str>| match l {
+                None => "(no line)".to_string(),
+                Some(l) => {
+                    let l: String = l.chars().take(80).collect();
+                    format!("`{}`", l.escape_debug())
+                }
+            };
+            what.push(format!(
+                "the plan's line {} is {} here, {} there",
+                k + 1,
+                line(a.get(k)),
+                line(b.get(k))
+            ));
+        } else if self.fingerprint != there.fingerprint {
+            what.push(format!(
+                "the plan's text is the same, but the controller file, the rig (--beam or sweep.beam) or the beamtwin version is not (fingerprint {} here, {} there)",
+                self.fingerprint, there.fingerprint
+            ));
+        }
+        if self.shard != there.shard {
+            what.push(format!(
+                "shard {}/{} here, {}/{} there",
+                self.shard[0], self.shard[1], there.shard[0], there.shard[1]
+            ));
+        }
+        Some(what.join("; "))
+    }
+
+    /// Make `dir` this sweep's and hold it (the lock is held until the returned guard drops):
+    /// write `sweep.json`, or check that the one there is ours. A folder whose rows are another
+    /// sweep's is refused with what differs and left as it is; a folder another sweep left
+    /// without a single row is taken over. Rows are never deleted.
+    pub fn claim(&self, dir: &Path) -> Result<FolderLock, TwinError> {
+        // The user's own files: refused before anything (the lock file) is written beside them,
+        // and again under the lock.
+        refuse_foreign(dir)?;
+        let lock = FolderLock::exclusive(dir)?;
+        refuse_foreign(dir)?;
         let p = dir.join("sweep.json");
-        // A folder another sweep left without a single row (it failed before its first run)
-        // is free again.
-        let no_rows = std::fs::read_to_string(dir.join("journal.csv"))
-            .map_or(true, |t| t.lines().count() <= 1);
         if p.exists() {
             let there = SweepInfo::read(dir)?;
-            if (there.fingerprint != self.fingerprint || there.shard != self.shard) && !no_rows {
+            let Some(what) = self.differs_from(&there) else {
+                return Ok(lock);
+            };
+            if let Some(f) = holds_rows(dir)? {
                 return Err(output_err(format!(
-                    "{} holds the rows of another sweep (plan {} fingerprint {}, shard {}/{}; this is {} {}, shard {}/{}): give an empty folder",
+                    "{} holds the rows (in {f}) of another sweep: {what} (it is plan {}, fingerprint {}, shard {}/{}; this is {}, {}, shard {}/{}); nothing was changed: give another folder, or run that sweep",
                     dir.display(),
                     there.name,
                     there.fingerprint,
@@ -135,23 +187,62 @@ impl SweepInfo {
                     self.shard[1]
                 )));
             }
-            if there == *self {
-                return Ok(());
+            // Another sweep's leftovers without a row (it failed before its first run, or was
+            // an empty shard): they go, and the folder is this sweep's.
+            for f in OUTPUTS {
+                match std::fs::remove_file(dir.join(f)) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                        return Err(io(&dir.join(f), e))
+                    }
+                    _ => {}
+                }
             }
-        } else if let Some(f) = OUTPUTS.iter().find(|f| dir.join(f).exists()) {
-            // Not a sweep's folder, yet it holds a file a sweep writes: the user's, not ours.
-            return Err(output_err(format!(
-                "{} holds a {f} that no sweep of this program wrote: give an empty folder or a new one",
-                dir.display()
-            )));
-        }
-        if p.exists() {
-            // Another sweep's empty leftovers: its header-only journal goes with it.
-            let _ = std::fs::remove_file(dir.join("journal.csv"));
         }
         let text = serde_json::to_string_pretty(self).map_err(|e| io(&p, e))?;
-        std::fs::write(&p, text).map_err(|e| io(&p, e))
+        // Written whole or not at all: a sweep killed here leaves no torn `sweep.json`.
+        let tmp = dir.join("sweep.json.part");
+        std::fs::write(&tmp, text).map_err(|e| io(&tmp, e))?;
+        std::fs::rename(&tmp, &p).map_err(|e| io(&p, e))?;
+        Ok(lock)
     }
+}
+
+/// Refuse a folder that is not a sweep's (no `sweep.json`) yet holds a file a sweep writes: the
+/// user's, not ours.
+fn refuse_foreign(dir: &Path) -> Result<(), TwinError> {
+    if dir.join("sweep.json").exists() {
+        return Ok(());
+    }
+    match OUTPUTS.iter().find(|f| dir.join(f).exists()) {
+        Some(f) => Err(output_err(format!(
+            "{} holds a {f} that no sweep of this program wrote: give an empty folder or a new one",
+            dir.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The file of `dir` that holds rows (a line after the header: the journal, or the table of
+/// a finished or merged sweep), if one does; one that cannot be read is an error (so nothing
+/// is removed).
+fn holds_rows(dir: &Path) -> Result<Option<&'static str>, TwinError> {
+    for f in ["journal.csv", "sweep.csv"] {
+        let p = dir.join(f);
+        match std::fs::read(&p) {
+            Ok(bytes) => {
+                let body = bytes
+                    .iter()
+                    .position(|&b| b == b'\n')
+                    .map_or(&[][..], |k| &bytes[k + 1..]);
+                if body.iter().any(|b| !b.is_ascii_whitespace()) {
+                    return Ok(Some(f));
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io(&p, e)),
+        }
+    }
+    Ok(None)
 }
 
 /// Median, 5th and 95th percentile and mean of the finite values.
@@ -205,10 +296,10 @@ pub struct Cell {
     pub y: f64,
     /// Runs in the cell.
     pub runs: usize,
-    /// Fraction stable.
-    pub stable_fraction: f64,
-    /// Fraction settled within the report's limit.
-    pub settled_fraction: f64,
+    /// Fraction stable (`None`: no runs in the cell).
+    pub stable_fraction: Option<f64>,
+    /// Fraction settled within the report's limit (`None`: no runs in the cell).
+    pub settled_fraction: Option<f64>,
     /// Median settling time (never-settling runs count as infinitely slow; `None` when more
     /// than half never settle).
     pub median_settling_time_s: Option<f64>,
@@ -221,10 +312,10 @@ pub struct Summary {
     pub sweep: SweepInfo,
     /// Rows in the table.
     pub rows: usize,
-    /// Fraction of runs stable.
-    pub stable_fraction: f64,
-    /// Fraction settled within `settle_within_s`.
-    pub settled_fraction: f64,
+    /// Fraction of runs stable (`None`: no runs, an empty shard).
+    pub stable_fraction: Option<f64>,
+    /// Fraction settled within `settle_within_s` (`None`: no runs).
+    pub settled_fraction: Option<f64>,
     /// Per metric, over every run.
     pub metrics: Vec<(String, Stats)>,
     /// The map's axes and cells, if the plan has two grid axes.
@@ -251,18 +342,29 @@ fn settled(r: &Row, limit: f64) -> bool {
     t.is_finite() && t <= limit && r.metrics[metric("stable")] == 1.0
 }
 
+/// `k` of `n` as a fraction; `None` over no runs (not 0 %).
+pub fn fraction(k: usize, n: usize) -> Option<f64> {
+    (n > 0).then(|| k as f64 / n as f64)
+}
+
+/// A fraction as the report prints it: `12.5 %`, or `— (no runs)`.
+pub fn percent(f: Option<f64>) -> String {
+    f.map_or("— (no runs)".into(), |f| format!("{:.1} %", 100.0 * f))
+}
+
 fn summary(info: &SweepInfo, rows: &[Row]) -> Summary {
-    let n = rows.len().max(1) as f64;
-    let stable = rows
-        .iter()
-        .filter(|r| r.metrics[metric("stable")] == 1.0)
-        .count() as f64
-        / n;
-    let set = rows
-        .iter()
-        .filter(|r| settled(r, info.settle_within_s))
-        .count() as f64
-        / n;
+    let stable = fraction(
+        rows.iter()
+            .filter(|r| r.metrics[metric("stable")] == 1.0)
+            .count(),
+        rows.len(),
+    );
+    let set = fraction(
+        rows.iter()
+            .filter(|r| settled(r, info.settle_within_s))
+            .count(),
+        rows.len(),
+    );
     let metrics = METRICS
         .iter()
         .enumerate()
@@ -276,7 +378,6 @@ fn summary(info: &SweepInfo, rows: &[Row]) -> Summary {
                     .iter()
                     .filter(|r| r.values[ix] == x && r.values[iy] == y)
                     .collect();
-                let k = inside.len().max(1) as f64;
                 let mut t: Vec<f64> = inside
                     .iter()
                     .map(|r| {
@@ -293,16 +394,20 @@ fn summary(info: &SweepInfo, rows: &[Row]) -> Summary {
                     x,
                     y,
                     runs: inside.len(),
-                    stable_fraction: inside
-                        .iter()
-                        .filter(|r| r.metrics[metric("stable")] == 1.0)
-                        .count() as f64
-                        / k,
-                    settled_fraction: inside
-                        .iter()
-                        .filter(|r| settled(r, info.settle_within_s))
-                        .count() as f64
-                        / k,
+                    stable_fraction: fraction(
+                        inside
+                            .iter()
+                            .filter(|r| r.metrics[metric("stable")] == 1.0)
+                            .count(),
+                        inside.len(),
+                    ),
+                    settled_fraction: fraction(
+                        inside
+                            .iter()
+                            .filter(|r| settled(r, info.settle_within_s))
+                            .count(),
+                        inside.len(),
+                    ),
                     median_settling_time_s: quantile(&t, 0.5).filter(|v| v.is_finite()),
                 });
             }
@@ -349,7 +454,7 @@ fn maps(info: &SweepInfo, s: &Summary, dir: &Path) -> Result<Vec<(String, String
         (
             "map_stable_fraction.png",
             format!("fraction of runs stable — {}", info.name),
-            grid(&|c| c.stable_fraction),
+            grid(&|c| c.stable_fraction.unwrap_or(f64::NAN)),
             (0.0, 1.0),
         ),
         (
@@ -358,7 +463,7 @@ fn maps(info: &SweepInfo, s: &Summary, dir: &Path) -> Result<Vec<(String, String
                 "fraction settled within {} s — {}",
                 info.settle_within_s, info.name
             ),
-            grid(&|c| c.settled_fraction),
+            grid(&|c| c.settled_fraction.unwrap_or(f64::NAN)),
             (0.0, 1.0),
         ),
     ];
@@ -381,7 +486,7 @@ fn html(s: &Summary, pictures: &[(String, String)], dir: &Path) -> Result<String
         esc(&s.sweep.name)
     );
     h += &format!(
-        "<p>{} runs ({} model, controller <code>{}</code>, excitation <code>{}</code>, {} s each, seed {}, {} draw(s) per grid point). Stable: <b>{:.1} %</b>; settled within {} s: <b>{:.1} %</b>.</p>\n",
+        "<p>{} runs ({} model, controller <code>{}</code>, excitation <code>{}</code>, {} s each, seed {}, {} draw(s) per grid point). Stable: <b>{}</b>; settled within {} s: <b>{}</b>.</p>\n",
         s.rows,
         esc(&s.sweep.model),
         esc(&s.sweep.controller),
@@ -389,9 +494,9 @@ fn html(s: &Summary, pictures: &[(String, String)], dir: &Path) -> Result<String
         s.sweep.duration_s,
         s.sweep.seed,
         s.sweep.draws,
-        100.0 * s.stable_fraction,
+        percent(s.stable_fraction),
         s.sweep.settle_within_s,
-        100.0 * s.settled_fraction
+        percent(s.settled_fraction)
     );
     h += "<table><tr><th>metric</th><th>runs</th><th>p5</th><th>median</th><th>p95</th><th>mean</th></tr>\n";
     let f = |v: Option<f64>| v.map_or("—".into(), |x| format!("{x:.4}"));
@@ -437,22 +542,33 @@ pub fn write_outputs(info: &SweepInfo, dir: &Path, rows: &[Row]) -> Result<Summa
 }
 
 /// Join the shard folders `dirs` of one plan into `out`: every shard of 1..N once, the same
-/// fingerprint, every run once; then the same outputs as an unsharded run.
+/// sweep ([`SweepInfo::differs_from`]), every run once; then the same outputs as an unsharded
+/// run. Each shard is held (shared) while it is read, so a shard a sweep is still writing is
+/// refused, and `out` is held while it is written.
 pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
     let mut first: Option<SweepInfo> = None;
     let mut seen_shards = std::collections::BTreeSet::new();
     let mut rows: Vec<Row> = Vec::new();
+    let mut held = Vec::with_capacity(dirs.len());
+    let out_id = std::fs::canonicalize(out).ok();
     for d in dirs {
+        if out_id.is_some() && std::fs::canonicalize(d).ok() == out_id {
+            return Err(output_err(format!(
+                "{} is one of the shards: merge into another folder",
+                out.display()
+            )));
+        }
         let info = SweepInfo::read(d)?;
+        held.push(FolderLock::shared(d)?);
         if let Some(f) = &first {
-            if f.fingerprint != info.fingerprint || f.shard[1] != info.shard[1] {
+            // The same sweep, shard numbers aside.
+            let mut probe = info.clone();
+            probe.shard[0] = f.shard[0];
+            if let Some(what) = f.differs_from(&probe) {
                 return Err(output_err(format!(
-                    "{} is from another sweep or sharding (fingerprint {}, {} shards; the first folder has {}, {})",
+                    "{} is from another sweep or sharding than {}: {what}",
                     d.display(),
-                    info.fingerprint,
-                    info.shard[1],
-                    f.fingerprint,
-                    f.shard[1]
+                    dirs[0].display()
                 )));
             }
         }
@@ -493,17 +609,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
             info.shard[1]
         )));
     }
-    rows.sort_by_key(|r| r.index);
-    if let Some(w) = rows
-        .windows(2)
-        .find(|w| w[0].index == w[1].index && w[0].csv() != w[1].csv())
-    {
-        return Err(output_err(format!(
-            "run {} appears twice with different values: the shards are not one plan's",
-            w[0].index
-        )));
-    }
-    rows.dedup_by_key(|r| r.index);
+    let rows = unique_rows(rows)?;
     if rows.len() != info.runs {
         return Err(output_err(format!(
             "{} of the plan's {} runs are in the shards: run the unfinished shards again (they resume)",
@@ -516,6 +622,24 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, TwinError> {
         source: e,
     })?;
     info.shard = [1, 1];
-    info.claim(out)?;
+    let _out = info.claim(out)?;
     write_outputs(&info, out, &rows)
+}
+
+/// Rows sorted by index, each run once: a run found twice with the same values (a journal two
+/// sweeps appended to at once, before folders were locked) is kept once; twice with different
+/// values is an error.
+pub fn unique_rows(mut rows: Vec<Row>) -> Result<Vec<Row>, TwinError> {
+    rows.sort_by_key(|r| r.index);
+    if let Some(w) = rows
+        .windows(2)
+        .find(|w| w[0].index == w[1].index && w[0].csv() != w[1].csv())
+    {
+        return Err(output_err(format!(
+            "run {} appears twice with different values: the rows are not one plan's",
+            w[0].index
+        )));
+    }
+    rows.dedup_by_key(|r| r.index);
+    Ok(rows)
 }

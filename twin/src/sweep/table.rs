@@ -125,7 +125,8 @@ pub fn header(columns: &[String]) -> String {
 }
 
 /// Read a journal or table: its rows (a torn last line — a run killed mid-write — is dropped
-/// and the file cut back to its last whole line, so appending can go on).
+/// and the file cut back to its last whole line, so appending can go on; a line that is not a
+/// row before the last is an error, and nothing is cut).
 pub fn read_rows(path: &Path, columns: &[String]) -> Result<Vec<Row>, TwinError> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
@@ -136,6 +137,15 @@ pub fn read_rows(path: &Path, columns: &[String]) -> Result<Vec<Row>, TwinError>
     let want = header(columns);
     match lines.next() {
         None => return Ok(Vec::new()),
+        // A header torn by a kill as the journal was made: no rows yet, the file starts again.
+        Some(h) if !h.ends_with('\n') && want.starts_with(h) => {
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map_err(|e| io(path, e))?;
+            f.set_len(0).map_err(|e| io(path, e))?;
+            return Ok(Vec::new());
+        }
         Some(h) if h.trim_end() == want => {}
         Some(h) => {
             return Err(TwinError::Argument {

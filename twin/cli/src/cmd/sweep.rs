@@ -7,6 +7,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Serialize;
+use twin::sweep::report::percent;
 use twin::sweep::{Plan, Shard, SweepOptions};
 
 use crate::args::{print_json_or, RigArg};
@@ -93,8 +94,10 @@ struct Outcome {
     jobs: usize,
     wall_s: f64,
     runs_per_s: f64,
-    stable_fraction: f64,
-    settled_fraction: f64,
+    /// `null` over no runs (an empty shard).
+    stable_fraction: Option<f64>,
+    /// `null` over no runs.
+    settled_fraction: Option<f64>,
 }
 
 fn load_plan(path: &std::path::Path, rig: &RigArg) -> Result<Plan> {
@@ -111,12 +114,12 @@ pub fn run(a: Args) -> Result<()> {
         Some(Action::Merge { dirs, output }) => {
             let s = twin::sweep::merge(&dirs, &output)?;
             println!(
-                "merged {} shards: {} runs into {} (stable {:.1} %, settled {:.1} %)",
+                "merged {} shards: {} runs into {} (stable {}, settled {})",
                 dirs.len(),
                 s.rows,
                 output.display(),
-                100.0 * s.stable_fraction,
-                100.0 * s.settled_fraction
+                percent(s.stable_fraction),
+                percent(s.settled_fraction)
             );
             Ok(())
         }
@@ -220,8 +223,18 @@ fn run_plan(a: Args) -> Result<()> {
         settled_fraction: summary.settled_fraction,
     };
     print_json_or(a.json, &o, || {
+        if o.runs_in_shard == 0 {
+            return format!(
+                "sweep {}: shard {}/{} holds no runs (the plan has {}): nothing to judge\nout: {}/sweep.csv, summary.json, report.html (empty, for the merge)\n",
+                o.plan,
+                shard.number,
+                shard.count,
+                plan.runs(),
+                o.output
+            );
+        }
         format!(
-            "sweep {}: {} runs ({} now, {} resumed) on {} threads in {:.1} s ({:.0} runs/s); stable {:.1} %, settled within {} s {:.1} %\nout: {}/sweep.csv, summary.json, report.html\n",
+            "sweep {}: {} runs ({} now, {} resumed) on {} threads in {:.1} s ({:.0} runs/s); stable {}, settled within {} s {}\nout: {}/sweep.csv, summary.json, report.html\n",
             o.plan,
             o.runs_in_shard,
             o.ran,
@@ -229,9 +242,9 @@ fn run_plan(a: Args) -> Result<()> {
             o.jobs,
             o.wall_s,
             o.runs_per_s,
-            100.0 * o.stable_fraction,
+            percent(o.stable_fraction),
             plan.settle_within_s,
-            100.0 * o.settled_fraction,
+            percent(o.settled_fraction),
             o.output
         )
     })
