@@ -490,7 +490,10 @@ fn an_empty_shard_says_it_holds_no_runs() -> Result<()> {
     assert!(!html.contains("0.0 %"), "the report says no runs");
     assert!(html.contains("no runs"));
     // A shard with runs still gives its fractions.
-    let v = beamtwin_json(&format!("sweep {PLAN} --shard 1/13 --json -o"), &[s(&d.join("s1"))]);
+    let v = beamtwin_json(
+        &format!("sweep {PLAN} --shard 1/13 --json -o"),
+        &[s(&d.join("s1"))],
+    );
     assert_eq!(v["runs_in_shard"].as_u64(), Some(1));
     assert!(v["stable_fraction"].as_f64().is_some(), "{v}");
     Ok(())
@@ -580,9 +583,16 @@ fn a_sigkilled_sweep_keeps_its_rows_and_a_held_folder_is_refused_to_a_second_swe
     assert_eq!(v["resumed"].as_u64(), Some(kept as u64), "{v}");
     assert_eq!(v["ran"].as_u64(), Some(300 - kept as u64), "{v}");
     let after = read(&journal);
-    assert!(after.starts_with(&left), "the kept rows are kept as they were");
+    assert!(
+        after.starts_with(&left),
+        "the kept rows are kept as they were"
+    );
     assert_eq!(whole_rows(&after).len(), 300, "every run once");
-    assert_eq!(read(&part.join("sweep.csv")), table, "as an uninterrupted run");
+    assert_eq!(
+        read(&part.join("sweep.csv")),
+        table,
+        "as an uninterrupted run"
+    );
     // Unlocked again (the OS dropped the killed sweep's lock): a merge of the folder works.
     beamtwin_ok("sweep merge", &[s(&part), "-o", s(&d.join("merged"))]);
     assert_eq!(read(&d.join("merged").join("sweep.csv")), table);
@@ -637,14 +647,16 @@ fn every_perturbation_is_checked_against_its_range_at_load_naming_the_plans_key(
     let rig = write_file(
         &d,
         "slow.toml",
-        read(Path::new("../assets/beams/qiu2009.toml"))
-            .replace("lag_s = 0.05907", "lag_s = 0.7"),
+        read(Path::new("../assets/beams/qiu2009.toml")).replace("lag_s = 0.05907", "lag_s = 0.7"),
     );
     let p = write_file(&d, "lag.toml", base.replace(f2, "lag_delta_s = [0.0, 0.4]"));
     let o = beamtwin(&["sweep", s(&p), "--beam", s(&rig), "-o", s(&d.join("out"))])?;
     assert_exit_1(&o, "perturb.lag_delta_s");
     // In range on that rig: runs.
     let p = write_file(&d, "lag.toml", base.replace(f2, "lag_delta_s = [0.0, 0.2]"));
-    beamtwin_ok("sweep --quiet --beam", &[s(&rig), s(&p), "-o", s(&d.join("ok"))]);
+    beamtwin_ok(
+        "sweep --quiet --beam",
+        &[s(&rig), s(&p), "-o", s(&d.join("ok"))],
+    );
     Ok(())
 }

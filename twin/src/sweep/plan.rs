@@ -273,7 +273,12 @@ fn check_range(key: &str, name: &str, a: &Axis, (lo, hi): (f64, f64)) -> Result<
         Axis::Values(v) => match v.iter().position(|x| !inside(*x)) {
             Some(i) => Err(key_err(
                 key,
-                format!("value {} (number {} of {}) is outside {range}", v[i], i + 1, v.len()),
+                format!(
+                    "value {} (number {} of {}) is outside {range}",
+                    v[i],
+                    i + 1,
+                    v.len()
+                ),
             )),
             None => Ok(()),
         },

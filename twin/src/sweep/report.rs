@@ -124,8 +124,10 @@ impl SweepInfo {
         }
         let mut what = Vec::new();
         if self.plan_toml != there.plan_toml {
-            let (a, b): (Vec<&str>, Vec<&str>) =
-                (self.plan_toml.lines().collect(), there.plan_toml.lines().collect());
+            let (a, b): (Vec<&str>, Vec<&str>) = (
+                self.plan_toml.lines().collect(),
+                there.plan_toml.lines().collect(),
+            );
             let k = (0..a.len().max(b.len()))
                 .find(|&k| a.get(k) != b.get(k))
                 .unwrap_or(0);
@@ -177,11 +179,11 @@ impl SweepInfo {
                 return Err(output_err(format!(
                     "{} holds the rows (in {f}) of another sweep: {what} (it is plan {}, fingerprint {}, shard {}/{}; this is {}, {}, shard {}/{}); nothing was changed: give another folder, or run that sweep",
                     dir.display(),
-                    there.name,
+                    there.name.escape_debug(),
                     there.fingerprint,
                     there.shard[0],
                     there.shard[1],
-                    self.name,
+                    self.name.escape_debug(),
                     self.fingerprint,
                     self.shard[0],
                     self.shard[1]
@@ -226,20 +228,25 @@ fn refuse_foreign(dir: &Path) -> Result<(), TwinError> {
 /// a finished or merged sweep), if one does; one that cannot be read is an error (so nothing
 /// is removed).
 fn holds_rows(dir: &Path) -> Result<Option<&'static str>, TwinError> {
+    use std::io::{BufRead, Read};
     for f in ["journal.csv", "sweep.csv"] {
         let p = dir.join(f);
-        match std::fs::read(&p) {
-            Ok(bytes) => {
-                let body = bytes
-                    .iter()
-                    .position(|&b| b == b'\n')
-                    .map_or(&[][..], |k| &bytes[k + 1..]);
-                if body.iter().any(|b| !b.is_ascii_whitespace()) {
-                    return Ok(Some(f));
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        let file = match std::fs::File::open(&p) {
+            Ok(file) => file,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
             Err(e) => return Err(io(&p, e)),
+        };
+        // The header, then what follows it: a table can be gigabytes, a row is enough.
+        let mut r = std::io::BufReader::new(file);
+        let mut header = Vec::new();
+        (&mut r)
+            .take(1 << 20)
+            .read_until(b'\n', &mut header)
+            .map_err(|e| io(&p, e))?;
+        let mut next = Vec::new();
+        r.take(4096).read_to_end(&mut next).map_err(|e| io(&p, e))?;
+        if next.iter().any(|b| !b.is_ascii_whitespace()) {
+            return Ok(Some(f));
         }
     }
     Ok(None)
