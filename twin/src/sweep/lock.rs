@@ -43,10 +43,6 @@ fn unsupported(path: &Path, e: std::io::Error) -> TwinError {
     }
 }
 
-// `File::try_lock` and `try_lock_shared` are std's since Rust 1.89, above the workspace's
-// declared rust-version (1.85): that line is to be raised to 1.89 (outside this folder's
-// branch; see the sweep-data notes), then this allow goes.
-#[allow(clippy::incompatible_msrv)]
 impl FolderLock {
     /// Hold `dir` (which exists) for writing; refused while another sweep or merge holds it.
     pub fn exclusive(dir: &Path) -> Result<FolderLock, TwinError> {
