@@ -35,6 +35,7 @@
 #[cfg(feature = "comedi")]
 pub mod comedi;
 pub mod comedi_ranges;
+pub mod files;
 pub mod log;
 pub mod protocol;
 pub mod realtime;
@@ -72,6 +73,14 @@ pub enum HwError {
         message: String,
         /// The readable prefix.
         prefix: Box<log::RunLog>,
+    },
+    /// An input file cannot be read or an output file cannot be written (`files`).
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: String,
+        /// What is wrong, a full disk named as such.
+        message: String,
     },
     /// A key file cannot be used.
     #[error("key file {path}: {message}")]

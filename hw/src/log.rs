@@ -346,9 +346,14 @@ pub struct RunMeta {
 }
 
 fn log_err(path: &Path, message: impl std::fmt::Display) -> HwError {
+    let mut message = message.to_string();
+    // A full disk is said as such (#24 item 14), whichever layer the OS error came through.
+    if message.contains(&format!("(os error {})", nix::libc::ENOSPC)) {
+        message = format!("the disk is full (no space left on the device): {message}");
+    }
     HwError::Log {
         path: path.display().to_string(),
-        message: message.to_string(),
+        message,
     }
 }
 
@@ -401,7 +406,10 @@ impl Recorder {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| log_err(path, e))?;
         }
-        let file = File::create(path).map_err(|e| log_err(path, e))?;
+        // Claimed (never over an input of this process, nor a FIFO or device), but written in
+        // place: a killed run leaves its readable prefix under its own name.
+        crate::files::check_output(path)?;
+        let file = File::create(path).map_err(|e| log_err(path, crate::files::io_message(&e)))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(256 * 1024))
@@ -1007,7 +1015,8 @@ pub fn record_length_limit(file_len: usize) -> usize {
 /// Read a log file. A truncated or damaged file gives [`HwError::TruncatedLog`] with the
 /// readable prefix.
 pub fn read_log(path: &Path) -> Result<RunLog, HwError> {
-    let bytes = std::fs::read(path).map_err(|e| log_err(path, e))?;
+    // The one way to open an input: a regular file (never a FIFO or /dev/zero), at most 2 GiB.
+    let bytes = crate::files::read_input(path, crate::files::InputKind::Log)?;
     decode_log(&bytes).map_err(|f| {
         let last = f.prefix.samples.last().map_or(0.0, |s| s.t_s);
         HwError::TruncatedLog {

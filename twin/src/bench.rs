@@ -169,11 +169,24 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
             ),
         });
     }
+    // At least one tick, at most a simulated run's length (#24 item 14: `--sim-s 1e-9` printed
+    // a factor over 0 ticks); the error names `sim_s`.
+    let ticks = crate::runs::simulate::run_ticks(
+        sim_s,
+        cfg.twin.tick_s,
+        crate::runs::simulate::MAX_RUN_S,
+    )
+    .map_err(|e| match e {
+        TwinError::Argument { message, .. } => TwinError::Argument {
+            name: "sim_s",
+            message,
+        },
+        other => other,
+    })? as usize;
     for &n in segments {
         let mut c = cfg.clone();
         c.twin.segments = n;
         let params = tuned_params(&c)?;
-        let ticks = (sim_s / c.twin.tick_s).round().max(1.0) as usize;
         for model in [TwinModel::Rapier, TwinModel::Linear { modes: None }] {
             // Built (and, for the linear twin, linearised) before the clock starts.
             let mut beam = model.build(&c, &params)?;
@@ -254,11 +267,22 @@ pub struct CompareBench {
     pub total_s: f64,
 }
 
+/// The longest synthetic logs `compare_bench` writes (h; #24 item 10: `--compare-hours 1e9`).
+pub const MAX_COMPARE_HOURS: f64 = 4.0;
+
 /// Write two synthetic `hours`-long 500 Hz logs of a randomly driven two-mode beam (B: 37 ms
 /// later, 0.5 % stiffer), quantised as the rig's 12-bit A/D and D/A cards deliver them, into
 /// `dir` and time `compare` with a full report on them.
 pub fn compare_bench(dir: &std::path::Path, hours: f64) -> Result<CompareBench, TwinError> {
     use hw::log::{DaqCommand, DaqSample, Recorder, RunMeta};
+    if !(hours > 0.0 && hours <= MAX_COMPARE_HOURS) {
+        return Err(TwinError::Argument {
+            name: "compare_hours",
+            message: format!(
+                "{hours} h: must be in (0, {MAX_COMPARE_HOURS}] h (two logs of 1.8 M samples per hour)"
+            ),
+        });
+    }
     let dt = 0.002;
     let n = (hours * 3600.0 / dt).round() as usize;
     std::fs::create_dir_all(dir).map_err(|e| TwinError::Io {

@@ -262,6 +262,12 @@ pub fn calibrate(
     if logs.is_empty() {
         return Err(fail("no logs given"));
     }
+    for (name, log) in logs {
+        if let Some(dt) = log.sample_period_s() {
+            crate::ident::from_log::check_time_stamps(log, dt)
+                .map_err(|m| fail(format!("{name}: {m}")))?;
+        }
+    }
     let mut notes = Vec::new();
     // 1. The rig's modes.
     // A log no method identifies (a 12 s chirp is too short for covariance SSI) still gives the

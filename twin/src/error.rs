@@ -39,6 +39,16 @@ pub enum TwinError {
         #[source]
         source: std::io::Error,
     },
+    /// A CSV line is wrong (import).
+    #[error("{path}, line {line}: {message}")]
+    Csv {
+        /// The file.
+        path: String,
+        /// The line, from 1.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
     /// Serialising a config failed.
     #[error("cannot serialise config: {0}")]
     Serialize(String),

@@ -219,7 +219,13 @@ impl ImportSpec {
             },
             time_unit_s: time_unit("time_unit", f.time_unit.as_deref().unwrap_or("s"))?,
             scales,
-            excitation: f.excitation.unwrap_or_else(|| "unknown".into()),
+            excitation: match f.excitation {
+                Some(e) => {
+                    check_excitation(&e).map_err(|m| bad("excitation", m))?;
+                    e
+                }
+                None => "unknown".into(),
+            },
         })
     }
 
@@ -232,11 +238,11 @@ impl ImportSpec {
         excitation: Option<&str>,
     ) -> Result<Self, TwinError> {
         let mut spec = if map.ends_with(".toml") {
-            let text = std::fs::read_to_string(map).map_err(|e| TwinError::Io {
-                path: map.into(),
-                source: e,
-            })?;
-            Self::from_toml_str(&text)?
+            let text = hw::files::read_input_text(Path::new(map), hw::files::InputKind::Toml)?;
+            Self::from_toml_str(&text).map_err(|e| TwinError::Context {
+                context: format!("--map {map}"),
+                source: Box::new(e),
+            })?
         } else {
             ImportSpec {
                 map: ColumnMap::parse(map)?,
@@ -256,11 +262,57 @@ impl ImportSpec {
                 Scale::parse("scale", v).map_err(as_arg("scale"))?;
         }
         if let Some(e) = excitation {
+            check_excitation(e).map_err(|m| arg("import_excitation", m))?;
             spec.excitation = e.into();
         }
         Ok(spec)
     }
 }
+
+/// An imported log's excitation label: `unknown`, or what `--excite` takes, parsed and bounded
+/// by the same parser (#24 item 11: `sine:99999`, `sine:-16.41`, `nan` were taken, and identify
+/// reported a mode at 99 999 Hz); the Nyquist bound of the record's rate is checked on import.
+fn check_excitation(label: &str) -> Result<crate::model::Excitation, String> {
+    let defaults = crate::config::BeamConfig::qiu2009().excitation;
+    if label == "unknown" {
+        return Ok(crate::model::Excitation::None);
+    }
+    crate::model::Excitation::parse(label, &defaults).map_err(|e| match e {
+        TwinError::Argument { message, .. } => format!("{message} (or `unknown`)"),
+        other => other.to_string(),
+    })
+}
+
+/// An argument error's message alone.
+fn inner(e: &TwinError) -> String {
+    match e {
+        TwinError::Argument { message, .. } => message.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// A CSV's error at `line` (the file is named by [`import_csv`]).
+fn csv_err(line: u64, message: impl Into<String>) -> TwinError {
+    TwinError::Csv {
+        path: "the CSV".into(),
+        line: line as usize,
+        message: message.into(),
+    }
+}
+
+/// A cell as an error shows it: at most 40 characters (#24 item 10: a 2 GB cell printed a
+/// 2 GB error line).
+fn shown(cell: &str) -> String {
+    let mut out: String = cell.chars().take(40).collect();
+    if out.len() < cell.len() {
+        out += "…";
+    }
+    out
+}
+
+/// The longest CSV line read (bytes): a DAQ row is a few hundred; a longer one is not a row
+/// (a file of NUL bytes, a binary file), refused before the CSV reader holds it whole.
+pub const MAX_CSV_LINE_BYTES: usize = 64 << 10;
 
 /// What the import did.
 #[derive(Debug, Clone, PartialEq)]
@@ -281,21 +333,39 @@ type Rows = Vec<[f64; 4]>;
 /// Parse CSV text into rows of (time s, accel V, PZT V, drive V) with the spec's map and scales
 /// (I/O-free; [`import_csv`] reads the file and writes the log). Errors name the line.
 pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinError> {
+    if let Some((k, len)) = text
+        .split('\n')
+        .map(str::len)
+        .enumerate()
+        .find(|(_, len)| *len > MAX_CSV_LINE_BYTES)
+    {
+        return Err(csv_err(
+            k as u64 + 1,
+            format!(
+                "{} bytes long; a CSV line is read only up to {} (not a DAQ logger's CSV?)",
+                len,
+                hw::files::bytes_text(MAX_CSV_LINE_BYTES as u64)
+            ),
+        ));
+    }
     let mut rdr = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
         .from_reader(text.as_bytes());
     let headers = rdr
         .headers()
-        .map_err(|e| bad("csv", format!("line 1: {e}")))?
+        .map_err(|e| csv_err(1, e.to_string()))?
         .clone();
     let col = |name: &str| {
         headers.iter().position(|h| h == name).ok_or_else(|| {
-            bad(
-                "csv",
+            let names: Vec<String> = headers.iter().take(20).map(shown).collect();
+            let more = if headers.len() > 20 { ", …" } else { "" };
+            csv_err(
+                1,
                 format!(
-                    "line 1: no column `{name}` (columns: {})",
-                    headers.iter().collect::<Vec<_>>().join(", ")
+                    "no column `{}` (columns: {}{more})",
+                    shown(name),
+                    names.join(", ")
                 ),
             )
         })
@@ -309,29 +379,37 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
     let mut rows = Vec::new();
     let mut lines = Vec::new();
     let mut last_t = f64::NEG_INFINITY;
+    let mut last_line = 1;
     for rec in rdr.records() {
         let rec = rec.map_err(|e| {
             let line = e.position().map_or(0, |p| p.line());
-            bad("csv", format!("line {line}: {e}"))
+            csv_err(line, shown(&e.to_string()))
         })?;
         let line = rec.position().map_or(0, |p| p.line());
+        last_line = line;
         let num = |i: usize, name: &str| -> Result<f64, TwinError> {
             let cell = rec.get(i).unwrap_or("");
             cell.parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
                 .ok_or_else(|| {
-                    bad(
-                        "csv",
-                        format!("line {line}: column `{name}`: `{cell}` is not a number"),
+                    csv_err(
+                        line,
+                        format!("column `{name}`: `{}` is not a number", shown(cell)),
                     )
                 })
         };
         let t = num(ci[0], &spec.map.time)? * spec.time_unit_s;
+        if !t.is_finite() {
+            return Err(csv_err(
+                line,
+                format!("column `{}`: the time {t} s is not finite", spec.map.time),
+            ));
+        }
         if t <= last_t {
-            return Err(bad(
-                "csv",
-                format!("line {line}: time goes backwards or repeats ({t} s after {last_t} s)"),
+            return Err(csv_err(
+                line,
+                format!("time goes backwards or repeats ({t} s after {last_t} s)"),
             ));
         }
         last_t = t;
@@ -341,13 +419,19 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
             (Some(i), Some(n)) => spec.scales[2].apply(num(i, n)?),
             _ => 0.0,
         };
-        for (v, name) in [(a, &spec.map.accel_v), (p, &spec.map.pzt_v)] {
-            if v.abs() > MAX_SIGNAL_V {
-                return Err(bad(
-                    "csv",
+        // Every channel, the drive too (#24 item 7: a `dac_v` of 1e308 became ∞, then `null`
+        // in the log, which no command read).
+        let mut checked = vec![(a, &spec.map.accel_v), (p, &spec.map.pzt_v)];
+        if let Some(n) = &spec.map.dac_v {
+            checked.push((d, n));
+        }
+        for (v, name) in checked {
+            if !(v.abs() <= MAX_SIGNAL_V) {
+                return Err(csv_err(
+                    line,
                     format!(
-                        "line {line}: column `{name}`: {v} V is beyond ±{MAX_SIGNAL_V} V (no DAQ \
-                         channel reads that: a corrupt value, or a wrong --scale)"
+                        "column `{name}`: {v} V is beyond ±{MAX_SIGNAL_V} V (no DAQ channel reads \
+                         or drives that: a corrupt value, or a wrong --scale)"
                     ),
                 ));
             }
@@ -356,8 +440,8 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
         lines.push(line);
     }
     if rows.len() < 3 {
-        return Err(bad(
-            "csv",
+        return Err(csv_err(
+            last_line,
             format!("{} data rows; need at least 3", rows.len()),
         ));
     }
@@ -369,12 +453,11 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
     for (k, w) in rows.windows(2).enumerate() {
         let step = w[1][0] - w[0][0];
         if step > MAX_GAP_PERIODS * median {
-            return Err(bad(
-                "csv",
+            return Err(csv_err(
+                lines[k + 1],
                 format!(
-                    "line {}: time jumps {step} s after {} s ({:.0}× the median period {median} \
+                    "time jumps {step} s after {} s ({:.0}× the median period {median} \
                      s): a gap in the record; split the file at this line",
-                    lines[k + 1],
                     w[0][0],
                     step / median
                 ),
@@ -394,8 +477,9 @@ pub const MAX_GAP_PERIODS: f64 = 10.0;
 /// Linear resampling of the rows onto t0 + k·dt.
 fn resample(rows: &Rows, dt: f64) -> Vec<[f64; 4]> {
     let t0 = rows[0][0];
-    let t1 = rows[rows.len() - 1][0];
-    let n = ((t1 - t0) / dt).floor() as usize + 1;
+    // dt is the rows' mean period, so the grid ends on the last row: as many samples as rows
+    // (#24 item 14: `floor` of a quotient rounded below N − 1 dropped the last row).
+    let n = rows.len();
     let mut out = Vec::with_capacity(n);
     let mut j = 0;
     for k in 0..n {
@@ -425,11 +509,16 @@ pub fn import_csv(
     out: &Path,
     spec: &ImportSpec,
 ) -> Result<ImportReport, TwinError> {
-    let text = std::fs::read_to_string(csv_path).map_err(|e| TwinError::Io {
-        path: csv_path.display().to_string(),
-        source: e,
+    // The one way to open an input: a regular file, at most 64 MiB.
+    let text = hw::files::read_input_text(csv_path, hw::files::InputKind::Csv)?;
+    let rows = parse_csv(&text, spec).map_err(|e| match e {
+        TwinError::Csv { line, message, .. } => TwinError::Csv {
+            path: csv_path.display().to_string(),
+            line,
+            message,
+        },
+        other => other,
     })?;
-    let rows = parse_csv(&text, spec)?;
     // The mean period: time-stamp jitter of a uniform clock averages out (a median would pick
     // one side of a periodic jitter pattern).
     let dt = (rows[rows.len() - 1][0] - rows[0][0]) / (rows.len() - 1) as f64;
@@ -442,6 +531,10 @@ pub fn import_csv(
         })
         .fold(0.0, f64::max);
     let samples = resample(&rows, dt);
+    if let Ok(e) = check_excitation(&spec.excitation) {
+        e.check_for_rig(f64::INFINITY, dt)
+            .map_err(|e| arg("import_excitation", format!("`{}` for this CSV: {}", spec.excitation, inner(&e))))?;
+    }
     let meta = RunMeta {
         beamtwin_version: env!("CARGO_PKG_VERSION").into(),
         backend: format!("import:{}", csv_path.display()),

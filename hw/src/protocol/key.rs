@@ -71,18 +71,14 @@ impl Key {
     /// readable by group or others, malformed, or the all-zero key. The file is opened once and
     /// checked through that handle, so what is checked is what is read.
     pub fn load(path: &Path) -> Result<Key, HwError> {
-        use std::io::Read;
-        let mut f = std::fs::File::open(path).map_err(|e| key_err(path, e.to_string()))?;
-        let meta = f.metadata().map_err(|e| key_err(path, e.to_string()))?;
-        if !meta.is_file() {
-            return Err(key_err(path, "is not a regular file"));
-        }
-        if meta.len() > 4096 {
-            return Err(key_err(
-                path,
-                format!("is {} bytes; a key file is under 200", meta.len()),
-            ));
-        }
+        // The one way to open an input (crate::files): non-blocking, a regular file checked on
+        // the handle, at most 4 KiB read.
+        let as_key = |e: HwError| match e {
+            HwError::File { message, .. } => key_err(path, message),
+            other => other,
+        };
+        let input = crate::files::open_input(path, crate::files::InputKind::Key).map_err(as_key)?;
+        let meta = input.metadata().clone();
         #[cfg(unix)]
         {
             use std::os::unix::fs::MetadataExt;
@@ -108,10 +104,7 @@ impl Key {
                 ));
             }
         }
-        let mut text = String::new();
-        Read::take(&mut f, 4096)
-            .read_to_string(&mut text)
-            .map_err(|e| key_err(path, e.to_string()))?;
+        let text = input.read_text().map_err(as_key)?;
         let lines: Vec<(usize, &str)> = text
             .lines()
             .enumerate()

@@ -1,9 +1,9 @@
 //! What several commands share: the rig argument, value parsers for numbers with a range, the
-//! one stop flag (Ctrl-C/SIGTERM), the one JSON-or-text printer, and the one error report that
-//! maps the library's argument names to this program's flags.
+//! one stop flag (Ctrl-C/SIGTERM/SIGHUP) and its run phase, the one JSON-or-text printer, and
+//! the one error report that maps the library's argument names to this program's flags.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 
 use anyhow::{Context, Result};
@@ -43,25 +43,25 @@ impl LinkKeyArg {
     /// The key ([`hw::protocol::Key::NONE`] without `--key-file`).
     pub fn key(&self) -> Result<hw::protocol::Key> {
         Ok(match &self.key_file {
-            Some(p) => hw::protocol::Key::load(p)?,
+            Some(p) => hw::protocol::Key::load(p)
+                .with_context(|| format!("--key-file {}", p.display()))?,
             None => hw::protocol::Key::NONE,
         })
     }
 }
 
-/// Refuse to write `output` over one of the command's own inputs (#16 item 6: `import -o` onto
-/// its CSV and `simulate --beam X -o X` destroyed what they read). Paths are compared after
-/// resolving links; an output that does not exist yet cannot be an input.
+/// Refuse, before any work, to write `output` over one of the command's own inputs (#16 item 6:
+/// `import -o` onto its CSV and `simulate --beam X -o X` destroyed what they read). Files are
+/// compared by identity (device and inode: a hard link or another spelling is the same file);
+/// an output that does not exist yet cannot be an input. The writers check again when they
+/// write (`hw::files::claim`), against every file the command read.
 pub fn refuse_overwrite<'a>(
     output: &Path,
     flag: &str,
     inputs: impl IntoIterator<Item = &'a Path>,
 ) -> Result<()> {
-    let Ok(out) = output.canonicalize() else {
-        return Ok(());
-    };
     for input in inputs {
-        if input.canonicalize().is_ok_and(|i| i == out) {
+        if hw::files::same_file(input, output) {
             anyhow::bail!(
                 "{flag} {} is also an input of this command: refusing to overwrite it",
                 output.display()
@@ -74,7 +74,7 @@ pub fn refuse_overwrite<'a>(
 /// Load the rig (`beam` or the embedded one), with N overridden.
 pub fn load_rig(beam: Option<&Path>, segments: Option<usize>) -> Result<BeamConfig> {
     let mut cfg = match beam {
-        Some(p) => BeamConfig::from_file(p).with_context(|| format!("loading {}", p.display()))?,
+        Some(p) => BeamConfig::from_file(p).with_context(|| format!("--beam {}", p.display()))?,
         None => BeamConfig::qiu2009(),
     };
     if let Some(n) = segments {
@@ -145,17 +145,72 @@ pub fn print_json_or<T: Serialize>(
     Ok(())
 }
 
-/// The one stop flag, set by Ctrl-C and SIGTERM (installed on first use).
+/// How many run phases are open ([`run_phase`]).
+static RUN_PHASES: AtomicUsize = AtomicUsize::new(0);
+
+/// The one stop flag, set by Ctrl-C, SIGTERM or SIGHUP (the handler installed on first use).
+///
+/// A signal during a run phase ([`run_phase`]: a run's loop, a training session, a sweep)
+/// raises the flag once, and the loop stops cleanly at its next tick (0 V, log finalised); a
+/// second signal, or any signal outside a run phase (loading files, computing modes, reading a
+/// log), ends the process at once with the signal's usual status (143 for SIGTERM, 130 for
+/// SIGINT; #24 item 9: the flag swallowed SIGTERM in every other phase).
 pub fn stop_flag() -> Result<Arc<AtomicBool>> {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
     static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
     if let Some(f) = FLAG.get() {
         return Ok(f.clone());
     }
     let flag = Arc::new(AtomicBool::new(false));
     let f = flag.clone();
-    ctrlc::set_handler(move || f.store(true, std::sync::atomic::Ordering::Relaxed))
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
         .context("installing the Ctrl-C/SIGTERM handler")?;
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            for sig in signals.forever() {
+                if RUN_PHASES.load(Ordering::SeqCst) > 0 && !f.swap(true, Ordering::SeqCst) {
+                    continue;
+                }
+                use std::io::Write;
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "beamtwin: {} received: stopped",
+                    signal_name(sig)
+                );
+                // The default action: the process ends as killed by the signal.
+                let _ = signal_hook::low_level::emulate_default_handler(sig);
+                std::process::exit(128 + sig);
+            }
+        })
+        .context("starting the signal thread")?;
     Ok(FLAG.get_or_init(|| flag).clone())
+}
+
+fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        signal_hook::consts::SIGINT => "SIGINT",
+        signal_hook::consts::SIGTERM => "SIGTERM",
+        signal_hook::consts::SIGHUP => "SIGHUP",
+        _ => "a signal",
+    }
+}
+
+/// A run phase: while the guard lives, the first signal only raises the stop flag (the loop
+/// stops at its next tick); outside one, a signal ends the process. See [`stop_flag`].
+pub struct RunPhase(());
+
+/// Open a run phase (the stop flag installed first).
+pub fn run_phase() -> Result<RunPhase> {
+    stop_flag()?;
+    RUN_PHASES.fetch_add(1, Ordering::SeqCst);
+    Ok(RunPhase(()))
+}
+
+impl Drop for RunPhase {
+    fn drop(&mut self) {
+        RUN_PHASES.fetch_sub(1, Ordering::SeqCst);
+    }
 }
 
 /// Say each warning on stderr (a closed stderr is not an error).
@@ -169,6 +224,7 @@ pub fn warn_all(warnings: &[String]) {
 /// Read a run log for analysis: a truncated one (a killed run, a full disk) gives its readable
 /// prefix, with a warning on stderr.
 pub fn read_log(path: &Path) -> Result<hw::log::RunLog> {
+    // hw::log reads through hw::files: a regular file (a FIFO, /dev/zero refused), ≤ 2 GiB.
     let (log, warning) = hw::log::read_log_recovering(path)?;
     warn_all(warning.as_slice());
     Ok(log)
@@ -187,6 +243,7 @@ fn flag(name: &str) -> String {
     match name {
         "duration_s" => "--duration".into(),
         "excitation" => "--excite".into(),
+        "import_excitation" => "--excitation".into(),
         other => format!("--{}", other.replace('_', "-")),
     }
 }

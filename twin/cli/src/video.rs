@@ -243,7 +243,7 @@ pub fn render_modes(
         return Ok(still_report(t0, &r));
     }
     let per = (per_mode_s * fps).round().max(1.0) as u64;
-    let total = per * which.len() as u64;
+    let total = per.saturating_mul(which.len() as u64);
     let adapter = r.adapter().name.clone();
     encode_video(spec, out, "modes", total, t0, adapter, |k| {
         let m = which[(k / per) as usize] - 1;
@@ -263,6 +263,9 @@ fn still_report(t0: Instant, r: &Renderer) -> RenderReport {
     }
 }
 
+/// The most frames one video or folder of PNG frames gets.
+pub const MAX_VIDEO_FRAMES: u64 = 54_000;
+
 /// Encode `n` frames made by `frame(k)` into `out` (encoder on its own thread), with a
 /// progress bar labelled `label`.
 fn encode_video(
@@ -274,6 +277,13 @@ fn encode_video(
     adapter: String,
     mut frame: impl FnMut(u64) -> Result<RgbaImage>,
 ) -> Result<RenderReport> {
+    if n > MAX_VIDEO_FRAMES {
+        anyhow::bail!(
+            "{n} frames to render: at most {MAX_VIDEO_FRAMES} (30 minutes at 30 fps); raise \
+             --speed, or shorten with --duration, or lower --fps (#24: --speed 1e-12 wrote PNGs \
+             without end)"
+        );
+    }
     let pb = bar(n, spec.progress);
     pb.set_message(label);
     let mut w: Box<dyn VideoWriter> = Box::new(render::video::BackgroundWriter::open(
@@ -409,7 +419,8 @@ pub fn render_log(
     }
     let t_end = log.shapes.last().map_or(0.0, |s| s.t_s);
     let fps = spec.video.fps;
-    let mut n = ((t_end / speed) * fps).floor() as u64 + 1;
+    // Saturating: `--speed 1e-12` gives u64::MAX frames, refused by the bound below.
+    let mut n = (((t_end / speed) * fps).floor() as u64).saturating_add(1);
     if let Some(d) = spec.duration_s {
         if !(d.is_finite() && d > 0.0) {
             anyhow::bail!("--duration must be > 0 s, got {d}");

@@ -106,28 +106,46 @@ impl Series {
     }
 }
 
+/// The largest |value| (1 when there is none or it is not finite): sums of squares are taken
+/// over values divided by it, so 1e300 V data do not overflow to ∞ (#24 item 14).
+fn scale_of<'a>(v: impl IntoIterator<Item = &'a f64>) -> f64 {
+    let m = v.into_iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if m.is_finite() && m > 0.0 {
+        m
+    } else {
+        1.0
+    }
+}
+
 pub(super) fn rms(v: &[f64]) -> f64 {
-    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+    let s = scale_of(v);
+    s * (v.iter().map(|x| (x / s) * (x / s)).sum::<f64>() / v.len().max(1) as f64).sqrt()
 }
 
 pub(super) fn channel_metrics(name: &str, a: &[f64], b: &[f64]) -> ChannelMetrics {
     let n = a.len().min(b.len()) as f64;
+    // NRMSE and correlation do not change with a common scale; the sums are taken scaled.
+    let s = scale_of(a.iter().chain(b));
+    let (a_raw, b_raw) = (a, b);
+    let a: Vec<f64> = a_raw.iter().map(|x| x / s).collect();
+    let b: Vec<f64> = b_raw.iter().map(|x| x / s).collect();
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
     let (mut saa, mut sbb, mut sab, mut see) = (0.0, 0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
+    for (x, y) in a.iter().zip(&b) {
         let (da, db) = (x - ma, y - mb);
         saa += da * da;
         sbb += db * db;
         sab += da * db;
         see += (y - x) * (y - x);
     }
-    let tiny = 1e-24 * n;
+    // "Constant" relative to the unscaled threshold (1e-24 V² per sample).
+    let tiny = 1e-24 * n / (s * s);
     ChannelMetrics {
         channel: name.into(),
         nrmse: (saa > tiny).then(|| (see / saa).sqrt()),
         correlation: (saa > tiny && sbb > tiny).then(|| sab / (saa * sbb).sqrt()),
-        rms_a: rms(a),
-        rms_b: rms(b),
+        rms_a: rms(a_raw),
+        rms_b: rms(b_raw),
     }
 }
 

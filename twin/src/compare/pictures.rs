@@ -42,11 +42,26 @@ pub fn write_report(
         path: p.display().to_string(),
         source: e,
     };
-    std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    // Every file is claimed first (#24 item 6: a user's own `report.md` in the folder is
+    // refused, not replaced), drawn into its temporary file, and all are renamed at the end.
+    let mut claims = std::collections::BTreeMap::new();
+    for name in [
+        "report.html",
+        "report.md",
+        "comparison.json",
+        "time.png",
+        "spectra.png",
+        "lissajous.png",
+        "error.png",
+        "frf.png",
+    ] {
+        claims.insert(name, hw::files::claim_in_folder(dir, name, "--out")?);
+    }
+    let tmp = |name: &str| claims[name].tmp_path().to_path_buf();
     let names = ["accelerometer (V)", "PZT sensor (V)", "drive (V)"];
     let mut pics: Vec<(PathBuf, String)> = Vec::new();
 
-    let p = dir.join("time.png");
+    let p = tmp("time.png");
     let time_panels: Vec<Panel> = (0..3)
         .map(|c| Panel {
             x_label: "time on A's axis (s)".into(),
@@ -68,7 +83,7 @@ pub fn write_report(
     )?;
     pics.push((p, "Overlaid time series (B shifted by the offset)".into()));
 
-    let p = dir.join("spectra.png");
+    let p = tmp("spectra.png");
     let seg = ((4.0 / al.dt_s) as usize).next_power_of_two();
     let spec = |y: &[f64]| -> Result<(Vec<f64>, Vec<f64>), TwinError> {
         let w = welch(y, y, al.dt_s, seg)?;
@@ -103,7 +118,7 @@ pub fn write_report(
     )?;
     pics.push((p, "Amplitude spectral densities".into()));
 
-    let p = dir.join("lissajous.png");
+    let p = tmp("lissajous.png");
     let nl = al.t_s.len().min((4.0 / al.dt_s) as usize);
     let liss = |name: &str, ch: &[Vec<f64>; 3], colour| Panel {
         x_label: "PZT sensor (V)".into(),
@@ -129,7 +144,7 @@ pub fn write_report(
     )?;
     pics.push((p, "PZT sensor against accelerometer (Figs. 10, 12)".into()));
 
-    let p = dir.join("error.png");
+    let p = tmp("error.png");
     let err: Vec<f64> = al.b[0].iter().zip(&al.a[0]).map(|(y, x)| y - x).collect();
     let w = ((1.0 / al.dt_s) as usize).max(1);
     let (mut acc, mut run) = (0.0, Vec::with_capacity(err.len()));
@@ -165,7 +180,7 @@ pub fn write_report(
     pics.push((p, "Error over time".into()));
 
     if let (Some(fa), Some(fb)) = (drive_frf(a), drive_frf(b)) {
-        let p = dir.join("frf.png");
+        let p = tmp("frf.png");
         let cut = |f: &Frf| f.frequency_hz.iter().take_while(|x| **x <= 50.0).count();
         let (ka, kb) = (cut(&fa), cut(&fb));
         // One panel of both logs' H1, `of` mapping each complex value to what is drawn.
@@ -199,28 +214,42 @@ pub fn write_report(
     for (p, c) in &pics {
         inlined.push((std::fs::read(p).map_err(|e| io(p, e))?, c.clone()));
     }
-    let html = dir.join("report.html");
+    let html = tmp("report.html");
     std::fs::write(&html, cmp.html(&inlined)).map_err(|e| io(&html, e))?;
-    let md = dir.join("report.md");
+    let md = tmp("report.md");
     let linked: Vec<(String, String)> = pics
         .iter()
         .map(|(p, c)| {
-            (
-                p.file_name()
-                    .map_or(String::new(), |n| n.to_string_lossy().into_owned()),
-                c.clone(),
-            )
+            (final_name(&claims, p), c.clone())
         })
         .collect();
     std::fs::write(&md, cmp.markdown(&linked)).map_err(|e| io(&md, e))?;
-    let json = dir.join("comparison.json");
+    let json = tmp("comparison.json");
     let text =
         serde_json::to_string_pretty(cmp).map_err(|e| TwinError::Serialize(e.to_string()))?;
     std::fs::write(&json, text).map_err(|e| io(&json, e))?;
+    let pictures: Vec<PathBuf> = pics
+        .iter()
+        .map(|(p, _)| dir.join(final_name(&claims, p)))
+        .collect();
+    // Commit what was written (a claim not written, `frf.png` without a drive, is dropped).
+    for (_, c) in claims {
+        if c.tmp_path().exists() {
+            c.commit()?;
+        }
+    }
     Ok(ReportFiles {
-        html,
-        markdown: md,
-        json,
-        pictures: pics.into_iter().map(|(p, _)| p).collect(),
+        html: dir.join("report.html"),
+        markdown: dir.join("report.md"),
+        json: dir.join("comparison.json"),
+        pictures,
     })
+}
+
+/// The final file name of the claim whose temporary file is `tmp`.
+fn final_name(claims: &std::collections::BTreeMap<&str, hw::files::Claim>, tmp: &Path) -> String {
+    claims
+        .iter()
+        .find(|(_, c)| c.tmp_path() == tmp)
+        .map_or(String::new(), |(n, _)| n.to_string())
 }

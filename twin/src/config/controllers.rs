@@ -69,10 +69,7 @@ pub fn resolve(arg: &str) -> Result<Option<ControllerSpec>, TwinError> {
     }
     let path = Path::new(arg);
     let text = if path.exists() {
-        std::fs::read_to_string(path).map_err(|source| TwinError::Io {
-            path: arg.to_string(),
-            source,
-        })?
+        hw::files::read_input_text(path, hw::files::InputKind::Toml)?
     } else if let Some(t) = preset(arg) {
         t.to_string()
     } else {

@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::TwinError;
 
+/// The most segment-substeps a tick may cost (`twin.segments × twin.substeps`).
+pub const MAX_SEGMENT_SUBSTEPS: usize = 4000;
+
 /// The segment counts N a twin may have (`twin.segments`, and every command's `--segments`).
 pub const SEGMENTS: std::ops::RangeInclusive<usize> = 2..=400;
 
@@ -256,10 +259,8 @@ impl BeamConfig {
 
     /// Read, parse and validate a TOML file.
     pub fn from_file(path: &std::path::Path) -> Result<Self, TwinError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TwinError::Io {
-            path: path.display().to_string(),
-            source: e,
-        })?;
+        // The one way to open an input: a regular file (never a FIFO or /dev/zero), ≤ 1 MiB.
+        let text = hw::files::read_input_text(path, hw::files::InputKind::Toml)?;
         Self::from_toml_str(&text)
     }
 
@@ -371,6 +372,20 @@ impl BeamConfig {
         }
         if w.substeps == 0 || w.substeps > 1000 {
             return Err(bad("twin.substeps", "must be in 1..=1000"));
+        }
+        // The work per tick grows with segments × substeps (#24 item 10: 400 × 1000 ran for
+        // minutes with no word); bounded at 100× the default 20 × 2.
+        if w.segments * w.substeps > MAX_SEGMENT_SUBSTEPS {
+            return Err(bad(
+                "twin.substeps",
+                format!(
+                    "twin.segments × twin.substeps = {} × {} = {}: at most {MAX_SEGMENT_SUBSTEPS} \
+                     (fewer substeps, or fewer segments)",
+                    w.segments,
+                    w.substeps,
+                    w.segments * w.substeps
+                ),
+            ));
         }
         for (i, g) in w.gravity_mps2.iter().enumerate() {
             finite(&format!("twin.gravity_mps2[{i}]"), *g)?;

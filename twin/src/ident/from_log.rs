@@ -254,6 +254,31 @@ pub fn detect_excitation(log: &RunLog) -> ExcitationDetected {
     }
 }
 
+/// The samples' time stamps must span what their count at the sample period `dt_s` says
+/// (within a factor of two): a log whose time stamps are all equal, or jump, is refused rather
+/// than analysed on a time axis it does not have (#24 item 11: identify and calibrate took a
+/// log of equal time stamps; the calibrated lag moved from 59 to 30 ms).
+pub fn check_time_stamps(log: &RunLog, dt_s: f64) -> Result<(), String> {
+    let n = log.samples.len();
+    if n < 2 {
+        return Ok(());
+    }
+    let (first, last) = (log.samples[0].t_s, log.samples[n - 1].t_s);
+    let span = last - first;
+    let expected = (n - 1) as f64 * dt_s;
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(format!("its sample period {dt_s} s is not a period"));
+    }
+    if !(span.is_finite() && span >= 0.5 * expected && span <= 2.0 * expected) {
+        return Err(format!(
+            "its {n} samples' time stamps span {span} s ({first} to {last} s), where {n} \
+             samples at its {dt_s} s period span {expected} s: the time stamps are broken (all \
+             equal, or jumping), so there is no time axis to identify on"
+        ));
+    }
+    Ok(())
+}
+
 fn numerical(message: impl Into<String>) -> TwinError {
     TwinError::Numerical {
         what: "log identification",
@@ -428,6 +453,7 @@ pub fn identify_log(log: &RunLog, split_hz: f64) -> Result<LogIdentification, Tw
     let dt = log
         .sample_period_s()
         .ok_or_else(|| numerical("the log holds fewer than two samples"))?;
+    check_time_stamps(log, dt).map_err(numerical)?;
     let n = log.samples.len();
     if n < 500 {
         return Err(numerical(format!(

@@ -21,7 +21,8 @@ pub fn open(dev: &str, _cfg: &BeamConfig) -> Result<std::convert::Infallible, Tw
     Err(TwinError::Hw(hw::HwError::Backend {
         backend: format!("comedi://{dev}"),
         message: "this beamtwin was built without the `comedi` feature: build it with \
-                  `cargo build --release -p twin --features comedi` (needs libcomedi-dev)"
+                  `cargo build --release -p beamtwin --features comedi` (needs libcomedi-dev), which \
+                  rebuilds the `beamtwin` binary with it"
             .into(),
     }))
 }

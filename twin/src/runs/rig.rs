@@ -170,13 +170,12 @@ fn drive<B: Backend>(
     watch: Option<TickWatch>,
     link: impl Fn(&B) -> Option<LinkStats>,
 ) -> Result<RigRunReport, TwinError> {
-    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
-        return Err(TwinError::Argument {
-            name: "duration_s",
-            message: format!("must be > 0 s, got {}", spec.duration_s),
-        });
-    }
     let dt = backend.sample_period_s();
+    let ticks = crate::runs::simulate::run_ticks(
+        spec.duration_s,
+        dt,
+        crate::runs::simulate::MAX_RIG_RUN_S,
+    )?;
     let (on_tick, slot) = match watch {
         Some(w) => (Some(w.on_tick), w.law_slot),
         None => (None, None),
@@ -204,7 +203,7 @@ fn drive<B: Backend>(
     let shape_every = ((0.02 / dt).round() as u64).max(1);
     let mut k = 0u64;
     let opts = LoopOptions {
-        ticks: (spec.duration_s / dt).round() as u64,
+        ticks,
         safety: loop_safety(cfg, spec.controller.as_ref(), spec.slew_v_per_s),
         stop: Some(stop),
         pace: pace.then_some(1.0),

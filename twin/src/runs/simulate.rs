@@ -21,6 +21,35 @@ use crate::model::params::JointParams;
 use crate::runs::live_law::{LawSlot, LiveLaw};
 use crate::runs::metrics::{summarise, RunSummary, SummaryInputs};
 
+/// The longest simulated run (s): one hour (1.8 M ticks at 2 ms; its in-memory trace is about
+/// 115 MB). A longer one is refused (#24 item 10: `--duration 1e12` ran without end).
+pub const MAX_RUN_S: f64 = 3600.0;
+/// The longest run on a backend in real time (`run`, `soak`): a day (its trace about 2.8 GB
+/// at 2 ms ticks).
+pub const MAX_RIG_RUN_S: f64 = 86_400.0;
+
+/// A run's length in ticks of `tick_s`: at least one tick (#24 item 14: `--duration 0.0009`
+/// reported a stable run of 0 ticks), at most `max_s`; errors name `duration_s`.
+pub fn run_ticks(duration_s: f64, tick_s: f64, max_s: f64) -> Result<u64, TwinError> {
+    let bad = |message: String| TwinError::Argument {
+        name: "duration_s",
+        message,
+    };
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        return Err(bad(format!("must be > 0 s, got {duration_s}")));
+    }
+    if duration_s > max_s {
+        return Err(bad(format!("{duration_s} s: at most {max_s} s per run")));
+    }
+    let ticks = (duration_s / tick_s).round();
+    if ticks < 1.0 {
+        return Err(bad(format!(
+            "{duration_s} s is shorter than one tick ({tick_s} s)"
+        )));
+    }
+    Ok(ticks as u64)
+}
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct RunSpec {
@@ -127,13 +156,8 @@ fn run_model(
         Some(w) => (w.pace, Some(w.on_tick), w.law_slot),
         None => (None, None, None),
     };
-    if !(spec.duration_s.is_finite() && spec.duration_s > 0.0) {
-        return Err(TwinError::Argument {
-            name: "duration_s",
-            message: format!("must be > 0 s, got {}", spec.duration_s),
-        });
-    }
     let dt = cfg.twin.tick_s;
+    let ticks = run_ticks(spec.duration_s, dt, MAX_RUN_S)?;
     let mut law = LiveLaw::new(
         match &spec.controller {
             Some(c) => c.config.build(dt)?,
@@ -165,7 +189,7 @@ fn run_model(
         0
     };
     let opts = LoopOptions {
-        ticks: (spec.duration_s / dt).round() as u64,
+        ticks,
         safety: loop_safety(cfg, spec.controller.as_ref(), f64::INFINITY),
         stop,
         pace,

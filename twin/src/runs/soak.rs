@@ -101,7 +101,15 @@ pub struct AttackerCounts {
     pub hellos: u64,
     /// REFUSE ("busy") answers it got.
     pub busy_answers: u64,
+    /// From its first HELLO to its last (ms): the window the device's REFUSE rate limit acts
+    /// over.
+    pub hello_window_ms: u64,
 }
+
+/// The device's REFUSE rate limit (answers per second, and as many in a burst): the token bucket
+/// of `runs::serve` (its `Refusals::PER_S`), which the accounting must expect (#24 item 14:
+/// `--attacker-rate-hz 1000` failed against it).
+pub const DEVICE_REFUSE_PER_S: f64 = 20.0;
 
 /// The soak's account.
 #[derive(Debug, Clone, Serialize)]
@@ -129,7 +137,7 @@ pub struct SoakCheck {
     pub device: u64,
     /// What the injection implies.
     pub expected: u64,
-    /// Equal.
+    /// Equal (or, for a count the device rate-limits, within what the limit allows).
     pub ok: bool,
 }
 
@@ -241,6 +249,35 @@ pub fn soak(
     })
 }
 
+/// Busy answers against HELLOs: every HELLO is answered while the HELLOs stay within the
+/// device's REFUSE rate limit; above it, the device answers at least its sustained rate over the
+/// window and at most that plus its burst (never more than the HELLOs).
+fn busy_check(a: &AttackerCounts) -> SoakCheck {
+    let window_s = a.hello_window_ms as f64 * 1e-3;
+    let sustained = (DEVICE_REFUSE_PER_S * window_s).floor() as u64;
+    let most = (sustained + 2 * DEVICE_REFUSE_PER_S as u64).min(a.hellos);
+    let least = sustained.saturating_sub(DEVICE_REFUSE_PER_S as u64).min(a.hellos);
+    let limited = a.hellos > most;
+    let (expected, ok) = if limited {
+        (most, (least..=most).contains(&a.busy_answers))
+    } else {
+        (a.hellos, a.busy_answers == a.hellos)
+    };
+    SoakCheck {
+        what: if limited {
+            format!(
+                "busy answers = the second sender's HELLOs, up to the device's REFUSE rate limit \
+                 ({DEVICE_REFUSE_PER_S}/s: {least}..={most} over {window_s:.1} s)"
+            )
+        } else {
+            "busy answers = the second sender's HELLOs".to_string()
+        },
+        device: a.busy_answers,
+        expected,
+        ok,
+    }
+}
+
 fn account(
     run: RigRunReport,
     device: SessionReport,
@@ -280,11 +317,7 @@ fn account(
             device.refused_hellos,
             attacker.hellos,
         ),
-        check(
-            "busy answers = the second sender's HELLOs",
-            attacker.busy_answers,
-            attacker.hellos,
-        ),
+        busy_check(&attacker),
         check("ticks run = duration / period", run.ticks, expected_ticks),
     ];
     let passed = checks.iter().all(|c| c.ok) && !run.stopped_by_signal;
@@ -418,6 +451,7 @@ fn attack(
     let _ = sock.set_nonblocking(true);
     let period = Duration::from_secs_f64(1.0 / rate_hz.max(0.1));
     let mut latest: Option<Vec<u8>> = None;
+    let mut first_hello: Option<std::time::Instant> = None;
     let mut buf = [0u8; 2048];
     // Wait for the session to start (the first captured command), then attack until the client
     // has sent `stop_at` commands.
@@ -458,6 +492,9 @@ fn attack(
             }
             _ => match ClientHandshake::start(key, 666, 0, "") {
                 Ok((_, hello)) => {
+                    let now = std::time::Instant::now();
+                    let first = *first_hello.get_or_insert(now);
+                    c.hello_window_ms = now.duration_since(first).as_millis() as u64;
                     c.hellos += 1;
                     sock.send_to(&hello, device)
                 }

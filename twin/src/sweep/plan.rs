@@ -214,18 +214,7 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
 /// A plan or controller file: a regular file of at most 1 MiB (a FIFO or a device would block
 /// or never end).
 fn read_small(path: &Path) -> Result<String, TwinError> {
-    let io = |e: std::io::Error| TwinError::Io {
-        path: path.display().to_string(),
-        source: e,
-    };
-    let meta = std::fs::metadata(path).map_err(io)?;
-    if !meta.is_file() {
-        return Err(io(std::io::Error::other("not a regular file")));
-    }
-    if meta.len() > 1 << 20 {
-        return Err(io(std::io::Error::other("larger than 1 MiB: not a plan")));
-    }
-    std::fs::read_to_string(path).map_err(io)
+    Ok(hw::files::read_input_text(path, hw::files::InputKind::Toml)?)
 }
 
 /// The range each perturbation's values must lie in (a draw outside it is clamped to it).

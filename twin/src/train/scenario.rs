@@ -235,13 +235,17 @@ impl Scenario {
         if let Some(t) = preset_scenario(name_or_path) {
             return Self::from_toml_str(t);
         }
-        let text = std::fs::read_to_string(name_or_path).map_err(|e| TwinError::Io {
-            path: format!(
-                "{name_or_path} (not a file, nor a shipped scenario: {})",
-                SCENARIOS.map(|(n, _)| n).join(", ")
-            ),
-            source: e,
-        })?;
+        let path = std::path::Path::new(name_or_path);
+        if !path.exists() {
+            return Err(TwinError::Config {
+                key: "scenario".into(),
+                message: format!(
+                    "`{name_or_path}`: no such file, nor a shipped scenario ({})",
+                    SCENARIOS.map(|(n, _)| n).join(", ")
+                ),
+            });
+        }
+        let text = hw::files::read_input_text(path, hw::files::InputKind::Toml)?;
         Self::from_toml_str(&text)
     }
 
@@ -255,6 +259,13 @@ impl Scenario {
             }
         };
         pos("duration_s", self.duration_s)?;
+        let max_s = crate::runs::simulate::MAX_RUN_S;
+        if self.duration_s > max_s {
+            return Err(bad(
+                "duration_s",
+                format!("{} s: at most {max_s} s per session", self.duration_s),
+            ));
+        }
         crate::config::resolve(&self.initial.controller)
             .map_err(|e| bad("initial.controller", e.to_string()))?;
         Excitation::parse(&self.initial.excitation, &BeamConfig::qiu2009().excitation)
@@ -267,8 +278,13 @@ impl Scenario {
                 return Err(bad("initial.dt_ms", "must be >= 0"));
             }
         }
+        let mut total_tap_n_s = 0.0;
         for (i, e) in self.events.iter().enumerate() {
             let k = |f: &str| format!("events[{i}].{f}");
+            if matches!(e.kind, EventKind::Tap) {
+                total_tap_n_s += e.value.abs();
+                super::script::check_tap(e.value, total_tap_n_s).map_err(|m| bad(&k("value"), m))?;
+            }
             if !(e.at_s.is_finite() && e.at_s >= 0.0 && e.at_s <= self.duration_s) {
                 return Err(bad(
                     &k("at_s"),

@@ -121,6 +121,7 @@ impl Script {
     pub fn from_lines<S: AsRef<str>>(lines: &[S]) -> Result<Self, TwinError> {
         let mut out = Vec::new();
         let mut last = 0.0;
+        let mut total_tap_n_s = 0.0;
         for (i, l) in lines.iter().enumerate() {
             let l = l.as_ref();
             let body = l.split('#').next().unwrap_or("").trim();
@@ -144,6 +145,10 @@ impl Script {
             }
             last = t;
             let a = Action::parse(rest.trim()).map_err(|m| bad(&key, m))?;
+            if let Action::Tap(j) = a {
+                total_tap_n_s += j.abs();
+                check_tap(j, total_tap_n_s).map_err(|m| bad(&key, m))?;
+            }
             out.push((t, a, rest.trim().to_string()));
         }
         Ok(Script { lines: out })
@@ -151,13 +156,33 @@ impl Script {
 
     /// Parse a script file.
     pub fn from_file(path: &Path) -> Result<Self, TwinError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TwinError::Io {
-            path: path.display().to_string(),
-            source: e,
-        })?;
+        let text = hw::files::read_input_text(path, hw::files::InputKind::Script)?;
         let lines: Vec<&str> = text.lines().collect();
         Self::from_lines(&lines)
     }
+}
+
+/// The most a session's taps may give together (N·s): five of the largest tap
+/// ([`crate::model::excitation::MAX_TAP_N_S`]). Taps that add up in phase drive the beam further
+/// than one tap can (#24 item 13: a scenario's taps drove the beam state non-finite); a
+/// script's taps and a scenario's tap events obey the same two bounds.
+pub const MAX_TOTAL_TAP_N_S: f64 = 5.0 * crate::model::excitation::MAX_TAP_N_S;
+
+/// One tap's bounds — in (0, [`crate::model::excitation::MAX_TAP_N_S`]] N·s — and, with `total_n_s`
+/// the sum of the taps so far with this one, [`MAX_TOTAL_TAP_N_S`].
+pub fn check_tap(impulse_n_s: f64, total_n_s: f64) -> Result<(), String> {
+    let max = crate::model::excitation::MAX_TAP_N_S;
+    if !(impulse_n_s.is_finite() && impulse_n_s > 0.0 && impulse_n_s <= max) {
+        return Err(format!(
+            "a tap of {impulse_n_s} N·s: must be in (0, {max}] N·s"
+        ));
+    }
+    if total_n_s > MAX_TOTAL_TAP_N_S + 1e-12 {
+        return Err(format!(
+            "the taps add up to {total_n_s} N·s: at most {MAX_TOTAL_TAP_N_S} N·s in one session"
+        ));
+    }
+    Ok(())
 }
 
 /// Who acted.

@@ -662,8 +662,24 @@ pub fn run_headless(
     script: Script,
     log: Option<&Path>,
 ) -> Result<ScoreCard, TwinError> {
+    run_headless_until(cfg, params, model, scenario, script, log, None)
+}
+
+/// [`run_headless`] that ends early, at a tick boundary, when `stop` is raised (a signal): the
+/// actuator at 0 V, the session scored as it stands and its log finalised (#24 item 7:
+/// `train --headless` ignored SIGTERM and tore its log).
+pub fn run_headless_until(
+    cfg: &BeamConfig,
+    params: &JointParams,
+    model: TwinModel,
+    scenario: &Scenario,
+    script: Script,
+    log: Option<&Path>,
+    stop: Option<&std::sync::atomic::AtomicBool>,
+) -> Result<ScoreCard, TwinError> {
     let mut s = Session::new(cfg, params, model, scenario.clone(), script, log)?;
-    while !s.done() {
+    let stopped = || stop.is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed));
+    while !s.done() && !stopped() {
         s.step()?;
     }
     s.finish()

@@ -52,7 +52,8 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     let base_text = match &a.beam {
         Some(p) => {
-            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?
+            hw::files::read_input_text(p, hw::files::InputKind::Toml)
+                .with_context(|| format!("--beam {}", p.display()))?
         }
         None => twin::config::QIU2009_TOML.to_string(),
     };
@@ -77,7 +78,7 @@ pub fn run(a: Args) -> Result<()> {
         },
     )?;
     let text = twin::calibrate::calibrated_toml(&base_text, &report)?;
-    std::fs::write(&a.output, text).with_context(|| format!("writing {}", a.output.display()))?;
+    hw::files::write_output(&a.output, text.as_bytes())?;
     print_json_or(a.json, &report, || {
         format!("{}wrote {}\n", report.table(), a.output.display())
     })

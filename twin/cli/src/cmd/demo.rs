@@ -45,7 +45,9 @@ pub fn run(a: Args) -> Result<()> {
     };
     let video_steps = if a.no_video { 0 } else { 2 };
     let stop = crate::args::stop_flag()?;
+    let phase = crate::args::run_phase()?;
     let mut demo = run_demo(&cfg, &a.out, video_steps, Some(stop.clone()), &mut progress)?;
+    drop(phase);
     if !a.no_video && !stop.load(std::sync::atomic::Ordering::Relaxed) {
         let params = twin::model::tuned_params(&cfg)?;
         match render_videos(&cfg, &params, &a.out, &mut progress) {
@@ -69,8 +71,7 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("warning: videos skipped: {why}");
     }
     let summary_path = a.out.join("summary.json");
-    std::fs::write(&summary_path, serde_json::to_string_pretty(&demo)?)
-        .with_context(|| format!("writing {}", summary_path.display()))?;
+    hw::files::write_output(&summary_path, serde_json::to_string_pretty(&demo)?.as_bytes())?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&demo)?);
     } else {

@@ -34,22 +34,43 @@ pub fn run(a: Args) -> Result<()> {
     let mut detected = Vec::new();
     let mut diagrams = Vec::new();
     let mut pictures = Vec::new();
+    // The folder's two text files are claimed before any work (#24 item 6: a user's own
+    // `identification.json` there is refused, not replaced); pictures as they are drawn.
+    let mut claims = Vec::new();
+    let mut text_claims = None;
     if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        text_claims = Some((
+            hw::files::claim_in_folder(dir, "identification.json", "--out")?,
+            hw::files::claim_in_folder(dir, "summary.md", "--out")?,
+        ));
     }
+    let mut stems: Vec<String> = Vec::new();
     for p in &a.logs {
         let log = crate::args::read_log(p)?;
         let one = twin::ident::identify_log(&log, a.split_hz)
             .with_context(|| format!("identifying {}", p.display()))?;
         if let (Some(dir), Some(d)) = (&a.out, &one.diagram) {
-            let stem = p.file_stem().map_or("log".into(), |s| s.to_string_lossy());
-            let png = dir.join(format!("{stem}_stabilisation.png"));
+            // Two logs of one file name (`a/run.mcap`, `b/run.mcap`) get two pictures.
+            let base = p
+                .file_stem()
+                .map_or("log".into(), |s| s.to_string_lossy().into_owned());
+            let mut stem = base.clone();
+            let mut k = 1;
+            while stems.contains(&stem) {
+                k += 1;
+                stem = format!("{base}_{k}");
+            }
+            stems.push(stem.clone());
+            let name = format!("{stem}_stabilisation.png");
+            let claim = hw::files::claim_in_folder(dir, &name, "--out")?;
+            let png = dir.join(&name);
             let marks: Vec<f64> = one.modes.iter().map(|m| m.frequency_hz).collect();
             let title = format!(
                 "{stem}: stabilisation diagram ({}, {:.1}-{:.0} Hz)",
                 d.method, d.band_hz[0], d.band_hz[1]
             );
-            twin::plots::stabilisation(&png, &title, d, &marks)?;
+            twin::plots::stabilisation(claim.tmp_path(), &title, d, &marks)?;
+            claims.push(claim);
             pictures.push(png);
         }
         detected.push(one.detected.kind);
@@ -59,16 +80,12 @@ pub fn run(a: Args) -> Result<()> {
     let mut id = twin::ident::combine(all);
     id.excitation_detected = detected.join(", ");
     id.stabilisation = diagrams;
-    if let Some(dir) = &a.out {
-        let json = dir.join("identification.json");
-        std::fs::write(&json, serde_json::to_string_pretty(&id)?)
-            .with_context(|| format!("writing {}", json.display()))?;
-        let md = dir.join("summary.md");
-        std::fs::write(
-            &md,
-            twin::text::identification_markdown(&id, &a.logs, &pictures),
-        )
-        .with_context(|| format!("writing {}", md.display()))?;
+    if let Some((json, md)) = text_claims {
+        for c in claims {
+            c.commit()?;
+        }
+        json.write(serde_json::to_string_pretty(&id)?.as_bytes())?;
+        md.write(twin::text::identification_markdown(&id, &a.logs, &pictures).as_bytes())?;
     }
     print_json_or(a.json, &id, || twin::text::identification_table(&id))
 }

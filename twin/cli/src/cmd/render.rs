@@ -68,14 +68,19 @@ pub fn run(a: Args) -> Result<()> {
         progress: !a.quiet,
         duration_s: a.duration,
     };
-    create_parent(&a.output)?;
-    let report = if a.target == "modes" {
+    // Inputs first, then the output is claimed against them (#24 item 6: `render run.mcap
+    // --still 0.5 -o run.mcap` and `render modes --beam b.toml -o b.toml` overwrote them).
+    enum Source {
+        Modes(BeamConfig, Vec<twin::model::TwinMode>),
+        Log(BeamConfig, Box<hw::log::RunLog>),
+    }
+    let source = if a.target == "modes" {
         let cfg = load_rig(a.beam.as_deref(), None)?;
         let params = twin::model::tuned_params(&cfg)?;
         let mut b = twin::model::Beam::with_params(&cfg, cfg.twin.segments, params)?;
         let n = a.modes.iter().copied().max().unwrap_or(1).max(1);
         let m = twin::model::twin_modes(&mut b, n)?;
-        render_modes(&cfg, &m, &a.modes, &a.output, &spec, a.still)?
+        Source::Modes(cfg, m)
     } else {
         let log = crate::args::read_log(std::path::Path::new(&a.target))?;
         let rig = log
@@ -89,8 +94,34 @@ pub fn run(a: Args) -> Result<()> {
                 .with_context(|| format!("the rig config stored in {}", a.target))?,
             (None, None) => BeamConfig::qiu2009(),
         };
-        render_log(&log, &cfg, &a.output, &spec, a.speed, a.still)?
+        Source::Log(cfg, Box::new(log))
     };
+    // A file output (`.mp4`, `.gif`, `.png`) is written to a temporary file and renamed into
+    // place; a folder of PNG frames is written in place, never over an input.
+    let to_folder = a.output.is_dir() || a.output.extension().is_none();
+    let claim = if to_folder {
+        hw::files::check_output(&a.output).or_else(|e| {
+            if a.output.is_dir() {
+                Ok(())
+            } else {
+                Err(e)
+            }
+        })?;
+        create_parent(&a.output)?;
+        None
+    } else {
+        Some(hw::files::claim(&a.output).with_context(|| "-o".to_string())?)
+    };
+    let target = claim
+        .as_ref()
+        .map_or(a.output.clone(), |c| c.tmp_path().to_path_buf());
+    let report = match &source {
+        Source::Modes(cfg, m) => render_modes(cfg, m, &a.modes, &target, &spec, a.still)?,
+        Source::Log(cfg, log) => render_log(log, cfg, &target, &spec, a.speed, a.still)?,
+    };
+    if let Some(c) = claim {
+        c.commit()?;
+    }
     eprintln!(
         "wrote {} ({} frames, {:.1} s of video) in {:.1} s on {}",
         a.output.display(),

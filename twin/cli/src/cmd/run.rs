@@ -50,7 +50,8 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
-    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref())?;
+    let (controller, key) = (std::path::Path::new(&a.controller), a.key.key_file.as_deref());
+    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref().into_iter().chain([controller]).chain(key))?;
     let cfg = a.rig.load()?;
     let spec = twin::runs::rig::RigRunSpec {
         backend: twin::runs::rig::BackendUrl::parse(&a.backend)?,
@@ -84,7 +85,10 @@ pub fn run(a: Args) -> Result<()> {
         law_slot: Some(w.law_slot()),
         on_tick: Box::new(move |m, rec| w.tick(m, rec)),
     });
-    let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch).with_context(|| {
+    let phase = crate::args::run_phase()?;
+    let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch);
+    drop(phase);
+    let r = r.with_context(|| {
         // Say "finalised" only of a log this run wrote (#16 item 9: a dead port or a refused
         // session made none).
         let written = std::fs::metadata(&a.output)

@@ -51,7 +51,8 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     // First, so a signal at any point ends the run cleanly (and its log finalised).
     let stop = crate::args::stop_flag()?;
-    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref())?;
+    let controller = std::path::Path::new(&a.controller);
+    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref().into_iter().chain([controller]))?;
     if a.speed.is_some() && !a.watch.any() {
         anyhow::bail!("--speed paces a watched run: give --live or --console with it");
     }
@@ -86,7 +87,9 @@ pub fn run(a: Args) -> Result<()> {
         law_slot: Some(w.law_slot()),
         on_tick: Box::new(move |m, rec| w.tick(m, rec)),
     });
+    let phase = crate::args::run_phase()?;
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
+    drop(phase);
     let lost = console.and_then(|c| c.close());
     if let Some(e) = lost {
         eprintln!("simulate: the console's terminal went away ({e}); the run ended, log finalised");

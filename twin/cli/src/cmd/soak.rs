@@ -61,9 +61,11 @@ pub fn run(a: Args) -> Result<()> {
     };
     let rt = hw::realtime::try_realtime(80);
     eprintln!("soak: {}", rt.note());
+    let phase = crate::args::run_phase()?;
     let r = twin::runs::soak::soak(&cfg, &params, &opts, stop_flag()?, rt, |m| {
         eprintln!("soak: {m}")
     });
+    drop(phase);
     if temp {
         std::fs::remove_file(&log_path).ok();
     }

@@ -187,6 +187,7 @@ fn run_plan(a: Args) -> Result<()> {
         bar.set_position(done as u64);
     };
     let t0 = Instant::now();
+    let phase = crate::args::run_phase()?;
     let r = twin::sweep::run_sweep(
         &plan,
         &out,
@@ -197,6 +198,7 @@ fn run_plan(a: Args) -> Result<()> {
             progress: Some(&progress),
         },
     )?;
+    drop(phase);
     bar.finish_and_clear();
     let wall_s = t0.elapsed().as_secs_f64();
     let Some(summary) = r.summary.as_ref().filter(|_| r.complete) else {

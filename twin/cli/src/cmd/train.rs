@@ -4,7 +4,7 @@ use std::io::IsTerminal as _;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use twin::train::{debrief, run_headless, Scenario, Script, Session, SCENARIOS};
+use twin::train::{debrief, run_headless_until, Scenario, Script, Session, SCENARIOS};
 
 use crate::args::{create_parent, stop_flag, RigArg};
 
@@ -89,8 +89,18 @@ pub fn run(a: Args) -> Result<()> {
             .chain(a.rig.beam.as_deref()),
     )?;
     create_parent(&a.output)?;
+    let stop = stop_flag()?;
+    let phase = crate::args::run_phase()?;
     let card = if a.headless {
-        run_headless(&cfg, &params, model, &sc, script, Some(&a.output))?
+        let card = run_headless_until(&cfg, &params, model, &sc, script, Some(&a.output), Some(&stop))?;
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            drop(phase);
+            anyhow::bail!(
+                "stopped by a signal: actuator 0 V, session log {} finalised (scored as it stood)",
+                a.output.display()
+            );
+        }
+        card
     } else {
         if !std::io::stdout().is_terminal() {
             anyhow::bail!(
@@ -103,8 +113,9 @@ pub fn run(a: Args) -> Result<()> {
             session.set_watch(Box::new(move |m| live.tick(m, &[])));
         }
         // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
-        crate::console::run(session, a.speed, &*stop_flag()?)?
+        crate::console::run(session, a.speed, &stop)?
     };
+    drop(phase);
     let debrief = if a.no_debrief {
         None
     } else {

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
 use crate::args::load_rig;
 
@@ -31,7 +31,7 @@ pub fn run(a: Args) -> Result<()> {
     let model = twin::reference::PhysicalModel::of(&cfg)?;
     let params = twin::model::twin_params(&model)?;
     let text = model.cfg.to_toml_string()?;
-    std::fs::write(&a.output, text).with_context(|| format!("writing {}", a.output.display()))?;
+    hw::files::write_output(&a.output, text.as_bytes())?;
     match &model.calibration {
         Some(c) => println!(
             "calibrated in {} passes: fitted {}; E = {:.4} GPa, accelerometer rotary inertia = {:.4e} kg·m², clamp {}",
