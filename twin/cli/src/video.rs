@@ -266,6 +266,18 @@ fn still_report(t0: Instant, r: &Renderer) -> RenderReport {
 /// The most frames one video or folder of PNG frames gets.
 pub const MAX_VIDEO_FRAMES: u64 = 54_000;
 
+/// Refuse more than [`MAX_VIDEO_FRAMES`] (#24 item 10: `--speed 1e-12` wrote PNGs without
+/// end), before a renderer is made.
+fn check_frames(n: u64) -> Result<()> {
+    if n > MAX_VIDEO_FRAMES {
+        anyhow::bail!(
+            "{n} frames to render: at most {MAX_VIDEO_FRAMES} (30 minutes at 30 fps); raise \
+             --speed, or shorten with --duration, or lower --fps"
+        );
+    }
+    Ok(())
+}
+
 /// Encode `n` frames made by `frame(k)` into `out` (encoder on its own thread), with a
 /// progress bar labelled `label`.
 fn encode_video(
@@ -277,13 +289,7 @@ fn encode_video(
     adapter: String,
     mut frame: impl FnMut(u64) -> Result<RgbaImage>,
 ) -> Result<RenderReport> {
-    if n > MAX_VIDEO_FRAMES {
-        anyhow::bail!(
-            "{n} frames to render: at most {MAX_VIDEO_FRAMES} (30 minutes at 30 fps); raise \
-             --speed, or shorten with --duration, or lower --fps (#24: --speed 1e-12 wrote PNGs \
-             without end)"
-        );
-    }
+    check_frames(n)?;
     let pb = bar(n, spec.progress);
     pb.set_message(label);
     let mut w: Box<dyn VideoWriter> = Box::new(render::video::BackgroundWriter::open(
@@ -404,6 +410,19 @@ pub fn render_log(
             ],
         )
     };
+    let t_end = log.shapes.last().map_or(0.0, |s| s.t_s);
+    let fps = spec.video.fps;
+    // Saturating: `--speed 1e-12` gives u64::MAX frames, refused by the bound below.
+    let mut n = (((t_end / speed) * fps).floor() as u64).saturating_add(1);
+    if let Some(d) = spec.duration_s {
+        if !(d.is_finite() && d > 0.0) {
+            anyhow::bail!("--duration must be > 0 s, got {d}");
+        }
+        n = n.min((d * fps).round().max(1.0) as u64);
+    }
+    if still_s.is_none() {
+        check_frames(n)?;
+    }
     let mut r = Renderer::new(spec.width, spec.height, None)?;
     let t0 = Instant::now();
     if let Some(t) = still_s {
@@ -416,16 +435,6 @@ pub fn render_log(
         }
         render_frame(&mut r, &frame_at(t), &geo, &view, &overlay)?.write_png(out)?;
         return Ok(still_report(t0, &r));
-    }
-    let t_end = log.shapes.last().map_or(0.0, |s| s.t_s);
-    let fps = spec.video.fps;
-    // Saturating: `--speed 1e-12` gives u64::MAX frames, refused by the bound below.
-    let mut n = (((t_end / speed) * fps).floor() as u64).saturating_add(1);
-    if let Some(d) = spec.duration_s {
-        if !(d.is_finite() && d > 0.0) {
-            anyhow::bail!("--duration must be > 0 s, got {d}");
-        }
-        n = n.min((d * fps).round().max(1.0) as u64);
     }
     let adapter = r.adapter().name.clone();
     encode_video(spec, out, "run", n, t0, adapter, |k| {

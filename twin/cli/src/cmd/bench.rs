@@ -36,6 +36,14 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
+    // Bounds before any work (#24 item 10: `--compare-hours 1e9` was taken).
+    if a.compare_hours > twin::bench::MAX_COMPARE_HOURS {
+        anyhow::bail!(
+            "invalid --compare-hours: {} h: at most {} h (two synthetic logs of 1.8 M samples per hour)",
+            a.compare_hours,
+            twin::bench::MAX_COMPARE_HOURS
+        );
+    }
     let cfg = a.rig.load()?;
     let mut report = twin::bench::run(&cfg, &a.segments, a.sim_s)?;
     if a.render_frames > 0 {
