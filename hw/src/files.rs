@@ -17,8 +17,9 @@
 //! command writes into a folder it was given (`compare --out`, `identify --out`): a file of the
 //! same name is replaced only if beamtwin wrote it there, which the folder's manifest
 //! [`MANIFEST`] records (the SHA-256 of each file it wrote); a user's own `report.md` is refused.
-//! [`check_output`] is the identity check alone, for a writer that must write in place (a run
-//! log, so that a killed run leaves its readable prefix under its name).
+//! [`check_output`] is the check for a writer that must write in place (a run log, so that a
+//! killed run leaves its readable prefix under its name; a character device such as
+//! `/dev/null` takes it too).
 
 use std::fs::{File, Metadata};
 use std::io::{Read, Write};
@@ -116,7 +117,10 @@ fn remember(id: Identity, path: &Path) {
 
 fn input_named(id: Identity) -> Option<PathBuf> {
     let inputs = INPUTS.lock().unwrap_or_else(|p| p.into_inner());
-    inputs.iter().find(|(i, _)| *i == id).map(|(_, p)| p.clone())
+    inputs
+        .iter()
+        .find(|(i, _)| *i == id)
+        .map(|(_, p)| p.clone())
 }
 
 fn file_type_name(m: &Metadata) -> &'static str {
@@ -240,9 +244,16 @@ pub fn read_input_text(path: &Path, kind: InputKind) -> Result<String, HwError> 
     open_input(path, kind)?.read_text()
 }
 
-/// Refuse `path` as an output: when it is one of this process's inputs (by identity) or exists
-/// and is not a regular file. An output that does not exist yet is fine.
+/// Refuse `path` as an output written in place: when it is one of this process's inputs (by
+/// identity), or exists and is neither a regular file nor a character device (`/dev/null`,
+/// `/dev/full` take a log; a FIFO would block the open, a folder is no file). An output that does
+/// not exist yet is fine.
 pub fn check_output(path: &Path) -> Result<(), HwError> {
+    check(path, false)
+}
+
+fn check(path: &Path, regular_only: bool) -> Result<(), HwError> {
+    use std::os::unix::fs::FileTypeExt;
     let meta = match std::fs::metadata(path) {
         Ok(m) => m,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
@@ -259,7 +270,8 @@ pub fn check_output(path: &Path) -> Result<(), HwError> {
             format!("is also an input of this command{same}: refusing to overwrite it"),
         ));
     }
-    if !meta.is_file() {
+    let char_device = meta.file_type().is_char_device();
+    if !(meta.is_file() || (char_device && !regular_only)) {
         return Err(file_err(
             path,
             format!(
@@ -308,12 +320,13 @@ fn tmp_name(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
-/// Claim `path` as an output ([`check_output`]), its folder created.
+/// Claim `path` as an output: never one of this process's inputs (by identity), and when it
+/// exists a regular file (it is replaced by a rename); its folder is created.
 pub fn claim(path: &Path) -> Result<Claim, HwError> {
     if path.file_name().is_none() {
         return Err(file_err(path, "names no file"));
     }
-    check_output(path)?;
+    check(path, true)?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| file_err(dir, io_message(&e)))?;
     }
@@ -330,7 +343,9 @@ fn sha256_of(path: &Path) -> Result<String, HwError> {
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 16];
     loop {
-        let n = f.read(&mut buf).map_err(|e| file_err(path, io_message(&e)))?;
+        let n = f
+            .read(&mut buf)
+            .map_err(|e| file_err(path, io_message(&e)))?;
         if n == 0 {
             break;
         }
@@ -389,7 +404,7 @@ impl Claim {
     /// manifest).
     pub fn commit(mut self) -> Result<PathBuf, HwError> {
         // Checked again: an input read since the claim, or a file made there meanwhile.
-        check_output(&self.path)?;
+        check(&self.path, true)?;
         let hash = match &self.manifest {
             Some(_) => Some(sha256_of(&self.tmp)?),
             None => None,
@@ -459,7 +474,10 @@ mod tests {
     fn special_files_are_refused_on_the_handle_without_blocking() {
         let d = dir("special");
         let fifo = d.join("pipe.toml");
-        let made = std::process::Command::new("mkfifo").arg(&fifo).status().unwrap();
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap();
         assert!(made.success());
         let e = read_input(&fifo, InputKind::Toml).unwrap_err().to_string();
         assert!(e.contains("FIFO") && e.contains("pipe.toml"), "{e}");
@@ -483,7 +501,9 @@ mod tests {
         assert_eq!(read_input_text(&small, InputKind::Toml).unwrap(), "a = 1\n");
         let bad = d.join("bad.toml");
         std::fs::write(&bad, [b'a', 0xff, b'b']).unwrap();
-        let e = read_input_text(&bad, InputKind::Toml).unwrap_err().to_string();
+        let e = read_input_text(&bad, InputKind::Toml)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not UTF-8") && e.contains("byte 1"), "{e}");
     }
 
@@ -515,6 +535,13 @@ mod tests {
         assert!(!tmp.exists() && !d.join("never.txt").exists());
         let e = claim(Path::new("/dev/null")).unwrap_err().to_string();
         assert!(e.contains("character device"), "{e}");
+        // Written in place (a run log), a character device takes it; a FIFO never.
+        check_output(Path::new("/dev/null")).unwrap();
+        let fifo = d.join("out.fifo");
+        let made = std::process::Command::new("mkfifo").arg(&fifo).status().unwrap();
+        assert!(made.success());
+        let e = check_output(&fifo).unwrap_err().to_string();
+        assert!(e.contains("FIFO"), "{e}");
     }
 
     #[test]
@@ -535,7 +562,10 @@ mod tests {
         let e = claim_in_folder(&d, "report.md", "--out")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("not a file beamtwin wrote") && e.contains("--out"), "{e}");
+        assert!(
+            e.contains("not a file beamtwin wrote") && e.contains("--out"),
+            "{e}"
+        );
         // A user's own file that was never ours: refused.
         std::fs::write(d.join("summary.md"), b"mine").unwrap();
         assert!(claim_in_folder(&d, "summary.md", "--out").is_err());

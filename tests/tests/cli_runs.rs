@@ -190,15 +190,23 @@ fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<
 fn a_log_that_cannot_be_written_is_a_clear_error_not_a_panic() -> Result<()> {
     // #16 item 4: `simulate -o /dev/full` (also run, import, train) panicked with
     // "unreachable: self.writer should never be None", exit 101.
+    // #24 item 14: the full disk is named (ENOSPC), with the file. A script is a regular file
+    // (#24 item 9: devices are refused as inputs), so the empty script is an empty file.
+    let d = tmp_dir("log-dev-full");
+    let empty = write_file(&d, "empty.txt", "");
+    let train = format!(
+        "train --scenario tune_apf --headless --no-debrief --script {} -o /dev/full",
+        empty.display()
+    );
     for line in [
         "simulate --duration 1 -o /dev/full",
         "run --backend twin --controller apf --duration 0.2 -o /dev/full",
-        "train --scenario tune_apf --headless --no-debrief --script /dev/null -o /dev/full",
+        train.as_str(),
     ] {
         let o = beamtwin(&line.split_whitespace().collect::<Vec<_>>())?;
         assert_eq!(o.status.code(), Some(1), "{line}: {}", stderr(&o));
         assert!(
-            stderr(&o).contains("log /dev/full"),
+            stderr(&o).contains("log /dev/full") && stderr(&o).contains("disk is full"),
             "{line}: {}",
             stderr(&o)
         );

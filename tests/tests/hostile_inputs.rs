@@ -164,7 +164,13 @@ fn csv(n: usize) -> String {
 const MAP: &str = "time=t,accel_v=a,pzt_v=p,dac_v=d";
 
 /// A log written directly: `n` samples at `dt` (the `/run/meta` period), values from `f(k)`.
-fn synthetic_log(path: &Path, n: usize, dt: f64, t: impl Fn(usize) -> f64, v: impl Fn(usize) -> f64) {
+fn synthetic_log(
+    path: &Path,
+    n: usize,
+    dt: f64,
+    t: impl Fn(usize) -> f64,
+    v: impl Fn(usize) -> f64,
+) {
     let meta = RunMeta {
         beamtwin_version: "test".into(),
         backend: "synthetic".into(),
@@ -199,7 +205,14 @@ fn synthetic_log(path: &Path, n: usize, dt: f64, t: impl Fn(usize) -> f64, v: im
 #[test]
 fn special_files_as_inputs_are_refused_on_the_spot() {
     let d = tmp_dir("hostile-special");
-    for name in ["fifo.toml", "fifo.key", "fifo.txt", "fifo.csv", "fifo.mcap", "fifo-map.toml"] {
+    for name in [
+        "fifo.toml",
+        "fifo.key",
+        "fifo.txt",
+        "fifo.csv",
+        "fifo.mcap",
+        "fifo-map.toml",
+    ] {
         mkfifo(&d.join(name));
     }
     write(&d, "data.csv", csv(600));
@@ -366,14 +379,24 @@ fn outputs_never_replace_an_input_by_any_name_nor_a_users_file() {
         ],
     );
     // What beamtwin wrote into a folder it replaces on the next run.
-    let o = run_in(&d, &["compare", "run.mcap", "run.mcap", "--out", "ours"].map(String::from));
+    let o = run_in(
+        &d,
+        &["compare", "run.mcap", "run.mcap", "--out", "ours"].map(String::from),
+    );
     assert!(o.status.success(), "{}", o.stderr);
-    let again = run_in(&d, &["compare", "run.mcap", "run.mcap", "--out", "ours"].map(String::from));
+    let again = run_in(
+        &d,
+        &["compare", "run.mcap", "run.mcap", "--out", "ours"].map(String::from),
+    );
     assert!(again.status.success(), "{}", again.stderr);
     assert!(d.join("ours/report.md").is_file() && d.join("ours/time.png").is_file());
     // No temporary file is left behind anywhere.
     for p in snapshot(&d).keys() {
-        assert!(!p.to_string_lossy().contains("beamtwin-tmp"), "{}", p.display());
+        assert!(
+            !p.to_string_lossy().contains("beamtwin-tmp"),
+            "{}",
+            p.display()
+        );
     }
 }
 
@@ -411,7 +434,10 @@ fn requests_without_a_bound_are_refused_naming_the_bound() {
     rig = rig
         .replace("segments = 20 ", "segments = 400 ")
         .replace("substeps = 2 ", "substeps = 1000 ");
-    assert!(rig.contains("substeps = 1000"), "the rig file changed its layout");
+    assert!(
+        rig.contains("substeps = 1000"),
+        "the rig file changed its layout"
+    );
     write(&d, "heavy.toml", rig);
     let sc = std::fs::read_to_string("../assets/scenarios/tune_apf.toml")
         .unwrap()
@@ -457,7 +483,9 @@ fn requests_without_a_bound_are_refused_naming_the_bound() {
             },
         ],
     );
-    assert!(!d.join("frames").exists() || std::fs::read_dir(d.join("frames")).unwrap().count() == 0);
+    assert!(
+        !d.join("frames").exists() || std::fs::read_dir(d.join("frames")).unwrap().count() == 0
+    );
 }
 
 #[test]
@@ -483,7 +511,13 @@ fn values_no_rig_gives_are_refused_naming_flag_or_key() {
     write(&d, "many_taps.toml", format!("{base}{many}"));
     write(&d, "tap.txt", "1.0 tap 1.0\n");
     // A log whose time stamps are all equal, another of 1e300 V.
-    synthetic_log(&d.join("flat_t.mcap"), 2000, 0.002, |_| 1.0, |k| (k as f64 * 0.06).sin());
+    synthetic_log(
+        &d.join("flat_t.mcap"),
+        2000,
+        0.002,
+        |_| 1.0,
+        |k| (k as f64 * 0.06).sin(),
+    );
     refused(
         &d,
         &[
@@ -550,10 +584,13 @@ fn values_no_rig_gives_are_refused_naming_flag_or_key() {
         ],
     );
     // The CSV error names the file and line, never "config key `csv`".
-    let o = run_in(&d, &"import bad_cell.csv --map time=t,accel_v=a,pzt_v=p -o i.mcap"
-        .split(' ')
-        .map(String::from)
-        .collect::<Vec<_>>());
+    let o = run_in(
+        &d,
+        &"import bad_cell.csv --map time=t,accel_v=a,pzt_v=p -o i.mcap"
+            .split(' ')
+            .map(String::from)
+            .collect::<Vec<_>>(),
+    );
     assert!(!o.stderr.contains("config key"), "{}", o.stderr);
 }
 
@@ -570,11 +607,21 @@ fn import_keeps_every_row_and_compare_stays_finite_on_huge_values() {
         let log = hw::log::read_log(&d.join("i.mcap")).unwrap();
         assert_eq!(log.samples.len(), n, "{n} rows");
         let last = log.samples.last().unwrap();
-        assert!((last.t_s - (n - 1) as f64 * 0.002).abs() < 1e-9, "{}", last.t_s);
+        assert!(
+            (last.t_s - (n - 1) as f64 * 0.002).abs() < 1e-9,
+            "{}",
+            last.t_s
+        );
     }
     let f = |k: usize| 1e300 * (k as f64 * 0.05).sin();
     synthetic_log(&d.join("a.mcap"), 3000, 0.002, |k| k as f64 * 0.002, f);
-    synthetic_log(&d.join("b.mcap"), 3000, 0.002, |k| k as f64 * 0.002, |k| 0.9 * f(k));
+    synthetic_log(
+        &d.join("b.mcap"),
+        3000,
+        0.002,
+        |k| k as f64 * 0.002,
+        |k| 0.9 * f(k),
+    );
     let o = run_in(
         &d,
         &["compare", "a.mcap", "b.mcap", "--align", "none", "--json"].map(String::from),
@@ -668,10 +715,8 @@ fn train_headless_stops_on_sigterm_with_its_log_finalised() {
 
 #[test]
 fn soak_expects_the_devices_refuse_rate_limit() {
-    let v = beamtwin_tests::beamtwin_json(
-        "soak --duration-s 3 --attacker-rate-hz 1000 --json",
-        &[],
-    );
+    let v =
+        beamtwin_tests::beamtwin_json("soak --duration-s 3 --attacker-rate-hz 1000 --json", &[]);
     let checks = v["checks"].as_array().unwrap();
     let busy = checks
         .iter()
@@ -681,7 +726,15 @@ fn soak_expects_the_devices_refuse_rate_limit() {
         busy["what"].as_str().unwrap().contains("rate limit"),
         "{busy}"
     );
-    assert_eq!(v["passed"], true, "{}", serde_json::to_string_pretty(&v).unwrap());
+    assert_eq!(
+        v["passed"],
+        true,
+        "{}",
+        serde_json::to_string_pretty(&v).unwrap()
+    );
     // The HELLOs (a quarter of 1000/s) far exceed the device's 20 answers per second.
-    assert!(v["attacker"]["hellos"].as_u64().unwrap() > 2 * v["attacker"]["busy_answers"].as_u64().unwrap());
+    assert!(
+        v["attacker"]["hellos"].as_u64().unwrap()
+            > 2 * v["attacker"]["busy_answers"].as_u64().unwrap()
+    );
 }

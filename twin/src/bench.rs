@@ -171,18 +171,15 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
     }
     // At least one tick, at most a simulated run's length (#24 item 14: `--sim-s 1e-9` printed
     // a factor over 0 ticks); the error names `sim_s`.
-    let ticks = crate::runs::simulate::run_ticks(
-        sim_s,
-        cfg.twin.tick_s,
-        crate::runs::simulate::MAX_RUN_S,
-    )
-    .map_err(|e| match e {
-        TwinError::Argument { message, .. } => TwinError::Argument {
-            name: "sim_s",
-            message,
-        },
-        other => other,
-    })? as usize;
+    let ticks =
+        crate::runs::simulate::run_ticks(sim_s, cfg.twin.tick_s, crate::runs::simulate::MAX_RUN_S)
+            .map_err(|e| match e {
+            TwinError::Argument { message, .. } => TwinError::Argument {
+                name: "sim_s",
+                message,
+            },
+            other => other,
+        })? as usize;
     for &n in segments {
         let mut c = cfg.clone();
         c.twin.segments = n;

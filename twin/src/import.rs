@@ -426,7 +426,7 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
             checked.push((d, n));
         }
         for (v, name) in checked {
-            if !(v.abs() <= MAX_SIGNAL_V) {
+            if v.is_nan() || v.abs() > MAX_SIGNAL_V {
                 return Err(csv_err(
                     line,
                     format!(
@@ -532,8 +532,12 @@ pub fn import_csv(
         .fold(0.0, f64::max);
     let samples = resample(&rows, dt);
     if let Ok(e) = check_excitation(&spec.excitation) {
-        e.check_for_rig(f64::INFINITY, dt)
-            .map_err(|e| arg("import_excitation", format!("`{}` for this CSV: {}", spec.excitation, inner(&e))))?;
+        e.check_for_rig(f64::INFINITY, dt).map_err(|e| {
+            arg(
+                "import_excitation",
+                format!("`{}` for this CSV: {}", spec.excitation, inner(&e)),
+            )
+        })?;
     }
     let meta = RunMeta {
         beamtwin_version: env!("CARGO_PKG_VERSION").into(),

@@ -43,8 +43,9 @@ impl LinkKeyArg {
     /// The key ([`hw::protocol::Key::NONE`] without `--key-file`).
     pub fn key(&self) -> Result<hw::protocol::Key> {
         Ok(match &self.key_file {
-            Some(p) => hw::protocol::Key::load(p)
-                .with_context(|| format!("--key-file {}", p.display()))?,
+            Some(p) => {
+                hw::protocol::Key::load(p).with_context(|| format!("--key-file {}", p.display()))?
+            }
             None => hw::protocol::Key::NONE,
         })
     }

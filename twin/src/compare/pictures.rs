@@ -219,9 +219,7 @@ pub fn write_report(
     let md = tmp("report.md");
     let linked: Vec<(String, String)> = pics
         .iter()
-        .map(|(p, c)| {
-            (final_name(&claims, p), c.clone())
-        })
+        .map(|(p, c)| (final_name(&claims, p), c.clone()))
         .collect();
     std::fs::write(&md, cmp.markdown(&linked)).map_err(|e| io(&md, e))?;
     let json = tmp("comparison.json");

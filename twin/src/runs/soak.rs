@@ -256,7 +256,9 @@ fn busy_check(a: &AttackerCounts) -> SoakCheck {
     let window_s = a.hello_window_ms as f64 * 1e-3;
     let sustained = (DEVICE_REFUSE_PER_S * window_s).floor() as u64;
     let most = (sustained + 2 * DEVICE_REFUSE_PER_S as u64).min(a.hellos);
-    let least = sustained.saturating_sub(DEVICE_REFUSE_PER_S as u64).min(a.hellos);
+    let least = sustained
+        .saturating_sub(DEVICE_REFUSE_PER_S as u64)
+        .min(a.hellos);
     let limited = a.hellos > most;
     let (expected, ok) = if limited {
         (most, (least..=most).contains(&a.busy_answers))

@@ -214,7 +214,10 @@ fn axis(key: &str, v: &toml::Value) -> Result<Axis, TwinError> {
 /// A plan or controller file: a regular file of at most 1 MiB (a FIFO or a device would block
 /// or never end).
 fn read_small(path: &Path) -> Result<String, TwinError> {
-    Ok(hw::files::read_input_text(path, hw::files::InputKind::Toml)?)
+    Ok(hw::files::read_input_text(
+        path,
+        hw::files::InputKind::Toml,
+    )?)
 }
 
 /// The range each perturbation's values must lie in (a draw outside it is clamped to it).

@@ -283,7 +283,8 @@ impl Scenario {
             let k = |f: &str| format!("events[{i}].{f}");
             if matches!(e.kind, EventKind::Tap) {
                 total_tap_n_s += e.value.abs();
-                super::script::check_tap(e.value, total_tap_n_s).map_err(|m| bad(&k("value"), m))?;
+                super::script::check_tap(e.value, total_tap_n_s)
+                    .map_err(|m| bad(&k("value"), m))?;
             }
             if !(e.at_s.is_finite() && e.at_s >= 0.0 && e.at_s <= self.duration_s) {
                 return Err(bad(

@@ -51,10 +51,8 @@ pub fn run(a: Args) -> Result<()> {
             .chain(a.logs.iter().map(|p| p.as_path())),
     )?;
     let base_text = match &a.beam {
-        Some(p) => {
-            hw::files::read_input_text(p, hw::files::InputKind::Toml)
-                .with_context(|| format!("--beam {}", p.display()))?
-        }
+        Some(p) => hw::files::read_input_text(p, hw::files::InputKind::Toml)
+            .with_context(|| format!("--beam {}", p.display()))?,
         None => twin::config::QIU2009_TOML.to_string(),
     };
     let base = BeamConfig::from_toml_str(&base_text).with_context(|| {

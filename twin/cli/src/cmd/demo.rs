@@ -71,7 +71,10 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("warning: videos skipped: {why}");
     }
     let summary_path = a.out.join("summary.json");
-    hw::files::write_output(&summary_path, serde_json::to_string_pretty(&demo)?.as_bytes())?;
+    hw::files::write_output(
+        &summary_path,
+        serde_json::to_string_pretty(&demo)?.as_bytes(),
+    )?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&demo)?);
     } else {

@@ -50,8 +50,20 @@ pub struct Args {
 
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
-    let (controller, key) = (std::path::Path::new(&a.controller), a.key.key_file.as_deref());
-    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref().into_iter().chain([controller]).chain(key))?;
+    let (controller, key) = (
+        std::path::Path::new(&a.controller),
+        a.key.key_file.as_deref(),
+    );
+    crate::args::refuse_overwrite(
+        &a.output,
+        "-o",
+        a.rig
+            .beam
+            .as_deref()
+            .into_iter()
+            .chain([controller])
+            .chain(key),
+    )?;
     let cfg = a.rig.load()?;
     let spec = twin::runs::rig::RigRunSpec {
         backend: twin::runs::rig::BackendUrl::parse(&a.backend)?,

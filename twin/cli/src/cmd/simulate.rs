@@ -52,7 +52,11 @@ pub fn run(a: Args) -> Result<()> {
     // First, so a signal at any point ends the run cleanly (and its log finalised).
     let stop = crate::args::stop_flag()?;
     let controller = std::path::Path::new(&a.controller);
-    crate::args::refuse_overwrite(&a.output, "-o", a.rig.beam.as_deref().into_iter().chain([controller]))?;
+    crate::args::refuse_overwrite(
+        &a.output,
+        "-o",
+        a.rig.beam.as_deref().into_iter().chain([controller]),
+    )?;
     if a.speed.is_some() && !a.watch.any() {
         anyhow::bail!("--speed paces a watched run: give --live or --console with it");
     }

@@ -92,7 +92,15 @@ pub fn run(a: Args) -> Result<()> {
     let stop = stop_flag()?;
     let phase = crate::args::run_phase()?;
     let card = if a.headless {
-        let card = run_headless_until(&cfg, &params, model, &sc, script, Some(&a.output), Some(&stop))?;
+        let card = run_headless_until(
+            &cfg,
+            &params,
+            model,
+            &sc,
+            script,
+            Some(&a.output),
+            Some(&stop),
+        )?;
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
             drop(phase);
             anyhow::bail!(
