@@ -6,8 +6,9 @@
 //! open), checks on the open handle (`fstat`, so what is checked is what is read) that it is a
 //! regular file — a FIFO, a device, a socket or a folder is refused — refuses a file larger than
 //! its kind's cap ([`InputKind::cap_bytes`]) and reads with the cap enforced while reading (a file
-//! that grows is cut off, never read without end). It remembers each file's identity (device and
-//! inode) for the rest of the process.
+//! that grows is cut off, never read without end). Once [`remember_inputs`] was called (the
+//! `beamtwin` binary does, first thing), it remembers each file's identity (device and inode)
+//! for the rest of the process.
 //!
 //! **Outputs**: [`claim`] refuses a path that is — by identity, so a hard link, a symbolic link
 //! or another spelling is caught — a file this process read, or a path that exists and is not a
@@ -107,8 +108,23 @@ fn identity(m: &Metadata) -> Identity {
 
 /// The files this process read through [`open_input`]: identity and the path as given.
 static INPUTS: Mutex<Vec<(Identity, PathBuf)>> = Mutex::new(Vec::new());
+/// Whether [`open_input`] remembers its files ([`remember_inputs`]).
+static REMEMBER: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// From now on, remember every input file this process opens, and refuse each as an output.
+/// A command-line program (one command per process) calls it first; a library user that reads
+/// a file and later means to write it (a test writing one log again) leaves it off.
+pub fn remember_inputs() {
+    REMEMBER.store(true, std::sync::atomic::Ordering::SeqCst);
+}
 
 fn remember(id: Identity, path: &Path) {
+    if REMEMBER.load(std::sync::atomic::Ordering::SeqCst) {
+        note(id, path);
+    }
+}
+
+fn note(id: Identity, path: &Path) {
     let mut inputs = INPUTS.lock().unwrap_or_else(|p| p.into_inner());
     if !inputs.iter().any(|(i, _)| *i == id) {
         inputs.push((id, path.to_path_buf()));
@@ -176,8 +192,9 @@ pub fn open_input(path: &Path, kind: InputKind) -> Result<Input, HwError> {
         return Err(file_err(
             path,
             format!(
-                "is {}; {} is read only up to {}",
+                "is {} ({} bytes); {} is read only up to {}",
                 bytes_text(meta.len()),
+                meta.len(),
                 kind.what(),
                 bytes_text(cap)
             ),
@@ -512,7 +529,10 @@ mod tests {
         let d = dir("claim");
         let input = d.join("in.toml");
         std::fs::write(&input, "x = 1\n").unwrap();
-        read_input(&input, InputKind::Toml).unwrap();
+        // As `open_input` does after `remember_inputs` (not switched on for the whole test
+        // process: other tests read and write one file again).
+        let opened = open_input(&input, InputKind::Toml).unwrap();
+        note(identity(opened.metadata()), &input);
         let link = d.join("hard.toml");
         std::fs::hard_link(&input, &link).unwrap();
         for out in [input.clone(), link, d.join(".").join("in.toml")] {

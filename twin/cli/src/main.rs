@@ -54,6 +54,7 @@ commands! {
 
 fn main() -> ExitCode {
     beamtwin::video::quiet_headless_vulkan();
+    hw::files::remember_inputs(); // no output of this command over any file it read (#24)
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         // A value out of its range is bad input (1); a malformed command line is usage (2).
