@@ -345,16 +345,34 @@ pub struct RunMeta {
     pub controller_toml: String,
 }
 
-fn log_err(path: &Path, message: impl std::fmt::Display) -> HwError {
-    let mut message = message.to_string();
-    // A full disk is said as such (#24 item 14), whichever layer the OS error came through.
-    if message.contains(&format!("(os error {})", nix::libc::ENOSPC)) {
-        message = format!("the disk is full (no space left on the device): {message}");
-    }
+fn log_msg(path: &Path, message: impl std::fmt::Display) -> HwError {
     HwError::Log {
         path: path.display().to_string(),
-        message,
+        message: message.to_string(),
     }
+}
+
+/// An error and its causes; a full disk (ENOSPC, in whichever layer the OS error came through)
+/// said as such (#24 item 14: the MCAP writer's "I/O error from writing" hid it).
+fn log_err(path: &Path, e: impl std::error::Error) -> HwError {
+    let mut message = e.to_string();
+    let mut cause = e.source();
+    let mut full = false;
+    while let Some(c) = cause {
+        if let Some(io) = c.downcast_ref::<std::io::Error>() {
+            full |= io.raw_os_error() == Some(nix::libc::ENOSPC);
+        }
+        let text = c.to_string();
+        if !message.contains(&text) {
+            message = format!("{message}: {text}");
+        }
+        cause = c.source();
+    }
+    let direct = std::error::Error::source(&e).is_none() && message.contains("(os error 28)");
+    if full || direct {
+        message = format!("the disk is full (no space left on the device): {message}");
+    }
+    log_msg(path, message)
 }
 
 /// `t_s` rounded to whole nanoseconds.
@@ -409,7 +427,7 @@ impl Recorder {
         // Claimed (never over an input of this process, nor a FIFO or device), but written in
         // place: a killed run leaves its readable prefix under its own name.
         crate::files::check_output(path)?;
-        let file = File::create(path).map_err(|e| log_err(path, crate::files::io_message(&e)))?;
+        let file = File::create(path).map_err(|e| log_msg(path, crate::files::io_message(&e)))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(256 * 1024))
@@ -455,7 +473,7 @@ impl Recorder {
         let w = self
             .writer
             .as_mut()
-            .ok_or_else(|| log_err(&self.path, "recorder already finished"))?;
+            .ok_or_else(|| log_msg(&self.path, "recorder already finished"))?;
         // A channel is registered with its first message, so a log lists only the channels
         // it has data on.
         let channel_id = match self.channels.get(e.topic) {
@@ -526,7 +544,7 @@ impl Recorder {
         let w = self
             .writer
             .as_mut()
-            .ok_or_else(|| log_err(&self.path, "recorder already finished"))?;
+            .ok_or_else(|| log_msg(&self.path, "recorder already finished"))?;
         w.write_metadata(&mcap::records::Metadata {
             name: name.into(),
             metadata: values,

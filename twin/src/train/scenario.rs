@@ -237,12 +237,13 @@ impl Scenario {
         }
         let path = std::path::Path::new(name_or_path);
         if !path.exists() {
-            return Err(TwinError::Config {
-                key: "scenario".into(),
-                message: format!(
-                    "`{name_or_path}`: no such file, nor a shipped scenario ({})",
+            return Err(TwinError::Io {
+                path: format!(
+                    "{name_or_path} (not a file, nor a shipped scenario: {})",
                     SCENARIOS.map(|(n, _)| n).join(", ")
                 ),
+                // ENOENT: "No such file or directory".
+                source: std::io::Error::from_raw_os_error(2),
             });
         }
         let text = hw::files::read_input_text(path, hw::files::InputKind::Toml)?;
