@@ -293,6 +293,15 @@ fn a_command_refuses_to_write_its_log_or_config_over_its_own_input() -> Result<(
     Ok(())
 }
 
+/// Wait until `ready()` (at most two minutes; then the test fails).
+fn wait_until(ready: impl Fn() -> bool) {
+    let t0 = std::time::Instant::now();
+    while !ready() {
+        assert!(t0.elapsed().as_secs() < 120, "it never got there");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 #[test]
 fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
     // #16 item 5: SIGINT/SIGTERM during a long simulate left an unfinalised MCAP that no reader
@@ -310,7 +319,10 @@ fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()?;
-        std::thread::sleep(std::time::Duration::from_millis(2500));
+        // In the run's loop (#24 item 9: a signal before it ends the process at once): the
+        // log exists once the run phase is open.
+        wait_until(|| log.exists());
+        std::thread::sleep(std::time::Duration::from_millis(1000));
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), signal)?;
         let out = child.wait_with_output()?;
         assert!(out.status.success(), "{signal}: {}", stderr(&out));
@@ -336,8 +348,10 @@ fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()>
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()?;
-    // Past the modes table, into the first identification run.
-    std::thread::sleep(std::time::Duration::from_millis(4000));
+    // Past the modes table, into the first identification run (its log begun).
+    let runs = out_dir.join("runs");
+    wait_until(|| std::fs::read_dir(&runs).is_ok_and(|mut r| r.next().is_some()));
+    std::thread::sleep(std::time::Duration::from_millis(500));
     nix::sys::signal::kill(
         nix::unistd::Pid::from_raw(child.id() as i32),
         nix::sys::signal::Signal::SIGTERM,
