@@ -558,7 +558,10 @@ mod tests {
         // Written in place (a run log), a character device takes it; a FIFO never.
         check_output(Path::new("/dev/null")).unwrap();
         let fifo = d.join("out.fifo");
-        let made = std::process::Command::new("mkfifo").arg(&fifo).status().unwrap();
+        let made = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap();
         assert!(made.success());
         let e = check_output(&fifo).unwrap_err().to_string();
         assert!(e.contains("FIFO"), "{e}");

@@ -507,9 +507,10 @@ fn values_no_rig_gives_are_refused_naming_flag_or_key() {
     let base = std::fs::read_to_string("../assets/scenarios/tune_apf.toml").unwrap();
     let tap = |v: f64, at: f64| format!("\n[[events]]\nat_s = {at}\nkind = \"tap\"\nvalue = {v}\n");
     write(&d, "big_tap.toml", format!("{base}{}", tap(1.0, 2.0)));
-    let many: String = (0..6).map(|k| tap(0.1, 1.0 + k as f64)).collect();
+    let many: String = (0..3).map(|k| tap(0.1, 1.0 + k as f64)).collect();
     write(&d, "many_taps.toml", format!("{base}{many}"));
     write(&d, "tap.txt", "1.0 tap 1.0\n");
+    write(&d, "taps.txt", "1.0 tap 0.1\n2.0 tap 0.1\n3.0 tap 0.05\n");
     // A log whose time stamps are all equal, another of 1e300 V.
     synthetic_log(
         &d.join("flat_t.mcap"),
@@ -563,11 +564,15 @@ fn values_no_rig_gives_are_refused_naming_flag_or_key() {
             },
             Case {
                 line: "train --headless --no-debrief --scenario many_taps.toml -o {d}/s.mcap",
-                says: &["events[5].value", "add up"],
+                says: &["events[2].value", "add up", "0.2 N·s"],
             },
             Case {
                 line: "train --headless --no-debrief --script tap.txt -o {d}/s.mcap",
                 says: &["script line 1", "0.1"],
+            },
+            Case {
+                line: "train --headless --no-debrief --script taps.txt -o {d}/s.mcap",
+                says: &["script line 3", "add up"],
             },
             Case {
                 line: "simulate --duration 0.0009 -o {d}/o.mcap",
@@ -582,6 +587,31 @@ fn values_no_rig_gives_are_refused_naming_flag_or_key() {
                 says: &["-p beamtwin --features comedi"],
             },
         ],
+    );
+    // What the tap bound allows, the beam takes: the whole 0.2 N·s at one instant, without
+    // control, stays finite to the end of the session.
+    let open_loop = base
+        .replace("controller = \"apf\"", "controller = \"none\"")
+        .replace("armed = true", "armed = false");
+    write(
+        &d,
+        "two_taps.toml",
+        format!("{open_loop}{}{}", tap(0.1, 2.0), tap(0.1, 2.0)),
+    );
+    let o = run_in(
+        &d,
+        &"train --headless --no-debrief --scenario two_taps.toml -o two.mcap"
+            .split(' ')
+            .map(String::from)
+            .collect::<Vec<_>>(),
+    );
+    assert!(o.status.success(), "{}", o.stderr);
+    assert!(
+        hw::log::read_log(&d.join("two.mcap"))
+            .unwrap()
+            .samples
+            .len()
+            > 1000
     );
     // The CSV error names the file and line, never "config key `csv`".
     let o = run_in(

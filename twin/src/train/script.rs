@@ -162,11 +162,13 @@ impl Script {
     }
 }
 
-/// The most a session's taps may give together (N·s): five of the largest tap
-/// ([`crate::model::excitation::MAX_TAP_N_S`]). Taps that add up in phase drive the beam further
-/// than one tap can (#24 item 13: a scenario's taps drove the beam state non-finite); a
-/// script's taps and a scenario's tap events obey the same two bounds.
-pub const MAX_TOTAL_TAP_N_S: f64 = 5.0 * crate::model::excitation::MAX_TAP_N_S;
+/// The most a session's taps may give together (N·s): two of the largest tap
+/// ([`crate::model::excitation::MAX_TAP_N_S`]). Taps that add up (at once, or in phase) drive the
+/// beam further than one tap can (#24 item 13: a scenario's taps drove the beam state
+/// non-finite). On the default rig without control, taps of 0.3 N·s together stayed finite and
+/// 0.4 N·s did not; 0.2 N·s keeps a margin. A script's taps, a scenario's tap events and the
+/// trainee's taps during a session obey the same two bounds.
+pub const MAX_TOTAL_TAP_N_S: f64 = 2.0 * crate::model::excitation::MAX_TAP_N_S;
 
 /// One tap's bounds — in (0, [`crate::model::excitation::MAX_TAP_N_S`]] N·s — and, with `total_n_s`
 /// the sum of the taps so far with this one, [`MAX_TOTAL_TAP_N_S`].

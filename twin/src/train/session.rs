@@ -63,6 +63,9 @@ pub struct Session {
     pub(super) next_script: usize,
     pub(super) next_event: usize,
     pub(super) next_hint: usize,
+    /// The impulse of every tap so far (N·s), from any source: bounded by
+    /// [`super::script::MAX_TOTAL_TAP_N_S`].
+    pub(super) tapped_n_s: f64,
     pub(super) history: Trace,
     pub(super) log: VecDeque<String>,
     /// The log's writer thread (also when only a watcher sees the ticks).
@@ -182,6 +185,7 @@ impl Session {
             next_script: 0,
             next_event: 0,
             next_hint: 0,
+            tapped_n_s: 0.0,
             history: Trace::default(),
             log: VecDeque::new(),
             writer,
@@ -361,6 +365,10 @@ impl Session {
                         format!("impulse must be in (0, {MAX_TAP_N_S}] N·s"),
                     ));
                 }
+                // The session's taps together, whoever gave them (#24 item 13).
+                let total = self.tapped_n_s + j.abs();
+                super::script::check_tap(*j, total).map_err(|m| bad("tap", m))?;
+                self.tapped_n_s = total;
                 self.backend.inner_mut().tap(*j);
                 format!("tip tapped with {j} N·s")
             }
@@ -438,8 +446,17 @@ impl Session {
         }
         let detail = match e.kind {
             EventKind::Tap => {
-                self.backend.inner_mut().tap(e.value);
-                format!("the tip is tapped ({} N·s)", e.value)
+                // A scenario's taps are bounded when it loads; with the trainee's they may not
+                // exceed the session's total either: such a tap is not given, and said.
+                let total = self.tapped_n_s + e.value.abs();
+                match super::script::check_tap(e.value, total) {
+                    Ok(()) => {
+                        self.tapped_n_s = total;
+                        self.backend.inner_mut().tap(e.value);
+                        format!("the tip is tapped ({} N·s)", e.value)
+                    }
+                    Err(m) => format!("a scheduled tap is not given: {m}"),
+                }
             }
             EventKind::AccelDropout => {
                 self.backend.faults.accel_gain = Some((0.0, end));
