@@ -182,13 +182,12 @@ fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
         .stderr(Stdio::piped())
         .spawn()
         .map(beamtwin_tests::KillOnDrop::new)?;
-    // A second into the loop (its log exists once the loop's writer starts): on a loaded
-    // machine loading the rig alone can take longer than a fixed wait.
-    for _ in 0..600 {
-        if log.exists() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(50));
+    // In the run's loop (#24 item 9: a signal before it ends the process at once): its log
+    // exists once the run phase is open.
+    let t0 = std::time::Instant::now();
+    while !log.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no log appeared");
+        std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(1000));
     let pid = nix::unistd::Pid::from_raw(run.id() as i32);

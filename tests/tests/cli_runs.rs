@@ -190,15 +190,23 @@ fn demo_writes_logs_plots_and_a_table_for_the_papers_experiment_set() -> Result<
 fn a_log_that_cannot_be_written_is_a_clear_error_not_a_panic() -> Result<()> {
     // #16 item 4: `simulate -o /dev/full` (also run, import, train) panicked with
     // "unreachable: self.writer should never be None", exit 101.
+    // #24 item 14: the full disk is named (ENOSPC), with the file. A script is a regular file
+    // (#24 item 9: devices are refused as inputs), so the empty script is an empty file.
+    let d = tmp_dir("log-dev-full");
+    let empty = write_file(&d, "empty.txt", "");
+    let train = format!(
+        "train --scenario tune_apf --headless --no-debrief --script {} -o /dev/full",
+        empty.display()
+    );
     for line in [
         "simulate --duration 1 -o /dev/full",
         "run --backend twin --controller apf --duration 0.2 -o /dev/full",
-        "train --scenario tune_apf --headless --no-debrief --script /dev/null -o /dev/full",
+        train.as_str(),
     ] {
         let o = beamtwin(&line.split_whitespace().collect::<Vec<_>>())?;
         assert_eq!(o.status.code(), Some(1), "{line}: {}", stderr(&o));
         assert!(
-            stderr(&o).contains("log /dev/full"),
+            stderr(&o).contains("log /dev/full") && stderr(&o).contains("disk is full"),
             "{line}: {}",
             stderr(&o)
         );
@@ -285,6 +293,15 @@ fn a_command_refuses_to_write_its_log_or_config_over_its_own_input() -> Result<(
     Ok(())
 }
 
+/// Wait until `ready()` (at most two minutes; then the test fails).
+fn wait_until(ready: impl Fn() -> bool) {
+    let t0 = std::time::Instant::now();
+    while !ready() {
+        assert!(t0.elapsed().as_secs() < 120, "it never got there");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
 #[test]
 fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
     // #16 item 5: SIGINT/SIGTERM during a long simulate left an unfinalised MCAP that no reader
@@ -303,7 +320,10 @@ fn an_interrupted_simulate_finalises_its_log() -> Result<()> {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .map(beamtwin_tests::KillOnDrop::new)?;
-        std::thread::sleep(std::time::Duration::from_millis(2500));
+        // In the run's loop (#24 item 9: a signal before it ends the process at once): the
+        // log exists once the run phase is open.
+        wait_until(|| log.exists());
+        std::thread::sleep(std::time::Duration::from_millis(1000));
         nix::sys::signal::kill(nix::unistd::Pid::from_raw(child.id() as i32), signal)?;
         let out = child.wait_with_output()?;
         assert!(out.status.success(), "{signal}: {}", stderr(&out));
@@ -329,9 +349,11 @@ fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()>
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
-            .map(beamtwin_tests::KillOnDrop::new)?;
-    // Past the modes table, into the first identification run.
-    std::thread::sleep(std::time::Duration::from_millis(4000));
+        .map(beamtwin_tests::KillOnDrop::new)?;
+    // Past the modes table, into the first identification run (its log begun).
+    let runs = out_dir.join("runs");
+    wait_until(|| std::fs::read_dir(&runs).is_ok_and(|mut r| r.next().is_some()));
+    std::thread::sleep(std::time::Duration::from_millis(500));
     nix::sys::signal::kill(
         nix::unistd::Pid::from_raw(child.id() as i32),
         nix::sys::signal::Signal::SIGTERM,

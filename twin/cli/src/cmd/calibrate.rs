@@ -51,9 +51,8 @@ pub fn run(a: Args) -> Result<()> {
             .chain(a.logs.iter().map(|p| p.as_path())),
     )?;
     let base_text = match &a.beam {
-        Some(p) => {
-            std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?
-        }
+        Some(p) => hw::files::read_input_text(p, hw::files::InputKind::Toml)
+            .with_context(|| format!("--beam {}", p.display()))?,
         None => twin::config::QIU2009_TOML.to_string(),
     };
     let base = BeamConfig::from_toml_str(&base_text).with_context(|| {
@@ -77,7 +76,7 @@ pub fn run(a: Args) -> Result<()> {
         },
     )?;
     let text = twin::calibrate::calibrated_toml(&base_text, &report)?;
-    std::fs::write(&a.output, text).with_context(|| format!("writing {}", a.output.display()))?;
+    hw::files::write_output(&a.output, text.as_bytes())?;
     print_json_or(a.json, &report, || {
         format!("{}wrote {}\n", report.table(), a.output.display())
     })
