@@ -220,6 +220,10 @@ pub fn bind(opts: &ServeOptions) -> Result<UdpSocket, TwinError> {
 /// on-path delay cannot replay stale voltages or keep the watchdog armed with them.
 pub const MAX_COMMAND_AGE_PERIODS: u64 = 2;
 
+/// REFUSE answers the emulator sends per second at most (a token bucket with a burst of as
+/// many): the soak's accounting expects it.
+pub const REFUSE_PER_S: f64 = 20.0;
+
 /// REFUSE answers are rate-limited (a token bucket), so that forged sources cannot turn the
 /// device into a reflector, and refusal lines are said at most once a second.
 struct Refusals {
@@ -231,7 +235,7 @@ struct Refusals {
 }
 
 impl Refusals {
-    const PER_S: f64 = 20.0;
+    const PER_S: f64 = REFUSE_PER_S;
 
     fn new() -> Self {
         Refusals {

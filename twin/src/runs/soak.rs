@@ -109,7 +109,7 @@ pub struct AttackerCounts {
 /// The device's REFUSE rate limit (answers per second, and as many in a burst): the token bucket
 /// of `runs::serve` (its `Refusals::PER_S`), which the accounting must expect (#24 item 14:
 /// `--attacker-rate-hz 1000` failed against it).
-pub const DEVICE_REFUSE_PER_S: f64 = 20.0;
+pub const DEVICE_REFUSE_PER_S: f64 = super::serve::REFUSE_PER_S;
 
 /// The soak's account.
 #[derive(Debug, Clone, Serialize)]
