@@ -9,6 +9,7 @@
 use nalgebra::{Complex, DMatrix, DVector, RowDVector};
 
 use crate::error::{param, ControllerError};
+use crate::laws::Input;
 
 /// A discrete single-input single-output state-space model:
 /// x(k+1) = A·x(k) + B·u(k), y(k) = C·x(k) + D·u(k).
@@ -146,6 +147,91 @@ pub fn close_loop(plant: &Plant, law: &Siso) -> Result<DMatrix<f64>, ControllerE
     Ok(a)
 }
 
+/// A law's discrete model from its input channels (in order) to D/A volts:
+/// x(k+1) = A·x(k) + B·y(k), u(k) = C·x(k) + D·y(k), y the channels' A/D volts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LawModel {
+    /// The input channels: the columns of B and D.
+    pub inputs: Vec<Input>,
+    /// State matrix (n×n).
+    pub a: DMatrix<f64>,
+    /// Input matrix (n×m).
+    pub b: DMatrix<f64>,
+    /// Output row (1×n).
+    pub c: RowDVector<f64>,
+    /// Feed-through (1×m).
+    pub d: RowDVector<f64>,
+}
+
+impl LawModel {
+    /// A single-input model on `input`.
+    pub fn single(input: Input, m: &Siso) -> Self {
+        LawModel {
+            inputs: vec![input],
+            a: m.a.clone(),
+            b: DMatrix::from_column_slice(m.order(), 1, m.b.as_slice()),
+            c: m.c.clone(),
+            d: RowDVector::from_element(1, m.d),
+        }
+    }
+
+    /// No control (u = 0, no state) on `inputs`: the open loop on the same plant.
+    pub fn zero(inputs: &[Input]) -> Self {
+        LawModel {
+            inputs: inputs.to_vec(),
+            a: DMatrix::zeros(0, 0),
+            b: DMatrix::zeros(0, inputs.len()),
+            c: RowDVector::zeros(0),
+            d: RowDVector::zeros(inputs.len()),
+        }
+    }
+
+    /// Number of states.
+    pub fn order(&self) -> usize {
+        self.a.nrows()
+    }
+}
+
+/// A plant with one output per channel a law reads, none with feed-through: the D/A volts in,
+/// the channels' A/D volts out (rows of `c`, in the law's input order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultiPlant {
+    /// State matrix.
+    pub a: DMatrix<f64>,
+    /// Input column (D/A volts).
+    pub b: DVector<f64>,
+    /// One output row per channel.
+    pub c: DMatrix<f64>,
+}
+
+/// Close u = K(y) around a multi-output plant (the plant's rows in the law's input order).
+/// Returns the closed-loop state matrix over [plant states; controller states].
+pub fn close_loop_multi(
+    plant: &MultiPlant,
+    law: &LawModel,
+) -> Result<DMatrix<f64>, ControllerError> {
+    let (np, nk, m) = (plant.a.nrows(), law.order(), law.inputs.len());
+    if plant.c.nrows() != m || law.b.ncols() != m || law.d.len() != m {
+        return Err(param(
+            "plant.c",
+            format!(
+                "the plant has {} outputs, the law reads {m} channels",
+                plant.c.nrows()
+            ),
+        ));
+    }
+    let mut a = DMatrix::zeros(np + nk, np + nk);
+    let bd = &plant.b * &law.d;
+    a.view_mut((0, 0), (np, np))
+        .copy_from(&(&plant.a + &bd * &plant.c));
+    a.view_mut((0, np), (np, nk))
+        .copy_from(&(&plant.b * &law.c));
+    a.view_mut((np, 0), (nk, np))
+        .copy_from(&(&law.b * &plant.c));
+    a.view_mut((np, np), (nk, nk)).copy_from(&law.a);
+    Ok(a)
+}
+
 /// One discrete eigenvalue read as a continuous mode.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiscreteMode {
@@ -259,6 +345,28 @@ mod tests {
         assert!(!hurwitz_stable(&[1.0, 1.0, 1.0, 2.0]));
         let roots = polynomial_roots(&[1.0, 1.0, 1.0, 2.0]);
         assert!(roots.iter().any(|r| r.re > 0.0));
+    }
+
+    #[test]
+    fn a_multi_input_loop_with_one_zero_column_is_the_single_input_loop() {
+        // Plant x(k+1) = 0.5 x + u, outputs [x; 2x]; law u = −0.3·y1 + 0·y2 → pole 0.2, and
+        // u = −0.1·y2 → pole 0.5 − 0.2 = 0.3.
+        let plant = MultiPlant {
+            a: DMatrix::from_element(1, 1, 0.5),
+            b: DVector::from_element(1, 1.0),
+            c: DMatrix::from_column_slice(2, 1, &[1.0, 2.0]),
+        };
+        let inputs = [Input::Accelerometer, Input::PztSensor];
+        let mut k = LawModel::zero(&inputs);
+        k.d = RowDVector::from_vec(vec![-0.3, 0.0]);
+        assert!((close_loop_multi(&plant, &k).unwrap()[(0, 0)] - 0.2).abs() < 1e-15);
+        k.d = RowDVector::from_vec(vec![0.0, -0.1]);
+        assert!((close_loop_multi(&plant, &k).unwrap()[(0, 0)] - 0.3).abs() < 1e-15);
+        let one = LawModel::zero(&inputs[..1]);
+        assert!(
+            close_loop_multi(&plant, &one).is_err(),
+            "outputs and inputs must agree"
+        );
     }
 
     #[test]

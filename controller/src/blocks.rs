@@ -49,6 +49,11 @@ impl Section1 {
         self.y_prev = 0.0;
     }
 
+    fn carry_from(&mut self, old: &Section1) {
+        self.x_prev = old.x_prev;
+        self.y_prev = old.y_prev;
+    }
+
     /// y = b0·x + s, s(k+1) = (b1 − a1·b0)·x − a1·s.
     fn linear(&self) -> Siso {
         Siso::first_order(-self.a1, self.b1 - self.a1 * self.b0, self.b0)
@@ -86,6 +91,12 @@ macro_rules! first_order_section {
             /// Clear the state.
             pub fn reset(&mut self) {
                 self.0.reset()
+            }
+
+            /// Take `old`'s state (its last input and output): a retuned corner goes on
+            /// from where the old filter was (bumpless retuning).
+            pub fn carry_from(&mut self, old: &Self) {
+                self.0.carry_from(&old.0)
             }
 
             /// Exact discrete state-space model.
@@ -154,6 +165,11 @@ impl Resonator {
     /// Clear the state.
     pub fn reset(&mut self) {
         self.s = [0.0; 2];
+    }
+
+    /// Take `old`'s state (bumpless retuning).
+    pub fn carry_from(&mut self, old: &Resonator) {
+        self.s = old.s;
     }
 
     /// Exact discrete state-space model.
@@ -262,6 +278,17 @@ impl DelayLine {
     pub fn reset(&mut self) {
         self.buf.iter_mut().for_each(|v| *v = 0.0);
         self.head = 0;
+    }
+
+    /// Take `old`'s history, newest sample aligned: a longer line fills its older end with
+    /// `old`'s oldest sample, so a changed delay goes on from the signal already seen instead
+    /// of from zeros (bumpless retuning).
+    pub fn carry_from(&mut self, old: &DelayLine) {
+        let (len, olen) = (self.buf.len(), old.buf.len());
+        for back in 0..len {
+            let v = old.buf[(old.head + olen - back.min(olen - 1)) % olen];
+            self.buf[(self.head + len - back) % len] = v;
+        }
     }
 
     /// Exact discrete state-space model: a shift register x(k−1) … x(k−n−1).

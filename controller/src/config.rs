@@ -1,7 +1,7 @@
 //! Controller parameters from TOML, validated; every error names its key.
 //!
 //! ```toml
-//! law = "vsc_saturated"      # none | apf | vsc_switching | vsc_saturated | apf_vsc
+//! law = "vsc_saturated"      # none | apf | vsc_switching | vsc_saturated | apf_vsc | ppf | state_space
 //! dac_limit_v = 5.0          # full control value: the D/A range
 //!
 //! [apf]                      # Eq. 15 (also the APF part of apf_vsc, Eq. 41)
@@ -26,6 +26,15 @@
 //! frequency_hz = 2.5
 //! damping_ratio = 0.3
 //! gain_v_per_v = 0.5
+//!
+//! [state_space]              # law = "state_space": any A, B, C, D (see crate::state_space)
+//! inputs = ["accel_v"]
+//! gain = 1.0
+//! ts_s = 0.002
+//! a = [[0.9]]
+//! b = [[1.0]]
+//! c = [[-0.5]]
+//! d = [[0.0]]
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -33,6 +42,7 @@ use serde::{Deserialize, Serialize};
 use crate::blocks::Resonator;
 use crate::error::{param, ControllerError};
 use crate::laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
+pub use crate::state_space::StateSpaceParams;
 use crate::{Controller, OpenLoop};
 
 /// Which law.
@@ -51,6 +61,8 @@ pub enum Law {
     ApfVsc,
     /// Positive position feedback on the PZT sensor (modern baseline).
     Ppf,
+    /// A general linear law: any design tool's A, B, C, D (`[state_space]`).
+    StateSpace,
 }
 
 /// One `[[ppf.filter]]`.
@@ -128,6 +140,9 @@ pub struct ControllerConfig {
     pub vsc: Option<VscParams>,
     /// PPF parameters.
     pub ppf: Option<PpfParams>,
+    /// State-space parameters.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_space: Option<StateSpaceParams>,
 }
 
 /// Prefix a block error's key with its TOML table.
@@ -226,6 +241,15 @@ impl ControllerConfig {
             self.law,
             Law::VscSwitching | Law::VscSaturated | Law::ApfVsc
         );
+        if self.law == Law::StateSpace {
+            let p = self
+                .state_space
+                .as_ref()
+                .ok_or_else(|| param("state_space", "this law needs a [state_space] table"))?;
+            p.validate()?;
+            // The tick is the loop's: checked when the law is built for it.
+            return self.build(p.period_s().unwrap_or(0.002)).map(|_| ());
+        }
         if self.law == Law::Ppf && self.ppf.is_none() {
             return Err(param("ppf", "this law needs a [ppf] table"));
         }
@@ -309,6 +333,12 @@ impl ControllerConfig {
                         .map_err(|e| within("ppf", e))?,
                 )
             }
+            Law::StateSpace => Box::new(
+                self.state_space
+                    .as_ref()
+                    .ok_or_else(|| missing("state_space"))?
+                    .build(dt_s, self.dac_limit_v)?,
+            ),
             Law::ApfVsc => {
                 let a = apf(self.apf.as_ref().ok_or_else(|| missing("apf"))?)?;
                 Box::new(vsc(

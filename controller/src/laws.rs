@@ -6,10 +6,10 @@
 //! the phase-shift time Δt followed by two first-order low-passes (Tustin). Outputs are D/A
 //! volts, clamped to the configured full control value.
 
-use crate::analysis::Siso;
+use crate::analysis::{LawModel, Siso};
 use crate::blocks::{DelayLine, LowPass1, Resonator};
 use crate::error::{param, ControllerError};
-use crate::{Command, Controller, Internals, Sample};
+use crate::{Command, Controller, Internals, Running, Sample};
 
 /// y_a(t − Δt) · a/(s+a) · b/(s+b), discretised.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +41,14 @@ impl SensingPath {
         self.delay.reset();
         self.lp_a.reset();
         self.lp_b.reset();
+    }
+
+    /// Take `old`'s history: the delay line's samples (newest aligned) and both filters'
+    /// states, whatever the new delay and corners.
+    pub fn carry_from(&mut self, old: &SensingPath) {
+        self.delay.carry_from(&old.delay);
+        self.lp_a.carry_from(&old.lp_a);
+        self.lp_b.carry_from(&old.lp_b);
     }
 
     /// Samples of delay (whole + fraction).
@@ -167,6 +175,22 @@ impl Controller for Apf {
     fn linear_model(&self) -> Option<Siso> {
         Some(self.path.linear().scaled(-self.sign * self.gain_v_per_v))
     }
+    fn running(&self) -> Option<Running<'_>> {
+        Some(Running::Apf(self))
+    }
+    fn carry_state(&mut self, old: &dyn Controller) {
+        if let Some(Running::Apf(o)) = old.running() {
+            self.carry_from(o);
+        }
+    }
+}
+
+impl Apf {
+    /// Take `old`'s sensing-path history (bumpless retuning).
+    pub fn carry_from(&mut self, old: &Apf) {
+        self.path.carry_from(&old.path);
+        self.last_filtered = old.last_filtered;
+    }
 }
 
 /// How the sliding-mode law switches.
@@ -282,7 +306,7 @@ impl Controller for SlidingMode {
         Internals {
             filtered_v: self.apf.as_ref().map(|a| a.corrected_signal()),
             sliding_v: Some(self.last_s),
-            ppf_v: None,
+            ..Internals::default()
         }
     }
     /// Inside the boundary layer the saturated law is linear: u = −(Q_r/σ + k_r)·s_a.
@@ -297,6 +321,18 @@ impl Controller for SlidingMode {
             None => own,
         })
     }
+    fn running(&self) -> Option<Running<'_>> {
+        Some(Running::SlidingMode(self))
+    }
+    fn carry_state(&mut self, old: &dyn Controller) {
+        if let Some(Running::SlidingMode(o)) = old.running() {
+            self.path.carry_from(&o.path);
+            self.last_s = o.last_s;
+            if let (Some(a), Some(oa)) = (&mut self.apf, &o.apf) {
+                a.carry_from(oa);
+            }
+        }
+    }
 }
 
 /// Which input channel a law reads.
@@ -309,7 +345,7 @@ pub enum Input {
 }
 
 impl Input {
-    fn read(self, s: &Sample) -> f64 {
+    pub(crate) fn read(self, s: &Sample) -> f64 {
         match self {
             Input::Accelerometer => s.accel_v,
             Input::PztSensor => s.pzt_sensor_v,
@@ -402,6 +438,20 @@ impl Controller for Ppf {
             m = m.plus(&f.resonator.linear().scaled(f.gain_v_per_v));
         }
         Some(m.scaled(self.sign))
+    }
+    fn law_model(&self) -> Option<LawModel> {
+        Some(LawModel::single(self.input, &self.linear_model()?))
+    }
+    fn running(&self) -> Option<Running<'_>> {
+        Some(Running::Ppf(self))
+    }
+    fn carry_state(&mut self, old: &dyn Controller) {
+        if let Some(Running::Ppf(o)) = old.running() {
+            for (f, of) in self.filters.iter_mut().zip(&o.filters) {
+                f.resonator.carry_from(&of.resonator);
+            }
+            self.last = o.last;
+        }
     }
 }
 

@@ -27,6 +27,7 @@ pub mod blocks;
 pub mod config;
 pub mod error;
 pub mod laws;
+pub mod state_space;
 
 pub use blocks::{DelayLine, HighPass1, LowPass1, Resonator, MAX_DELAY_S};
 pub use config::{toml_error_location, ControllerConfig, Law};
@@ -34,6 +35,7 @@ pub use error::ControllerError;
 pub use laws::{
     Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching, MAX_LOOP_GAIN_V_PER_V,
 };
+pub use state_space::{StateSpace, StateSpaceParams, MAX_STATE_SPACE_ORDER};
 
 /// One sample of the input channels, as the DAQ delivers them (volts at the A/D).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -70,6 +72,38 @@ pub trait Controller {
     fn linear_model(&self) -> Option<analysis::Siso> {
         None
     }
+    /// The law's small-signal discrete model from its input channels (in order) to D/A volts:
+    /// by default [`Controller::linear_model`] read as the accelerometer's. A law on another
+    /// channel, or on both (`state_space`), says which.
+    fn law_model(&self) -> Option<analysis::LawModel> {
+        self.linear_model()
+            .map(|m| analysis::LawModel::single(Input::Accelerometer, &m))
+    }
+    /// The law itself, for [`Controller::carry_state`] (a wrapper forwards its law's).
+    fn running(&self) -> Option<Running<'_>> {
+        None
+    }
+    /// Bumpless retuning (#25 item 4): take the running state of `old` — the law this one
+    /// replaces at a tick boundary — where it is the same kind of law: delay-line history,
+    /// filter states, controller state, so a parameter change never restarts the law from rest
+    /// (its output never drops to 0 V for a delay). A law of another kind leaves this one at
+    /// rest (the default).
+    fn carry_state(&mut self, old: &dyn Controller) {
+        let _ = old;
+    }
+}
+
+/// A running law by its kind: what [`Controller::carry_state`] reads from the law it replaces.
+#[derive(Debug, Clone, Copy)]
+pub enum Running<'a> {
+    /// APF.
+    Apf(&'a Apf),
+    /// A sliding-mode law (with its APF term, if any).
+    SlidingMode(&'a SlidingMode),
+    /// PPF.
+    Ppf(&'a Ppf),
+    /// A state-space law.
+    StateSpace(&'a StateSpace),
 }
 
 /// Internal signals a law exposes for logging.
@@ -81,6 +115,10 @@ pub struct Internals {
     pub sliding_v: Option<f64>,
     /// PPF filter outputs (one per filtered mode).
     pub ppf_v: Option<[f64; 2]>,
+    /// A state-space law: the Euclidean norm of its state x[k+1] after the step.
+    pub state_norm: Option<f64>,
+    /// A state-space law: its output gain·(C x + D y) before the D/A clamp (V).
+    pub output_v: Option<f64>,
 }
 
 /// No control: the actuator stays at 0 V (the paper's open-loop runs).
@@ -107,5 +145,6 @@ pub mod prelude {
     pub use crate::config::{ControllerConfig, Law};
     pub use crate::error::ControllerError;
     pub use crate::laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
-    pub use crate::{Command, Controller, Internals, OpenLoop, Sample};
+    pub use crate::state_space::{StateSpace, StateSpaceParams};
+    pub use crate::{Command, Controller, Internals, OpenLoop, Running, Sample};
 }

@@ -152,6 +152,12 @@ pub struct ControllerState {
     /// PPF filter outputs.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ppf_v: Option<[f64; 2]>,
+    /// A state-space law: the Euclidean norm of its state x[k+1].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_norm: Option<f64>,
+    /// A state-space law: gain·(C x + D y) before the D/A clamp (V).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub output_v: Option<f64>,
 }
 
 /// One segment's pose in the bending plane.
@@ -235,6 +241,8 @@ impl TickMessages {
                 filtered_v: internals.filtered_v,
                 sliding_v: internals.sliding_v,
                 ppf_v: internals.ppf_v,
+                state_norm: internals.state_norm,
+                output_v: internals.output_v,
             },
             timing: timing.then(|| LoopTiming {
                 t_s,
@@ -1232,6 +1240,8 @@ mod tests {
                 filtered_v: Some(0.1),
                 sliding_v: Some(0.2),
                 ppf_v: Some([0.1, 0.2]),
+                state_norm: Some(0.3),
+                output_v: Some(0.4),
             },
             &["t_s", "law"],
         );

@@ -272,6 +272,8 @@ fn fake_tick() -> hw::log::TickMessages {
             filtered_v: None,
             sliding_v: None,
             ppf_v: None,
+            state_norm: None,
+            output_v: None,
         },
         timing: None,
         shape: None,

@@ -735,6 +735,8 @@ fn truth(
             filtered_v: None,
             sliding_v: None,
             ppf_v: None,
+            state_norm: None,
+            output_v: None,
         },
         timing: None,
         shape: (k % 10 == 0)
