@@ -158,6 +158,18 @@ pub fn stop_flag() -> Result<Arc<AtomicBool>> {
     Ok(FLAG.get_or_init(|| flag).clone())
 }
 
+/// The one controller resolver ([`twin::config::resolve`]), saying on stderr what a
+/// state-space law reports at load: its order and the spectral radius of A, an unstable
+/// controller as a warning (allowed: some designs are).
+pub fn resolve_controller(arg: &str, tick_s: f64) -> Result<Option<twin::config::ControllerSpec>> {
+    use std::io::Write;
+    let spec = twin::config::resolve(arg)?;
+    if let Some(r) = spec.as_ref().and_then(|s| s.load_report(tick_s)) {
+        let _ = writeln!(std::io::stderr(), "{r}");
+    }
+    Ok(spec)
+}
+
 /// Say each warning on stderr (a closed stderr is not an error).
 pub fn warn_all(warnings: &[String]) {
     use std::io::Write;

@@ -1,12 +1,12 @@
 //! The operator's hand on a running law (#15), shared by the live view's WebSocket parameters
 //! and the run console's keys, so both see and make the same changes: the law's gains (`gain`,
 //! `dt_ms`, `q`, `k_r`, `sigma`, as the training console names them; `ppf_gain_1`, `ppf_gain_2`
-//! for PPF's filters), `armed` and `estop` (the
+//! for PPF's filters; `gain`, the output gain, for a state-space law), `armed` and `estop` (the
 //! console's rules: e-stop latches 0 V and disarms; arming is refused while it is latched).
 //! A change is validated like a config edit — out of range is refused with the reason, never
 //! applied half — built into a new law here and handed to the loop, which takes it at the next
-//! tick boundary; every change, accepted or refused, becomes an `/operator/action` with its
-//! source. Changes from the network are refused unless `--live-control` was given.
+//! tick boundary, carrying the running law's state (bumpless: no restart from rest); every
+//! change, accepted or refused, becomes an `/operator/action` with its source. Changes from the network are refused unless `--live-control` was given.
 
 use std::sync::{Arc, Mutex};
 
@@ -75,6 +75,9 @@ fn law_parameters(c: &controller::ControllerConfig) -> Vec<(&'static str, f64)> 
         v.push(("q", s.q_fraction_of_full));
         v.push(("k_r", s.k_r));
         v.push(("sigma", s.sigma.unwrap_or(0.0)));
+    }
+    if let (controller::Law::StateSpace, Some(s)) = (c.law, &c.state_space) {
+        v.push(("gain", s.gain));
     }
     if let Some(p) = &c.ppf {
         for (name, f) in ["ppf_gain_1", "ppf_gain_2"].into_iter().zip(&p.filter) {

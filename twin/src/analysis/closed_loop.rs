@@ -1,13 +1,18 @@
 //! `beamtwin analyse`: a law's small-signal loop on the twin (closed-loop modes from the
-//! linearised tick map, [`crate::analysis::loop_model`]), the APF gain range that keeps it stable, and
-//! the paper's own stability argument — the Hurwitz check of Eq. 20 on the single-mode model.
+//! linearised tick map, [`crate::analysis::loop_model`], on every channel the law reads), the
+//! gain range that keeps it stable (APF's K_a; a state-space law's output `gain`), and the
+//! paper's own stability argument — the Hurwitz check of Eq. 20 on the single-mode model.
 
 use serde::{Deserialize, Serialize};
 
-use controller::analysis::{apf_single_mode_polynomial, hurwitz_stable, polynomial_roots};
+use controller::analysis::{
+    apf_single_mode_polynomial, hurwitz_stable, polynomial_roots, LawModel,
+};
 use controller::{Apf, ControllerConfig, Law, SensingPath};
 
-use crate::analysis::loop_model::{closed_loop, plant_model, Channel};
+use crate::analysis::loop_model::{
+    closed_loop, closed_loop_model, law_model_of, plant_for, plant_model, Channel,
+};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::chain::Beam;
@@ -69,6 +74,13 @@ pub struct AnalysisReport {
     pub modes: Vec<ModeChange>,
     /// APF laws: the gain sweep.
     pub apf_gain_sweep: Option<GainSweep>,
+    /// State-space laws: the sweep of the output `gain` (same A, B, C, D; the `_v_per_v`
+    /// fields hold `gain`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_space_gain_sweep: Option<GainSweep>,
+    /// State-space laws: the spectral radius of A (≥ 1: the controller alone is unstable).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_spectral_radius: Option<f64>,
     /// The paper's Eq. 20 check.
     pub hurwitz_eq20: HurwitzCheck,
     /// The closed loop's f and ζ for every mode below the sampling Nyquist frequency (the same
@@ -120,15 +132,13 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
     let params = twin_params(&model)?;
     let mut beam = Beam::with_params(cfg, cfg.twin.segments, params)?;
     let f12 = model.first_two_hz();
-    let channel = if law.law == Law::Ppf {
-        Channel::PztSensor
-    } else {
-        Channel::Accelerometer
-    };
-    let plant = plant_model(&mut beam, channel)?;
     let built = law.build(dt)?;
-    let open = closed_loop(&plant, &controller::OpenLoop, dt)?;
-    let closed = closed_loop(&plant, built.as_ref(), dt)?;
+    // The plant on the law's own channels (PPF: the PZT sensor; a state-space law: either or
+    // both); the open loop is the same plant with no control.
+    let k = law_model_of(built.as_ref())?;
+    let plant = plant_for(&mut beam, &k)?;
+    let open = closed_loop_model(&plant, &LawModel::zero(&k.inputs), dt)?;
+    let closed = closed_loop_model(&plant, &k, dt)?;
     let mut modes = Vec::new();
     for (i, f) in f12.iter().enumerate() {
         let (o, c) = (open.nearest(*f), closed.nearest(*f));
@@ -180,6 +190,35 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
         }
         _ => None,
     };
+    let (state_space_gain_sweep, controller_spectral_radius) = match (&law.law, &law.state_space) {
+        (Law::StateSpace, Some(p)) => {
+            // The output gain from 0.1× to 4× the file's (0.1 to 4 for a zero gain).
+            let base = if p.gain != 0.0 { p.gain } else { 1.0 };
+            let gains: Vec<f64> = (1..=40).map(|i| 0.1 * i as f64 * base).collect();
+            let (mut stable, mut zetas) = (Vec::new(), Vec::new());
+            for g in &gains {
+                let mut q = p.clone();
+                q.gain = *g;
+                let m = law_model_of(&q.build(dt, law.dac_limit_v)?)?;
+                let l = closed_loop_model(&plant, &m, dt)?;
+                stable.push(l.stable());
+                let z = |f: f64| l.nearest(f).map_or(f64::NAN, |m| m.damping_ratio);
+                zetas.push([z(f12[0]), z(f12[1])]);
+            }
+            let run = stable.iter().take_while(|s| **s).count();
+            let radius = p.build(dt, law.dac_limit_v)?.spectral_radius();
+            (
+                Some(GainSweep {
+                    max_stable_gain_v_per_v: (run > 0).then(|| gains[run - 1]),
+                    gains_v_per_v: gains,
+                    stable,
+                    damping_ratios: zetas,
+                }),
+                Some(radius),
+            )
+        }
+        _ => (None, None),
+    };
     let psi = psi_mode1(cfg)?;
     let w1 = 2.0 * std::f64::consts::PI * f12[0];
     let z1 = model.damping_ratio(1);
@@ -197,6 +236,8 @@ pub fn analyse(cfg: &BeamConfig, law: &ControllerConfig) -> Result<AnalysisRepor
         modes,
         closed_loop_band,
         apf_gain_sweep,
+        state_space_gain_sweep,
+        controller_spectral_radius,
         hurwitz_eq20: HurwitzCheck {
             psi_per_v_per_v: psi,
             hurwitz_stable: polys.iter().map(|p| hurwitz_stable(p)).collect(),
@@ -250,6 +291,29 @@ impl AnalysisReport {
                     g.gains_v_per_v[g.gains_v_per_v.len() - 1]
                 ),
                 None => "APF gain sweep: unstable already at the smallest gain\n".into(),
+            };
+        }
+        if let Some(r) = self.controller_spectral_radius {
+            s += &if r >= 1.0 {
+                format!(
+                    "warning: the state-space controller is unstable on its own (spectral radius of A {r:.6} >= 1)\n"
+                )
+            } else {
+                format!("state-space controller: spectral radius of A {r:.6} (stable on its own)\n")
+            };
+        }
+        if let Some(g) = &self.state_space_gain_sweep {
+            let (lo, hi) = (
+                g.gains_v_per_v[0],
+                g.gains_v_per_v[g.gains_v_per_v.len() - 1],
+            );
+            s += &match g.max_stable_gain_v_per_v {
+                Some(k) => format!(
+                    "state-space gain sweep (same A, B, C, D): stable for gain up to {k:.3} of {lo:.3}..{hi:.3}\n"
+                ),
+                None => format!(
+                    "state-space gain sweep: unstable already at the smallest gain ({lo:.3})\n"
+                ),
             };
         }
         let h = &self.hurwitz_eq20;

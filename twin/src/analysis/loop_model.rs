@@ -10,9 +10,10 @@
 //! saturation, dead zone, quantisation and noise left out.
 
 use controller::analysis::{
-    close_loop, discrete_modes, spectral_radius, DiscreteMode, Plant, Siso,
+    close_loop, close_loop_multi, discrete_modes, spectral_radius, DiscreteMode, LawModel,
+    MultiPlant, Plant, Siso,
 };
-use controller::{Controller, DelayLine, HighPass1};
+use controller::{Controller, DelayLine, HighPass1, Input};
 use nalgebra::{DMatrix, DVector, RowDVector};
 
 use crate::config::BeamConfig;
@@ -27,6 +28,16 @@ pub enum Channel {
     Accelerometer,
     /// PZT-sensor A/D volts.
     PztSensor,
+}
+
+impl Channel {
+    /// The channel a law's input reads.
+    pub fn of(input: Input) -> Channel {
+        match input {
+            Input::Accelerometer => Channel::Accelerometer,
+            Input::PztSensor => Channel::PztSensor,
+        }
+    }
 }
 
 fn numerical(message: impl Into<String>) -> TwinError {
@@ -135,6 +146,73 @@ pub fn linear_plant(
     plant_of(cfg, model.tick_siso(channel == Channel::PztSensor), channel)
 }
 
+/// The plant on every channel `law` reads, one output row each in its input order: the
+/// beam's tick model shared, each channel's sensor chain behind it (a two-input state-space
+/// law sees both the accelerometer and the PZT sensor of the same beam).
+pub fn plant_for(beam: &mut Beam, law: &LawModel) -> Result<MultiPlant, TwinError> {
+    let cfg = beam.config().clone();
+    let mut parts = Vec::new();
+    for i in &law.inputs {
+        let ch = Channel::of(*i);
+        let beam_m = beam_tick_model(beam, ch)?;
+        let nb = beam_m.order();
+        parts.push((nb, plant_of(&cfg, beam_m, ch)?.0));
+    }
+    merge(&parts)
+}
+
+/// [`plant_for`] on the linear twin (a sweep's perturbed rig).
+pub fn linear_plant_for(
+    cfg: &BeamConfig,
+    model: &std::sync::Arc<LinearModel>,
+    law: &LawModel,
+) -> Result<MultiPlant, TwinError> {
+    let mut parts = Vec::new();
+    for i in &law.inputs {
+        let ch = Channel::of(*i);
+        let beam_m = model.tick_siso(ch == Channel::PztSensor);
+        let nb = beam_m.order();
+        parts.push((nb, plant_of(cfg, beam_m, ch)?.0));
+    }
+    merge(&parts)
+}
+
+/// One multi-output plant from single-output plants that share their first `nb` states (the
+/// beam) and each append their own sensor's: [beam; sensor 1; sensor 2 …].
+fn merge(parts: &[(usize, Siso)]) -> Result<MultiPlant, TwinError> {
+    let Some((nb, first)) = parts.first() else {
+        return Err(numerical("a law with no input channel"));
+    };
+    let nb = *nb;
+    let total = nb + parts.iter().map(|(_, p)| p.order() - nb).sum::<usize>();
+    let mut a = DMatrix::zeros(total, total);
+    let mut b = DVector::zeros(total);
+    let mut c = DMatrix::zeros(parts.len(), total);
+    a.view_mut((0, 0), (nb, nb))
+        .copy_from(&first.a.view((0, 0), (nb, nb)));
+    b.rows_mut(0, nb).copy_from(&first.b.rows(0, nb));
+    let mut at = nb;
+    for (i, (_, p)) in parts.iter().enumerate() {
+        let s = p.order() - nb;
+        a.view_mut((at, 0), (s, nb))
+            .copy_from(&p.a.view((nb, 0), (s, nb)));
+        a.view_mut((at, at), (s, s))
+            .copy_from(&p.a.view((nb, nb), (s, s)));
+        b.rows_mut(at, s).copy_from(&p.b.rows(nb, s));
+        for j in 0..nb {
+            c[(i, j)] = p.c[j];
+        }
+        for j in 0..s {
+            c[(i, at + j)] = p.c[nb + j];
+        }
+        if p.d != 0.0 {
+            return Err(numerical("the plant must have no feed-through"));
+        }
+        at += s;
+    }
+    Ok(MultiPlant { a, b, c })
+}
+
 /// The signal chain's linear part around a beam tick model: amplifier gain in front, the
 /// sensor behind.
 fn plant_of(cfg: &BeamConfig, beam_m: Siso, channel: Channel) -> Result<Plant, TwinError> {
@@ -190,6 +268,30 @@ impl LoopModes {
             })
             .copied()
     }
+}
+
+/// Close a law's multi-input model around the plant on its channels ([`plant_for`]).
+pub fn closed_loop_model(
+    plant: &MultiPlant,
+    law: &LawModel,
+    dt_s: f64,
+) -> Result<LoopModes, TwinError> {
+    let a = close_loop_multi(plant, law).map_err(|e| numerical(e.to_string()))?;
+    Ok(LoopModes {
+        modes: discrete_modes(&a, dt_s),
+        spectral_radius: spectral_radius(&a),
+    })
+}
+
+/// A law's model on its own channels, or why it has none.
+pub fn law_model_of(law: &dyn Controller) -> Result<LawModel, TwinError> {
+    law.law_model().ok_or_else(|| {
+        numerical(format!(
+            "law `{}` switches with sgn(·), which has no small-signal model; analyse its \
+             saturated variant (law = \"vsc_saturated\") instead",
+            law.name()
+        ))
+    })
 }
 
 /// Close `law` around `plant` and read the modes.

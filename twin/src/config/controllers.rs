@@ -1,6 +1,9 @@
 //! Controller files: the ones shipped in `assets/controllers/` (embedded, so `beamtwin demo`
 //! runs on a fresh checkout with no paths to give) and the one resolver every command uses to
-//! turn a name or a path into a validated controller.
+//! turn a name or a path into a validated controller — reading, for a `state_space` law, its
+//! `matrices = "FILE"` (JSON as MATLAB's `jsonencode` or Python's `json.dump` write it, or
+//! NumPy's `np.savez`), next to the controller file, and inlining them, so the law the pure
+//! `controller` crate builds and the text the log keeps are self-contained.
 
 use std::path::Path;
 
@@ -52,11 +55,47 @@ pub struct ControllerSpec {
 }
 
 impl ControllerSpec {
-    /// Parse a controller file's text.
+    /// Parse a self-contained controller file's text (a `matrices = "FILE"` is refused: there
+    /// is no folder to read it from; see [`ControllerSpec::from_toml_in`]).
     pub fn from_toml(text: &str) -> Result<Self, TwinError> {
+        Self::from_toml_in(text, None)
+    }
+
+    /// Parse a controller file's text; a `[state_space] matrices = "FILE"` is read from `dir`
+    /// (the controller file's folder) and replaced by the inline matrices, so [`Self::toml`]
+    /// is self-contained. Nothing is half-loaded: any error leaves no spec.
+    pub fn from_toml_in(text: &str, dir: Option<&Path>) -> Result<Self, TwinError> {
+        let text = match dir {
+            Some(d) => super::matrices::inline_matrices(text, d)?,
+            None => text.to_string(),
+        };
         Ok(ControllerSpec {
-            config: ControllerConfig::from_toml_str(text)?,
-            toml: text.to_string(),
+            config: ControllerConfig::from_toml_str(&text)?,
+            toml: text,
+        })
+    }
+
+    /// What a command says on loading this law (a state-space law's spectral radius, and
+    /// whether the controller alone is unstable); `None` for the other laws.
+    pub fn load_report(&self, tick_s: f64) -> Option<String> {
+        let p = self.config.state_space.as_ref()?;
+        if self.config.law != controller::Law::StateSpace {
+            return None;
+        }
+        let law = p.build(tick_s, self.config.dac_limit_v).ok()?;
+        let r = law.spectral_radius();
+        Some(if r >= 1.0 {
+            format!(
+                "warning: state_space: the controller is unstable on its own (order {}, \
+                 spectral radius of A {r:.6} ≥ 1); allowed, but check the closed loop \
+                 (`beamtwin analyse`)",
+                law.order()
+            )
+        } else {
+            format!(
+                "state_space: order {}, spectral radius of A {r:.6} (stable on its own)",
+                law.order()
+            )
         })
     }
 }
@@ -68,6 +107,7 @@ pub fn resolve(arg: &str) -> Result<Option<ControllerSpec>, TwinError> {
         return Ok(None);
     }
     let path = Path::new(arg);
+    let dir = path.parent().filter(|_| path.exists());
     let text = if path.exists() {
         std::fs::read_to_string(path).map_err(|source| TwinError::Io {
             path: arg.to_string(),
@@ -85,7 +125,8 @@ pub fn resolve(arg: &str) -> Result<Option<ControllerSpec>, TwinError> {
             ),
         });
     };
-    ControllerSpec::from_toml(&text)
+    // A file's matrices sit next to it; a preset has none.
+    ControllerSpec::from_toml_in(&text, Some(dir.unwrap_or(Path::new("."))))
         .map(Some)
         .map_err(|e| TwinError::Context {
             context: format!("controller {arg}"),

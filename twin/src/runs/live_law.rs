@@ -1,7 +1,9 @@
 //! A running law that another thread may change at a tick boundary: a new law (a live
 //! parameter change, validated and built there), arm/disarm and a latched e-stop — the same
 //! rules as the training console's (`arm` starts the law from rest, e-stop holds 0 V until
-//! cleared, and clearing it leaves control off until the next `arm`).
+//! cleared, and clearing it leaves control off until the next `arm`). A new law takes the
+//! running one's state ([`Controller::carry_state`]: delay line, filters, controller state), so
+//! a parameter change is bumpless; arming — after a disarm or an e-stop — starts from rest.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -80,8 +82,8 @@ impl LawSlot {
     }
 }
 
-/// The running law behind a [`LawSlot`]: swapped at a tick boundary, 0 V while off, reset
-/// when it comes back on.
+/// The running law behind a [`LawSlot`]: swapped at a tick boundary (the new law carrying the
+/// old one's state), 0 V while off, reset when it comes back on.
 pub struct LiveLaw {
     law: Box<dyn Controller + Send>,
     slot: Option<Arc<LawSlot>>,
@@ -107,7 +109,12 @@ impl Controller for LiveLaw {
         let Some(slot) = &self.slot else {
             return self.law.step(sample, dt_s);
         };
-        if let Some(new) = slot.next.try_lock().ok().and_then(|mut g| g.take()) {
+        if let Some(mut new) = slot.next.try_lock().ok().and_then(|mut g| g.take()) {
+            // Bumpless: the retuned law goes on from the running one's state. While off there
+            // is nothing to carry: arming resets it anyway.
+            if self.was_on {
+                new.carry_state(self.law.as_ref());
+            }
             self.law = new;
         }
         let command = if !slot.on() {
@@ -133,6 +140,15 @@ impl Controller for LiveLaw {
     }
     fn linear_model(&self) -> Option<controller::analysis::Siso> {
         self.law.linear_model()
+    }
+    fn law_model(&self) -> Option<controller::analysis::LawModel> {
+        self.law.law_model()
+    }
+    fn running(&self) -> Option<controller::Running<'_>> {
+        self.law.running()
+    }
+    fn carry_state(&mut self, old: &dyn Controller) {
+        self.law.carry_state(old)
     }
 }
 
@@ -181,5 +197,52 @@ mod tests {
         slot.offer(Box::new(OpenLoop));
         assert_eq!(v(&mut law), 0.0);
         assert_eq!(law.name(), OpenLoop.name());
+    }
+
+    fn apf(gain: f64) -> Box<dyn Controller + Send> {
+        let mut c = crate::config::resolve("apf").unwrap().unwrap().config;
+        c.apf.as_mut().unwrap().gain_v_per_v = gain;
+        c.build(0.002).unwrap()
+    }
+
+    #[test]
+    fn a_retuned_law_carries_the_running_state_and_arming_starts_from_rest() {
+        let slot = Arc::new(LawSlot::default());
+        let mut law = LiveLaw::new(apf(2.0), Some(slot.clone()));
+        let s = |k: usize| Sample {
+            time_s: k as f64 * 0.002,
+            accel_v: 0.4 + 0.2 * (0.05 * k as f64).sin(),
+            pzt_sensor_v: 0.0,
+        };
+        let mut k = 0;
+        let mut step = |l: &mut LiveLaw| {
+            k += 1;
+            l.step(&s(k), 0.002).dac_v
+        };
+        for _ in 0..200 {
+            step(&mut law);
+        }
+        // Twice the gain from the next tick: twice the command, never 0 V for a delay.
+        let before = step(&mut law);
+        slot.offer(apf(4.0));
+        let after = step(&mut law);
+        assert!(before.abs() > 0.5, "{before}");
+        assert!(
+            (after / before - 2.0).abs() < 0.1,
+            "no drop to 0 V: {before} → {after}"
+        );
+        // After a disarm, arming again starts from rest (APF's delay: 0 V at first).
+        slot.set_armed(false).unwrap();
+        assert_eq!(step(&mut law), 0.0);
+        slot.set_armed(true).unwrap();
+        assert_eq!(step(&mut law), 0.0, "from rest: the delay line is empty");
+        // A change taken while off carries nothing: armed, it still starts from rest.
+        slot.set_estop(true);
+        step(&mut law);
+        slot.offer(apf(3.0));
+        step(&mut law);
+        slot.set_estop(false);
+        slot.set_armed(true).unwrap();
+        assert_eq!(step(&mut law), 0.0);
     }
 }

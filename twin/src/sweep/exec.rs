@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
-use crate::analysis::loop_model::{closed_loop, linear_plant, Channel};
+use crate::analysis::loop_model::{closed_loop_model, linear_plant_for};
 use crate::error::TwinError;
 use crate::model::beam_model::BeamModel;
 use crate::model::choice::TwinModel;
@@ -154,16 +154,12 @@ fn closed_loop_zeta(
     law: &controller::ControllerConfig,
 ) -> Result<[f64; 2], TwinError> {
     let built = law.build(cfg.twin.tick_s)?;
-    if built.linear_model().is_none() {
+    // On the law's own channels (PPF's PZT sensor; a state-space law's one or two).
+    let Some(k) = built.law_model() else {
         return Ok([f64::NAN; 2]);
-    }
-    let channel = if law.law == controller::Law::Ppf {
-        Channel::PztSensor
-    } else {
-        Channel::Accelerometer
     };
-    let plant = linear_plant(cfg, model, channel)?;
-    let modes = closed_loop(&plant, built.as_ref(), cfg.twin.tick_s)?;
+    let plant = linear_plant_for(cfg, model, &k)?;
+    let modes = closed_loop_model(&plant, &k, cfg.twin.tick_s)?;
     let f: Vec<f64> = model
         .blocks()
         .iter()

@@ -354,10 +354,14 @@ impl Plan {
                 })?
             }
         };
-        ControllerSpec::from_toml(&controller_toml).map_err(|e| TwinError::Context {
-            context: format!("sweep.controller {controller_name}"),
-            source: Box::new(e),
-        })?;
+        // A state-space law's matrix file is read next to the plan and inlined (the one
+        // resolver's rule), so every run's controller text is self-contained.
+        let controller_toml = ControllerSpec::from_toml_in(&controller_toml, Some(dir))
+            .map_err(|e| TwinError::Context {
+                context: format!("sweep.controller {controller_name}"),
+                source: Box::new(e),
+            })?
+            .toml;
         let excitation = Excitation::parse(
             string("excitation")?.as_deref().unwrap_or("tap"),
             &rig.excitation,

@@ -322,6 +322,20 @@ impl Session {
         Ok(())
     }
 
+    /// The law rebuilt for changed parameters, carrying the running one's state (bumpless,
+    /// #25 item 4): a changed gain or delay never restarts the law from rest.
+    fn retune(&mut self) -> Result<(), TwinError> {
+        let mut law = match &self.law_cfg {
+            Some(c) => c.build(self.tick_s)?,
+            None => Box::new(OpenLoop),
+        };
+        if self.armed {
+            law.carry_state(self.law.as_ref());
+        }
+        self.law = law;
+        Ok(())
+    }
+
     /// Carry out an action now. A rejected action is logged with why; the error is returned.
     pub fn act(&mut self, text: &str, source: Source) -> Result<String, TwinError> {
         let t = self.time_s();
@@ -405,7 +419,7 @@ impl Session {
                     .as_mut()
                     .ok_or_else(|| bad("set", "no controller selected"))?;
                 set_param(c, p, *v)?;
-                self.rebuild()?;
+                self.retune()?;
                 format!("{p} = {v}")
             }
             Action::Report(q, v) => {
@@ -470,7 +484,7 @@ impl Session {
             EventKind::WrongDelay => {
                 if let Some(c) = self.law_cfg.as_mut() {
                     set_param(c, "dt_ms", e.value)?;
-                    self.rebuild()?;
+                    self.retune()?;
                 }
                 format!("controller delay set to {} ms", e.value)
             }
@@ -616,7 +630,12 @@ impl Drop for Session {
 pub fn set_param(c: &mut ControllerConfig, p: &str, v: f64) -> Result<(), TwinError> {
     let none = || bad("set", format!("`{p}` does not apply to law {:?}", c.law));
     match p {
-        "gain" => c.apf.as_mut().ok_or_else(none)?.gain_v_per_v = v,
+        // APF's K_a, or a state-space law's output gain.
+        "gain" => match (c.apf.as_mut(), c.state_space.as_mut()) {
+            (Some(a), _) => a.gain_v_per_v = v,
+            (None, Some(s)) => s.gain = v,
+            (None, None) => return Err(none()),
+        },
         "dt_ms" => {
             let mut any = false;
             if let Some(a) = c.apf.as_mut() {

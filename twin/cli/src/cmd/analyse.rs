@@ -4,7 +4,7 @@ use anyhow::Result;
 
 use crate::args::{print_json_or, RigArg};
 
-/// Linear analysis of a law on the twin: closed-loop modes, the stable APF gain range, and the
+/// Linear analysis of a law on the twin: closed-loop modes, the stable gain range (APF, state-space), and the
 /// Hurwitz check of Eq. 20.
 #[derive(clap::Args)]
 #[command(
@@ -24,7 +24,7 @@ pub struct Args {
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
     let cfg = a.rig.load()?;
-    let spec = twin::config::resolve(&a.controller)?
+    let spec = crate::args::resolve_controller(&a.controller, cfg.twin.tick_s)?
         .ok_or_else(|| anyhow::anyhow!("--controller none has nothing to analyse"))?;
     let r = twin::analysis::analyse(&cfg, &spec.config)?;
     print_json_or(a.json, &r, || r.table())

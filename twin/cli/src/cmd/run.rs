@@ -55,7 +55,7 @@ pub fn run(a: Args) -> Result<()> {
     let spec = twin::runs::rig::RigRunSpec {
         backend: twin::runs::rig::BackendUrl::parse(&a.backend)?,
         backend_url: a.backend.clone(),
-        controller: twin::config::resolve(&a.controller)?,
+        controller: crate::args::resolve_controller(&a.controller, cfg.twin.tick_s)?,
         excitation: twin::model::Excitation::parse(&a.excite, &cfg.excitation)?,
         duration_s: a.duration,
         log_path: a.output.clone(),

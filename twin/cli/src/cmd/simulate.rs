@@ -60,7 +60,7 @@ pub fn run(a: Args) -> Result<()> {
         cfg.signal_chain.seed = s;
     }
     let spec = twin::runs::RunSpec {
-        controller: twin::config::resolve(&a.controller)?,
+        controller: crate::args::resolve_controller(&a.controller, cfg.twin.tick_s)?,
         excitation: twin::model::Excitation::parse(&a.excite, &cfg.excitation)?,
         duration_s: a.duration,
         shape_rate_hz: a.shape_rate_hz,
