@@ -73,7 +73,11 @@ fn simulate(dir: &Path, law: &Path, name: &str) -> std::path::PathBuf {
     let log = dir.join(name);
     beamtwin_tests::beamtwin_ok(
         "simulate --excite tap --duration 2 --seed 3 --controller",
-        &[law.to_str().unwrap(), "-o", log.to_str().unwrap()],
+        &[
+            law.to_str().expect("UTF-8"),
+            "-o",
+            log.to_str().expect("UTF-8"),
+        ],
     );
     log
 }
@@ -81,7 +85,7 @@ fn simulate(dir: &Path, law: &Path, name: &str) -> std::path::PathBuf {
 #[test]
 fn a_law_from_npz_json_and_inline_gives_the_same_commands_as_numpy_stepping_it() -> Result<()> {
     let d = tmp_dir("ss-formats");
-    let inline = python(WRITE_LAW, &[d.to_str().unwrap()]);
+    let inline = python(WRITE_LAW, &[d.to_str().expect("UTF-8")]);
     let gain = "gain = 1.5\nts_s = 0.002\n";
     let files = [
         ("npz.toml", format!("{HEAD}{gain}matrices = \"law.npz\"\n")),
@@ -115,7 +119,11 @@ fn a_law_from_npz_json_and_inline_gives_the_same_commands_as_numpy_stepping_it()
     let npz = d.join("law.npz");
     let want: Vec<f64> = serde_json::from_str(&python(
         STEP_LAW,
-        &[npz.to_str().unwrap(), inputs.to_str().unwrap(), "1.5"],
+        &[
+            npz.to_str().expect("UTF-8"),
+            inputs.to_str().expect("UTF-8"),
+            "1.5",
+        ],
     ))?;
     assert_eq!(want.len(), u.len());
     let scale = u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
@@ -160,7 +168,9 @@ print(max(abs(np.linalg.eigvals(A))))
 #[test]
 fn analyse_covers_the_law_an_apf_in_state_space_form_has_apf_s_closed_loop_band() -> Result<()> {
     let d = tmp_dir("ss-analyse");
-    let radius: f64 = python(APF_AS_SS, &[d.to_str().unwrap()]).trim().parse()?;
+    let radius: f64 = python(APF_AS_SS, &[d.to_str().expect("UTF-8")])
+        .trim()
+        .parse()?;
     let ss = beamtwin_tests::write_file(
         &d,
         "apf_ss.toml",
@@ -172,17 +182,26 @@ fn analyse_covers_the_law_an_apf_in_state_space_form_has_apf_s_closed_loop_band(
         "law = \"apf\"\ndac_limit_v = 5.0\n[apf]\ngain_v_per_v = 6.0\ndelay_s = 0.028\n\
          corner_a_hz = 35.0\ncorner_b_hz = 20.0\n",
     );
-    let a = beamtwin_json("analyse --json --controller", &[ss.to_str().unwrap()]);
-    let b = beamtwin_json("analyse --json --controller", &[apf.to_str().unwrap()]);
+    let a = beamtwin_json(
+        "analyse --json --controller",
+        &[ss.to_str().expect("UTF-8")],
+    );
+    let b = beamtwin_json(
+        "analyse --json --controller",
+        &[apf.to_str().expect("UTF-8")],
+    );
     assert_eq!(a["law"], "state-space");
     let (band_a, band_b) = (
-        a["closed_loop_band"].as_array().unwrap(),
-        b["closed_loop_band"].as_array().unwrap(),
+        a["closed_loop_band"].as_array().expect("present"),
+        b["closed_loop_band"].as_array().expect("present"),
     );
     assert!(band_a.len() >= 2 && band_a.len() == band_b.len(), "{a}");
     for (x, y) in band_a.iter().zip(band_b) {
         for k in ["hz", "damping_ratio"] {
-            let (p, q) = (x[k].as_f64().unwrap(), y[k].as_f64().unwrap());
+            let (p, q) = (
+                x[k].as_f64().expect("present"),
+                y[k].as_f64().expect("present"),
+            );
             assert!(
                 (p - q).abs() <= 1e-6 * q.abs().max(1e-3),
                 "{k}: {p} vs APF {q}"
@@ -190,26 +209,26 @@ fn analyse_covers_the_law_an_apf_in_state_space_form_has_apf_s_closed_loop_band(
         }
     }
     assert_eq!(a["stable"], b["stable"]);
-    let r = a["controller_spectral_radius"].as_f64().unwrap();
+    let r = a["controller_spectral_radius"].as_f64().expect("present");
     assert!((r - radius).abs() < 1e-9, "{r} vs NumPy {radius}");
     // The stable range of `gain` is APF's K_a range (the same loop, gain for K_a), checked on
     // the gains both sweeps try.
     let sw = &a["state_space_gain_sweep"];
     let apf_sw = &b["apf_gain_sweep"];
-    let gains = sw["gains_v_per_v"].as_array().unwrap();
+    let gains = sw["gains_v_per_v"].as_array().expect("present");
     for (i, g) in gains.iter().enumerate() {
-        let g = g.as_f64().unwrap();
+        let g = g.as_f64().expect("present");
         if let Some(j) = apf_sw["gains_v_per_v"]
             .as_array()
-            .unwrap()
+            .expect("present")
             .iter()
-            .position(|h| (h.as_f64().unwrap() - g).abs() < 1e-9)
+            .position(|h| (h.as_f64().expect("present") - g).abs() < 1e-9)
         {
             assert_eq!(sw["stable"][i], apf_sw["stable"][j], "gain {g}");
         }
     }
     // The table says the range and the controller's own radius.
-    let o = beamtwin_tests::beamtwin_ok("analyse --controller", &[ss.to_str().unwrap()]);
+    let o = beamtwin_tests::beamtwin_ok("analyse --controller", &[ss.to_str().expect("UTF-8")]);
     let t = String::from_utf8_lossy(&o.stdout);
     beamtwin_tests::assert_contains_all(&t, &["state-space gain sweep", "spectral radius of A"]);
     Ok(())
@@ -218,7 +237,7 @@ fn analyse_covers_the_law_an_apf_in_state_space_form_has_apf_s_closed_loop_band(
 #[test]
 fn bad_matrices_are_refused_naming_the_key_and_nothing_is_run() -> Result<()> {
     let d = tmp_dir("ss-bad");
-    python(WRITE_LAW, &[d.to_str().unwrap()]);
+    python(WRITE_LAW, &[d.to_str().expect("UTF-8")]);
     let gen = r#"
 import json, sys
 import numpy as np
@@ -236,7 +255,7 @@ json.dump({"A": np.eye(big).tolist(), "B": np.ones((big, 1)).tolist(),
            "C": np.ones((1, big)).tolist(), "D": 0, "Ts": 0.002}, open(d + "/order.json", "w"))
 open(d + "/huge.json", "w").write(" " * 10_000_000)
 "#;
-    python(gen, &[d.to_str().unwrap()]);
+    python(gen, &[d.to_str().expect("UTF-8")]);
     for (file, key, says) in [
         ("nan.npz", "state_space.a", "entry (1, 0) is NaN"),
         ("null.json", "state_space.a", "entry (0, 1) is NaN"),
@@ -259,12 +278,16 @@ open(d + "/huge.json", "w").write(" " * 10_000_000)
         let log = d.join(format!("{file}.mcap"));
         let o = beamtwin_line(
             "simulate --excite tap --duration 1 --controller",
-            &[law.to_str().unwrap(), "-o", log.to_str().unwrap()],
+            &[
+                law.to_str().expect("UTF-8"),
+                "-o",
+                log.to_str().expect("UTF-8"),
+            ],
         )?;
         assert_exit_1(&o, key);
         assert_exit_1(&o, says);
         assert!(!log.exists(), "{file}: nothing run, no log");
-        let o = beamtwin_line("analyse --controller", &[law.to_str().unwrap()])?;
+        let o = beamtwin_line("analyse --controller", &[law.to_str().expect("UTF-8")])?;
         assert_exit_1(&o, key);
     }
     // The TOML's Ts and the file's must agree; so must the inputs.
@@ -282,7 +305,7 @@ open(d + "/huge.json", "w").write(" " * 10_000_000)
             "disagree.toml",
             format!("{HEAD}{inputs}{extra}matrices = \"law.npz\"\n"),
         );
-        let o = beamtwin_line("analyse --controller", &[law.to_str().unwrap()])?;
+        let o = beamtwin_line("analyse --controller", &[law.to_str().expect("UTF-8")])?;
         assert_exit_1(&o, key);
     }
     Ok(())
@@ -320,7 +343,7 @@ fn bumpless(controller: &Path, g0: f64, g1: f64, tag: &str) -> Result<()> {
         controller.display()
     );
     let reference = d.join("ref.mcap");
-    beamtwin_tests::beamtwin_ok(&line, &["-o", reference.to_str().unwrap()]);
+    beamtwin_tests::beamtwin_ok(&line, &["-o", reference.to_str().expect("UTF-8")]);
     let back = hw::log::read_log(&reference)?;
     let (t, u0): (Vec<f64>, Vec<f64>) = back.commands.iter().map(|c| (c.t_s, c.dac_v)).unzip();
     // The largest |u| between 1.6 and 2.4 s; the change is set 10 ms before it.
@@ -375,7 +398,7 @@ fn bumpless(controller: &Path, g0: f64, g1: f64, tag: &str) -> Result<()> {
 #[test]
 fn a_live_gain_change_is_bumpless_on_apf_and_on_a_state_space_law() -> Result<()> {
     let d = tmp_dir("ss-bumpless-laws");
-    python(APF_AS_SS, &[d.to_str().unwrap()]);
+    python(APF_AS_SS, &[d.to_str().expect("UTF-8")]);
     let apf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/controllers/apf.toml");
     bumpless(&apf, 6.0, 8.0, "bumpless-apf")?;
     let ss = beamtwin_tests::write_file(

@@ -264,11 +264,11 @@ fn shape(
         return Err(err(&key, format!("{big} in `{name}` {has}, {why}")));
     }
     if let Some(i) = raw.data.iter().position(|v| !v.is_finite()) {
-        let (r, c) = if cols == 0 {
-            (0, 0)
-        } else {
-            (i / cols, i % cols)
-        };
+        // A non-empty matrix has cols > 0.
+        let (r, c) = (
+            i.checked_div(cols).unwrap_or(0),
+            i.checked_rem(cols).unwrap_or(0),
+        );
         return Err(err(
             &key,
             format!(
