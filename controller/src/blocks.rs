@@ -479,4 +479,38 @@ mod tests {
         }
         assert!(y.abs() < 1e-6, "DC leaks through: {y}");
     }
+
+    #[test]
+    fn a_carried_delay_line_goes_on_from_the_history_whatever_its_new_length() {
+        let dt = 0.002;
+        let mut old = DelayLine::new(10.0 * dt, dt).unwrap();
+        for k in 1..=30 {
+            old.step(k as f64);
+        }
+        // Same length: the next output is the one the old line would give (x(31 − 10) = 21).
+        let mut same = DelayLine::new(10.0 * dt, dt).unwrap();
+        same.carry_from(&old);
+        assert_eq!(same.step(31.0), old.clone().step(31.0));
+        assert_eq!(same.step(32.0), 22.0);
+        // Shorter: x(31 − 4) = 27 from the kept history.
+        let mut short = DelayLine::new(4.0 * dt, dt).unwrap();
+        short.carry_from(&old);
+        assert_eq!(short.step(31.0), 27.0);
+        // Longer than the history held (11 samples back: x(20) … x(30)): the older end holds
+        // the oldest sample, never 0.
+        let mut long = DelayLine::new(20.0 * dt, dt).unwrap();
+        long.carry_from(&old);
+        let first = long.step(31.0);
+        assert!(first >= 19.0, "{first}");
+        let mut lp = LowPass1::new(35.0, dt).unwrap();
+        for _ in 0..100 {
+            lp.step(1.0);
+        }
+        let mut lp2 = LowPass1::new(20.0, dt).unwrap();
+        lp2.carry_from(&lp);
+        assert!(
+            lp2.step(1.0) > 0.99,
+            "a retuned corner goes on from the old output"
+        );
+    }
 }

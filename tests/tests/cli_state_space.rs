@@ -409,3 +409,69 @@ fn a_live_gain_change_is_bumpless_on_apf_and_on_a_state_space_law() -> Result<()
     bumpless(&ss, 6.0, 8.0, "bumpless-ss")?;
     Ok(())
 }
+
+#[test]
+fn a_sweep_of_the_state_space_gain_gives_the_rows_of_the_same_apf_sweep() -> Result<()> {
+    // The hand-made state-space APF (matrices next to the plan) swept over `state_space.gain`
+    // and APF (14-sample delay) swept over K_a: the same loop, so the same metrics per row.
+    let d = tmp_dir("ss-sweep");
+    python(APF_AS_SS, &[d.to_str().expect("UTF-8")]);
+    beamtwin_tests::write_file(
+        &d,
+        "apf_ss.toml",
+        format!("{HEAD}inputs = [\"accel_v\"]\ngain = 6.0\nmatrices = \"apf.npz\"\n"),
+    );
+    beamtwin_tests::write_file(
+        &d,
+        "apf14.toml",
+        "law = \"apf\"\ndac_limit_v = 5.0\n[apf]\ngain_v_per_v = 6.0\ndelay_s = 0.028\n\
+         corner_a_hz = 35.0\ncorner_b_hz = 20.0\n",
+    );
+    let mut tables = Vec::new();
+    for (law, key) in [
+        ("apf_ss.toml", "state_space.gain"),
+        ("apf14.toml", "apf.gain_v_per_v"),
+    ] {
+        let plan = beamtwin_tests::write_file(
+            &d,
+            &format!("{law}.plan.toml"),
+            format!(
+                "[sweep]\nname = \"gain\"\ncontroller = \"{law}\"\nexcitation = \"tap:0.004\"\n\
+                 duration_s = 1.0\nmodel = \"linear\"\nseed = 1\n[grid]\n\"{key}\" = [3.0, 6.0]\n"
+            ),
+        );
+        let out = d.join(format!("{law}.out"));
+        beamtwin_tests::beamtwin_ok(
+            "sweep --quiet",
+            &[
+                plan.to_str().expect("UTF-8"),
+                "-o",
+                out.to_str().expect("UTF-8"),
+            ],
+        );
+        tables.push(std::fs::read_to_string(out.join("sweep.csv"))?);
+    }
+    let rows = |t: &str| -> Vec<Vec<String>> {
+        t.lines()
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect()
+    };
+    let (ss, apf) = (rows(&tables[0]), rows(&tables[1]));
+    assert_eq!(ss.len(), 3, "{}", tables[0]);
+    assert_eq!(ss[0][1], "state_space.gain");
+    assert_eq!(ss.len(), apf.len());
+    for (r, q) in ss[1..].iter().zip(&apf[1..]) {
+        for (j, (a, b)) in r.iter().zip(q).enumerate() {
+            let name = &ss[0][j];
+            match (a.parse::<f64>(), b.parse::<f64>()) {
+                (Ok(x), Ok(y)) if x.is_nan() && y.is_nan() => {}
+                (Ok(x), Ok(y)) => assert!(
+                    (x - y).abs() <= 1e-6 * y.abs().max(1e-9),
+                    "{name}: {x} (state space) vs {y} (APF)"
+                ),
+                _ => assert_eq!(a, b, "{name}"),
+            }
+        }
+    }
+    Ok(())
+}
