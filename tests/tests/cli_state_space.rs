@@ -475,3 +475,57 @@ fn a_sweep_of_the_state_space_gain_gives_the_rows_of_the_same_apf_sweep() -> Res
     }
     Ok(())
 }
+
+#[test]
+fn over_udp_against_the_emulator_the_law_from_npz_answers_numpy_on_the_rig_s_inputs() -> Result<()>
+{
+    // `run --backend udp://` (every backend builds the law through the one resolver): the rig
+    // log's commands are NumPy stepping the same matrices on the samples the rig delivered.
+    let d = tmp_dir("ss-udp");
+    python(WRITE_LAW, &[d.to_str().expect("UTF-8")]);
+    let law = beamtwin_tests::write_file(
+        &d,
+        "npz.toml",
+        format!("{HEAD}gain = 1.5\nmatrices = \"law.npz\"\n"),
+    );
+    let (mut serve, addr, _lines) = beamtwin_tests::spawn_serve(&["--sessions", "1"]);
+    let log = d.join("rig.mcap");
+    beamtwin_tests::beamtwin_ok(
+        "run --excite tap --duration 2 --controller",
+        &[
+            law.to_str().expect("UTF-8"),
+            "--backend",
+            &format!("udp://{addr}"),
+            "-o",
+            log.to_str().expect("UTF-8"),
+        ],
+    );
+    serve.wait()?;
+    let back = hw::log::read_log(&log)?;
+    let u: Vec<f64> = back.commands.iter().map(|c| c.dac_v).collect();
+    assert_eq!(u.len(), 1000);
+    let y: Vec<[f64; 2]> = back
+        .samples
+        .iter()
+        .map(|s| [s.accel_v, s.pzt_sensor_v])
+        .collect();
+    let inputs = beamtwin_tests::write_file(&d, "inputs.json", serde_json::to_string(&y)?);
+    let npz = d.join("law.npz");
+    let want: Vec<f64> = serde_json::from_str(&python(
+        STEP_LAW,
+        &[
+            npz.to_str().expect("UTF-8"),
+            inputs.to_str().expect("UTF-8"),
+            "1.5",
+        ],
+    ))?;
+    let scale = u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 1e-3, "the law acts over the link");
+    for (k, (a, b)) in u.iter().zip(&want).enumerate() {
+        assert!(
+            (a - b).abs() <= 1e-9 * scale,
+            "tick {k}: rig {a} vs NumPy {b}"
+        );
+    }
+    Ok(())
+}
