@@ -28,7 +28,7 @@ fn python(script: &str, args: &[&str]) -> String {
 }
 
 /// A two-input, three-state law (stable, small enough never to reach the D/A limit), written
-/// by NumPy as `law.npz` and `law.json` in `dir`.
+/// by NumPy as `law.npz` and `law.json` in `dir`; prints the inline TOML rows.
 const WRITE_LAW: &str = r#"
 import json, sys
 import numpy as np
@@ -37,7 +37,9 @@ A = np.array([[0.95, 0.05, 0.0], [-0.05, 0.9, 0.01], [0.0, 0.02, 0.7]])
 B = np.array([[0.3, -0.1], [0.0, 0.2], [0.1, 0.05]])
 C = np.array([[-0.4, 0.25, 0.1]])
 D = np.array([[-0.05, 0.02]])
-np.savez(d + "/law.npz", A=A, B=B, C=C, D=D, Ts=0.002, inputs=np.array(["accel_v", "pzt_sensor_v"]))
+# A and B in Fortran order (as a transpose or MATLAB-born array is): the header says so.
+np.savez(d + "/law.npz", A=np.asfortranarray(A), B=np.asfortranarray(B), C=C, D=D, Ts=0.002,
+         inputs=np.array(["accel_v", "pzt_sensor_v"]))
 json.dump({"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(), "Ts": 0.002,
            "inputs": ["accel_v", "pzt_sensor_v"]}, open(d + "/law.json", "w"))
 rows = lambda M: "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in M) + "]"

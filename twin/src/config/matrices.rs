@@ -501,3 +501,47 @@ fn npy_matrix(
     };
     Ok(Raw { dims, data })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matlab_s_json_shapes_load_as_the_inline_matrices() {
+        // jsonencode(struct('A',[0.5 0.1; 0 0.4],'B',[1;0],'C',[0.2 -0.3],'D',0,'Ts',0.002,
+        // 'inputs',{{'accel_v'}})): B and C flat, D a bare number, one input a bare string.
+        let dir = std::env::temp_dir().join(format!("beamtwin-matrices-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("k.json"),
+            r#"{"A":[[0.5,0.1],[0,0.4]],"B":[1,0],"C":[0.2,-0.3],"D":0,"Ts":0.002,"inputs":"accel_v"}"#,
+        )
+        .unwrap();
+        let text =
+            "law = \"state_space\"\ndac_limit_v = 5.0\n[state_space]\nmatrices = \"k.json\"\n";
+        let inlined = inline_matrices(text, &dir).unwrap();
+        let cfg = controller::ControllerConfig::from_toml_str(&inlined).unwrap();
+        let p = cfg.state_space.unwrap();
+        assert_eq!(p.a, Some(vec![vec![0.5, 0.1], vec![0.0, 0.4]]));
+        assert_eq!(p.b, Some(vec![vec![1.0], vec![0.0]]));
+        assert_eq!(p.c, Some(vec![vec![0.2, -0.3]]));
+        assert_eq!(p.d, Some(vec![vec![0.0]]));
+        assert_eq!(p.inputs, Some(vec!["accel_v".to_string()]));
+        assert_eq!((p.ts_s, p.matrices), (Some(0.002), None));
+        // A 2×2 given as a flat vector is ambiguous: refused naming the key.
+        std::fs::write(
+            dir.join("v.json"),
+            r#"{"A":[1,2,3,4],"B":[1,0],"C":[1,1],"D":0,"Ts":0.002}"#,
+        )
+        .unwrap();
+        let e = inline_matrices(
+            &text
+                .replace("k.json", "v.json")
+                .replace("[state_space]\n", "[state_space]\ninputs = [\"accel_v\"]\n"),
+            &dir,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("state_space.a"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
