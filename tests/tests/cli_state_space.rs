@@ -164,6 +164,9 @@ A[n, n - 1] = ga; A[n, n] = pa
 A[n + 1, n - 1] = gb * b0a; A[n + 1, n] = gb; A[n + 1, n + 1] = pb
 C[0, n - 1] = -b0b * b0a; C[0, n] = -b0b; C[0, n + 1] = -1.0
 np.savez(sys.argv[1] + "/apf.npz", A=A, B=B, C=C, D=D, Ts=T)
+# The same law reading ["pzt_sensor_v", "accel_v"], the PZT column zero.
+np.savez(sys.argv[1] + "/apf2.npz", A=A, B=np.hstack([np.zeros((N, 1)), B]), C=C,
+         D=np.zeros((1, 2)), Ts=T, inputs=np.array(["pzt_sensor_v", "accel_v"]))
 print(max(abs(np.linalg.eigvals(A))))
 "#;
 
@@ -188,6 +191,16 @@ fn analyse_covers_the_law_an_apf_in_state_space_form_has_apf_s_closed_loop_band(
         "analyse --json --controller",
         &[ss.to_str().expect("UTF-8")],
     );
+    // Two inputs, the accelerometer second: the plant on both channels, the same loop.
+    let two = beamtwin_tests::write_file(
+        &d,
+        "apf_two.toml",
+        format!("{HEAD}gain = 6.0\nmatrices = \"apf2.npz\"\n"),
+    );
+    let a2 = beamtwin_json(
+        "analyse --json --controller",
+        &[two.to_str().expect("UTF-8")],
+    );
     let b = beamtwin_json(
         "analyse --json --controller",
         &[apf.to_str().expect("UTF-8")],
@@ -211,6 +224,42 @@ fn analyse_covers_the_law_an_apf_in_state_space_form_has_apf_s_closed_loop_band(
         }
     }
     assert_eq!(a["stable"], b["stable"]);
+    let band_2 = a2["closed_loop_band"].as_array().expect("present");
+    assert_eq!(band_2.len(), band_a.len());
+    for (x, y) in band_2.iter().zip(band_a) {
+        for k in ["hz", "damping_ratio"] {
+            let (p, q) = (x[k].as_f64().expect("f"), y[k].as_f64().expect("f"));
+            // The same spectrum in permuted, extended states: equal up to the eigen-solver's
+            // own spread on this ~100-state non-normal matrix (a reordering of the states
+            // alone moves ζ by up to 3e-4 relative; see the notes).
+            assert!(
+                (p - q).abs() <= 1e-3 * q.abs(),
+                "two inputs, {k}: {p} vs {q}"
+            );
+        }
+    }
+    // An unstable controller is allowed, and said so (stderr and the table).
+    let unstable = beamtwin_tests::write_file(
+        &d,
+        "unstable.toml",
+        format!(
+            "{HEAD}inputs = [\"accel_v\"]\nts_s = 0.002\na = [[1.01]]\nb = [[1.0]]\n\
+             c = [[0.001]]\nd = [[0.0]]\n"
+        ),
+    );
+    let o =
+        beamtwin_tests::beamtwin_ok("analyse --controller", &[unstable.to_str().expect("UTF-8")]);
+    beamtwin_tests::assert_contains_all(
+        &beamtwin_tests::stderr(&o),
+        &[
+            "warning: state_space: the controller is unstable on its own",
+            "1.010000",
+        ],
+    );
+    beamtwin_tests::assert_contains_all(
+        &String::from_utf8_lossy(&o.stdout),
+        &["warning: the state-space controller is unstable on its own"],
+    );
     let r = a["controller_spectral_radius"].as_f64().expect("present");
     assert!((r - radius).abs() < 1e-9, "{r} vs NumPy {radius}");
     // The stable range of `gain` is APF's K_a range (the same loop, gain for K_a), checked on

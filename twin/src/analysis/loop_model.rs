@@ -116,7 +116,14 @@ pub fn beam_tick_model(beam: &mut Beam, channel: Channel) -> Result<Siso, TwinEr
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
         return Err(numerical("non-finite tick linearisation"));
     }
-    let mut c = RowDVector::zeros(m);
+    let c = output_row(beam, channel);
+    Ok(Siso { a, b, c, d: 0.0 })
+}
+
+/// The output row of [`beam_tick_model`]'s state for `channel`.
+fn output_row(beam: &Beam, channel: Channel) -> RowDVector<f64> {
+    let n = beam.layout().segments();
+    let mut c = RowDVector::zeros(2 * n + 4);
     match channel {
         Channel::Accelerometer => c[2 * n] = 1.0,
         Channel::PztSensor => {
@@ -127,7 +134,7 @@ pub fn beam_tick_model(beam: &mut Beam, channel: Channel) -> Result<Siso, TwinEr
             }
         }
     }
-    Ok(Siso { a, b, c, d: 0.0 })
+    c
 }
 
 /// The plant the controller sees: D/A volts → A/D volts on `channel`, linear part only.
@@ -151,12 +158,20 @@ pub fn linear_plant(
 /// law sees both the accelerometer and the PZT sensor of the same beam).
 pub fn plant_for(beam: &mut Beam, law: &LawModel) -> Result<MultiPlant, TwinError> {
     let cfg = beam.config().clone();
+    let Some(first) = law.inputs.first() else {
+        return Err(numerical("a law with no input channel"));
+    };
+    // One linearisation of the tick, read on each channel.
+    let beam_m = beam_tick_model(beam, Channel::of(*first))?;
+    let nb = beam_m.order();
     let mut parts = Vec::new();
     for i in &law.inputs {
         let ch = Channel::of(*i);
-        let beam_m = beam_tick_model(beam, ch)?;
-        let nb = beam_m.order();
-        parts.push((nb, plant_of(&cfg, beam_m, ch)?.0));
+        let on_ch = Siso {
+            c: output_row(beam, ch),
+            ..beam_m.clone()
+        };
+        parts.push((nb, plant_of(&cfg, on_ch, ch)?.0));
     }
     merge(&parts)
 }
