@@ -580,3 +580,58 @@ fn over_udp_against_the_emulator_the_law_from_npz_answers_numpy_on_the_rig_s_inp
     }
     Ok(())
 }
+
+#[test]
+fn a_scripted_gain_change_in_training_is_bumpless_too() -> Result<()> {
+    // `train --scenario tune_apf` (APF armed at 1 V/V after a tap): the same session with no
+    // action and with `set gain 2` scripted just before a peak of |u|. From the tick the change
+    // takes effect, for 50 ms, u is the unchanged session's ×2 and never below half its value
+    // just before (before #25 the retuned law restarted from rest: 0 V for one delay).
+    // Scripted actions act at their own time, so the change lands where it is set.
+    let d = tmp_dir("ss-train-bumpless");
+    let session = |script: &str, name: &str| -> Result<Vec<(f64, f64)>> {
+        let s = beamtwin_tests::write_file(&d, &format!("{name}.txt"), script);
+        let log = d.join(format!("{name}.mcap"));
+        beamtwin_json(
+            "train --scenario tune_apf --headless --json --script",
+            &[
+                s.to_str().expect("UTF-8"),
+                "-o",
+                log.to_str().expect("UTF-8"),
+            ],
+        );
+        Ok(hw::log::read_log(&log)?
+            .commands
+            .iter()
+            .map(|c| (c.t_s, c.dac_v))
+            .collect())
+    };
+    let reference = session("# nothing\n", "ref")?;
+    // A tick after which the unchanged session's |u| stays above 60 % of its value for 50 ms
+    // (u of a tap rings at 2.5 and 15.7 Hz: a window must not hold a zero crossing of its own).
+    let k0 = (250..reference.len() - 30)
+        .find(|&k| {
+            let v = reference[k - 1].1.abs();
+            v > 0.1 && (k..k + 26).all(|j| reference[j].1.abs() >= 0.6 * v)
+        })
+        .expect("a steady stretch of u");
+    let at = reference[k0].0 - 0.001;
+    let changed = session(&format!("{at:.3} set gain 2\n"), "changed")?;
+    let k = changed
+        .iter()
+        .zip(&reference)
+        .position(|(a, b)| a.1 != b.1)
+        .expect("the change shows");
+    let before = changed[k - 1].1.abs();
+    for j in k..k + 25 {
+        let (t, u) = changed[j];
+        assert!(
+            u.abs() >= 0.5 * before,
+            "|u| = {} at {t} s, {before} before",
+            u.abs()
+        );
+        let want = (2.0 * reference[j].1).clamp(-5.0, 5.0);
+        assert!((u - want).abs() <= 1e-9 * before, "{u} vs {want} at {t} s");
+    }
+    Ok(())
+}
