@@ -49,6 +49,11 @@ impl Section1 {
         self.y_prev = 0.0;
     }
 
+    fn carry_from(&mut self, old: &Section1) {
+        self.x_prev = old.x_prev;
+        self.y_prev = old.y_prev;
+    }
+
     /// y = b0·x + s, s(k+1) = (b1 − a1·b0)·x − a1·s.
     fn linear(&self) -> Siso {
         Siso::first_order(-self.a1, self.b1 - self.a1 * self.b0, self.b0)
@@ -86,6 +91,12 @@ macro_rules! first_order_section {
             /// Clear the state.
             pub fn reset(&mut self) {
                 self.0.reset()
+            }
+
+            /// Take `old`'s state (its last input and output): a retuned corner goes on
+            /// from where the old filter was (bumpless retuning).
+            pub fn carry_from(&mut self, old: &Self) {
+                self.0.carry_from(&old.0)
             }
 
             /// Exact discrete state-space model.
@@ -154,6 +165,11 @@ impl Resonator {
     /// Clear the state.
     pub fn reset(&mut self) {
         self.s = [0.0; 2];
+    }
+
+    /// Take `old`'s state (bumpless retuning).
+    pub fn carry_from(&mut self, old: &Resonator) {
+        self.s = old.s;
     }
 
     /// Exact discrete state-space model.
@@ -262,6 +278,17 @@ impl DelayLine {
     pub fn reset(&mut self) {
         self.buf.iter_mut().for_each(|v| *v = 0.0);
         self.head = 0;
+    }
+
+    /// Take `old`'s history, newest sample aligned: a longer line fills its older end with
+    /// `old`'s oldest sample, so a changed delay goes on from the signal already seen instead
+    /// of from zeros (bumpless retuning).
+    pub fn carry_from(&mut self, old: &DelayLine) {
+        let (len, olen) = (self.buf.len(), old.buf.len());
+        for back in 0..len {
+            let v = old.buf[(old.head + olen - back.min(olen - 1)) % olen];
+            self.buf[(self.head + len - back) % len] = v;
+        }
     }
 
     /// Exact discrete state-space model: a shift register x(k−1) … x(k−n−1).
@@ -451,5 +478,39 @@ mod tests {
             y = hp.step(1.0);
         }
         assert!(y.abs() < 1e-6, "DC leaks through: {y}");
+    }
+
+    #[test]
+    fn a_carried_delay_line_goes_on_from_the_history_whatever_its_new_length() {
+        let dt = 0.002;
+        let mut old = DelayLine::new(10.0 * dt, dt).unwrap();
+        for k in 1..=30 {
+            old.step(k as f64);
+        }
+        // Same length: the next output is the one the old line would give (x(31 − 10) = 21).
+        let mut same = DelayLine::new(10.0 * dt, dt).unwrap();
+        same.carry_from(&old);
+        assert_eq!(same.step(31.0), old.clone().step(31.0));
+        assert_eq!(same.step(32.0), 22.0);
+        // Shorter: x(31 − 4) = 27 from the kept history.
+        let mut short = DelayLine::new(4.0 * dt, dt).unwrap();
+        short.carry_from(&old);
+        assert_eq!(short.step(31.0), 27.0);
+        // Longer than the history held (11 samples back: x(20) … x(30)): the older end holds
+        // the oldest sample, never 0.
+        let mut long = DelayLine::new(20.0 * dt, dt).unwrap();
+        long.carry_from(&old);
+        let first = long.step(31.0);
+        assert!(first >= 19.0, "{first}");
+        let mut lp = LowPass1::new(35.0, dt).unwrap();
+        for _ in 0..100 {
+            lp.step(1.0);
+        }
+        let mut lp2 = LowPass1::new(20.0, dt).unwrap();
+        lp2.carry_from(&lp);
+        assert!(
+            lp2.step(1.0) > 0.99,
+            "a retuned corner goes on from the old output"
+        );
     }
 }
