@@ -45,6 +45,9 @@ pub enum InputKind {
     Csv,
     /// An MCAP run log (2 GiB).
     Log,
+    /// A state-space law's matrix file, JSON or NumPy `.npz` (8 MiB: a 200-state law's
+    /// matrices are about 1 MiB of JSON).
+    Matrices,
 }
 
 impl InputKind {
@@ -55,6 +58,7 @@ impl InputKind {
             InputKind::Key => 4 << 10,
             InputKind::Csv => 64 << 20,
             InputKind::Log => 2 << 30,
+            InputKind::Matrices => 8 << 20,
         }
     }
 
@@ -66,6 +70,7 @@ impl InputKind {
             InputKind::Script => "a script",
             InputKind::Csv => "a CSV",
             InputKind::Log => "a run log",
+            InputKind::Matrices => "a matrix file",
         }
     }
 }

@@ -15,7 +15,7 @@ use controller::state_space::parse_inputs;
 use crate::error::TwinError;
 
 /// The largest matrix file read (bytes): an order-200 law is 0.3 MiB as `.npz`, ~1 MiB as JSON.
-pub const MAX_MATRIX_FILE_BYTES: u64 = 8 * 1024 * 1024;
+pub const MAX_MATRIX_FILE_BYTES: u64 = hw::files::InputKind::Matrices.cap_bytes();
 
 fn err(key: &str, message: impl Into<String>) -> TwinError {
     TwinError::Config {
@@ -175,33 +175,11 @@ fn missing(big: &str, name: &str) -> TwinError {
     )
 }
 
-/// Read at most [`MAX_MATRIX_FILE_BYTES`] of a regular file.
+/// Read the matrix file through the one input opener (a regular file, checked on the open
+/// handle, at most [`MAX_MATRIX_FILE_BYTES`]).
 fn read_capped(path: &Path, name: &str) -> Result<Vec<u8>, TwinError> {
-    let meta = std::fs::metadata(path)
-        .map_err(|e| err(FILE_KEY, format!("`{name}` ({}): {e}", path.display())))?;
-    if !meta.is_file() {
-        return Err(err(FILE_KEY, format!("`{name}` is not a regular file")));
-    }
-    let too_big = || {
-        err(
-            FILE_KEY,
-            format!(
-                "`{name}` is larger than {} MiB: not a controller's matrices",
-                MAX_MATRIX_FILE_BYTES / (1024 * 1024)
-            ),
-        )
-    };
-    if meta.len() > MAX_MATRIX_FILE_BYTES {
-        return Err(too_big());
-    }
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|f| f.take(MAX_MATRIX_FILE_BYTES + 1).read_to_end(&mut bytes))
-        .map_err(|e| err(FILE_KEY, format!("`{name}`: {e}")))?;
-    if bytes.len() as u64 > MAX_MATRIX_FILE_BYTES {
-        return Err(too_big());
-    }
-    Ok(bytes)
+    hw::files::read_input(path, hw::files::InputKind::Matrices)
+        .map_err(|e| err(FILE_KEY, format!("`{name}`: {e}")))
 }
 
 /// n from A: a bare number is 1×1, `[]` is 0×0, rows are n×n.
