@@ -39,6 +39,8 @@ commands! {
     Simulate => simulate,
     Identify => identify,
     Analyse => analyse,
+    Linearize => linearize,
+    Design => design,
     Render => render,
     Serve => serve,
     Keygen => keygen,

@@ -479,52 +479,101 @@ impl LinearModel {
     }
 }
 
+/// Which beam output a tick model's output row reads (each latched at the tick's end, read by
+/// the loop at the next tick, as the backend senses it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TickOutput {
+    /// Tip acceleration estimate (m/s²).
+    TipAccel,
+    /// Deflection at the accelerometer (m).
+    TipDeflection,
+    /// PZT-sensor charge (C).
+    PztCharge,
+}
+
+/// One control tick of the linear twin as a discrete state-space model with inputs actuator
+/// volts and tip force (N), both held over the tick, and the outputs asked for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickModel {
+    /// State matrix over [modal coordinates; the acceleration estimate's three-entry
+    /// deflection history; one latch per output].
+    pub a: DMatrix<f64>,
+    /// Input columns: actuator volts, tip force (N).
+    pub b: DMatrix<f64>,
+    /// Output rows (read from the latches: y[k] = C·x[k], no feed-through).
+    pub c: DMatrix<f64>,
+}
+
 impl LinearModel {
-    /// One control tick as a state-space model, input the actuator volts held over the tick,
-    /// output the tip acceleration (m/s²) or, with `charge`, the PZT-sensor charge (C) at the
-    /// tick's end. State: the modal coordinates, the acceleration estimate's three-entry
-    /// deflection history, and the tick's output (so the output is read from the state, one
-    /// tick after the input, as the loop samples it). Built exactly, from the stepping code
-    /// itself applied to unit states (the model is linear).
-    pub fn tick_siso(self: &Arc<Self>, charge: bool) -> controller::analysis::Siso {
+    /// One control tick as a state-space model (see [`TickModel`]), one output row per entry of
+    /// `outputs`. Built exactly, from the stepping code itself applied to unit states and inputs
+    /// (the model is linear).
+    pub fn tick_model(self: &Arc<Self>, outputs: &[TickOutput]) -> TickModel {
         let m = self.order();
-        let n = m + 4;
+        let p = outputs.len();
+        let n = m + 3 + p;
         let mut beam = LinearBeam::new(self.clone());
         let mut a = DMatrix::<f64>::zeros(n, n);
-        let mut b = nalgebra::DVector::<f64>::zeros(n);
-        let column = |beam: &mut LinearBeam, k: Option<usize>| -> Vec<f64> {
+        let mut b = DMatrix::<f64>::zeros(n, 2);
+        // k < m + 3: a unit state; m + 3 + j: unit input j (latches are never read by a step).
+        let column = |beam: &mut LinearBeam, k: usize| -> Vec<f64> {
             beam.z.iter_mut().for_each(|x| *x = 0.0);
             beam.w_hist_m = [0.0; 3];
             beam.u = [0.0; INPUTS];
-            match k {
-                Some(k) if k < m => beam.z[k] = 1.0,
-                Some(k) if k < m + 3 => beam.w_hist_m[k - m] = 1.0,
-                Some(_) => {}
-                None => beam.u[0] = 1.0,
+            if k < m {
+                beam.z[k] = 1.0;
+            } else if k < m + 3 {
+                beam.w_hist_m[k - m] = 1.0;
+            } else {
+                beam.u[k - m - 3] = 1.0;
             }
             let out = beam.step();
             let mut col = beam.z.clone();
             col.extend(beam.w_hist_m);
-            col.push(if charge {
-                out.pzt_charge_c
-            } else {
-                out.tip_accel_mps2
-            });
+            col.extend(outputs.iter().map(|o| match o {
+                TickOutput::TipAccel => out.tip_accel_mps2,
+                TickOutput::TipDeflection => out.tip_deflection_m,
+                TickOutput::PztCharge => out.pzt_charge_c,
+            }));
             col
         };
         for k in 0..m + 3 {
-            let col = column(&mut beam, Some(k));
+            let col = column(&mut beam, k);
             for (r, v) in col.iter().enumerate() {
                 a[(r, k)] = *v;
             }
         }
-        let col = column(&mut beam, None);
-        for (r, v) in col.iter().enumerate() {
-            b[r] = *v;
+        for j in 0..2 {
+            let col = column(&mut beam, m + 3 + j);
+            for (r, v) in col.iter().enumerate() {
+                b[(r, j)] = *v;
+            }
         }
-        let mut c = nalgebra::RowDVector::<f64>::zeros(n);
-        c[n - 1] = 1.0;
-        controller::analysis::Siso { a, b, c, d: 0.0 }
+        let mut c = DMatrix::<f64>::zeros(p, n);
+        for j in 0..p {
+            c[(j, m + 3 + j)] = 1.0;
+        }
+        TickModel { a, b, c }
+    }
+
+    /// One control tick as a SISO model, input the actuator volts held over the tick, output
+    /// the tip acceleration (m/s²) or, with `charge`, the PZT-sensor charge (C) at the tick's
+    /// end: [`LinearModel::tick_model`] with that one output. State: the modal coordinates,
+    /// the acceleration estimate's three-entry deflection history, and the tick's output (so
+    /// the output is read from the state, one tick after the input, as the loop samples it).
+    pub fn tick_siso(self: &Arc<Self>, charge: bool) -> controller::analysis::Siso {
+        let out = if charge {
+            TickOutput::PztCharge
+        } else {
+            TickOutput::TipAccel
+        };
+        let t = self.tick_model(&[out]);
+        controller::analysis::Siso {
+            a: t.a,
+            b: t.b.column(0).into_owned(),
+            c: t.c.row(0).into_owned(),
+            d: 0.0,
+        }
     }
 }
 
