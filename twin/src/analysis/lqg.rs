@@ -69,7 +69,8 @@ pub struct PredictedMode {
     pub open_hz: f64,
     /// Open-loop damping ratio.
     pub open_damping_ratio: f64,
-    /// Closed-loop frequency (Hz): the closed-loop pole nearest the open-loop mode.
+    /// Closed-loop frequency (Hz): the least damped closed-loop pole within ±15 % of the
+    /// open-loop mode (the nearest if none is).
     pub closed_hz: f64,
     /// Closed-loop damping ratio.
     pub closed_damping_ratio: f64,
@@ -188,13 +189,13 @@ fn check(spec: &LqgSpec) -> Result<(), TwinError> {
 pub fn design_lqg(cfg: &BeamConfig, spec: &LqgSpec) -> Result<LqgDesign, TwinError> {
     check(spec)?;
     let sensors = sensor_outputs(&spec.sensors)?;
-    let twin = plant_twin(cfg, ModeChoice::First(spec.modes))?;
+    let (twin, label) = plant_twin(cfg, ModeChoice::BandFirst(spec.modes))?;
     let plant = plant_of_twin(
         cfg,
         &twin,
         &[PlantInput::DacV, PlantInput::TipForceN],
         &sensors,
-        format!("linear:{}", spec.modes),
+        label,
     )?;
     let n = plant.order();
     let a = &plant.a;
@@ -300,8 +301,14 @@ pub fn predict(
     lc: &DMatrix<f64>,
     ld: &DMatrix<f64>,
 ) -> Result<(Vec<PredictedMode>, f64), TwinError> {
-    let full: Arc<LinearModel> = plant_twin(cfg, ModeChoice::All)?;
-    predict_on(cfg, &full, sensors, [la, lb, lc, ld])
+    let (full, _) = plant_twin(cfg, ModeChoice::All)?;
+    let (band, _) = plant_twin(cfg, ModeChoice::Band)?;
+    let modes: Vec<(f64, f64)> = band
+        .blocks()
+        .iter()
+        .map(|b| (b.frequency_hz, b.damping_ratio))
+        .collect();
+    predict_on(cfg, &full, sensors, [la, lb, lc, ld], &modes)
 }
 
 /// The robustness corners: f1, f2 × (1 ± `df`), the lag ± `dlag_s`, the actuator gain
@@ -315,7 +322,7 @@ pub fn corners(
     dgain: f64,
 ) -> Result<Vec<(crate::model::ModalPerturbation, f64, f64)>, TwinError> {
     let sensors = sensor_outputs(&design.spec.sensors)?;
-    let full: Arc<LinearModel> = plant_twin(cfg, ModeChoice::All)?;
+    let (full, _) = plant_twin(cfg, ModeChoice::All)?;
     let mut out = Vec::new();
     for i in 0..16u32 {
         let bit = |b: u32| if i >> b & 1 == 1 { 1.0 } else { -1.0 };
@@ -329,7 +336,7 @@ pub fn corners(
         c.signal_chain.accelerometer.lag_s = (c.signal_chain.accelerometer.lag_s + lag).max(0.0);
         let twin = Arc::new(full.perturbed(&p)?);
         let law = [&design.law_a, &design.law_b, &design.law_c, &design.law_d];
-        let (_, rho) = predict_on(&c, &twin, &sensors, law)?;
+        let (_, rho) = predict_on(&c, &twin, &sensors, law, &[])?;
         out.push((p, lag, rho));
     }
     Ok(out)
@@ -340,6 +347,7 @@ fn predict_on(
     full: &Arc<LinearModel>,
     sensors: &[PlantOutput],
     [la, lb, lc, ld]: [&DMatrix<f64>; 4],
+    band: &[(f64, f64)],
 ) -> Result<(Vec<PredictedMode>, f64), TwinError> {
     let plant = plant_of_twin(cfg, full, &[PlantInput::DacV], sensors, "linear".into())?;
     let (np, nk) = (plant.order(), la.nrows());
@@ -353,24 +361,26 @@ fn predict_on(
     let dt = cfg.twin.tick_s;
     let closed = discrete_modes(&acl, dt);
     let rho = controller::analysis::spectral_radius(&acl);
-    let nyquist_hz = 0.5 / dt;
-    let band = plant
-        .modes
+    let band = band
         .iter()
-        .filter(|m| m.frequency_hz < nyquist_hz)
-        .filter_map(|m| {
-            let c = closed
-                .iter()
-                .filter(|c| c.eigenvalue.im > 0.0)
-                .min_by(|x, y| {
-                    (x.frequency_hz - m.frequency_hz)
-                        .abs()
-                        .total_cmp(&(y.frequency_hz - m.frequency_hz).abs())
+        .enumerate()
+        .filter_map(|(i, &(f, z))| {
+            // The least damped closed-loop pole within ±15 % of the mode (the law's own
+            // filter poles sit there too, and a tap excites them as much), else the nearest.
+            let upper = closed.iter().filter(|c| c.eigenvalue.im > 0.0);
+            let c = upper
+                .clone()
+                .filter(|c| (c.frequency_hz - f).abs() <= 0.15 * f)
+                .min_by(|x, y| x.damping_ratio.total_cmp(&y.damping_ratio))
+                .or_else(|| {
+                    upper.min_by(|x, y| {
+                        (x.frequency_hz - f).abs().total_cmp(&(y.frequency_hz - f).abs())
+                    })
                 })?;
             Some(PredictedMode {
-                mode: m.mode,
-                open_hz: m.frequency_hz,
-                open_damping_ratio: m.damping_ratio,
+                mode: i + 1,
+                open_hz: f,
+                open_damping_ratio: z,
                 closed_hz: c.frequency_hz,
                 closed_damping_ratio: c.damping_ratio,
             })

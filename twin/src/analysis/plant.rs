@@ -141,20 +141,25 @@ pub fn parse_outputs(s: &str) -> Result<Vec<PlantOutput>, TwinError> {
     parse_list("outputs", s, &PlantOutput::ALL, PlantOutput::name)
 }
 
-/// How many beam modes the plant keeps.
+/// Which beam modes the plant keeps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ModeChoice {
-    /// The band: every mode below the sampling Nyquist frequency (the default).
+    /// The band: the twin's modes placed on the physical model's below the sampling Nyquist
+    /// frequency (the default; the twin's other modes are the chain's own, unplaced and heavily
+    /// damped).
     #[default]
     Band,
-    /// The lowest K.
+    /// The lowest K band modes.
+    BandFirst(usize),
+    /// The lowest K modes of the linear twin (the plant of `simulate --model linear:K`).
     First(usize),
     /// Every mode of the linear twin (the plant of `simulate --model linear`).
     All,
 }
 
 impl ModeChoice {
-    /// Parse `band`, `all` or a whole number K ≥ 1; errors name `modes`.
+    /// Parse `band`, `all` or a whole number K ≥ 1 (the lowest K modes, as
+    /// `--model linear:K`); errors name `modes`.
     pub fn parse(s: &str) -> Result<Self, TwinError> {
         match s {
             "band" => Ok(ModeChoice::Band),
@@ -267,26 +272,68 @@ pub fn matrix_rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// The linear twin the plant is built on (the same as `simulate --model linear[:K]`).
-pub fn plant_twin(cfg: &BeamConfig, modes: ModeChoice) -> Result<Arc<LinearModel>, TwinError> {
+/// The linear twin the plant is built on, with the modes `modes` keeps, and its label (the
+/// `simulate --model` it equals, or which band modes it keeps).
+pub fn plant_twin(
+    cfg: &BeamConfig,
+    modes: ModeChoice,
+) -> Result<(Arc<LinearModel>, String), TwinError> {
     let params = tuned_params(cfg)?;
     let full = LinearModel::of(cfg, &params)?;
-    let keep = match modes {
-        ModeChoice::All => return Ok(full),
-        ModeChoice::First(k) => k,
-        ModeChoice::Band => {
-            let nyquist_hz = 0.5 / cfg.twin.tick_s;
-            PhysicalModel::of(cfg)?.modes_below(nyquist_hz).count()
-        }
+    let osc: Vec<usize> = (0..full.blocks().len())
+        .filter(|&i| full.blocks()[i].dim == 2)
+        .collect();
+    let too_many = |k: usize, of: usize, what: &str| TwinError::Argument {
+        name: "modes",
+        message: format!("{k}: the twin has {of} {what} (keep 1 to {of})"),
     };
-    let osc = full.blocks().iter().filter(|b| b.dim == 2).count();
-    if keep > osc {
-        return Err(TwinError::Argument {
-            name: "modes",
-            message: format!("{keep}: the twin has {osc} modes (keep 1 to {osc}, or `all`)"),
-        });
+    match modes {
+        ModeChoice::All => Ok((full, "linear".into())),
+        ModeChoice::First(k) => {
+            if k > osc.len() {
+                return Err(too_many(k, osc.len(), "modes"));
+            }
+            Ok((Arc::new(full.truncated(k)?), format!("linear:{k}")))
+        }
+        ModeChoice::Band | ModeChoice::BandFirst(_) => {
+            // Each placed mode is the block at its target frequency.
+            let nyquist_hz = 0.5 / cfg.twin.tick_s;
+            let mut band: Vec<usize> = Vec::new();
+            let targets: Vec<f64> = match &params.placement {
+                Some(p) => p.modes.iter().map(|m| m.to_hz).collect(),
+                None => PhysicalModel::of(cfg)?
+                    .modes_below(nyquist_hz)
+                    .map(|m| m.frequency_hz)
+                    .collect(),
+            };
+            for f in targets.iter().filter(|f| **f < nyquist_hz) {
+                let best = osc.iter().copied().min_by(|&i, &j| {
+                    let d = |k: usize| (full.blocks()[k].frequency_hz - f).abs();
+                    d(i).total_cmp(&d(j))
+                });
+                if let Some(b) = best.filter(|b| !band.contains(b)) {
+                    band.push(b);
+                }
+            }
+            band.sort_unstable();
+            if let ModeChoice::BandFirst(k) = modes {
+                if k == 0 || k > band.len() {
+                    return Err(too_many(k, band.len(), "band modes"));
+                }
+                band.truncate(k);
+            }
+            let label = format!(
+                "linear, band modes only ({} of the twin's {}: {})",
+                band.len(),
+                osc.len(),
+                band.iter()
+                    .map(|&b| format!("{:.2} Hz", full.blocks()[b].frequency_hz))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+            Ok((Arc::new(full.kept(&band)), label))
+        }
     }
-    Ok(Arc::new(full.truncated(keep)?))
 }
 
 /// The plant of `cfg`'s twin with `modes` kept, from `inputs` to `outputs`.
@@ -308,11 +355,7 @@ pub fn linearize(
             message: "name at least one output".into(),
         });
     }
-    let twin = plant_twin(cfg, modes)?;
-    let label = match modes {
-        ModeChoice::All => "linear".to_string(),
-        _ => format!("linear:{}", twin.blocks().len()),
-    };
+    let (twin, label) = plant_twin(cfg, modes)?;
     plant_of_twin(cfg, &twin, inputs, outputs, label)
 }
 
@@ -729,7 +772,7 @@ mod tests {
         let mut cfg = BeamConfig::qiu2009();
         cfg.signal_chain.accelerometer.noise_rms_v = 0.0;
         cfg.signal_chain.pzt_sensor.noise_rms_v = 0.0;
-        let twin = plant_twin(&cfg, ModeChoice::First(4)).expect("twin");
+        let (twin, _) = plant_twin(&cfg, ModeChoice::Band).expect("twin");
         let plant = plant_of_twin(
             &cfg,
             &twin,

@@ -443,19 +443,25 @@ impl LinearModel {
             });
         }
         let keep: Vec<usize> = (0..modes).collect();
+        Ok(self.kept(&keep))
+    }
+
+    /// Keep only the oscillatory modes `keep` (indices into [`LinearModel::blocks`], each an
+    /// oscillatory block, in the order given).
+    pub fn kept(&self, keep: &[usize]) -> LinearModel {
         let idx: Vec<usize> = keep
             .iter()
             .flat_map(|&k| self.offsets[k]..self.offsets[k] + self.blocks[k].dim)
             .collect();
         let mut m = self.clone();
         m.blocks = keep.iter().map(|&k| self.blocks[k].clone()).collect();
-        m.offsets = (0..modes).map(|k| 2 * k).collect();
+        m.offsets = (0..keep.len()).map(|k| 2 * k).collect();
         m.theta_basis = self.theta_basis.select_columns(&idx);
         m.rate_basis = self.rate_basis.select_columns(&idx);
         m.project = self.project.select_rows(&idx);
         m.c_w = idx.iter().map(|&i| self.c_w[i]).collect();
         m.c_q = idx.iter().map(|&i| self.c_q[i]).collect();
-        Ok(m)
+        m
     }
 
     /// This model as a rig that differs from the twin by `p` (see the module notes).

@@ -57,6 +57,15 @@ struct LqgArgs {
     /// The law's dac_limit_v.
     #[arg(long, default_value_t = 5.0, value_parser = positive)]
     dac_limit: f64,
+    /// Robustness corners checked: frequency scale of modes 1 and 2 (±).
+    #[arg(long, default_value_t = 0.05, value_parser = non_negative)]
+    corner_f: f64,
+    /// Robustness corners: the accelerometer lag's change (± s).
+    #[arg(long, default_value_t = 0.0025, value_parser = non_negative)]
+    corner_lag: f64,
+    /// Robustness corners: the actuator gain's scale (±).
+    #[arg(long, default_value_t = 0.10, value_parser = non_negative)]
+    corner_gain: f64,
     /// The controller file to write (TOML).
     #[arg(short, long)]
     output: PathBuf,
@@ -117,12 +126,14 @@ fn lqg(a: LqgArgs) -> Result<()> {
             }
         })
         .collect();
-    let corners = twin::analysis::lqg::corners(&cfg, &d, 0.05, 0.0025, 0.10)?;
+    let corners =
+        twin::analysis::lqg::corners(&cfg, &d, a.corner_f, a.corner_lag, a.corner_gain)?;
     let stable = corners.iter().filter(|c| c.2 < 1.0).count();
     let worst = corners.iter().map(|c| c.2).fold(0.0, f64::max);
     let note = format!(
-        "Robustness corners (f1, f2 x(1 +- 5 %), lag +- 2.5 ms, actuator gain x(1 +- 10 %), 16 rigs \
-         on the linear twin): stable on {stable}/16, worst spectral radius {worst:.6}."
+        "Robustness corners (f1, f2 x(1 +- {}), lag +- {} s, actuator gain x(1 +- {}), 16 rigs \
+         on the linear twin): stable on {stable}/16, worst spectral radius {worst:.6}.",
+        a.corner_f, a.corner_lag, a.corner_gain
     );
     let text = d.to_toml(&format!("beamtwin {}", command.join(" ")), &[note.clone()]);
     create_parent(&a.output)?;
