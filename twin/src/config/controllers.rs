@@ -12,7 +12,7 @@ use controller::ControllerConfig;
 use crate::error::TwinError;
 
 /// (name, TOML) of every shipped controller.
-pub const CONTROLLERS: [(&str, &str); 7] = [
+pub const CONTROLLERS: [(&str, &str); 8] = [
     ("apf", include_str!("../../../assets/controllers/apf.toml")),
     (
         "apf_high_gain",
@@ -35,6 +35,7 @@ pub const CONTROLLERS: [(&str, &str); 7] = [
         include_str!("../../../assets/controllers/apf_vsc.toml"),
     ),
     ("ppf", include_str!("../../../assets/controllers/ppf.toml")),
+    ("lqg", include_str!("../../../assets/controllers/lqg.toml")),
 ];
 
 /// A shipped controller's TOML by name.

@@ -30,23 +30,24 @@ enum Kind {
 struct LqgArgs {
     #[command(flatten)]
     rig: RigArg,
-    /// Beam modes of the design plant (the lowest K).
-    #[arg(long, default_value_t = 2)]
+    /// Beam modes of the design plant (the lowest K band modes; those not weighted by --q are
+    /// in it so the filter explains them instead of feeding them back).
+    #[arg(long, default_value_t = 6)]
     modes: usize,
     /// The law's inputs: accel_v, pzt_sensor_v or both (comma-separated).
     #[arg(long, default_value = "accel_v")]
     sensors: String,
     /// Weights on each mode's tip velocity² (V² per (m/s)²), mode 1 first, comma-separated.
-    #[arg(long, default_value = "2000,2000")]
+    #[arg(long, default_value = "200000,400000")]
     q: String,
     /// Weight on the command² (per V²).
     #[arg(long, default_value_t = 1.0, value_parser = positive)]
     r: f64,
     /// Tip-force process noise for the filter (N rms per tick).
-    #[arg(long, default_value_t = 0.01, value_parser = positive)]
+    #[arg(long, default_value_t = 0.0003, value_parser = positive)]
     noise: f64,
     /// Fictitious process noise at the D/A for the filter (V rms per tick): robustness.
-    #[arg(long, default_value_t = 0.0, value_parser = non_negative)]
+    #[arg(long, default_value_t = 1.0, value_parser = non_negative)]
     input_noise: f64,
     /// Scale on the rig's sensor noise (with quantisation) in the filter.
     #[arg(long, default_value_t = 1.0, value_parser = positive)]
