@@ -20,7 +20,9 @@ use controller::analysis::discrete_modes;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::analysis::plant::{plant_of_twin, plant_twin, ExportedPlant, ModeChoice, PlantInput, PlantOutput};
+use crate::analysis::plant::{
+    plant_of_twin, plant_twin, ExportedPlant, ModeChoice, PlantInput, PlantOutput,
+};
 use crate::analysis::riccati::{dlqe, dlqr};
 use crate::config::BeamConfig;
 use crate::error::TwinError;
@@ -157,7 +159,10 @@ fn check(spec: &LqgSpec) -> Result<(), TwinError> {
         return Err(arg("modes", "keep at least one mode"));
     }
     if spec.q.is_empty() || spec.q.iter().any(|q| !(q.is_finite() && *q >= 0.0)) {
-        return Err(arg("q", "weights must be finite and ≥ 0, one per mode (mode 1 first)"));
+        return Err(arg(
+            "q",
+            "weights must be finite and ≥ 0, one per mode (mode 1 first)",
+        ));
     }
     if spec.q.len() > spec.modes {
         return Err(arg(
@@ -178,7 +183,10 @@ fn check(spec: &LqgSpec) -> Result<(), TwinError> {
         if !(v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0))) {
             return Err(arg(
                 name,
-                format!("must be finite and {}, got {v}", if zero_ok { "≥ 0" } else { "> 0" }),
+                format!(
+                    "must be finite and {}, got {v}",
+                    if zero_ok { "≥ 0" } else { "> 0" }
+                ),
             ));
         }
     }
@@ -265,8 +273,7 @@ pub fn design_lqg(cfg: &BeamConfig, spec: &LqgSpec) -> Result<LqgDesign, TwinErr
         }
     };
     let law_spectral_radius = controller::analysis::spectral_radius(&law_a);
-    let (band, closed_spectral_radius) =
-        predict(cfg, &sensors, &law_a, &law_b, &law_c, &law_d)?;
+    let (band, closed_spectral_radius) = predict(cfg, &sensors, &law_a, &law_b, &law_c, &law_d)?;
     Ok(LqgDesign {
         spec: spec.clone(),
         plant,
@@ -374,7 +381,9 @@ fn predict_on(
                 .min_by(|x, y| x.damping_ratio.total_cmp(&y.damping_ratio))
                 .or_else(|| {
                     upper.min_by(|x, y| {
-                        (x.frequency_hz - f).abs().total_cmp(&(y.frequency_hz - f).abs())
+                        (x.frequency_hz - f)
+                            .abs()
+                            .total_cmp(&(y.frequency_hz - f).abs())
                     })
                 })?;
             Some(PredictedMode {
@@ -402,9 +411,7 @@ fn toml_matrix(m: &DMatrix<f64>) -> String {
 impl LqgDesign {
     /// The band table as text lines.
     pub fn band_table(&self) -> Vec<String> {
-        let mut out = vec![
-            "mode  open Hz  open zeta  closed Hz  closed zeta  ratio".to_string(),
-        ];
+        let mut out = vec!["mode  open Hz  open zeta  closed Hz  closed zeta  ratio".to_string()];
         for b in &self.band {
             out.push(format!(
                 "{:>4}  {:>7.2}  {:>9.4}  {:>9.2}  {:>11.4}  {:>5.2}",

@@ -145,15 +145,15 @@ pub fn parse_outputs(s: &str) -> Result<Vec<PlantOutput>, TwinError> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ModeChoice {
     /// The band: the twin's modes placed on the physical model's below the sampling Nyquist
-    /// frequency (the default; the twin's other modes are the chain's own, unplaced and heavily
-    /// damped).
-    #[default]
+    /// frequency (the twin's other modes are the chain's own, unplaced and heavily damped; they
+    /// still carry a quasi-static share of the response: 2-4 % NRMSE on a chirp).
     Band,
     /// The lowest K band modes.
     BandFirst(usize),
     /// The lowest K modes of the linear twin (the plant of `simulate --model linear:K`).
     First(usize),
-    /// Every mode of the linear twin (the plant of `simulate --model linear`).
+    /// Every mode of the linear twin (the plant of `simulate --model linear`; the default).
+    #[default]
     All,
 }
 
@@ -630,11 +630,16 @@ impl ExportedPlant {
             PlantFormat::Npz => {
                 let mut meta = self.file();
                 (meta.a, meta.b, meta.c, meta.d) = (vec![], vec![], vec![], vec![]);
-                let meta =
-                    serde_json::to_string(&meta).map_err(|e| TwinError::Serialize(e.to_string()))?;
+                let meta = serde_json::to_string(&meta)
+                    .map_err(|e| TwinError::Serialize(e.to_string()))?;
                 let file = std::fs::File::create(path).map_err(io)?;
                 let mut npz = zip::ZipWriter::new(std::io::BufWriter::new(file));
-                for (name, m) in [("A", &self.a), ("B", &self.b), ("C", &self.c), ("D", &self.d)] {
+                for (name, m) in [
+                    ("A", &self.a),
+                    ("B", &self.b),
+                    ("C", &self.c),
+                    ("D", &self.d),
+                ] {
                     write_matrix(&mut npz, name, m).map_err(io)?;
                 }
                 write_f64(&mut npz, "Ts", &[], &[self.ts_s]).map_err(io)?;
@@ -681,8 +686,8 @@ impl ExportedPlant {
 type Npz = zip::ZipWriter<std::io::BufWriter<std::fs::File>>;
 
 fn member(npz: &mut Npz, name: &str, npy: &[u8]) -> std::io::Result<()> {
-    let options = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Stored);
+    let options =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
     npz.start_file(format!("{name}.npy"), options)
         .map_err(std::io::Error::other)?;
     std::io::Write::write_all(npz, npy)
@@ -713,7 +718,12 @@ fn write_matrix(npz: &mut Npz, name: &str, m: &DMatrix<f64>) -> std::io::Result<
 
 fn write_unicode(npz: &mut Npz, name: &str, shape: &[u64], v: &[&str]) -> std::io::Result<()> {
     use npyz::WriterBuilder;
-    let len = v.iter().map(|s| s.chars().count()).max().unwrap_or(1).max(1);
+    let len = v
+        .iter()
+        .map(|s| s.chars().count())
+        .max()
+        .unwrap_or(1)
+        .max(1);
     let ty = format!("<U{len}")
         .parse::<npyz::TypeStr>()
         .map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -781,8 +791,8 @@ mod tests {
             "linear:4".into(),
         )
         .expect("plant");
-        let mut be = TwinBackend::new(LinearBeam::new(twin.clone()), Excitation::None)
-            .expect("backend");
+        let mut be =
+            TwinBackend::new(LinearBeam::new(twin.clone()), Excitation::None).expect("backend");
         let (mut u, mut seen) = (Vec::new(), Vec::new());
         let ticks = 1500;
         for k in 0..ticks {

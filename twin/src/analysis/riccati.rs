@@ -42,7 +42,10 @@ pub fn solve_dare(
             r.shape()
         )));
     }
-    if [a, b, q, r].iter().any(|x| x.iter().any(|v| !v.is_finite())) {
+    if [a, b, q, r]
+        .iter()
+        .any(|x| x.iter().any(|v| !v.is_finite()))
+    {
         return Err(numerical("non-finite entries"));
     }
     let r_inv = r
@@ -146,7 +149,11 @@ mod tests {
         let s = &r + b.transpose() * &x * &b;
         let res = a.transpose() * &x * &a
             - &x
-            - a.transpose() * &x * &b * s.try_inverse().expect("invertible") * b.transpose()
+            - a.transpose()
+                * &x
+                * &b
+                * s.try_inverse().expect("invertible")
+                * b.transpose()
                 * &x
                 * &a
             + &q;

@@ -83,15 +83,14 @@ pub fn run(a: Args) -> Result<()> {
 }
 
 fn lqg(a: LqgArgs) -> Result<()> {
-    let q = a
-        .q
-        .split(',')
-        .map(|s| {
-            s.trim()
-                .parse::<f64>()
-                .map_err(|_| anyhow::anyhow!("invalid --q: `{}` is not a number", s.trim()))
-        })
-        .collect::<Result<Vec<_>>>()?;
+    let q =
+        a.q.split(',')
+            .map(|s| {
+                s.trim()
+                    .parse::<f64>()
+                    .map_err(|_| anyhow::anyhow!("invalid --q: `{}` is not a number", s.trim()))
+            })
+            .collect::<Result<Vec<_>>>()?;
     let estimator = match a.estimator.as_str() {
         "current" => Estimator::Current,
         "predictor" => Estimator::Predictor,
@@ -119,16 +118,9 @@ fn lqg(a: LqgArgs) -> Result<()> {
     let d = design_lqg(&cfg, &spec)?;
     let command: Vec<String> = std::env::args()
         .skip(1)
-        .map(|s| {
-            if s.contains(' ') {
-                format!("'{s}'")
-            } else {
-                s
-            }
-        })
+        .map(|s| if s.contains(' ') { format!("'{s}'") } else { s })
         .collect();
-    let corners =
-        twin::analysis::lqg::corners(&cfg, &d, a.corner_f, a.corner_lag, a.corner_gain)?;
+    let corners = twin::analysis::lqg::corners(&cfg, &d, a.corner_f, a.corner_lag, a.corner_gain)?;
     let stable = corners.iter().filter(|c| c.2 < 1.0).count();
     let worst = corners.iter().map(|c| c.2).fold(0.0, f64::max);
     let note = format!(

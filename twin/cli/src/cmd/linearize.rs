@@ -17,9 +17,10 @@ use twin::analysis::plant::{linearize, parse_inputs, parse_outputs, ModeChoice, 
 pub struct Args {
     #[command(flatten)]
     rig: RigArg,
-    /// Beam modes kept: `band` (every mode below the sampling Nyquist frequency), `all`, or K
-    /// (the lowest K).
-    #[arg(long, default_value = "band")]
+    /// Beam modes kept: `all` (the linear twin's every mode: `simulate --model linear`), `band`
+    /// (only the modes placed on the physical model below the sampling Nyquist frequency), or K
+    /// (the lowest K: `--model linear:K`).
+    #[arg(long, default_value = "all")]
     modes: String,
     /// Inputs, comma-separated: dac_v, tip_force_n.
     #[arg(long, default_value = "dac_v,tip_force_n")]
