@@ -128,7 +128,10 @@ fn lqg(a: LqgArgs) -> Result<()> {
          on the linear twin): stable on {stable}/16, worst spectral radius {worst:.6}.",
         a.corner_f, a.corner_lag, a.corner_gain
     );
-    let text = d.to_toml(&format!("beamtwin {}", command.join(" ")), &[note.clone()]);
+    let text = d.to_toml(
+        &format!("beamtwin {}", command.join(" ")),
+        std::slice::from_ref(&note),
+    );
     create_parent(&a.output)?;
     std::fs::write(&a.output, text).with_context(|| format!("writing {}", a.output.display()))?;
     #[derive(serde::Serialize)]
