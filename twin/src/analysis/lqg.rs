@@ -440,7 +440,9 @@ impl LqgDesign {
             format!(
                 "Plant: {} ({} tick {} s), {} lowest modes ({}), inputs dac_v (x{} amplifier), \
                  sensors {}; {} states including the accelerometer lag {} s as delay states \
-                 and the 0.03 Hz high-pass filters (beamtwin linearize gives the same plant).",
+                 and the 0.03 Hz high-pass filters (`beamtwin linearize --modes band` gives \
+                 the same plant). Redo it for a calibrated rig: beamtwin design lqg --beam \
+                 RIG.toml -o lqg.toml.",
                 pl.rig,
                 pl.model,
                 pl.ts_s,
