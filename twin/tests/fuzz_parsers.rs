@@ -118,8 +118,15 @@ proptest! {
     #[test]
     fn a_mutated_controller_file_is_a_law_that_steps_finitely_or_an_error(text in mutated(presets()), inputs in proptest::collection::vec(-20.0f64..20.0, 1..50)) {
         if let Ok(cfg) = controller::ControllerConfig::from_toml_str(&text) {
-            // What validates builds, and steps on any bounded input without panicking.
-            let mut law = cfg.build(0.002).unwrap();
+            // What validates builds (but for a state-space law's `ts_s`, which only the loop's
+            // tick can check), and steps on any bounded input without panicking.
+            let mut law = match cfg.build(0.002) {
+                Ok(law) => law,
+                Err(e) => {
+                    prop_assert!(e.to_string().contains("state_space.ts_s"), "{e}");
+                    return Ok(());
+                }
+            };
             for (k, v) in inputs.iter().enumerate() {
                 let s = controller::Sample { time_s: k as f64 * 0.002, accel_v: *v, pzt_sensor_v: -v };
                 let _ = law.step(&s, 0.002);
