@@ -53,6 +53,16 @@ fn apf_tap_run_30s(backend: &str, log: &Path) -> Command {
     .unwrap()
 }
 
+/// Until a run's log exists (its loop has begun; a loaded machine can take seconds to load the
+/// rig and connect), at most two minutes.
+fn wait_for_log(log: &Path) {
+    let t0 = Instant::now();
+    while !log.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no log appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 fn settling(v: &Value) -> f64 {
     v["summary"]["settling_time_s"].as_f64().unwrap()
 }
@@ -123,6 +133,7 @@ fn killing_the_emulator_ends_the_run_within_a_second_with_a_clear_error_and_a_re
         .stderr(Stdio::piped())
         .spawn()
         .map(beamtwin_tests::KillOnDrop::new)?;
+    wait_for_log(&log);
     std::thread::sleep(Duration::from_secs(2));
     child.kill()?;
     let killed = Instant::now();
@@ -149,6 +160,7 @@ fn a_controller_that_stops_answering_trips_the_emulators_watchdog() -> Result<()
         .stderr(Stdio::null())
         .spawn()
         .map(beamtwin_tests::KillOnDrop::new)?;
+    wait_for_log(&log);
     std::thread::sleep(Duration::from_secs(2));
     run.kill()?; // SIGKILL: no STOP frame, no goodbye
     run.wait()?;
