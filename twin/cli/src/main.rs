@@ -33,25 +33,10 @@ macro_rules! commands {
 }
 
 commands! {
-    Modes => modes,
-    Tune => tune,
-    Demo => demo,
-    Simulate => simulate,
-    Identify => identify,
-    Analyse => analyse,
-    Linearize => linearize,
-    Design => design,
-    Render => render,
-    Serve => serve,
-    Keygen => keygen,
-    Run => run,
-    Import => import,
-    Compare => compare,
-    Calibrate => calibrate,
-    Train => train,
-    Bench => bench,
-    Soak => soak,
-    Sweep => sweep,
+    Modes => modes, Tune => tune, Demo => demo, Simulate => simulate, Identify => identify,
+    Analyse => analyse, Linearize => linearize, Design => design, Render => render,
+    Serve => serve, Keygen => keygen, Run => run, Import => import, Compare => compare,
+    Calibrate => calibrate, Train => train, Bench => bench, Soak => soak, Sweep => sweep,
 }
 
 fn main() -> ExitCode {
@@ -66,8 +51,7 @@ fn main() -> ExitCode {
         }
         Err(e) => e.exit(),
     };
-    let result = cli.command.run();
-    match result {
+    match cli.command.run() {
         Ok(()) => ExitCode::SUCCESS,
         // `let _ = writeln!`: a lost terminal or closed stderr must not turn an error to a panic.
         Err(e) if e.is::<cmd::compare::ThresholdsExceeded>() => {
