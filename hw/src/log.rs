@@ -88,7 +88,44 @@ pub fn schema_of<M: Message>() -> String {
         .into_generator()
         .into_root_schema_for::<M>();
     schema.insert("title".into(), M::SCHEMA.into());
-    schema.to_value().to_string()
+    let mut v = schema.to_value();
+    without_null_types(&mut v);
+    v.to_string()
+}
+
+/// Drop `null` from every type in a schema (#26): the JSON-schema parser of Foxglove Studio 1.x
+/// and Lichtblick rejects a type union (`"type": ["number", "null"]`) and marks the channel
+/// unusable. An absent value is an absent field instead (every `Option` field of a message is
+/// skipped when `None`, and optional fields are not `required`).
+fn without_null_types(v: &mut serde_json::Value) {
+    use serde_json::Value;
+    match v {
+        Value::Object(o) => {
+            if let Some(Value::Array(types)) = o.get_mut("type") {
+                types.retain(|t| t != "null");
+                if types.len() == 1 {
+                    let t = types.remove(0);
+                    o.insert("type".into(), t);
+                }
+            }
+            for key in ["anyOf", "oneOf"] {
+                if let Some(Value::Array(alts)) = o.get_mut(key) {
+                    alts.retain(|a| a.get("type").is_none_or(|t| t != "null"));
+                    if alts.len() == 1 {
+                        if let Some(Value::Object(only)) = alts.pop() {
+                            o.remove(key);
+                            for (k, x) in only {
+                                o.entry(k).or_insert(x);
+                            }
+                        }
+                    }
+                }
+            }
+            o.values_mut().for_each(without_null_types);
+        }
+        Value::Array(a) => a.iter_mut().for_each(without_null_types),
+        _ => {}
+    }
 }
 
 /// One `/loop/timing` message.
@@ -1197,6 +1234,52 @@ mod tests {
         }
     }
 
+    /// Whether any `type` in `v` is a list (a union, e.g. with `null`), or an `anyOf`/`oneOf`
+    /// offers `null`: what the JSON-schema parser of older Foxglove viewers rejects.
+    fn type_union_in(v: &serde_json::Value) -> bool {
+        match v {
+            serde_json::Value::Object(o) => {
+                o.get("type").is_some_and(|t| t.is_array())
+                    || ["anyOf", "oneOf"].iter().any(|k| {
+                        o.get(*k).and_then(|a| a.as_array()).is_some_and(|a| {
+                            a.iter().any(|x| x.get("type").is_some_and(|t| t == "null"))
+                        })
+                    })
+                    || o.values().any(type_union_in)
+            }
+            serde_json::Value::Array(a) => a.iter().any(type_union_in),
+            _ => false,
+        }
+    }
+
+    #[test]
+    fn no_channel_schema_holds_a_type_union_and_an_absent_value_is_an_absent_field() {
+        for schema in [
+            schema_of::<DaqSample>(),
+            schema_of::<DaqCommand>(),
+            schema_of::<ControllerState>(),
+            schema_of::<TwinShape>(),
+            schema_of::<LoopTiming>(),
+            schema_of::<RunMeta>(),
+        ] {
+            let v: serde_json::Value = serde_json::from_str(&schema).unwrap();
+            assert!(!type_union_in(&v), "{schema}");
+            assert!(!schema.contains("null"), "{schema}");
+        }
+        // The walker finds what schemars wrote before (so the check could fail).
+        let union: serde_json::Value =
+            serde_json::from_str(r#"{"properties":{"a":{"type":["number","null"]}}}"#).unwrap();
+        assert!(type_union_in(&union));
+        let text = serde_json::to_string(&DaqCommand {
+            t_s: 0.5,
+            dac_v: 0.1,
+            amp_v: None,
+            generator_v: None,
+        })
+        .unwrap();
+        assert_eq!(text, r#"{"t_s":0.5,"dac_v":0.1}"#);
+    }
+
     /// The generated schema of `full` (every optional field set) lists exactly its fields, with
     /// the JSON type of each, and requires exactly the ones that are always written.
     fn schema_matches<M: Message>(full: M, always: &[&str]) {
@@ -1222,11 +1305,12 @@ mod tests {
                 serde_json::Value::Array(_) => "array",
                 _ => "object",
             };
-            let ok = ty == want
-                || (want == "integer" && ty == "number")
-                || ty.as_array().is_some_and(|t| t.iter().any(|t| t == want));
+            // One type, never a union with null (#26: Foxglove Studio 1.x and Lichtblick reject
+            // a channel whose schema holds one).
+            let ok = ty == want || (want == "integer" && ty == "number");
             assert!(ok, "{}.{k}: schema type {ty} for {v}", M::SCHEMA);
         }
+        assert!(!type_union_in(&schema), "{}: {schema}", M::SCHEMA);
         let mut required: Vec<&str> = schema["required"]
             .as_array()
             .unwrap()

@@ -17,7 +17,7 @@ import websockets
 async def main(port, timeout_s, sets):
     out = {"server_info": None, "channels": {}, "samples": [], "scene": 0, "scene_bytes": 0,
            "capabilities": [], "parameter_values": [], "pushed": [], "sent": [],
-           "commands": []}
+           "commands": [], "type_unions": []}
     async with websockets.connect(
         f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"], max_size=None
     ) as ws:
@@ -42,6 +42,9 @@ async def main(port, timeout_s, sets):
                                 "schemaName": c["schemaName"],
                                 "schemaEncoding": c.get("schemaEncoding"),
                             }
+                            if c.get("schemaEncoding") == "jsonschema" and has_union(
+                                    json.loads(c["schema"])):
+                                out["type_unions"].append(c["topic"])
                             if c["topic"] in ("/daq/sample", "/twin/scene", "/daq/command"):
                                 sid = len(subscribed) + 1
                                 subscribed[sid] = c["topic"]
@@ -91,6 +94,21 @@ async def main(port, timeout_s, sets):
     out["first_t_s"] = t[0] if t else None
     out["last_t_s"] = t[-1] if t else None
     print(json.dumps(out))
+
+
+def has_union(v):
+    """A `type` list or a null alternative anywhere: what the JSON-schema parser of Foxglove
+    Studio 1.x and Lichtblick rejects (the channel becomes unusable)."""
+    if isinstance(v, dict):
+        if isinstance(v.get("type"), list):
+            return True
+        for k in ("anyOf", "oneOf"):
+            if any(isinstance(x, dict) and x.get("type") == "null" for x in v.get(k, [])):
+                return True
+        return any(has_union(x) for x in v.values())
+    if isinstance(v, list):
+        return any(has_union(x) for x in v)
+    return False
 
 
 def parse_set(a):

@@ -58,6 +58,8 @@ fn a_foxglove_client_receives_the_samples_of_a_live_run_in_order_and_the_scene()
         &log,
     )?;
     let v = beamtwin_tests::live_client(port, 60, &[]);
+    // #26: no advertised schema holds a type union (older viewers reject the channel).
+    assert_eq!(v["type_unions"], serde_json::json!([]), "{v}");
     let status = child.wait()?;
     assert!(status.success(), "simulate --live: {status}");
     assert_eq!(v["server_info"], "beamtwin");

@@ -317,7 +317,7 @@ open(d + "/huge.json", "w").write(" " * 10_000_000)
             "0.001 s, the loop ticks every 0.002 s",
         ),
         ("noc.npz", "state_space.c", "has no C"),
-        ("huge.json", "state_space.matrices", "larger than 8 MiB"),
+        ("huge.json", "state_space.matrices", "read only up to 8 MiB"),
         ("order.json", "state_space.a", "order 500"),
         ("absent.npz", "state_space.matrices", "absent.npz"),
     ] {
