@@ -349,7 +349,7 @@ fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()>
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
-        .map(beamtwin_tests::KillOnDrop::new)?;
+            .map(beamtwin_tests::KillOnDrop::new)?;
     // Past the modes table, into the first identification run (its log begun).
     let runs = out_dir.join("runs");
     wait_until(|| std::fs::read_dir(&runs).is_ok_and(|mut r| r.next().is_some()));

@@ -635,3 +635,97 @@ fn a_scripted_gain_change_in_training_is_bumpless_too() -> Result<()> {
     }
     Ok(())
 }
+
+/// #25: a matrix file is a plan axis. The state-space APF swept over two matrix files — its
+/// own, and the same law with C and D doubled — gives the rows of the same law swept over
+/// `state_space.gain` = 3 and 6; the axis's column holds each file's index, and a file the axis
+/// names that is not there is refused at load naming the axis.
+#[test]
+fn a_matrix_file_is_a_plan_axis() -> Result<()> {
+    let d = tmp_dir("ss-sweep-files");
+    python(APF_AS_SS, &[d.to_str().expect("UTF-8")]);
+    python(
+        r#"
+import sys
+import numpy as np
+m = np.load(sys.argv[1] + "/apf.npz")
+np.savez(sys.argv[1] + "/apf_x2.npz", A=m["A"], B=m["B"], C=2 * m["C"], D=2 * m["D"], Ts=0.002)
+"#,
+        &[d.to_str().expect("UTF-8")],
+    );
+    beamtwin_tests::write_file(
+        &d,
+        "apf_ss.toml",
+        format!("{HEAD}inputs = [\"accel_v\"]\ngain = 3.0\nmatrices = \"apf.npz\"\n"),
+    );
+    let sweep = |name: &str, grid: &str| -> String {
+        let plan = beamtwin_tests::write_file(
+            &d,
+            &format!("{name}.plan.toml"),
+            format!(
+                "[sweep]\nname = \"{name}\"\ncontroller = \"apf_ss.toml\"\nexcitation = \"tap:0.004\"\n\
+                 duration_s = 1.0\nmodel = \"linear\"\nseed = 1\n[grid]\n{grid}\n"
+            ),
+        );
+        let out = d.join(format!("{name}.out"));
+        let o = beamtwin_line(
+            "sweep --quiet",
+            &[
+                plan.to_str().expect("UTF-8"),
+                "-o",
+                out.to_str().expect("UTF-8"),
+            ],
+        )
+        .expect("beamtwin runs");
+        assert!(o.status.success(), "{}", beamtwin_tests::stderr(&o));
+        std::fs::read_to_string(out.join("sweep.csv")).expect("sweep.csv")
+    };
+    let files = sweep(
+        "files",
+        "\"state_space.matrices\" = [\"apf.npz\", \"apf_x2.npz\"]",
+    );
+    let gains = sweep("gains", "\"state_space.gain\" = [3.0, 6.0]");
+    let rows = |t: &str| -> Vec<Vec<String>> {
+        t.lines()
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect()
+    };
+    let (f, g) = (rows(&files), rows(&gains));
+    assert_eq!(f[0][1], "state_space.matrices", "{files}");
+    let index = |r: &[String]| r[1].parse::<f64>().ok();
+    assert_eq!(
+        (index(&f[1]), index(&f[2])),
+        (Some(0.0), Some(1.0)),
+        "{files}"
+    );
+    assert_eq!(f.len(), g.len());
+    for (r, q) in f[1..].iter().zip(&g[1..]) {
+        for (j, (a, b)) in r.iter().zip(q).enumerate().skip(2) {
+            match (a.parse::<f64>(), b.parse::<f64>()) {
+                (Ok(x), Ok(y)) if x.is_nan() && y.is_nan() => {}
+                (Ok(x), Ok(y)) => assert!(
+                    (x - y).abs() <= 1e-9 * y.abs().max(1e-9),
+                    "{}: {x} (files) vs {y} (gains)",
+                    f[0][j]
+                ),
+                _ => assert_eq!(a, b, "{}", f[0][j]),
+            }
+        }
+    }
+    let plan = beamtwin_tests::write_file(
+        &d,
+        "missing.plan.toml",
+        "[sweep]\ncontroller = \"apf_ss.toml\"\nduration_s = 1.0\nmodel = \"linear\"\n[grid]\n\"state_space.matrices\" = [\"apf.npz\", \"nope.npz\"]\n",
+    );
+    let o = beamtwin_line(
+        "sweep --quiet",
+        &[
+            plan.to_str().expect("UTF-8"),
+            "-o",
+            d.join("missing.out").to_str().expect("UTF-8"),
+        ],
+    )?;
+    assert_exit_1(&o, "grid.state_space.matrices");
+    assert_exit_1(&o, "nope.npz");
+    Ok(())
+}

@@ -77,6 +77,10 @@ pub struct Plan {
     pub rig: BeamConfig,
     /// The controller file's text (grid values are written into it).
     pub controller_toml: String,
+    /// A matrix-file axis (`grid."state_space.matrices" = ["a.npz", "b.json"]`): each file's
+    /// name and the controller text with its matrices inlined; the axis's column holds the
+    /// file's index in this list. Empty without one.
+    pub controller_variants: Vec<(String, String)>,
     /// The controller's name or path as given.
     pub controller_name: String,
     /// The excitation.
@@ -286,6 +290,63 @@ fn check_range(key: &str, name: &str, a: &Axis, (lo, hi): (f64, f64)) -> Result<
     }
 }
 
+/// The grid key of a state-space law's matrix-file axis (#25: any matrix file is a plan axis).
+pub const MATRICES_AXIS: &str = "state_space.matrices";
+
+/// At most this many matrix files on one axis.
+pub const MAX_MATRIX_FILES: usize = 64;
+
+/// The controller text once per file of a matrix-file axis (`value`: a list of file names next
+/// to the plan), each with that file's matrices inlined by the one resolver's rule.
+fn matrix_variants(
+    raw_controller: &str,
+    value: &toml::Value,
+    dir: &Path,
+) -> Result<Vec<(String, String)>, TwinError> {
+    let key = format!("grid.{MATRICES_AXIS}");
+    let files: Vec<String> = match value {
+        toml::Value::Array(a) if !a.is_empty() && a.len() <= MAX_MATRIX_FILES => a
+            .iter()
+            .map(|f| f.as_str().map(str::to_string))
+            .collect::<Option<_>>()
+            .ok_or_else(|| key_err(&key, "expected a list of matrix file names (strings)"))?,
+        _ => {
+            return Err(key_err(
+                &key,
+                format!("expected a list of 1 to {MAX_MATRIX_FILES} matrix file names"),
+            ))
+        }
+    };
+    let mut base: toml::Table = raw_controller
+        .parse()
+        .map_err(|_| key_err(&key, "the controller file is not TOML"))?;
+    let Some(toml::Value::Table(ss)) = base.get_mut("state_space") else {
+        return Err(key_err(
+            &key,
+            "a matrix-file axis needs a state_space controller (law = \"state_space\")",
+        ));
+    };
+    for k in ["a", "b", "c", "d", "matrices"] {
+        ss.remove(k);
+    }
+    files
+        .into_iter()
+        .map(|f| {
+            let mut t = base.clone();
+            if let Some(toml::Value::Table(ss)) = t.get_mut("state_space") {
+                ss.insert("matrices".into(), toml::Value::String(f.clone()));
+            }
+            let text = toml::to_string(&t).map_err(|e| TwinError::Serialize(e.to_string()))?;
+            let spec =
+                ControllerSpec::from_toml_in(&text, Some(dir)).map_err(|e| TwinError::Context {
+                    context: format!("{key}: {f}"),
+                    source: Box::new(e),
+                })?;
+            Ok((f, spec.toml))
+        })
+        .collect()
+}
+
 /// Set the dotted `key` of a TOML table to `value` (the key must exist: a typo is an error).
 pub(crate) fn set_key(table: &mut toml::Table, key: &str, value: f64) -> Result<(), TwinError> {
     let (path, last) = match key.rsplit_once('.') {
@@ -400,6 +461,7 @@ impl Plan {
                 })?
             }
         };
+        let raw_controller = controller_toml.clone();
         // A state-space law's matrix file is read next to the plan and inlined (the one
         // resolver's rule), so every run's controller text is self-contained.
         let controller_toml = ControllerSpec::from_toml_in(&controller_toml, Some(dir))
@@ -455,7 +517,18 @@ impl Plan {
         let base: toml::Table = toml::from_str(&controller_toml).map_err(|e| {
             crate::config::parse_error(&controller_toml, e.span(), e.message().to_string())
         })?;
+        let mut controller_variants = Vec::new();
         for (k, v) in table("grid")? {
+            if k == MATRICES_AXIS {
+                controller_variants = matrix_variants(&raw_controller, &v, dir)?;
+                axes.push(NamedAxis {
+                    key: k,
+                    axis: Axis::Values((0..controller_variants.len()).map(|i| i as f64).collect()),
+                    controller: true,
+                    range: (f64::NEG_INFINITY, f64::INFINITY),
+                });
+                continue;
+            }
             let a = axis(&format!("grid.{k}"), &v)?;
             if !matches!(a, Axis::Values(_)) {
                 return Err(key_err(
@@ -563,6 +636,7 @@ impl Plan {
             text: text.to_string(),
             rig,
             controller_toml,
+            controller_variants,
             controller_name,
             excitation,
             duration_s,
@@ -658,10 +732,19 @@ impl Plan {
 
     /// The controller with `values` written into its keys.
     pub fn controller_with(&self, values: &[(&str, f64)]) -> Result<ControllerSpec, TwinError> {
-        let mut t: toml::Table = toml::from_str(&self.controller_toml).map_err(|e| {
-            crate::config::parse_error(&self.controller_toml, e.span(), e.message().to_string())
-        })?;
-        for (k, v) in values {
+        // A matrix-file axis picks the controller text its value indexes; the other keys are
+        // written into it.
+        let base = match values.iter().find(|(k, _)| *k == MATRICES_AXIS) {
+            Some((_, i)) => self
+                .controller_variants
+                .get(*i as usize)
+                .map(|(_, text)| text.as_str())
+                .ok_or_else(|| key_err(format!("grid.{MATRICES_AXIS}"), format!("no file {i}")))?,
+            None => self.controller_toml.as_str(),
+        };
+        let mut t: toml::Table = toml::from_str(base)
+            .map_err(|e| crate::config::parse_error(base, e.span(), e.message().to_string()))?;
+        for (k, v) in values.iter().filter(|(k, _)| *k != MATRICES_AXIS) {
             set_key(&mut t, k, *v)?;
         }
         let text = toml::to_string(&t).map_err(|e| TwinError::Serialize(e.to_string()))?;
@@ -672,9 +755,15 @@ impl Plan {
     /// resumed runs must share it.
     pub fn fingerprint(&self) -> Result<String, TwinError> {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        let variants: String = self
+            .controller_variants
+            .iter()
+            .map(|(_, t)| t.as_str())
+            .collect();
         for part in [
             self.text.as_str(),
             self.controller_toml.as_str(),
+            variants.as_str(),
             &self.rig.to_toml_string()?,
             env!("CARGO_PKG_VERSION"),
         ] {
