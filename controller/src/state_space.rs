@@ -144,9 +144,24 @@ fn matrix(
                 format!("entry ({i}, {j}) is {v}: every entry must be finite"),
             ));
         }
+        // A bound no design reaches, far from where products of entries overflow (a D of
+        // 1e308 made the closed-loop eigen-solver of `analyse` spin on infinities).
+        if let Some((j, v)) = r
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.abs() > MAX_MATRIX_ENTRY)
+        {
+            return Err(param(
+                &key,
+                format!("entry ({i}, {j}) is {v}: at most {MAX_MATRIX_ENTRY:e} in size"),
+            ));
+        }
     }
     Ok(DMatrix::from_fn(rows, cols, |i, j| m[i][j]))
 }
+
+/// The largest entry of A, B, C or D a state-space law takes (in size).
+pub const MAX_MATRIX_ENTRY: f64 = 1e12;
 
 impl StateSpaceParams {
     /// The input channels (named here, parsed).
@@ -585,6 +600,7 @@ d = [[0.1, 0.0]]
             ),
             ("d = [[0.1, 0.0]]", "", "state_space.d", "missing"),
             ("0.8]]", "nan]]", "state_space.a", "entry (1, 1) is NaN"),
+            ("0.8]]", "1e308]]", "state_space.a", "at most 1e12"),
             (
                 "d = [[0.1, 0.0]]",
                 "d = [[inf, 0.0]]",

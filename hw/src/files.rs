@@ -305,6 +305,19 @@ fn check(path: &Path, regular_only: bool) -> Result<(), HwError> {
     Ok(())
 }
 
+/// Make way for an output that a library writes itself at `path` (a picture, a video frame):
+/// refused when it is one of this process's inputs (by identity) or not a regular file; an
+/// existing entry is removed first, so a symbolic or hard link planted there is replaced by a
+/// new file and never written through (#24: `render LOG -o DIR` wrote frames through a link onto
+/// its own log).
+pub fn fresh_output(path: &Path) -> Result<(), HwError> {
+    check(path, true)?;
+    match std::fs::symlink_metadata(path) {
+        Ok(_) => std::fs::remove_file(path).map_err(|e| file_err(path, io_message(&e))),
+        Err(_) => Ok(()),
+    }
+}
+
 /// Whether two paths name the same existing file (device and inode).
 pub fn same_file(a: &Path, b: &Path) -> bool {
     match (std::fs::metadata(a), std::fs::metadata(b)) {

@@ -109,7 +109,7 @@ impl RgbaImage {
 
     /// Write as PNG.
     pub fn write_png(&self, path: &Path) -> Result<(), RenderError> {
-        let file = std::fs::File::create(path).map_err(|e| io(path, e))?;
+        let file = crate::image::fresh_file(path).map_err(|e| io(path, e))?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width, self.height);
         enc.set_color(png::ColorType::Rgba);
         enc.set_depth(png::BitDepth::Eight);
@@ -153,4 +153,21 @@ fn encode(e: impl std::fmt::Display) -> RenderError {
         format: "png",
         message: e.to_string(),
     }
+}
+
+/// A new file at `path` to write: an entry already there is removed first, so a symbolic or hard
+/// link planted in an output folder is replaced, never written through (#24: `render LOG -o DIR`
+/// overwrote its own log through a link named like a frame).
+pub(crate) fn fresh_file(path: &std::path::Path) -> std::io::Result<std::fs::File> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.is_dir() => {
+            return Err(std::io::Error::other("is a folder, not a file"));
+        }
+        Ok(_) => std::fs::remove_file(path)?,
+        Err(_) => {}
+    }
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
 }

@@ -138,7 +138,7 @@ impl Mp4Writer {
             .skip_frames(false);
         let encoder = Encoder::with_api_config(OpenH264API::from_source(), config)
             .map_err(|e| enc_err("mp4", e))?;
-        let file = std::fs::File::create(path).map_err(|e| io(path, e))?;
+        let file = crate::image::fresh_file(path).map_err(|e| io(path, e))?;
         let muxer = muxide::api::MuxerBuilder::new(std::io::BufWriter::new(file))
             .video(muxide::api::VideoCodec::H264, width, height, opt.fps)
             .build()
@@ -231,7 +231,7 @@ impl GifWriter {
         if width > u16::MAX as u32 || height > u16::MAX as u32 {
             return Err(input("size", "GIF sides must be below 65536 px"));
         }
-        let file = std::fs::File::create(path).map_err(|e| io(path, e))?;
+        let file = crate::image::fresh_file(path).map_err(|e| io(path, e))?;
         let mut encoder = gif::Encoder::new(
             std::io::BufWriter::new(file),
             width as u16,

@@ -340,11 +340,14 @@ fn off_loopback_only_a_viewer_with_the_live_token_steers() -> Result<()> {
     )?;
     assert!(said.contains("reachable from the network"), "{said}");
     let wrong = format!("1.2:token:s={}", "0".repeat(32));
+    // The right token under a mistyped name: refused, and never on record.
+    let typo = format!("1.3:Token:s={token}");
     let right = format!("1.4:token:s={token}");
     let sets = [
         "1.0:gain:12",
         "1.1:estop:true",
         wrong.as_str(),
+        typo.as_str(),
         right.as_str(),
         "2.0:gain:9",
     ];
@@ -358,8 +361,9 @@ fn off_loopback_only_a_viewer_with_the_live_token_steers() -> Result<()> {
     assert_eq!(
         shown,
         [
-            ("set gain 12".to_string(), false),
-            ("set estop true".to_string(), false),
+            ("set gain".to_string(), false),
+            ("set estop".to_string(), false),
+            ("present token".to_string(), false),
             ("present token".to_string(), false),
             ("present token".to_string(), true),
             ("set gain 9".to_string(), true),

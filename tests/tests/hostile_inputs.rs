@@ -768,3 +768,94 @@ fn soak_expects_the_devices_refuse_rate_limit() {
             > 2 * v["attacker"]["busy_answers"].as_u64().unwrap()
     );
 }
+
+/// The second hostile pass (#24): links planted in an output folder are replaced, never written
+/// through — `render LOG -o DIR` onto its own log through a hard or symbolic link named like a
+/// frame, a sweep rerun onto its own plan through a link named like its report — and a
+/// state-space law whose entries no design reaches is refused at load (a D of 1e308 made
+/// `analyse` spin).
+#[test]
+fn links_in_output_folders_are_replaced_and_huge_law_entries_refused() {
+    let d = tmp_dir("hostile-links");
+    let log = d.join("vict.mcap");
+    beamtwin_ok(
+        "simulate --excite tap --duration 0.5 -o",
+        &[log.to_str().unwrap()],
+    );
+    let before = std::fs::read(&log).unwrap();
+    let frames = d.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    std::fs::hard_link(&log, frames.join("frame_00002.png")).unwrap();
+    std::os::unix::fs::symlink(&log, frames.join("frame_00001.png")).unwrap();
+    let r = run_in(
+        &d,
+        &[
+            "render".into(),
+            "vict.mcap".into(),
+            "-o".into(),
+            "frames".into(),
+            "--duration".into(),
+            "0.2".into(),
+            "--width".into(),
+            "64".into(),
+            "--height".into(),
+            "64".into(),
+            "--quiet".into(),
+        ],
+    );
+    assert!(r.status.success(), "{}", r.stderr);
+    assert_eq!(
+        std::fs::read(&log).unwrap(),
+        before,
+        "the log was written through a link"
+    );
+    assert!(std::fs::read(frames.join("frame_00002.png"))
+        .unwrap()
+        .starts_with(b"\x89PNG"));
+
+    let plan = write(
+        &d,
+        "plan.toml",
+        "[sweep]\ncontroller = \"apf\"\nexcitation = \"tap:0.004\"\nduration_s = 0.5\n\
+         model = \"linear\"\n[grid]\n\"apf.gain_v_per_v\" = [3.0, 6.0]\n",
+    );
+    let plan_text = std::fs::read(&plan).unwrap();
+    let sweep = || {
+        run_in(
+            &d,
+            &[
+                "sweep".into(),
+                "plan.toml".into(),
+                "-o".into(),
+                "sw".into(),
+                "--quiet".into(),
+            ],
+        )
+    };
+    let r = sweep();
+    assert!(r.status.success(), "{}", r.stderr);
+    std::fs::remove_file(d.join("sw/report.html")).unwrap();
+    std::fs::hard_link(&plan, d.join("sw/report.html")).unwrap();
+    std::fs::remove_file(d.join("sw/summary.json")).unwrap();
+    std::os::unix::fs::symlink(&plan, d.join("sw/summary.json")).unwrap();
+    let r = sweep();
+    assert_eq!(std::fs::read(&plan).unwrap(), plan_text, "{}", r.stderr);
+    assert!(!r.stderr.contains("panicked"), "{}", r.stderr);
+
+    let law = write(
+        &d,
+        "huge.toml",
+        "law = \"state_space\"\ndac_limit_v = 5.0\n[state_space]\ninputs = [\"accel_v\"]\n\
+         ts_s = 0.002\na = [[0.5]]\nb = [[1.0]]\nc = [[1.0]]\nd = [[1e308]]\n",
+    );
+    let r = run_in(
+        &d,
+        &[
+            "analyse".into(),
+            "--controller".into(),
+            law.to_str().unwrap().into(),
+        ],
+    );
+    assert_eq!(r.status.code(), Some(1), "{}", r.stderr);
+    assert!(r.stderr.contains("state_space.d"), "{}", r.stderr);
+}

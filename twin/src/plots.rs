@@ -97,6 +97,7 @@ pub fn time_response(
     actuator_v: &[f64],
 ) -> Result<(), TwinError> {
     font();
+    hw::files::fresh_output(path).map_err(|e| plot_err(path, e))?;
     let root = BitMapBackend::new(path, (1200, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let root = root
@@ -177,6 +178,7 @@ pub fn spectrum(
         .map(|(f, a)| (*f, a.max(1e-6)))
         .collect();
     let hi = keep.iter().fold(1e-6f64, |m, p| m.max(p.1)) * 2.0;
+    hw::files::fresh_output(path).map_err(|e| plot_err(path, e))?;
     let root = BitMapBackend::new(path, (1200, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let mut chart = ChartBuilder::on(&root)
@@ -233,6 +235,7 @@ pub fn stabilisation(
             1.0
         });
     let o_max = diagram.orders.iter().copied().max().unwrap_or(2) as f64 + 2.0;
+    hw::files::fresh_output(path).map_err(|e| plot_err(path, e))?;
     let root = BitMapBackend::new(path, (1200, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let mut chart = ChartBuilder::on(&root)
@@ -297,6 +300,7 @@ pub fn lissajous(
     let (xl, xh) = range(pzt_v);
     let (yl, yh) = range(accel_v);
     let m = xl.abs().max(xh.abs()).max(yl.abs()).max(yh.abs());
+    hw::files::fresh_output(path).map_err(|e| plot_err(path, e))?;
     let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let mut chart = ChartBuilder::on(&root)
@@ -367,6 +371,7 @@ pub fn panels(
     panels: &[Panel],
 ) -> Result<(), TwinError> {
     font();
+    hw::files::fresh_output(path).map_err(|e| plot_err(path, e))?;
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let root = root
@@ -474,6 +479,7 @@ pub fn heatmap(
 ) -> Result<(), TwinError> {
     font();
     let (nx, ny) = (xs.len().max(1), ys.len().max(1));
+    hw::files::fresh_output(path).map_err(|e| plot_err(path, e))?;
     let root = BitMapBackend::new(path, (1100, 750)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
     let mut chart = ChartBuilder::on(&root)

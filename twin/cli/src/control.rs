@@ -193,11 +193,18 @@ impl Control {
 
     /// Set `name` to `value` from `source`: what it did, or why not; on record either way.
     pub fn set(&self, name: &str, value: Value, source: Source) -> Result<String, String> {
-        let shown = format!(
-            "set {} {}",
-            bounded_text(name),
-            bounded_text(&value.to_string())
-        );
+        // The value of a name that is no parameter is not on record: it could be anything a
+        // viewer typed, a mistyped `token` among them.
+        let known = self.values().iter().any(|(n, _)| *n == name);
+        let shown = if known {
+            format!(
+                "set {} {}",
+                bounded_text(name),
+                bounded_text(&value.to_string())
+            )
+        } else {
+            format!("set {} (value not recorded)", bounded_text(name))
+        };
         let r = self.apply(name, value, source);
         self.note(&shown, source, r.clone());
         r

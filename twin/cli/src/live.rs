@@ -97,11 +97,16 @@ impl ParameterHandler for Steering {
             };
             let id: u32 = client.id().into();
             if let Some((key, allowed)) = &self.gate {
-                if p.name == TOKEN_PARAMETER {
-                    let ok = matches!(&value, Value::Other(t) if key.is_live_token(t));
-                    if ok {
-                        if let Ok(mut a) = allowed.lock() {
+                // `Token`, ` token `: a token attempt too (never recorded as a value).
+                if p.name.trim().eq_ignore_ascii_case(TOKEN_PARAMETER) {
+                    let ok = p.name == TOKEN_PARAMETER
+                        && matches!(&value, Value::Other(t) if key.is_live_token(t));
+                    if let Ok(mut a) = allowed.lock() {
+                        // A wrong token revokes what a right one gave.
+                        if ok {
                             a.insert(id);
+                        } else {
+                            a.remove(&id);
                         }
                     }
                     // The token itself is never on record.
@@ -117,8 +122,10 @@ impl ParameterHandler for Steering {
                     continue;
                 }
                 if !allowed.lock().is_ok_and(|a| a.contains(&id)) {
+                    // Its value is not on record (a stream-only watcher sees the record, and
+                    // a mistyped parameter could hold the token).
                     self.control.note(
-                        &format!("set {} {value}", p.name),
+                        &format!("set {}", hw::text::printable(&p.name, 64)),
                         Source::Live,
                         Err(format!(
                             "viewer {id} has not presented the live token (set the string parameter `{TOKEN_PARAMETER}` first)"

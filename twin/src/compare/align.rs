@@ -250,7 +250,7 @@ pub fn compare_logs(
     let gb: [Vec<f64>; 3] = std::array::from_fn(|c| sb.grid(c, t0 + offset_s, dt, n));
     // Compared in floating point: a huge skip must not wrap an index (#24 item 8).
     let ks_f = (o.skip_s.max(0.0) / dt).round();
-    if !(ks_f + 10.0 < n as f64) {
+    if ks_f + 10.0 >= n as f64 || ks_f.is_nan() {
         return Err(TwinError::Argument {
             name: "skip_s",
             message: format!(

@@ -87,7 +87,7 @@ pub fn welch(x: &[f64], y: &[f64], dt_s: f64, segment_len: usize) -> Result<Welc
     // One-sided density: 2/(fs·Σw²) per segment (DC and Nyquist not doubled).
     let scale = dt_s / (wss * segments as f64);
     for k in 0..bins {
-        let two = if k == 0 || (len % 2 == 0 && k == bins - 1) {
+        let two = if k == 0 || (len.is_multiple_of(2) && k == bins - 1) {
             1.0
         } else {
             2.0

@@ -212,7 +212,7 @@ fn drive<B: Backend>(
     let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
         let probes = b.probes();
         trace.push(tick, &probes, amp_gain);
-        let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
+        let shape = k.is_multiple_of(shape_every).then(|| b.shape()).flatten();
         let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), true, shape);
         writer.tick(m);
         k += 1;

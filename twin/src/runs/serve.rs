@@ -748,7 +748,8 @@ fn truth(
             output_v: None,
         },
         timing: None,
-        shape: (k % 10 == 0)
+        shape: k
+            .is_multiple_of(10)
             .then(|| twin.shape())
             .flatten()
             .map(|sh| hw::log::TwinShape {

@@ -208,7 +208,7 @@ fn run_model(
         let result = hw::run_loop(&mut backend, &mut law, &opts, |b, l, tick| {
             let probes = b.probes();
             trace.push(tick, &probes, amp_gain);
-            let shape = (shape_every > 0 && k % shape_every == 0)
+            let shape = (shape_every > 0 && k.is_multiple_of(shape_every))
                 .then(|| b.shape())
                 .flatten();
             let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), paced, shape);

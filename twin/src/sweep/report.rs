@@ -539,12 +539,14 @@ pub fn write_outputs(info: &SweepInfo, dir: &Path, rows: &[Row]) -> Result<Summa
     write_table(&dir.join("sweep.csv"), &info.columns, rows)?;
     write_parquet(&dir.join("sweep.parquet"), &info.columns, rows)?;
     let s = summary(info, rows);
+    // Written whole and renamed into place (a link planted in the folder is replaced, never
+    // written through), never over an input of this command.
     let p = dir.join("summary.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&s).map_err(|e| io(&p, e))?)
-        .map_err(|e| io(&p, e))?;
+    let json = serde_json::to_string_pretty(&s).map_err(|e| io(&p, e))?;
+    hw::files::write_output(&p, json.as_bytes())?;
     let pictures = maps(info, &s, dir)?;
     let p = dir.join("report.html");
-    std::fs::write(&p, html(&s, &pictures, dir)?).map_err(|e| io(&p, e))?;
+    hw::files::write_output(&p, html(&s, &pictures, dir)?.as_bytes())?;
     Ok(s)
 }
 

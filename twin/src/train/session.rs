@@ -583,14 +583,17 @@ impl Session {
             let probes = b.probes();
             trace.push(tick, &probes, amp_gain);
             if let Some(w) = writer {
-                let shape = (k % shape_every == 0).then(|| b.shape()).flatten();
+                let shape = k.is_multiple_of(shape_every).then(|| b.shape()).flatten();
                 let m = TickMessages::new(tick, &probes, l.name(), &l.internals(), false, shape);
                 w.tick(m);
             }
         })?;
         self.ticks += 1;
         // The running score, 10 times a second.
-        if self.ticks % ((0.1 / self.tick_s).round().max(1.0) as u64) == 0 {
+        if self
+            .ticks
+            .is_multiple_of((0.1 / self.tick_s).round().max(1.0) as u64)
+        {
             let card = self.judge();
             self.log_score(&card)?;
         }
