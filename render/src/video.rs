@@ -186,7 +186,7 @@ impl VideoWriter for Mp4Writer {
         ));
         // A keyframe every 2 s keeps seeking cheap.
         let gop = (2.0 * self.fps).round().max(1.0) as u64;
-        if self.frames > 0 && self.frames % gop == 0 {
+        if self.frames > 0 && self.frames.is_multiple_of(gop) {
             self.encoder.force_intra_frame();
         }
         let bits = self

@@ -71,6 +71,12 @@ pub const REFUSALS_RECORDED_PER_S: u32 = 10;
 /// the length said).
 pub const RECORDED_TEXT_CHARS: usize = 64;
 
+/// Whether the second of refusals that began at `start_s` is over at `t_s` (also when the
+/// times are not comparable: a new second starts).
+fn second_over(t_s: f64, start_s: f64) -> bool {
+    (t_s - start_s).partial_cmp(&1.0) != Some(std::cmp::Ordering::Less)
+}
+
 /// The network's refused changes in the current second.
 #[derive(Default)]
 struct Refusals {
@@ -157,7 +163,7 @@ impl Control {
         let flush = self
             .refusals
             .lock()
-            .is_ok_and(|f| f.suppressed > 0 && !(t_s - f.window_start_s < 1.0));
+            .is_ok_and(|f| f.suppressed > 0 && second_over(t_s, f.window_start_s));
         if flush {
             self.note_suppressed(t_s);
         }
@@ -250,7 +256,7 @@ impl Control {
             let new_second = self
                 .refusals
                 .lock()
-                .is_ok_and(|f| !(t_s - f.window_start_s < 1.0));
+                .is_ok_and(|f| second_over(t_s, f.window_start_s));
             if new_second {
                 self.note_suppressed(t_s);
             }
