@@ -10,13 +10,19 @@ pub fn printable(s: &str, max_chars: usize) -> String {
             out.push_str(&format!("… ({} characters)", s.chars().count()));
             break;
         }
-        if c.is_control() {
+        if c.is_control() || reorders_text(c) {
             out.extend(c.escape_default());
         } else {
             out.push(c);
         }
     }
     out
+}
+
+/// Invisible characters that change how a terminal or viewer shows the text around them: the
+/// bidirectional overrides and isolates (U+202E turns a line around), zero-width ones, the BOM.
+fn reorders_text(c: char) -> bool {
+    matches!(c, '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}' | '\u{FEFF}')
 }
 
 #[cfg(test)]
@@ -33,5 +39,6 @@ mod tests {
         assert!(p.ends_with("… (30000 characters)"), "{p}");
         assert!(p.chars().count() < 100);
         assert_eq!(printable("ü€", 1), "ü… (2 characters)");
+        assert_eq!(printable("a\u{202e}b\u{200b}", 64), "a\\u{202e}b\\u{200b}");
     }
 }

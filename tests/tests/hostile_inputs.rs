@@ -859,3 +859,31 @@ fn links_in_output_folders_are_replaced_and_huge_law_entries_refused() {
     assert_eq!(r.status.code(), Some(1), "{}", r.stderr);
     assert!(r.stderr.contains("state_space.d"), "{}", r.stderr);
 }
+
+/// The second hostile pass (#24): an error that quotes a file's text (a training script's line
+/// holding `ESC [2J`, a right-to-left override) prints it escaped, never raw to the terminal.
+#[test]
+fn error_text_quoting_a_file_is_printed_escaped() {
+    let d = tmp_dir("hostile-escape");
+    write(&d, "bad.txt", "1.0 \u{1b}[2Jtap\u{202e}\n");
+    let r = run_in(
+        &d,
+        &[
+            "train".into(),
+            "--scenario".into(),
+            "tune_apf".into(),
+            "--headless".into(),
+            "--no-debrief".into(),
+            "--script".into(),
+            "bad.txt".into(),
+        ],
+    );
+    assert_eq!(r.status.code(), Some(1), "{}", r.stderr);
+    assert!(!r.stderr.contains('\u{1b}'), "{:?}", r.stderr);
+    assert!(!r.stderr.contains('\u{202e}'), "{:?}", r.stderr);
+    assert!(
+        r.stderr.contains("bad.txt") || r.stderr.contains("line 1"),
+        "{}",
+        r.stderr
+    );
+}

@@ -305,5 +305,10 @@ pub fn report(e: &anyhow::Error) -> String {
         }
         out += &part;
     }
-    out
+    // An error may quote what a file or a peer held: printed cleaned (#24: a training script's
+    // `\x1b[2J` reached the terminal raw); its own line breaks stay.
+    out.split('\n')
+        .map(|l| hw::text::printable(l, 4000))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
