@@ -80,11 +80,7 @@ pub fn resolve_link_addr(
     key: &Key,
     insecure: bool,
 ) -> Result<(Vec<SocketAddr>, bool), String> {
-    let addrs: Vec<SocketAddr> = addr
-        .to_socket_addrs()
-        .map_err(|e| format!("cannot resolve `{addr}`: {e}"))?
-        .collect();
-    let loopback = !addrs.is_empty() && addrs.iter().all(|a| a.ip().is_loopback());
+    let (addrs, loopback) = resolve_addr(addr)?;
     if !loopback && key.is_none() && !insecure {
         return Err(format!(
             "`{addr}` is not a loopback address, and there is no --key-file: anyone who can reach it could drive the amplifier. \
@@ -92,6 +88,18 @@ pub fn resolve_link_addr(
              or pass --insecure on a network you trust"
         ));
     }
+    Ok((addrs, loopback))
+}
+
+/// `addr` (`HOST:PORT`) resolved once, and whether every address it names is loopback (none:
+/// not loopback). The one resolution behind the loopback rules of the link
+/// ([`resolve_link_addr`]) and of the live port (`beamtwin … --live`).
+pub fn resolve_addr(addr: &str) -> Result<(Vec<SocketAddr>, bool), String> {
+    let addrs: Vec<SocketAddr> = addr
+        .to_socket_addrs()
+        .map_err(|e| format!("cannot resolve `{addr}`: {e}"))?
+        .collect();
+    let loopback = !addrs.is_empty() && addrs.iter().all(|a| a.ip().is_loopback());
     Ok((addrs, loopback))
 }
 

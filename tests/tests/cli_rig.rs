@@ -223,11 +223,7 @@ fn sigterm_stops_a_real_time_run_at_0_v_with_the_log_finalised() -> Result<()> {
         .map(beamtwin_tests::KillOnDrop::new)?;
     // In the run's loop (#24 item 9: a signal before it ends the process at once): its log
     // exists once the run phase is open.
-    let t0 = std::time::Instant::now();
-    while !log.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no log appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_for_log(&log);
     std::thread::sleep(Duration::from_millis(1000));
     let pid = nix::unistd::Pid::from_raw(run.id() as i32);
     nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM)?;

@@ -6,7 +6,7 @@
 //! accelerometer). A slow viewer never delays a tick: the SDK queues per client and drops.
 
 use std::collections::{HashMap, HashSet};
-use std::net::{SocketAddr, ToSocketAddrs};
+use std::net::SocketAddr;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -167,14 +167,11 @@ impl Steering {
 /// Where the live server may listen: `addr` resolved once (the server binds exactly this),
 /// refused off loopback without `--live-remote`, and off loopback with control without a key.
 fn resolve_live_addr(addr: &str, access: &Access, steering: bool) -> Result<(SocketAddr, bool)> {
-    let addrs: Vec<SocketAddr> = addr
-        .to_socket_addrs()
-        .with_context(|| format!("invalid --live `{addr}`: expected HOST:PORT"))?
-        .collect();
+    let (addrs, loopback) = hw::udp::resolve_addr(addr)
+        .map_err(|e| anyhow::anyhow!("invalid --live `{addr}` (expected HOST:PORT): {e}"))?;
     let Some(first) = addrs.first().copied() else {
         anyhow::bail!("invalid --live `{addr}`: the host resolves to no address");
     };
-    let loopback = addrs.iter().all(|a| a.ip().is_loopback());
     if !loopback && !access.remote {
         anyhow::bail!(
             "--live {addr} is not a loopback address: anyone who can reach it could watch the run{}. \
