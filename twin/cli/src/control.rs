@@ -88,17 +88,13 @@ struct Refusals {
 /// Text a viewer sent, made safe to record and print: control characters escaped, at most
 /// [`RECORDED_TEXT_CHARS`] characters kept.
 pub fn bounded_text(s: &str) -> String {
-    bounded(s, RECORDED_TEXT_CHARS)
+    hw::text::printable(s, RECORDED_TEXT_CHARS)
 }
 
 /// A law's own message about a change, bounded like a viewer's text but longer (it may quote
 /// the viewer's value).
 fn bounded_detail(s: &str) -> String {
-    bounded(s, 4 * RECORDED_TEXT_CHARS)
-}
-
-fn bounded(s: &str, max_chars: usize) -> String {
-    hw::text::printable(s, max_chars)
+    hw::text::printable(s, 4 * RECORDED_TEXT_CHARS)
 }
 
 /// The parameters a law has, with their values.
