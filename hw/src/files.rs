@@ -4,9 +4,11 @@
 //!
 //! **Inputs**: [`open_input`] opens without blocking (`O_NONBLOCK`: a FIFO never blocks the
 //! open), checks on the open handle (`fstat`, so what is checked is what is read) that it is a
-//! regular file — a FIFO, a device, a socket or a folder is refused — refuses a file larger than
-//! its kind's cap ([`InputKind::cap_bytes`]) and reads with the cap enforced while reading (a file
-//! that grows is cut off, never read without end). Once [`remember_inputs`] was called (the
+//! regular file or a pipe — a device, a socket or a folder is refused — refuses a file larger
+//! than its kind's cap ([`InputKind::cap_bytes`]) and reads with the cap enforced while reading
+//! (a file that grows is cut off, never read without end). A pipe (`--script <(…)`, a named
+//! FIFO) is read to its end with the same cap, and a pipe that sends nothing for
+//! [`PIPE_SILENCE_S`] seconds is an error, never a hang. Once [`remember_inputs`] was called (the
 //! `beamtwin` binary does, first thing), it remembers each file's identity (device and inode)
 //! for the rest of the process.
 //!
@@ -162,7 +164,11 @@ fn file_type_name(m: &Metadata) -> &'static str {
     }
 }
 
-/// An input file, open and checked: a regular file no larger than its kind's cap.
+/// How long a pipe given as an input may stay silent (no writer yet, or a writer that sends
+/// nothing) before reading it is an error.
+pub const PIPE_SILENCE_S: u64 = 10;
+
+/// An input file, open and checked: a regular file no larger than its kind's cap, or a pipe.
 pub struct Input {
     file: File,
     meta: Metadata,
@@ -182,11 +188,11 @@ pub fn open_input(path: &Path, kind: InputKind) -> Result<Input, HwError> {
     let meta = file
         .metadata()
         .map_err(|e| file_err(path, io_message(&e)))?;
-    if !meta.is_file() {
+    if !meta.is_file() && !is_pipe(&meta) {
         return Err(file_err(
             path,
             format!(
-                "is {}, not a regular file ({} must be a regular file)",
+                "is {}, not a regular file or a pipe ({} must be one)",
                 file_type_name(&meta),
                 kind.what()
             ),
@@ -223,10 +229,16 @@ impl Input {
     /// All its bytes, the cap enforced while reading (a file that grew past it is refused).
     pub fn read_bytes(mut self) -> Result<Vec<u8>, HwError> {
         let cap = self.kind.cap_bytes();
-        let mut buf = Vec::with_capacity(self.meta.len() as usize);
-        Read::take(&mut self.file, cap + 1)
-            .read_to_end(&mut buf)
-            .map_err(|e| file_err(&self.path, io_message(&e)))?;
+        let buf = if is_pipe(&self.meta) {
+            read_pipe(&mut self.file, cap + 1, PIPE_SILENCE_S * 1000)
+                .map_err(|e| file_err(&self.path, e))?
+        } else {
+            let mut buf = Vec::with_capacity(self.meta.len() as usize);
+            Read::take(&mut self.file, cap + 1)
+                .read_to_end(&mut buf)
+                .map_err(|e| file_err(&self.path, io_message(&e)))?;
+            buf
+        };
         if buf.len() as u64 > cap {
             return Err(file_err(
                 &self.path,
@@ -253,6 +265,44 @@ impl Input {
                 ),
             )
         })
+    }
+}
+
+fn is_pipe(m: &Metadata) -> bool {
+    use std::os::unix::fs::FileTypeExt;
+    m.file_type().is_fifo()
+}
+
+/// Read a pipe opened non-blocking to its end, at most `limit` bytes, waiting at most
+/// `silence_ms` for each chunk (a named FIFO with no writer yet waits for one that long).
+fn read_pipe(file: &mut File, limit: u64, silence_ms: u64) -> Result<Vec<u8>, String> {
+    use nix::poll::{poll, PollFd, PollFlags, PollTimeout};
+    use std::os::fd::AsFd;
+    let mut buf = Vec::new();
+    let mut chunk = [0u8; 64 * 1024];
+    let timeout = PollTimeout::try_from(silence_ms).unwrap_or(PollTimeout::MAX);
+    loop {
+        if buf.len() as u64 >= limit {
+            return Ok(buf);
+        }
+        let ready = {
+            let mut fds = [PollFd::new(file.as_fd(), PollFlags::POLLIN)];
+            poll(&mut fds, timeout).map_err(|e| e.to_string())?
+        };
+        if ready == 0 {
+            return Err(format!(
+                "is a pipe that sent nothing for {:.1} s (no writer, or one that stalled)",
+                silence_ms as f64 / 1000.0
+            ));
+        }
+        let want = (limit - buf.len() as u64).min(chunk.len() as u64) as usize;
+        match file.read(&mut chunk[..want]) {
+            Ok(0) => return Ok(buf),
+            Ok(n) => buf.extend_from_slice(&chunk[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(io_message(&e)),
+        }
     }
 }
 
@@ -508,20 +558,58 @@ mod tests {
     #[test]
     fn special_files_are_refused_on_the_handle_without_blocking() {
         let d = dir("special");
-        let fifo = d.join("pipe.toml");
-        let made = std::process::Command::new("mkfifo")
-            .arg(&fifo)
-            .status()
-            .unwrap();
-        assert!(made.success());
-        let e = read_input(&fifo, InputKind::Toml).unwrap_err().to_string();
-        assert!(e.contains("FIFO") && e.contains("pipe.toml"), "{e}");
         let e = read_input(Path::new("/dev/zero"), InputKind::Log)
             .unwrap_err()
             .to_string();
         assert!(e.contains("character device"), "{e}");
         let e = read_input(&d, InputKind::Csv).unwrap_err().to_string();
         assert!(e.contains("folder"), "{e}");
+    }
+
+    fn mkfifo(path: &Path) {
+        let made = std::process::Command::new("mkfifo")
+            .arg(path)
+            .status()
+            .unwrap();
+        assert!(made.success());
+    }
+
+    #[test]
+    fn a_pipe_is_read_to_its_end_within_the_cap_and_a_silent_one_is_an_error() {
+        let d = dir("pipe");
+        // A named FIFO whose writer comes after the open, as `--script <(...)` or `mkfifo`.
+        let fifo = d.join("pipe.toml");
+        mkfifo(&fifo);
+        let writer = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(std::time::Duration::from_millis(200));
+                std::fs::write(&fifo, "a = 1\n").unwrap();
+            })
+        };
+        assert_eq!(read_input_text(&fifo, InputKind::Toml).unwrap(), "a = 1\n");
+        writer.join().unwrap();
+        // A writer sending more than the kind's cap is cut off with an error, not read on.
+        let big = d.join("big.key");
+        mkfifo(&big);
+        let writer = {
+            let big = big.clone();
+            std::thread::spawn(move || {
+                let _ = std::fs::write(&big, vec![b'0'; 64 << 10]);
+            })
+        };
+        let e = read_input(&big, InputKind::Key).unwrap_err().to_string();
+        assert!(e.contains("grew past 4 KiB"), "{e}");
+        writer.join().unwrap();
+        // No writer at all: an error after the silence, never a hang.
+        let silent = d.join("silent.toml");
+        mkfifo(&silent);
+        let input = open_input(&silent, InputKind::Toml).unwrap();
+        let mut file = input.file;
+        let started = std::time::Instant::now();
+        let e = read_pipe(&mut file, 1 << 20, 300).unwrap_err();
+        assert!(e.contains("sent nothing for 0.3 s"), "{e}");
+        assert!(started.elapsed() >= std::time::Duration::from_millis(300));
     }
 
     #[test]

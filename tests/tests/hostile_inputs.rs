@@ -205,16 +205,7 @@ fn synthetic_log(
 #[test]
 fn special_files_as_inputs_are_refused_on_the_spot() {
     let d = tmp_dir("hostile-special");
-    for name in [
-        "fifo.toml",
-        "fifo.key",
-        "fifo.txt",
-        "fifo.csv",
-        "fifo.mcap",
-        "fifo-map.toml",
-    ] {
-        mkfifo(&d.join(name));
-    }
+    mkfifo(&d.join("fifo.toml"));
     write(&d, "data.csv", csv(600));
     write(
         &d,
@@ -226,16 +217,8 @@ fn special_files_as_inputs_are_refused_on_the_spot() {
         &d,
         &[
             Case {
-                line: "simulate --controller fifo.toml --duration 1 -o {d}/out.mcap",
-                says: &["fifo.toml", "FIFO"],
-            },
-            Case {
                 line: "simulate --controller /dev/zero --duration 1 -o {d}/out.mcap",
                 says: &["/dev/zero", "character device"],
-            },
-            Case {
-                line: "modes --beam fifo.toml",
-                says: &["--beam", "FIFO"],
             },
             Case {
                 line: "modes --beam /dev/zero",
@@ -246,48 +229,20 @@ fn special_files_as_inputs_are_refused_on_the_spot() {
                 says: &["--beam", "folder"],
             },
             Case {
-                line: "run --backend udp://127.0.0.1:9 --key-file fifo.key --duration 1 -o {d}/out.mcap",
-                says: &["--key-file", "FIFO"],
-            },
-            Case {
-                line: "train --headless --no-debrief --scenario fifo.toml -o {d}/s.mcap",
-                says: &["scenario", "FIFO"],
-            },
-            Case {
-                line: "train --headless --no-debrief --script fifo.txt -o {d}/s.mcap",
-                says: &["script", "FIFO"],
-            },
-            Case {
                 line: "train --headless --no-debrief --script /dev/zero -o {d}/s.mcap",
                 says: &["script", "character device"],
-            },
-            Case {
-                line: "import fifo.csv --map time=t,accel_v=a,pzt_v=p -o {d}/i.mcap",
-                says: &["fifo.csv", "FIFO"],
             },
             Case {
                 line: "import /dev/zero --map time=t,accel_v=a,pzt_v=p -o {d}/i.mcap",
                 says: &["/dev/zero", "character device"],
             },
             Case {
-                line: "import data.csv --map fifo-map.toml -o {d}/i.mcap",
-                says: &["fifo-map.toml", "FIFO"],
-            },
-            Case {
-                line: "identify fifo.mcap",
-                says: &["fifo.mcap", "FIFO"],
-            },
-            Case {
                 line: "identify /dev/zero",
                 says: &["/dev/zero", "character device"],
             },
             Case {
-                line: "compare /dev/zero fifo.mcap",
+                line: "compare /dev/zero {d}",
                 says: &["character device"],
-            },
-            Case {
-                line: "calibrate fifo.mcap -o {d}/cal.toml",
-                says: &["fifo.mcap", "FIFO"],
             },
             Case {
                 line: "render /dev/zero --still 0 -o {d}/x.png",
@@ -295,7 +250,7 @@ fn special_files_as_inputs_are_refused_on_the_spot() {
             },
             Case {
                 line: "sweep plan.toml --quiet -o {d}/sw",
-                says: &["sweep.beam", "FIFO"],
+                says: &["sweep.beam", "fifo.toml", "sent nothing"],
             },
         ],
     );
@@ -885,5 +840,91 @@ fn error_text_quoting_a_file_is_printed_escaped() {
         r.stderr.contains("bad.txt") || r.stderr.contains("line 1"),
         "{}",
         r.stderr
+    );
+}
+
+/// Feed the FIFO at `p` from a thread: `text` once, or (with `endless`) without end until the
+/// reader goes away. The writer's open blocks until a reader opens the FIFO.
+fn feed_fifo(p: &Path, text: &'static [u8], endless: bool) -> std::thread::JoinHandle<()> {
+    use std::io::Write;
+    let p = p.to_path_buf();
+    std::thread::spawn(move || {
+        let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&p) else {
+            return;
+        };
+        while f.write_all(text).is_ok() && endless {}
+    })
+}
+
+#[test]
+fn pipes_as_inputs_are_read_to_their_end_within_the_cap_and_a_silent_one_is_an_error() {
+    let d = tmp_dir("hostile-pipes");
+    // What `--script <(echo "6.6 estop")` gives: a pipe with a writer. It is read and run.
+    let script = d.join("script.fifo");
+    mkfifo(&script);
+    let writer = feed_fifo(&script, b"6.6 estop\n", false);
+    let done = run_in(
+        &d,
+        &[
+            "train".into(),
+            "--headless".into(),
+            "--no-debrief".into(),
+            "--script".into(),
+            script.display().to_string(),
+            "-o".into(),
+            d.join("s.mcap").display().to_string(),
+        ],
+    );
+    writer.join().unwrap();
+    assert_eq!(done.status.code(), Some(0), "{}", done.stderr);
+    assert!(
+        done.stdout.contains("estop") || done.stderr.contains("estop"),
+        "the script's e-stop is not in the run's account:\n{}\n{}",
+        done.stdout,
+        done.stderr
+    );
+    // A pipe that never ends is cut off at the kind's cap (1 MiB of TOML), named.
+    let endless = d.join("endless.toml");
+    mkfifo(&endless);
+    let writer = feed_fifo(&endless, b"# a comment line that goes on and on\n", true);
+    let done = run_in(
+        &d,
+        &["modes".into(), "--beam".into(), "endless.toml".into()],
+    );
+    writer.join().unwrap();
+    assert_eq!(done.status.code(), Some(1), "{}", done.stderr);
+    assert!(
+        done.stderr.contains("endless.toml") && done.stderr.contains("grew past 1 MiB"),
+        "{}",
+        done.stderr
+    );
+    // A FIFO nobody writes to: an error after the stated silence, not a hang.
+    mkfifo(&d.join("silent.key"));
+    std::fs::set_permissions(
+        d.join("silent.key"),
+        std::os::unix::fs::PermissionsExt::from_mode(0o600),
+    )
+    .unwrap();
+    let done = run_in(
+        &d,
+        &[
+            "run".into(),
+            "--backend".into(),
+            "udp://127.0.0.1:9".into(),
+            "--key-file".into(),
+            "silent.key".into(),
+            "--duration".into(),
+            "1".into(),
+            "-o".into(),
+            d.join("out.mcap").display().to_string(),
+        ],
+    );
+    assert_eq!(done.status.code(), Some(1), "{}", done.stderr);
+    assert!(
+        done.stderr.contains("--key-file")
+            && done.stderr.contains("silent.key")
+            && done.stderr.contains("sent nothing for 10.0 s"),
+        "{}",
+        done.stderr
     );
 }
