@@ -268,10 +268,12 @@ mod tests {
         let (_, m1) = p.wait();
         let (_, m2) = p.wait();
         assert!(m1 && m2);
+        // The grid is the start's, not "now" after the loss (no bound on how late the wake-ups
+        // were: that depends on the machine's load, and speed is a benchmark's business).
+        assert_eq!(p.next_deadline_ns(), t0 + 4 * 2_000_000);
         p.wait();
-        let end = now_ns();
-        assert!(end >= t0 + 8_000_000, "woke before the 4th deadline");
-        assert!(end < t0 + 12_000_000, "deadlines drifted: {} ns", end - t0);
+        assert!(now_ns() >= t0 + 8_000_000, "woke before the 4th deadline");
+        assert_eq!(p.next_deadline_ns(), t0 + 5 * 2_000_000);
     }
 
     #[test]

@@ -130,7 +130,9 @@ pub fn run_demo(
         (
             "id_sine_f2",
             Excitation::Sine {
-                frequency_hz: f2,
+                // At the twin's f2 to 0.1 mHz (its half-power band is 2ζf ≈ 0.16 Hz wide): the
+                // label reads `sine:16.41:1`, not the calibration's last digits.
+                frequency_hz: (f2 * 1e4).round() / 1e4,
                 amplitude_v: cfg.excitation.sine_amplitude_v,
                 ramp_s: cfg.excitation.sine_ramp_s,
             },

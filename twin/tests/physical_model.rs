@@ -192,6 +192,18 @@ fn calibration_hits_the_targets_through_either_ratio_parameter() {
     assert!(cal
         .fitted
         .contains(&"model.patch_stiffness_factor".to_string()));
+    // What `modes` and `tune` print names the parameter fitted, before and after.
+    let said = cal.summary();
+    let bond = format!(
+        "patch bond factor {:.3} -> {:.3}",
+        cal.before.patch_stiffness_factor, cal.after.patch_stiffness_factor
+    );
+    assert!(
+        said.starts_with("fitted E ") && said.contains(&bond),
+        "{said}"
+    );
+    assert!(cal.after.patch_stiffness_factor < 0.95, "{said}");
+    assert!(said.contains("held accelerometer rotary inertia"), "{said}");
     let f = m.first_two_hz();
     assert_near!(f[0] / 2.50, 1.0, 0.002);
     assert_near!(f[1] / 16.41, 1.0, 0.002);
@@ -208,6 +220,12 @@ fn calibration_hits_the_targets_through_either_ratio_parameter() {
         "{cal:?}"
     );
     assert!(cal.after.tip_rotary_inertia_kgm2 > 0.0);
+    let said = cal.summary();
+    assert!(
+        said.contains("accelerometer rotary inertia 0.000e0 -> ")
+            && said.contains("held patch bond factor"),
+        "{said}"
+    );
     let f = m.first_two_hz();
     assert_near!(f[0] / 2.50, 1.0, 0.002);
     assert_near!(f[1] / 15.9, 1.0, 0.002);

@@ -6,7 +6,7 @@
 
 use hmac::Mac;
 
-use super::key::Key;
+use super::key::{Key, Nonce};
 
 /// Frame magic, "BTDQ".
 pub const MAGIC: [u8; 4] = *b"BTDQ";
@@ -18,11 +18,6 @@ pub const HEADER_LEN: usize = 20;
 pub const TAG_LEN: usize = 16;
 /// Largest payload accepted.
 pub const MAX_PAYLOAD: usize = 1024;
-/// Bytes of a handshake nonce.
-pub const NONCE_LEN: usize = 16;
-
-/// A handshake nonce: 128 random bits from each side, fresh per session.
-pub type Nonce = [u8; NONCE_LEN];
 
 /// Frame type codes.
 pub mod kind {

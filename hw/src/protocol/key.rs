@@ -9,8 +9,13 @@ use std::path::Path;
 use hmac::{Hmac, Mac};
 use sha2::Sha256;
 
-use super::frame::Nonce;
 use crate::HwError;
+
+/// Bytes of a handshake nonce.
+pub const NONCE_LEN: usize = 16;
+
+/// A handshake nonce: 128 random bits from each side, fresh per session.
+pub type Nonce = [u8; NONCE_LEN];
 
 /// Key bytes.
 pub const KEY_LEN: usize = 32;

@@ -10,7 +10,8 @@
 
 use std::collections::{HashSet, VecDeque};
 
-use super::frame::{kind, open_with, parse, seal, DecodeError, Frame, Nonce};
+use super::frame::{kind, open_with, parse, seal, DecodeError, Frame};
+use super::key::Nonce;
 use super::key::{hex, random, Key};
 use crate::HwError;
 

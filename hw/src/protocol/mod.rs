@@ -25,6 +25,6 @@ pub mod frame;
 pub mod key;
 pub mod link;
 
-pub use frame::{kind, open_with, parse, seal, DecodeError, Frame, Header, Nonce, Sealed};
-pub use key::Key;
+pub use frame::{kind, open_with, parse, seal, DecodeError, Frame, Header, Sealed};
+pub use key::{Key, Nonce};
 pub use link::{ClientHandshake, Configured, DeviceHandshake, HelloAccepted, HelloError, Link};

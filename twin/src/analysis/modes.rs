@@ -435,21 +435,14 @@ impl ModesReport {
         ));
         match &self.tuning.calibration {
             Some(c) => s.push_str(&format!(
-                "calibrated to [targets] in {} passes: E {:.4} -> {:.4} GPa, accelerometer rotary inertia {:.3e} -> {:.3e} kg·m², clamp {} -> {}\n",
+                "calibrated to [targets] in {} passes: {}\n",
                 c.iterations,
-                c.before.youngs_modulus_pa / 1e9,
-                c.after.youngs_modulus_pa / 1e9,
-                c.before.tip_rotary_inertia_kgm2,
-                c.after.tip_rotary_inertia_kgm2,
-                clamp_text(c.before.clamp_rotational_stiffness_nm_per_rad),
-                clamp_text(c.after.clamp_rotational_stiffness_nm_per_rad),
+                c.summary()
             )),
-            None => s.push_str("no [targets]: the model predicts from the rig file's parameters alone\n"),
+            None => s.push_str(
+                "no [targets]: the model predicts from the rig file's parameters alone\n",
+            ),
         }
         s
     }
-}
-
-fn clamp_text(k: Option<f64>) -> String {
-    k.map_or("rigid".into(), |k| format!("{k:.1} N·m/rad"))
 }

@@ -6,8 +6,9 @@
 //! The fit: both channels are modelled as sums of damped sinusoids,
 //! y(t) = Σᵢ e^{−σᵢt}(aᵢ sin ωᵢt + bᵢ cos ωᵢt), whose per-mode phases atan2(bᵢ, aᵢ) are what
 //! Eqs. 47–48 parametrise. (ωᵢ, σᵢ) are refined on the accelerometer channel by variable
-//! projection (coordinate-wise golden-section search, the linear coefficients solved by least
-//! squares at each trial); the PZT channel is then fitted with the same (ωᵢ, σᵢ). The lag
+//! projection (Levenberg–Marquardt steps on all (ωᵢ, σᵢ) together, the linear coefficients
+//! solved by least squares at each trial); the PZT channel is then fitted with the same
+//! (ωᵢ, σᵢ). The lag
 //! φᵢ = phase(accelerometer) − phase(PZT), as a lag in (−360°, 0°].
 //!
 //! Every mode the record holds is found by subspace identification with a stabilisation diagram

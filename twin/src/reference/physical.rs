@@ -69,6 +69,66 @@ pub struct Calibration {
     pub iterations: usize,
 }
 
+impl Calibration {
+    /// What calibration changed, in words: each fitted parameter before -> after (the ratio
+    /// parameter named by its config key), then the calibration parameters it held.
+    pub fn summary(&self) -> String {
+        let (b, a) = (&self.before, &self.after);
+        let clamp = |k: Option<f64>| k.map_or("rigid".to_string(), |k| format!("{k:.1} N·m/rad"));
+        let mut fitted = Vec::new();
+        let mut held = Vec::new();
+        let mut say = |key: &str, text: String, held_text: String| {
+            if self.fitted.iter().any(|f| f == key) {
+                fitted.push(text);
+            } else {
+                held.push(held_text);
+            }
+        };
+        say(
+            "beam.youngs_modulus_pa",
+            format!(
+                "E {:.4} -> {:.4} GPa",
+                b.youngs_modulus_pa / 1e9,
+                a.youngs_modulus_pa / 1e9
+            ),
+            format!("E {:.4} GPa", a.youngs_modulus_pa / 1e9),
+        );
+        say(
+            "accelerometer.rotary_inertia_kgm2",
+            format!(
+                "accelerometer rotary inertia {:.3e} -> {:.3e} kg·m² (accelerometer.rotary_inertia_kgm2)",
+                b.tip_rotary_inertia_kgm2, a.tip_rotary_inertia_kgm2
+            ),
+            format!(
+                "accelerometer rotary inertia {:.3e} kg·m²",
+                a.tip_rotary_inertia_kgm2
+            ),
+        );
+        say(
+            "model.patch_stiffness_factor",
+            format!(
+                "patch bond factor {:.3} -> {:.3} (model.patch_stiffness_factor)",
+                b.patch_stiffness_factor, a.patch_stiffness_factor
+            ),
+            format!("patch bond factor {:.3}", a.patch_stiffness_factor),
+        );
+        say(
+            "beam.clamp_rotational_stiffness_nm_per_rad",
+            format!(
+                "clamp {} -> {}",
+                clamp(b.clamp_rotational_stiffness_nm_per_rad),
+                clamp(a.clamp_rotational_stiffness_nm_per_rad)
+            ),
+            format!("clamp {}", clamp(a.clamp_rotational_stiffness_nm_per_rad)),
+        );
+        let mut s = format!("fitted {}", fitted.join(", "));
+        if !held.is_empty() {
+            s.push_str(&format!("; held {}", held.join(", ")));
+        }
+        s
+    }
+}
+
 /// The physical model of a rig: calibrated config, FE modes and damping.
 #[derive(Debug, Clone)]
 pub struct PhysicalModel {

@@ -7,9 +7,10 @@ use anyhow::Result;
 
 use crate::args::load_rig;
 
-/// Calibrate the physical model to the config's `[targets]` (E and the accelerometer's rotary
-/// inertia, or the clamp's compliance), show the twin's placed band modes, and write the config
-/// with the calibrated values (loading it again calibrates in one pass).
+/// Calibrate the physical model to the config's `[targets]` f1 and f2 (the beam's modulus E, and
+/// for f2/f1 the accelerometer's rotary inertia or the patches' bond factor), show the twin's
+/// placed band modes, and write the config with the calibrated values (loading it again
+/// calibrates in one pass).
 #[derive(clap::Args)]
 #[command(after_help = "Example:\n  beamtwin tune -o my-rig-calibrated.toml")]
 pub struct Args {
@@ -33,16 +34,7 @@ pub fn run(a: Args) -> Result<()> {
     let text = model.cfg.to_toml_string()?;
     hw::files::write_output(&a.output, text.as_bytes())?;
     match &model.calibration {
-        Some(c) => println!(
-            "calibrated in {} passes: fitted {}; E = {:.4} GPa, accelerometer rotary inertia = {:.4e} kg·m², clamp {}",
-            c.iterations,
-            c.fitted.join(", "),
-            c.after.youngs_modulus_pa / 1e9,
-            c.after.tip_rotary_inertia_kgm2,
-            c.after
-                .clamp_rotational_stiffness_nm_per_rad
-                .map_or("rigid".to_string(), |k| format!("{k:.2} N·m/rad")),
-        ),
+        Some(c) => println!("calibrated in {} passes: {}", c.iterations, c.summary()),
         None => println!("no [targets]: the model is the rig file's parameters"),
     }
     for (i, m) in params.placement.iter().flat_map(|p| &p.modes).enumerate() {
