@@ -124,3 +124,69 @@ fn patch_mass_and_stiffness_raise_the_fe_mass_and_stiffness() {
         "patch stiffness must raise f1 ({stiff} vs {base})"
     );
 }
+
+/// EI of a layered rectangular section about its own neutral axis, by summing thin strips
+/// (an independent route to the transformed section: no parallel-axis algebra).
+fn strips_ei(layers: &[(f64, f64, f64, f64)]) -> f64 {
+    // (bottom y, top y, width, modulus) per layer; 20 000 strips each.
+    let strips: Vec<(f64, f64)> = layers
+        .iter()
+        .flat_map(|&(y0, y1, b, e)| {
+            let n = 20_000;
+            let h = (y1 - y0) / n as f64;
+            (0..n).map(move |k| (y0 + (k as f64 + 0.5) * h, e * b * h))
+        })
+        .collect();
+    let ea: f64 = strips.iter().map(|s| s.1).sum();
+    let y_bar = strips.iter().map(|s| s.0 * s.1).sum::<f64>() / ea;
+    // Each strip's own I (b h³/12) is h²/12 of its EA·(offset)² scale: kept, it is exact.
+    layers
+        .iter()
+        .map(|&(y0, y1, b, e)| {
+            let n = 20_000;
+            let h = (y1 - y0) / n as f64;
+            (0..n)
+                .map(|k| {
+                    let y = y0 + (k as f64 + 0.5) * h;
+                    e * b * h * ((y - y_bar).powi(2) + h * h / 12.0)
+                })
+                .sum::<f64>()
+        })
+        .sum()
+}
+
+#[test]
+fn the_one_face_sensor_patch_assumption_is_what_its_comment_says() {
+    // `BeamConfig::sensor_ei_nm2` takes the one-face patch about the beam's mid-plane. Against
+    // the transformed section summed strip by strip (bending about the composite neutral
+    // axis), that is 9 % too stiff on the paper beam, as its comment says.
+    let cfg = BeamConfig::qiu2009();
+    let (b, s) = (&cfg.beam, &cfg.sensor);
+    let hb = b.thickness_m;
+    let beam = (-hb / 2.0, hb / 2.0, b.width_m, b.youngs_modulus_pa);
+    let patch = (
+        hb / 2.0,
+        hb / 2.0 + s.thickness_m,
+        s.width_m,
+        s.youngs_modulus_pa,
+    );
+    let bare = strips_ei(&[beam]);
+    let composite = strips_ei(&[beam, patch]);
+    let transformed = composite - bare;
+    assert_near!(cfg.section().ei_nm2 / bare, 1.0, 1e-6, "the bare section");
+    assert_near!(
+        cfg.sensor_ei_nm2(),
+        1.905,
+        0.005,
+        "the mid-plane patch term"
+    );
+    assert_near!(
+        transformed,
+        1.745,
+        0.005,
+        "the transformed section's patch term"
+    );
+    assert_near!(cfg.sensor_ei_nm2() / transformed, 1.09, 0.01);
+    assert_near!(bare + cfg.sensor_ei_nm2(), 4.51, 0.01);
+    assert_near!(composite, 4.35, 0.01);
+}

@@ -482,7 +482,16 @@ impl BeamConfig {
         s.width_m * s.thickness_m * s.density_kg_m3
     }
 
-    /// Extra bending stiffness over x3..x4 from the sensor patch (one face).
+    /// Extra bending stiffness over x3..x4 from the sensor patch (one face), taken about the
+    /// beam's mid-plane (perfect bond). **Assumption:** a patch on one face moves the neutral
+    /// axis toward it (the transformed section bends about ȳ = EA_s·d/(EA_b + EA_s)), which this
+    /// ignores; on the paper beam the patch term is 9 % too stiff (1.90 against 1.75 N·m²; the
+    /// section's EI 4.51 against 4.35 N·m² over the 5 cm of the sensor) and the uncalibrated
+    /// FE's f1 0.27 % high. A rig with `[targets]` absorbs it: calibration fits the patches' bond
+    /// factor to 0.860 where the transformed section gives 0.952, and f1, f2 are met either way.
+    /// It is kept because every number measured on the twin was measured with it; the test
+    /// `the_one_face_sensor_patch_assumption_is_what_its_comment_says` (twin/tests/references.rs)
+    /// holds these figures.
     pub fn sensor_ei_nm2(&self) -> f64 {
         let s = &self.sensor;
         let d = 0.5 * (self.beam.thickness_m + s.thickness_m);
