@@ -9,7 +9,7 @@
 use nalgebra::{Complex, DMatrix, DVector, RowDVector};
 
 use crate::error::{param, ControllerError};
-use crate::laws::Input;
+use crate::signal::Input;
 
 /// A discrete single-input single-output state-space model:
 /// x(k+1) = A·x(k) + B·u(k), y(k) = C·x(k) + D·u(k).

@@ -41,9 +41,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::blocks::Resonator;
 use crate::error::{param, ControllerError};
-use crate::laws::{Apf, Input, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
+use crate::laws::{Apf, Ppf, PpfFilter, SensingPath, SlidingMode, Switching};
+use crate::seam::{Controller, OpenLoop};
+use crate::signal::Input;
 pub use crate::state_space::StateSpaceParams;
-use crate::{Controller, OpenLoop};
 
 /// Which law.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

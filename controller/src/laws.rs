@@ -9,7 +9,8 @@
 use crate::analysis::{LawModel, Siso};
 use crate::blocks::{DelayLine, LowPass1, Resonator};
 use crate::error::{param, ControllerError};
-use crate::{Command, Controller, Internals, Running, Sample};
+use crate::seam::Controller;
+use crate::signal::{Command, Input, Internals, Sample};
 
 /// y_a(t − Δt) · a/(s+a) · b/(s+b), discretised.
 #[derive(Debug, Clone, PartialEq)]
@@ -175,11 +176,11 @@ impl Controller for Apf {
     fn linear_model(&self) -> Option<Siso> {
         Some(self.path.linear().scaled(-self.sign * self.gain_v_per_v))
     }
-    fn running(&self) -> Option<Running<'_>> {
-        Some(Running::Apf(self))
+    fn running(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
     }
     fn carry_state(&mut self, old: &dyn Controller) {
-        if let Some(Running::Apf(o)) = old.running() {
+        if let Some(o) = old.running().and_then(|a| a.downcast_ref::<Apf>()) {
             self.carry_from(o);
         }
     }
@@ -321,34 +322,16 @@ impl Controller for SlidingMode {
             None => own,
         })
     }
-    fn running(&self) -> Option<Running<'_>> {
-        Some(Running::SlidingMode(self))
+    fn running(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
     }
     fn carry_state(&mut self, old: &dyn Controller) {
-        if let Some(Running::SlidingMode(o)) = old.running() {
+        if let Some(o) = old.running().and_then(|a| a.downcast_ref::<SlidingMode>()) {
             self.path.carry_from(&o.path);
             self.last_s = o.last_s;
             if let (Some(a), Some(oa)) = (&mut self.apf, &o.apf) {
                 a.carry_from(oa);
             }
-        }
-    }
-}
-
-/// Which input channel a law reads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Input {
-    /// The accelerometer (the paper's laws).
-    Accelerometer,
-    /// The PZT sensor patch (strain: a position-like signal, nearly collocated with the actuator).
-    PztSensor,
-}
-
-impl Input {
-    pub(crate) fn read(self, s: &Sample) -> f64 {
-        match self {
-            Input::Accelerometer => s.accel_v,
-            Input::PztSensor => s.pzt_sensor_v,
         }
     }
 }
@@ -442,11 +425,11 @@ impl Controller for Ppf {
     fn law_model(&self) -> Option<LawModel> {
         Some(LawModel::single(self.input, &self.linear_model()?))
     }
-    fn running(&self) -> Option<Running<'_>> {
-        Some(Running::Ppf(self))
+    fn running(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
     }
     fn carry_state(&mut self, old: &dyn Controller) {
-        if let Some(Running::Ppf(o)) = old.running() {
+        if let Some(o) = old.running().and_then(|a| a.downcast_ref::<Ppf>()) {
             for (f, of) in self.filters.iter_mut().zip(&o.filters) {
                 f.resonator.carry_from(&of.resonator);
             }

@@ -29,8 +29,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::analysis::{spectral_radius, LawModel, Siso};
 use crate::error::{param, ControllerError};
-use crate::laws::{Input, MAX_LOOP_GAIN_V_PER_V};
-use crate::{Command, Controller, Internals, Sample};
+use crate::laws::MAX_LOOP_GAIN_V_PER_V;
+use crate::seam::Controller;
+use crate::signal::{Command, Input, Internals, Sample};
 
 /// The largest controller order accepted (states of A).
 pub const MAX_STATE_SPACE_ORDER: usize = 200;
@@ -424,11 +425,11 @@ impl Controller for StateSpace {
             d: &self.d * self.gain,
         })
     }
-    fn running(&self) -> Option<crate::Running<'_>> {
-        Some(crate::Running::StateSpace(self))
+    fn running(&self) -> Option<&dyn std::any::Any> {
+        Some(self)
     }
     fn carry_state(&mut self, old: &dyn Controller) {
-        if let Some(crate::Running::StateSpace(o)) = old.running() {
+        if let Some(o) = old.running().and_then(|a| a.downcast_ref::<StateSpace>()) {
             self.carry_from(o);
         }
     }
@@ -699,7 +700,7 @@ d = [[0.1, 0.0]]
         assert!((u_new - 2.0 * u_old).abs() < 1e-12, "{u_new} vs 2·{u_old}");
         // Another law kind, or another order, leaves the new law at rest.
         let mut fresh = twice.build(0.002).unwrap();
-        fresh.carry_state(&crate::OpenLoop);
+        fresh.carry_state(&crate::seam::OpenLoop);
         assert_eq!(fresh.internals().state_norm, Some(0.0));
     }
 }

@@ -250,8 +250,8 @@ impl TickMessages {
     /// The messages of one tick: the exchange, what the backend knows beyond it, the law's
     /// internals; `timing` adds `/loop/timing`, `shape` adds `/twin/shape`.
     pub fn new(
-        tick: &crate::Tick,
-        probes: &crate::Probes,
+        tick: &crate::exchange::Tick,
+        probes: &crate::exchange::Probes,
         law: &str,
         internals: &controller::Internals,
         timing: bool,
@@ -323,7 +323,12 @@ pub struct Trace {
 impl Trace {
     /// Append one tick; `amp_gain` turns a D/A command into actuator volts when the backend does
     /// not say.
-    pub fn push(&mut self, tick: &crate::Tick, probes: &crate::Probes, amp_gain: f64) {
+    pub fn push(
+        &mut self,
+        tick: &crate::exchange::Tick,
+        probes: &crate::exchange::Probes,
+        amp_gain: f64,
+    ) {
         self.t_s.push(tick.sample.time_s);
         self.accel_v.push(tick.sample.accel_v);
         self.pzt_sensor_v.push(tick.sample.pzt_sensor_v);
@@ -1075,42 +1080,40 @@ pub fn record_length_limit(file_len: usize) -> usize {
     file_len.saturating_mul(128).clamp(16 << 20, 1 << 30)
 }
 
-/// Read a log file. A truncated or damaged file gives [`HwError::TruncatedLog`] with the
-/// readable prefix.
+/// The error of a truncated or damaged log: what happened and how much was readable.
+fn truncated(path: &Path, f: &DecodeFailure) -> HwError {
+    let last = f.prefix.samples.last().map_or(0.0, |s| s.t_s);
+    HwError::TruncatedLog {
+        path: path.display().to_string(),
+        message: format!(
+            "{}; {} samples readable (up to t = {last:.3} s)",
+            f.message,
+            f.prefix.samples.len()
+        ),
+        samples_readable: f.prefix.samples.len(),
+    }
+}
+
+/// Read a log file. A truncated or damaged file gives [`HwError::TruncatedLog`], saying how
+/// much of it was readable ([`read_log_recovering`] gives that prefix).
 pub fn read_log(path: &Path) -> Result<RunLog, HwError> {
-    // The one way to open an input: a regular file (never a FIFO or /dev/zero), at most 2 GiB.
+    // The one way to open an input: a regular file or a pipe, at most 2 GiB.
     let bytes = crate::files::read_input(path, crate::files::InputKind::Log)?;
-    decode_log(&bytes).map_err(|f| {
-        let last = f.prefix.samples.last().map_or(0.0, |s| s.t_s);
-        HwError::TruncatedLog {
-            path: path.display().to_string(),
-            message: format!(
-                "{}; {} samples readable (up to t = {last:.3} s)",
-                f.message,
-                f.prefix.samples.len()
-            ),
-            prefix: Box::new(f.prefix),
-        }
-    })
+    decode_log(&bytes).map_err(|f| truncated(path, &f))
 }
 
 /// Read a log, or — when it is truncated or damaged but holds at least two samples (a run that
 /// was killed, a disk that filled) — its readable prefix, with the reason as a warning for the
 /// user. Anything less readable is the error [`read_log`] gives.
 pub fn read_log_recovering(path: &Path) -> Result<(RunLog, Option<String>), HwError> {
-    match read_log(path) {
+    let bytes = crate::files::read_input(path, crate::files::InputKind::Log)?;
+    match decode_log(&bytes) {
         Ok(log) => Ok((log, None)),
-        Err(HwError::TruncatedLog {
-            path,
-            message,
-            prefix,
-        }) if prefix.samples.len() >= 2 => Ok((
-            *prefix,
-            Some(format!(
-                "log {path} is truncated or damaged ({message}); using its readable prefix"
-            )),
-        )),
-        Err(e) => Err(e),
+        Err(f) if f.prefix.samples.len() >= 2 => {
+            let warning = format!("{}; using its readable prefix", truncated(path, &f));
+            Ok((f.prefix, Some(warning)))
+        }
+        Err(f) => Err(truncated(path, &f)),
     }
 }
 
@@ -1182,18 +1185,23 @@ mod tests {
         std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
         match read_log(&cut) {
             Err(HwError::TruncatedLog {
-                message, prefix, ..
+                message,
+                samples_readable,
+                ..
             }) => {
                 assert!(message.contains("samples readable"), "{message}");
-                assert!(!prefix.samples.is_empty(), "some chunks are complete");
-                assert!(prefix.samples.len() < 60_000);
-                assert!(prefix.meta.is_some());
-                // The prefix is a true prefix: contiguous from t = 0.
-                for (k, s) in prefix.samples.iter().enumerate() {
-                    assert!((s.t_s - k as f64 * 0.002).abs() < 1e-9);
-                }
+                assert!(samples_readable > 0, "some chunks are complete");
+                assert!(samples_readable < 60_000);
             }
             other => panic!("expected TruncatedLog, got {other:?}"),
+        }
+        let prefix = decode_log(&std::fs::read(&cut).unwrap())
+            .unwrap_err()
+            .prefix;
+        assert!(prefix.meta.is_some());
+        // The prefix is a true prefix: contiguous from t = 0.
+        for (k, s) in prefix.samples.iter().enumerate() {
+            assert!((s.t_s - k as f64 * 0.002).abs() < 1e-9);
         }
         // The recovering reader gives the same prefix, with a warning saying so.
         let (log, warning) = read_log_recovering(&cut).unwrap();

@@ -28,6 +28,7 @@
 //! img.write_png(std::path::Path::new("frame.png")).unwrap();
 //! ```
 
+pub mod draw;
 pub mod error;
 pub mod frame;
 pub mod gpu;
@@ -37,50 +38,22 @@ pub mod scene;
 pub mod text;
 pub mod video;
 
+pub use draw::render_frame;
 pub use error::RenderError;
 pub use frame::{Frame, SegmentPose};
 pub use gpu::{AdapterReport, Renderer};
 pub use image::RgbaImage;
 pub use overlay::{Inset, Overlay, Trace};
-pub use scene::{BeamGeometry, CameraPreset, SceneOptions};
-
-/// How to look at a frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct View {
-    /// Camera preset.
-    pub camera: CameraPreset,
-    /// Magnification, patch colour scale, grid.
-    pub scene: SceneOptions,
-}
-
-/// Render one frame with its overlays.
-pub fn render_frame(
-    renderer: &mut Renderer,
-    frame: &Frame,
-    geo: &BeamGeometry,
-    view: &View,
-    overlay: &Overlay,
-) -> Result<RgbaImage, RenderError> {
-    let (w, h) = renderer.size();
-    let mut blocks = scene::blocks(frame, geo, &view.scene);
-    if view.scene.grid {
-        blocks.push(scene::scale_bar());
-    }
-    let (v, i) = scene::mesh(&blocks);
-    let vp = scene::camera(view.camera, w as f64 / h as f64);
-    let mut img = renderer.draw(&v, &i, &vp)?;
-    overlay::apply(&mut img, frame, view, &vp, overlay);
-    Ok(img)
-}
+pub use scene::{BeamGeometry, CameraPreset, SceneOptions, View};
 
 /// The usual imports.
 pub mod prelude {
+    pub use crate::draw::render_frame;
     pub use crate::error::RenderError;
     pub use crate::frame::{Frame, SegmentPose};
     pub use crate::gpu::Renderer;
     pub use crate::image::RgbaImage;
     pub use crate::overlay::{Inset, Overlay, Trace};
-    pub use crate::scene::{BeamGeometry, CameraPreset, SceneOptions};
+    pub use crate::scene::{BeamGeometry, CameraPreset, SceneOptions, View};
     pub use crate::video::{open_writer, VideoOptions, VideoWriter};
-    pub use crate::{render_frame, View};
 }

@@ -6,9 +6,8 @@ use glam::Mat4;
 
 use crate::frame::Frame;
 use crate::image::RgbaImage;
-use crate::scene::{colour, project, CameraPreset, SCALE_BAR_M};
+use crate::scene::{colour, project, CameraPreset, View, SCALE_BAR_M};
 use crate::text::{draw_text, text_width};
-use crate::View;
 
 /// One time trace of the inset strip.
 #[derive(Debug, Clone, PartialEq)]

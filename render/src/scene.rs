@@ -387,3 +387,12 @@ pub fn beam_row(img: &crate::image::RgbaImage, x: u32) -> Option<f64> {
     }
     (n > 0.0).then(|| sum / n)
 }
+
+/// How to look at a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct View {
+    /// Camera preset.
+    pub camera: CameraPreset,
+    /// Magnification, patch colour scale, grid.
+    pub scene: SceneOptions,
+}

@@ -144,7 +144,7 @@ impl Controller for LiveLaw {
     fn law_model(&self) -> Option<controller::analysis::LawModel> {
         self.law.law_model()
     }
-    fn running(&self) -> Option<controller::Running<'_>> {
+    fn running(&self) -> Option<&dyn std::any::Any> {
         self.law.running()
     }
     fn carry_state(&mut self, old: &dyn Controller) {
