@@ -1,4 +1,5 @@
-//! The `beamtwin` command line as a library, so its parts can be tested: [`cmd`] (one module
+//! The `beamtwin` command line as a library, so its parts can be tested: [`cli`] (the grammar:
+//! every subcommand and flag, and the one list dispatching them), [`cmd`] (one module
 //! per subcommand), [`args`] (what the commands share), [`console`] (the ratatui operator
 //! consoles: training and any run), [`control`] (the operator's hand on a running law),
 //! [`live`] (the Foxglove live view), [`watch`] (what watches a run: live view, console, control),
@@ -6,6 +7,7 @@
 //! the renderer's frames). `main.rs` only parses and dispatches.
 
 pub mod args;
+pub mod cli;
 pub mod cmd;
 pub mod console;
 pub mod control;

@@ -1,43 +1,13 @@
-//! `beamtwin`: the command line. Parses, dispatches to one module per subcommand (`cmd/`), and
+//! `beamtwin`: the command line. Parses with [`Cli`] (the grammar lives in the library,
+//! `cli.rs`), runs the subcommand (one module per subcommand, `cmd/`), and
 //! maps the outcome to the exit status: 0, 1 (error or bad input), 2 (malformed command line),
 //! 3 (`compare` found a threshold exceeded).
 
 use std::io::Write;
 use std::process::ExitCode;
 
-use beamtwin::{args, cmd};
-use clap::{Parser, Subcommand};
-
-#[derive(Parser)]
-#[command(
-    name = "beamtwin",
-    version,
-    about = "Digital twin of the Qiu et al. 2009 piezo-actuated cantilever (rapier3d multibody chain)"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-/// One variant per subcommand, each dispatched to its module's `run` (one list, no second match).
-macro_rules! commands {
-    ($($variant:ident => $module:ident),* $(,)?) => {
-        #[derive(Subcommand)]
-        enum Command { $($variant(cmd::$module::Args),)* }
-        impl Command {
-            fn run(self) -> anyhow::Result<()> {
-                match self { $(Command::$variant(a) => cmd::$module::run(a),)* }
-            }
-        }
-    };
-}
-
-commands! {
-    Modes => modes, Tune => tune, Demo => demo, Simulate => simulate, Identify => identify,
-    Analyse => analyse, Linearize => linearize, Design => design, Render => render,
-    Serve => serve, Keygen => keygen, Run => run, Import => import, Compare => compare,
-    Calibrate => calibrate, Train => train, Bench => bench, Soak => soak, Sweep => sweep,
-}
+use beamtwin::{args, cli::Cli, cmd};
+use clap::Parser;
 
 fn main() -> ExitCode {
     beamtwin::video::quiet_headless_vulkan();
@@ -51,7 +21,7 @@ fn main() -> ExitCode {
         }
         Err(e) => e.exit(),
     };
-    match cli.command.run() {
+    match cli.run() {
         Ok(()) => ExitCode::SUCCESS,
         // `let _ = writeln!`: a lost terminal or closed stderr must not turn an error to a panic.
         Err(e) if e.is::<cmd::compare::ThresholdsExceeded>() => {
