@@ -12,7 +12,7 @@ use crate::args::{positive, print_json_or};
 /// with the new values and prints the twin-vs-rig metrics before and after.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Example:\n  beamtwin calibrate rig-tap.mcap rig-chirp.mcap --beam assets/beams/qiu2009.toml -o my-rig.toml\n  beamtwin simulate --beam my-rig.toml --controller apf"
+    after_help = "Example:\n  beamtwin calibrate rig-tap.mcap rig-chirp.mcap --beam assets/beams/qiu2009.toml -o my-rig.toml\n  beamtwin simulate --beam my-rig.toml --controller apf -o calibrated.mcap"
 )]
 pub struct Args {
     /// Rig logs (MCAP; CSV logs go through `beamtwin import` first).

@@ -7,7 +7,7 @@ use crate::args::{positive, LinkKeyArg, RigArg};
 /// Rig emulator: the twin behind the network-DAQ protocol (hw/PROTOCOL.md), in real time.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin keygen -o rig.key && beamtwin serve --listen 0.0.0.0:47800 --key-file rig.key\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01\n  beamtwin serve --live    (the emulator's truth for Foxglove on ws://127.0.0.1:8766)"
+    after_help = "Example:\n  beamtwin serve --listen 127.0.0.1:47800\n  beamtwin keygen -o rig.key && beamtwin serve --listen 0.0.0.0:47800 --key-file rig.key\n  beamtwin serve --listen 127.0.0.1:47800 --inject loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01\n  beamtwin serve --live    # the emulator's truth for Foxglove on ws://127.0.0.1:8766"
 )]
 pub struct Args {
     /// Address to listen on.

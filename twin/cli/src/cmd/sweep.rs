@@ -17,7 +17,7 @@ use crate::args::{print_json_or, RigArg};
 #[command(
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  beamtwin sweep assets/sweeps/apf_gain_delay_f2.toml -o sweeps/apf\n  beamtwin sweep PLAN.toml --shard 2/4 -o sweeps/apf/shard-2\n  beamtwin sweep merge sweeps/apf/shard-1 sweeps/apf/shard-2 sweeps/apf/shard-3 sweeps/apf/shard-4 -o sweeps/apf\n  beamtwin sweep slurm PLAN.toml -o /shared/sweeps/apf --array 16 --submit\n\nA killed sweep continues from what it finished: run the same command again.\nPlans: assets/sweeps/ (README, Sweeps)."
+    after_help = "Examples:\n  beamtwin sweep assets/sweeps/apf_gain_delay_f2.toml -o sweeps/apf\n  beamtwin sweep PLAN.toml --shard 2/4 -o sweeps/apf/shard-2\n  beamtwin sweep merge sweeps/apf/shard-1 sweeps/apf/shard-2 sweeps/apf/shard-3 sweeps/apf/shard-4 -o sweeps/apf\n  beamtwin sweep slurm PLAN.toml -o /shared/sweeps/apf --array 16 --submit\n\nA killed sweep continues from what it finished: run the same command again.\nPlans: assets/sweeps/ (docs/sweeps.md)."
 )]
 pub struct Args {
     #[command(subcommand)]
