@@ -451,6 +451,31 @@ impl Encoded {
             data: serde_json::to_vec(msg)?,
         })
     }
+
+    /// Its channel.
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    /// Its schema's name.
+    pub fn schema_name(&self) -> &'static str {
+        self.schema_name
+    }
+
+    /// Its channel's JSON schema (generated now).
+    pub fn schema(&self) -> String {
+        (self.schema)()
+    }
+
+    /// Its time (s).
+    pub fn t_s(&self) -> f64 {
+        self.t_s
+    }
+
+    /// The message as JSON.
+    pub fn data(&self) -> &[u8] {
+        &self.data
+    }
 }
 
 /// Writes one run's MCAP log. Dropping an unfinished recorder finishes it, so a log is

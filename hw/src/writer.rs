@@ -1,7 +1,8 @@
 //! The log writer thread: the one way a run records its ticks. The loop only queues each
 //! tick's [`TickMessages`] (and any message of its own, already serialised); a thread of its
-//! own writes them to the MCAP [`Recorder`] (file writes, chunk compression) and hands each tick
-//! to the run's watcher (a live view, a console), so neither ever delays a tick. When the loop
+//! own writes them to the MCAP [`Recorder`] (file writes, chunk compression) and hands each tick,
+//! and each message of the run's own, to the run's watcher (a live view, a console), so neither
+//! ever delays a tick. When the loop
 //! runs at SCHED_FIFO the writer runs one step below it
 //! ([`crate::realtime::below_loop_priority`]).
 
@@ -11,10 +12,31 @@ use std::sync::mpsc;
 use crate::log::{Encoded, Message, Recorder, TickMessages};
 use crate::HwError;
 
-/// What a watcher does with each tick, on the writer thread: its messages, and the run's
-/// recorder (when the run logs and its log is still writable), where it may add messages of its
-/// own (an operator's action).
-pub type TickHook = Box<dyn FnMut(&TickMessages, Option<&mut Recorder>) + Send>;
+/// A run's watcher (a live view, a console), on the writer thread: it sees what the log gets, in
+/// the log's order.
+pub trait Watch: Send {
+    /// Each tick: its messages, and the run's recorder (when the run logs and its log is still
+    /// writable), where the watcher may add messages of its own (an operator's action).
+    fn tick(&mut self, m: &TickMessages, rec: Option<&mut Recorder>);
+
+    /// Each message the run queued of its own ([`LogWriter::message`]: a training session's
+    /// events, actions and score), as the log gets it; none by default.
+    fn message(&mut self, _m: &Encoded) {}
+}
+
+/// A run's watcher, as the writer holds it.
+pub type TickHook = Box<dyn Watch>;
+
+/// A watcher of the ticks only, from a closure (the run's own messages pass it by).
+pub fn on_tick(f: impl FnMut(&TickMessages, Option<&mut Recorder>) + Send + 'static) -> TickHook {
+    struct Ticks<F>(F);
+    impl<F: FnMut(&TickMessages, Option<&mut Recorder>) + Send> Watch for Ticks<F> {
+        fn tick(&mut self, m: &TickMessages, rec: Option<&mut Recorder>) {
+            (self.0)(m, rec)
+        }
+    }
+    Box::new(Ticks(f))
+}
 
 enum Entry {
     Tick(Box<TickMessages>),
@@ -103,7 +125,8 @@ impl LogWriter {
         self.send(Entry::Metadata(name.to_string(), values));
     }
 
-    /// Show every tick queued from now on to `hook` too (a watcher that came after the start).
+    /// Show every tick and message queued from now on to `hook` too (a watcher that came after
+    /// the start).
     pub fn watch(&self, hook: TickHook) {
         self.send(Entry::Watch(hook));
     }
@@ -150,11 +173,17 @@ fn write(
             Entry::Tick(t) => {
                 let written = rec.as_mut().map_or(Ok(()), |r| r.tick(&t));
                 if let Some(h) = hook.as_mut() {
-                    h(&t, rec.as_mut());
+                    h.tick(&t, rec.as_mut());
                 }
                 written
             }
-            Entry::Message(m) => rec.as_mut().map_or(Ok(()), |r| r.encoded(&m)),
+            Entry::Message(m) => {
+                let written = rec.as_mut().map_or(Ok(()), |r| r.encoded(&m));
+                if let Some(h) = hook.as_mut() {
+                    h.message(&m);
+                }
+                written
+            }
             Entry::Metadata(name, md) => rec.as_mut().map_or(Ok(()), |r| r.metadata(&name, md)),
             Entry::Watch(h) => {
                 hook = Some(h);
@@ -233,7 +262,7 @@ mod tests {
         for paced in [true, false] {
             let seen = std::sync::Arc::new(std::sync::Mutex::new((0usize, true)));
             let s = seen.clone();
-            let hook: TickHook = Box::new(move |_, rec| {
+            let hook = on_tick(move |_, rec| {
                 let mut s = s.lock().unwrap();
                 s.0 += 1;
                 s.1 &= std::thread::current().id() != loop_thread;
@@ -278,7 +307,7 @@ mod tests {
             w.tick(tick(k));
         }
         let s = seen.clone();
-        w.watch(Box::new(move |_, rec| {
+        w.watch(on_tick(move |_, rec| {
             assert!(rec.is_none(), "no log, no recorder");
             s.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         }));
@@ -287,6 +316,37 @@ mod tests {
         }
         w.finish().unwrap();
         assert_eq!(seen.load(std::sync::atomic::Ordering::SeqCst), 15);
+    }
+
+    /// #26: a watcher sees the run's own messages as the log gets them, in order with the ticks.
+    #[test]
+    fn a_watcher_sees_the_runs_own_messages_in_order_with_the_ticks() {
+        type Seen = std::sync::Arc<std::sync::Mutex<Vec<String>>>;
+        struct Both(Seen);
+        impl Watch for Both {
+            fn tick(&mut self, m: &TickMessages, _: Option<&mut Recorder>) {
+                self.0
+                    .lock()
+                    .unwrap()
+                    .push(format!("tick {}", m.sample.t_s));
+            }
+            fn message(&mut self, m: &Encoded) {
+                let note: Note = serde_json::from_slice(m.data()).unwrap();
+                assert_eq!((m.topic(), m.t_s()), (Note::TOPIC, note.t_s));
+                self.0.lock().unwrap().push(note.text);
+            }
+        }
+        let seen = Seen::default();
+        let w = LogWriter::start(None, Some(Box::new(Both(seen.clone()))), true);
+        w.tick(tick(0));
+        let note = Note {
+            t_s: 0.002,
+            text: "between".into(),
+        };
+        w.message(&note).unwrap();
+        w.tick(tick(1));
+        w.finish().unwrap();
+        assert_eq!(*seen.lock().unwrap(), ["tick 0", "between", "tick 0.002"]);
     }
 
     #[test]

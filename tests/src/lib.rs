@@ -369,6 +369,63 @@ pub fn live_client(port: u16, timeout_s: u32, sets: &[&str]) -> Value {
     serde_json::from_slice(&out.stdout).expect("the client's JSON summary")
 }
 
+/// The tests' Node.js packages (Foxglove's own client library `@foxglove/ws-protocol`,
+/// `@foxglove/schemas`, `ws`, `ajv`, `protobufjs`, pinned in `tests/node/package-lock.json`),
+/// installed on first use under `target/test-node` by `tests/node/install.sh` — once, even when
+/// several test binaries ask at the same time. Their `node_modules` folder. Panics, pointing to
+/// `tests/run`, when Node.js or npm is missing or the install fails: no live-view test skips.
+pub fn node_modules() -> PathBuf {
+    static MODULES: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    MODULES
+        .get_or_init(|| {
+            let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+            let target = beamtwin_path()
+                .ok()
+                .and_then(|b| b.parent().and_then(|d| d.parent()).map(Path::to_path_buf))
+                .unwrap_or_else(|| here.join("../target"));
+            let out = Command::new("bash")
+                .arg(here.join("node/install.sh"))
+                .arg(target.join("test-node"))
+                .stderr(Stdio::inherit())
+                .output()
+                .expect("bash runs tests/node/install.sh");
+            assert!(
+                out.status.success(),
+                "the tests' Node.js packages could not be installed (tests/node/install.sh; \
+                 tests/run installs Node.js and npm where missing, then runs it)"
+            );
+            PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+        })
+        .clone()
+}
+
+/// Foxglove's own client library (`tests/node/live_client.cjs`: `@foxglove/ws-protocol`
+/// offering `foxglove.sdk.v1`, no code of this repository) against a live server on
+/// `opts["port"]` until the server closes; `opts` as that file says (`timeout_s`, `ops`,
+/// `keep`, `stagger_ms`, `ready_file`, `subprotocol`). Its JSON summary (panics, with the
+/// client's stderr, when the client fails).
+pub fn node_client(opts: &Value) -> Value {
+    let modules = node_modules();
+    let out = Command::new("node")
+        .arg("node/live_client.cjs")
+        .arg(opts.to_string())
+        .env("NODE_PATH", &modules)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("node runs (tests/run installs Node.js where missing)");
+    assert!(
+        out.status.success(),
+        "node client {opts}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "the node client's JSON summary ({e}): {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
+}
+
 /// A tmux server of its own (socket named after `tag` and this process) running `shell` in a
 /// 132×44 window: a real terminal for the consoles. Killed when dropped.
 pub struct Tmux {
@@ -434,6 +491,35 @@ impl Drop for Tmux {
         let _ = Command::new("tmux")
             .args(["-L", &self.socket, "kill-server"])
             .output();
+    }
+}
+
+/// `beamtwin ARGS -o LOG 2> ERR` in a tmux window (a real terminal for the consoles), its exit
+/// status printed after it (`BEAMTWIN-EXIT=N`).
+pub fn in_tmux(tag: &str, args: &str, log: &Path, err: &Path) -> std::io::Result<Tmux> {
+    let shell = format!(
+        "{} {args} -o {} 2> {}; echo BEAMTWIN-EXIT=$?; sleep 60",
+        beamtwin_path()?.display(),
+        log.display(),
+        err.display()
+    );
+    Ok(Tmux::start(tag, &shell))
+}
+
+/// The port a `--live 127.0.0.1:0` child wrote to its stderr file, once it has (panics after
+/// 30 s without).
+pub fn live_port_in(err: &Path) -> u16 {
+    let t0 = Instant::now();
+    loop {
+        let said = std::fs::read_to_string(err).unwrap_or_default();
+        if let Some(p) = live_port_of(&said) {
+            return p;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "no live address in {said}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
     }
 }
 

@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use anyhow::Result;
-use beamtwin_tests::{beamtwin_path, spawn_serve_live, tmp_dir, Tmux};
+use beamtwin_tests::{in_tmux, live_port_in, spawn_serve_live, tmp_dir};
 
 #[test]
 fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readable_log() -> Result<()>
@@ -115,34 +115,6 @@ fn run_console_on_the_emulator_takes_keys_e_stops_to_0_v_and_ends_with_a_readabl
     );
     assert!(held.iter().all(|a| *a == 0.0), "{held:?}");
     Ok(())
-}
-
-/// `beamtwin ARGS -o LOG 2> ERR` in a tmux window, its exit status printed after it
-/// (`BEAMTWIN-EXIT=N`).
-fn in_tmux(tag: &str, args: &str, log: &std::path::Path, err: &std::path::Path) -> Result<Tmux> {
-    let shell = format!(
-        "{} {args} -o {} 2> {}; echo BEAMTWIN-EXIT=$?; sleep 60",
-        beamtwin_path()?.display(),
-        log.display(),
-        err.display()
-    );
-    Ok(Tmux::start(tag, &shell))
-}
-
-/// The port a `--live 127.0.0.1:0` child wrote to its stderr file, once it has.
-fn live_port_in(err: &std::path::Path) -> u16 {
-    let t0 = std::time::Instant::now();
-    loop {
-        let said = std::fs::read_to_string(err).unwrap_or_default();
-        if let Some(p) = beamtwin_tests::live_port_of(&said) {
-            return p;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "no live address in {said}"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
 }
 
 #[test]

@@ -3,7 +3,9 @@
 //! the log's JSON schemas (`/daq/sample`, `/daq/command`, `/controller/state`, `/twin/shape`,
 //! `/loop/timing`), and the beam as a 3D scene (`/twin/scene`, `foxglove.SceneUpdate`: the
 //! segments with the deflection magnified, the actuator patches coloured by voltage, the
-//! accelerometer). A slow viewer never delays a tick: the SDK queues per client and drops.
+//! accelerometer), and a training session's own channels (`/operator/action`, `/scenario/event`,
+//! `/score`) as its log gets them ([`hw::writer::Watch`]). A slow viewer never delays a tick:
+//! the SDK queues per client and drops.
 
 use std::collections::{HashMap, HashSet};
 use std::net::SocketAddr;
@@ -15,14 +17,15 @@ use foxglove::messages::{
     Color, CubePrimitive, Pose as FgPose, Quaternion, SceneEntity, SceneUpdate, Vector3,
 };
 use foxglove::websocket::{
-    AnyClient, GetParametersResponder, Parameter, ParameterHandler, ParameterValue,
-    SetParametersResponder,
+    AnyClient, ChannelView, Client, GetParametersResponder, Parameter, ParameterHandler,
+    ParameterValue, ServerListener, SetParametersResponder,
 };
 use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema, WebSocketServer};
 use hw::log::{
-    schema_of, ControllerState, DaqCommand, DaqSample, LoopTiming, Message, TickMessages, TwinShape,
+    schema_of, ControllerState, DaqCommand, DaqSample, Encoded, LoopTiming, Message, Recorder,
+    TickMessages, TwinShape,
 };
-use twin::train::OperatorAction;
+use twin::train::{OperatorAction, ScenarioEvent, ScoreState};
 
 use crate::control::{Control, Source, Value};
 
@@ -43,6 +46,18 @@ pub struct SceneSpec {
     pub magnification: f64,
 }
 
+/// What a live server streams, beside every run's channels (`/daq/sample`, `/daq/command`,
+/// `/controller/state`, `/twin/shape`, `/twin/scene`): each advertises exactly what it sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Feed {
+    /// `simulate`, `run`: the loop's timing and the operator's actions.
+    Run,
+    /// `serve`: the emulator's own timing.
+    Emulator,
+    /// `train`: the session's own channels (`/operator/action`, `/scenario/event`, `/score`).
+    Training,
+}
+
 /// Who may reach the live port and who may steer through it (#24) — the rule the UDP link has
 /// (`hw::udp::resolve_link_addr`): on loopback anything goes; off loopback the server listens
 /// only with the explicit `--live-remote`, streams to anyone who can reach it (said on the
@@ -59,6 +74,38 @@ pub struct Access {
 
 /// The name of the parameter a viewer off loopback sets to the live token.
 pub const TOKEN_PARAMETER: &str = "token";
+
+/// How long a viewer's channel subscriptions stay unchanged before a run that waits for it
+/// (`--live-wait-s`) starts: a viewer subscribes panel by panel, a moment apart.
+pub const SETTLE: Duration = Duration::from_millis(500);
+
+/// How long a stopping server gives its viewers' queues to drain before it closes them (the
+/// SDK drops what is still queued when it stops).
+const DRAIN: Duration = Duration::from_millis(500);
+
+/// Messages queued per viewer before the SDK drops its oldest: about 3 s of a run's channels
+/// (2 500 messages a second), so a viewer that falls behind for a moment loses nothing.
+const BACKLOG: usize = 8192;
+
+/// When a viewer last subscribed to a channel (the wait for a viewer watches it).
+#[derive(Default)]
+struct Subscriptions {
+    last: Mutex<Option<Instant>>,
+}
+
+impl ServerListener for Subscriptions {
+    fn on_subscribe(&self, _client: Client, _channel: ChannelView) {
+        if let Ok(mut last) = self.last.lock() {
+            *last = Some(Instant::now());
+        }
+    }
+}
+
+impl Subscriptions {
+    fn last(&self) -> Option<Instant> {
+        self.last.lock().ok().and_then(|l| *l)
+    }
+}
 
 /// The operator's [`Control`] as WebSocket parameters (source `live`), behind the token gate
 /// when the server listens off loopback.
@@ -196,6 +243,7 @@ pub struct Live {
     scene: foxglove::Channel<SceneUpdate>,
     /// The law's parameters, when the run has them: pushed to subscribed viewers on a change.
     steering: Option<Arc<Steering>>,
+    subscriptions: Arc<Subscriptions>,
     spec: SceneSpec,
     published: u64,
     host: String,
@@ -208,11 +256,12 @@ fn nanos(t_s: f64) -> u64 {
 }
 
 impl Live {
-    /// Listen on `addr` (`HOST:PORT`; port 0 picks one) as `access` allows, with the law's
-    /// parameters when `control` is given.
+    /// Listen on `addr` (`HOST:PORT`; port 0 picks one) as `access` allows, for `feed`, with
+    /// the law's parameters when `control` is given.
     pub fn start(
         addr: &str,
         spec: SceneSpec,
+        feed: Feed,
         control: Option<Arc<Control>>,
         access: &Access,
     ) -> Result<Live> {
@@ -222,9 +271,12 @@ impl Live {
         let steers = control.as_ref().is_some_and(|c| c.live_enabled());
         let (bind, loopback) = resolve_live_addr(addr, access, steers)?;
         let ctx = Context::new();
+        let subscriptions = Arc::new(Subscriptions::default());
         let mut server = WebSocketServer::new()
             .name("beamtwin")
             .bind(bind.ip().to_string(), bind.port())
+            .message_backlog_size(BACKLOG)
+            .listener(subscriptions.clone())
             .context(&ctx);
         let steering = control.as_ref().map(|c| {
             let gate = match (loopback, &access.key) {
@@ -261,53 +313,82 @@ impl Live {
             channels: HashMap::new(),
             scene,
             steering,
+            subscriptions,
             spec,
             published: 0,
             host: shown_host.to_string(),
             port,
         };
         // Advertised at once, so a viewer can subscribe before the first tick.
-        live.channel::<DaqSample>()?;
-        live.channel::<DaqCommand>()?;
-        live.channel::<ControllerState>()?;
-        live.channel::<TwinShape>()?;
-        live.channel::<LoopTiming>()?;
-        live.channel::<OperatorAction>()?;
+        live.advertise::<DaqSample>()?;
+        live.advertise::<DaqCommand>()?;
+        live.advertise::<ControllerState>()?;
+        live.advertise::<TwinShape>()?;
+        match feed {
+            Feed::Run => {
+                live.advertise::<LoopTiming>()?;
+                live.advertise::<OperatorAction>()?;
+            }
+            Feed::Emulator => live.advertise::<LoopTiming>()?,
+            Feed::Training => {
+                live.advertise::<OperatorAction>()?;
+                live.advertise::<ScenarioEvent>()?;
+                live.advertise::<ScoreState>()?;
+            }
+        }
         Ok(live)
     }
 
-    fn channel<M: Message>(&mut self) -> Result<Arc<RawChannel>> {
-        if let Some(c) = self.channels.get(M::TOPIC) {
+    /// Advertise `M`'s channel now (before its first message), so a viewer can subscribe to it
+    /// from the start.
+    pub fn advertise<M: Message>(&mut self) -> Result<()> {
+        self.channel(M::TOPIC, M::SCHEMA, schema_of::<M>).map(drop)
+    }
+
+    /// The channel on `topic` (JSON, with the log's schema), advertised with its first use.
+    fn channel(
+        &mut self,
+        topic: &'static str,
+        schema_name: &'static str,
+        schema: impl FnOnce() -> String,
+    ) -> Result<Arc<RawChannel>> {
+        if let Some(c) = self.channels.get(topic) {
             return Ok(c.clone());
         }
-        let c = ChannelBuilder::new(M::TOPIC)
+        let c = ChannelBuilder::new(topic)
             .message_encoding("json")
             .schema(Schema::new(
-                M::SCHEMA,
+                schema_name,
                 "jsonschema",
-                schema_of::<M>().into_bytes(),
+                schema().into_bytes(),
             ))
             .context(&self.ctx)
             .build_raw()
-            .with_context(|| format!("live channel {}", M::TOPIC))?;
-        self.channels.insert(M::TOPIC, c.clone());
+            .with_context(|| format!("live channel {topic}"))?;
+        self.channels.insert(topic, c.clone());
         Ok(c)
     }
 
     fn publish<M: Message>(&mut self, m: &M) {
-        let Ok(c) = self.channel::<M>() else {
+        if let Ok(e) = Encoded::of(m) {
+            self.encoded(&e);
+        }
+    }
+
+    /// Stream a message encoded as the log has it (a training session's event, say) on its
+    /// channel.
+    pub fn encoded(&mut self, e: &Encoded) {
+        let Ok(c) = self.channel(e.topic(), e.schema_name(), || e.schema()) else {
             return;
         };
         if c.has_sinks() {
             self.published += 1;
-            if let Ok(bytes) = serde_json::to_vec(m) {
-                c.log_with_meta(
-                    &bytes,
-                    PartialMetadata {
-                        log_time: Some(nanos(m.t_s())),
-                    },
-                );
-            }
+            c.log_with_meta(
+                e.data(),
+                PartialMetadata {
+                    log_time: Some(nanos(e.t_s())),
+                },
+            );
         }
     }
 
@@ -349,11 +430,13 @@ impl Live {
         self.published
     }
 
-    /// The live view of a run on `cfg`'s rig at `addr`: the address printed, and a wait of up
-    /// to `wait_s` for a viewer (0: none) — what `simulate --live` and `run --live` share.
+    /// The live view of a run on `cfg`'s rig at `addr` for `feed`: the address printed, and a
+    /// wait of up to `wait_s` for a viewer (0: none; [`Live::wait_for_viewer`]) — what every
+    /// `--live` shares.
     pub fn for_rig(
         addr: &str,
         cfg: &twin::config::BeamConfig,
+        feed: Feed,
         wait_s: f64,
         control: Option<Arc<Control>>,
         access: &Access,
@@ -368,6 +451,7 @@ impl Live {
                 full_scale_v: cfg.signal_chain.dac.range_v * cfg.signal_chain.amplifier.gain,
                 magnification: 20.0,
             },
+            feed,
             control,
             access,
         )?;
@@ -383,25 +467,40 @@ impl Live {
         format!("ws://{}:{}", self.host, self.port)
     }
 
-    /// Wait until a viewer subscribes to `/daq/sample`, at most `timeout`; whether one did.
+    /// Wait until a viewer's channel subscriptions settle — its first subscription to any
+    /// channel, then [`SETTLE`] without a new one — at most `timeout`; whether a viewer
+    /// subscribed at all.
     pub fn wait_for_viewer(&self, timeout: Duration) -> bool {
         let t0 = Instant::now();
-        let Some(c) = self.channels.get(DaqSample::TOPIC) else {
-            return false;
-        };
-        while t0.elapsed() < timeout {
-            if c.has_sinks() {
-                return true;
+        loop {
+            let last = self.subscriptions.last();
+            if last.is_some_and(|t| t.elapsed() >= SETTLE) || t0.elapsed() >= timeout {
+                return last.is_some();
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        false
+    }
+}
+
+/// A training session's live view: what its log gets ([`Live::tick`] for the ticks, with no
+/// actions of the run's own: the session's actions come as messages, [`Live::encoded`]).
+impl hw::writer::Watch for Live {
+    fn tick(&mut self, m: &TickMessages, _rec: Option<&mut Recorder>) {
+        Live::tick(self, m, &[]);
+    }
+
+    fn message(&mut self, m: &Encoded) {
+        self.encoded(m);
     }
 }
 
 impl Drop for Live {
     fn drop(&mut self) {
         if let Some(s) = self.server.take() {
+            // What the viewers have queued reaches them before the close frame.
+            if s.client_count() > 0 {
+                std::thread::sleep(DRAIN);
+            }
             s.stop().wait_blocking();
         }
     }
@@ -532,8 +631,15 @@ mod tests {
         let layout: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(path).expect("layout")).expect("JSON");
         let cfg = twin::config::BeamConfig::qiu2009();
-        let live =
-            Live::for_rig("127.0.0.1:0", &cfg, 0.0, None, &Access::default()).expect("server");
+        let live = Live::for_rig(
+            "127.0.0.1:0",
+            &cfg,
+            Feed::Run,
+            0.0,
+            None,
+            &Access::default(),
+        )
+        .expect("server");
         let field_of = |topic: &str, field: &str| -> bool {
             let c = live.ctx.get_channel_by_topic(topic).expect(topic);
             let schema: serde_json::Value =

@@ -116,7 +116,7 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         let watch = twin::runs::simulate::Watch {
             pace: Some(1.0),
             law_slot: None,
-            on_tick: Box::new(move |m, rec| {
+            on_tick: hw::writer::on_tick(move |m, rec| {
                 watchers.tick(m, rec);
                 let n = watchers.live().map_or(0, |l| l.published());
                 counted.store(n, Ordering::Relaxed);

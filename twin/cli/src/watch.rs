@@ -22,7 +22,9 @@ pub struct WatchArgs {
     /// streamed from its log writer thread, never from its loop.
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<String>,
-    /// With --live: wait up to this long for a viewer to subscribe before starting (s).
+    /// With --live: wait up to this long for a viewer before starting (s). The run starts once
+    /// a viewer's channel subscriptions settle — its first subscription, then 0.5 s without a
+    /// new one (a viewer subscribes panel by panel) — or when the wait runs out.
     #[arg(long, default_value_t = 0.0, value_parser = crate::args::ranged(0.0, crate::args::MAX_WAIT_S))]
     pub live_wait_s: f64,
     /// With --live: let a viewer change the law's parameters (gain, dt_ms, q, k_r, sigma,
@@ -72,6 +74,7 @@ impl WatchArgs {
             Some(addr) => Some(Live::for_rig(
                 addr,
                 cfg,
+                crate::live::Feed::Run,
                 self.live_wait_s,
                 Some(control.clone()),
                 &self.reach.access(link_key)?,

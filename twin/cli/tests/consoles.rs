@@ -166,7 +166,7 @@ fn the_run_console_shows_a_running_law_and_its_keys_change_it_at_a_tick_boundary
     // Paced (at 4× real time) as a watched run is, so the loop waits between ticks as it would.
     let watch = twin::runs::simulate::Watch {
         pace: Some(4.0),
-        on_tick: Box::new(on_tick),
+        on_tick: hw::writer::on_tick(on_tick),
         law_slot: Some(control.slot()),
     };
     twin::runs::simulate::simulate_until(cfg, params, &spec, None, Some(watch)).unwrap();

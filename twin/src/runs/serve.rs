@@ -111,7 +111,8 @@ pub struct ServeOptions {
     /// Allow a non-loopback address without a key.
     pub insecure: bool,
     /// Where the emulator's truth goes tick by tick (a live view): the sensors and the tip
-    /// as the twin has them, the command it applied, the actuator voltage, the shape at 50 Hz.
+    /// as the twin has them, the command it applied, the actuator voltage, the shape at 50 Hz,
+    /// the emulator's own timing — every sample a session sent its client, from sample 0.
     /// Sent without waiting: when the receiver lags, ticks are dropped, never delayed.
     pub truth: Option<std::sync::mpsc::SyncSender<hw::log::TickMessages>>,
 }
@@ -518,32 +519,34 @@ impl Session<'_> {
 
 /// How the start-up wait ended.
 enum FirstCommand {
-    /// Applied.
-    Applied,
+    /// Applied, this long (ns) after sample 0 was last sent.
+    Applied(u64),
     /// A timeout or a STOP.
     None,
     /// A new HELLO took the pending session's place.
     Replaced(NewHello),
 }
 
-/// Wait for the first COMMAND, repeating sample 0 every 100 ms.
+/// Wait for the first COMMAND, repeating sample 0 (first sent at `sent_ns`) every 100 ms.
 fn wait_first_command(
     s: &mut Session<'_>,
     twin: &mut TwinBackend,
     sample0: &[u8],
+    sent_ns: u64,
     opts: &ServeOptions,
     say: &mut dyn FnMut(&str),
 ) -> Result<FirstCommand, TwinError> {
     let until = monotonic_ns().saturating_add((opts.idle_timeout_s * 1e9) as u64);
     let mut buf = [0u8; 2048];
-    let mut next_repeat = monotonic_ns() + 100_000_000;
+    let mut last_sent = sent_ns;
+    let mut next_repeat = sent_ns + 100_000_000;
     while monotonic_ns() < until {
         if let Ok(Some((n, from))) = recv_within(s.sock, &mut buf, Duration::from_millis(10)) {
             match s.incoming(&buf[..n], from, say) {
                 Incoming::Command { dac_v, .. } => {
                     s.apply(twin, dac_v)?;
                     s.pending = false;
-                    return Ok(FirstCommand::Applied);
+                    return Ok(FirstCommand::Applied(monotonic_ns() - last_sent));
                 }
                 Incoming::Stop => return Ok(FirstCommand::None),
                 Incoming::Replace(h) => return Ok(FirstCommand::Replaced(h)),
@@ -552,6 +555,7 @@ fn wait_first_command(
         }
         if monotonic_ns() >= next_repeat {
             let _ = s.sock.send_to(sample0, s.peer);
+            last_sent = monotonic_ns();
             next_repeat += 100_000_000;
         }
     }
@@ -587,12 +591,21 @@ fn run_session(
         ];
         // The physics for this sample ran before its deadline: wake on the deadline and send
         // at once, so the sample's timing is the wake-up's, not the physics step's.
+        let mut timing = hw::log::LoopTiming {
+            t_s: k as f64 * period_s,
+            jitter_us: 0.0,
+            latency_us: 0.0,
+            missed: false,
+        };
         if k > 0 {
-            let (_, missed) = pacer.wait();
+            let (late_ns, missed) = pacer.wait();
+            timing.jitter_us = late_ns as f64 / 1e3;
+            timing.missed = missed;
             if missed {
                 s.report.missed_ticks += 1;
             }
         }
+        let sent_ns = monotonic_ns();
         let frame = s.link.seal(&Frame::Sample {
             seq: k as u32,
             device_time_ns: monotonic_ns() - t0,
@@ -629,10 +642,14 @@ fn run_session(
             // Start-up: the session clock starts with the client's first command, so samples do
             // not queue while the client gets ready. Sample 0 is repeated every 100 ms meanwhile.
             let sample0 = first.unwrap_or_default();
-            match wait_first_command(s, &mut twin, &sample0, opts, say)? {
-                FirstCommand::Applied => {
+            match wait_first_command(s, &mut twin, &sample0, sent_ns, opts, say)? {
+                FirstCommand::Applied(latency_ns) => {
                     last_cmd_k = Some(0);
                     pacer = Pacer::start(Duration::from_secs_f64(period_s));
+                    if let Some(tx) = &opts.truth {
+                        timing.latency_us = latency_ns as f64 / 1e3;
+                        let _ = tx.try_send(truth(&twin, k, period_s, &smp, &out, timing));
+                    }
                     twin.tick()?;
                     continue;
                 }
@@ -671,6 +688,7 @@ fn run_session(
                     zeroed = false;
                     if seq as u64 >= k {
                         got = true;
+                        timing.latency_us = (monotonic_ns() - sent_ns) as f64 / 1e3;
                     }
                 }
                 Incoming::Stop => {
@@ -705,7 +723,12 @@ fn run_session(
             return Ok(None);
         }
         if let Some(tx) = &opts.truth {
-            let _ = tx.try_send(truth(&twin, k, period_s, &smp, &out));
+            if !got {
+                // No command for this sample within its period: the wait lasted this long.
+                timing.missed = true;
+                timing.latency_us = (monotonic_ns() - sent_ns) as f64 / 1e3;
+            }
+            let _ = tx.try_send(truth(&twin, k, period_s, &smp, &out, timing));
         }
         twin.tick()?;
     }
@@ -713,14 +736,18 @@ fn run_session(
 }
 
 /// The emulator's truth at tick `k`: what it sampled, the tip (`out`, read with the sample: the
-/// beam has not moved since), the command it holds and the
-/// actuator voltage it applies, and the shape every 10th tick.
+/// beam has not moved since), the command it holds and the actuator voltage it applies, the
+/// shape every 10th tick, and its own `timing`: the wake-up's lateness against its tick grid
+/// (`jitter_us`), sample sent → the client's command for it in (`latency_us`; for sample 0 from
+/// its last repeat), `missed` when the wake-up missed its deadline or no command came within
+/// the period (the wait's length is then the latency).
 fn truth(
     twin: &TwinBackend,
     k: u64,
     period_s: f64,
     smp: &controller::Sample,
     out: &BeamOutputs,
+    timing: hw::log::LoopTiming,
 ) -> hw::log::TickMessages {
     let t_s = k as f64 * period_s;
     let drive = twin.drive();
@@ -747,7 +774,7 @@ fn truth(
             state_norm: None,
             output_v: None,
         },
-        timing: None,
+        timing: Some(timing),
         shape: k
             .is_multiple_of(10)
             .then(|| twin.shape())

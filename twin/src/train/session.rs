@@ -75,6 +75,9 @@ pub struct Session {
     pub(super) stop_s: Option<f64>,
     pub(super) hints_used: usize,
     pub(super) actions: Vec<(f64, String)>,
+    /// The `start` event's detail until the first step (or the end) sends it, so a watcher set
+    /// after [`Session::new`] sees it.
+    start: Option<String>,
     pub(super) ticks: u64,
     pub(super) ticks_total: u64,
     pub(super) tick_s: f64,
@@ -83,9 +86,6 @@ pub struct Session {
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
 }
-
-/// A watcher of a session's ticks (the live view): the messages the log gets.
-pub type SessionWatch = Box<dyn FnMut(&TickMessages) + Send>;
 
 /// The law a name selects (`none`, a shipped controller or a controller file), through the one
 /// resolver, as the configuration a session edits.
@@ -194,6 +194,7 @@ impl Session {
             stop_s: None,
             hints_used: 0,
             actions: Vec::new(),
+            start: None,
             ticks: 0,
             tick_s,
             true_f_hz: [1, 2].map(|k| {
@@ -205,17 +206,28 @@ impl Session {
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
         };
-        let brief = format!("{}: {}", s.scenario.name, s.scenario.objective.text);
-        s.event("start", &brief)?;
+        s.start = Some(format!(
+            "{}: {}",
+            s.scenario.name, s.scenario.objective.text
+        ));
         Ok(s)
     }
 
-    /// Show every tick's messages to `watch` from now on (a live view of the session).
-    pub fn set_watch(&mut self, mut watch: SessionWatch) {
-        let hook: hw::writer::TickHook = Box::new(move |m, _| watch(m));
+    /// Show `watch` what the log gets from now on (a live view of the session): every tick's
+    /// messages and the session's own (`/operator/action`, `/scenario/event`, `/score`), the
+    /// `start` event included when set before the first step.
+    pub fn set_watch(&mut self, watch: hw::writer::TickHook) {
         match &self.writer {
-            Some(w) => w.watch(hook),
-            None => self.writer = Some(LogWriter::start(None, Some(hook), true)),
+            Some(w) => w.watch(watch),
+            None => self.writer = Some(LogWriter::start(None, Some(watch), true)),
+        }
+    }
+
+    /// The `start` event, once, before anything else the session logs.
+    fn begin(&mut self) -> Result<(), TwinError> {
+        match self.start.take() {
+            Some(brief) => self.event("start", &brief),
+            None => Ok(()),
         }
     }
 
@@ -342,6 +354,7 @@ impl Session {
 
     /// Carry out an action now. A rejected action is logged with why; the error is returned.
     pub fn act(&mut self, text: &str, source: Source) -> Result<String, TwinError> {
+        self.begin()?;
         let t = self.time_s();
         let result = Action::parse(text)
             .map_err(|m| bad("action", m))
@@ -541,6 +554,7 @@ impl Session {
     /// Advance one tick: scheduled events, hints and script actions due, read (faults applied),
     /// the law if armed, write, step the twin, record.
     pub fn step(&mut self) -> Result<(), TwinError> {
+        self.begin()?;
         let t = self.time_s();
         while let Some(e) = self.scenario.events.get(self.next_event).cloned() {
             if e.at_s > t + 1e-9 {
@@ -602,6 +616,7 @@ impl Session {
 
     /// End the session: actuator to 0 V, the log finalised, the score card.
     pub fn finish(mut self) -> Result<ScoreCard, TwinError> {
+        self.begin()?;
         if let Some(t) = self.ticker.take() {
             t.finish(&mut self.backend)?;
         }

@@ -102,7 +102,7 @@ pub fn run(a: Args) -> Result<()> {
     // The watchers go to the run's log writer thread, and end with it.
     let watch = watchers.map(|mut w| twin::runs::rig::TickWatch {
         law_slot: Some(w.law_slot()),
-        on_tick: Box::new(move |m, rec| w.tick(m, rec)),
+        on_tick: hw::writer::on_tick(move |m, rec| w.tick(m, rec)),
     });
     let phase = crate::args::run_phase()?;
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch);

@@ -31,8 +31,9 @@ pub struct Args {
     inject: String,
     /// Stream the emulator's truth live to Foxglove on HOST:PORT (default 127.0.0.1:8766, beside
     /// a client's `--live` on 8765): the sensors and the tip as the twin has them, the command
-    /// it applied, the actuator voltage and the beam — what the client cannot see. Fed from its
-    /// own thread; a lagging viewer never delays the emulator.
+    /// it applied, the actuator voltage and the beam — what the client cannot see — and the
+    /// emulator's own timing (/loop/timing: wake-up lateness, sample out → command in, missed
+    /// periods). Fed from its own thread; a lagging viewer never delays the emulator.
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8766")]
     live: Option<String>,
     /// Who may reach the live server (off loopback only with --live-remote; viewing only).
@@ -47,19 +48,27 @@ pub fn run(a: Args) -> Result<()> {
     let params = twin::model::tuned_params(&cfg)?;
     let rt = hw::realtime::try_realtime(80);
     eprintln!("serve: {}", rt.note());
-    let truth = match &a.live {
+    let (truth, viewer) = match &a.live {
         Some(addr) => {
-            let mut live =
-                crate::live::Live::for_rig(addr, &cfg, 0.0, None, &a.live_reach.access(None)?)?;
+            let mut live = crate::live::Live::for_rig(
+                addr,
+                &cfg,
+                crate::live::Feed::Emulator,
+                0.0,
+                None,
+                &a.live_reach.access(None)?,
+            )?;
             let (tx, rx) = std::sync::mpsc::sync_channel::<hw::log::TickMessages>(4096);
-            std::thread::spawn(move || {
+            // Streams until the emulator ends (the sender dropped), then stops the server:
+            // what is queued reaches the viewers, then a close frame.
+            let viewer = std::thread::spawn(move || {
                 for m in rx {
                     live.tick(&m, &[]);
                 }
             });
-            Some(tx)
+            (Some(tx), Some(viewer))
         }
-        None => None,
+        None => (None, None),
     };
     let opts = twin::runs::serve::ServeOptions {
         listen: a.listen,
@@ -71,6 +80,12 @@ pub fn run(a: Args) -> Result<()> {
         insecure: a.key.insecure,
         truth,
     };
-    twin::runs::serve::serve(&cfg, &params, &opts, |m| eprintln!("serve: {m}"))?;
+    let served = twin::runs::serve::serve(&cfg, &params, &opts, |m| eprintln!("serve: {m}"));
+    drop(opts);
+    if let Some(v) = viewer {
+        // A panic on the viewer's thread has said so on stderr already; the sessions went on.
+        let _ = v.join();
+    }
+    served?;
     Ok(())
 }

@@ -91,7 +91,7 @@ pub fn run(a: Args) -> Result<()> {
     let watch = watchers.map(|mut w| twin::runs::simulate::Watch {
         pace: Some(a.speed.unwrap_or(1.0)),
         law_slot: Some(w.law_slot()),
-        on_tick: Box::new(move |m, rec| w.tick(m, rec)),
+        on_tick: hw::writer::on_tick(move |m, rec| w.tick(m, rec)),
     });
     let phase = crate::args::run_phase()?;
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;

@@ -45,7 +45,9 @@ pub struct Args {
     #[arg(long, default_value = "rapier")]
     model: String,
     /// Stream the session live to Foxglove on HOST:PORT (default 127.0.0.1:8765), for an
-    /// instructor watching the trainee (the trainee's changes are made on the console).
+    /// instructor watching the trainee: the run's channels and the session's own —
+    /// /operator/action (what the trainee did), /scenario/event (taps, faults, hints), /score —
+    /// as the log gets them (the trainee's changes are made on the console).
     #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765", conflicts_with = "headless")]
     live: Option<String>,
     /// Who may reach the live server (off loopback only with --live-remote; viewing only).
@@ -111,9 +113,17 @@ pub fn run(a: Args) -> Result<()> {
         }
         let mut session = Session::new(&cfg, &params, model, sc.clone(), script, Some(&a.output))?;
         if let Some(addr) = &a.live {
-            let mut live =
-                crate::live::Live::for_rig(addr, &cfg, 0.0, None, &a.live_reach.access(None)?)?;
-            session.set_watch(Box::new(move |m| live.tick(m, &[])));
+            // The session's ticks and its own messages (actions, events, score), as its log
+            // gets them.
+            let live = crate::live::Live::for_rig(
+                addr,
+                &cfg,
+                crate::live::Feed::Training,
+                0.0,
+                None,
+                &a.live_reach.access(None)?,
+            )?;
+            session.set_watch(Box::new(live));
         }
         // SIGTERM/SIGINT end the session like `q`: terminal restored, 0 V, log finalised.
         crate::console::run(session, a.speed, &stop)?
