@@ -158,8 +158,12 @@ fn a_foxglove_client_watches_a_rig_run_against_the_emulator() -> Result<()> {
         v["channels"]["/daq/sample"]["schemaName"],
         "beamtwin.DaqSample"
     );
-    // A network DAQ knows no shape (the beam's truth stays in the emulator): no scene.
+    // A network DAQ knows no shape (the beam's truth stays in the emulator): no scene, and
+    // neither the shape nor the scene is advertised (#26: a server advertises what it sends).
     assert_eq!(v["scene"].as_u64(), Some(0), "{v}");
+    for topic in [hw::log::TwinShape::TOPIC, "/twin/scene"] {
+        assert!(v["channels"].get(topic).is_none(), "{topic}: {v}");
+    }
     Ok(())
 }
 

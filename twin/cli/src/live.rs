@@ -47,11 +47,16 @@ pub struct SceneSpec {
 }
 
 /// What a live server streams, beside every run's channels (`/daq/sample`, `/daq/command`,
-/// `/controller/state`, `/twin/shape`, `/twin/scene`): each advertises exactly what it sends.
+/// `/controller/state`, and the beam, `/twin/shape` and `/twin/scene`, where the backend knows
+/// it): each advertises exactly what it sends.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Feed {
-    /// `simulate`, `run`: the loop's timing and the operator's actions.
-    Run,
+    /// `simulate`, `run`: the loop's timing and the operator's actions; the beam when the
+    /// backend has its shape (the twin; a network DAQ or a card does not).
+    Run {
+        /// The backend reports the beam's shape.
+        shape: bool,
+    },
     /// `serve`: the emulator's own timing.
     Emulator,
     /// `train`: the session's own channels (`/operator/action`, `/scenario/event`, `/score`).
@@ -240,7 +245,8 @@ pub struct Live {
     server: Option<foxglove::WebSocketServerHandle>,
     ctx: Arc<Context>,
     channels: HashMap<&'static str, Arc<RawChannel>>,
-    scene: foxglove::Channel<SceneUpdate>,
+    /// `/twin/scene`, where the feed has the beam.
+    scene: Option<foxglove::Channel<SceneUpdate>>,
     /// The law's parameters, when the run has them: pushed to subscribed viewers on a change.
     steering: Option<Arc<Steering>>,
     subscriptions: Arc<Subscriptions>,
@@ -304,9 +310,12 @@ impl Live {
             );
         }
         let port = server.port();
-        let scene = ChannelBuilder::new("/twin/scene")
-            .context(&ctx)
-            .build::<SceneUpdate>();
+        let shape = !matches!(feed, Feed::Run { shape: false });
+        let scene = shape.then(|| {
+            ChannelBuilder::new("/twin/scene")
+                .context(&ctx)
+                .build::<SceneUpdate>()
+        });
         let mut live = Live {
             server: Some(server),
             ctx,
@@ -323,9 +332,11 @@ impl Live {
         live.advertise::<DaqSample>()?;
         live.advertise::<DaqCommand>()?;
         live.advertise::<ControllerState>()?;
-        live.advertise::<TwinShape>()?;
+        if shape {
+            live.advertise::<TwinShape>()?;
+        }
         match feed {
-            Feed::Run => {
+            Feed::Run { .. } => {
                 live.advertise::<LoopTiming>()?;
                 live.advertise::<OperatorAction>()?;
             }
@@ -413,9 +424,9 @@ impl Live {
         }
         if let Some(s) = &m.shape {
             self.publish(s);
-            if self.scene.has_sinks() {
+            if let Some(channel) = self.scene.as_ref().filter(|c| c.has_sinks()) {
                 self.published += 1;
-                self.scene.log_with_meta(
+                channel.log_with_meta(
                     &scene(s, &self.spec),
                     PartialMetadata {
                         log_time: Some(nanos(s.t_s)),
@@ -634,7 +645,7 @@ mod tests {
         let live = Live::for_rig(
             "127.0.0.1:0",
             &cfg,
-            Feed::Run,
+            Feed::Run { shape: true },
             0.0,
             None,
             &Access::default(),

@@ -90,6 +90,7 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         spec.log_path = Some(dir.join(format!("live-{with_viewer}.mcap")));
         let (watchers, _) = args.start(
             cfg,
+            true,
             spec.controller.as_ref(),
             "",
             0.0,

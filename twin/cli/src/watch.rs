@@ -50,12 +50,15 @@ impl WatchArgs {
         self.live.is_some() || self.console
     }
 
-    /// Start what the flags ask for, for a run of `law` (`None`: open loop) on `cfg`'s rig,
-    /// called `title` on the console, planned for `duration_s`, whose stop flag the console's
-    /// `q` sets; nothing when nothing watches.
+    /// Start what the flags ask for, for a run of `law` (`None`: open loop) on `cfg`'s rig
+    /// (whose backend reports the beam's shape when `shape`), called `title` on the console,
+    /// planned for `duration_s`, whose stop flag the console's `q` sets; nothing when nothing
+    /// watches.
+    #[allow(clippy::too_many_arguments)]
     pub fn start(
         &self,
         cfg: &twin::config::BeamConfig,
+        shape: bool,
         law: Option<&twin::config::ControllerSpec>,
         title: &str,
         duration_s: f64,
@@ -74,7 +77,7 @@ impl WatchArgs {
             Some(addr) => Some(Live::for_rig(
                 addr,
                 cfg,
-                crate::live::Feed::Run,
+                crate::live::Feed::Run { shape },
                 self.live_wait_s,
                 Some(control.clone()),
                 &self.reach.access(link_key)?,

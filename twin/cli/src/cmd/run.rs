@@ -85,8 +85,11 @@ pub fn run(a: Args) -> Result<()> {
     let stop = stop_flag()?;
     let started = std::time::SystemTime::now();
     let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
+    // Only the in-process twin knows the beam's shape (a network DAQ or a card does not).
+    let shape = matches!(spec.backend, twin::runs::rig::BackendUrl::Twin);
     let (watchers, console) = a.watch.start(
         &cfg,
+        shape,
         law,
         &title,
         a.duration,

@@ -75,9 +75,9 @@ pub fn run(a: Args) -> Result<()> {
     let params = twin::model::tuned_params(&cfg)?;
     let title = format!("simulate on the twin ({})", a.model);
     let law = spec.controller.as_ref();
-    let (watchers, console) = a
-        .watch
-        .start(&cfg, law, &title, a.duration, stop.clone(), None)?;
+    let (watchers, console) =
+        a.watch
+            .start(&cfg, true, law, &title, a.duration, stop.clone(), None)?;
     if a.watch.any() {
         // Paced: the loop asks for real-time priority and locked memory, as `run` does (after
         // the watchers' threads started, so they stay ordinary; its log writer runs just
