@@ -85,8 +85,11 @@ pub fn run(a: Args) -> Result<()> {
     let stop = stop_flag()?;
     let started = std::time::SystemTime::now();
     let (law, title) = (spec.controller.as_ref(), format!("run on {}", a.backend));
+    // Only the in-process twin knows the beam's shape (a network DAQ or a card does not).
+    let shape = matches!(spec.backend, twin::runs::rig::BackendUrl::Twin);
     let (watchers, console) = a.watch.start(
         &cfg,
+        shape,
         law,
         &title,
         a.duration,
@@ -102,7 +105,7 @@ pub fn run(a: Args) -> Result<()> {
     // The watchers go to the run's log writer thread, and end with it.
     let watch = watchers.map(|mut w| twin::runs::rig::TickWatch {
         law_slot: Some(w.law_slot()),
-        on_tick: Box::new(move |m, rec| w.tick(m, rec)),
+        on_tick: hw::writer::on_tick(move |m, rec| w.tick(m, rec)),
     });
     let phase = crate::args::run_phase()?;
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch);

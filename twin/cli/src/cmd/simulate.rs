@@ -75,9 +75,9 @@ pub fn run(a: Args) -> Result<()> {
     let params = twin::model::tuned_params(&cfg)?;
     let title = format!("simulate on the twin ({})", a.model);
     let law = spec.controller.as_ref();
-    let (watchers, console) = a
-        .watch
-        .start(&cfg, law, &title, a.duration, stop.clone(), None)?;
+    let (watchers, console) =
+        a.watch
+            .start(&cfg, true, law, &title, a.duration, stop.clone(), None)?;
     if a.watch.any() {
         // Paced: the loop asks for real-time priority and locked memory, as `run` does (after
         // the watchers' threads started, so they stay ordinary; its log writer runs just
@@ -91,7 +91,7 @@ pub fn run(a: Args) -> Result<()> {
     let watch = watchers.map(|mut w| twin::runs::simulate::Watch {
         pace: Some(a.speed.unwrap_or(1.0)),
         law_slot: Some(w.law_slot()),
-        on_tick: Box::new(move |m, rec| w.tick(m, rec)),
+        on_tick: hw::writer::on_tick(move |m, rec| w.tick(m, rec)),
     });
     let phase = crate::args::run_phase()?;
     let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
