@@ -179,7 +179,7 @@ fn graph(src: &Path, root: &str) -> Graph {
     let deepest = |full: &[String]| -> (Module, usize) {
         (0..=full.len())
             .rev()
-            .find(|&k| modules.contains(&full[..k].to_vec()))
+            .find(|&k| modules.contains(&full[..k]))
             .map(|k| (full[..k].to_vec(), k))
             .unwrap()
     };
