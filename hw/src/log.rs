@@ -244,6 +244,9 @@ pub struct TickMessages {
     pub shape: Option<TwinShape>,
     /// `/controller/state`.
     pub state: ControllerState,
+    /// Messages a stage on the writer thread derived from the tick (shadow mode's
+    /// `/shadow/*`, [`crate::writer::TickStage`]), written and streamed after the tick's own.
+    pub extra: Vec<Encoded>,
 }
 
 impl TickMessages {
@@ -293,6 +296,7 @@ impl TickMessages {
                 actuator_v: probes.amp_v.unwrap_or(0.0),
                 poses: sh.poses,
             }),
+            extra: Vec::new(),
         }
     }
 }
@@ -451,6 +455,37 @@ impl Encoded {
             data: serde_json::to_vec(msg)?,
         })
     }
+
+    /// Its channel's topic.
+    pub fn topic(&self) -> &'static str {
+        self.topic
+    }
+
+    /// Its schema's name.
+    pub fn schema_name(&self) -> &'static str {
+        self.schema_name
+    }
+
+    /// Its channel's JSON schema ([`schema_of`]).
+    pub fn schema(&self) -> String {
+        (self.schema)()
+    }
+
+    /// Its time.
+    pub fn t_s(&self) -> f64 {
+        self.t_s
+    }
+
+    /// The message, as JSON.
+    pub fn data(&self) -> &[u8] {
+        &self.data
+    }
+}
+
+impl PartialEq for Encoded {
+    fn eq(&self, other: &Self) -> bool {
+        (self.topic, self.t_s, &self.data) == (other.topic, other.t_s, &other.data)
+    }
 }
 
 /// Writes one run's MCAP log. Dropping an unfinished recorder finishes it, so a log is
@@ -576,6 +611,9 @@ impl Recorder {
         }
         if let Some(sh) = &m.shape {
             self.message(sh)?;
+        }
+        for e in &m.extra {
+            self.encoded(e)?;
         }
         Ok(())
     }

@@ -362,7 +362,7 @@ impl Backend for UdpDaq {
             tip_accel_mps2: f("tip_accel_mps2"),
             tip_deflection_m: f("tip_deflection_m"),
             amp_v: f("amp_v"),
-            generator_v: None,
+            generator_v: f("generator_v"),
         }
     }
 

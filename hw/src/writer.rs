@@ -16,6 +16,11 @@ use crate::HwError;
 /// own (an operator's action).
 pub type TickHook = Box<dyn FnMut(&TickMessages, Option<&mut Recorder>) + Send>;
 
+/// What derives messages from each tick on the writer thread before it is written and watched
+/// (shadow mode's estimator): it sees every tick in order and adds to
+/// [`TickMessages::extra`]; it runs off the loop, so it never delays a tick.
+pub type TickStage = Box<dyn FnMut(&mut TickMessages) + Send>;
+
 enum Entry {
     Tick(Box<TickMessages>),
     Message(Encoded),
@@ -48,6 +53,17 @@ impl LogWriter {
     /// (when something watches); `paced` says the loop keeps real-time deadlines (its queue is
     /// then unbounded, so it never waits).
     pub fn start(rec: Option<Recorder>, hook: Option<TickHook>, paced: bool) -> Self {
+        Self::start_staged(rec, None, hook, paced)
+    }
+
+    /// [`LogWriter::start`] with a `stage` that sees each tick first, on the writer thread, and
+    /// adds its own messages to it (written to the log and shown to `hook` with the tick's).
+    pub fn start_staged(
+        rec: Option<Recorder>,
+        stage: Option<TickStage>,
+        hook: Option<TickHook>,
+        paced: bool,
+    ) -> Self {
         let (tx, rx) = if paced {
             let (tx, rx) = mpsc::channel();
             (Sender::Paced(tx), rx)
@@ -63,7 +79,7 @@ impl LogWriter {
             .name("log writer".into())
             .spawn(move || {
                 crate::realtime::below_loop_priority();
-                write(rec, rx, hook)
+                write(rec, rx, stage, hook)
             });
         LogWriter {
             tx: Some(tx),
@@ -142,12 +158,16 @@ impl Drop for LogWriter {
 fn write(
     mut rec: Option<Recorder>,
     rx: mpsc::Receiver<Entry>,
+    mut stage: Option<TickStage>,
     mut hook: Option<TickHook>,
 ) -> Result<(), HwError> {
     let mut first_err = None;
     for e in rx {
         let r = match e {
-            Entry::Tick(t) => {
+            Entry::Tick(mut t) => {
+                if let Some(s) = stage.as_mut() {
+                    s(&mut t);
+                }
                 let written = rec.as_mut().map_or(Ok(()), |r| r.tick(&t));
                 if let Some(h) = hook.as_mut() {
                     h(&t, rec.as_mut());

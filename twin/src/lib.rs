@@ -31,7 +31,8 @@
 //!    excitations, the twin backend;
 //! 4. [`ident`], [`runs`], [`analysis`] — identification, runs (simulate, rig, emulator,
 //!    metrics), loop analysis;
-//! 5. [`text`], [`plots`], [`import`] — tables, pictures, CSV import;
+//! 5. [`text`], [`plots`], [`import`] — tables, pictures, CSV import; [`shadow`] — the
+//!    Kalman filter that runs beside a run, its virtual sensors and fault detector;
 //! 6. [`compare`], [`calibrate`], [`train`], [`demo`], [`bench`](mod@bench) — what the
 //!    commands do.
 
@@ -48,6 +49,7 @@ pub mod model;
 pub mod plots;
 pub mod reference;
 pub mod runs;
+pub mod shadow;
 pub mod sweep;
 pub mod text;
 pub mod train;

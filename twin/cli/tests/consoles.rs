@@ -277,5 +277,6 @@ fn fake_tick() -> hw::log::TickMessages {
         },
         timing: None,
         shape: None,
+        extra: Vec::new(),
     }
 }

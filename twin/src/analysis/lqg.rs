@@ -193,6 +193,106 @@ fn check(spec: &LqgSpec) -> Result<(), TwinError> {
     Ok(())
 }
 
+/// The noise a Kalman filter on the twin's plant assumes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KalmanNoise {
+    /// Tip-force process noise (N rms per tick).
+    pub force_noise_n: f64,
+    /// Fictitious process noise at the D/A (V rms per tick).
+    pub input_noise_v: f64,
+    /// Scale on the rig's sensor noise (with the A/D's quantisation).
+    pub sensor_noise_scale: f64,
+}
+
+/// A steady-state Kalman filter on a plant of [`plant_of_twin`] (inputs `dac_v`,
+/// `tip_force_n`), its measurements the plant's outputs `sensors` (each an output row).
+#[derive(Debug, Clone, PartialEq)]
+pub struct KalmanFilter {
+    /// The plant rows measured, in the order of `sensors`.
+    pub rows: Vec<usize>,
+    /// Measurement-update gain M (x̂[k|k] = x̂[k|k−1] + M (y − C x̂[k|k−1])).
+    pub m: DMatrix<f64>,
+    /// A-priori error covariance.
+    pub p: DMatrix<f64>,
+    /// Innovation covariance S = C P Cᵀ + V.
+    pub s: DMatrix<f64>,
+    /// Noise input matrix (columns: tip force, D/A).
+    pub g: DMatrix<f64>,
+    /// Process-noise covariance (2 × 2).
+    pub w: DMatrix<f64>,
+    /// Measurement-noise covariance (one per sensor): the rig's sensor noise and the A/D's
+    /// quantisation (LSB²/12), scaled.
+    pub v: DMatrix<f64>,
+}
+
+/// The steady-state Kalman filter of `plant` measured on `sensors` (`accel_v`,
+/// `pzt_sensor_v`): a white tip force and a fictitious D/A noise in, the rig's sensor noise
+/// with quantisation out — the one filter design, for the LQG law and for shadow mode.
+pub fn kalman_filter(
+    cfg: &BeamConfig,
+    plant: &ExportedPlant,
+    sensors: &[PlantOutput],
+    noise: &KalmanNoise,
+) -> Result<KalmanFilter, TwinError> {
+    let col = |i: PlantInput| plant.inputs.iter().position(|x| *x == i);
+    let (Some(iu), Some(iw)) = (col(PlantInput::DacV), col(PlantInput::TipForceN)) else {
+        return Err(arg(
+            "plant",
+            "a Kalman filter needs the plant's dac_v and tip_force_n inputs",
+        ));
+    };
+    let mut rows = Vec::new();
+    for s in sensors {
+        match plant.outputs.iter().position(|o| o == s) {
+            Some(r) if matches!(s, PlantOutput::AccelV | PlantOutput::PztSensorV) => rows.push(r),
+            _ => {
+                return Err(arg(
+                    "sensors",
+                    format!("`{}` is not a measured output of the plant", s.name()),
+                ))
+            }
+        }
+    }
+    let n = plant.order();
+    let c = plant.c.select_rows(&rows);
+    let sc = &cfg.signal_chain;
+    let lsb2 = sc.adc.lsb_v().powi(2) / 12.0;
+    let v = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
+        sensors.len(),
+        sensors.iter().map(|s| {
+            let rms = match s {
+                PlantOutput::AccelV => sc.accelerometer.noise_rms_v,
+                _ => sc.pzt_sensor.noise_rms_v,
+            };
+            noise.sensor_noise_scale * (rms * rms + lsb2)
+        }),
+    ));
+    let mut g = DMatrix::<f64>::zeros(n, 2);
+    g.column_mut(0).copy_from(&plant.b.column(iw));
+    g.column_mut(1).copy_from(&plant.b.column(iu));
+    let w = DMatrix::from_row_slice(
+        2,
+        2,
+        &[
+            noise.force_noise_n.powi(2),
+            0.0,
+            0.0,
+            noise.input_noise_v.powi(2),
+        ],
+    );
+    let (m, p) = dlqe(&plant.a, &g, &c, &w, &v)?;
+    let s = &c * &p * c.transpose() + &v;
+    Ok(KalmanFilter {
+        rows,
+        m,
+        p,
+        s,
+        g,
+        w,
+        v,
+    })
+}
+
 /// Design the LQG of `spec` on `cfg`'s twin.
 pub fn design_lqg(cfg: &BeamConfig, spec: &LqgSpec) -> Result<LqgDesign, TwinError> {
     check(spec)?;
@@ -208,7 +308,6 @@ pub fn design_lqg(cfg: &BeamConfig, spec: &LqgSpec) -> Result<LqgDesign, TwinErr
     let n = plant.order();
     let a = &plant.a;
     let bu = plant.b.columns(0, 1).into_owned();
-    let bw = plant.b.columns(1, 1).into_owned();
     let c = &plant.c;
 
     // Q: mode i's tip velocity, ω_i times its share of the deflection after a tick.
@@ -227,33 +326,16 @@ pub fn design_lqg(cfg: &BeamConfig, spec: &LqgSpec) -> Result<LqgDesign, TwinErr
     let r = DMatrix::from_element(1, 1, spec.r);
     let (k, x) = dlqr(a, &bu, &q, &r)?;
 
-    // Kalman: tip force and D/A noise in, the sensors' noise with quantisation out.
-    let sc = &cfg.signal_chain;
-    let lsb2 = sc.adc.lsb_v().powi(2) / 12.0;
-    let v = DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
-        sensors.len(),
-        sensors.iter().map(|s| {
-            let rms = match s {
-                PlantOutput::AccelV => sc.accelerometer.noise_rms_v,
-                _ => sc.pzt_sensor.noise_rms_v,
-            };
-            spec.sensor_noise_scale * (rms * rms + lsb2)
-        }),
-    ));
-    let mut g = DMatrix::<f64>::zeros(n, 2);
-    g.column_mut(0).copy_from(&bw.column(0));
-    g.column_mut(1).copy_from(&bu.column(0));
-    let w = DMatrix::from_row_slice(
-        2,
-        2,
-        &[
-            spec.force_noise_n.powi(2),
-            0.0,
-            0.0,
-            spec.input_noise_v.powi(2),
-        ],
-    );
-    let (m, p) = dlqe(a, &g, c, &w, &v)?;
+    let KalmanFilter { m, p, g, w, v, .. } = kalman_filter(
+        cfg,
+        &plant,
+        &sensors,
+        &KalmanNoise {
+            force_noise_n: spec.force_noise_n,
+            input_noise_v: spec.input_noise_v,
+            sensor_noise_scale: spec.sensor_noise_scale,
+        },
+    )?;
 
     let id = DMatrix::<f64>::identity(n, n);
     let abk = a - &bu * &k;

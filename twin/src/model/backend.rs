@@ -1,6 +1,8 @@
 //! The twin behind the [`hw::Backend`] seam: the rapier beam, its signal chain and an
 //! excitation, advanced one sample period per tick. The control loop cannot tell it from a DAQ.
 
+use std::sync::Arc;
+
 use controller::{Command, Sample};
 use hw::log::Shape;
 use hw::{Backend, HwError, Probes};
@@ -8,6 +10,8 @@ use hw::{Backend, HwError, Probes};
 use crate::error::TwinError;
 use crate::model::beam_model::BeamModel;
 use crate::model::excitation::{Excitation, ExcitationSource};
+use crate::model::faults::{faulted_model, Channel, Fault, FaultKind};
+use crate::model::linear_twin::LinearModel;
 use crate::model::signal_chain::{Drive, Sensed, SignalChain};
 
 /// The in-process twin as a backend.
@@ -21,6 +25,21 @@ pub struct TwinBackend {
     tick_s: f64,
     pending_impulse_n_s: f64,
     amp_limit_v: Option<f64>,
+    faults: FaultState,
+}
+
+/// The faults scheduled and those playing.
+#[derive(Default)]
+struct FaultState {
+    /// Not started yet, earliest first, each with the model a physical one swaps in.
+    pending: Vec<(Fault, Option<Arc<LinearModel>>)>,
+    /// Accelerometer and PZT-sensor gains.
+    gain: [f64; 2],
+    /// Stuck channels (and the value once held).
+    stuck: [Option<Option<f64>>; 2],
+    amp_gain: f64,
+    /// Started, in order.
+    started: Vec<Fault>,
 }
 
 impl TwinBackend {
@@ -60,7 +79,92 @@ impl TwinBackend {
             tick_s,
             pending_impulse_n_s: 0.0,
             amp_limit_v: None,
+            faults: FaultState {
+                gain: [1.0, 1.0],
+                amp_gain: 1.0,
+                ..FaultState::default()
+            },
         })
+    }
+
+    /// Play `faults` at their times (built now: a physical fault's model is made before the
+    /// run, so its swap costs a projection). A physical fault (stiffness, tip mass) needs the
+    /// linear twin; refused otherwise, naming `fault`.
+    pub fn with_faults(mut self, faults: &[Fault]) -> Result<Self, TwinError> {
+        let cfg = self.beam.config().clone();
+        for f in faults {
+            let model = match self.beam.as_linear_mut() {
+                Some(lin) => faulted_model(&cfg, lin.model(), f.kind)?,
+                None if f.is_physical() => {
+                    return Err(TwinError::Argument {
+                        name: "fault",
+                        message: format!(
+                            "`{}` changes the beam, which only the linear twin can do on a \
+                             schedule (--model linear)",
+                            f.label()
+                        ),
+                    })
+                }
+                None => None,
+            };
+            self.faults.pending.push((*f, model));
+        }
+        self.faults
+            .pending
+            .sort_by(|a, b| a.0.at_s.total_cmp(&b.0.at_s));
+        Ok(self)
+    }
+
+    /// The faults started so far, in order.
+    pub fn faults_started(&self) -> &[Fault] {
+        &self.faults.started
+    }
+
+    fn start_due_faults(&mut self, t: f64) -> Result<(), HwError> {
+        while self
+            .faults
+            .pending
+            .first()
+            .is_some_and(|f| f.0.at_s <= t + 1e-9)
+        {
+            let (f, model) = self.faults.pending.remove(0);
+            let ch = |c: Channel| match c {
+                Channel::Accel => 0,
+                Channel::Pzt => 1,
+            };
+            match f.kind {
+                FaultKind::SensorGain(c, g) => self.faults.gain[ch(c)] = g,
+                FaultKind::Stuck(c) => self.faults.stuck[ch(c)] = Some(None),
+                FaultKind::AmpGain(g) => self.faults.amp_gain = g,
+                FaultKind::Stiffness(_) | FaultKind::TipMass(_) => {
+                    if let (Some(m), Some(lin)) = (model, self.beam.as_linear_mut()) {
+                        lin.swap_model(m).map_err(|e| HwError::Backend {
+                            backend: "twin".into(),
+                            message: e.to_string(),
+                        })?;
+                    }
+                }
+            }
+            self.faults.started.push(f);
+        }
+        Ok(())
+    }
+
+    /// The sensed values through the faults playing (a gain before the A/D, a stuck value).
+    fn faulted(&mut self, mut s: Sensed) -> Sensed {
+        let adc = self.chain.config().adc;
+        for (i, v) in [&mut s.accel_v, &mut s.pzt_sensor_v]
+            .into_iter()
+            .enumerate()
+        {
+            if self.faults.gain[i] != 1.0 {
+                *v = adc.quantise(*v * self.faults.gain[i]);
+            }
+            if let Some(held) = &mut self.faults.stuck[i] {
+                *v = *held.get_or_insert(*v);
+            }
+        }
+        s
     }
 
     /// Tap the tip with `impulse_n_s` during the next tick (on top of the excitation).
@@ -115,6 +219,7 @@ impl Backend for TwinBackend {
 
     fn write_command(&mut self, command: &Command) -> Result<(), HwError> {
         self.drive = self.chain.drive(command.dac_v, self.generator_v);
+        self.drive.amp_v *= self.faults.amp_gain;
         if let Some(l) = self.amp_limit_v {
             self.drive.amp_v = self.drive.amp_v.clamp(-l, l);
         }
@@ -134,7 +239,9 @@ impl Backend for TwinBackend {
                 message: format!("the beam state went non-finite at t = {} s", out.time_s),
             });
         }
-        self.sensed = self.chain.sense(&out);
+        let sensed = self.chain.sense(&out);
+        self.start_due_faults(out.time_s)?;
+        self.sensed = self.faulted(sensed);
         // The generator's value for the coming tick; the next command adds to it.
         self.generator_v = self.excitation.generator_v(self.beam.time_s());
         Ok(())

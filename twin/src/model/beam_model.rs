@@ -37,6 +37,10 @@ pub trait BeamModel: Send {
     fn segment_poses(&self) -> Vec<Pose>;
     /// The model's name in logs and reports: `rapier` or `linear`.
     fn model_name(&self) -> &'static str;
+    /// The linear twin, when this is one (a physical fault swaps its model).
+    fn as_linear_mut(&mut self) -> Option<&mut crate::model::linear_twin::LinearBeam> {
+        None
+    }
 }
 
 impl BeamModel for Beam {

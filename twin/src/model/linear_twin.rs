@@ -433,6 +433,38 @@ impl LinearModel {
             .map_or(0, |(o, b)| o + b.dim)
     }
 
+    /// Virtual sensors as rows over the modal state z (length [`LinearModel::order`]): the
+    /// deflection at `x_m` (m), its rate (m/s), and the bending strain at the clamp — the
+    /// elastic moment of joint 0's spring over the local EI, times half the beam's thickness
+    /// (the surface strain of the bare beam's section; under a bonded patch the section's
+    /// neutral axis moves, which this leaves out).
+    pub fn virtual_rows(&self, x_m: f64) -> [Vec<f64>; 3] {
+        let row = |basis: &DMatrix<f64>| -> Vec<f64> {
+            (0..basis.ncols())
+                .map(|c| {
+                    let col: Vec<f64> = basis.column(c).iter().copied().collect();
+                    self.layout.small_angle_deflection(&col, x_m)
+                })
+                .collect()
+        };
+        let k0 = self
+            .params
+            .stiffness_nm_per_rad
+            .first()
+            .copied()
+            .unwrap_or(0.0);
+        let x0 = self.layout.joint_x_m.first().copied().unwrap_or(0.0);
+        let ei = self.cfg.distributed_at(x0).ei_nm2;
+        let per_rad = k0 / ei * 0.5 * self.cfg.beam.thickness_m;
+        let strain = self
+            .theta_basis
+            .row(0)
+            .iter()
+            .map(|t| t * per_rad)
+            .collect();
+        [row(&self.theta_basis), row(&self.rate_basis), strain]
+    }
+
     /// Keep only the lowest `modes` oscillatory modes (the band the loop sees, say).
     pub fn truncated(&self, modes: usize) -> Result<LinearModel, TwinError> {
         let osc = self.blocks.iter().filter(|b| b.dim == 2).count();
@@ -613,6 +645,33 @@ impl LinearBeam {
         &self.model
     }
 
+    /// The model it steps, shared.
+    pub fn model_arc(&self) -> &Arc<LinearModel> {
+        &self.model
+    }
+
+    /// Go on stepping `model` (a rig that changed: a crack, a mass knocked on) from the beam's
+    /// present joint angles and rates, projected onto its modal coordinates; the inputs held
+    /// and the acceleration estimate's history carry over.
+    pub fn swap_model(&mut self, model: Arc<LinearModel>) -> Result<(), TwinError> {
+        let n = self.model.layout.segments();
+        if model.layout.segments() != n {
+            return Err(numerical("a swapped model must have the same segments"));
+        }
+        let z = nalgebra::DVector::from_column_slice(&self.z);
+        let x = nalgebra::DVector::from_iterator(
+            2 * n,
+            (&self.model.theta_basis * &z)
+                .iter()
+                .chain((&self.model.rate_basis * &z).iter())
+                .copied()
+                .collect::<Vec<_>>(),
+        );
+        self.z = (&model.project * x).iter().copied().collect();
+        self.model = model;
+        Ok(())
+    }
+
     fn angles(&self) -> Vec<f64> {
         (&self.model.theta_basis * nalgebra::DVector::from_column_slice(&self.z))
             .iter()
@@ -734,5 +793,8 @@ impl BeamModel for LinearBeam {
     }
     fn model_name(&self) -> &'static str {
         "linear"
+    }
+    fn as_linear_mut(&mut self) -> Option<&mut LinearBeam> {
+        Some(self)
     }
 }

@@ -1,13 +1,14 @@
 //! The twin itself: the rapier3d multibody chain (layout, joint parameters, the beam), its
 //! linear model and step-map modal analysis, the placement of its band modes at the physical
 //! model's, the linear twin (the chain's substep map in modal form), the signal chain, the
-//! excitations and the twin behind `hw::Backend`.
+//! excitations, the faults it can play (`faults`) and the twin behind `hw::Backend`.
 
 pub mod backend;
 pub mod beam_model;
 pub mod chain;
 pub mod choice;
 pub mod excitation;
+pub mod faults;
 pub mod layout;
 pub mod linear;
 pub mod linear_twin;

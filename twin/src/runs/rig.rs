@@ -26,7 +26,7 @@ use crate::model::excitation::Excitation;
 use crate::model::params::JointParams;
 use crate::runs::live_law::{LawSlot, LiveLaw};
 use crate::runs::metrics::RunSummary;
-use crate::runs::simulate::{loop_safety, summarise_trace};
+use crate::runs::simulate::{loop_safety, summarise_trace, StageContext, StageFactory};
 
 /// Which backend.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -118,9 +118,11 @@ pub struct RigRunReport {
 /// tick boundary.
 pub struct TickWatch {
     /// Called after each tick is recorded.
-    pub on_tick: TickHook,
+    pub on_tick: Option<TickHook>,
     /// Where a new law, arm/disarm and e-stop are handed in.
     pub law_slot: Option<Arc<LawSlot>>,
+    /// A stage on the writer thread (shadow mode), built once the backend is open.
+    pub stage: Option<StageFactory>,
 }
 
 /// Run `spec`; `stop` is set by the signal handler; `watch` (a live view) sees every tick's
@@ -137,7 +139,7 @@ pub fn run_rig(
         BackendUrl::Twin => {
             let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
             let mut b = TwinBackend::new(beam, spec.excitation.clone())?;
-            drive(cfg, spec, &mut b, true, stop, rt, watch, |_| None)
+            drive(cfg, spec, &mut b, (true, true), stop, rt, watch, |_| None)
         }
         BackendUrl::Udp(addr) => {
             let mut opts = spec.udp.clone();
@@ -145,14 +147,22 @@ pub fn run_rig(
                 opts.device_options = format!("excite={}", spec.excitation.label());
             }
             let mut b = UdpDaq::connect(addr, opts)?;
-            drive(cfg, spec, &mut b, false, stop, rt, watch, |b| {
-                Some(b.stats())
-            })
+            let generator = b.channels().iter().any(|c| c == "generator_v");
+            drive(
+                cfg,
+                spec,
+                &mut b,
+                (false, generator),
+                stop,
+                rt,
+                watch,
+                |b| Some(b.stats()),
+            )
         }
         #[cfg(feature = "comedi")]
         BackendUrl::Comedi(dev) => {
             let mut b = crate::runs::comedi::open(dev, cfg)?;
-            drive(cfg, spec, &mut b, true, stop, rt, watch, |_| None)
+            drive(cfg, spec, &mut b, (true, false), stop, rt, watch, |_| None)
         }
         #[cfg(not(feature = "comedi"))]
         BackendUrl::Comedi(dev) => match crate::runs::comedi::open(dev, cfg)? {},
@@ -164,7 +174,7 @@ fn drive<B: Backend>(
     cfg: &BeamConfig,
     spec: &RigRunSpec,
     backend: &mut B,
-    pace: bool,
+    (pace, generator_known): (bool, bool),
     stop: Arc<AtomicBool>,
     rt: RtStatus,
     watch: Option<TickWatch>,
@@ -176,9 +186,24 @@ fn drive<B: Backend>(
         dt,
         crate::runs::simulate::MAX_RIG_RUN_S,
     )?;
-    let (on_tick, slot) = match watch {
-        Some(w) => (Some(w.on_tick), w.law_slot),
-        None => (None, None),
+    let (on_tick, slot, stage) = match watch {
+        Some(w) => (w.on_tick, w.law_slot, w.stage),
+        None => (None, None, None),
+    };
+    // Built (or refused) before the log is created and the first tick runs.
+    let stage = match stage.map(|f| {
+        f(&StageContext {
+            sample_period_s: dt,
+            generator_known,
+            excitation: spec.excitation.clone(),
+        })
+    }) {
+        Some(Err(e)) => {
+            // The device is told to stop: no tick ran.
+            let _ = backend.shutdown();
+            return Err(e);
+        }
+        s => s.transpose()?,
     };
     let mut law = LiveLaw::new(
         match &spec.controller {
@@ -208,7 +233,7 @@ fn drive<B: Backend>(
         stop: Some(stop),
         pace: pace.then_some(1.0),
     };
-    let writer = LogWriter::start(Some(rec), on_tick, true);
+    let writer = LogWriter::start_staged(Some(rec), stage, on_tick, true);
     let result = hw::run_loop(backend, &mut law, &opts, |b, l, tick| {
         let probes = b.probes();
         trace.push(tick, &probes, amp_gain);

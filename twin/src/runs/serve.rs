@@ -186,12 +186,13 @@ fn device_command(dac_v: f32) -> (Command, bool) {
 pub const PHYSICS_BUDGET_NS: u64 = 600_000;
 
 /// The channels the emulator sends, in order.
-pub const CHANNELS: [&str; 5] = [
+pub const CHANNELS: [&str; 6] = [
     "accel_v",
     "pzt_sensor_v",
     "tip_accel_mps2",
     "tip_deflection_m",
     "amp_v",
+    "generator_v",
 ];
 
 fn excitation_from(options: &str, cfg: &BeamConfig) -> Result<Excitation, TwinError> {
@@ -584,6 +585,7 @@ fn run_session(
             out.tip_accel_mps2 as f32,
             out.tip_deflection_m as f32,
             twin.drive().amp_v as f32,
+            twin.generator_v() as f32,
         ];
         // The physics for this sample ran before its deadline: wake on the deadline and send
         // at once, so the sample's timing is the wake-up's, not the physics step's.
@@ -758,6 +760,7 @@ fn truth(
                 actuator_v: drive.amp_v,
                 poses: sh.poses,
             }),
+        extra: Vec::new(),
     }
 }
 

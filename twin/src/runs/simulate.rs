@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use controller::{Controller, OpenLoop};
 use hw::log::{Recorder, RunMeta, TickMessages, Trace};
 use hw::safety::SafetyLimits;
-use hw::writer::{LogWriter, TickHook};
+use hw::writer::{LogWriter, TickHook, TickStage};
 use hw::{Backend, LoopOptions};
 
 use crate::config::BeamConfig;
@@ -16,6 +16,7 @@ use crate::model::backend::TwinBackend;
 use crate::model::beam_model::BeamModel;
 use crate::model::choice::TwinModel;
 use crate::model::excitation::Excitation;
+use crate::model::faults::Fault;
 use crate::model::linear_twin::LINEAR_RANGE_TIP_M;
 use crate::model::params::JointParams;
 use crate::runs::live_law::{LawSlot, LiveLaw};
@@ -83,6 +84,8 @@ pub struct RunResult {
     pub paced: Option<PacedTiming>,
     /// The `/run/meta` record the run had (also when no log was written).
     pub meta: RunMeta,
+    /// The faults that started, as specs (`stiffness=-2%@30s`).
+    pub faults_started: Vec<String>,
 }
 
 /// A paced run's timing: how late the ticks started, how long they took, how many were missed.
@@ -121,6 +124,31 @@ pub struct Watch {
     pub law_slot: Option<std::sync::Arc<LawSlot>>,
 }
 
+/// What a writer-thread stage ([`hw::writer::TickStage`], shadow mode's estimator) is built
+/// from, once the run's backend is open and before its first tick — so a stage that cannot run
+/// on it is refused before the run starts.
+#[derive(Debug, Clone)]
+pub struct StageContext {
+    /// The backend's tick.
+    pub sample_period_s: f64,
+    /// Whether the backend reports the signal generator's voltage (`generator_v`).
+    pub generator_known: bool,
+    /// The run's excitation.
+    pub excitation: Excitation,
+}
+
+/// Builds a run's writer-thread stage from its [`StageContext`].
+pub type StageFactory = Box<dyn FnOnce(&StageContext) -> Result<TickStage, TwinError> + Send>;
+
+/// What a run adds beside its spec: faults the twin plays, a stage on its writer thread.
+#[derive(Default)]
+pub struct RunExtras {
+    /// Faults on a schedule ([`crate::model::faults`]).
+    pub faults: Vec<Fault>,
+    /// A stage that sees every tick in order on the writer thread (shadow mode).
+    pub stage: Option<StageFactory>,
+}
+
 /// [`simulate`], ending early (0 V, log finalised, the summary of what ran) once `stop` is set —
 /// the command line sets it on SIGINT/SIGTERM (#16: an interrupted run kept an unreadable log);
 /// `watch` paces it and sees every tick.
@@ -131,8 +159,20 @@ pub fn simulate_until(
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     watch: Option<Watch>,
 ) -> Result<RunResult, TwinError> {
+    simulate_with(cfg, params, spec, stop, watch, RunExtras::default())
+}
+
+/// [`simulate_until`] with faults and a writer-thread stage.
+pub fn simulate_with(
+    cfg: &BeamConfig,
+    params: &JointParams,
+    spec: &RunSpec,
+    stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
+    watch: Option<Watch>,
+    extras: RunExtras,
+) -> Result<RunResult, TwinError> {
     let beam = spec.model.build(cfg, params)?;
-    run_model(cfg, spec, beam, stop, watch)
+    run_model(cfg, spec, beam, stop, watch, extras)
 }
 
 /// [`simulate`] on a beam model built beforehand (a sweep's perturbed linear twin, say);
@@ -142,7 +182,7 @@ pub fn simulate_on(
     spec: &RunSpec,
     beam: Box<dyn BeamModel>,
 ) -> Result<RunResult, TwinError> {
-    run_model(cfg, spec, beam, None, None)
+    run_model(cfg, spec, beam, None, None, RunExtras::default())
 }
 
 fn run_model(
@@ -151,6 +191,7 @@ fn run_model(
     beam: Box<dyn BeamModel>,
     stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
     watch: Option<Watch>,
+    extras: RunExtras,
 ) -> Result<RunResult, TwinError> {
     let (pace, hook, law_slot) = match watch {
         Some(w) => (w.pace, Some(w.on_tick), w.law_slot),
@@ -166,7 +207,16 @@ fn run_model(
         law_slot,
     );
     let model_name = beam.model_name();
-    let mut backend = TwinBackend::with_model(beam, &cfg.signal_chain, spec.excitation.clone())?;
+    let mut backend = TwinBackend::with_model(beam, &cfg.signal_chain, spec.excitation.clone())?
+        .with_faults(&extras.faults)?;
+    let stage = match extras.stage {
+        Some(f) => Some(f(&StageContext {
+            sample_period_s: dt,
+            generator_known: true,
+            excitation: spec.excitation.clone(),
+        })?),
+        None => None,
+    };
     let backend_name = match model_name {
         "rapier" => "twin".to_string(),
         m => format!("twin ({m})"),
@@ -197,14 +247,14 @@ fn run_model(
     let amp_gain = cfg.signal_chain.amplifier.gain;
     let mut trace = Trace::default();
     let paced = opts.pace.is_some();
-    let result = if recorder.is_none() && hook.is_none() {
+    let result = if recorder.is_none() && hook.is_none() && stage.is_none() {
         // Nothing records or watches (a sweep's run): no messages at all.
         hw::run_loop(&mut backend, &mut law, &opts, |b, _, tick| {
             trace.push(tick, &b.probes(), amp_gain)
         })?
     } else {
         let mut k: u64 = 0;
-        let writer = LogWriter::start(recorder, hook, paced);
+        let writer = LogWriter::start_staged(recorder, stage, hook, paced);
         let result = hw::run_loop(&mut backend, &mut law, &opts, |b, l, tick| {
             let probes = b.probes();
             trace.push(tick, &probes, amp_gain);
@@ -215,6 +265,17 @@ fn run_model(
             writer.tick(m);
             k += 1;
         });
+        if !extras.faults.is_empty() {
+            writer.metadata(
+                "beamtwin.faults",
+                backend
+                    .faults_started()
+                    .iter()
+                    .enumerate()
+                    .map(|(i, f)| (format!("{i}"), f.label()))
+                    .collect(),
+            );
+        }
         let log = writer.finish();
         let result = result?;
         log?;
@@ -243,6 +304,7 @@ fn run_model(
         meta,
         stopped_by_signal: result.stopped,
         warnings,
+        faults_started: backend.faults_started().iter().map(|f| f.label()).collect(),
         paced: opts.pace.map(|_| PacedTiming {
             jitter: result.timing.jitter(),
             latency: result.timing.latency(),

@@ -43,6 +43,8 @@ pub struct Args {
     fail_after_periods: u32,
     #[command(flatten)]
     watch: crate::watch::WatchArgs,
+    #[command(flatten)]
+    shadow: crate::shadow::ShadowArgs,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -81,6 +83,7 @@ pub fn run(a: Args) -> Result<()> {
             ..Default::default()
         },
     };
+    let (stage, shadow) = a.shadow.start(&cfg)?.unzip();
     let params = twin::model::tuned_params(&cfg)?;
     let stop = stop_flag()?;
     let started = std::time::SystemTime::now();
@@ -100,9 +103,13 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("run: {}", rt.note());
     }
     // The watchers go to the run's log writer thread, and end with it.
-    let watch = watchers.map(|mut w| twin::runs::rig::TickWatch {
-        law_slot: Some(w.law_slot()),
-        on_tick: Box::new(move |m, rec| w.tick(m, rec)),
+    let law_slot = watchers.as_ref().map(|w| w.law_slot());
+    let on_tick =
+        watchers.map(|mut w| -> hw::writer::TickHook { Box::new(move |m, rec| w.tick(m, rec)) });
+    let watch = (on_tick.is_some() || stage.is_some()).then(|| twin::runs::rig::TickWatch {
+        law_slot,
+        on_tick,
+        stage,
     });
     let phase = crate::args::run_phase()?;
     let r = twin::runs::rig::run_rig(&cfg, &params, &spec, stop, rt, watch);
@@ -128,8 +135,13 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("run: the console's terminal went away ({e}); the run ended, log finalised");
     }
     let r = r?;
-    print_json_or(a.json, &r, || {
+    let report = shadow.as_ref().map(crate::shadow::ShadowRun::finish);
+    let json = crate::shadow::json_with(&r, report.as_ref())?;
+    print_json_or(a.json, &json, || {
         let mut s = twin::text::table(std::slice::from_ref(&r.summary));
+        if let Some(rep) = &report {
+            s += &crate::shadow::text(rep);
+        }
         s += &format!(
             "ticks {}  jitter p50/p99/max {:.0}/{:.0}/{:.0} us  latency p50/p99 {:.0}/{:.0} us  missed {}  clamped {}\n",
             r.ticks, r.jitter.p50_us, r.jitter.p99_us, r.jitter.max_us,

@@ -38,6 +38,13 @@ pub struct Args {
     model: String,
     #[command(flatten)]
     watch: crate::watch::WatchArgs,
+    #[command(flatten)]
+    shadow: crate::shadow::ShadowArgs,
+    /// Faults the twin plays on a schedule (comma-separated): stiffness=-2%@30s,
+    /// tip_mass=+10%@30s (both need --model linear), sensor_gain=accel:0.8@20s, stuck=pzt@20s,
+    /// amp_gain=0.5@20s.
+    #[arg(long)]
+    fault: Option<String>,
     /// With --live or --console: pace the run at this many times real time (0.25: slow motion,
     /// 4: fast forward; default 1; 0.01–100).
     #[arg(long, value_parser = crate::args::speed)]
@@ -72,6 +79,11 @@ pub fn run(a: Args) -> Result<()> {
         log_path: Some(a.output.clone()),
         model: twin::model::TwinModel::parse(&a.model)?,
     };
+    let faults = match &a.fault {
+        Some(f) => twin::model::faults::parse_faults(f, "fault")?,
+        None => Vec::new(),
+    };
+    let (stage, shadow) = a.shadow.start(&cfg)?.unzip();
     let params = twin::model::tuned_params(&cfg)?;
     let title = format!("simulate on the twin ({})", a.model);
     let law = spec.controller.as_ref();
@@ -94,7 +106,8 @@ pub fn run(a: Args) -> Result<()> {
         on_tick: Box::new(move |m, rec| w.tick(m, rec)),
     });
     let phase = crate::args::run_phase()?;
-    let r = twin::runs::simulate::simulate_until(&cfg, &params, &spec, Some(stop), watch)?;
+    let extras = twin::runs::simulate::RunExtras { faults, stage };
+    let r = twin::runs::simulate::simulate_with(&cfg, &params, &spec, Some(stop), watch, extras)?;
     drop(phase);
     let lost = console.and_then(|c| c.close());
     if let Some(e) = lost {
@@ -110,8 +123,16 @@ pub fn run(a: Args) -> Result<()> {
             a.output.display()
         );
     }
-    print_json_or(a.json, &r.summary, || {
+    for f in &r.faults_started {
+        eprintln!("simulate: fault started: {f}");
+    }
+    let report = shadow.as_ref().map(crate::shadow::ShadowRun::finish);
+    let json = crate::shadow::json_with(&r.summary, report.as_ref())?;
+    print_json_or(a.json, &json, || {
         let mut s = twin::text::table(std::slice::from_ref(&r.summary));
+        if let Some(rep) = &report {
+            s += &crate::shadow::text(rep);
+        }
         if let Some(p) = &r.paced {
             s += &format!(
                 "paced: ticks {}  jitter p50/p99/max {:.0}/{:.0}/{:.0} us  missed {}\n",

@@ -1,0 +1,137 @@
+//! The shadow's log channels, shared by the producer (the estimator on the writer thread) and
+//! every reader (the live view, the console, `compare`, tests): `/shadow/state` (virtual
+//! sensors), `/shadow/residual` (innovations, NIS), `/shadow/alarm` (what parted, with the
+//! evidence). Schemas are generated from these structs (`hw::log::schema_of`): no type unions,
+//! an absent value is an absent field.
+
+use hw::log::Message;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Topic names.
+pub mod topic {
+    /// Virtual sensors.
+    pub const STATE: &str = "/shadow/state";
+    /// Innovations and NIS.
+    pub const RESIDUAL: &str = "/shadow/residual";
+    /// Alarms.
+    pub const ALARM: &str = "/shadow/alarm";
+}
+
+/// One mode's estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ModeEstimate {
+    /// Mode number (1 = lowest).
+    pub mode: u32,
+    /// The model's frequency for it (Hz).
+    pub frequency_hz: f64,
+    /// Its deflection at the accelerometer now (m).
+    pub deflection_m: f64,
+    /// Its amplitude at the accelerometer, √(w² + (ẇ/ω)²) (m).
+    pub amplitude_m: f64,
+    /// The drive's share of its motion over the last second: the energy of the part the
+    /// command explains (the model's response to the drive alone) over the whole, 0..1.
+    pub drive_share: f64,
+}
+
+/// One `/shadow/state` message: what no sensor measures, estimated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ShadowState {
+    /// Sample time.
+    pub t_s: f64,
+    /// Deflection at the accelerometer (m), as `/daq/sample.tip_deflection_m` on a twin.
+    pub tip_deflection_m: f64,
+    /// Its rate (m/s).
+    pub tip_velocity_mps: f64,
+    /// Bending strain at the clamp's surface (m/m; positive: the top fibre stretched).
+    pub clamp_strain: f64,
+    /// Each band mode, lowest first.
+    pub modes: Vec<ModeEstimate>,
+}
+
+/// One `/shadow/residual` message.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ShadowResidual {
+    /// Sample time.
+    pub t_s: f64,
+    /// Accelerometer innovation, measured − predicted (V).
+    pub accel_v: f64,
+    /// PZT-sensor innovation (V).
+    pub pzt_sensor_v: f64,
+    /// Accelerometer innovation over its predicted standard deviation.
+    pub accel_normalised: f64,
+    /// PZT-sensor innovation over its predicted standard deviation.
+    pub pzt_sensor_normalised: f64,
+    /// Normalised innovation squared, eᵀS⁻¹e (χ² with 2 degrees of freedom when the model
+    /// holds).
+    pub nis: f64,
+    /// The last complete detector window's mean NIS (2 when the model holds).
+    pub window_mean_nis: f64,
+}
+
+/// What parted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AlarmKind {
+    /// One channel's residual alone: a gain drift, a dropout, a stuck value.
+    SensorFault,
+    /// Both channels, not explained by a scaled drive: a mode moved.
+    ModelMismatch,
+    /// The response to the drive is scaled or gone.
+    ActuatorFault,
+}
+
+impl AlarmKind {
+    /// Its name (`sensor_fault`, `model_mismatch`, `actuator_fault`).
+    pub fn name(self) -> &'static str {
+        match self {
+            AlarmKind::SensorFault => "sensor_fault",
+            AlarmKind::ModelMismatch => "model_mismatch",
+            AlarmKind::ActuatorFault => "actuator_fault",
+        }
+    }
+}
+
+/// One `/shadow/alarm` message: raised when a kind (and channel) first appears, not again while
+/// it stays.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ShadowAlarm {
+    /// When the window that raised it ended.
+    pub t_s: f64,
+    /// What parted.
+    pub kind: AlarmKind,
+    /// A sensor fault's channel (`accel_v`, `pzt_sensor_v`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<String>,
+    /// The window's NIS sum (both channels) and its threshold.
+    pub statistic: f64,
+    /// The threshold (χ² quantile at the stated false-alarm rate).
+    pub threshold: f64,
+    /// Each one-sensor filter's window sum: accelerometer only, then PZT sensor only; and the
+    /// level (χ², 10⁻⁹) under which one counts as consistent.
+    pub single_sensor: [f64; 2],
+    /// The consistency level for the one-sensor sums.
+    pub single_threshold: f64,
+    /// An actuator fault's estimated gain ratio (drive response now / the model's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gain_ratio: Option<f64>,
+    /// The window (s).
+    pub window_s: f64,
+    /// The evidence in words.
+    pub detail: String,
+}
+
+macro_rules! message {
+    ($ty:ty, $topic:expr, $name:literal) => {
+        impl Message for $ty {
+            const TOPIC: &'static str = $topic;
+            const SCHEMA: &'static str = $name;
+            fn t_s(&self) -> f64 {
+                self.t_s
+            }
+        }
+    };
+}
+message!(ShadowState, topic::STATE, "beamtwin.ShadowState");
+message!(ShadowResidual, topic::RESIDUAL, "beamtwin.ShadowResidual");
+message!(ShadowAlarm, topic::ALARM, "beamtwin.ShadowAlarm");

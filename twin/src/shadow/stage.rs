@@ -1,0 +1,158 @@
+//! The shadow on a run's log writer thread ([`hw::writer::TickStage`]): each queued tick, in
+//! order, becomes a [`ShadowInput`]; the estimate, residual and any alarm are added to the
+//! tick's messages (so the log records them and the live view streams them with the tick),
+//! and a [`ShadowReport`] the caller reads after the run keeps the tally. It runs off the
+//! real-time loop, so it never delays a tick.
+
+use std::sync::{Arc, Mutex};
+
+use hw::log::{Encoded, TickMessages};
+use hw::writer::TickStage;
+use serde::Serialize;
+
+use crate::error::TwinError;
+use crate::model::excitation::Excitation;
+use crate::shadow::estimator::{Shadow, ShadowInput, ShadowModel};
+use crate::shadow::messages::ShadowAlarm;
+
+/// What a run's shadow found, for its report.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ShadowReport {
+    /// The plant it ran (`linear, band modes only (…)`).
+    pub model: String,
+    /// Its order (states).
+    pub states: usize,
+    /// Ticks it saw.
+    pub ticks: u64,
+    /// Detector windows (s each).
+    pub window_s: f64,
+    /// The per-window false-alarm probability α the threshold is set at.
+    pub alpha: f64,
+    /// The mean time between false alarms that α states (h).
+    pub false_alarm_interval_h: f64,
+    /// The threshold on a window's NIS sum.
+    pub threshold: f64,
+    /// Windows completed.
+    pub windows: u64,
+    /// Windows over the threshold.
+    pub failed_windows: u64,
+    /// Mean of the windows' mean NIS (2 when the model holds).
+    pub mean_nis: f64,
+    /// Share of windows over the χ² 1 % quantile (0.01 when the model holds).
+    pub share_over_1pct: f64,
+    /// The alarms raised, in order.
+    pub alarms: Vec<ShadowAlarm>,
+    /// The virtual tip deflection against the backend's truth, √(Σe²/Σw²), when it has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tip_deflection_nrmse: Option<f64>,
+    /// Mean time the estimator took per tick on the writer thread (µs).
+    pub cost_us_per_tick: f64,
+}
+
+/// The shadow as a writer-thread stage, and the report it keeps.
+pub struct ShadowStage {
+    shadow: Shadow,
+    report: Arc<Mutex<ShadowReport>>,
+    see: f64,
+    sww: f64,
+    busy_ns: u128,
+}
+
+/// Whether an excitation drives through the signal generator (whose voltage the filter then
+/// needs).
+fn uses_generator(e: &Excitation) -> bool {
+    matches!(
+        e,
+        Excitation::Sine { .. } | Excitation::Chirp { .. } | Excitation::Random { .. }
+    )
+}
+
+impl ShadowStage {
+    /// A stage for a run with `excitation`, on a backend that reports the signal generator's
+    /// voltage when `generator_known`, keeping its tally in `report`: refused (naming
+    /// `shadow`) when the excitation drives through a generator the backend does not report —
+    /// the filter would not know its input.
+    pub fn new(
+        model: Arc<ShadowModel>,
+        excitation: &Excitation,
+        generator_known: bool,
+        report: Arc<Mutex<ShadowReport>>,
+    ) -> Result<Self, TwinError> {
+        if uses_generator(excitation) && !generator_known {
+            return Err(TwinError::Argument {
+                name: "shadow",
+                message: format!(
+                    "the excitation `{}` drives the amplifier through a signal generator whose \
+                     voltage this backend does not report (no `generator_v` channel): the \
+                     filter would not know its input; run the shadow with a tap, a release or \
+                     no excitation, or on a device that sends generator_v",
+                    excitation.label()
+                ),
+            });
+        }
+        let shadow = Shadow::new(model);
+        let d = shadow.detector();
+        if let Ok(mut r) = report.lock() {
+            *r = ShadowReport {
+                model: shadow.model().plant.model.clone(),
+                states: shadow.model().plant.order(),
+                window_s: d.window_s(),
+                alpha: d.alpha,
+                false_alarm_interval_h: shadow.model().spec.detector.false_alarm_interval_h,
+                threshold: d.threshold,
+                ..ShadowReport::default()
+            };
+        }
+        Ok(ShadowStage {
+            shadow,
+            report,
+            see: 0.0,
+            sww: 0.0,
+            busy_ns: 0,
+        })
+    }
+
+    /// One tick: its messages gain `/shadow/state`, `/shadow/residual` and any `/shadow/alarm`.
+    pub fn tick(&mut self, m: &mut TickMessages) {
+        let t0 = std::time::Instant::now();
+        let step = self.shadow.step(&ShadowInput {
+            t_s: m.sample.t_s,
+            dac_v: m.command.dac_v,
+            generator_v: m.command.generator_v.unwrap_or(0.0),
+            accel_v: m.sample.accel_v,
+            pzt_sensor_v: m.sample.pzt_sensor_v,
+        });
+        self.busy_ns += t0.elapsed().as_nanos();
+        if let Some(w) = m.sample.tip_deflection_m {
+            self.see += (step.state.tip_deflection_m - w).powi(2);
+            self.sww += w * w;
+        }
+        for e in [Encoded::of(&step.state), Encoded::of(&step.residual)]
+            .into_iter()
+            .chain(step.alarm.as_ref().map(Encoded::of))
+            .flatten()
+        {
+            m.extra.push(e);
+        }
+        if let Ok(mut r) = self.report.lock() {
+            r.ticks += 1;
+            let d = self.shadow.detector();
+            r.windows = d.windows;
+            r.failed_windows = d.failed_windows;
+            if d.windows > 0 {
+                r.mean_nis = d.nis_mean_sum / d.windows as f64;
+                r.share_over_1pct = d.over_1pct as f64 / d.windows as f64;
+            }
+            if let Some(a) = step.alarm {
+                r.alarms.push(a);
+            }
+            r.tip_deflection_nrmse = (self.sww > 0.0).then(|| (self.see / self.sww).sqrt());
+            r.cost_us_per_tick = self.busy_ns as f64 / 1e3 / r.ticks as f64;
+        }
+    }
+
+    /// The stage as the writer thread takes it.
+    pub fn into_stage(mut self) -> TickStage {
+        Box::new(move |m| self.tick(m))
+    }
+}
