@@ -273,25 +273,53 @@ impl Live {
         live.channel::<TwinShape>()?;
         live.channel::<LoopTiming>()?;
         live.channel::<OperatorAction>()?;
+        live.channel::<twin::shadow::ShadowState>()?;
+        live.channel::<twin::shadow::ShadowResidual>()?;
+        live.channel::<twin::shadow::ShadowAlarm>()?;
         Ok(live)
     }
 
     fn channel<M: Message>(&mut self) -> Result<Arc<RawChannel>> {
-        if let Some(c) = self.channels.get(M::TOPIC) {
+        self.raw_channel(M::TOPIC, M::SCHEMA, schema_of::<M>)
+    }
+
+    fn raw_channel(
+        &mut self,
+        topic: &'static str,
+        schema_name: &'static str,
+        schema: impl FnOnce() -> String,
+    ) -> Result<Arc<RawChannel>> {
+        if let Some(c) = self.channels.get(topic) {
             return Ok(c.clone());
         }
-        let c = ChannelBuilder::new(M::TOPIC)
+        let c = ChannelBuilder::new(topic)
             .message_encoding("json")
             .schema(Schema::new(
-                M::SCHEMA,
+                schema_name,
                 "jsonschema",
-                schema_of::<M>().into_bytes(),
+                schema().into_bytes(),
             ))
             .context(&self.ctx)
             .build_raw()
-            .with_context(|| format!("live channel {}", M::TOPIC))?;
-        self.channels.insert(M::TOPIC, c.clone());
+            .with_context(|| format!("live channel {topic}"))?;
+        self.channels.insert(topic, c.clone());
         Ok(c)
+    }
+
+    /// A message a writer-thread stage added to the tick (shadow mode's `/shadow/*`).
+    fn publish_encoded(&mut self, e: &hw::log::Encoded) {
+        let Ok(c) = self.raw_channel(e.topic(), e.schema_name(), || e.schema()) else {
+            return;
+        };
+        if c.has_sinks() {
+            self.published += 1;
+            c.log_with_meta(
+                e.data(),
+                PartialMetadata {
+                    log_time: Some(nanos(e.t_s())),
+                },
+            );
+        }
     }
 
     fn publish<M: Message>(&mut self, m: &M) {
@@ -327,6 +355,9 @@ impl Live {
         self.publish(&m.sample);
         self.publish(&m.command);
         self.publish(&m.state);
+        for e in &m.extra {
+            self.publish_encoded(e);
+        }
         if let Some(t) = &m.timing {
             self.publish(t);
         }

@@ -4,7 +4,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use twin::runs::simulate::StageFactory;
 use twin::shadow::{ShadowModel, ShadowReport, ShadowSpec, ShadowStage};
 
@@ -44,7 +44,8 @@ impl ShadowArgs {
             return Ok(None);
         }
         let mut spec = ShadowSpec {
-            modes: twin::analysis::plant::ModeChoice::parse(&self.shadow_modes)?,
+            modes: twin::analysis::plant::ModeChoice::parse(&self.shadow_modes)
+                .context("--shadow-modes")?,
             ..ShadowSpec::default()
         };
         spec.detector.window_s = self.shadow_window_s;
@@ -97,7 +98,7 @@ pub fn text(r: &ShadowReport) -> String {
         s += &format!(
             "shadow: ALARM at {:.2} s: {}{}: {}\n",
             a.t_s,
-            a.kind.name(),
+            a.kind,
             a.channel
                 .as_deref()
                 .map(|c| format!(": {c}"))

@@ -263,7 +263,7 @@ impl Detector {
         self.active = Some(key);
         Some(ShadowAlarm {
             t_s: w.t_s,
-            kind,
+            kind: kind.name().to_string(),
             channel: channel.map(str::to_string),
             statistic: sums[0],
             threshold: self.threshold,
@@ -328,7 +328,7 @@ mod tests {
             }
         }
         assert_eq!(alarms.len(), 1, "{alarms:?}");
-        assert_eq!(alarms[0].kind, AlarmKind::SensorFault);
+        assert_eq!(alarms[0].kind, AlarmKind::SensorFault.name());
         assert_eq!(alarms[0].channel.as_deref(), Some("accel_v"));
     }
 }

@@ -70,8 +70,7 @@ pub struct ShadowResidual {
 }
 
 /// What parted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AlarmKind {
     /// One channel's residual alone: a gain drift, a dropout, a stuck value.
     SensorFault,
@@ -98,8 +97,9 @@ impl AlarmKind {
 pub struct ShadowAlarm {
     /// When the window that raised it ended.
     pub t_s: f64,
-    /// What parted.
-    pub kind: AlarmKind,
+    /// What parted: `sensor_fault`, `model_mismatch` or `actuator_fault` ([`AlarmKind::name`];
+    /// a string, so the schema holds no `oneOf`).
+    pub kind: String,
     /// A sensor fault's channel (`accel_v`, `pzt_sensor_v`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub channel: Option<String>,

@@ -12,6 +12,8 @@ pub mod detector;
 pub mod estimator;
 pub mod messages;
 pub mod stage;
+#[cfg(test)]
+mod tests;
 
 pub use detector::{Detector, DetectorSpec};
 pub use estimator::{Shadow, ShadowInput, ShadowModel, ShadowSpec, ShadowStep};

@@ -88,6 +88,21 @@ impl DeskState {
         if let Some(t) = &m.timing {
             self.missed_ticks += u64::from(t.missed);
         }
+        for e in m
+            .extra
+            .iter()
+            .filter(|e| e.topic() == twin::shadow::messages::topic::ALARM)
+        {
+            if let Ok(a) = serde_json::from_slice::<twin::shadow::ShadowAlarm>(e.data()) {
+                self.events.push(format!(
+                    "{:.2} s SHADOW ALARM {}{}: {}",
+                    a.t_s,
+                    a.kind,
+                    a.channel.map(|c| format!(" {c}")).unwrap_or_default(),
+                    a.detail
+                ));
+            }
+        }
         for a in actions {
             self.events.push(format!(
                 "{:.2} s {} > {}: {}{}",

@@ -1,0 +1,143 @@
+//! Shadow mode (#27) end to end on `simulate --model linear` (the twin's own truth beside the
+//! estimate; fast): a clean run raises no alarm, its NIS is what the χ² thresholds assume and
+//! the virtual tip deflection follows the truth; each fault the twin plays is named within its
+//! delay; the channels are in the log; bad flags are refused naming the flag.
+
+use std::path::Path;
+
+use beamtwin_tests::{assert_exit_1, beamtwin_json, tmp_dir, write_file};
+use serde_json::Value;
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+/// A 20 s APF run with the rig's random drive (0.5 V rms at the generator), the shadow on, and
+/// `extra` flags; its JSON report.
+fn shadow_run(dir: &Path, name: &str, extra: &str) -> Value {
+    let out = dir.join(format!("{name}.mcap"));
+    beamtwin_json(
+        &format!(
+            "simulate --model linear --controller apf --excite random --duration 20 --shadow \
+             --json -o {} {extra}",
+            s(&out)
+        ),
+        &[],
+    )
+}
+
+fn alarms(v: &Value) -> Vec<(f64, String, String)> {
+    v["shadow"]["alarms"]
+        .as_array()
+        .expect("alarms")
+        .iter()
+        .map(|a| {
+            (
+                a["t_s"].as_f64().expect("t_s"),
+                a["kind"].as_str().expect("kind").to_string(),
+                a["channel"].as_str().unwrap_or("").to_string(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_clean_run_raises_no_alarm_its_nis_is_chi_square_and_the_virtual_tip_follows() {
+    let d = tmp_dir("shadow-clean");
+    // The paper's rig: 12-bit A/D, sensor noise on.
+    let v = shadow_run(&d, "clean", "");
+    let sh = &v["shadow"];
+    assert!(alarms(&v).is_empty(), "{sh}");
+    assert_eq!(sh["ticks"], 10_000, "{sh}");
+    // 80 windows of χ²(250)/125: their mean is 2 ± 0.01 (1σ) when the model holds.
+    let nis = sh["mean_nis"].as_f64().expect("mean_nis");
+    assert!((nis - 2.0).abs() < 0.1, "mean NIS {nis}");
+    let nrmse = sh["tip_deflection_nrmse"].as_f64().expect("nrmse");
+    assert!(nrmse <= 0.10, "12-bit and noise: NRMSE {nrmse}");
+    // The stated rate: one false alarm per 10 h at 0.25 s windows.
+    let alpha = sh["alpha"].as_f64().expect("alpha");
+    assert!((alpha - 0.25 / 36_000.0).abs() < 1e-12, "{alpha}");
+    // Without noise and with a 24-bit A/D the estimate is closer.
+    let text = std::fs::read_to_string("../assets/beams/qiu2009.toml").expect("the paper's rig");
+    let quiet = text
+        .replace("noise_rms_v = 0.005", "noise_rms_v = 0.0")
+        .replace("noise_rms_v = 0.002", "noise_rms_v = 0.0")
+        .replace(
+            "[signal_chain.adc]\nbits = 12",
+            "[signal_chain.adc]\nbits = 24",
+        );
+    assert!(quiet.contains("bits = 24") && !quiet.contains("noise_rms_v = 0.005"));
+    let rig = write_file(&d, "quiet.toml", quiet);
+    let v = shadow_run(&d, "quiet", &format!("--beam {}", s(&rig)));
+    let nrmse = v["shadow"]["tip_deflection_nrmse"].as_f64().expect("nrmse");
+    assert!(nrmse <= 0.05, "quiet rig: NRMSE {nrmse}");
+    assert!(alarms(&v).is_empty(), "{}", v["shadow"]);
+}
+
+#[test]
+fn each_fault_is_named_within_its_delay() {
+    let d = tmp_dir("shadow-faults");
+    // (fault, kind, channel, delay bound s)
+    for (fault, kind, channel, within_s) in [
+        ("sensor_gain=accel:0.8@10s", "sensor_fault", "accel_v", 2.0),
+        ("stuck=pzt@10s", "sensor_fault", "pzt_sensor_v", 1.0),
+        ("amp_gain=0.5@10s", "actuator_fault", "", 2.0),
+        ("stiffness=-2%@10s", "model_mismatch", "", 10.0),
+    ] {
+        let v = shadow_run(&d, "fault", &format!("--fault {fault}"));
+        let a = alarms(&v);
+        let first = a.first().unwrap_or_else(|| panic!("{fault}: no alarm"));
+        assert_eq!(
+            (first.1.as_str(), first.2.as_str()),
+            (kind, channel),
+            "{fault}: {a:?}"
+        );
+        assert!(
+            first.0 > 10.0 && first.0 <= 10.0 + within_s,
+            "{fault}: {a:?}"
+        );
+        if kind == "sensor_fault" {
+            assert!(
+                a.iter().all(|x| x.1 != "model_mismatch"),
+                "{fault}: a sensor fault raised a mismatch too: {a:?}"
+            );
+            // The estimate goes on from the filter without the faulty sensor.
+            let n = v["shadow"]["tip_deflection_nrmse"].as_f64().expect("nrmse");
+            assert!(n <= 0.10, "{fault}: NRMSE {n}");
+        }
+        if kind == "actuator_fault" {
+            let g = v["shadow"]["alarms"][0]["gain_ratio"]
+                .as_f64()
+                .expect("gain");
+            assert!((g - 0.5).abs() < 0.1, "{fault}: gain ratio {g}");
+        }
+        std::fs::remove_file(d.join("fault.mcap")).ok();
+    }
+    // A tip mass knocked on: an alarm within 10 s (what it is called: see the notes).
+    let v = shadow_run(&d, "mass", "--fault tip_mass=+10%@10s");
+    let a = alarms(&v);
+    assert!(
+        a.first().is_some_and(|x| x.0 > 10.0 && x.0 <= 20.0),
+        "{a:?}"
+    );
+}
+
+#[test]
+fn bad_shadow_and_fault_flags_are_refused_naming_them() {
+    let d = tmp_dir("shadow-bad");
+    let out = d.join("x.mcap");
+    for (flags, needle) in [
+        ("--fault stuck=tip@1s", "--fault"),
+        ("--fault stiffness=-2%@1s --model rapier", "--model linear"),
+        ("--shadow --shadow-modes 0", "--shadow-modes"),
+        ("--shadow --shadow-window-s 100", "window"),
+    ] {
+        let o = beamtwin_tests::beamtwin_line(
+            &format!("simulate --duration 1 -o {} {flags}", s(&out)),
+            &[],
+        )
+        .expect("runs");
+        assert_exit_1(&o, needle);
+        assert!(!out.exists(), "{flags}: a refused run wrote a log");
+    }
+}
