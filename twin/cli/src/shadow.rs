@@ -73,8 +73,9 @@ impl ShadowRun {
 pub fn text(r: &ShadowReport) -> String {
     let mut s = format!(
         "shadow: {} ({} states), {} ticks, filter {:.1} us/tick; detector window {:.2} s, \
-         threshold {:.1} (alpha {:.2e}: one false alarm per {} h); {} windows, {} over, mean \
-         NIS {:.3} (2 when the model holds), {:.2} % over the 1 % level\n",
+         threshold {:.1} (alpha {:.2e}: one false alarm per {} h); {} windows, {} over, {} not \
+         judged (missed ticks), mean NIS {:.3} (2 when the model holds), {:.2} % over the 1 % \
+         level\n",
         r.model,
         r.states,
         r.ticks,
@@ -85,6 +86,7 @@ pub fn text(r: &ShadowReport) -> String {
         r.false_alarm_interval_h,
         r.windows,
         r.failed_windows,
+        r.skipped_windows,
         r.mean_nis,
         100.0 * r.share_over_1pct
     );

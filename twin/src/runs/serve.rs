@@ -24,7 +24,8 @@ use crate::error::TwinError;
 use crate::model::backend::TwinBackend;
 use crate::model::chain::BeamOutputs;
 use crate::model::excitation::Excitation;
-use crate::model::{Beam, JointParams};
+use crate::model::faults::{is_fault_part, parse_faults, Fault};
+use crate::model::{JointParams, TwinModel};
 
 /// Faults injected into the sample stream (probabilities per sample).
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -42,6 +43,20 @@ pub struct Inject {
     pub garbage: f64,
     /// Seed.
     pub seed: u64,
+}
+
+/// Parse a `--inject` list: the link's faults (probabilities, [`Inject::parse`]) and the
+/// rig's ([`crate::model::faults`]: `stiffness=-2%@30s`, `sensor_gain=accel:0.8@20s`, …), in
+/// any order; errors name `inject`.
+pub fn parse_inject(spec: &str) -> Result<(Inject, Vec<Fault>), TwinError> {
+    let (rig, link): (Vec<&str>, Vec<&str>) = spec
+        .split(',')
+        .filter(|p| !p.is_empty())
+        .partition(|p| is_fault_part(p));
+    Ok((
+        Inject::parse(&link.join(","))?,
+        parse_faults(&rig.join(","), "inject")?,
+    ))
 }
 
 impl Inject {
@@ -106,6 +121,11 @@ pub struct ServeOptions {
     pub sessions: Option<u32>,
     /// Fault injection.
     pub inject: Inject,
+    /// The rig's faults, played in every session at their times from its start (physical ones
+    /// need `model` linear).
+    pub faults: Vec<Fault>,
+    /// The beam model the emulator steps.
+    pub model: TwinModel,
     /// The rig key ([`Key::NONE`]: none, loopback only).
     pub key: Key,
     /// Allow a non-loopback address without a key.
@@ -355,8 +375,8 @@ pub fn serve_on(
         // Everything the client's options decide is built before the session starts: a bad
         // option is refused to that client, and the emulator goes on (#24 item 2).
         let twin = match excitation_from(&hello.options, cfg).and_then(|excitation| {
-            let beam = Beam::with_params(cfg, cfg.twin.segments, params.clone())?;
-            TwinBackend::new(beam, excitation)
+            let beam = opts.model.build(cfg, params)?;
+            TwinBackend::with_model(beam, &cfg.signal_chain, excitation)?.with_faults(&opts.faults)
         }) {
             Ok(t) => t,
             Err(e) => {

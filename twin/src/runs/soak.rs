@@ -164,6 +164,8 @@ pub fn soak(
         idle_timeout_s: 2.0,
         sessions: Some(1),
         inject: opts.sample_faults,
+        faults: Vec::new(),
+        model: crate::model::TwinModel::Rapier,
         key: opts.key.clone(),
         insecure: false,
         truth: None,

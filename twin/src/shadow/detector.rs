@@ -11,6 +11,9 @@
 //! tried: when it explains the window (what is left under the χ²(2N − 1) quantile, or 80 % of
 //! the excess over 2N) it is an actuator fault with that gain ratio; else a model mismatch.
 //!
+//! A window with a tick the loop missed (a late or lost sample, held) and the four after it
+//! are not judged: the filter's transient after a link's gap is not the rig's.
+//!
 //! An alarm is raised when its kind (and channel) first appears — a model mismatch when two
 //! windows in a row say so (the first window after a drive fault is a transient the drive test
 //! cannot fit yet) — and stays raised (and silent) until `clear_windows` windows in a row pass.
@@ -72,11 +75,17 @@ impl DetectorSpec {
     }
 }
 
+/// Windows not judged after one with a missed tick (the filter's transient after a link's
+/// gap: a held sample and a command applied a tick late).
+const SKIP_AFTER_MISS: u32 = 4;
+
 /// One tick's statistics, from the estimator.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WindowInput {
     /// Sample time.
     pub t_s: f64,
+    /// The loop missed this tick.
+    pub missed: bool,
     /// NIS of the two-sensor, accelerometer-only and PZT-only filters.
     pub nis: [f64; 3],
     /// φᵀS⁻¹e: the innovation's projection on a drive error's signature.
@@ -112,6 +121,9 @@ pub struct Detector {
     pub windows: u64,
     /// Windows over the alarm threshold.
     pub failed_windows: u64,
+    /// Windows not judged (a missed tick in them or in the few before).
+    pub skipped_windows: u64,
+    skip: u32,
     /// Sum of every complete window's mean NIS (their mean is 2 when the model holds).
     pub nis_mean_sum: f64,
     /// Windows whose two-sensor sum passed the 1 % quantile (1 % of them when the model holds).
@@ -144,6 +156,8 @@ impl Detector {
             passing: 0,
             windows: 0,
             failed_windows: 0,
+            skipped_windows: 0,
+            skip: 0,
             nis_mean_sum: 0.0,
             over_1pct: 0,
         }
@@ -172,12 +186,21 @@ impl Detector {
         self.glr.0 += w.glr_num;
         self.glr.1 += w.glr_den;
         self.k += 1;
+        if w.missed {
+            // This window and the next few are the link's, not the rig's.
+            self.skip = SKIP_AFTER_MISS + 1;
+        }
         if self.k < self.n {
             return None;
         }
         let sums = std::mem::take(&mut self.sums);
         let (num, den) = std::mem::take(&mut self.glr);
         self.k = 0;
+        if self.skip > 0 {
+            self.skip -= 1;
+            self.skipped_windows += 1;
+            return None;
+        }
         self.windows += 1;
         self.last_mean = sums[0] / self.n as f64;
         self.nis_mean_sum += self.last_mean;
@@ -300,6 +323,7 @@ mod tests {
         for k in 0..windows * 10 {
             d.push(&WindowInput {
                 t_s: k as f64 * 0.002,
+                missed: false,
                 nis: [
                     c2.sample(&mut rng),
                     c1.sample(&mut rng),
@@ -320,6 +344,7 @@ mod tests {
             let p = c1.sample(&mut rng);
             if let Some(al) = d.push(&WindowInput {
                 t_s: k as f64 * 0.002,
+                missed: false,
                 nis: [a + p, a, p],
                 glr_num: 0.0,
                 glr_den: 0.0,

@@ -193,6 +193,9 @@ pub struct ShadowInput {
     pub accel_v: f64,
     /// The PZT-sensor channel.
     pub pzt_sensor_v: f64,
+    /// The loop missed this tick (a late or missing sample, held): no measurement update, and
+    /// the detector does not judge the windows around it (a gap is the link's, not the rig's).
+    pub missed: bool,
 }
 
 /// What one tick gives.
@@ -264,7 +267,11 @@ impl Shadow {
             };
             let e = y - &f.c * xi;
             nis[i] = (e.transpose() * &f.s_inv * &e)[(0, 0)];
-            let x = xi + &f.m * &e;
+            let x = if input.missed {
+                xi.clone()
+            } else {
+                xi + &f.m * &e
+            };
             self.xi[i] = &md.a * &x + &md.bu * u;
             if i == 0 {
                 e_both = [e[0], e[1]];
@@ -322,6 +329,7 @@ impl Shadow {
         };
         let alarm = self.detector.push(&WindowInput {
             t_s: input.t_s,
+            missed: input.missed,
             nis,
             glr_num,
             glr_den,

@@ -36,6 +36,8 @@ pub struct ShadowReport {
     pub windows: u64,
     /// Windows over the threshold.
     pub failed_windows: u64,
+    /// Windows not judged: the loop missed a tick in them or just before (a link's gap).
+    pub skipped_windows: u64,
     /// Mean of the windows' mean NIS (2 when the model holds).
     pub mean_nis: f64,
     /// Share of windows over the χ² 1 % quantile (0.01 when the model holds).
@@ -121,6 +123,7 @@ impl ShadowStage {
             generator_v: m.command.generator_v.unwrap_or(0.0),
             accel_v: m.sample.accel_v,
             pzt_sensor_v: m.sample.pzt_sensor_v,
+            missed: m.timing.is_some_and(|t| t.missed),
         });
         self.busy_ns += t0.elapsed().as_nanos();
         if let Some(w) = m.sample.tip_deflection_m {
@@ -139,6 +142,7 @@ impl ShadowStage {
             let d = self.shadow.detector();
             r.windows = d.windows;
             r.failed_windows = d.failed_windows;
+            r.skipped_windows = d.skipped_windows;
             if d.windows > 0 {
                 r.mean_nis = d.nis_mean_sum / d.windows as f64;
                 r.share_over_1pct = d.over_1pct as f64 / d.windows as f64;

@@ -26,9 +26,14 @@ pub struct Args {
     /// Exit after this many sessions.
     #[arg(long)]
     sessions: Option<u32>,
-    /// Fault injection on the sample stream: loss=P,reorder=P,duplicate=P,corrupt=P,garbage=P,seed=N.
+    /// Fault injection on the sample stream: loss=P,reorder=P,duplicate=P,corrupt=P,garbage=P,seed=N;
+    /// and on the rig, at a time from each session's start: stiffness=-2%@30s, tip_mass=+10%@30s
+    /// (both need --model linear), sensor_gain=accel:0.8@20s, stuck=pzt@20s, amp_gain=0.5@20s.
     #[arg(long, default_value = "")]
     inject: String,
+    /// Beam model the emulator steps: `rapier` or `linear` (`linear:K`).
+    #[arg(long, default_value = "rapier")]
+    model: String,
     /// Stream the emulator's truth live to Foxglove on HOST:PORT (default 127.0.0.1:8766, beside
     /// a client's `--live` on 8765): the sensors and the tip as the twin has them, the command
     /// it applied, the actuator voltage and the beam — what the client cannot see. Fed from its
@@ -44,6 +49,18 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let key = a.key.key()?;
     let cfg = a.rig.load()?;
+    let (inject, faults) = twin::runs::serve::parse_inject(&a.inject)?;
+    let model = twin::model::TwinModel::parse(&a.model)?;
+    if let Some(f) = faults
+        .iter()
+        .find(|f| f.is_physical() && model == twin::model::TwinModel::Rapier)
+    {
+        anyhow::bail!(
+            "invalid --inject: `{}` changes the beam, which only the linear twin can do on a \
+             schedule: give --model linear",
+            f.label()
+        );
+    }
     let params = twin::model::tuned_params(&cfg)?;
     let rt = hw::realtime::try_realtime(80);
     eprintln!("serve: {}", rt.note());
@@ -66,7 +83,9 @@ pub fn run(a: Args) -> Result<()> {
         watchdog_periods: a.watchdog_periods,
         idle_timeout_s: a.idle_timeout_s,
         sessions: a.sessions,
-        inject: twin::runs::serve::Inject::parse(&a.inject)?,
+        inject,
+        faults,
+        model,
         key,
         insecure: a.key.insecure,
         truth,
