@@ -16,7 +16,7 @@
 //!
 //! An alarm is raised when its kind (and channel) first appears — a model mismatch when two
 //! windows in a row say so (the first window after a drive fault is a transient the drive test
-//! cannot fit yet) — and stays raised (and silent) until `clear_windows` windows in a row pass.
+//! cannot fit yet) — and stays raised (a raised mismatch also covers later lone-channel windows) (and silent) until `clear_windows` windows in a row pass.
 
 use crate::error::TwinError;
 use crate::shadow::chi2;
@@ -275,7 +275,12 @@ impl Detector {
             }
         };
         let key = (kind, channel);
-        if self.active == Some(key) {
+        // A raised mismatch also explains a window where one sensor alone parts (the other's
+        // signal is too weak against its noise to show the moved mode): no sensor alarm then.
+        let covered = self
+            .active
+            .is_some_and(|a| a.0 == AlarmKind::ModelMismatch && kind == AlarmKind::SensorFault);
+        if self.active == Some(key) || covered {
             return None;
         }
         let confirmed = self.pending == Some(key);
