@@ -244,6 +244,9 @@ pub struct TickMessages {
     pub shape: Option<TwinShape>,
     /// `/controller/state`.
     pub state: ControllerState,
+    /// Messages a stage on the writer thread derived from the tick (shadow mode's
+    /// `/shadow/*`, [`crate::writer::TickStage`]), written and streamed after the tick's own.
+    pub extra: Vec<Encoded>,
 }
 
 impl TickMessages {
@@ -293,6 +296,7 @@ impl TickMessages {
                 actuator_v: probes.amp_v.unwrap_or(0.0),
                 poses: sh.poses,
             }),
+            extra: Vec::new(),
         }
     }
 }
@@ -457,7 +461,7 @@ impl Encoded {
         })
     }
 
-    /// Its channel.
+    /// Its channel's topic.
     pub fn topic(&self) -> &'static str {
         self.topic
     }
@@ -467,19 +471,25 @@ impl Encoded {
         self.schema_name
     }
 
-    /// Its channel's JSON schema (generated now).
+    /// Its channel's JSON schema ([`schema_of`]).
     pub fn schema(&self) -> String {
         (self.schema)()
     }
 
-    /// Its time (s).
+    /// Its time.
     pub fn t_s(&self) -> f64 {
         self.t_s
     }
 
-    /// The message as JSON.
+    /// The message, as JSON.
     pub fn data(&self) -> &[u8] {
         &self.data
+    }
+}
+
+impl PartialEq for Encoded {
+    fn eq(&self, other: &Self) -> bool {
+        (self.topic, self.t_s, &self.data) == (other.topic, other.t_s, &other.data)
     }
 }
 
@@ -606,6 +616,9 @@ impl Recorder {
         }
         if let Some(sh) = &m.shape {
             self.message(sh)?;
+        }
+        for e in &m.extra {
+            self.encoded(e)?;
         }
         Ok(())
     }

@@ -52,10 +52,13 @@ pub struct SceneSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Feed {
     /// `simulate`, `run`: the loop's timing and the operator's actions; the beam when the
-    /// backend has its shape (the twin; a network DAQ or a card does not).
+    /// backend has its shape (the twin; a network DAQ or a card does not); shadow mode's
+    /// `/shadow/state`, `/shadow/residual` and `/shadow/alarm` with `--shadow`.
     Run {
         /// The backend reports the beam's shape.
         shape: bool,
+        /// Shadow mode runs (its stage adds `/shadow/*` to each tick).
+        shadow: bool,
     },
     /// `serve`: the emulator's own timing.
     Emulator,
@@ -310,7 +313,7 @@ impl Live {
             );
         }
         let port = server.port();
-        let shape = !matches!(feed, Feed::Run { shape: false });
+        let shape = !matches!(feed, Feed::Run { shape: false, .. });
         let scene = shape.then(|| {
             ChannelBuilder::new("/twin/scene")
                 .context(&ctx)
@@ -336,9 +339,14 @@ impl Live {
             live.advertise::<TwinShape>()?;
         }
         match feed {
-            Feed::Run { .. } => {
+            Feed::Run { shadow, .. } => {
                 live.advertise::<LoopTiming>()?;
                 live.advertise::<OperatorAction>()?;
+                if shadow {
+                    live.advertise::<twin::shadow::ShadowState>()?;
+                    live.advertise::<twin::shadow::ShadowResidual>()?;
+                    live.advertise::<twin::shadow::ShadowAlarm>()?;
+                }
             }
             Feed::Emulator => live.advertise::<LoopTiming>()?,
             Feed::Training => {
@@ -419,6 +427,10 @@ impl Live {
         self.publish(&m.sample);
         self.publish(&m.command);
         self.publish(&m.state);
+        // What a writer-thread stage added to the tick (shadow mode's `/shadow/*`).
+        for e in &m.extra {
+            self.encoded(e);
+        }
         if let Some(t) = &m.timing {
             self.publish(t);
         }
@@ -645,7 +657,10 @@ mod tests {
         let live = Live::for_rig(
             "127.0.0.1:0",
             &cfg,
-            Feed::Run { shape: true },
+            Feed::Run {
+                shape: true,
+                shadow: false,
+            },
             0.0,
             None,
             &Access::default(),

@@ -90,7 +90,10 @@ pub fn bench(cfg: &twin::config::BeamConfig, stall_s: f64) -> Result<LiveBench> 
         spec.log_path = Some(dir.join(format!("live-{with_viewer}.mcap")));
         let (watchers, _) = args.start(
             cfg,
-            true,
+            crate::live::Feed::Run {
+                shape: true,
+                shadow: false,
+            },
             spec.controller.as_ref(),
             "",
             0.0,

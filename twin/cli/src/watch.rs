@@ -51,14 +51,14 @@ impl WatchArgs {
     }
 
     /// Start what the flags ask for, for a run of `law` (`None`: open loop) on `cfg`'s rig
-    /// (whose backend reports the beam's shape when `shape`), called `title` on the console,
+    /// (what the live view streams beside every run's channels: `feed`), called `title` on the console,
     /// planned for `duration_s`, whose stop flag the console's `q` sets; nothing when nothing
     /// watches.
     #[allow(clippy::too_many_arguments)]
     pub fn start(
         &self,
         cfg: &twin::config::BeamConfig,
-        shape: bool,
+        feed: crate::live::Feed,
         law: Option<&twin::config::ControllerSpec>,
         title: &str,
         duration_s: f64,
@@ -77,7 +77,7 @@ impl WatchArgs {
             Some(addr) => Some(Live::for_rig(
                 addr,
                 cfg,
-                crate::live::Feed::Run { shape },
+                feed,
                 self.live_wait_s,
                 Some(control.clone()),
                 &self.reach.access(link_key)?,
