@@ -659,7 +659,7 @@ mod tests {
             &cfg,
             Feed::Run {
                 shape: true,
-                shadow: false,
+                shadow: true,
             },
             0.0,
             None,

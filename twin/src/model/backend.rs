@@ -11,7 +11,7 @@ use crate::error::TwinError;
 use crate::model::beam_model::BeamModel;
 use crate::model::excitation::{Excitation, ExcitationSource};
 use crate::model::faults::{faulted_model, Channel, Fault, FaultKind};
-use crate::model::linear_twin::LinearModel;
+use crate::model::linear_twin::{LinearBeam, LinearModel};
 use crate::model::signal_chain::{Drive, Sensed, SignalChain};
 
 /// The in-process twin as a backend.
@@ -93,7 +93,11 @@ impl TwinBackend {
     pub fn with_faults(mut self, faults: &[Fault]) -> Result<Self, TwinError> {
         let cfg = self.beam.config().clone();
         for f in faults {
-            let model = match self.beam.as_linear_mut() {
+            let model = match self
+                .beam
+                .as_any_mut()
+                .and_then(|a| a.downcast_mut::<LinearBeam>())
+            {
                 Some(lin) => faulted_model(&cfg, lin.model(), f.kind)?,
                 None if f.is_physical() => {
                     return Err(TwinError::Argument {
@@ -137,7 +141,12 @@ impl TwinBackend {
                 FaultKind::Stuck(c) => self.faults.stuck[ch(c)] = Some(None),
                 FaultKind::AmpGain(g) => self.faults.amp_gain = g,
                 FaultKind::Stiffness(_) | FaultKind::TipMass(_) => {
-                    if let (Some(m), Some(lin)) = (model, self.beam.as_linear_mut()) {
+                    if let (Some(m), Some(lin)) = (
+                        model,
+                        self.beam
+                            .as_any_mut()
+                            .and_then(|a| a.downcast_mut::<LinearBeam>()),
+                    ) {
                         lin.swap_model(m).map_err(|e| HwError::Backend {
                             backend: "twin".into(),
                             message: e.to_string(),

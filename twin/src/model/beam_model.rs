@@ -37,8 +37,9 @@ pub trait BeamModel: Send {
     fn segment_poses(&self) -> Vec<Pose>;
     /// The model's name in logs and reports: `rapier` or `linear`.
     fn model_name(&self) -> &'static str;
-    /// The linear twin, when this is one (a physical fault swaps its model).
-    fn as_linear_mut(&mut self) -> Option<&mut crate::model::linear_twin::LinearBeam> {
+    /// The model itself, for a caller that needs one kind of model (a physical fault swaps
+    /// the linear twin's model: it downcasts to `LinearBeam`); `None` by default.
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
         None
     }
 }

@@ -794,7 +794,7 @@ impl BeamModel for LinearBeam {
     fn model_name(&self) -> &'static str {
         "linear"
     }
-    fn as_linear_mut(&mut self) -> Option<&mut LinearBeam> {
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
         Some(self)
     }
 }
