@@ -192,21 +192,38 @@ fn bench_json_reports_a_real_time_factor_per_segment_count() -> Result<()> {
     assert_eq!(v["sweep"]["same_rows"].as_bool(), Some(true));
     assert!(v["sweep"]["speedup"].as_f64().unwrap() > 0.0);
     let runs = v["runs"].as_array().expect("runs");
-    // Per N, the rapier chain and the linear twin.
-    assert_eq!(runs.len(), 4);
-    for (r, (n, model)) in runs.iter().zip([
-        (10, "rapier"),
-        (10, "linear"),
-        (20, "rapier"),
-        (20, "linear"),
+    // Per N, the rapier chain on stock rapier and on the rig's engine (side by side, each
+    // against the stock row), and the linear twin.
+    assert_eq!(runs.len(), 6);
+    for (r, (n, model, engine)) in runs.iter().zip([
+        (10, "rapier", Some("stock")),
+        (10, "rapier", Some("reuse")),
+        (10, "linear", None),
+        (20, "rapier", Some("stock")),
+        (20, "rapier", Some("reuse")),
+        (20, "linear", None),
     ]) {
         assert_eq!(r["segments"].as_u64(), Some(n));
         assert_eq!(r["model"].as_str(), Some(model));
+        assert_eq!(r["engine"].as_str(), engine, "{r}");
         assert!(r["substep_s"].as_f64().unwrap() > 0.0);
+        assert!(r["substep_us"].as_f64().unwrap() > 0.0);
         assert!(r["real_time_factor"].as_f64().unwrap() > 0.0);
         // The whole closed loop (twin backend, APF, safety, through hw::run_loop) is timed too.
         assert!(r["loop_real_time_factor"].as_f64().unwrap() > 0.0);
+        // A rapier row's speed-ups over the stock row of its N (stock's own is 1).
+        let ratio = r["step_speedup_vs_stock"].as_f64();
+        assert_eq!(ratio.is_some(), engine.is_some(), "{r}");
+        if engine == Some("stock") {
+            assert_eq!(ratio, Some(1.0), "{r}");
+            assert_eq!(r["loop_speedup_vs_stock"].as_f64(), Some(1.0), "{r}");
+        }
     }
+    // An unknown engine is refused, naming the flag and the engines there are.
+    let out = beamtwin(&["bench", "--engines", "stock,turbo", "--render-frames", "0"])?;
+    assert_eq!(out.status.code(), Some(1), "bench --engines stock,turbo");
+    assert!(stderr(&out).contains("--engines"), "{}", stderr(&out));
+    assert!(stderr(&out).contains("explicit"), "{}", stderr(&out));
     // #16 (hostile input): 0 and 1 segments panicked in nalgebra; 1000 was accepted.
     for bad in ["0", "1", "1000", "20,1"] {
         let out = beamtwin(&["bench", "--segments", bad, "--render-frames", "0"])?;

@@ -1,14 +1,16 @@
 //! `beamtwin bench`: the twin's real-time factor (simulated seconds per wall-clock second) for
-//! each model (the rapier chain and the linear twin), twice per segment count: the bare physics step (what the integrator costs, the number #13's
+//! each model (the rapier chain, once per rapier engine asked for, and the linear twin), twice
+//! per segment count: the bare physics step (what the integrator costs, the number #13's
 //! speed target is stated in) and the whole closed loop as `simulate` runs it — the twin
 //! backend (signal chain, quantisers, amplifier), the APF law and the safety stage, driven by
-//! the one tick loop `hw::run_loop` (no log written).
+//! the one tick loop `hw::run_loop` (no log written). The engines run side by side in one
+//! run, each against stock rapier's row of the same N.
 
 use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::config::BeamConfig;
+use crate::config::{BeamConfig, RapierEngine};
 use crate::error::TwinError;
 use crate::model::backend::TwinBackend;
 use crate::model::beam_model::BeamModel;
@@ -22,10 +24,15 @@ use crate::runs::simulate::loop_safety;
 pub struct BenchRun {
     /// The beam model: `rapier` (the multibody chain) or `linear` (its linearisation).
     pub model: String,
+    /// The rapier engine (`twin.engine`) of a `rapier` row; `None` for the linear twin (built
+    /// from the config's engine).
+    pub engine: Option<String>,
     /// Segments N.
     pub segments: usize,
     /// Physics substep h.
     pub substep_s: f64,
+    /// Wall time per physics substep (µs): `tick_us` / substeps.
+    pub substep_us: f64,
     /// Simulated seconds per wall second, stepping a tapped beam tick by tick.
     pub real_time_factor: f64,
     /// Wall time per control tick (µs).
@@ -33,6 +40,10 @@ pub struct BenchRun {
     /// Simulated seconds per wall second of the closed loop (twin backend + APF + safety,
     /// through `hw::run_loop`, no log).
     pub loop_real_time_factor: f64,
+    /// A `rapier` row's step speed over stock rapier's at the same N (when stock ran too).
+    pub step_speedup_vs_stock: Option<f64>,
+    /// The same for the closed loop.
+    pub loop_speedup_vs_stock: Option<f64>,
 }
 
 /// The `bench --json` document.
@@ -153,8 +164,15 @@ pub fn sweep_bench(dir: &std::path::Path, runs: usize) -> Result<SweepBench, Twi
     })
 }
 
-/// Time `sim_s` simulated seconds of a tapped, tuned beam for each N (tuning excluded).
-pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchReport, TwinError> {
+/// Time `sim_s` simulated seconds of a tapped, tuned beam for each N (tuning excluded): the
+/// rapier chain once per engine in `engines` (in that order, side by side), then the linear
+/// twin. The joint parameters are tuned once per N, with the config's engine, and shared.
+pub fn run(
+    cfg: &BeamConfig,
+    segments: &[usize],
+    engines: &[RapierEngine],
+    sim_s: f64,
+) -> Result<BenchReport, TwinError> {
     let mut runs = Vec::new();
     if let Some(n) = segments
         .iter()
@@ -184,7 +202,16 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
         let mut c = cfg.clone();
         c.twin.segments = n;
         let params = tuned_params(&c)?;
-        for model in [TwinModel::Rapier, TwinModel::Linear { modes: None }] {
+        let first = runs.len();
+        let models = engines
+            .iter()
+            .map(|e| (TwinModel::Rapier, Some(*e)))
+            .chain([(TwinModel::Linear { modes: None }, None)]);
+        for (model, engine) in models {
+            let mut c = c.clone();
+            if let Some(e) = engine {
+                c.twin.engine = e;
+            }
             // Built (and, for the linear twin, linearised) before the clock starts.
             let mut beam = model.build(&c, &params)?;
             beam.set_tip_force(0.01 / c.twin.tick_s);
@@ -200,12 +227,26 @@ pub fn run(cfg: &BeamConfig, segments: &[usize], sim_s: f64) -> Result<BenchRepo
             let loop_wall = closed_loop_wall_s(&c, model.build(&c, &params)?, ticks)?;
             runs.push(BenchRun {
                 model: model.label(),
+                engine: engine.map(|e| e.name().to_string()),
                 segments: n,
                 substep_s: c.substep_s(),
+                substep_us: wall / (ticks * c.twin.substeps) as f64 * 1e6,
                 real_time_factor: ticks as f64 * c.twin.tick_s / wall,
                 tick_us: wall / ticks as f64 * 1e6,
                 loop_real_time_factor: ticks as f64 * c.twin.tick_s / loop_wall,
+                step_speedup_vs_stock: None,
+                loop_speedup_vs_stock: None,
             });
+        }
+        let stock = runs[first..]
+            .iter()
+            .find(|r| r.engine.as_deref() == Some(RapierEngine::Stock.name()))
+            .map(|r| (r.real_time_factor, r.loop_real_time_factor));
+        if let Some((step, whole)) = stock {
+            for r in runs[first..].iter_mut().filter(|r| r.engine.is_some()) {
+                r.step_speedup_vs_stock = Some(r.real_time_factor / step);
+                r.loop_speedup_vs_stock = Some(r.loop_real_time_factor / whole);
+            }
         }
     }
     Ok(BenchReport {

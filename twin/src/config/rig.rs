@@ -186,6 +186,83 @@ pub struct TwinSettings {
     /// Gravity vector (x along the beam, z the bending direction). `[0,0,0]` for a rig whose
     /// bending plane is horizontal, as the paper's.
     pub gravity_mps2: [f64; 3],
+    /// How rapier assembles the chain's mass matrix (`twin.engine`; the vendored patch,
+    /// `vendor/PATCHES.md`). Left out of a written config when it is the default.
+    #[serde(default, skip_serializing_if = "RapierEngine::is_default")]
+    pub engine: RapierEngine,
+}
+
+/// The rapier chain's mass-matrix assembly, each step of the vendored patch on top of the one
+/// before (`vendor/PATCHES.md`): `stock` is rapier 0.36.1's own code path.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RapierEngine {
+    /// rapier 0.36.1 unchanged.
+    Stock,
+    /// A: each link's products over its leading Jacobian columns only (bit-identical to stock).
+    Columns,
+    /// A + B: one merged product per link (stock to rounding, ≤ 1e-12 in the logs).
+    Merged,
+    /// A + B + C: without the implicit Coriolis/gyroscopic term (as MuJoCo's `implicitfast`)
+    /// in a substep where no segment turns by more than
+    /// [`RapierEngine::EXPLICIT_MAX_ANGLE_RAD`] (large motions keep it: dropped throughout, a
+    /// 0.2 m release drifts 4e-3 from stock in 10 s).
+    Explicit,
+    /// A + B + C + D: in those substeps, the factorised mass matrix kept while no link pose
+    /// moved more than [`RapierEngine::REUSE_TOLERANCE`]. The twin's default: `twin`'s
+    /// `rapier_engine` tests hold its band modes, a 0.2 m release and the demo's runs to stock.
+    #[default]
+    Reuse,
+}
+
+impl RapierEngine {
+    /// Every engine, stock first, each adding one step.
+    pub const ALL: [RapierEngine; 5] = [
+        RapierEngine::Stock,
+        RapierEngine::Columns,
+        RapierEngine::Merged,
+        RapierEngine::Explicit,
+        RapierEngine::Reuse,
+    ];
+
+    /// `Explicit`, `Reuse`: the implicit Coriolis/gyroscopic term is dropped in a substep where
+    /// no segment turns by more than this (rad; 10 mrad/s at the 1 ms substep, a tip amplitude
+    /// of about 0.3 mm in mode 1). At 1e-4 a 0.2 m release's tip acceleration drifted 6.5e-6
+    /// from stock's; at 1e-5, 1e-11.
+    pub const EXPLICIT_MAX_ANGLE_RAD: f64 = 1e-5;
+
+    /// `Reuse`: the largest change of a link pose component (m, or a rotation-quaternion
+    /// component) over which the factorised mass matrix is kept.
+    pub const REUSE_TOLERANCE: f64 = 1e-5;
+
+    /// Whether this is the default (`twin.engine` left out).
+    pub fn is_default(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// The name `twin.engine` and `bench --engines` take.
+    pub fn name(&self) -> &'static str {
+        match self {
+            RapierEngine::Stock => "stock",
+            RapierEngine::Columns => "columns",
+            RapierEngine::Merged => "merged",
+            RapierEngine::Explicit => "explicit",
+            RapierEngine::Reuse => "reuse",
+        }
+    }
+
+    /// The engine called `name`, or an error listing the names.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|e| e.name() == name)
+            .ok_or_else(|| {
+                format!(
+                    "unknown engine {name:?}: one of {}",
+                    Self::ALL.map(|e| e.name()).join(", ")
+                )
+            })
+    }
 }
 
 fn one() -> f64 {

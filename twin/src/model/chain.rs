@@ -7,7 +7,7 @@
 use hw::log::Pose;
 use rapier3d_f64::prelude::*;
 
-use crate::config::BeamConfig;
+use crate::config::{BeamConfig, RapierEngine};
 use crate::error::TwinError;
 use crate::model::layout::ChainLayout;
 use crate::model::params::JointParams;
@@ -73,6 +73,30 @@ pub(crate) fn push_history(hist: &mut [f64; 3], w: f64, h: f64) -> f64 {
     let [w1, w2, w3] = *hist;
     *hist = [w, w1, w2];
     (2.0 * w - 5.0 * w1 + 4.0 * w2 - w3) / (h * h)
+}
+
+/// rapier's multibody options for `engine` (the vendored patch's steps, `vendor/PATCHES.md`).
+pub fn step_options(engine: RapierEngine) -> MultibodyStepOptions {
+    let exact = MultibodyStepOptions::default();
+    match engine {
+        RapierEngine::Stock => MultibodyStepOptions::stock(),
+        RapierEngine::Columns => MultibodyStepOptions {
+            assembly: MassMatrixAssembly::LeadingColumns,
+            ..exact
+        },
+        RapierEngine::Merged => exact,
+        RapierEngine::Explicit => MultibodyStepOptions {
+            implicit_coriolis: false,
+            explicit_coriolis_max_angle: RapierEngine::EXPLICIT_MAX_ANGLE_RAD,
+            ..exact
+        },
+        RapierEngine::Reuse => MultibodyStepOptions {
+            implicit_coriolis: false,
+            explicit_coriolis_max_angle: RapierEngine::EXPLICIT_MAX_ANGLE_RAD,
+            mass_matrix_reuse_tolerance: Some(RapierEngine::REUSE_TOLERANCE),
+            ..exact
+        },
+    }
 }
 
 /// Local axis the revolute joints turn about.
@@ -142,6 +166,12 @@ impl Beam {
                 .ok_or_else(|| TwinError::Build(format!("joint {i} would close a loop")))?;
             bodies.push(handle);
             joints.push(jh);
+        }
+        if let Some((mb, _)) = joints
+            .first()
+            .and_then(|j| world.multibody_joints.get_mut(*j))
+        {
+            mb.set_step_options(step_options(cfg.twin.engine));
         }
         let mut beam = Beam {
             world,

@@ -4,9 +4,12 @@ use anyhow::Result;
 
 use crate::args::{non_negative, positive, print_json_or, RigArg};
 
-/// Real-time factor of the twin for N = 10, 20, 40 with the default physics settings.
+/// Real-time factor of the twin for N = 10, 20, 40, 80 with the default physics settings: the
+/// rapier chain on stock rapier and on the rig's engine side by side, and the linear twin.
 #[derive(clap::Args)]
-#[command(after_help = "Example:\n  beamtwin bench --json")]
+#[command(
+    after_help = "Examples:\n  beamtwin bench --json\n  beamtwin bench --engines stock,columns,merged,explicit,reuse --sim-s 2 --render-frames 0 --compare-hours 0 --sweep-runs 0"
+)]
 pub struct Args {
     #[command(flatten)]
     rig: RigArg,
@@ -14,8 +17,13 @@ pub struct Args {
     #[arg(long, default_value_t = 10.0, value_parser = positive)]
     sim_s: f64,
     /// Segment counts to time.
-    #[arg(long, value_delimiter = ',', default_values_t = vec![10, 20, 40])]
+    #[arg(long, value_delimiter = ',', default_values_t = vec![10, 20, 40, 80])]
     segments: Vec<usize>,
+    /// rapier engines to time the chain on, side by side (stock, columns, merged, explicit,
+    /// reuse: each step of the vendored patch on top of the one before); default: stock and
+    /// the rig's `twin.engine`.
+    #[arg(long, value_delimiter = ',', value_parser = twin::config::RapierEngine::parse)]
+    engines: Vec<twin::config::RapierEngine>,
     /// Frames for the render/encode measurement at 1280x720 (0 skips it).
     #[arg(long, default_value_t = 120)]
     render_frames: u64,
@@ -45,7 +53,16 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     let cfg = a.rig.load()?;
-    let mut report = twin::bench::run(&cfg, &a.segments, a.sim_s)?;
+    let engines = if a.engines.is_empty() {
+        let mut e = vec![twin::config::RapierEngine::Stock];
+        if cfg.twin.engine != twin::config::RapierEngine::Stock {
+            e.push(cfg.twin.engine);
+        }
+        e
+    } else {
+        a.engines.clone()
+    };
+    let mut report = twin::bench::run(&cfg, &a.segments, &engines, a.sim_s)?;
     if a.render_frames > 0 {
         match crate::video::bench_render(&cfg, 1280, 720, a.render_frames) {
             Ok(b) => {
@@ -74,18 +91,32 @@ pub fn run(a: Args) -> Result<()> {
     }
     print_json_or(a.json, &report, || {
         let mut s = format!(
-            "{:>8} {:>8} {:>12} {:>12} {:>10} {:>12}\n",
-            "model", "segments", "substep_s", "real_time_x", "tick_us", "loop_rt_x"
+            "{:>8} {:>9} {:>8} {:>10} {:>11} {:>12} {:>10} {:>10} {:>10} {:>10}\n",
+            "model",
+            "engine",
+            "segments",
+            "substep_s",
+            "substep_us",
+            "real_time_x",
+            "tick_us",
+            "loop_rt_x",
+            "step_vs_st",
+            "loop_vs_st"
         );
+        let ratio = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.2}x"));
         for r in &report.runs {
             s += &format!(
-                "{:>8} {:>8} {:>12} {:>12.2} {:>10.2} {:>12.2}\n",
+                "{:>8} {:>9} {:>8} {:>10} {:>11.2} {:>12.2} {:>10.2} {:>10.2} {:>10} {:>10}\n",
                 r.model,
+                r.engine.as_deref().unwrap_or("-"),
                 r.segments,
                 r.substep_s,
+                r.substep_us,
                 r.real_time_factor,
                 r.tick_us,
-                r.loop_real_time_factor
+                r.loop_real_time_factor,
+                ratio(r.step_speedup_vs_stock),
+                ratio(r.loop_speedup_vs_stock)
             );
         }
         match (&report.render.render_adapter, &report.render.render_error) {
