@@ -433,6 +433,18 @@ fn requests_without_a_bound_are_refused_naming_the_bound() {
                 says: &["frames", "--speed", "54000"],
             },
             Case {
+                line: "render modes --modes 1 --fps 1e-320 -o {d}/m.mp4",
+                says: &["--fps", "[1, 240]", "got 1e-320"],
+            },
+            Case {
+                line: "render modes --modes 1 --bitrate-bps 0 -o {d}/m.mp4",
+                says: &["--bitrate-bps", "10000"],
+            },
+            Case {
+                line: "design lqg --corner-gain 5 -o {d}/lqg.toml",
+                says: &["--corner-gain", "[0, 0.9]"],
+            },
+            Case {
                 line: "modes --beam heavy.toml",
                 says: &["twin.substeps", "400 × 1000", "4000"],
             },

@@ -126,7 +126,7 @@ pub fn ranged(
         if (lo..=hi).contains(&v) {
             Ok(v)
         } else {
-            Err(format!("must be in [{lo}, {hi}], got {v}"))
+            Err(format!("must be in [{lo}, {hi}], got {s}"))
         }
     }
 }

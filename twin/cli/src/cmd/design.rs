@@ -58,14 +58,14 @@ struct LqgArgs {
     /// The law's dac_limit_v.
     #[arg(long, default_value_t = 5.0, value_parser = positive)]
     dac_limit: f64,
-    /// Robustness corners checked: frequency scale of modes 1 and 2 (±).
-    #[arg(long, default_value_t = 0.05, value_parser = non_negative)]
+    /// Robustness corners checked: frequency scale of modes 1 and 2 (±, 0–0.5).
+    #[arg(long, default_value_t = 0.05, value_parser = crate::args::ranged(0.0, 0.5))]
     corner_f: f64,
-    /// Robustness corners: the accelerometer lag's change (± s).
-    #[arg(long, default_value_t = 0.0025, value_parser = non_negative)]
+    /// Robustness corners: the accelerometer lag's change (± s, 0–0.05).
+    #[arg(long, default_value_t = 0.0025, value_parser = crate::args::ranged(0.0, 0.05))]
     corner_lag: f64,
-    /// Robustness corners: the actuator gain's scale (±).
-    #[arg(long, default_value_t = 0.10, value_parser = non_negative)]
+    /// Robustness corners: the actuator gain's scale (±, 0–0.9: the gain stays positive).
+    #[arg(long, default_value_t = 0.10, value_parser = crate::args::ranged(0.0, 0.9))]
     corner_gain: f64,
     /// The controller file to write (TOML).
     #[arg(short, long)]

@@ -41,11 +41,11 @@ pub struct Args {
     /// Frame height.
     #[arg(long, default_value_t = 720)]
     height: u32,
-    /// Frames per second.
-    #[arg(long, default_value_t = 30.0)]
+    /// Frames per second (1–240).
+    #[arg(long, default_value_t = 30.0, value_parser = crate::args::ranged(1.0, 240.0))]
     fps: f64,
-    /// H.264 bitrate (bits/s).
-    #[arg(long, default_value_t = 4_000_000)]
+    /// H.264 bitrate (bits/s, 10 000–200 000 000).
+    #[arg(long, default_value_t = 4_000_000, value_parser = clap::value_parser!(u32).range(10_000..=200_000_000))]
     bitrate_bps: u32,
     /// Video length (s): per mode for `modes` (default 3), at most this much for a log.
     #[arg(long)]
