@@ -141,3 +141,106 @@ fn bad_shadow_and_fault_flags_are_refused_naming_them() {
         assert!(!out.exists(), "{flags}: a refused run wrote a log");
     }
 }
+
+/// `bench --shadow-s`: the two paced runs side by side and the shadow's cost, in its JSON
+/// shape (speeds are not asserted: the VM is noisy).
+#[test]
+fn bench_reports_the_paced_runs_with_and_without_the_shadow_side_by_side() {
+    let v = beamtwin_json(
+        "bench --json --sim-s 0.05 --segments 10 --engines stock --render-frames 0 \
+         --compare-hours 0 --sweep-runs 0 --shadow-s 1",
+        &[],
+    );
+    let b = &v["shadow"];
+    assert_eq!(b["duration_s"], 1.0, "{b}");
+    for run in ["idle_loop", "without_shadow", "with_shadow"] {
+        assert_eq!(b[run]["ticks"], 500, "{run}: {b}");
+        for p in ["p50_us", "p99_us", "max_us"] {
+            assert!(b[run]["jitter"][p].as_f64().is_some(), "{run}.{p}: {b}");
+        }
+        assert!(b[run]["missed_ticks"].as_u64().is_some(), "{run}: {b}");
+    }
+    let ratio = b["p99_jitter_ratio"].as_f64().expect("ratio");
+    let (with, without) = (
+        b["with_shadow"]["jitter"]["p99_us"].as_f64().expect("p99"),
+        b["without_shadow"]["jitter"]["p99_us"]
+            .as_f64()
+            .expect("p99"),
+    );
+    assert!(
+        (ratio - with / without.max(1e-9)).abs() <= 1e-9 * ratio.abs().max(1.0),
+        "{b}"
+    );
+    let added = b["missed_ticks_added"].as_i64().expect("added");
+    assert_eq!(
+        added,
+        b["with_shadow"]["missed_ticks"].as_i64().unwrap()
+            - b["without_shadow"]["missed_ticks"].as_i64().unwrap()
+    );
+    assert_eq!(b["shadow_states"], 78, "{b}");
+    assert!(b["filter_us_per_tick"].as_f64().expect("cost") > 0.0, "{b}");
+    assert!(b["tracker_us_per_tick"].as_f64().is_some(), "{b}");
+    assert!(b["alarms"].as_u64().is_some(), "{b}");
+}
+
+/// The modal tracker (#27's acceptance): stiffness −2 % at 30 s (every mode's frequency
+/// × √0.98); 60 s later the tracker's window holds only the new beam.
+#[test]
+fn the_modal_tracker_follows_a_stiffness_drop_and_raises_a_model_mismatch() {
+    let d = tmp_dir("shadow-tracker");
+    let out = d.join("stiff.mcap");
+    let v = beamtwin_json(
+        &format!(
+            "simulate --model linear --controller apf --excite random --duration 90 --shadow \
+             --fault stiffness=-2%@30s --json -o {}",
+            s(&out)
+        ),
+        &[],
+    );
+    let sh = &v["shadow"];
+    let model: Vec<f64> = sh["model_frequencies_hz"]
+        .as_array()
+        .expect("model f")
+        .iter()
+        .map(|f| f.as_f64().expect("f"))
+        .collect();
+    // APF's closed loop: f1 near 2.5 Hz, f2 moved down from 16.4 Hz.
+    assert!(
+        (model[0] - 2.5).abs() < 0.05 && (model[1] - 15.7).abs() < 0.2,
+        "{model:?}"
+    );
+    let last = &sh["last_modes"];
+    assert!(
+        (last["t_s"].as_f64().expect("t") - 90.0).abs() < 0.01,
+        "{last}"
+    );
+    let modes = last["modes"].as_array().expect("modes");
+    assert_eq!(modes.len(), 2, "{last}");
+    let expect = 0.98f64.sqrt();
+    for m in modes {
+        let (f, lo, hi, f0) = (
+            m["frequency_hz"].as_f64().unwrap(),
+            m["frequency_hz_low"].as_f64().unwrap(),
+            m["frequency_hz_high"].as_f64().unwrap(),
+            m["model_frequency_hz"].as_f64().unwrap(),
+        );
+        let new = f0 * expect;
+        assert!(lo <= new && new <= hi, "interval covers the new f: {m}");
+        assert!((f / new - 1.0).abs() < 0.01, "{m}");
+    }
+    // f2's move (−1 %) is outside its interval: a model mismatch from the tracker, naming it.
+    let tracked: Vec<&Value> = sh["alarms"]
+        .as_array()
+        .expect("alarms")
+        .iter()
+        .filter(|a| a["mode"].is_u64())
+        .collect();
+    assert!(!tracked.is_empty(), "{sh}");
+    for a in &tracked {
+        assert_eq!(a["kind"], "model_mismatch", "{a}");
+        let t = a["t_s"].as_f64().unwrap();
+        assert!(t > 30.0, "{a}");
+        let shift = a["frequency_shift"].as_f64().unwrap();
+        assert!((shift - (expect - 1.0)).abs() < 0.008, "{a}");
+    }
+}

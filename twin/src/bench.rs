@@ -60,6 +60,8 @@ pub struct BenchReport {
     pub sweep: Option<SweepBench>,
     /// A paced live run's tick timing with no viewer and with a stalled one (`--live-stall-s`).
     pub live: Option<LiveBench>,
+    /// A paced run without and with shadow mode, side by side (`--shadow-s`).
+    pub shadow: Option<ShadowBench>,
 }
 
 /// Render and encode rates at 1280×720, measured by the command line (the renderer is its).
@@ -255,6 +257,7 @@ pub fn run(
         compare: None,
         sweep: None,
         live: None,
+        shadow: None,
     })
 }
 
@@ -415,4 +418,133 @@ pub fn compare_bench(dir: &std::path::Path, hours: f64) -> Result<CompareBench, 
         report_s: (t3 - t2).as_secs_f64(),
         total_s: (t3 - t0).as_secs_f64(),
     })
+}
+
+/// The same paced run twice, side by side — without and with shadow mode (`bench
+/// --shadow-s`): APF on the linear twin under the random drive (the shadow's use case; the
+/// linear twin so the loop's own cost stays far below a tick in any build), logged to MCAP, at
+/// real-time priority when the machine grants it, the machine's floor measured first.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShadowBench {
+    /// Length of each run (s).
+    pub duration_s: f64,
+    /// The machine's floor: as many ticks paced with nothing in them.
+    pub idle_loop: crate::runs::simulate::PacedTiming,
+    /// The run without the shadow.
+    pub without_shadow: crate::runs::simulate::PacedTiming,
+    /// The run with it (the estimator and the modal tracker on the log writer thread).
+    pub with_shadow: crate::runs::simulate::PacedTiming,
+    /// p99 jitter with the shadow over p99 jitter without.
+    pub p99_jitter_ratio: f64,
+    /// Missed ticks with the shadow minus missed ticks without (the shadow must add none).
+    pub missed_ticks_added: i64,
+    /// The shadow's order (states of the plant its filters run on).
+    pub shadow_states: usize,
+    /// The filter bank's and detector's mean cost per tick on the writer thread (µs).
+    pub filter_us_per_tick: f64,
+    /// The modal tracker's cost per tick, averaged over every tick (µs; its identifications
+    /// run every few seconds, so a tick that runs one costs much more).
+    pub tracker_us_per_tick: f64,
+    /// Alarms the shadow raised on this clean run (0 expected).
+    pub alarms: usize,
+}
+
+/// Run [`ShadowBench`]'s two paced runs of `duration_s` on `cfg`'s rig, their logs in `dir`.
+pub fn shadow_bench(
+    cfg: &BeamConfig,
+    duration_s: f64,
+    dir: &std::path::Path,
+) -> Result<ShadowBench, TwinError> {
+    use crate::runs::simulate::{PacedTiming, RunExtras, Watch};
+    let ticks = crate::runs::simulate::run_ticks(
+        duration_s,
+        cfg.twin.tick_s,
+        crate::runs::simulate::MAX_RUN_S,
+    )
+    .map_err(|e| match e {
+        TwinError::Argument { message, .. } => TwinError::Argument {
+            name: "shadow_s",
+            message,
+        },
+        other => other,
+    })?;
+    std::fs::create_dir_all(dir).map_err(|e| TwinError::Io {
+        path: dir.display().to_string(),
+        source: e,
+    })?;
+    let params = tuned_params(cfg)?;
+    let mut spec = crate::runs::RunSpec {
+        controller: crate::config::resolve("apf")?,
+        excitation: Excitation::parse("random", &cfg.excitation)?,
+        duration_s,
+        shape_rate_hz: 0.0,
+        log_path: None,
+        model: TwinModel::Linear { modes: None },
+    };
+    let period = std::time::Duration::from_secs_f64(cfg.twin.tick_s);
+    let idle = std::thread::scope(|s| {
+        s.spawn(|| {
+            hw::realtime::try_realtime(80);
+            hw::realtime::idle_loop(period, ticks)
+        })
+        .join()
+    })
+    .map_err(|_| panicked("the idle loop"))?;
+    let mut timings = Vec::new();
+    let mut report = None;
+    for with_shadow in [false, true] {
+        spec.log_path = Some(dir.join(format!("shadow-{with_shadow}.mcap")));
+        let (stage, rep) = match with_shadow {
+            true => {
+                let (f, r) = crate::shadow::ShadowStage::factory(cfg, &Default::default());
+                (Some(f), Some(r))
+            }
+            false => (None, None),
+        };
+        let watch = Watch {
+            pace: Some(1.0),
+            law_slot: None,
+            on_tick: hw::writer::on_tick(|_, _| {}),
+        };
+        let extras = RunExtras {
+            faults: Vec::new(),
+            stage,
+        };
+        let (params, spec) = (&params, &spec);
+        let r = std::thread::scope(|s| {
+            s.spawn(move || {
+                hw::realtime::try_realtime(80);
+                crate::runs::simulate::simulate_with(cfg, params, spec, None, Some(watch), extras)
+            })
+            .join()
+        })
+        .map_err(|_| panicked("the paced run"))??;
+        timings.push(r.paced.ok_or_else(|| panicked("a paced run's timing"))?);
+        report = rep.and_then(|r| r.lock().ok().map(|r| r.clone()));
+    }
+    let rep = report.unwrap_or_default();
+    Ok(ShadowBench {
+        duration_s,
+        idle_loop: PacedTiming {
+            jitter: idle.jitter(),
+            latency: idle.latency(),
+            ticks,
+            missed_ticks: idle.missed,
+        },
+        without_shadow: timings[0],
+        with_shadow: timings[1],
+        p99_jitter_ratio: timings[1].jitter.p99_us / timings[0].jitter.p99_us.max(1e-9),
+        missed_ticks_added: timings[1].missed_ticks as i64 - timings[0].missed_ticks as i64,
+        shadow_states: rep.states,
+        filter_us_per_tick: rep.cost_us_per_tick,
+        tracker_us_per_tick: rep.tracker_cost_us_per_tick,
+        alarms: rep.alarms.len(),
+    })
+}
+
+fn panicked(what: &str) -> TwinError {
+    TwinError::Numerical {
+        what: "bench",
+        message: format!("{what} failed (a thread panicked or gave no timing)"),
+    }
 }

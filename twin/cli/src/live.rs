@@ -346,6 +346,7 @@ impl Live {
                     live.advertise::<twin::shadow::ShadowState>()?;
                     live.advertise::<twin::shadow::ShadowResidual>()?;
                     live.advertise::<twin::shadow::ShadowAlarm>()?;
+                    live.advertise::<twin::shadow::ShadowModes>()?;
                 }
             }
             Feed::Emulator => live.advertise::<LoopTiming>()?,

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use anyhow::{Context as _, Result};
 use twin::runs::simulate::StageFactory;
-use twin::shadow::{ShadowModel, ShadowReport, ShadowSpec, ShadowStage};
+use twin::shadow::{ShadowReport, ShadowSpec, ShadowStage};
 
 /// The shadow's flags.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -26,6 +26,14 @@ pub struct ShadowArgs {
     /// the lowest K.
     #[arg(long, default_value = "all", requires = "shadow")]
     pub shadow_modes: String,
+    /// With --shadow: the modal tracker's sliding window (s; covariance SSI on the measured
+    /// channels every --shadow-track-every-s, f1 and f2 with intervals on /shadow/modes); 0
+    /// turns it off.
+    #[arg(long, default_value_t = 60.0, requires = "shadow", value_parser = crate::args::non_negative)]
+    pub shadow_track_s: f64,
+    /// With --shadow: data between two of the tracker's estimates (s).
+    #[arg(long, default_value_t = 5.0, requires = "shadow", value_parser = crate::args::positive)]
+    pub shadow_track_every_s: f64,
 }
 
 /// A run's shadow: the report its stage fills, read after the run.
@@ -51,13 +59,10 @@ impl ShadowArgs {
         spec.detector.window_s = self.shadow_window_s;
         spec.detector.false_alarm_interval_h = self.shadow_false_alarm_h;
         spec.detector.check()?;
-        let report = Arc::new(Mutex::new(ShadowReport::default()));
-        let (cfg, out) = (cfg.clone(), report.clone());
-        let factory: StageFactory = Box::new(move |ctx| {
-            let model = ShadowModel::design(&cfg, &spec, ctx.sample_period_s)?;
-            let stage = ShadowStage::new(model, &ctx.excitation, ctx.generator_known, out)?;
-            Ok(stage.into_stage())
-        });
+        spec.tracker.window_s = self.shadow_track_s;
+        spec.tracker.every_s = self.shadow_track_every_s;
+        spec.tracker.check()?;
+        let (factory, report) = ShadowStage::factory(cfg, &spec);
         Ok(Some((factory, ShadowRun { report })))
     }
 }
@@ -92,6 +97,25 @@ pub fn text(r: &ShadowReport) -> String {
     );
     if let Some(n) = r.tip_deflection_nrmse {
         s += &format!("shadow: virtual tip deflection against the backend's truth: NRMSE {n:.4}\n");
+    }
+    if let Some(m) = &r.last_modes {
+        s += &format!(
+            "shadow: modal tracker: {} estimates ({} failed), the last over {:.0} s to {:.1} s:",
+            r.tracker_estimates, r.tracker_failed, m.window_s, m.t_s
+        );
+        for t in &m.modes {
+            s += &format!(
+                " f{} {:.4} Hz [{:.4}, {:.4}] against the model's {:.4} ({:+.2} %{})",
+                t.mode,
+                t.frequency_hz,
+                t.frequency_hz_low,
+                t.frequency_hz_high,
+                t.model_frequency_hz,
+                100.0 * t.shift,
+                if t.covers_model { "" } else { ", outside" }
+            );
+        }
+        s += "\n";
     }
     if r.alarms.is_empty() {
         s += "shadow: no alarm\n";

@@ -196,6 +196,7 @@ fn drive<B: Backend>(
             sample_period_s: dt,
             generator_known,
             excitation: spec.excitation.clone(),
+            law: spec.controller.as_ref().map(|c| c.config.clone()),
         })
     }) {
         Some(Err(e)) => {

@@ -135,6 +135,8 @@ pub struct StageContext {
     pub generator_known: bool,
     /// The run's excitation.
     pub excitation: Excitation,
+    /// The run's law (`None`: open loop), for a stage that models the closed loop.
+    pub law: Option<controller::ControllerConfig>,
 }
 
 /// Builds a run's writer-thread stage from its [`StageContext`].
@@ -214,6 +216,7 @@ fn run_model(
             sample_period_s: dt,
             generator_known: true,
             excitation: spec.excitation.clone(),
+            law: spec.controller.as_ref().map(|c| c.config.clone()),
         })?),
         None => None,
     };

@@ -299,6 +299,8 @@ impl Detector {
             single_threshold: self.single_threshold,
             gain_ratio,
             window_s,
+            mode: None,
+            frequency_shift: None,
             detail,
         })
     }

@@ -35,6 +35,8 @@ pub struct ShadowSpec {
     pub noise: KalmanNoise,
     /// The detector.
     pub detector: DetectorSpec,
+    /// The slow modal tracker.
+    pub tracker: crate::shadow::tracker::TrackerSpec,
 }
 
 impl Default for ShadowSpec {
@@ -47,6 +49,7 @@ impl Default for ShadowSpec {
                 sensor_noise_scale: 1.0,
             },
             detector: DetectorSpec::default(),
+            tracker: Default::default(),
         }
     }
 }

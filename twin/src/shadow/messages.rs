@@ -16,6 +16,8 @@ pub mod topic {
     pub const RESIDUAL: &str = "/shadow/residual";
     /// Alarms.
     pub const ALARM: &str = "/shadow/alarm";
+    /// The modal tracker's estimates.
+    pub const MODES: &str = "/shadow/modes";
 }
 
 /// One mode's estimate.
@@ -115,10 +117,51 @@ pub struct ShadowAlarm {
     /// An actuator fault's estimated gain ratio (drive response now / the model's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gain_ratio: Option<f64>,
-    /// The window (s).
+    /// The window (s): the detector's, or the modal tracker's for its alarm.
     pub window_s: f64,
+    /// The modal tracker's alarm: the mode that moved (1, 2). Its `statistic` is then
+    /// |f − f_model| (Hz) and `threshold` the interval's half-width (Hz); the one-sensor sums
+    /// are 0 (no window test).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<u32>,
+    /// The modal tracker's alarm: how much the mode moved, f / f_model − 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frequency_shift: Option<f64>,
     /// The evidence in words.
     pub detail: String,
+}
+
+/// One mode as the modal tracker has it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct TrackedMode {
+    /// Mode number (1, 2).
+    pub mode: u32,
+    /// Its damped frequency over the window (Hz).
+    pub frequency_hz: f64,
+    /// The 95 % interval's lower end (jackknife over the window's segments).
+    pub frequency_hz_low: f64,
+    /// Its upper end.
+    pub frequency_hz_high: f64,
+    /// Its damping ratio.
+    pub damping_ratio: f64,
+    /// The model's value: the loop as run (the run's law closed around the shadow's plant).
+    pub model_frequency_hz: f64,
+    /// f / f_model − 1.
+    pub shift: f64,
+    /// Whether the interval covers the model's value.
+    pub covers_model: bool,
+}
+
+/// One `/shadow/modes` message: the modal tracker's estimate over the last `window_s`, made
+/// every few seconds of data. A mode SSI did not find is absent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ShadowModes {
+    /// The last sample's time.
+    pub t_s: f64,
+    /// The window (s).
+    pub window_s: f64,
+    /// Modes 1 and 2.
+    pub modes: Vec<TrackedMode>,
 }
 
 macro_rules! message {
@@ -135,3 +178,4 @@ macro_rules! message {
 message!(ShadowState, topic::STATE, "beamtwin.ShadowState");
 message!(ShadowResidual, topic::RESIDUAL, "beamtwin.ShadowResidual");
 message!(ShadowAlarm, topic::ALARM, "beamtwin.ShadowAlarm");
+message!(ShadowModes, topic::MODES, "beamtwin.ShadowModes");

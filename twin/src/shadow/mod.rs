@@ -5,7 +5,8 @@
 //!
 //! `messages` (the `/shadow/*` channels) → `chi2` (the χ² tail and quantile) → `estimator`
 //! (the filter bank and virtual sensors, sans I/O) → `detector` (windowed χ² tests and their
-//! classification) → `stage` (the estimator on a run's log writer thread).
+//! classification) → `tracker` (covariance SSI on a sliding window: f1, f2 with intervals, a
+//! moved mode's alarm) → `stage` (the estimator on a run's log writer thread).
 
 pub mod chi2;
 pub mod detector;
@@ -14,8 +15,12 @@ pub mod messages;
 pub mod stage;
 #[cfg(test)]
 mod tests;
+pub mod tracker;
 
 pub use detector::{Detector, DetectorSpec};
 pub use estimator::{Shadow, ShadowInput, ShadowModel, ShadowSpec, ShadowStep};
-pub use messages::{AlarmKind, ModeEstimate, ShadowAlarm, ShadowResidual, ShadowState};
+pub use messages::{
+    AlarmKind, ModeEstimate, ShadowAlarm, ShadowModes, ShadowResidual, ShadowState, TrackedMode,
+};
 pub use stage::{ShadowReport, ShadowStage};
+pub use tracker::{ModalTracker, TrackerSpec};

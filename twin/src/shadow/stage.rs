@@ -10,10 +10,13 @@ use hw::log::{Encoded, TickMessages};
 use hw::writer::TickStage;
 use serde::Serialize;
 
+use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::excitation::Excitation;
-use crate::shadow::estimator::{Shadow, ShadowInput, ShadowModel};
-use crate::shadow::messages::ShadowAlarm;
+use crate::runs::simulate::StageFactory;
+use crate::shadow::estimator::{Shadow, ShadowInput, ShadowModel, ShadowSpec};
+use crate::shadow::messages::{ShadowAlarm, ShadowModes};
+use crate::shadow::tracker::{model_frequencies, ModalTracker};
 
 /// What a run's shadow found, for its report.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -49,11 +52,26 @@ pub struct ShadowReport {
     pub tip_deflection_nrmse: Option<f64>,
     /// Mean time the estimator took per tick on the writer thread (µs).
     pub cost_us_per_tick: f64,
+    /// The modal tracker's estimates made.
+    pub tracker_estimates: u64,
+    /// Those SSI could not make (a mode not stable in the window).
+    pub tracker_failed: u64,
+    /// The model's f1, f2 the tracker holds its estimates against (Hz; the loop as run).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub model_frequencies_hz: Vec<f64>,
+    /// The tracker's last estimate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_modes: Option<ShadowModes>,
+    /// Mean time the modal tracker took per tick, its identifications spread over every tick
+    /// (µs).
+    pub tracker_cost_us_per_tick: f64,
 }
 
 /// The shadow as a writer-thread stage, and the report it keeps.
 pub struct ShadowStage {
     shadow: Shadow,
+    tracker: Option<ModalTracker>,
+    tracker_ns: u128,
     report: Arc<Mutex<ShadowReport>>,
     see: f64,
     sww: f64,
@@ -107,6 +125,8 @@ impl ShadowStage {
         }
         Ok(ShadowStage {
             shadow,
+            tracker: None,
+            tracker_ns: 0,
             report,
             see: 0.0,
             sww: 0.0,
@@ -126,6 +146,12 @@ impl ShadowStage {
             missed: m.timing.is_some_and(|t| t.missed),
         });
         self.busy_ns += t0.elapsed().as_nanos();
+        let t1 = std::time::Instant::now();
+        let tracked = self
+            .tracker
+            .as_mut()
+            .and_then(|t| t.push(m.sample.t_s, m.sample.accel_v, m.sample.pzt_sensor_v));
+        self.tracker_ns += t1.elapsed().as_nanos();
         if let Some(w) = m.sample.tip_deflection_m {
             self.see += (step.state.tip_deflection_m - w).powi(2);
             self.sww += w * w;
@@ -136,6 +162,11 @@ impl ShadowStage {
             .flatten()
         {
             m.extra.push(e);
+        }
+        if let Some((modes, alarms)) = &tracked {
+            m.extra.extend(Encoded::of(modes));
+            m.extra
+                .extend(alarms.iter().filter_map(|a| Encoded::of(a).ok()));
         }
         if let Ok(mut r) = self.report.lock() {
             r.ticks += 1;
@@ -150,9 +181,49 @@ impl ShadowStage {
             if let Some(a) = step.alarm {
                 r.alarms.push(a);
             }
+            if let Some((modes, alarms)) = tracked {
+                r.last_modes = Some(modes);
+                r.alarms.extend(alarms);
+            }
+            if let Some(t) = &self.tracker {
+                r.tracker_estimates = t.estimates;
+                r.tracker_failed = t.failed;
+            }
+            r.tracker_cost_us_per_tick = self.tracker_ns as f64 / 1e3 / r.ticks as f64;
             r.tip_deflection_nrmse = (self.sww > 0.0).then(|| (self.see / self.sww).sqrt());
             r.cost_us_per_tick = self.busy_ns as f64 / 1e3 / r.ticks as f64;
         }
+    }
+
+    /// The stage with a modal tracker beside the filters.
+    pub fn with_tracker(mut self, tracker: ModalTracker) -> Self {
+        if let Ok(mut r) = self.report.lock() {
+            r.model_frequencies_hz = tracker.model_hz().to_vec();
+        }
+        self.tracker = Some(tracker);
+        self
+    }
+
+    /// The factory a run calls once its backend is open (so a model for another tick is
+    /// refused before the run starts), for `cfg`'s rig with `spec`, and the report its stage
+    /// fills: the one way `simulate --shadow`, `run --shadow` and `bench --shadow-s` build it.
+    pub fn factory(
+        cfg: &BeamConfig,
+        spec: &ShadowSpec,
+    ) -> (StageFactory, Arc<Mutex<ShadowReport>>) {
+        let report = Arc::new(Mutex::new(ShadowReport::default()));
+        let (cfg, spec, out) = (cfg.clone(), spec.clone(), report.clone());
+        let factory: StageFactory = Box::new(move |ctx| {
+            let model = ShadowModel::design(&cfg, &spec, ctx.sample_period_s)?;
+            let mut stage = ShadowStage::new(model, &ctx.excitation, ctx.generator_known, out)?;
+            if spec.tracker.window_s > 0.0 {
+                let f = model_frequencies(&cfg, spec.modes, ctx.law.as_ref())?;
+                let tracker = ModalTracker::new(spec.tracker, ctx.sample_period_s, f);
+                stage = stage.with_tracker(tracker);
+            }
+            Ok(stage.into_stage())
+        });
+        (factory, report)
     }
 
     /// The stage as the writer thread takes it.

@@ -9,7 +9,7 @@ use hw::writer::LogWriter;
 use crate::config::BeamConfig;
 use crate::error::TwinError;
 use crate::model::Excitation;
-use crate::shadow::messages::{ShadowAlarm, ShadowResidual, ShadowState};
+use crate::shadow::messages::{ShadowAlarm, ShadowModes, ShadowResidual, ShadowState};
 use crate::shadow::{ShadowModel, ShadowReport, ShadowSpec, ShadowStage};
 
 fn shadow_refusal(r: Result<impl Sized, TwinError>, needle: &str) {
@@ -65,6 +65,7 @@ fn the_shadow_channels_have_no_type_union() {
         schema_of::<ShadowState>(),
         schema_of::<ShadowResidual>(),
         schema_of::<ShadowAlarm>(),
+        schema_of::<ShadowModes>(),
     ] {
         let v: serde_json::Value = serde_json::from_str(&schema).expect("JSON");
         assert!(!union(&v) && !schema.contains("null"), "{schema}");

@@ -37,6 +37,11 @@ pub struct Args {
     /// this long (s), side by side: the loop's tick jitter and missed ticks (0 skips it).
     #[arg(long, default_value_t = 0.0, value_parser = crate::args::ranged(0.0, crate::args::MAX_WAIT_S))]
     live_stall_s: f64,
+    /// A paced APF run on the linear twin under the random drive, this long (s), without and
+    /// with --shadow side by side: the loop's tick jitter and missed ticks, and the shadow's
+    /// cost per tick (0 skips it).
+    #[arg(long, default_value_t = 0.0, value_parser = crate::args::ranged(0.0, twin::runs::simulate::MAX_RUN_S))]
+    shadow_s: f64,
     /// Print JSON.
     #[arg(long)]
     json: bool,
@@ -88,6 +93,13 @@ pub fn run(a: Args) -> Result<()> {
     }
     if a.live_stall_s > 0.0 {
         report.live = Some(crate::live_bench::bench(&cfg, a.live_stall_s)?);
+    }
+    if a.shadow_s > 0.0 {
+        let dir =
+            std::env::temp_dir().join(format!("beamtwin-bench-shadow-{}", std::process::id()));
+        let r = twin::bench::shadow_bench(&cfg, a.shadow_s, &dir);
+        std::fs::remove_dir_all(&dir).ok();
+        report.shadow = Some(r?);
     }
     print_json_or(a.json, &report, || {
         let mut s = format!(
@@ -141,13 +153,13 @@ pub fn run(a: Args) -> Result<()> {
                 w.runs, w.duration_s, w.jobs1_runs_per_s, w.jobs2_runs_per_s, w.speedup, w.same_rows
             );
         }
+        let row = |what: &str, t: &twin::runs::simulate::PacedTiming| {
+            format!(
+                "  {what:<22} jitter p50/p99/max {:.0}/{:.0}/{:.0} us, latency p99 {:.0} us, missed {}\n",
+                t.jitter.p50_us, t.jitter.p99_us, t.jitter.max_us, t.latency.p99_us, t.missed_ticks
+            )
+        };
         if let Some(l) = &report.live {
-            let row = |what: &str, t: &twin::runs::simulate::PacedTiming| {
-                format!(
-                    "  {what:<22} jitter p50/p99/max {:.0}/{:.0}/{:.0} us, latency p99 {:.0} us, missed {}\n",
-                    t.jitter.p50_us, t.jitter.p99_us, t.jitter.max_us, t.latency.p99_us, t.missed_ticks
-                )
-            };
             s += &format!(
                 "live run, {} ticks paced, viewer stalled {} s: p99 jitter ratio {:.2}; the stalled viewer got {} of {} messages\n",
                 l.without_viewer.ticks, l.stall_s, l.p99_jitter_ratio, l.stalled_viewer.received, l.stalled_viewer.published
@@ -155,6 +167,15 @@ pub fn run(a: Args) -> Result<()> {
             s += &row("idle loop (the floor)", &l.idle_loop);
             s += &row("no viewer", &l.without_viewer);
             s += &row("stalled viewer", &l.with_stalled_viewer);
+        }
+        if let Some(b) = &report.shadow {
+            s += &format!(
+                "shadow, {} s paced (APF, linear twin, random drive): p99 jitter ratio {:.2}, missed ticks added {}; filter {:.1} us/tick ({} states), tracker {:.1} us/tick; {} alarms\n",
+                b.duration_s, b.p99_jitter_ratio, b.missed_ticks_added, b.filter_us_per_tick, b.shadow_states, b.tracker_us_per_tick, b.alarms
+            );
+            s += &row("idle loop (the floor)", &b.idle_loop);
+            s += &row("without shadow", &b.without_shadow);
+            s += &row("with shadow", &b.with_shadow);
         }
         s
     })
