@@ -226,7 +226,10 @@ fn the_modal_tracker_follows_a_stiffness_drop_and_raises_a_model_mismatch() {
         );
         let new = f0 * expect;
         assert!(lo <= new && new <= hi, "interval covers the new f: {m}");
-        assert!((f / new - 1.0).abs() < 0.01, "{m}");
+        // The issue's acceptance: within 0.3 % (this seeded run: about 0.27 % on each; the
+        // interval is ±1.1 % on f1 at a 60 s window, so this is one run's luck as much as the
+        // tracker's resolution).
+        assert!((f / new - 1.0).abs() < 0.003, "{m}");
     }
     // f2's move (−1 %) is outside its interval: a model mismatch from the tracker, naming it.
     let tracked: Vec<&Value> = sh["alarms"]
@@ -242,5 +245,49 @@ fn the_modal_tracker_follows_a_stiffness_drop_and_raises_a_model_mismatch() {
         assert!(t > 30.0, "{a}");
         let shift = a["frequency_shift"].as_f64().unwrap();
         assert!((shift - (expect - 1.0)).abs() < 0.008, "{a}");
+    }
+}
+
+/// A +10 % tip mass at 30 s: the window test calls it a sensor fault on the accelerometer at
+/// once (its one-sensor filters cannot tell); the tracker sees f1 move and calls it a model
+/// mismatch, saying the sensor alarm is more likely this. A clean run: no tracker alarm.
+#[test]
+fn the_modal_tracker_calls_a_heavier_tip_a_model_mismatch_and_a_clean_run_nothing() {
+    let d = tmp_dir("shadow-tipmass");
+    let run = |name: &str, extra: &str, duration: u32| {
+        beamtwin_json(
+            &format!(
+                "simulate --model linear --controller apf --excite random --duration {duration} \
+                 --shadow --json -o {} {extra}",
+                s(&d.join(format!("{name}.mcap")))
+            ),
+            &[],
+        )
+    };
+    let v = run("tip", "--fault tip_mass=+10%@30s", 90);
+    let sh = &v["shadow"];
+    let alarms = sh["alarms"].as_array().expect("alarms");
+    let moved = alarms
+        .iter()
+        .find(|a| a["mode"] == 1)
+        .unwrap_or_else(|| panic!("no tracker alarm on f1: {sh}"));
+    assert_eq!(moved["kind"], "model_mismatch", "{moved}");
+    let shift = moved["frequency_shift"].as_f64().expect("shift");
+    assert!(shift < -0.01 && shift > -0.05, "{moved}");
+    let t = moved["t_s"].as_f64().expect("t");
+    assert!(t > 30.0 && t <= 90.0, "{moved}");
+    if alarms.iter().any(|a| a["kind"] == "sensor_fault") {
+        let detail = moved["detail"].as_str().expect("detail");
+        assert!(detail.contains("more likely this moved mode"), "{detail}");
+    }
+    let v = run("clean", "", 200);
+    let sh = &v["shadow"];
+    assert!(sh["alarms"].as_array().expect("alarms").is_empty(), "{sh}");
+    assert!(
+        sh["tracker_estimates"].as_u64().expect("estimates") >= 20,
+        "{sh}"
+    );
+    for m in sh["last_modes"]["modes"].as_array().expect("modes") {
+        assert_eq!(m["covers_model"], true, "{m}");
     }
 }

@@ -15,7 +15,7 @@ use crate::error::TwinError;
 use crate::model::excitation::Excitation;
 use crate::runs::simulate::StageFactory;
 use crate::shadow::estimator::{Shadow, ShadowInput, ShadowModel, ShadowSpec};
-use crate::shadow::messages::{ShadowAlarm, ShadowModes};
+use crate::shadow::messages::{AlarmKind, ShadowAlarm, ShadowModes};
 use crate::shadow::tracker::{model_frequencies, ModalTracker};
 
 /// What a run's shadow found, for its report.
@@ -162,6 +162,30 @@ impl ShadowStage {
             .flatten()
         {
             m.extra.push(e);
+        }
+        // A mode that moved explains a sensor alarm the window test raised before it (a
+        // heavier tip mass looks like the accelerometer's fault to the one-sensor filters).
+        let mut tracked = tracked;
+        if let Some((_, alarms)) = &mut tracked {
+            let earlier: Vec<(f64, String)> = self
+                .report
+                .lock()
+                .map(|r| {
+                    r.alarms
+                        .iter()
+                        .filter(|a| a.kind == AlarmKind::SensorFault.name())
+                        .map(|a| (a.t_s, a.channel.clone().unwrap_or_default()))
+                        .collect()
+                })
+                .unwrap_or_default();
+            for a in alarms.iter_mut() {
+                for (t, ch) in &earlier {
+                    a.detail += &format!(
+                        "; the sensor-fault alarm on {ch} at {t:.2} s is more likely this moved \
+                         mode (a sensor fault leaves the modes where they are)"
+                    );
+                }
+            }
         }
         if let Some((modes, alarms)) = &tracked {
             m.extra.extend(Encoded::of(modes));

@@ -97,6 +97,9 @@ pub fn model_frequencies(
     Ok(out)
 }
 
+/// Estimates in a row whose interval covers the model's value that clear a mode's alarm.
+pub const CLEAR_AFTER: u32 = 6;
+
 /// The sliding-window tracker.
 #[derive(Debug, Clone)]
 pub struct ModalTracker {
@@ -108,6 +111,7 @@ pub struct ModalTracker {
     pzt: VecDeque<f64>,
     since: usize,
     out_in_a_row: [u32; 2],
+    in_in_a_row: [u32; 2],
     raised: [bool; 2],
     /// Estimates made.
     pub estimates: u64,
@@ -127,6 +131,7 @@ impl ModalTracker {
             pzt: VecDeque::with_capacity(n),
             since: 0,
             out_in_a_row: [0; 2],
+            in_in_a_row: [0; 2],
             raised: [false; 2],
             estimates: 0,
             failed: 0,
@@ -171,7 +176,12 @@ impl ModalTracker {
         for m in &modes {
             let i = (m.mode - 1) as usize;
             let outside = !m.covers_model;
-            self.out_in_a_row[i] = if outside { self.out_in_a_row[i] + 1 } else { 0 };
+            let (out, inside) = (self.out_in_a_row[i], self.in_in_a_row[i]);
+            (self.out_in_a_row[i], self.in_in_a_row[i]) = if outside {
+                (out + 1, 0)
+            } else {
+                (0, inside + 1)
+            };
             if outside && self.out_in_a_row[i] >= 2 && !self.raised[i] {
                 self.raised[i] = true;
                 alarms.push(ShadowAlarm {
@@ -198,8 +208,8 @@ impl ModalTracker {
                         m.model_frequency_hz
                     ),
                 });
-            } else if !outside && self.raised[i] && self.out_in_a_row[i] == 0 {
-                // Back inside: a later move is news again.
+            } else if self.raised[i] && self.in_in_a_row[i] >= CLEAR_AFTER {
+                // Back inside for a while: a later move is news again.
                 self.raised[i] = false;
             }
         }
