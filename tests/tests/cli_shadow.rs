@@ -131,6 +131,7 @@ fn bad_shadow_and_fault_flags_are_refused_naming_them() {
         ("--fault stiffness=-2%@1s --model rapier", "--model linear"),
         ("--shadow --shadow-modes 0", "--shadow-modes"),
         ("--shadow --shadow-window-s 100", "window"),
+        ("--shadow --shadow-track-s 30", "tracker's window"),
     ] {
         let o = beamtwin_tests::beamtwin_line(
             &format!("simulate --duration 1 -o {} {flags}", s(&out)),
@@ -180,6 +181,9 @@ fn bench_reports_the_paced_runs_with_and_without_the_shadow_side_by_side() {
     assert_eq!(b["shadow_states"], 78, "{b}");
     assert!(b["filter_us_per_tick"].as_f64().expect("cost") > 0.0, "{b}");
     assert!(b["tracker_us_per_tick"].as_f64().is_some(), "{b}");
+    // 1 s is shorter than the tracker's shortest window: no estimate, and no cost per one.
+    assert_eq!(b["tracker_estimates"], 0, "{b}");
+    assert!(b["tracker_ms_per_estimate"].is_null(), "{b}");
     assert!(b["alarms"].as_u64().is_some(), "{b}");
 }
 

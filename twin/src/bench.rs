@@ -445,6 +445,11 @@ pub struct ShadowBench {
     /// The modal tracker's cost per tick, averaged over every tick (µs; its identifications
     /// run every few seconds, so a tick that runs one costs much more).
     pub tracker_us_per_tick: f64,
+    /// The tracker's estimates in the run (its window is the shortest, 50 s, so a run of 55 s
+    /// or more makes some).
+    pub tracker_estimates: u64,
+    /// Wall time per tracker estimate (ms): SSI over the window with its jackknife.
+    pub tracker_ms_per_estimate: Option<f64>,
     /// Alarms the shadow raised on this clean run (0 expected).
     pub alarms: usize,
 }
@@ -496,7 +501,14 @@ pub fn shadow_bench(
         spec.log_path = Some(dir.join(format!("shadow-{with_shadow}.mcap")));
         let (stage, rep) = match with_shadow {
             true => {
-                let (f, r) = crate::shadow::ShadowStage::factory(cfg, &Default::default());
+                let spec = crate::shadow::ShadowSpec {
+                    tracker: crate::shadow::TrackerSpec {
+                        window_s: crate::shadow::tracker::MIN_WINDOW_S,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                };
+                let (f, r) = crate::shadow::ShadowStage::factory(cfg, &spec);
                 (Some(f), Some(r))
             }
             false => (None, None),
@@ -538,6 +550,12 @@ pub fn shadow_bench(
         shadow_states: rep.states,
         filter_us_per_tick: rep.cost_us_per_tick,
         tracker_us_per_tick: rep.tracker_cost_us_per_tick,
+        tracker_estimates: rep.tracker_estimates,
+        tracker_ms_per_estimate: (rep.tracker_estimates > 0).then(|| {
+            rep.tracker_cost_us_per_tick * rep.ticks as f64
+                / 1e3
+                / (rep.tracker_estimates + rep.tracker_failed) as f64
+        }),
         alarms: rep.alarms.len(),
     })
 }

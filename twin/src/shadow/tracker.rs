@@ -38,8 +38,9 @@ impl Default for TrackerSpec {
     }
 }
 
-/// The shortest window SSI can run on at the tracker's settings (s): 48 segments of its lags.
-pub const MIN_WINDOW_S: f64 = 32.0;
+/// The shortest window SSI can run on at the tracker's settings (s): 48 segments of its 1.01 s
+/// of lags (101 at 100 Hz), and the decimating filter's edges.
+pub const MIN_WINDOW_S: f64 = 50.0;
 
 impl TrackerSpec {
     /// Refuse a window too short for covariance SSI or a bad cadence (naming the setting).
@@ -50,7 +51,7 @@ impl TrackerSpec {
                 "shadow_track_s",
                 format!(
                     "{} s: the tracker's window must be 0 (off) or in [{MIN_WINDOW_S}, 3600] s \
-                     (covariance SSI needs 48 segments of its 0.5 s of lags)",
+                     (covariance SSI needs 48 segments of its 1 s of lags)",
                     self.window_s
                 ),
             ));

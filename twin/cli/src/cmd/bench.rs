@@ -170,8 +170,9 @@ pub fn run(a: Args) -> Result<()> {
         }
         if let Some(b) = &report.shadow {
             s += &format!(
-                "shadow, {} s paced (APF, linear twin, random drive): p99 jitter ratio {:.2}, missed ticks added {}; filter {:.1} us/tick ({} states), tracker {:.1} us/tick; {} alarms\n",
-                b.duration_s, b.p99_jitter_ratio, b.missed_ticks_added, b.filter_us_per_tick, b.shadow_states, b.tracker_us_per_tick, b.alarms
+                "shadow, {} s paced (APF, linear twin, random drive): p99 jitter ratio {:.2}, missed ticks added {}; filter {:.1} us/tick ({} states), tracker {:.1} us/tick ({} estimates over 50 s, {} ms each); {} alarms\n",
+                b.duration_s, b.p99_jitter_ratio, b.missed_ticks_added, b.filter_us_per_tick, b.shadow_states, b.tracker_us_per_tick,
+                b.tracker_estimates, b.tracker_ms_per_estimate.map_or("-".to_string(), |m| format!("{m:.0}")), b.alarms
             );
             s += &row("idle loop (the floor)", &b.idle_loop);
             s += &row("without shadow", &b.without_shadow);
