@@ -270,3 +270,105 @@ impl ModalTracker {
         Some(out)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// Two exact discrete resonators (poles r·e^{±iθ}: SSI's damped frequency is θ/2πΔt) driven
+    /// by white noise, seen on two channels with some sensor noise: `seconds` of (accel, pzt).
+    fn record(seconds: f64, dt: f64, modes: [(f64, f64); 2]) -> Vec<(f64, f64)> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(27);
+        let tau = 2.0 * std::f64::consts::PI;
+        let coef: Vec<(f64, f64)> = modes
+            .iter()
+            .map(|&(fd, z)| {
+                let wn = tau * fd / (1.0 - z * z).sqrt();
+                let r = (-z * wn * dt).exp();
+                (2.0 * r * (tau * fd * dt).cos(), -r * r)
+            })
+            .collect();
+        let n = (seconds / dt).round() as usize;
+        // Each mode's response, scaled to unit RMS.
+        let series: Vec<Vec<f64>> = coef
+            .iter()
+            .map(|c| {
+                let mut y = [0.0f64; 2];
+                let s: Vec<f64> = (0..n)
+                    .map(|_| {
+                        let e: f64 = StandardNormal.sample(&mut rng);
+                        let v = c.0 * y[0] + c.1 * y[1] + e;
+                        y = [v, y[0]];
+                        v
+                    })
+                    .collect();
+                let rms = (s.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
+                s.iter().map(|v| v / rms).collect()
+            })
+            .collect();
+        (0..n)
+            .map(|k| {
+                let (a, b) = (series[0][k], 0.5 * series[1][k]);
+                let e: f64 = StandardNormal.sample(&mut rng);
+                (a + b + 0.05 * e, 0.7 * a - b)
+            })
+            .collect()
+    }
+
+    /// Against the record's own f1, f2 the tracker's intervals cover them and it stays quiet;
+    /// against a model whose f1 is 5 % high it raises one model mismatch on mode 1, after two
+    /// estimates, with the shift (1/1.05 − 1).
+    #[test]
+    fn the_tracker_finds_known_modes_and_names_a_moved_one() {
+        let dt = 0.002;
+        let truth = [(2.5, 0.02), (15.7, 0.02)];
+        let data = record(70.0, dt, truth);
+        let spec = TrackerSpec::default();
+        let mut good = ModalTracker::new(spec, dt, [2.5, 15.7]);
+        let mut off = ModalTracker::new(spec, dt, [2.5 * 1.05, 15.7]);
+        let (mut estimates, mut alarms) = (Vec::new(), Vec::new());
+        for (k, (a, p)) in data.iter().enumerate() {
+            let t = k as f64 * dt;
+            if let Some((m, al)) = good.push(t, *a, *p) {
+                assert!(al.is_empty(), "{al:?}");
+                estimates.push(m);
+            }
+            if let Some((_, al)) = off.push(t, *a, *p) {
+                alarms.extend(al);
+            }
+        }
+        // Estimates at 60 s and 65 s of data.
+        assert_eq!(estimates.len(), 2, "{estimates:?} ({} failed)", good.failed);
+        for e in &estimates {
+            assert_eq!(e.modes.len(), 2, "{e:?}");
+            for m in &e.modes {
+                assert!(m.covers_model, "{m:?}");
+                assert!(m.shift.abs() < 0.01, "{m:?}");
+            }
+        }
+        assert_eq!(alarms.len(), 1, "{alarms:?}");
+        let a = &alarms[0];
+        assert_eq!((a.kind.as_str(), a.mode), ("model_mismatch", Some(1)));
+        let shift = a.frequency_shift.expect("shift");
+        assert!((shift - (1.0 / 1.05 - 1.0)).abs() < 0.01, "{a:?}");
+        assert!(a.t_s > 64.0, "raised on the second estimate: {a:?}");
+    }
+
+    #[test]
+    fn a_window_too_short_for_ssi_is_refused_naming_it() {
+        let spec = TrackerSpec {
+            window_s: 30.0,
+            ..TrackerSpec::default()
+        };
+        let e = spec.check().expect_err("30 s").to_string();
+        assert!(e.contains("shadow_track_s") && e.contains("50"), "{e}");
+        assert!(TrackerSpec {
+            window_s: 0.0,
+            ..spec
+        }
+        .check()
+        .is_ok());
+    }
+}
