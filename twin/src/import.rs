@@ -62,7 +62,12 @@ impl ColumnMap {
                     format!("`{k}`: channels are time, accel_v, pzt_v, dac_v"),
                 ));
             }
-            m.insert(k.to_string(), v.to_string());
+            if m.insert(k.to_string(), v.to_string()).is_some() {
+                return Err(arg(
+                    "map",
+                    format!("`{k}` is mapped twice: give each channel one column"),
+                ));
+            }
         }
         let need = |k: &str| {
             m.get(k)
@@ -614,6 +619,18 @@ mod tests {
 
     fn err(text: &str) -> String {
         parse_csv(text, &spec()).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_channel_mapped_twice_is_refused_naming_it() {
+        let e = ColumnMap::parse("time=t,accel_v=a,pzt_v=p,accel_v=b")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`accel_v` is mapped twice") && e.contains("map"),
+            "{e}"
+        );
+        assert!(ColumnMap::parse("time=t,accel_v=a,pzt_v=p").is_ok());
     }
 
     #[test]

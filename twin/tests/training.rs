@@ -131,3 +131,23 @@ fn an_amplifier_fault_caps_the_voltage_and_an_estop_holds_zero_and_all_is_logged
     assert_eq!(back.samples.len(), back.commands.len());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_boundary_layer_is_the_saturated_laws_only_and_a_switching_law_refuses_it() {
+    // A `sigma` set on the switching law used to be taken and change nothing (sgn has no
+    // boundary layer); it is refused, naming the parameter, and the saturated law takes it.
+    let law = |name: &str| {
+        twin::config::ControllerSpec::from_toml(twin::config::preset(name).unwrap())
+            .unwrap()
+            .config
+    };
+    let mut switching = law("vsc_switching");
+    let e = twin::train::set_param(&mut switching, "sigma", 0.05)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("`sigma` does not apply"), "{e}");
+    assert_eq!(switching.vsc.as_ref().unwrap().sigma, None);
+    let mut saturated = law("vsc_saturated");
+    twin::train::set_param(&mut saturated, "sigma", 0.08).unwrap();
+    assert_eq!(saturated.vsc.as_ref().unwrap().sigma, Some(0.08));
+}

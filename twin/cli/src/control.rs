@@ -110,7 +110,10 @@ fn law_parameters(c: &controller::ControllerConfig) -> Vec<(&'static str, f64)> 
         }
         v.push(("q", s.q_fraction_of_full));
         v.push(("k_r", s.k_r));
-        v.push(("sigma", s.sigma.unwrap_or(0.0)));
+        // The boundary layer belongs to the saturated law only (the switching law has none).
+        if c.law == controller::Law::VscSaturated {
+            v.push(("sigma", s.sigma.unwrap_or(0.0)));
+        }
     }
     if let (controller::Law::StateSpace, Some(s)) = (c.law, &c.state_space) {
         v.push(("gain", s.gain));

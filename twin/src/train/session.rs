@@ -687,6 +687,8 @@ pub fn set_param(c: &mut ControllerConfig, p: &str, v: f64) -> Result<(), TwinEr
         }
         "q" => c.vsc.as_mut().ok_or_else(none)?.q_fraction_of_full = v,
         "k_r" => c.vsc.as_mut().ok_or_else(none)?.k_r = v,
+        // The boundary layer of sat(·, σ): the saturated law's only (a switching law has none).
+        "sigma" if c.law != controller::Law::VscSaturated => return Err(none()),
         "sigma" => c.vsc.as_mut().ok_or_else(none)?.sigma = (v > 0.0).then_some(v),
         // PPF: filter k's gain (`ppf_gain_1`, `ppf_gain_2`: V/V at DC).
         p if p.starts_with("ppf_gain_") => {
