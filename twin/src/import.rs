@@ -405,10 +405,13 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
                 })
         };
         let t = num(ci[0], &spec.map.time)? * spec.time_unit_s;
-        if !t.is_finite() {
+        if !(t.is_finite() && t.abs() <= MAX_TIME_S) {
             return Err(csv_err(
                 line,
-                format!("column `{}`: the time {t} s is not finite", spec.map.time),
+                format!(
+                    "column `{}`: the time {t:e} s is not finite or beyond ±{MAX_TIME_S:e} s (is the time column's unit right? `--time-unit`)",
+                    spec.map.time
+                ),
             ));
         }
         if t <= last_t {
@@ -455,6 +458,14 @@ pub fn parse_csv(text: &str, spec: &ImportSpec) -> Result<Vec<[f64; 4]>, TwinErr
     let mut steps: Vec<f64> = rows.windows(2).map(|w| w[1][0] - w[0][0]).collect();
     steps.sort_by(f64::total_cmp);
     let median = steps[steps.len() / 2];
+    if !(MIN_PERIOD_S..=MAX_PERIOD_S).contains(&median) {
+        return Err(csv_err(
+            lines[1],
+            format!(
+                "the time stamps step {median:e} s: a DAQ record is sampled every {MIN_PERIOD_S:e}                  to {MAX_PERIOD_S} s (is the time column's unit right? `--time-unit`)"
+            ),
+        ));
+    }
     for (k, w) in rows.windows(2).enumerate() {
         let step = w[1][0] - w[0][0];
         if step > MAX_GAP_PERIODS * median {
@@ -478,6 +489,12 @@ pub const MAX_SIGNAL_V: f64 = 1e3;
 /// The largest step between time stamps, in median periods, before it is a gap (#16 item 6:
 /// a jump of 1e6 s resampled a whole record at a 100 s period).
 pub const MAX_GAP_PERIODS: f64 = 10.0;
+/// The largest time stamp taken (s): 1e12 s is 31 700 years, beyond any clock's epoch.
+const MAX_TIME_S: f64 = 1e12;
+/// The shortest and longest sample period a record may have (s): 1 MHz to 1 Hz.
+const MIN_PERIOD_S: f64 = 1e-6;
+/// See [`MIN_PERIOD_S`].
+const MAX_PERIOD_S: f64 = 1.0;
 
 /// Linear resampling of the rows onto t0 + k·dt.
 fn resample(rows: &Rows, dt: f64) -> Vec<[f64; 4]> {
@@ -619,6 +636,25 @@ mod tests {
 
     fn err(text: &str) -> String {
         parse_csv(text, &spec()).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn time_stamps_no_clock_gives_are_refused_naming_the_line() {
+        // A 1e290 s period (or 1e300 s stamps) was imported as a record at 1e-290 Hz.
+        let rows = |t: &dyn Fn(usize) -> f64| {
+            let mut s = String::from("t,ai0,ai1,ao0\n");
+            for k in 0..10 {
+                s += &format!("{:e},1,1,1\n", t(k));
+            }
+            s
+        };
+        let e = err(&rows(&|k| 1e300 + k as f64 * 1e290));
+        assert!(e.contains("line 2") && e.contains("beyond ±1e12 s"), "{e}");
+        let e = err(&rows(&|k| k as f64 * 5e6)); // 5e6 ms = 5 000 s per sample
+        assert!(e.contains("line 3") && e.contains("step 5e3 s"), "{e}");
+        let e = err(&rows(&|k| k as f64 * 1e-7)); // 0.1 ns per sample
+        assert!(e.contains("step 1e-10 s"), "{e}");
+        assert!(parse_csv(&rows(&|k| 1.7e12 + 2.0 * k as f64), &spec()).is_ok());
     }
 
     #[test]
