@@ -51,9 +51,12 @@ pub trait Message: Serialize + serde::de::DeserializeOwned + JsonSchema {
     fn t_s(&self) -> f64;
 }
 
-macro_rules! message {
+/// `impl_message!(Type, TOPIC, "beamtwin.Type")`: [`Message`] for a struct whose time is its
+/// `t_s` field — the one way every crate gives its messages a channel.
+#[macro_export]
+macro_rules! impl_message {
     ($ty:ty, $topic:expr, $name:literal) => {
-        impl Message for $ty {
+        impl $crate::log::Message for $ty {
             const TOPIC: &'static str = $topic;
             const SCHEMA: &'static str = $name;
             fn t_s(&self) -> f64 {
@@ -62,15 +65,15 @@ macro_rules! message {
         }
     };
 }
-message!(DaqSample, topic::SAMPLE, "beamtwin.DaqSample");
-message!(DaqCommand, topic::COMMAND, "beamtwin.DaqCommand");
-message!(
+impl_message!(DaqSample, topic::SAMPLE, "beamtwin.DaqSample");
+impl_message!(DaqCommand, topic::COMMAND, "beamtwin.DaqCommand");
+impl_message!(
     ControllerState,
     topic::CONTROLLER,
     "beamtwin.ControllerState"
 );
-message!(TwinShape, topic::SHAPE, "beamtwin.TwinShape");
-message!(LoopTiming, topic::TIMING, "beamtwin.LoopTiming");
+impl_message!(TwinShape, topic::SHAPE, "beamtwin.TwinShape");
+impl_message!(LoopTiming, topic::TIMING, "beamtwin.LoopTiming");
 
 impl Message for RunMeta {
     const TOPIC: &'static str = topic::META;

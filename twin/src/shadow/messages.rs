@@ -4,7 +4,6 @@
 //! evidence). Schemas are generated from these structs (`hw::log::schema_of`): no type unions,
 //! an absent value is an absent field.
 
-use hw::log::Message;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -164,18 +163,7 @@ pub struct ShadowModes {
     pub modes: Vec<TrackedMode>,
 }
 
-macro_rules! message {
-    ($ty:ty, $topic:expr, $name:literal) => {
-        impl Message for $ty {
-            const TOPIC: &'static str = $topic;
-            const SCHEMA: &'static str = $name;
-            fn t_s(&self) -> f64 {
-                self.t_s
-            }
-        }
-    };
-}
-message!(ShadowState, topic::STATE, "beamtwin.ShadowState");
-message!(ShadowResidual, topic::RESIDUAL, "beamtwin.ShadowResidual");
-message!(ShadowAlarm, topic::ALARM, "beamtwin.ShadowAlarm");
-message!(ShadowModes, topic::MODES, "beamtwin.ShadowModes");
+hw::impl_message!(ShadowState, topic::STATE, "beamtwin.ShadowState");
+hw::impl_message!(ShadowResidual, topic::RESIDUAL, "beamtwin.ShadowResidual");
+hw::impl_message!(ShadowAlarm, topic::ALARM, "beamtwin.ShadowAlarm");
+hw::impl_message!(ShadowModes, topic::MODES, "beamtwin.ShadowModes");

@@ -2,7 +2,6 @@
 //! owned here, written through [`hw::log::Recorder::message`] and read back with
 //! [`hw::log::RunLog::messages`]; their JSON schemas are generated from these structs.
 
-use hw::log::Message;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -55,29 +54,11 @@ pub struct ScoreState {
     pub detail: String,
 }
 
-impl Message for OperatorAction {
-    const TOPIC: &'static str = topic::OPERATOR;
-    const SCHEMA: &'static str = "beamtwin.OperatorAction";
-    fn t_s(&self) -> f64 {
-        self.t_s
-    }
-}
+hw::impl_message!(OperatorAction, topic::OPERATOR, "beamtwin.OperatorAction");
 
-impl Message for ScenarioEvent {
-    const TOPIC: &'static str = topic::EVENT;
-    const SCHEMA: &'static str = "beamtwin.ScenarioEvent";
-    fn t_s(&self) -> f64 {
-        self.t_s
-    }
-}
+hw::impl_message!(ScenarioEvent, topic::EVENT, "beamtwin.ScenarioEvent");
 
-impl Message for ScoreState {
-    const TOPIC: &'static str = topic::SCORE;
-    const SCHEMA: &'static str = "beamtwin.ScoreState";
-    fn t_s(&self) -> f64 {
-        self.t_s
-    }
-}
+hw::impl_message!(ScoreState, topic::SCORE, "beamtwin.ScoreState");
 
 #[cfg(test)]
 mod tests {
