@@ -331,22 +331,11 @@ pub fn spawn_serve_live(
 pub fn python3() -> Command {
     static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     let python = PYTHON.get_or_init(|| {
-        let here = Path::new(env!("CARGO_MANIFEST_DIR"));
-        let target = beamtwin_path()
-            .ok()
-            .and_then(|b| b.parent().and_then(|d| d.parent()).map(Path::to_path_buf))
-            .unwrap_or_else(|| here.join("../target"));
-        let out = Command::new("bash")
-            .arg(here.join("python/venv.sh"))
-            .arg(target.join("test-python"))
-            .stderr(Stdio::inherit())
-            .output()
-            .expect("bash runs tests/python/venv.sh");
-        assert!(
-            out.status.success(),
-            "the tests' Python environment could not be made (tests/python/venv.sh)"
-        );
-        PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+        set_up_in_target(
+            "python/venv.sh",
+            "test-python",
+            "the tests' Python environment could not be made (tests/python/venv.sh)",
+        )
     });
     let mut c = Command::new(python);
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
@@ -378,25 +367,33 @@ pub fn node_modules() -> PathBuf {
     static MODULES: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     MODULES
         .get_or_init(|| {
-            let here = Path::new(env!("CARGO_MANIFEST_DIR"));
-            let target = beamtwin_path()
-                .ok()
-                .and_then(|b| b.parent().and_then(|d| d.parent()).map(Path::to_path_buf))
-                .unwrap_or_else(|| here.join("../target"));
-            let out = Command::new("bash")
-                .arg(here.join("node/install.sh"))
-                .arg(target.join("test-node"))
-                .stderr(Stdio::inherit())
-                .output()
-                .expect("bash runs tests/node/install.sh");
-            assert!(
-                out.status.success(),
+            set_up_in_target(
+                "node/install.sh",
+                "test-node",
                 "the tests' Node.js packages could not be installed (tests/node/install.sh; \
-                 tests/run installs Node.js and npm where missing, then runs it)"
-            );
-            PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
+                 tests/run installs Node.js and npm where missing, then runs it)",
+            )
         })
         .clone()
+}
+
+/// Run the set-up script `script` (relative to this crate) on `target/NAME` (the build's target
+/// folder, beside the binary) and return the path it prints; `failure` is the panic's message.
+/// The scripts lock and make their folder once, so parallel test binaries may all call it.
+fn set_up_in_target(script: &str, name: &str, failure: &str) -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let target = beamtwin_path()
+        .ok()
+        .and_then(|b| b.parent().and_then(|d| d.parent()).map(Path::to_path_buf))
+        .unwrap_or_else(|| here.join("../target"));
+    let out = Command::new("bash")
+        .arg(here.join(script))
+        .arg(target.join(name))
+        .stderr(Stdio::inherit())
+        .output()
+        .unwrap_or_else(|e| panic!("bash runs tests/{script}: {e}"));
+    assert!(out.status.success(), "{failure}");
+    PathBuf::from(String::from_utf8_lossy(&out.stdout).trim())
 }
 
 /// Foxglove's own client library (`tests/node/live_client.cjs`: `@foxglove/ws-protocol`
@@ -601,5 +598,19 @@ impl RawClient {
         let mut buf = [0u8; 2048];
         let n = self.sock.recv(&mut buf)?;
         Ok(self.link.receive(&buf[..n]).ok())
+    }
+}
+
+/// Wait until `path` exists, polling every 20 ms; panics naming it (and `what` it stands for)
+/// past `timeout`. A generous bound on a child's progress, not a timing assertion.
+pub fn wait_for_file(path: &Path, timeout: Duration, what: &str) {
+    let t0 = Instant::now();
+    while !path.exists() {
+        assert!(
+            t0.elapsed() < timeout,
+            "{what}: {} never appeared within {timeout:?}",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
     }
 }

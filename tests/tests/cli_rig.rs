@@ -78,11 +78,7 @@ fn apf_tap_run_30s(backend: &str, log: &Path) -> Command {
 /// Until a run's log exists (its loop has begun; a loaded machine can take seconds to load the
 /// rig and connect), at most two minutes.
 fn wait_for_log(log: &Path) {
-    let t0 = Instant::now();
-    while !log.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no log appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    beamtwin_tests::wait_for_file(log, Duration::from_secs(120), "no log appeared");
 }
 
 fn settling(v: &Value) -> f64 {

@@ -636,11 +636,7 @@ fn import_keeps_every_row_and_compare_stays_finite_on_huge_values() {
 
 /// Wait until `p` exists (the run's log is created inside its run phase), at most [`HUNG`].
 fn wait_for(p: &Path) {
-    let t0 = Instant::now();
-    while !p.exists() {
-        assert!(t0.elapsed() < HUNG, "{} never appeared", p.display());
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    beamtwin_tests::wait_for_file(p, HUNG, "the run's log");
 }
 
 fn sigterm(pid: u32) {

@@ -347,14 +347,11 @@ fn train_live_streams_the_trainees_actions_the_events_and_the_score_as_logged() 
         node_client(&json!({"port": port, "timeout_s": 90, "keep": keep, "ready_file": ready_file}))
     });
     // The clock starts once the instructor's viewer has subscribed to every channel.
-    let t0 = std::time::Instant::now();
-    while !ready.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the viewer never subscribed"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    beamtwin_tests::wait_for_file(
+        &ready,
+        Duration::from_secs(30),
+        "the viewer never subscribed",
+    );
     tmux.keys("x");
     let s = tmux.wait_for("law: apf", Duration::from_secs(10));
     assert!(s.contains("ARMED"), "{s}");
@@ -418,14 +415,11 @@ fn serve_live_sends_what_it_advertises_from_sample_0_and_closes_with_a_close_fra
             &json!({"port": port, "timeout_s": 60, "keep": ["/loop/timing"], "ready_file": ready_file}),
         )
     });
-    let t0 = std::time::Instant::now();
-    while !ready.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the viewer never subscribed"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    beamtwin_tests::wait_for_file(
+        &ready,
+        Duration::from_secs(30),
+        "the viewer never subscribed",
+    );
     beamtwin_tests::beamtwin_ok(
         &format!("run --backend udp://{addr} --controller apf --excite tap --duration 2"),
         &["-o", log.to_str().expect("UTF-8")],
