@@ -19,20 +19,7 @@ import sys
 
 import control
 import numpy as np
-from mcap.reader import make_reader
-
-
-def read_log(path):
-    samples, commands = [], []
-    with open(path, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(
-            topics=["/daq/sample", "/daq/command"]
-        ):
-            body = json.loads(message.data)
-            (samples if channel.topic == "/daq/sample" else commands).append(body)
-    samples.sort(key=lambda b: b["t_s"])
-    commands.sort(key=lambda b: b["t_s"])
-    return samples, commands
+from run_log import read_log
 
 
 def plant_of(path):
