@@ -63,6 +63,25 @@ print(json.dumps(u))
 
 const HEAD: &str = "law = \"state_space\"\ndac_limit_v = 5.0\n[state_space]\n";
 
+/// NumPy stepping `d/law.npz` (gain 1.5) on the samples `back` logged: the commands it gives.
+fn numpy_commands(d: &Path, back: &hw::log::RunLog) -> Result<Vec<f64>> {
+    let y: Vec<[f64; 2]> = back
+        .samples
+        .iter()
+        .map(|s| [s.accel_v, s.pzt_sensor_v])
+        .collect();
+    let inputs = beamtwin_tests::write_file(d, "inputs.json", serde_json::to_string(&y)?);
+    let npz = d.join("law.npz");
+    Ok(serde_json::from_str(&python(
+        STEP_LAW,
+        &[
+            npz.to_str().expect("UTF-8"),
+            inputs.to_str().expect("UTF-8"),
+            "1.5",
+        ],
+    ))?)
+}
+
 fn commands(log: &Path) -> Result<Vec<f64>> {
     Ok(hw::log::read_log(log)?
         .commands
@@ -112,21 +131,7 @@ fn a_law_from_npz_json_and_inline_gives_the_same_commands_as_numpy_stepping_it()
     }
     // NumPy on the logged inputs (the samples the law read): the same commands to 1e-9.
     let back = hw::log::read_log(&runs[0])?;
-    let y: Vec<[f64; 2]> = back
-        .samples
-        .iter()
-        .map(|s| [s.accel_v, s.pzt_sensor_v])
-        .collect();
-    let inputs = beamtwin_tests::write_file(&d, "inputs.json", serde_json::to_string(&y)?);
-    let npz = d.join("law.npz");
-    let want: Vec<f64> = serde_json::from_str(&python(
-        STEP_LAW,
-        &[
-            npz.to_str().expect("UTF-8"),
-            inputs.to_str().expect("UTF-8"),
-            "1.5",
-        ],
-    ))?;
+    let want = numpy_commands(&d, &back)?;
     assert_eq!(want.len(), u.len());
     let scale = u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     for (k, (a, b)) in u.iter().zip(&want).enumerate() {
@@ -555,21 +560,7 @@ fn over_udp_against_the_emulator_the_law_from_npz_answers_numpy_on_the_rig_s_inp
     let back = hw::log::read_log(&log)?;
     let u: Vec<f64> = back.commands.iter().map(|c| c.dac_v).collect();
     assert_eq!(u.len(), 1000);
-    let y: Vec<[f64; 2]> = back
-        .samples
-        .iter()
-        .map(|s| [s.accel_v, s.pzt_sensor_v])
-        .collect();
-    let inputs = beamtwin_tests::write_file(&d, "inputs.json", serde_json::to_string(&y)?);
-    let npz = d.join("law.npz");
-    let want: Vec<f64> = serde_json::from_str(&python(
-        STEP_LAW,
-        &[
-            npz.to_str().expect("UTF-8"),
-            inputs.to_str().expect("UTF-8"),
-            "1.5",
-        ],
-    ))?;
+    let want = numpy_commands(&d, &back)?;
     let scale = u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(scale > 1e-3, "the law acts over the link");
     for (k, (a, b)) in u.iter().zip(&want).enumerate() {
