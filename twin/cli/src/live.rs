@@ -389,9 +389,15 @@ impl Live {
         Ok(c)
     }
 
+    /// Stream `m` on its channel; encoded only when some viewer is subscribed to it.
     fn publish<M: Message>(&mut self, m: &M) {
-        if let Ok(e) = Encoded::of(m) {
-            self.encoded(&e);
+        let Ok(c) = self.channel(M::TOPIC, M::SCHEMA, schema_of::<M>) else {
+            return;
+        };
+        if c.has_sinks() {
+            if let Ok(e) = Encoded::of(m) {
+                self.send(&c, &e);
+            }
         }
     }
 
@@ -402,14 +408,18 @@ impl Live {
             return;
         };
         if c.has_sinks() {
-            self.published += 1;
-            c.log_with_meta(
-                e.data(),
-                PartialMetadata {
-                    log_time: Some(nanos(e.t_s())),
-                },
-            );
+            self.send(&c, e);
         }
+    }
+
+    fn send(&mut self, c: &RawChannel, e: &Encoded) {
+        self.published += 1;
+        c.log_with_meta(
+            e.data(),
+            PartialMetadata {
+                log_time: Some(nanos(e.t_s())),
+            },
+        );
     }
 
     /// Stream one tick's messages, the operator's `actions` since the last tick, and the
