@@ -128,30 +128,21 @@ fn patch_mass_and_stiffness_raise_the_fe_mass_and_stiffness() {
 /// EI of a layered rectangular section about its own neutral axis, by summing thin strips
 /// (an independent route to the transformed section: no parallel-axis algebra).
 fn strips_ei(layers: &[(f64, f64, f64, f64)]) -> f64 {
-    // (bottom y, top y, width, modulus) per layer; 20 000 strips each.
-    let strips: Vec<(f64, f64)> = layers
+    // (bottom y, top y, width, modulus) per layer; 20 000 strips each: (centre y, EA, height).
+    let strips: Vec<(f64, f64, f64)> = layers
         .iter()
         .flat_map(|&(y0, y1, b, e)| {
             let n = 20_000;
             let h = (y1 - y0) / n as f64;
-            (0..n).map(move |k| (y0 + (k as f64 + 0.5) * h, e * b * h))
+            (0..n).map(move |k| (y0 + (k as f64 + 0.5) * h, e * b * h, h))
         })
         .collect();
     let ea: f64 = strips.iter().map(|s| s.1).sum();
     let y_bar = strips.iter().map(|s| s.0 * s.1).sum::<f64>() / ea;
-    // Each strip's own I (b h³/12) is h²/12 of its EA·(offset)² scale: kept, it is exact.
-    layers
+    // Each strip's own I (b h³/12) is EA·h²/12: kept, the sum is exact for rectangles.
+    strips
         .iter()
-        .map(|&(y0, y1, b, e)| {
-            let n = 20_000;
-            let h = (y1 - y0) / n as f64;
-            (0..n)
-                .map(|k| {
-                    let y = y0 + (k as f64 + 0.5) * h;
-                    e * b * h * ((y - y_bar).powi(2) + h * h / 12.0)
-                })
-                .sum::<f64>()
-        })
+        .map(|&(y, ea, h)| ea * ((y - y_bar).powi(2) + h * h / 12.0))
         .sum()
 }
 
