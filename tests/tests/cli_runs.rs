@@ -376,10 +376,14 @@ fn an_interrupted_demo_stops_with_its_logs_finalised_and_says_so() -> Result<()>
 fn calibrate_refuses_a_directory_as_its_output_before_any_work() -> Result<()> {
     // #16 item 6: `calibrate -o DIR` failed only after 29 s of work.
     let d = beamtwin_tests::tmp_dir("cli-cal-dir");
-    let t0 = std::time::Instant::now();
+    // The output is checked first: the error names the folder, not the missing input.
     let o = beamtwin(&["calibrate", "missing.mcap", "-o", d.to_str().unwrap()])?;
     assert_exit_1(&o, "is a directory");
-    assert!(t0.elapsed().as_secs_f64() < 10.0, "it did work first");
+    assert!(
+        !String::from_utf8_lossy(&o.stderr).contains("missing.mcap"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     Ok(())
 }
 
