@@ -24,6 +24,7 @@ pub struct TwinBackend {
     generator_v: f64,
     tick_s: f64,
     pending_impulse_n_s: f64,
+    external_tip_force_n: f64,
     amp_limit_v: Option<f64>,
     faults: FaultState,
 }
@@ -78,6 +79,7 @@ impl TwinBackend {
             generator_v,
             tick_s,
             pending_impulse_n_s: 0.0,
+            external_tip_force_n: 0.0,
             amp_limit_v: None,
             faults: FaultState {
                 gain: [1.0, 1.0],
@@ -181,6 +183,21 @@ impl TwinBackend {
         self.pending_impulse_n_s += impulse_n_s;
     }
 
+    /// A force on the tip (N) held from the next tick on, on top of the excitation's (a
+    /// caller's input: [`crate::runs::stepper::Stepper`]).
+    pub fn set_external_tip_force_n(&mut self, newtons: f64) {
+        self.external_tip_force_n = newtons;
+    }
+
+    /// The A/D channels at the current tick (what [`Backend::read_sample`] returns).
+    pub fn current_sample(&self) -> Sample {
+        Sample {
+            time_s: self.beam.time_s(),
+            accel_v: self.sensed.accel_v,
+            pzt_sensor_v: self.sensed.pzt_sensor_v,
+        }
+    }
+
     /// An amplifier fault: its output can reach only ±`limit_v` (0: failed, no output);
     /// `None` restores it.
     pub fn set_amplifier_limit(&mut self, limit_v: Option<f64>) {
@@ -219,11 +236,7 @@ impl Backend for TwinBackend {
     }
 
     fn read_sample(&mut self) -> Result<Sample, HwError> {
-        Ok(Sample {
-            time_s: self.beam.time_s(),
-            accel_v: self.sensed.accel_v,
-            pzt_sensor_v: self.sensed.pzt_sensor_v,
-        })
+        Ok(self.current_sample())
     }
 
     fn write_command(&mut self, command: &Command) -> Result<(), HwError> {
@@ -239,8 +252,9 @@ impl Backend for TwinBackend {
     fn tick(&mut self) -> Result<(), HwError> {
         let t = self.beam.time_s();
         let tap = std::mem::take(&mut self.pending_impulse_n_s) / self.tick_s;
-        self.beam
-            .set_tip_force(self.excitation.tip_force_n(t, self.tick_s) + tap);
+        self.beam.set_tip_force(
+            self.excitation.tip_force_n(t, self.tick_s) + tap + self.external_tip_force_n,
+        );
         let out = self.beam.step();
         if !out.tip_accel_mps2.is_finite() {
             return Err(HwError::Backend {
