@@ -16,6 +16,12 @@ pub struct Probes {
     pub amp_v: Option<f64>,
     /// Signal-generator voltage at the amplifier input (V).
     pub generator_v: Option<f64>,
+    /// The D/A voltage the device held over the period that ended at this sample (a network
+    /// DAQ's readback, V): what was applied when a command came late.
+    pub dac_held_v: Option<f64>,
+    /// The device's number of the sample this tick used (a network DAQ's sequence number; a
+    /// tick run on a held sample repeats it, a lost sample skips one).
+    pub device_seq: Option<u64>,
 }
 
 /// One tick's timing, as `on_tick` sees it.

@@ -159,6 +159,15 @@ pub struct DaqSample {
     /// True tip deflection (twin only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tip_deflection_m: Option<f64>,
+    /// The D/A voltage the device held over the period that ended at this sample (its
+    /// readback), when it reports one: it differs from the command written the tick before when
+    /// that command came too late for its deadline or the watchdog zeroed the output.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dac_held_v: Option<f64>,
+    /// The device's number of the sample this tick used, when a network DAQ numbers them: a
+    /// tick run on a held sample repeats the last, a lost sample skips one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub device_seq: Option<u64>,
 }
 
 /// One `/daq/command` message.
@@ -271,6 +280,8 @@ impl TickMessages {
                 pzt_sensor_v: tick.sample.pzt_sensor_v,
                 tip_accel_mps2: probes.tip_accel_mps2,
                 tip_deflection_m: probes.tip_deflection_m,
+                dac_held_v: probes.dac_held_v,
+                device_seq: probes.device_seq,
             },
             command: DaqCommand {
                 t_s,
@@ -366,6 +377,8 @@ impl Trace {
                     pzt_sensor_v: self.pzt_sensor_v[k],
                     tip_accel_mps2: self.tip_accel_mps2.get(k).copied(),
                     tip_deflection_m: self.tip_deflection_m.get(k).copied(),
+                    dac_held_v: None,
+                    device_seq: None,
                 })
                 .collect(),
             commands: (0..n)
@@ -877,6 +890,8 @@ mod flat {
             pzt_sensor_v: p??,
             tip_accel_mps2: ta.flatten(),
             tip_deflection_m: td.flatten(),
+            dac_held_v: None,
+            device_seq: None,
         })
     }
 
@@ -910,7 +925,7 @@ mod flat {
                 t in -1e6f64..1e6, a in any::<f64>().prop_filter("finite", |x| x.is_finite()),
                 p in -10.0f64..10.0, ta in opt(), td in opt(), amp in opt(), generator in opt(),
             ) {
-                let s = DaqSample { t_s: t, accel_v: a, pzt_sensor_v: p, tip_accel_mps2: ta, tip_deflection_m: td };
+                let s = DaqSample { t_s: t, accel_v: a, pzt_sensor_v: p, tip_accel_mps2: ta, tip_deflection_m: td, dac_held_v: None, device_seq: None };
                 let bytes = serde_json::to_vec(&s).unwrap();
                 prop_assert_eq!(sample(&bytes), Some(s));
                 let c = DaqCommand { t_s: t, dac_v: p, amp_v: amp, generator_v: generator };
@@ -1185,6 +1200,8 @@ mod tests {
                 pzt_sensor_v: 0.5,
                 tip_accel_mps2: Some(1.0),
                 tip_deflection_m: None,
+                dac_held_v: None,
+                device_seq: None,
             })
             .unwrap();
             r.command(&DaqCommand {
@@ -1381,6 +1398,8 @@ mod tests {
                 pzt_sensor_v: 0.2,
                 tip_accel_mps2: Some(1.5),
                 tip_deflection_m: Some(0.01),
+                dac_held_v: None,
+                device_seq: None,
             },
             &["t_s", "accel_v", "pzt_sensor_v"],
         );

@@ -363,6 +363,8 @@ impl Backend for UdpDaq {
             tip_deflection_m: f("tip_deflection_m"),
             amp_v: f("amp_v"),
             generator_v: f("generator_v"),
+            dac_held_v: f("dac_held_v"),
+            device_seq: self.last_seq.map(u64::from),
         }
     }
 

@@ -295,3 +295,63 @@ fn the_modal_tracker_calls_a_heavier_tip_a_model_mismatch_and_a_clean_run_nothin
         assert_eq!(m["covers_model"], true, "{m}");
     }
 }
+
+/// `serve` (the linear twin, `inject`) and a 15 s `run --shadow` of APF under the random drive
+/// against it: the run's JSON report and the emulator's session line.
+fn emulator_shadow_run(dir: &Path, inject: &str) -> (Value, String) {
+    let (mut serve, addr, lines) =
+        beamtwin_tests::spawn_serve(&["--sessions", "1", "--model", "linear", "--inject", inject]);
+    let log = dir.join("rig.mcap");
+    let v = beamtwin_json(
+        &format!(
+            "run --backend udp://{addr} --controller apf --excite random --duration 15 --shadow \
+             --json -o {}",
+            s(&log)
+        ),
+        &[],
+    );
+    assert!(serve.wait().expect("serve ends").success());
+    let session = lines
+        .try_iter()
+        .find(|l| l.contains(" samples, ") && l.contains(" late"))
+        .unwrap_or_else(|| panic!("no session line from serve"));
+    std::fs::remove_file(&log).ok();
+    (v, session)
+}
+
+#[test]
+fn on_the_emulator_late_commands_raise_no_alarm_and_a_sensor_fault_is_named() {
+    // #27: on a loaded machine the emulator applied a command a tick late and the client's
+    // shadow, which cannot see that, raised a false sensor alarm. The device now reads back
+    // the D/A voltage it held (`dac_held_v`) and the filter corrects its prediction to it.
+    // One command in ten held past its deadline, on purpose:
+    let d = tmp_dir("shadow-emulator");
+    let (v, session) = emulator_shadow_run(&d, "late=0.1,seed=5");
+    let late: u64 = session
+        .split(" commands (")
+        .nth(1)
+        .and_then(|r| r.split(" late").next())
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("late count in `{session}`"));
+    // 10 % of 7 500 commands: 750 ± 78 at 3σ, and a loaded machine's own late ones.
+    assert!((650..=2000).contains(&late), "{session}");
+    assert!(alarms(&v).is_empty(), "{}", v["shadow"]);
+    let nis = v["shadow"]["mean_nis"].as_f64().expect("mean_nis");
+    assert!((nis - 2.0).abs() < 0.2, "mean NIS {nis}");
+    // The virtual tip against the emulator's truth.
+    let nrmse = v["shadow"]["tip_deflection_nrmse"].as_f64().expect("nrmse");
+    assert!(nrmse <= 0.10, "NRMSE {nrmse}");
+    // The accelerometer's gain falls to 0.8 at 8 s: named within 2 s, nothing else.
+    let (v, _) = emulator_shadow_run(&d, "sensor_gain=accel:0.8@8s");
+    let a = alarms(&v);
+    let first = a
+        .first()
+        .unwrap_or_else(|| panic!("no alarm: {}", v["shadow"]));
+    assert_eq!(
+        (first.1.as_str(), first.2.as_str()),
+        ("sensor_fault", "accel_v"),
+        "{a:?}"
+    );
+    assert!(first.0 > 8.0 && first.0 <= 10.0, "{a:?}");
+    assert!(a.iter().all(|x| x.1 != "model_mismatch"), "{a:?}");
+}

@@ -189,6 +189,8 @@ fn synthetic_log(
             pzt_sensor_v: 0.3 * v(k) + 0.01 * (k as f64).cos(),
             tip_accel_mps2: None,
             tip_deflection_m: None,
+            dac_held_v: None,
+            device_seq: None,
         })
         .unwrap();
         r.command(&DaqCommand {

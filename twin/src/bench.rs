@@ -382,6 +382,8 @@ pub fn compare_bench(dir: &std::path::Path, hours: f64) -> Result<CompareBench, 
                 pzt_sensor_v: adc(0.7 * y[0][0] - 0.2 * y[1][0]),
                 tip_accel_mps2: None,
                 tip_deflection_m: None,
+                dac_held_v: None,
+                device_seq: None,
             })?;
             rec.command(&DaqCommand {
                 t_s: t,

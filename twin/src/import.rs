@@ -600,6 +600,8 @@ pub fn import_csv(
             pzt_sensor_v: s[2],
             tip_accel_mps2: None,
             tip_deflection_m: None,
+            dac_held_v: None,
+            device_seq: None,
         })?;
         rec.command(&DaqCommand {
             t_s: s[0],

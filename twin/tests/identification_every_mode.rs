@@ -100,6 +100,8 @@ fn record(seconds: f64, seed: u64, decay: bool, peak_v: f64) -> RunLog {
                 pzt_sensor_v: *p,
                 tip_accel_mps2: None,
                 tip_deflection_m: None,
+                dac_held_v: None,
+                device_seq: None,
             })
             .collect(),
         commands: (0..n)

@@ -259,6 +259,8 @@ fn fake_tick() -> hw::log::TickMessages {
             pzt_sensor_v: 0.0,
             tip_accel_mps2: None,
             tip_deflection_m: None,
+            dac_held_v: None,
+            device_seq: None,
         },
         command: hw::log::DaqCommand {
             t_s: 3.0,

@@ -35,6 +35,8 @@ fn log(dt: f64, n: usize, delay_s: f64, f1: f64) -> RunLog {
             pzt_sensor_v: 0.8 * y,
             tip_accel_mps2: None,
             tip_deflection_m: None,
+            dac_held_v: None,
+            device_seq: None,
         });
         l.commands.push(DaqCommand {
             t_s: k as f64 * dt,

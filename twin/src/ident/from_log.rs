@@ -936,6 +936,8 @@ mod tests {
                     pzt_sensor_v: p,
                     tip_accel_mps2: None,
                     tip_deflection_m: None,
+                    dac_held_v: None,
+                    device_seq: None,
                 }
             })
             .collect();
@@ -1020,6 +1022,8 @@ mod tests {
                 pzt_sensor_v: 0.5 * accel(t - 0.003),
                 tip_accel_mps2: None,
                 tip_deflection_m: None,
+                dac_held_v: None,
+                device_seq: None,
             });
         }
         log

@@ -21,6 +21,8 @@ pub struct TwinBackend {
     excitation: ExcitationSource,
     sensed: Sensed,
     drive: Drive,
+    /// The last D/A command written (held until the next).
+    dac_command_v: f64,
     generator_v: f64,
     tick_s: f64,
     pending_impulse_n_s: f64,
@@ -76,6 +78,7 @@ impl TwinBackend {
             excitation,
             sensed,
             drive: Drive::default(),
+            dac_command_v: 0.0,
             generator_v,
             tick_s,
             pending_impulse_n_s: 0.0,
@@ -178,6 +181,17 @@ impl TwinBackend {
         s
     }
 
+    /// The held D/A command and the generator through the amplifier (and its faults) to the
+    /// actuator.
+    fn apply_drive(&mut self) {
+        self.drive = self.chain.drive(self.dac_command_v, self.generator_v);
+        self.drive.amp_v *= self.faults.amp_gain;
+        if let Some(l) = self.amp_limit_v {
+            self.drive.amp_v = self.drive.amp_v.clamp(-l, l);
+        }
+        self.beam.set_actuator_voltage(self.drive.amp_v);
+    }
+
     /// Tap the tip with `impulse_n_s` during the next tick (on top of the excitation).
     pub fn tap(&mut self, impulse_n_s: f64) {
         self.pending_impulse_n_s += impulse_n_s;
@@ -240,12 +254,8 @@ impl Backend for TwinBackend {
     }
 
     fn write_command(&mut self, command: &Command) -> Result<(), HwError> {
-        self.drive = self.chain.drive(command.dac_v, self.generator_v);
-        self.drive.amp_v *= self.faults.amp_gain;
-        if let Some(l) = self.amp_limit_v {
-            self.drive.amp_v = self.drive.amp_v.clamp(-l, l);
-        }
-        self.beam.set_actuator_voltage(self.drive.amp_v);
+        self.dac_command_v = command.dac_v;
+        self.apply_drive();
         Ok(())
     }
 
@@ -265,8 +275,11 @@ impl Backend for TwinBackend {
         let sensed = self.chain.sense(&out);
         self.start_due_faults(out.time_s)?;
         self.sensed = self.faulted(sensed);
-        // The generator's value for the coming tick; the next command adds to it.
+        // The generator's value for the coming tick, added to the D/A's held output at once: the
+        // generator is its own source, so a tick without a new command (a late one on a
+        // network DAQ) still drives with the generator's new value, as on the rig.
         self.generator_v = self.excitation.generator_v(self.beam.time_s());
+        self.apply_drive();
         Ok(())
     }
 
@@ -277,6 +290,9 @@ impl Backend for TwinBackend {
             tip_deflection_m: Some(out.tip_deflection_m),
             amp_v: Some(self.drive.amp_v),
             generator_v: Some(self.generator_v),
+            // Every command is applied at its tick: nothing to read back.
+            dac_held_v: None,
+            device_seq: None,
         }
     }
 
@@ -285,5 +301,36 @@ impl Backend for TwinBackend {
             segment_length_m: self.beam.layout().dx_m,
             poses: self.beam.segment_poses(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::BeamConfig;
+    use crate::model::{LinearBeam, LinearModel};
+
+    #[test]
+    fn the_generator_reaches_the_amplifier_on_a_tick_without_a_new_command() {
+        // A network DAQ that got no command in time holds the D/A; the signal generator is its
+        // own source and goes on (the emulator froze it with the D/A, and a shadow that knew the
+        // generator's true value called the difference a fault).
+        let cfg = BeamConfig::qiu2009();
+        let params = crate::model::tuned_params(&cfg).expect("tuned");
+        let beam = LinearBeam::new(LinearModel::of(&cfg, &params).expect("linear"));
+        let sine = Excitation::Sine {
+            frequency_hz: 16.0,
+            amplitude_v: 1.0,
+            ramp_s: 0.0,
+        };
+        let mut b = TwinBackend::new(beam, sine).expect("backend");
+        b.write_command(&Command { dac_v: 0.5 }).expect("write");
+        for _ in 0..3 {
+            b.tick().expect("tick");
+            let amp = cfg.signal_chain.amplifier;
+            let want = amp.output_v(cfg.signal_chain.dac.quantise(0.5) + b.generator_v());
+            assert_eq!(b.drive().amp_v, want);
+            assert!(b.generator_v() != 0.0);
+        }
     }
 }

@@ -41,6 +41,10 @@ pub struct Inject {
     pub corrupt: f64,
     /// Send a garbage datagram as well.
     pub garbage: f64,
+    /// Hold the client's command for a sample back past its deadline (a late command, as a
+    /// loaded link or host makes them): the actuator keeps the previous voltage one period
+    /// longer; the command is applied in the next period (counted late).
+    pub late: f64,
     /// Seed.
     pub seed: u64,
 }
@@ -60,12 +64,12 @@ pub fn parse_inject(spec: &str) -> Result<(Inject, Vec<Fault>), TwinError> {
 }
 
 impl Inject {
-    /// Parse `loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,seed=3`.
+    /// Parse `loss=0.02,reorder=0.01,duplicate=0.01,corrupt=0.01,garbage=0.01,late=0.05,seed=3`.
     pub fn parse(spec: &str) -> Result<Self, TwinError> {
         fault_spec(
             spec,
             "inject",
-            &["loss", "reorder", "duplicate", "corrupt", "garbage"],
+            &["loss", "reorder", "duplicate", "corrupt", "garbage", "late"],
         )
     }
 }
@@ -207,13 +211,14 @@ fn device_command(dac_v: f32) -> (Command, bool) {
 pub const PHYSICS_BUDGET_NS: u64 = 600_000;
 
 /// The channels the emulator sends, in order.
-pub const CHANNELS: [&str; 6] = [
+pub const CHANNELS: [&str; 7] = [
     "accel_v",
     "pzt_sensor_v",
     "tip_accel_mps2",
     "tip_deflection_m",
     "amp_v",
     "generator_v",
+    "dac_held_v",
 ];
 
 fn excitation_from(options: &str, cfg: &BeamConfig) -> Result<Excitation, TwinError> {
@@ -594,6 +599,8 @@ fn run_session(
     let period_s = cfg.twin.tick_s;
     let mut rng = StdRng::seed_from_u64(opts.inject.seed);
     let mut held: Option<Vec<u8>> = None;
+    // A command `inject.late` held back past its deadline, applied in the next period.
+    let mut deferred: Option<f32> = None;
     let mut pacer = Pacer::start(Duration::from_secs_f64(period_s));
     let t0 = monotonic_ns();
     let mut last_cmd_k: Option<u64> = None;
@@ -610,6 +617,8 @@ fn run_session(
             out.tip_deflection_m as f32,
             twin.drive().amp_v as f32,
             twin.generator_v() as f32,
+            // The D/A's readback: what it held over the period that ended now.
+            twin.drive().dac_out_v as f32,
         ];
         // The physics for this sample ran before its deadline: wake on the deadline and send
         // at once, so the sample's timing is the wake-up's, not the physics step's.
@@ -688,6 +697,10 @@ fn run_session(
         // Take commands until the next deadline less the physics budget.
         let deadline = pacer.next_deadline_ns().saturating_sub(PHYSICS_BUDGET_NS);
         let mut got = false;
+        if let Some(dac_v) = deferred.take() {
+            s.report.late_commands += 1;
+            s.apply(&mut twin, dac_v)?;
+        }
         loop {
             let now = monotonic_ns();
             if now + 20_000 >= deadline {
@@ -700,6 +713,15 @@ fn run_session(
             match s.incoming(&buf[..n], from, say) {
                 Incoming::Command { seq, .. } if (seq as u64) + MAX_COMMAND_AGE_PERIODS < k => {
                     s.report.too_old += 1;
+                }
+                Incoming::Command { seq, dac_v }
+                    if seq as u64 >= k && rng.random::<f64>() < opts.inject.late =>
+                {
+                    deferred = Some(dac_v);
+                    last_cmd_k = Some(k);
+                    zeroed = false;
+                    got = true;
+                    timing.latency_us = (monotonic_ns() - sent_ns) as f64 / 1e3;
                 }
                 Incoming::Command { seq, dac_v } => {
                     if (seq as u64) < k {
@@ -780,6 +802,8 @@ fn truth(
             pzt_sensor_v: smp.pzt_sensor_v,
             tip_accel_mps2: Some(out.tip_accel_mps2),
             tip_deflection_m: Some(out.tip_deflection_m),
+            dac_held_v: None,
+            device_seq: None,
         },
         command: hw::log::DaqCommand {
             t_s,

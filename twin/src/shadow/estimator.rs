@@ -183,6 +183,10 @@ impl ShadowModel {
     }
 }
 
+/// The longest gap of lost samples the filter predicts across (periods); a longer one is the
+/// link's failure (the client stops long before: `hw::udp`'s silence bound).
+const MAX_GAP_PERIODS: u32 = 1000;
+
 /// One tick as the shadow sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShadowInput {
@@ -199,6 +203,15 @@ pub struct ShadowInput {
     /// The loop missed this tick (a late or missing sample, held): no measurement update, and
     /// the detector does not judge the windows around it (a gap is the link's, not the rig's).
     pub missed: bool,
+    /// The D/A voltage the device reports it held over the period that ended at this sample
+    /// (a network DAQ's readback), when it does: the filter's last prediction is corrected to
+    /// it, so a command the device applied a tick late (or a watchdog's 0 V) is not a fault.
+    pub dac_held_v: Option<f64>,
+    /// The device's sample periods since the last tick: 1 on every tick of a twin or card; on
+    /// a network DAQ 0 for a tick run on a held sample (the device has not moved on: nothing is
+    /// predicted, nothing updated) and 2 or more after a lost sample (the missing periods are
+    /// predicted with the drive last assumed).
+    pub periods: u32,
 }
 
 /// What one tick gives.
@@ -224,6 +237,8 @@ pub struct Shadow {
     /// Per mode: exponentially averaged energy of the drive part and of the whole.
     energy: Vec<(f64, f64)>,
     detector: Detector,
+    /// The D/A voltage the last prediction assumed held (the command, quantised).
+    assumed_dac_v: f64,
 }
 
 impl Shadow {
@@ -236,6 +251,7 @@ impl Shadow {
             x_drive: z.clone(),
             eta: z,
             energy: vec![(0.0, 0.0); model.modes.len()],
+            assumed_dac_v: 0.0,
             detector: Detector::new(&model.spec.detector, model.plant.ts_s),
             model,
         }
@@ -249,7 +265,32 @@ impl Shadow {
     /// One tick.
     pub fn step(&mut self, input: &ShadowInput) -> ShadowStep {
         let md = self.model.clone();
-        let u = md.dac.quantise(input.dac_v) + input.generator_v;
+        let advance = input.periods > 0;
+        for _ in 1..input.periods.min(MAX_GAP_PERIODS) {
+            let u = self.assumed_dac_v + input.generator_v;
+            for xi in &mut self.xi {
+                *xi = &md.a * &*xi + &md.bu * u;
+            }
+            self.x_drive = &md.a * &self.x_drive + &md.bu * u;
+            self.eta = &md.a_err * &self.eta + &md.bu * u;
+        }
+        // The device held another voltage than the last prediction assumed: correct every
+        // prediction by B Δu (exact for the linear filter; Δu = 0 when the command was on time).
+        if let (Some(held), false, true) = (input.dac_held_v, input.missed, advance) {
+            let du = held - self.assumed_dac_v;
+            if du != 0.0 && du.is_finite() {
+                for xi in &mut self.xi {
+                    *xi += &md.bu * du;
+                }
+                self.x_drive += &md.bu * du;
+                self.eta += &md.bu * du;
+            }
+        }
+        if advance {
+            self.assumed_dac_v = md.dac.quantise(input.dac_v);
+        }
+        let u = self.assumed_dac_v + input.generator_v;
+        let missed = input.missed || !advance;
         let y_all = [input.accel_v, input.pzt_sensor_v];
         // While a sensor fault is raised, the virtual sensors come from the filter that does
         // not read that sensor.
@@ -270,12 +311,10 @@ impl Shadow {
             };
             let e = y - &f.c * xi;
             nis[i] = (e.transpose() * &f.s_inv * &e)[(0, 0)];
-            let x = if input.missed {
-                xi.clone()
-            } else {
-                xi + &f.m * &e
-            };
-            self.xi[i] = &md.a * &x + &md.bu * u;
+            let x = if missed { xi.clone() } else { xi + &f.m * &e };
+            if advance {
+                self.xi[i] = &md.a * &x + &md.bu * u;
+            }
             if i == 0 {
                 e_both = [e[0], e[1]];
             }
@@ -290,7 +329,9 @@ impl Shadow {
         let e_vec = DVector::from_column_slice(&e_both);
         let glr_num = (phi.transpose() * &f0.s_inv * &e_vec)[(0, 0)];
         let glr_den = (phi.transpose() * &f0.s_inv * &phi)[(0, 0)];
-        self.eta = &md.a_err * &self.eta + &md.bu * u;
+        if advance {
+            self.eta = &md.a_err * &self.eta + &md.bu * u;
+        }
         let x = post.unwrap_or_else(|| self.xi[0].clone());
         // Virtual sensors.
         let dt = md.plant.ts_s;
@@ -322,7 +363,9 @@ impl Shadow {
                 }
             })
             .collect();
-        self.x_drive = &md.a * &self.x_drive + &md.bu * u;
+        if advance {
+            self.x_drive = &md.a * &self.x_drive + &md.bu * u;
+        }
         let state = ShadowState {
             t_s: input.t_s,
             tip_deflection_m: md.defl.dot(&x),
@@ -332,7 +375,7 @@ impl Shadow {
         };
         let alarm = self.detector.push(&WindowInput {
             t_s: input.t_s,
-            missed: input.missed,
+            missed,
             nis,
             glr_num,
             glr_den,

@@ -76,6 +76,8 @@ pub struct ShadowStage {
     see: f64,
     sww: f64,
     busy_ns: u128,
+    /// The device's number of the last sample seen (network DAQs).
+    last_seq: Option<u64>,
 }
 
 /// Whether an excitation drives through the signal generator (whose voltage the filter then
@@ -129,6 +131,7 @@ impl ShadowStage {
             tracker_ns: 0,
             report,
             see: 0.0,
+            last_seq: None,
             sww: 0.0,
             busy_ns: 0,
         })
@@ -144,7 +147,15 @@ impl ShadowStage {
             accel_v: m.sample.accel_v,
             pzt_sensor_v: m.sample.pzt_sensor_v,
             missed: m.timing.is_some_and(|t| t.missed),
+            dac_held_v: m.sample.dac_held_v,
+            periods: match (m.sample.device_seq, self.last_seq) {
+                (Some(seq), Some(last)) => seq.saturating_sub(last).min(u32::MAX as u64) as u32,
+                _ => 1,
+            },
         });
+        if m.sample.device_seq.is_some() {
+            self.last_seq = m.sample.device_seq;
+        }
         self.busy_ns += t0.elapsed().as_nanos();
         let t1 = std::time::Instant::now();
         let tracked = self

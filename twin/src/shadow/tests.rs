@@ -118,3 +118,75 @@ fn the_stage_adds_its_channels_to_every_tick_the_writer_records() {
     assert_eq!(r.ticks, n as u64);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A 20 s APF run on the linear twin under a random drive in which the device applied every
+/// seventh command one tick late (the previous voltage held one period longer): the alarms the
+/// shadow raised and its mean NIS, with or without the device's readback of what it held.
+fn late_commands_run(readback: bool) -> (usize, f64) {
+    use crate::runs::stepper::{Stepper, StepperSpec};
+    use crate::shadow::{Shadow, ShadowInput};
+    let cfg = BeamConfig::qiu2009();
+    let params = crate::model::tuned_params(&cfg).expect("tuned");
+    let spec = StepperSpec {
+        model: crate::model::TwinModel::Linear { modes: None },
+        excitation: Excitation::Random {
+            rms_v: 0.5,
+            seed: 3,
+        },
+        ..StepperSpec::default()
+    };
+    let mut twin = Stepper::new(&cfg, &params, &spec).expect("stepper");
+    let dt = twin.tick_s();
+    let model = ShadowModel::design(&cfg, &ShadowSpec::default(), dt).expect("model");
+    let mut shadow = Shadow::new(model);
+    let apf = crate::config::resolve("apf")
+        .expect("resolves")
+        .expect("law");
+    let mut law = apf.config.build(dt).expect("builds");
+    let (mut obs, mut last_u, mut held_v) = (twin.observe(), 0.0, 0.0);
+    let (mut alarms, mut nis, n) = (0, 0.0, 10_000);
+    for k in 0..n {
+        let u = law
+            .step(
+                &controller::Sample {
+                    time_s: obs.time_s,
+                    accel_v: obs.accel_v,
+                    pzt_sensor_v: obs.pzt_sensor_v,
+                },
+                dt,
+            )
+            .dac_v;
+        let step = shadow.step(&ShadowInput {
+            t_s: obs.time_s,
+            dac_v: u,
+            generator_v: obs.generator_v,
+            accel_v: obs.accel_v,
+            pzt_sensor_v: obs.pzt_sensor_v,
+            missed: false,
+            dac_held_v: readback.then_some(held_v),
+            periods: 1,
+        });
+        alarms += usize::from(step.alarm.is_some());
+        nis += step.residual.nis;
+        let applied = if k % 7 == 3 { last_u } else { u };
+        obs = twin.step(applied, 0.0).expect("steps");
+        held_v = twin.backend().drive().dac_out_v;
+        last_u = applied;
+    }
+    (alarms, nis / n as f64)
+}
+
+#[test]
+fn a_command_the_device_applied_late_is_no_fault_once_it_reports_what_it_held() {
+    // Without the readback the shadow cannot tell a late command from a fault (the bug the
+    // emulator showed on a loaded machine); with it the prediction is corrected exactly.
+    let (blind_alarms, blind_nis) = late_commands_run(false);
+    assert!(
+        blind_alarms > 0 && blind_nis > 2.5,
+        "without the readback: {blind_alarms} alarms, mean NIS {blind_nis}"
+    );
+    let (alarms, nis) = late_commands_run(true);
+    // χ²(2): mean 2; over 10 000 ticks of a consistent filter within ±10 %.
+    assert_eq!(alarms, 0, "mean NIS {nis}");
+    assert!((nis - 2.0).abs() < 0.2, "mean NIS {nis}");
+}
