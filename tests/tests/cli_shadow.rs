@@ -355,3 +355,57 @@ fn on_the_emulator_late_commands_raise_no_alarm_and_a_sensor_fault_is_named() {
     assert!(first.0 > 8.0 && first.0 <= 10.0, "{a:?}");
     assert!(a.iter().all(|x| x.1 != "model_mismatch"), "{a:?}");
 }
+
+#[test]
+fn identify_and_compare_read_the_shadow_channels_of_a_log() {
+    let d = tmp_dir("shadow-read");
+    // 30 s: SSI-cov's lags need 24 s of a broadband record.
+    let faulty = d.join("faulty.mcap");
+    let v = beamtwin_json(
+        &format!(
+            "simulate --model linear --controller apf --excite random --duration 30 --shadow \
+             --json -o {} --fault sensor_gain=accel:0.8@10s",
+            s(&faulty)
+        ),
+        &[],
+    );
+    let want = alarms(&v);
+    assert!(!want.is_empty(), "{}", v["shadow"]);
+    let id = beamtwin_json(&format!("identify {} --json", s(&faulty)), &[]);
+    let sh = &id["shadow"][0];
+    assert_eq!(sh["log"], s(&faulty), "{id}");
+    assert_eq!(sh["ticks"], 15_000, "{sh}");
+    // The alarms as the run reported them, read back from /shadow/alarm.
+    assert_eq!(alarms(&json_obj(sh)), want, "{sh}");
+    // The virtual tip's error against the twin's truth, as the run computed it.
+    let (a, b) = (
+        sh["tip_deflection_nrmse"].as_f64().expect("nrmse"),
+        v["shadow"]["tip_deflection_nrmse"].as_f64().expect("nrmse"),
+    );
+    assert!((a - b).abs() <= 1e-9 * b, "{a} vs {b}");
+    assert!(
+        id["modes"].as_array().is_some_and(|m| !m.is_empty()),
+        "{id}"
+    );
+    // `compare` shows the shadow channels of the log that has them, and only that one.
+    let plain = d.join("plain.mcap");
+    beamtwin_tests::beamtwin_ok(
+        &format!(
+            "simulate --model linear --controller apf --excite random --duration 30 -o {}",
+            s(&plain)
+        ),
+        &[],
+    );
+    let o = beamtwin_tests::beamtwin(&["compare", s(&plain), s(&faulty), "--json"])
+        .expect("compare runs");
+    let c: Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    let shadows = c["shadow"].as_array().expect("shadow");
+    assert_eq!(shadows.len(), 1, "{c}");
+    assert_eq!(shadows[0]["log"], s(&faulty));
+    assert_eq!(alarms(&json_obj(&shadows[0])), want);
+}
+
+/// `{"shadow": v}`, the shape [`alarms`] reads.
+fn json_obj(v: &Value) -> Value {
+    serde_json::json!({ "shadow": v })
+}

@@ -6,13 +6,15 @@
 //! `messages` (the `/shadow/*` channels) → `chi2` (the χ² tail and quantile) → `estimator`
 //! (the filter bank and virtual sensors, sans I/O) → `detector` (windowed χ² tests and their
 //! classification) → `tracker` (covariance SSI on a sliding window: f1, f2 with intervals, a
-//! moved mode's alarm) → `stage` (the estimator on a run's log writer thread).
+//! moved mode's alarm) → `stage` (the estimator on a run's log writer thread); `summary` reads
+//! a log's shadow channels back (`identify`, `compare`).
 
 pub mod chi2;
 pub mod detector;
 pub mod estimator;
 pub mod messages;
 pub mod stage;
+pub mod summary;
 #[cfg(test)]
 mod tests;
 pub mod tracker;
@@ -23,4 +25,5 @@ pub use messages::{
     AlarmKind, ModeEstimate, ShadowAlarm, ShadowModes, ShadowResidual, ShadowState, TrackedMode,
 };
 pub use stage::{ShadowReport, ShadowStage};
+pub use summary::{log_summary, summary_text, LogShadow, ShadowLogSummary};
 pub use tracker::{ModalTracker, TrackerSpec};

@@ -55,6 +55,16 @@ impl std::fmt::Display for ThresholdsExceeded {
 
 impl std::error::Error for ThresholdsExceeded {}
 
+/// What `compare --json` prints: the comparison, and the shadow channels of the logs that
+/// have them.
+#[derive(serde::Serialize)]
+struct Out<'a> {
+    #[serde(flatten)]
+    cmp: &'a twin::compare::Comparison,
+    #[serde(skip_serializing_if = "<[twin::shadow::LogShadow]>::is_empty")]
+    shadow: &'a [twin::shadow::LogShadow],
+}
+
 /// Run it.
 pub fn run(a: Args) -> Result<()> {
     let opts = CompareOptions {
@@ -73,7 +83,27 @@ pub fn run(a: Args) -> Result<()> {
     crate::args::warn_all(&warnings);
     let (an, bn) = (a.a.display().to_string(), a.b.display().to_string());
     let (cmp, aligned) = compare_logs(&la, &an, &lb, &bn, &opts)?;
-    print_json_or(a.json, &cmp, || cmp.table())?;
+    // The shadow channels of either log (a `run --shadow` beside its twin), as they are.
+    let mut shadow = Vec::new();
+    for (log, name) in [(&la, &an), (&lb, &bn)] {
+        if let Some(s) = twin::shadow::log_summary(log)? {
+            shadow.push(twin::shadow::LogShadow {
+                log: name.clone(),
+                shadow: s,
+            });
+        }
+    }
+    let out = Out {
+        cmp: &cmp,
+        shadow: &shadow,
+    };
+    print_json_or(a.json, &out, || {
+        let mut s = cmp.table();
+        for l in &shadow {
+            s += &twin::shadow::summary_text(&l.log, &l.shadow);
+        }
+        s
+    })?;
     if let Some(dir) = &a.out {
         let files = write_report(dir, &cmp, &aligned, &la, &lb)?;
         if !a.json {

@@ -45,8 +45,15 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
     let mut stems: Vec<String> = Vec::new();
+    let mut shadows = Vec::new();
     for p in &a.logs {
         let log = crate::args::read_log(p)?;
+        if let Some(s) = twin::shadow::log_summary(&log)? {
+            shadows.push(twin::shadow::LogShadow {
+                log: p.display().to_string(),
+                shadow: s,
+            });
+        }
         let one = twin::ident::identify_log(&log, a.split_hz)
             .with_context(|| format!("identifying {}", p.display()))?;
         if let (Some(dir), Some(d)) = (&a.out, &one.diagram) {
@@ -87,5 +94,25 @@ pub fn run(a: Args) -> Result<()> {
         json.write(serde_json::to_string_pretty(&id)?.as_bytes())?;
         md.write(twin::text::identification_markdown(&id, &a.logs, &pictures).as_bytes())?;
     }
-    print_json_or(a.json, &id, || twin::text::identification_table(&id))
+    let out = Out {
+        id: &id,
+        shadow: &shadows,
+    };
+    print_json_or(a.json, &out, || {
+        let mut s = twin::text::identification_table(&id);
+        for l in &shadows {
+            s += &twin::shadow::summary_text(&l.log, &l.shadow);
+        }
+        s
+    })
+}
+
+/// What `identify --json` prints: the identification, and the shadow channels of the logs that
+/// have them (`run --shadow`, `simulate --shadow`).
+#[derive(serde::Serialize)]
+struct Out<'a> {
+    #[serde(flatten)]
+    id: &'a twin::ident::Identification,
+    #[serde(skip_serializing_if = "<[twin::shadow::LogShadow]>::is_empty")]
+    shadow: &'a [twin::shadow::LogShadow],
 }
