@@ -93,6 +93,7 @@ fn a_headless_session_with_a_script_is_scored_debriefed_and_logged() -> Result<(
             "stabilise_mode2",
             "cure_chattering",
             "sensor_fault",
+            "shadow_alarm",
         ],
     );
     let bad = write_file(

@@ -151,3 +151,45 @@ fn the_boundary_layer_is_the_saturated_laws_only_and_a_switching_law_refuses_it(
     twin::train::set_param(&mut saturated, "sigma", 0.08).unwrap();
     assert_eq!(saturated.vsc.as_ref().unwrap().sigma, Some(0.08));
 }
+
+#[test]
+fn the_shadow_scenario_names_the_drifting_accelerometer_on_the_console_and_in_the_log() {
+    // #27: a 20 % accelerometer gain drift shows on no scope; shadow mode names it, and the
+    // session shows its alarm as a `shadow_alarm` event (console and log).
+    let (cfg, params) = common::rig();
+    let sc = Scenario::load("shadow_alarm").unwrap();
+    assert!(sc.shadow);
+    let dir = std::env::temp_dir().join(format!("beamtwin-train-shadow-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("session.mcap");
+    let card = run_headless(
+        cfg,
+        params,
+        Default::default(),
+        &sc,
+        Script::from_lines(&sc.reference).unwrap(),
+        Some(&log),
+    )
+    .unwrap();
+    assert!(card.objective_met, "{:?}", card.findings);
+    let back = hw::log::read_log(&log).unwrap();
+    let events = back.messages::<ScenarioEvent>().unwrap();
+    let shadow: Vec<&ScenarioEvent> = events.iter().filter(|e| e.kind == "shadow_alarm").collect();
+    let first = shadow
+        .first()
+        .unwrap_or_else(|| panic!("no shadow alarm: {events:?}"));
+    assert!(
+        first.detail.starts_with("sensor fault (accel_v)"),
+        "{shadow:?}"
+    );
+    // Raised within 2 s of the drift at 20 s, none before it (the rapier twin under the random
+    // drive is consistent with the filter's model).
+    let alarms = back.messages::<twin::shadow::ShadowAlarm>().unwrap();
+    assert_eq!(alarms.len(), shadow.len());
+    assert!(
+        alarms[0].t_s > 20.0 && alarms[0].t_s <= 22.0,
+        "{:?}",
+        alarms[0]
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -9,7 +9,7 @@ use crate::error::TwinError;
 use crate::model::excitation::Excitation;
 
 /// The shipped scenarios, in the paper's order.
-pub const SCENARIOS: [(&str, &str); 5] = [
+pub const SCENARIOS: [(&str, &str); 6] = [
     (
         "identify_mode1",
         include_str!("../../../assets/scenarios/identify_mode1.toml"),
@@ -29,6 +29,10 @@ pub const SCENARIOS: [(&str, &str); 5] = [
     (
         "sensor_fault",
         include_str!("../../../assets/scenarios/sensor_fault.toml"),
+    ),
+    (
+        "shadow_alarm",
+        include_str!("../../../assets/scenarios/shadow_alarm.toml"),
     ),
 ];
 
@@ -219,6 +223,10 @@ pub struct Scenario {
     /// Words the mistake's failure reason must contain (the physics of why it fails).
     #[serde(default)]
     pub mistake_fails_because: String,
+    /// Run shadow mode beside the session (a Kalman filter on the twin's plant, its alarms on
+    /// the console and in the log as `shadow_alarm` events): for faults that only it shows.
+    #[serde(default)]
+    pub shadow: bool,
 }
 
 impl Scenario {

@@ -85,6 +85,10 @@ pub struct Session {
     pub(super) segment_length_m: f64,
     /// Ticks that ran late (set by the paced runner).
     pub late_ticks: u64,
+    /// Shadow mode's tally (the scenario's `shadow`), filled on the writer thread.
+    shadow: Option<std::sync::Arc<std::sync::Mutex<crate::shadow::ShadowReport>>>,
+    /// Its alarms shown so far.
+    shadow_alarms_shown: usize,
 }
 
 /// The law a name selects (`none`, a shipped controller or a controller file), through the one
@@ -134,6 +138,21 @@ impl Session {
             Some(c) => c.build(tick_s)?,
             None => Box::new(OpenLoop),
         };
+        // Shadow mode on the log writer thread, as `simulate --shadow` runs it (no modal
+        // tracker: its 60 s window outlasts a session).
+        let (stage, shadow) = if scenario.shadow {
+            let report =
+                std::sync::Arc::new(std::sync::Mutex::new(crate::shadow::ShadowReport::default()));
+            let model = crate::shadow::ShadowModel::design(
+                cfg,
+                &crate::shadow::ShadowSpec::default(),
+                tick_s,
+            )?;
+            let stage = crate::shadow::ShadowStage::new(model, &excitation, true, report.clone())?;
+            (Some(stage.into_stage()), Some(report))
+        } else {
+            (None, None)
+        };
         let writer = match log {
             Some(p) => {
                 let meta = RunMeta {
@@ -167,9 +186,9 @@ impl Session {
                 r.metadata("beamtwin.training", md)?;
                 // Written on its own thread, as every run's log: the paced session's loop
                 // only queues.
-                Some(LogWriter::start(Some(r), None, true))
+                Some(LogWriter::start_staged(Some(r), stage, None, true))
             }
-            None => None,
+            None => stage.map(|st| LogWriter::start_staged(None, Some(st), None, true)),
         };
         let mut s = Session {
             law_name: scenario.initial.controller.clone(),
@@ -205,6 +224,8 @@ impl Session {
             }),
             segment_length_m: cfg.beam.length_m / cfg.twin.segments as f64,
             late_ticks: 0,
+            shadow,
+            shadow_alarms_shown: 0,
         };
         s.start = Some(format!(
             "{}: {}",
@@ -603,6 +624,7 @@ impl Session {
             }
         })?;
         self.ticks += 1;
+        self.show_shadow_alarms()?;
         // The running score, 10 times a second.
         if self
             .ticks
@@ -610,6 +632,38 @@ impl Session {
         {
             let card = self.judge();
             self.log_score(&card)?;
+        }
+        Ok(())
+    }
+
+    /// The shadow's alarms raised since the last look (on the writer thread, a few ticks
+    /// behind), as `shadow_alarm` events: on the console and in the log.
+    fn show_shadow_alarms(&mut self) -> Result<(), TwinError> {
+        let new: Vec<String> = match &self.shadow {
+            Some(r) => match r.lock() {
+                Ok(r) if r.alarms.len() > self.shadow_alarms_shown => r.alarms
+                    [self.shadow_alarms_shown..]
+                    .iter()
+                    .map(|a| {
+                        format!(
+                            "{}{} at {:.2} s: {}",
+                            a.kind.replace('_', " "),
+                            a.channel
+                                .as_ref()
+                                .map(|c| format!(" ({c})"))
+                                .unwrap_or_default(),
+                            a.t_s,
+                            a.detail
+                        )
+                    })
+                    .collect(),
+                _ => Vec::new(),
+            },
+            None => Vec::new(),
+        };
+        self.shadow_alarms_shown += new.len();
+        for d in new {
+            self.event("shadow_alarm", &d)?;
         }
         Ok(())
     }
