@@ -33,8 +33,8 @@
 //!    metrics), loop analysis;
 //! 5. [`text`], [`plots`], [`import`] — tables, pictures, CSV import; [`shadow`] — the
 //!    Kalman filter that runs beside a run, its virtual sensors and fault detector;
-//! 6. [`compare`], [`calibrate`], [`train`], [`demo`], [`bench`](mod@bench) — what the
-//!    commands do.
+//! 6. [`compare`], [`calibrate`], [`train`], [`demo`], [`bench`](mod@bench), [`fmu`] (the
+//!    FMU's variables, description and archive) — what the commands do.
 
 pub mod analysis;
 pub mod bench;
@@ -43,6 +43,7 @@ pub mod compare;
 pub mod config;
 pub mod demo;
 pub mod error;
+pub mod fmu;
 pub mod ident;
 pub mod import;
 pub mod model;
