@@ -7,6 +7,7 @@ pub mod calibrate;
 pub mod compare;
 pub mod demo;
 pub mod design;
+pub mod fmu;
 pub mod identify;
 pub mod import;
 pub mod keygen;
