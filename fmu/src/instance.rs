@@ -453,3 +453,68 @@ impl Instance {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use twin::fmu::FmuFiles;
+
+    /// A resources folder of the default rig's FMU (`rig` edited by `edit`), and its token.
+    fn resources(tag: &str, edit: impl Fn(&str) -> String) -> (std::path::PathBuf, String) {
+        let cfg = BeamConfig::qiu2009();
+        let s = FmuSettings::new(&cfg, FmiVersion::Fmi2, "linear").expect("settings");
+        let files = FmuFiles::new(&cfg, &s).expect("files");
+        let dir = std::env::temp_dir().join(format!("beamtwin-fmu-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let rig = edit(&files.rig_toml);
+        std::fs::write(dir.join("fmu.toml"), &files.fmu_toml).expect("write");
+        std::fs::write(dir.join("rig.toml"), &rig).expect("write");
+        (dir.clone(), token(&files.fmu_toml, &rig))
+    }
+
+    #[test]
+    fn a_bad_embedded_rig_is_refused_naming_its_key_even_with_a_matching_token() {
+        let (dir, tok) = resources("badrig", |r| r.replacen("length_m = ", "length_m = -", 1));
+        let e = Instance::new(&dir, &tok, FmiVersion::Fmi2)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains("rig.toml") && e.contains("length_m"), "{e}");
+        let (dir, tok) = resources("good", |r| r.to_string());
+        assert!(Instance::new(&dir, "{0}", FmiVersion::Fmi2).is_err());
+        let e = Instance::new(&dir, &tok, FmiVersion::Fmi3)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains("FMI 2.0"), "{e}");
+    }
+
+    #[test]
+    fn the_state_machine_refuses_calls_out_of_order_and_steps_whole_ticks() {
+        let (dir, tok) = resources("order", |r| r.to_string());
+        let mut i = Instance::new(&dir, &tok, FmiVersion::Fmi2).expect("instance");
+        assert!(matches!(
+            i.do_step("doStep", 0.0, 0.002),
+            Err(FmuError::Order { .. })
+        ));
+        i.reset().expect("reset");
+        i.enter_initialization("enter").expect("enter");
+        i.set_string("setString", vars::VR_EXCITATION, "sine:16.41")
+            .expect("excitation");
+        i.exit_initialization("exit").expect("exit");
+        assert!(matches!(
+            i.do_step("doStep", 0.0, 0.003),
+            Err(FmuError::Step { .. })
+        ));
+        i.reset().expect("reset");
+        i.enter_initialization("enter").expect("enter");
+        i.exit_initialization("exit").expect("exit");
+        // Five ticks in one step are five ticks of the stepper.
+        i.do_step("doStep", 0.0, 0.010).expect("step");
+        assert!((i.get_real("get", vars::VR_TIME).expect("time") - 0.010).abs() < 1e-15);
+        assert!(matches!(
+            i.set_string("setString", vars::VR_MODEL, "rapier"),
+            Err(FmuError::NotSettable { .. })
+        ));
+    }
+}
