@@ -7,6 +7,10 @@
 //! The variables, `modelDescription.xml` and the archive are `twin::fmu`'s. The only crate
 //! beside `hw::comedi` with `unsafe` code: the host's raw pointers, read in `ffi`.
 
+// The FMI C ABI: `extern "C"` functions over the host's pointers (the workspace denies it
+// elsewhere).
+#![allow(unsafe_code)]
+
 pub mod error;
 pub mod ffi;
 pub mod fmi2;

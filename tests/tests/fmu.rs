@@ -173,7 +173,10 @@ fn a_hosts_sine_on_dac_v_gives_what_the_stepper_gives_on_the_same_commands() -> 
                 if k + 1 < n {
                     let u = got["dac_v"][k + 1];
                     let want = (2.0 * std::f64::consts::PI * 16.41 * got["t_s"][k]).sin();
-                    assert!((u - want).abs() < 1e-12, "the host's sine at {k}: {u} vs {want}");
+                    assert!(
+                        (u - want).abs() < 1e-12,
+                        "the host's sine at {k}: {u} vs {want}"
+                    );
                     obs = s.step(u, 0.0)?;
                 }
             }
