@@ -2,9 +2,11 @@
 //! and runs it, both FMI versions and both beam models, against `beamtwin simulate` on the
 //! same excitation and seed, against the in-process stepper on a host's own D/A signal, in a
 //! closed loop written in Python, and under bad host use. The library packed is the one
-//! `tests/run` builds beside the binary (`cargo build --workspace --lib`).
+//! [`library`] builds beside the binary.
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
 
 use anyhow::{ensure, Context, Result};
 use beamtwin_tests::{assert_exit_1, beamtwin_json, beamtwin_line, beamtwin_ok, python3, tmp_dir};
@@ -13,8 +15,37 @@ use serde_json::Value;
 /// The FMI versions `beamtwin fmu` builds.
 const VERSIONS: [&str; 2] = ["2", "3"];
 
-/// `beamtwin fmu` for `model` and FMI `version` into `dir`.
+/// The FMU's library (`libbeamtwin_fmu.so` beside the binary), built now, once per run:
+/// `cargo test` builds every member's test harness but not a cdylib, and a library left from
+/// an earlier build would be tested in place of the current code. `--lib --tests` resolves
+/// features as the test build did, so it reuses that build's artifacts (about a second when
+/// nothing changed); cargo does not hold the target directory's lock while tests run.
+fn library() -> &'static Path {
+    static LIB: OnceLock<PathBuf> = OnceLock::new();
+    LIB.get_or_init(|| {
+        let bin = beamtwin_tests::beamtwin_path().expect("the beamtwin binary");
+        let dir = bin.parent().expect("its folder").to_path_buf();
+        let mut c = Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()));
+        c.args(["build", "--workspace", "--lib", "--tests"])
+            .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."));
+        if dir.ends_with("release") {
+            c.arg("--release");
+        }
+        let out = c.output().expect("cargo runs");
+        assert!(
+            out.status.success(),
+            "cargo build --workspace --lib --tests: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let lib = dir.join(twin::fmu::package::LIBRARY_FILE);
+        assert!(lib.is_file(), "{} was not built", lib.display());
+        lib
+    })
+}
+
+/// `beamtwin fmu` for `model` and FMI `version` into `dir` (the library it packs: [`library`]).
 fn fmu(dir: &Path, model: &str, version: &str) -> PathBuf {
+    library();
     let out = dir.join(format!(
         "beamtwin_{}_{version}.fmu",
         model.replace(':', "_")
