@@ -1398,8 +1398,8 @@ mod tests {
                 pzt_sensor_v: 0.2,
                 tip_accel_mps2: Some(1.5),
                 tip_deflection_m: Some(0.01),
-                dac_held_v: None,
-                device_seq: None,
+                dac_held_v: Some(0.05),
+                device_seq: Some(7),
             },
             &["t_s", "accel_v", "pzt_sensor_v"],
         );

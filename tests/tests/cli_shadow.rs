@@ -320,7 +320,7 @@ fn emulator_shadow_run(dir: &Path, inject: &str) -> (Value, String) {
 }
 
 #[test]
-fn on_the_emulator_late_commands_raise_no_alarm_and_a_sensor_fault_is_named() {
+fn on_the_emulator_late_commands_raise_no_alarm_and_each_fault_is_named_within_its_delay() {
     // #27: on a loaded machine the emulator applied a command a tick late and the client's
     // shadow, which cannot see that, raised a false sensor alarm. The device now reads back
     // the D/A voltage it held (`dac_held_v`) and the filter corrects its prediction to it.
@@ -341,19 +341,28 @@ fn on_the_emulator_late_commands_raise_no_alarm_and_a_sensor_fault_is_named() {
     // The virtual tip against the emulator's truth.
     let nrmse = v["shadow"]["tip_deflection_nrmse"].as_f64().expect("nrmse");
     assert!(nrmse <= 0.10, "NRMSE {nrmse}");
-    // The accelerometer's gain falls to 0.8 at 8 s: named within 2 s, nothing else.
-    let (v, _) = emulator_shadow_run(&d, "sensor_gain=accel:0.8@8s");
-    let a = alarms(&v);
-    let first = a
-        .first()
-        .unwrap_or_else(|| panic!("no alarm: {}", v["shadow"]));
-    assert_eq!(
-        (first.1.as_str(), first.2.as_str()),
-        ("sensor_fault", "accel_v"),
-        "{a:?}"
-    );
-    assert!(first.0 > 8.0 && first.0 <= 10.0, "{a:?}");
-    assert!(a.iter().all(|x| x.1 != "model_mismatch"), "{a:?}");
+    // Each fault the emulator plays at 8 s, named within its delay (the bounds).
+    for (fault, kind, channel, within_s) in [
+        ("sensor_gain=accel:0.8@8s", "sensor_fault", "accel_v", 2.0),
+        ("stuck=pzt@8s", "sensor_fault", "pzt_sensor_v", 1.0),
+        ("amp_gain=0.5@8s", "actuator_fault", "", 2.0),
+        ("stiffness=-2%@8s", "model_mismatch", "", 10.0),
+    ] {
+        let (v, _) = emulator_shadow_run(&d, fault);
+        let a = alarms(&v);
+        let first = a
+            .first()
+            .unwrap_or_else(|| panic!("{fault}: no alarm: {}", v["shadow"]));
+        assert_eq!(
+            (first.1.as_str(), first.2.as_str()),
+            (kind, channel),
+            "{fault}: {a:?}"
+        );
+        assert!(first.0 > 8.0 && first.0 <= 8.0 + within_s, "{fault}: {a:?}");
+        if kind == "sensor_fault" {
+            assert!(a.iter().all(|x| x.1 != "model_mismatch"), "{fault}: {a:?}");
+        }
+    }
 }
 
 #[test]
