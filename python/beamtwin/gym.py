@@ -84,9 +84,9 @@ class BeamEnv(gym.Env):
             kind = "tap" if rng.random() < 0.5 else "release"
         scale = rng.uniform(0.5, 1.5)
         if kind == "tap":
-            spec = f"tap:{0.01 * scale * rng.choice([-1.0, 1.0])!r}"
+            spec = f"tap:{float(0.01 * scale * rng.choice([-1.0, 1.0]))!r}"
         else:
-            spec = f"release:{0.01 * scale!r}"
+            spec = f"release:{float(0.01 * scale)!r}"
         if options and "excite" in options:
             spec = str(options["excite"])
         noise_seed = int(rng.integers(0, 2**63 - 1))
