@@ -9,12 +9,23 @@ backend, tick loop, laws and log reader as the ``beamtwin`` command line.
 - :func:`simulate` — one whole run as ``beamtwin simulate`` does it.
 - :func:`read_log` — every channel of an MCAP run log as NumPy columns.
 - :func:`modes` — the band table of a rig.
+- :func:`identify`, :func:`compare` — what ``beamtwin identify`` and ``compare`` print as JSON.
 - :mod:`beamtwin.gym` — a Gymnasium environment, ``beamtwin/Beam-v0``.
 
 Errors of the library raise :class:`BeamtwinError` (a ``ValueError``) naming the key, argument
 or file.
 """
 
-from ._beamtwin import BeamtwinError, Law, Twin, __version__, modes, read_log, simulate
+from ._beamtwin import BeamtwinError, Law, Twin, __version__, compare, identify, modes, read_log, simulate
 
-__all__ = ["BeamtwinError", "Law", "Twin", "__version__", "modes", "read_log", "simulate"]
+__all__ = [
+    "BeamtwinError",
+    "Law",
+    "Twin",
+    "__version__",
+    "compare",
+    "identify",
+    "modes",
+    "read_log",
+    "simulate",
+]

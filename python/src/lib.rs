@@ -1,7 +1,7 @@
 //! The `beamtwin` Python package's extension module (`beamtwin._beamtwin`): thin PyO3 wrappers
 //! over the twin library, no second implementation. [`stepper`] is the twin a tick at a time
 //! (`Twin`, over `twin::runs::stepper::Stepper`) and a shipped law stepped from Python (`Law`);
-//! [`runs`] the whole-run commands (`simulate`, `modes`); [`logs`] a run log as NumPy columns
+//! [`runs`] the whole-run commands (`simulate`, `modes`, `identify`, `compare`); [`logs`] a run log as NumPy columns
 //! (`read_log`, over `hw::log::read_log`); [`errors`] the one exception and its mapping.
 //!
 //! PyO3's macros expand to `unsafe` FFI glue, so this crate alone allows `unsafe_code` (the
@@ -25,5 +25,7 @@ fn _beamtwin(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(logs::read_log, m)?)?;
     m.add_function(wrap_pyfunction!(runs::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(runs::modes, m)?)?;
+    m.add_function(wrap_pyfunction!(runs::identify, m)?)?;
+    m.add_function(wrap_pyfunction!(runs::compare, m)?)?;
     Ok(())
 }

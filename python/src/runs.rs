@@ -10,7 +10,7 @@ use twin::model::excitation::Excitation;
 use twin::model::TwinModel;
 use twin::runs::RunSpec;
 
-use crate::errors::{argument, json_to_py, to_py};
+use crate::errors::{argument, chain, json_to_py, to_py};
 use crate::stepper::load_rig;
 
 /// One closed-loop run on the twin, as `beamtwin simulate` runs it: `controller` a preset name,
@@ -91,4 +91,94 @@ pub fn modes(py: Python<'_>, rig: Option<PathBuf>, segments: Option<usize>) -> P
         .detach(|| twin::analysis::ModesReport::compute(&cfg))
         .map_err(to_py)?;
     json_to_py(py, &report)
+}
+
+/// A number given from Python that must be finite and > 0 (≥ 0 with `zero_ok`).
+fn check(name: &str, v: f64, zero_ok: bool) -> PyResult<()> {
+    if v.is_finite() && (v > 0.0 || (zero_ok && v == 0.0)) {
+        Ok(())
+    } else {
+        let want = if zero_ok { "≥ 0" } else { "> 0" };
+        Err(argument(name, format!("must be {want}, got {v}")))
+    }
+}
+
+/// Say a reader's warning (a truncated log read up to its damage) as a Python `UserWarning`.
+fn warn_all(py: Python<'_>, warnings: &[String]) -> PyResult<()> {
+    let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
+    for w in warnings {
+        let msg = std::ffi::CString::new(w.replace('\0', " ")).map_err(to_py)?;
+        PyErr::warn(py, &category, &msg, 1)?;
+    }
+    Ok(())
+}
+
+/// f, ζ with intervals, phase lags and Δt from one or more run logs, as `beamtwin identify
+/// --json` prints it (a dict). A truncated log is read up to its damage, with a warning.
+#[pyfunction]
+#[pyo3(signature = (logs, split_hz=6.4))]
+pub fn identify(py: Python<'_>, logs: Vec<PathBuf>, split_hz: f64) -> PyResult<Py<PyAny>> {
+    check("split_hz", split_hz, false)?;
+    if logs.is_empty() {
+        return Err(argument("logs", "name at least one log"));
+    }
+    let (id, warnings) = py
+        .detach(|| -> Result<_, String> {
+            let mut all = Vec::new();
+            let mut detected = Vec::new();
+            let mut diagrams = Vec::new();
+            let mut warnings = Vec::new();
+            for p in &logs {
+                let (log, w) = hw::log::read_log_recovering(p).map_err(|e| chain(&e))?;
+                warnings.extend(w);
+                let one = twin::ident::identify_log(&log, split_hz)
+                    .map_err(|e| format!("identifying {}: {}", p.display(), chain(&e)))?;
+                detected.push(one.detected.kind);
+                diagrams.extend(one.diagram);
+                all.extend(one.modes);
+            }
+            let mut id = twin::ident::combine(all);
+            id.excitation_detected = detected.join(", ");
+            id.stabilisation = diagrams;
+            Ok((id, warnings))
+        })
+        .map_err(crate::errors::BeamtwinError::new_err)?;
+    warn_all(py, &warnings)?;
+    json_to_py(py, &id)
+}
+
+/// How far two runs are apart (twin against rig: NRMSE, identified modes, offsets), as
+/// `beamtwin compare a b --json` prints it (a dict).
+#[pyfunction]
+#[pyo3(signature = (a, b, align="xcorr", max_offset_s=5.0, split_hz=8.0, skip_s=0.0))]
+pub fn compare(
+    py: Python<'_>,
+    a: PathBuf,
+    b: PathBuf,
+    align: &str,
+    max_offset_s: f64,
+    split_hz: f64,
+    skip_s: f64,
+) -> PyResult<Py<PyAny>> {
+    use twin::compare::{compare_logs, read_pair, Align, CompareOptions};
+    check("max_offset_s", max_offset_s, false)?;
+    check("split_hz", split_hz, false)?;
+    check("skip_s", skip_s, true)?;
+    let opts = CompareOptions {
+        align: Align::parse(align).map_err(to_py)?,
+        max_offset_s,
+        split_hz,
+        skip_s,
+        ..CompareOptions::default()
+    };
+    let (cmp, warnings) = py
+        .detach(|| -> Result<_, twin::error::TwinError> {
+            let (la, lb, warnings) = read_pair(&a, &b)?;
+            let (an, bn) = (a.display().to_string(), b.display().to_string());
+            let (cmp, _) = compare_logs(&la, &an, &lb, &bn, &opts)?;
+            Ok((cmp, warnings))
+        })
+        .map_err(to_py)?;
+    warn_all(py, &warnings)?;
+    json_to_py(py, &cmp)
 }

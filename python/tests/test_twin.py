@@ -166,3 +166,28 @@ def test_read_log_equals_the_official_mcap_reader_on_every_channel_and_field(tmp
             checked += 1
     # Nothing more than the channels hold.
     assert checked == len(ours), sorted(ours)
+
+
+def test_identify_and_compare_equal_what_the_command_line_prints_as_json(tmp_path, beamtwin_bin):
+    import subprocess
+
+    tap = simulate_cli(tmp_path / "tap.mcap", "--model", "linear", "--excite", "tap:0.004", "--duration", "8", "--shape-rate-hz", "0")
+    other = simulate_cli(
+        tmp_path / "apf.mcap", "--model", "linear", "--controller", "apf", "--excite", "tap:0.004",
+        "--duration", "8", "--shape-rate-hz", "0",
+    )
+
+    def cli(*args):
+        r = subprocess.run([beamtwin_bin, *args, "--json"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)
+
+    ours = beamtwin.identify([tap])
+    assert ours == cli("identify", str(tap))
+    f1 = [m for m in ours["modes"] if m["mode"] == 1][0]["frequency_hz"]
+    assert abs(f1 - 2.5) < 0.05
+    assert beamtwin.compare(tap, other) == cli("compare", str(tap), str(other))
+    with pytest.raises(beamtwin.BeamtwinError, match="align"):
+        beamtwin.compare(tap, other, align="sideways")
+    with pytest.raises(beamtwin.BeamtwinError, match="logs"):
+        beamtwin.identify([])
