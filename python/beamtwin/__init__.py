@@ -5,6 +5,7 @@ backend, tick loop, laws and log reader as the ``beamtwin`` command line.
 
 - :class:`Twin` — the twin a tick at a time under your D/A command (``reset``, ``step``,
   ``step_many`` with the loop in Rust, ``modes``, ``linearize``, ``tick_s``).
+- :class:`TwinBatch` — several twins stepped together in parallel (the vector env's).
 - :class:`Law` — a shipped law (``"apf"``, ...) or a controller file, stepped on samples.
 - :func:`simulate` — one whole run as ``beamtwin simulate`` does it.
 - :func:`read_log` — every channel of an MCAP run log as NumPy columns.
@@ -16,12 +17,13 @@ Errors of the library raise :class:`BeamtwinError` (a ``ValueError``) naming the
 or file.
 """
 
-from ._beamtwin import BeamtwinError, Law, Twin, __version__, compare, identify, modes, read_log, simulate
+from ._beamtwin import BeamtwinError, Law, Twin, TwinBatch, __version__, compare, identify, modes, read_log, simulate
 
 __all__ = [
     "BeamtwinError",
     "Law",
     "Twin",
+    "TwinBatch",
     "__version__",
     "compare",
     "identify",

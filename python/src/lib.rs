@@ -1,6 +1,6 @@
 //! The `beamtwin` Python package's extension module (`beamtwin._beamtwin`): thin PyO3 wrappers
 //! over the twin library, no second implementation. [`stepper`] is the twin a tick at a time
-//! (`Twin`, over `twin::runs::stepper::Stepper`) and a shipped law stepped from Python (`Law`);
+//! (`Twin`, over `twin::runs::stepper::Stepper`; `TwinBatch`, several stepped in parallel) and a shipped law stepped from Python (`Law`);
 //! [`runs`] the whole-run commands (`simulate`, `modes`, `identify`, `compare`); [`logs`] a run log as NumPy columns
 //! (`read_log`, over `hw::log::read_log`); [`errors`] the one exception and its mapping.
 //!
@@ -22,6 +22,7 @@ fn _beamtwin(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<stepper::Twin>()?;
     m.add_class::<stepper::Law>()?;
+    m.add_class::<stepper::TwinBatch>()?;
     m.add_function(wrap_pyfunction!(logs::read_log, m)?)?;
     m.add_function(wrap_pyfunction!(runs::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(runs::modes, m)?)?;

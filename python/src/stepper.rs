@@ -441,3 +441,123 @@ impl Law {
         format!("Law({:?}, tick_s={})", self.spec, self.tick_s)
     }
 }
+
+/// A batch of twins of one rig and model, stepped together — one command each, in parallel on
+/// the cores with the GIL released: what `beamtwin.gym.BeamVectorEnv` steps.
+#[pyclass(module = "beamtwin._beamtwin")]
+pub struct TwinBatch {
+    proto: Twin,
+    twins: Mutex<Vec<Stepper>>,
+}
+
+#[pymethods]
+impl TwinBatch {
+    /// `n` twins, built as `Twin(rig, model, segments, "none", None, noise, quantise)`.
+    #[new]
+    #[pyo3(signature = (n, rig=None, model="linear", segments=None, noise=true, quantise=true))]
+    fn new(
+        n: usize,
+        rig: Option<PathBuf>,
+        model: &str,
+        segments: Option<usize>,
+        noise: bool,
+        quantise: bool,
+    ) -> PyResult<Self> {
+        if n == 0 {
+            return Err(argument("n", "a batch holds at least one twin"));
+        }
+        let proto = Twin::new(rig, model, segments, "none", None, noise, quantise)?;
+        let twins = (0..n)
+            .map(|_| proto.build("none", None))
+            .collect::<PyResult<Vec<_>>>()?;
+        Ok(TwinBatch {
+            proto,
+            twins: Mutex::new(twins),
+        })
+    }
+
+    /// Twin `i` back to tick 0 with the noise seed `seed` and the excitation `excite`; its
+    /// observation.
+    #[pyo3(signature = (i, seed=None, excite="none"))]
+    fn reset<'py>(
+        &self,
+        py: Python<'py>,
+        i: usize,
+        seed: Option<u64>,
+        excite: &str,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let fresh = self.proto.build(excite, seed)?;
+        let obs = fresh.observe();
+        let mut twins = lock(&self.twins)?;
+        let n = twins.len();
+        let slot = twins
+            .get_mut(i)
+            .ok_or_else(|| argument("i", format!("{i}: the batch holds {n} twins")))?;
+        *slot = fresh;
+        obs_dict(py, &obs)
+    }
+
+    /// One tick of every twin, `dac_v[i]` to twin `i`; the observations as a dict of arrays
+    /// (one element per twin) and each twin's ticks since its reset (`ticks`).
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        dac_v: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        use rayon::prelude::*;
+        let u = dac_v.as_slice().map_err(|e| argument("dac_v", e))?.to_vec();
+        let mut twins = lock(&self.twins)?;
+        if u.len() != twins.len() {
+            return Err(argument(
+                "dac_v",
+                format!("has {} elements for {} twins", u.len(), twins.len()),
+            ));
+        }
+        if let Some((i, v)) = u.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(argument(
+                &format!("dac_v[{i}]"),
+                format!("must be finite, got {v}"),
+            ));
+        }
+        let twins: &mut Vec<Stepper> = &mut twins;
+        let out = py.detach(move || {
+            twins
+                .par_iter_mut()
+                .zip(u.par_iter())
+                .map(|(t, &u)| t.step(u, 0.0).map(|o| (values(&o), t.ticks())))
+                .collect::<Result<Vec<_>, _>>()
+        });
+        let out = out.map_err(to_py)?;
+        let d = PyDict::new(py);
+        for (j, k) in FIELDS.iter().enumerate() {
+            let col: Vec<f64> = out.iter().map(|(v, _)| v[j]).collect();
+            d.set_item(k, PyArray1::from_vec(py, col))?;
+        }
+        let ticks: Vec<u64> = out.iter().map(|(_, t)| *t).collect();
+        d.set_item("ticks", PyArray1::from_vec(py, ticks))?;
+        Ok(d)
+    }
+
+    /// How many twins.
+    fn __len__(&self) -> PyResult<usize> {
+        Ok(lock(&self.twins)?.len())
+    }
+
+    /// The tick period (s).
+    #[getter]
+    fn tick_s(&self) -> f64 {
+        self.proto.cfg.twin.tick_s
+    }
+
+    /// The D/A's range (±V).
+    #[getter]
+    fn dac_limit_v(&self) -> f64 {
+        self.proto.cfg.signal_chain.dac.range_v
+    }
+
+    /// The A/D's range (±V).
+    #[getter]
+    fn adc_range_v(&self) -> f64 {
+        self.proto.cfg.signal_chain.adc.range_v
+    }
+}

@@ -99,3 +99,32 @@ def test_bad_actions_raise():
         env.step(np.zeros(3, dtype=np.float32))
     with pytest.raises(ValueError, match="render_mode"):
         BeamEnv(render_mode="human")
+
+
+def test_the_vector_env_plays_the_same_episodes_as_single_envs_and_autoresets():
+    from beamtwin.gym import BeamVectorEnv
+
+    n, ticks = 3, 25
+    venv = BeamVectorEnv(num_envs=n, episode_s=ticks * 0.002, history=2)
+    singles = [BeamEnv(episode_s=ticks * 0.002, history=2) for _ in range(n)]
+    obs, info = venv.reset(seed=40)
+    for i, env in enumerate(singles):
+        o, inf = env.reset(seed=40 + i)
+        np.testing.assert_array_equal(obs[i], o)
+        assert info["excite"][i] == inf["excite"]
+    assert venv.observation_space.shape == (n, 4) and venv.action_space.shape == (n, 1)
+    rng = np.random.default_rng(1)
+    for k in range(ticks):
+        act = rng.uniform(-2, 2, (n, 1)).astype(np.float32)
+        obs, rew, term, trunc, _ = venv.step(act)
+        for i, env in enumerate(singles):
+            o, r, t, tr, _ = env.step(act[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert rew[i] == r and trunc[i] == tr and not term[i]
+    assert trunc.all(), "every sub-env ends at the time limit"
+    obs, rew, _, trunc, _ = venv.step(np.zeros((n, 1), dtype=np.float32))
+    assert (rew == 0).all() and not trunc.any(), "the next step resets them"
+    with pytest.raises(beamtwin.BeamtwinError, match=r"dac_v\[1\]"):
+        venv.step(np.array([[0.0], [np.nan], [0.0]]))
+    made = gym.make_vec("beamtwin/Beam-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    assert made.reset(seed=0)[0].shape == (2, 2)
