@@ -3,7 +3,8 @@ side by side in one run). Usage: python python/bench/step_speed.py [seconds of t
 
 - `Twin.step` in a Python loop (open loop, and closed by `Law("apf")`), ticks/s;
 - `Twin.step_many` (the loop in Rust) against the Rust loop `simulate` runs, ticks/s;
-- two `step_many` calls in two threads against one (the GIL released), on the linear twin.
+- two `step_many` calls in two threads against one (the GIL released), on the linear twin;
+- `TwinBatch` (the vector env's) of 2 rapier twins against 1: ticks of all twins per second.
 """
 
 import sys
@@ -39,7 +40,7 @@ def loop_rate(model, n):
 
 def main(seconds):
     for model in ("linear", "rapier"):
-        s = seconds if model == "linear" else seconds / 20
+        s = seconds if model == "linear" else seconds / 10
         twin = beamtwin.Twin(model=model, excite="tap", seed=1)
         n = int(round(s / twin.tick_s))
         law = beamtwin.Law("apf", tick_s=twin.tick_s)
@@ -81,5 +82,17 @@ def main(seconds):
             print(f"  step_many, 2 threads / 1 thread  {two / one:12.2f}")
 
 
+def batch_scaling(ticks):
+    rates = {}
+    for n in (1, 2):
+        b = beamtwin.TwinBatch(n, model="rapier")
+        for i in range(n):
+            b.reset(i, seed=i, excite="tap")
+        u = np.zeros(n)
+        rates[n] = rate(lambda: [b.step(u) for _ in range(ticks)], n * ticks)
+    print(f"TwinBatch, rapier: 1 twin {rates[1]:.0f}, 2 twins {rates[2]:.0f} ticks/s; 2 / 1 = {rates[2] / rates[1]:.2f}")
+
+
 if __name__ == "__main__":
     main(float(sys.argv[1]) if len(sys.argv) > 1 else 20.0)
+    batch_scaling(500)
