@@ -18,8 +18,12 @@ from __future__ import annotations
 
 from typing import Any, Optional
 
-import gymnasium as gym
 import numpy as np
+
+try:
+    import gymnasium as gym
+except ImportError as e:  # the package itself needs only NumPy
+    raise ImportError("beamtwin.gym needs Gymnasium: pip install gymnasium (or pip install './python[gym]')") from e
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
