@@ -73,3 +73,54 @@ fn the_python_package_passes_its_pytest() {
         "pytest:\n{text}"
     );
 }
+
+#[test]
+fn maturin_reads_the_project_as_pip_would_and_its_source_distribution_holds_what_it_builds() {
+    // `pip install ./python` is maturin's release build of the whole tree (minutes; checked by
+    // hand, not in every test run). Here maturin reads the project as pip's build does and
+    // packs its source distribution: a broken pyproject, module name or path dependency fails.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let out = tmp_dir("python-sdist");
+    let o = python3()
+        .args(["-m", "maturin", "sdist", "--manifest-path"])
+        .arg(root.join("python/Cargo.toml"))
+        .arg("--out")
+        .arg(&*out)
+        .output()
+        .expect("maturin runs");
+    assert!(
+        o.status.success(),
+        "maturin sdist failed:\n{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let sdist: Vec<PathBuf> = std::fs::read_dir(&*out)
+        .expect("out")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.to_string_lossy().ends_with(".tar.gz"))
+        .collect();
+    assert_eq!(sdist.len(), 1, "{sdist:?}");
+    let list = python3()
+        .args([
+            "-c",
+            "import sys, tarfile; print('\\n'.join(tarfile.open(sys.argv[1]).getnames()))",
+        ])
+        .arg(&sdist[0])
+        .output()
+        .expect("python runs");
+    let names = String::from_utf8_lossy(&list.stdout);
+    for want in [
+        "pyproject.toml",
+        "beamtwin/__init__.py",
+        "beamtwin/gym.py",
+        "beamtwin/py.typed",
+        "beamtwin/_beamtwin.pyi",
+        "twin/src/runs/stepper.rs",
+        "vendor/rapier3d-f64/Cargo.toml",
+    ] {
+        assert!(
+            names.lines().any(|n| n.ends_with(want)),
+            "the sdist has no {want}:\n{names}"
+        );
+    }
+}

@@ -75,9 +75,8 @@ impl DetectorSpec {
     }
 }
 
-/// Windows not judged after one with a missed tick (the filter's transient after a link's
-/// gap: a held sample and a command applied a tick late).
-const SKIP_AFTER_MISS: u32 = 4;
+/// A window is judged when at least this share of its ticks had a measurement update.
+const MIN_UPDATED_SHARE: f64 = 0.5;
 
 /// One tick's statistics, from the estimator.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,9 +120,10 @@ pub struct Detector {
     pub windows: u64,
     /// Windows over the alarm threshold.
     pub failed_windows: u64,
-    /// Windows not judged (a missed tick in them or in the few before).
+    /// Windows not judged (fewer than half their ticks had a measurement update).
     pub skipped_windows: u64,
-    skip: u32,
+    /// Ticks of the current window without a measurement update.
+    excluded: u64,
     /// Sum of every complete window's mean NIS (their mean is 2 when the model holds).
     pub nis_mean_sum: f64,
     /// Windows whose two-sensor sum passed the 1 % quantile (1 % of them when the model holds).
@@ -157,7 +157,7 @@ impl Detector {
             windows: 0,
             failed_windows: 0,
             skipped_windows: 0,
-            skip: 0,
+            excluded: 0,
             nis_mean_sum: 0.0,
             over_1pct: 0,
         }
@@ -180,32 +180,51 @@ impl Detector {
 
     /// Add one tick; at a window's end, the alarm it raises (if new).
     pub fn push(&mut self, w: &WindowInput) -> Option<ShadowAlarm> {
-        for (s, x) in self.sums.iter_mut().zip(w.nis) {
-            *s += if x.is_finite() { x } else { 1e12 };
-        }
-        self.glr.0 += w.glr_num;
-        self.glr.1 += w.glr_den;
-        self.k += 1;
         if w.missed {
-            // This window and the next few are the link's, not the rig's.
-            self.skip = SKIP_AFTER_MISS + 1;
+            // No measurement update this tick (a held sample, a late tick): its NIS is no
+            // innovation. The window is judged on the ticks that had one, with their degrees of
+            // freedom (the filter predicts per device period, so nothing after it is the link's).
+            self.excluded += 1;
+        } else {
+            for (s, x) in self.sums.iter_mut().zip(w.nis) {
+                *s += if x.is_finite() { x } else { 1e12 };
+            }
+            self.glr.0 += w.glr_num;
+            self.glr.1 += w.glr_den;
         }
+        self.k += 1;
         if self.k < self.n {
             return None;
         }
         let sums = std::mem::take(&mut self.sums);
         let (num, den) = std::mem::take(&mut self.glr);
         self.k = 0;
-        if self.skip > 0 {
-            self.skip -= 1;
+        let valid = self.n - std::mem::take(&mut self.excluded);
+        if (valid as f64) < MIN_UPDATED_SHARE * self.n as f64 {
             self.skipped_windows += 1;
             return None;
         }
+        let (threshold, residual_threshold, single_threshold, one_pct) = if valid == self.n {
+            (
+                self.threshold,
+                self.residual_threshold,
+                self.single_threshold,
+                self.one_pct,
+            )
+        } else {
+            let dof = 2.0 * valid as f64;
+            (
+                chi2::isf(self.alpha, dof),
+                chi2::isf(self.alpha, dof - 1.0),
+                chi2::isf(SINGLE_ALPHA, valid as f64),
+                chi2::isf(0.01, dof),
+            )
+        };
         self.windows += 1;
-        self.last_mean = sums[0] / self.n as f64;
+        self.last_mean = sums[0] / valid as f64;
         self.nis_mean_sum += self.last_mean;
-        self.over_1pct += u64::from(sums[0] > self.one_pct);
-        if sums[0] <= self.threshold {
+        self.over_1pct += u64::from(sums[0] > one_pct);
+        if sums[0] <= threshold {
             self.pending = None;
             self.passing += 1;
             if self.passing >= self.spec.clear_windows {
@@ -217,7 +236,7 @@ impl Detector {
         self.passing = 0;
         let window_s = self.window_s();
         let single = [sums[1], sums[2]];
-        let ok = |s: f64| s <= self.single_threshold;
+        let ok = |s: f64| s <= single_threshold;
         let (kind, channel, gain_ratio, detail) = if ok(single[1]) && !ok(single[0]) {
             (
                 AlarmKind::SensorFault,
@@ -226,7 +245,7 @@ impl Detector {
                 format!(
                     "accelerometer: the filter without it stays consistent (PZT-only sum {:.0} \
                      ≤ {:.0}), the one on it alone does not ({:.0})",
-                    single[1], self.single_threshold, single[0]
+                    single[1], single_threshold, single[0]
                 ),
             )
         } else if ok(single[0]) && !ok(single[1]) {
@@ -237,17 +256,15 @@ impl Detector {
                 format!(
                     "PZT sensor: the filter without it stays consistent (accelerometer-only sum \
                      {:.0} ≤ {:.0}), the one on it alone does not ({:.0})",
-                    single[0], self.single_threshold, single[1]
+                    single[0], single_threshold, single[1]
                 ),
             )
         } else {
             let glr = if den > 0.0 { num * num / den } else { 0.0 };
             let delta = if den > 0.0 { num / den } else { 0.0 };
             // The window's excess over its degrees of freedom, and the drive test's share.
-            let excess = sums[0] - 2.0 * self.n as f64;
-            if den > 0.0
-                && (sums[0] - glr <= self.residual_threshold || glr >= DRIVE_SHARE * excess)
-            {
+            let excess = sums[0] - 2.0 * valid as f64;
+            if den > 0.0 && (sums[0] - glr <= residual_threshold || glr >= DRIVE_SHARE * excess) {
                 (
                     AlarmKind::ActuatorFault,
                     None,
@@ -258,7 +275,7 @@ impl Detector {
                         1.0 + delta,
                         sums[0],
                         sums[0] - glr,
-                        self.residual_threshold
+                        residual_threshold
                     ),
                 )
             } else {
@@ -269,7 +286,7 @@ impl Detector {
                     format!(
                         "both sensors part from the model (one-sensor sums {:.0}, {:.0} > {:.0}) \
                          and a scaled drive does not explain it (GLR {glr:.0} of {:.0})",
-                        single[0], single[1], self.single_threshold, sums[0]
+                        single[0], single[1], single_threshold, sums[0]
                     ),
                 )
             }
@@ -294,9 +311,9 @@ impl Detector {
             kind: kind.name().to_string(),
             channel: channel.map(str::to_string),
             statistic: sums[0],
-            threshold: self.threshold,
+            threshold,
             single_sensor: single,
-            single_threshold: self.single_threshold,
+            single_threshold,
             gain_ratio,
             window_s,
             mode: None,
@@ -362,5 +379,52 @@ mod tests {
         assert_eq!(alarms.len(), 1, "{alarms:?}");
         assert_eq!(alarms[0].kind, AlarmKind::SensorFault.name());
         assert_eq!(alarms[0].channel.as_deref(), Some("accel_v"));
+    }
+
+    /// Ticks without a measurement update (held samples) are left out of their window, which is
+    /// judged with the degrees of freedom left: at the stated rate still, whatever their NIS.
+    #[test]
+    fn ticks_without_an_update_leave_their_window_judged_at_the_stated_rate() {
+        let spec = DetectorSpec {
+            window_s: 0.02,
+            false_alarm_interval_h: 1.0 / 3600.0,
+            clear_windows: 5,
+        };
+        let mut d = Detector::new(&spec, 0.002);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+        let (c2, c1) = (ChiSquared::new(2.0).unwrap(), ChiSquared::new(1.0).unwrap());
+        let windows = 20_000;
+        for k in 0..windows * 10 {
+            // Every third tick held: its NIS (here absurd) is no innovation.
+            let missed = k % 3 == 1;
+            let big = if missed { 1e6 } else { 0.0 };
+            d.push(&WindowInput {
+                t_s: k as f64 * 0.002,
+                missed,
+                nis: [
+                    big + c2.sample(&mut rng),
+                    big + c1.sample(&mut rng),
+                    big + c1.sample(&mut rng),
+                ],
+                glr_num: 0.0,
+                glr_den: 0.0,
+            });
+        }
+        assert_eq!(d.skipped_windows, 0);
+        let rate = d.failed_windows as f64 / d.windows as f64;
+        assert!((rate - 0.02).abs() < 0.003, "failure rate {rate}");
+        assert!((d.nis_mean_sum / d.windows as f64 - 2.0).abs() < 0.03);
+        // A window mostly held is not judged.
+        let mut d = Detector::new(&spec, 0.002);
+        for k in 0..100 {
+            d.push(&WindowInput {
+                t_s: k as f64 * 0.002,
+                missed: k % 10 != 0,
+                nis: [2.0, 1.0, 1.0],
+                glr_num: 0.0,
+                glr_den: 0.0,
+            });
+        }
+        assert_eq!((d.windows, d.skipped_windows), (0, 10));
     }
 }

@@ -39,7 +39,7 @@ pub struct ShadowReport {
     pub windows: u64,
     /// Windows over the threshold.
     pub failed_windows: u64,
-    /// Windows not judged: the loop missed a tick in them or just before (a link's gap).
+    /// Windows not judged: fewer than half their ticks had a measurement update (a link's gap).
     pub skipped_windows: u64,
     /// Mean of the windows' mean NIS (2 when the model holds).
     pub mean_nis: f64,
