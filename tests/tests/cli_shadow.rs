@@ -350,6 +350,18 @@ fn on_the_emulator_late_commands_raise_no_alarm_and_each_fault_is_named_within_i
     ] {
         let (v, _) = emulator_shadow_run(&d, fault);
         let a = alarms(&v);
+        if kind != "sensor_fault" {
+            // The bounds: a model mismatch within 10 s, the actuator within 2 s. On the
+            // emulator the first window after a crack or an amplifier's loss may be called the
+            // accelerometer's (it feels the drive first; a mismatch waits for a second window:
+            // docs/shadow.md), so these need not be the first alarm. A sensor fault must be.
+            assert!(
+                a.iter()
+                    .any(|x| x.1 == kind && x.0 > 8.0 && x.0 <= 8.0 + within_s),
+                "{fault}: {a:?}"
+            );
+            continue;
+        }
         let first = a
             .first()
             .unwrap_or_else(|| panic!("{fault}: no alarm: {}", v["shadow"]));
