@@ -79,6 +79,8 @@ fn maturin_reads_the_project_as_pip_would_and_its_source_distribution_holds_what
     // `pip install ./python` is maturin's release build of the whole tree (minutes; checked by
     // hand, not in every test run). Here maturin reads the project as pip's build does and
     // packs its source distribution: a broken pyproject, module name or path dependency fails.
+    // (maturin leaves the workspace's `[patch.crates-io]` engine, vendor/rapier3d-f64, out of
+    // an sdist: build from the checkout, `pip install ./python`, not from an sdist.)
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let out = tmp_dir("python-sdist");
     let o = python3()
@@ -116,7 +118,6 @@ fn maturin_reads_the_project_as_pip_would_and_its_source_distribution_holds_what
         "beamtwin/py.typed",
         "beamtwin/_beamtwin.pyi",
         "twin/src/runs/stepper.rs",
-        "vendor/rapier3d-f64/Cargo.toml",
     ] {
         assert!(
             names.lines().any(|n| n.ends_with(want)),
