@@ -79,7 +79,7 @@ pub fn text(r: &ShadowReport) -> String {
     let mut s = format!(
         "shadow: {} ({} states), {} ticks, filter {:.1} us/tick; detector window {:.2} s, \
          threshold {:.1} (alpha {:.2e}: one false alarm per {} h); {} windows, {} over, {} not \
-         judged (missed ticks), mean NIS {:.3} (2 when the model holds), {:.2} % over the 1 % \
+         judged (mostly without updates), mean NIS {:.3} (2 when the model holds), {:.2} % over the 1 % \
          level\n",
         r.model,
         r.states,
@@ -103,18 +103,7 @@ pub fn text(r: &ShadowReport) -> String {
             "shadow: modal tracker: {} estimates ({} failed), the last over {:.0} s to {:.1} s:",
             r.tracker_estimates, r.tracker_failed, m.window_s, m.t_s
         );
-        for t in &m.modes {
-            s += &format!(
-                " f{} {:.4} Hz [{:.4}, {:.4}] against the model's {:.4} ({:+.2} %{})",
-                t.mode,
-                t.frequency_hz,
-                t.frequency_hz_low,
-                t.frequency_hz_high,
-                t.model_frequency_hz,
-                100.0 * t.shift,
-                if t.covers_model { "" } else { ", outside" }
-            );
-        }
+        s += &m.modes_text();
         s += "\n";
     }
     if r.alarms.is_empty() {
@@ -122,13 +111,9 @@ pub fn text(r: &ShadowReport) -> String {
     }
     for a in &r.alarms {
         s += &format!(
-            "shadow: ALARM at {:.2} s: {}{}: {}\n",
+            "shadow: ALARM at {:.2} s: {}: {}\n",
             a.t_s,
-            a.kind,
-            a.channel
-                .as_deref()
-                .map(|c| format!(": {c}"))
-                .unwrap_or_default(),
+            a.headline(),
             a.detail
         );
     }

@@ -11,8 +11,9 @@
 //! tried: when it explains the window (what is left under the χ²(2N − 1) quantile, or 80 % of
 //! the excess over 2N) it is an actuator fault with that gain ratio; else a model mismatch.
 //!
-//! A window with a tick the loop missed (a late or lost sample, held) and the four after it
-//! are not judged: the filter's transient after a link's gap is not the rig's.
+//! A tick without a measurement update (a held sample, a tick the loop missed) is left out of
+//! its window, which is judged on the ticks left with their degrees of freedom; a window of
+//! which fewer than half had an update is not judged.
 //!
 //! An alarm is raised when its kind (and channel) first appears — a model mismatch when two
 //! windows in a row say so (the first window after a drive fault is a transient the drive test

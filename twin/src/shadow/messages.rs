@@ -163,6 +163,38 @@ pub struct ShadowModes {
     pub modes: Vec<TrackedMode>,
 }
 
+impl ShadowAlarm {
+    /// Its kind and, for a sensor fault, the channel: `sensor_fault: accel_v`.
+    pub fn headline(&self) -> String {
+        match &self.channel {
+            Some(c) => format!("{}: {c}", self.kind),
+            None => self.kind.clone(),
+        }
+    }
+}
+
+impl ShadowModes {
+    /// The tracked modes on one line: ` f1 2.4981 Hz [2.4702, 2.5260] against the model's
+    /// 2.4981 (+0.00 %)` for each (`, outside` when the interval misses the model's value).
+    pub fn modes_text(&self) -> String {
+        self.modes
+            .iter()
+            .map(|t| {
+                format!(
+                    " f{} {:.4} Hz [{:.4}, {:.4}] against the model's {:.4} ({:+.2} %{})",
+                    t.mode,
+                    t.frequency_hz,
+                    t.frequency_hz_low,
+                    t.frequency_hz_high,
+                    t.model_frequency_hz,
+                    100.0 * t.shift,
+                    if t.covers_model { "" } else { ", outside" }
+                )
+            })
+            .collect()
+    }
+}
+
 hw::impl_message!(ShadowState, topic::STATE, "beamtwin.ShadowState");
 hw::impl_message!(ShadowResidual, topic::RESIDUAL, "beamtwin.ShadowResidual");
 hw::impl_message!(ShadowAlarm, topic::ALARM, "beamtwin.ShadowAlarm");

@@ -75,32 +75,18 @@ pub fn summary_text(label: &str, s: &ShadowLogSummary) -> String {
     }
     out.push('\n');
     if let Some(m) = &s.last_modes {
-        for t in &m.modes {
-            out += &format!(
-                "  tracker at {:.0} s: f{} {:.3} Hz [{:.3}, {:.3}], model {:.3} Hz ({:+.2} %)\n",
-                m.t_s,
-                t.mode,
-                t.frequency_hz,
-                t.frequency_hz_low,
-                t.frequency_hz_high,
-                t.model_frequency_hz,
-                t.shift * 100.0
-            );
-        }
+        out += &format!(
+            "  modal tracker, the last over {:.0} s to {:.1} s:{}\n",
+            m.window_s,
+            m.t_s,
+            m.modes_text()
+        );
     }
     if s.alarms.is_empty() {
         out += "  no alarm\n";
     }
     for a in &s.alarms {
-        out += &format!(
-            "  alarm at {:.2} s: {}{}\n",
-            a.t_s,
-            a.kind,
-            a.channel
-                .as_ref()
-                .map(|c| format!(" ({c})"))
-                .unwrap_or_default()
-        );
+        out += &format!("  alarm at {:.2} s: {}\n", a.t_s, a.headline());
     }
     out
 }
